@@ -1,0 +1,6 @@
+"""Hull geometry: loading and validating meshes, generators, symmetry detection.
+
+Depends on: numpy, trimesh, kirchhoff (for symmetry groups).
+Public geometry is ``vertices (n, 3) float64`` in m and ``faces (m, 3) int64``,
+counter-clockwise seen from the fluid, so normals point out of the body.
+"""

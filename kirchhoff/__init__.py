@@ -1,0 +1,10 @@
+"""Kirchhoff's equations of a rigid body in an ideal fluid, as numerics.
+
+Depends on: numpy, scipy, numba. Never on meshes (no trimesh here).
+Conventions: see kirchhoff.se3 (ordering (omega, v), poses, ad*) and
+kirchhoff.inertia (the 6x6 tensor, its point and rho).
+"""
+
+from kirchhoff.inertia import SpatialInertia, NotPositiveError
+
+__all__ = ["SpatialInertia", "NotPositiveError"]
