@@ -1,0 +1,148 @@
+"""``kbem added-mass``: the fluid added-mass tensor of one hull (a mesh file or a generated hull)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["add_subparser", "parse_point", "parse_params", "hull_from_args", "add_hull_arguments"]
+
+log = logging.getLogger(__name__)
+
+HELP = """Compute the 6x6 fluid added-mass tensor of a closed hull by the boundary-element method.
+
+The hull is either a mesh file (STL, OBJ, PLY, OFF, GLB, ... in metres, closed, normals out of the
+body) or a generated hull (--hull). The tensor is printed as a labelled table and, with --json, written
+to a file. Unbounded ideal fluid of density --rho; the body moves with Omega = (omega, v) about --point.
+"""
+
+
+def add_hull_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments shared by every command that takes one hull."""
+    p.add_argument("mesh", nargs="?", type=Path, help="mesh file in metres (STL, OBJ, PLY, OFF, GLB, ...); omit with --hull")
+    p.add_argument("--hull", metavar="NAME", help="generate a hull instead of reading a file: sphere, ellipsoid, spheroid, capsule, myring, screw_shell")
+    p.add_argument("--axes", metavar="A,B,C", help="ellipsoid semi-axes along x, y, z in m (with --hull ellipsoid), e.g. 3,1,0.5")
+    p.add_argument("--radius", type=float, metavar="R", help="radius in m (sphere, capsule)")
+    p.add_argument("--panels", type=int, metavar="N", help="target number of triangular panels of a generated hull (default: the generator's)")
+    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                   help="any other generator parameter, repeatable, lengths in m and angles in degrees, e.g. --param diameter=0.19")
+
+
+def add_subparser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("added-mass", help="6x6 fluid added-mass tensor of a hull", description=HELP,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_hull_arguments(p)
+    p.add_argument("--rho", type=float, default=1025.0, metavar="KG_M3", help="fluid density in kg/m^3 (default 1025, sea water)")
+    p.add_argument("--point", default="0,0,0", metavar="X,Y,Z|centroid",
+                   help="reference point O in body coordinates, m, or 'centroid' for the volume centroid (default 0,0,0)")
+    p.add_argument("--order", choices=("seed", "marine"), default="seed",
+                   help="order of the printed table: seed = thesis (p, q, r, u, v, w) i.e. [[J, D], [D^T, M]]; "
+                        "marine = (u, v, w, p, q, r) i.e. [[M, D^T], [D, J]]. The JSON is always in seed order.")
+    p.add_argument("--method", choices=("auto", "direct", "gmres"), default="auto",
+                   help="linear solver: direct LU, GMRES on the second-kind equation, or auto (chosen from the panel count)")
+    p.add_argument("--symmetry", default="auto", metavar="auto|none|SPEC",
+                   help="symmetry group used to symmetrise the tensor: auto = detected from the mesh, none, or declared "
+                        "(e.g. 'xy,xz', 'c3:x'); the raw tensor is reported beside it")
+    p.add_argument("--json", type=Path, metavar="OUT", help="write the result as JSON (seed order, SI units) to this file")
+    p.add_argument("--npz", type=Path, metavar="OUT", help="write the solution (mesh, surface potentials, tensor) as NPZ, for `kbem view`")
+    p.add_argument("--progress", action="store_true", help="show progress bars for assembly and solve")
+    p.set_defaults(func=run)
+    return p
+
+
+def parse_point(text: str) -> np.ndarray | str:
+    """'centroid' or 'x,y,z' (m)."""
+    if text.strip().lower() == "centroid":
+        return "centroid"
+    parts = text.split(",")
+    try:
+        values = [float(x) for x in parts]
+    except ValueError:
+        values = []
+    if len(values) != 3 or not np.all(np.isfinite(values)):
+        raise ValueError(f"--point must be 'centroid' or three finite numbers in m like 0,0,0.1; got {text!r}.")
+    return np.array(values)
+
+
+def _number_or_list(text: str):
+    parts = [x.strip() for x in text.split(",")]
+    try:
+        nums = [float(x) for x in parts]
+    except ValueError:
+        return text
+    nums = [int(x) if x.is_integer() and "." not in p and "e" not in p.lower() else x for x, p in zip(nums, parts)]
+    return nums[0] if len(nums) == 1 else tuple(nums)
+
+
+def parse_params(items: list[str]) -> dict:
+    """Parse repeated ``--param KEY=VALUE`` into a dict of numbers, tuples or strings."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise ValueError(f"--param must look like KEY=VALUE (e.g. diameter=0.19); got {item!r}.")
+        out[key.strip()] = _number_or_list(value.strip())
+    return out
+
+
+def hull_from_args(args):
+    """The Hull named by the command line: a mesh file or a generated hull."""
+    import hulls
+
+    if args.mesh is not None and args.hull is not None:
+        raise ValueError("Give either a mesh file or --hull NAME, not both.")
+    if args.mesh is None and args.hull is None:
+        raise ValueError("No hull given: pass a mesh file (e.g. hull.stl) or --hull NAME (e.g. --hull ellipsoid --axes 3,1,0.5).")
+    generator_only = [name for name in ("axes", "radius", "panels") if getattr(args, name) is not None] + (["param"] if args.param else [])
+    if args.mesh is not None:
+        if generator_only:
+            raise ValueError(f"--{generator_only[0]} only applies to a generated hull (--hull NAME), not to a mesh file.")
+        return hulls.load_hull(args.mesh)
+    params = parse_params(args.param)
+    if args.axes is not None:
+        axes = _number_or_list(args.axes)
+        if not isinstance(axes, tuple) or len(axes) != 3:
+            raise ValueError(f"--axes must be three semi-axes in m like 3,1,0.5; got {args.axes!r}.")
+        params["axes"] = tuple(float(a) for a in axes)
+    if args.radius is not None:
+        params["radius"] = args.radius
+    if args.panels is not None:
+        params["panels"] = args.panels
+    return hulls.generate(args.hull, **params)
+
+
+def _symmetry_from_arg(spec: str, hull):
+    """The symmetry group to project with, or None."""
+    spec = spec.strip().lower()
+    if spec == "none":
+        return None
+    from hulls.symmetry import declared_symmetry, detect_symmetry
+
+    if spec == "auto":
+        return detect_symmetry(hull.vertices, hull.faces)
+    return declared_symmetry(spec)
+
+
+def run(args) -> int:
+    import bem
+    from pipelines.io import save_npz_atomic, write_json_atomic
+    from pipelines.report import added_mass_report, added_mass_json
+
+    if not (np.isfinite(args.rho) and args.rho > 0):
+        raise ValueError(f"--rho must be a positive density in kg/m^3 (sea water 1025, fresh water 1000); got {args.rho}.")
+    point = parse_point(args.point)
+    hull = hull_from_args(args)
+    symmetry = _symmetry_from_arg(args.symmetry, hull)
+    result = bem.added_mass(hull, rho=args.rho, point=point, method=args.method, progress=args.progress, symmetry=symmetry)
+    print(added_mass_report(result, hull, order=args.order))
+    if args.json is not None:
+        write_json_atomic(args.json, added_mass_json(result, hull))
+        print(f"\nwrote {args.json}")
+    if args.npz is not None:
+        save_npz_atomic(args.npz, **result.solution_arrays(hull))
+        print(f"wrote {args.npz}")
+    return 0
