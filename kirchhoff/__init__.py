@@ -8,3 +8,10 @@ kirchhoff.inertia (the 6x6 tensor, its point and rho).
 from kirchhoff.inertia import SpatialInertia, NotPositiveError
 
 __all__ = ["SpatialInertia", "NotPositiveError"]
+from kirchhoff.symmetry import SymmetryGroup, SymmetryError, GroupTooLargeError, PointNotFixedError
+from kirchhoff.lamb import lamb_ellipsoid, spheroid_k_factors, ellipsoid_integrals, EllipsoidAxesError
+
+__all__ += [
+    "SymmetryGroup", "SymmetryError", "GroupTooLargeError", "PointNotFixedError",
+    "lamb_ellipsoid", "spheroid_k_factors", "ellipsoid_integrals", "EllipsoidAxesError",
+]
