@@ -1,0 +1,520 @@
+"""The results store of batch runs: one SQLite file, one row per variant key.
+
+Each row holds the variant's parameters and source (JSON), its status
+(``running``, ``done`` or ``failed``), the 6x6 fluid tensor and the raw BEM
+matrix (JSON lists, thesis order (omega, v): rows/columns p q r u v w), the
+reference point (m), rho (kg/m^3), the solver diagnostics and timings (s), the
+code version that computed it, the error message of a failure, and
+timestamps (UTC, ISO 8601). Only numbers and JSON text are stored, never
+pickles.
+
+Durability: WAL journal, one transaction per result, committed as soon as the
+result arrives; a killed run loses nothing it had received.
+
+Claims: before a run computes a variant it claims the key with an atomic
+``BEGIN IMMEDIATE`` transaction that inserts (or takes over) a ``running`` row
+carrying the run id, host, process id and a lease deadline. Another run
+skips a key whose claim is live and takes it over when the lease has expired
+or when the claiming process (on the same host) no longer exists. A running
+run renews its leases (:meth:`ResultsStore.renew`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import sqlite3
+import time
+import uuid
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from pipelines.variants import SCHEMA_VERSION, Variant
+
+__all__ = [
+    "READABLE_SCHEMAS",
+    "ResultsStore",
+    "RunIdentity",
+    "SchemaMismatchError",
+    "StoreError",
+    "StoredResult",
+    "code_version",
+]
+
+#: Schema versions this code can read (export). It writes only SCHEMA_VERSION.
+READABLE_SCHEMAS = (1,)
+
+_DDL = """
+CREATE TABLE IF NOT EXISTS meta (
+    name TEXT PRIMARY KEY,
+    value TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS results (
+    key TEXT PRIMARY KEY,
+    variant_id TEXT NOT NULL,
+    source TEXT NOT NULL,
+    params TEXT NOT NULL,
+    solver TEXT NOT NULL,
+    status TEXT NOT NULL CHECK (status IN ('running', 'done', 'failed')),
+    run_id TEXT,
+    host TEXT,
+    pid INTEGER,
+    lease_until REAL,
+    attempts INTEGER NOT NULL DEFAULT 0,
+    tensor TEXT,
+    raw_matrix TEXT,
+    point TEXT,
+    rho REAL,
+    panels INTEGER,
+    asymmetry REAL,
+    min_eigenvalue REAL,
+    method TEXT,
+    iterations INTEGER,
+    time_assembly_s REAL,
+    time_solve_s REAL,
+    time_total_s REAL,
+    worker TEXT,
+    code_version TEXT,
+    error TEXT,
+    created_at TEXT NOT NULL,
+    updated_at TEXT NOT NULL,
+    finished_at TEXT
+);
+CREATE INDEX IF NOT EXISTS results_status ON results (status);
+"""
+
+_COLUMNS = (
+    "key", "variant_id", "source", "params", "solver", "status", "run_id", "host", "pid", "lease_until",
+    "attempts", "tensor", "raw_matrix", "point", "rho", "panels", "asymmetry", "min_eigenvalue", "method",
+    "iterations", "time_assembly_s", "time_solve_s", "time_total_s", "worker", "code_version", "error",
+    "created_at", "updated_at", "finished_at",
+)
+
+
+class StoreError(ValueError):
+    """The results store cannot be opened, read or written as asked."""
+
+
+class SchemaMismatchError(StoreError):
+    """The store was written by a schema version this code does not read or write."""
+
+
+def code_version() -> str:
+    """Installed version of kirchhoff-bem, or ``"unknown"`` when not installed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("kirchhoff-bem")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _now_iso() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+@dataclass(frozen=True)
+class RunIdentity:
+    """Who claims variants: a random run id, plus the host name and process id of the driver."""
+
+    run_id: str
+    host: str
+    pid: int
+
+    @classmethod
+    def new(cls) -> "RunIdentity":
+        return cls(uuid.uuid4().hex, socket.gethostname(), os.getpid())
+
+
+@dataclass(frozen=True)
+class StoredResult:
+    """One row of the store.
+
+    Attributes:
+        key: SHA-256 variant key (see ``pipelines.variants.variant_key``).
+        variant_id, source, params, solver: what was computed (params and solver as dicts).
+        status: ``"done"``, ``"failed"`` or ``"running"`` (claimed, no result yet).
+        tensor: ``(6, 6)`` fluid tensor, thesis order (p q r u v w), J kg m^2, D kg m,
+            M kg; None unless done.
+        raw_matrix: ``(6, 6)`` BEM matrix before symmetrisation, same order and units.
+        point: ``(3,)`` reference point, m. rho: kg/m^3.
+        panels, asymmetry, min_eigenvalue, method, iterations: solver diagnostics.
+        time_assembly_s, time_solve_s, time_total_s: timings in s (total includes
+            mesh handling and transfer in the worker).
+        error: ``"<ExceptionType>: message"`` of a failure, else None.
+    """
+
+    key: str
+    variant_id: str
+    source: str
+    params: dict
+    solver: dict
+    status: str
+    error: str | None
+    tensor: np.ndarray | None
+    raw_matrix: np.ndarray | None
+    point: np.ndarray | None
+    rho: float | None
+    panels: int | None
+    asymmetry: float | None
+    min_eigenvalue: float | None
+    method: str | None
+    iterations: int | None
+    time_assembly_s: float | None
+    time_solve_s: float | None
+    time_total_s: float | None
+    worker: str | None
+    code_version: str | None
+    run_id: str | None
+    attempts: int
+    created_at: str
+    updated_at: str
+    finished_at: str | None
+
+
+def _json_matrix(x, shape, name) -> str:
+    a = np.asarray(x, dtype=float)
+    if a.shape != shape:
+        raise StoreError(f"result field {name!r} must have shape {shape}, got {a.shape}.")
+    if not np.all(np.isfinite(a)):
+        raise StoreError(f"result field {name!r} holds NaN or inf; refusing to store a non-finite tensor.")
+    return json.dumps(a.tolist(), allow_nan=False)
+
+
+def _opt_float(result: dict, name: str) -> float | None:
+    x = result.get(name)
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _opt_int(result: dict, name: str) -> int | None:
+    x = result.get(name)
+    return None if x is None else int(x)
+
+
+class ResultsStore:
+    """A SQLite results store (see the module docstring).
+
+    Args:
+        path: the store file (conventionally ``*.sqlite``).
+        mode: ``"w"`` to create it if missing and write results (it must have this
+            code's schema version); ``"r"`` to read an existing store of any
+            readable schema version.
+        lease_s: how long a claim stays valid without renewal, s.
+        busy_timeout_s: how long to wait for another process's write lock, s.
+
+    Use as a context manager or call :meth:`close`. One instance per thread.
+    """
+
+    def __init__(self, path, mode: str = "w", lease_s: float = 300.0, busy_timeout_s: float = 60.0):
+        if mode not in ("r", "w"):
+            raise ValueError(f"mode must be 'r' or 'w', got {mode!r}.")
+        if not (lease_s > 0):
+            raise ValueError(f"lease_s must be a positive number of seconds, got {lease_s!r}.")
+        self.path = Path(path)
+        self.mode = mode
+        self.lease_s = float(lease_s)
+        if mode == "r" and not self.path.is_file():
+            raise StoreError(f"store {self.path} not found. Run `kbem batch` first or check the path.")
+        if mode == "w" and not self.path.parent.is_dir():
+            raise StoreError(f"cannot create store {self.path}: folder {self.path.parent} does not exist.")
+        try:
+            self._db = sqlite3.connect(str(self.path), timeout=busy_timeout_s, isolation_level=None)
+            self._db.execute(f"PRAGMA busy_timeout = {int(busy_timeout_s * 1000)}")
+            self._db.execute("PRAGMA journal_mode = WAL")
+            self._db.execute("PRAGMA synchronous = NORMAL")
+            self._init_schema()
+        except sqlite3.DatabaseError as exc:
+            if hasattr(self, "_db"):
+                self._db.close()
+            raise StoreError(f"store {self.path} is not a readable SQLite results store ({exc}). "
+                             "Give the path of a store written by `kbem batch`, or a new file name.") from None
+        except BaseException:
+            if hasattr(self, "_db"):
+                self._db.close()
+            raise
+
+    # ------------------------------------------------------------- schema
+    def _init_schema(self) -> None:
+        db = self._db
+        if self.mode == "w":
+            db.execute("BEGIN IMMEDIATE")
+            try:
+                for statement in _DDL.strip().split(";"):
+                    if statement.strip():
+                        db.execute(statement)
+                db.execute(
+                    "INSERT OR IGNORE INTO meta (name, value) VALUES ('schema_version', ?), ('created_at', ?), ('created_by', ?)",
+                    (str(SCHEMA_VERSION), _now_iso(), f"kirchhoff-bem {code_version()}"),
+                )
+                db.execute("COMMIT")
+            except BaseException:
+                db.execute("ROLLBACK")
+                raise
+        row = None
+        try:
+            row = db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
+        except sqlite3.OperationalError:
+            pass
+        if row is None:
+            raise StoreError(f"store {self.path} has no schema version: it was not written by `kbem batch`. "
+                             "Give another file name for a new store.")
+        version = int(row[0])
+        self.schema_version = version
+        allowed = (SCHEMA_VERSION,) if self.mode == "w" else READABLE_SCHEMAS
+        if version not in allowed:
+            reads = ", ".join(str(v) for v in allowed)
+            raise SchemaMismatchError(
+                f"store {self.path} was written by schema {version}, this kbem "
+                f"{'writes' if self.mode == 'w' else 'reads'} {reads}; export it with that version or start a new store."
+            )
+
+    def meta(self) -> dict[str, str]:
+        """The meta table: schema_version, created_at, created_by."""
+        return dict(self._db.execute("SELECT name, value FROM meta").fetchall())
+
+    # ------------------------------------------------------------- claims
+    def _is_stale(self, host, pid, lease_until, now: float) -> bool:
+        if lease_until is None or lease_until < now:
+            return True
+        return host == socket.gethostname() and pid is not None and not _pid_alive(int(pid))
+
+    def claim(self, key: str, variant: Variant, run: RunIdentity) -> str:
+        """Claim ``key`` for ``run``; returns ``"claimed"``, ``"done"`` (nothing to do) or ``"busy"``.
+
+        ``"busy"``: another live run holds an unexpired claim. A failed row is
+        claimed again (a rerun retries failures); its message is kept until a
+        new result replaces it.
+        """
+        self._require_write()
+        db = self._db
+        now = time.time()
+        stamp = _now_iso()
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            row = db.execute(
+                "SELECT status, run_id, host, pid, lease_until FROM results WHERE key = ?", (key,)
+            ).fetchone()
+            if row is not None and row[0] == "done":
+                outcome = "done"
+            elif row is not None and row[0] == "running" and row[1] != run.run_id and not self._is_stale(*row[2:], now):
+                outcome = "busy"
+            elif row is None:
+                db.execute(
+                    "INSERT INTO results (key, variant_id, source, params, solver, status, run_id, host, pid,"
+                    " lease_until, attempts, created_at, updated_at) VALUES (?, ?, ?, ?, ?, 'running', ?, ?, ?, ?, 1, ?, ?)",
+                    (key, variant.id, variant.source, json.dumps(variant.params), json.dumps(variant.solver.as_dict()),
+                     run.run_id, run.host, run.pid, now + self.lease_s, stamp, stamp),
+                )
+                outcome = "claimed"
+            else:
+                db.execute(
+                    "UPDATE results SET status = 'running', run_id = ?, host = ?, pid = ?, lease_until = ?,"
+                    " attempts = attempts + 1, updated_at = ? WHERE key = ?",
+                    (run.run_id, run.host, run.pid, now + self.lease_s, stamp, key),
+                )
+                outcome = "claimed"
+            db.execute("COMMIT")
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+        return outcome
+
+    def renew(self, run: RunIdentity) -> int:
+        """Extend the leases of all of ``run``'s running claims by ``lease_s``; returns how many."""
+        self._require_write()
+        cur = self._db.execute(
+            "UPDATE results SET lease_until = ? WHERE run_id = ? AND status = 'running'",
+            (time.time() + self.lease_s, run.run_id),
+        )
+        return cur.rowcount
+
+    def release(self, run: RunIdentity) -> int:
+        """Give up ``run``'s claims that got no result (an interrupted run); returns how many.
+
+        A claim on a previously failed row turns back into that failure (its
+        message was kept); a fresh claim is deleted.
+        """
+        self._require_write()
+        db = self._db
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            n = db.execute(
+                "UPDATE results SET status = 'failed', run_id = NULL, lease_until = NULL, updated_at = ?"
+                " WHERE run_id = ? AND status = 'running' AND error IS NOT NULL",
+                (_now_iso(), run.run_id),
+            ).rowcount
+            n += db.execute("DELETE FROM results WHERE run_id = ? AND status = 'running'", (run.run_id,)).rowcount
+            db.execute("COMMIT")
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+        return n
+
+    # ------------------------------------------------------------- results
+    def record(self, key: str, variant: Variant, result: dict, run: RunIdentity | None = None) -> bool:
+        """Store one result in its own transaction; returns False if the key was already done.
+
+        ``result`` is the plain dict a batch task returns: ``status`` ``"done"``
+        with ``tensor``, ``raw_matrix`` (6x6, thesis order), ``point`` (m), ``rho``
+        (kg/m^3), ``panels``, ``asymmetry``, ``min_eigenvalue``, ``method``,
+        ``iterations``, ``time_assembly_s``, ``time_solve_s``, ``time_total_s`` (s),
+        ``worker``, ``code_version``; or ``status`` ``"failed"`` with ``error``.
+        A done row is never overwritten (the first result wins).
+        """
+        self._require_write()
+        status = result.get("status")
+        if status not in ("done", "failed"):
+            raise StoreError(f"result status must be 'done' or 'failed', got {status!r}.")
+        values = {
+            "variant_id": variant.id,
+            "source": variant.source,
+            "params": json.dumps(variant.params),
+            "solver": json.dumps(variant.solver.as_dict()),
+            "status": status,
+            "run_id": run.run_id if run else None,
+            "host": run.host if run else None,
+            "pid": run.pid if run else None,
+            "lease_until": None,
+            "worker": result.get("worker"),
+            "code_version": result.get("code_version") or code_version(),
+            "time_total_s": _opt_float(result, "time_total_s"),
+        }
+        if status == "done":
+            values.update(
+                tensor=_json_matrix(result["tensor"], (6, 6), "tensor"),
+                raw_matrix=_json_matrix(result["raw_matrix"], (6, 6), "raw_matrix"),
+                point=_json_matrix(result["point"], (3,), "point"),
+                rho=float(result["rho"]),
+                panels=_opt_int(result, "panels"),
+                asymmetry=_opt_float(result, "asymmetry"),
+                min_eigenvalue=_opt_float(result, "min_eigenvalue"),
+                method=None if result.get("method") is None else str(result["method"]),
+                iterations=_opt_int(result, "iterations"),
+                time_assembly_s=_opt_float(result, "time_assembly_s"),
+                time_solve_s=_opt_float(result, "time_solve_s"),
+                error=None,
+            )
+        else:
+            error = result.get("error")
+            if not error:
+                raise StoreError("a failed result must carry its error message ('error').")
+            values.update(
+                tensor=None, raw_matrix=None, point=None, rho=None, panels=_opt_int(result, "panels"),
+                asymmetry=None, min_eigenvalue=None, method=None, iterations=None,
+                time_assembly_s=None, time_solve_s=None, error=str(error),
+            )
+        stamp = _now_iso()
+        db = self._db
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            row = db.execute("SELECT status FROM results WHERE key = ?", (key,)).fetchone()
+            if row is not None and row[0] == "done":
+                db.execute("COMMIT")
+                return False
+            if row is None:
+                values.update(key=key, attempts=1, created_at=stamp)
+            values.update(updated_at=stamp, finished_at=stamp)
+            names = list(values)
+            if row is None:
+                db.execute(
+                    f"INSERT INTO results ({', '.join(names)}) VALUES ({', '.join('?' for _ in names)})",
+                    [values[n] for n in names],
+                )
+            else:
+                db.execute(
+                    f"UPDATE results SET {', '.join(n + ' = ?' for n in names)} WHERE key = ?",
+                    [values[n] for n in names] + [key],
+                )
+            db.execute("COMMIT")
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+        return True
+
+    # ------------------------------------------------------------- reading
+    def statuses(self, keys=None) -> dict[str, str]:
+        """Status of every row (or of the given keys that have a row): key -> status."""
+        if keys is None:
+            return dict(self._db.execute("SELECT key, status FROM results").fetchall())
+        keys = list(keys)
+        out = {}
+        for i in range(0, len(keys), 500):
+            chunk = keys[i:i + 500]
+            out.update(self._db.execute(
+                f"SELECT key, status FROM results WHERE key IN ({', '.join('?' for _ in chunk)})", chunk
+            ).fetchall())
+        return out
+
+    def counts(self) -> dict[str, int]:
+        """Number of rows per status (every status present, zero if none)."""
+        out = {"done": 0, "failed": 0, "running": 0}
+        out.update(dict(self._db.execute("SELECT status, COUNT(*) FROM results GROUP BY status").fetchall()))
+        return out
+
+    def get(self, key: str) -> StoredResult | None:
+        """The row of ``key``, or None."""
+        row = self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM results WHERE key = ?", (key,)).fetchone()
+        return None if row is None else self._to_result(row)
+
+    def results(self, status: str | None = None) -> list[StoredResult]:
+        """All rows (or those with ``status``), ordered by variant id then key."""
+        sql = f"SELECT {', '.join(_COLUMNS)} FROM results"
+        args: tuple = ()
+        if status is not None:
+            sql += " WHERE status = ?"
+            args = (status,)
+        sql += " ORDER BY variant_id, key"
+        return [self._to_result(r) for r in self._db.execute(sql, args).fetchall()]
+
+    @staticmethod
+    def _to_result(row) -> StoredResult:
+        r = dict(zip(_COLUMNS, row))
+
+        def arr(text):
+            if text is None:
+                return None
+            a = np.array(json.loads(text), dtype=float)
+            a.setflags(write=False)
+            return a
+
+        return StoredResult(
+            key=r["key"], variant_id=r["variant_id"], source=r["source"], params=json.loads(r["params"]),
+            solver=json.loads(r["solver"]), status=r["status"], error=r["error"],
+            tensor=arr(r["tensor"]), raw_matrix=arr(r["raw_matrix"]), point=arr(r["point"]), rho=r["rho"],
+            panels=r["panels"], asymmetry=r["asymmetry"], min_eigenvalue=r["min_eigenvalue"], method=r["method"],
+            iterations=r["iterations"], time_assembly_s=r["time_assembly_s"], time_solve_s=r["time_solve_s"],
+            time_total_s=r["time_total_s"], worker=r["worker"], code_version=r["code_version"], run_id=r["run_id"],
+            attempts=r["attempts"], created_at=r["created_at"], updated_at=r["updated_at"], finished_at=r["finished_at"],
+        )
+
+    # ------------------------------------------------------------- misc
+    def _require_write(self) -> None:
+        if self.mode != "w":
+            raise StoreError(f"store {self.path} was opened read-only (mode 'r'); open it with mode 'w' to write.")
+
+    def close(self) -> None:
+        self._db.close()
+
+    def __enter__(self) -> "ResultsStore":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
