@@ -290,29 +290,43 @@ def _describe(elements, center, axial_axes, name) -> str:
 
     parts = []
     perpendicular_half_turns = False
+    by_order: dict[int, list[str]] = {}
     for a, order in sorted(rot_axes, key=lambda t: -t[1]):
         if on_axial(a):
             parts.append(f"axial about {_axis_text(a)}")
         elif order == 2 and across_axial(a):
             perpendicular_half_turns = True  # the representative's C2 axes stand for all of them
         else:
-            parts.append(f"C{order} about {_axis_text(a)}")
+            by_order.setdefault(order, []).append(_axis_text(a))
+    for order, names in by_order.items():
+        if len(names) <= 3:
+            parts += [f"C{order} about {n}" for n in names]
+        else:
+            aligned = [n for n in names if n in _AXIS_NAMES]
+            incl = f" (incl. {', '.join(aligned)})" if aligned else ""
+            parts.append(f"{len(names)} C{order} axes{incl}")
     if perpendicular_half_turns:
         parts.append("C2 about every axis perpendicular to the axial axis")
     if mirrors:
         # Mirrors of the finite representative that contain an axial axis stand for all such planes.
         shown = [m for m in mirrors if not across_axial(m)]
         texts = [_plane_text(m, center) for m in shown]
-        if len(shown) < len(mirrors):
-            texts.append("every plane through the axial axis")
-        label = "mirror plane" if len(texts) == 1 and len(shown) == 1 else "mirror planes"
-        parts.append(label + " " + ", ".join(texts))
+        if len(texts) > 3:
+            aligned = [t for t in texts if not t.startswith("normal")]
+            incl = f" (incl. {', '.join(aligned)})" if aligned else ""
+            texts = [f"{len(texts)}{incl}"]
+            parts.append(f"mirror planes: {texts[0]}")
+        else:
+            if len(shown) < len(mirrors):
+                texts.append("every plane through the axial axis")
+            label = "mirror plane" if len(texts) == 1 and len(shown) == 1 else "mirror planes"
+            parts.append(label + " " + ", ".join(texts))
     if has_inversion:
         parts.append("inversion")
     n_rotoreflections = n_improper - len(mirrors) - int(has_inversion)
     if n_rotoreflections and not axial:
         parts.append(f"{n_rotoreflections} rotoreflections")
-    where = "" if not np.any(center) else f" (centre ({', '.join(_fmt(x) for x in center)}) m)"
+    where = "" if np.abs(center).max() <= 1e-12 else f" (centre ({', '.join(_fmt(x) for x in center)}) m)"
     if not parts:
         return f"{name}: no symmetry{where}"
     return f"{name}: " + "; ".join(parts) + where
