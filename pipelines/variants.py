@@ -170,11 +170,12 @@ class Variant:
 
     def build(self):
         """Generate or load the hull (a ``hulls.Hull``); raises ``hulls.MeshError`` for a bad mesh."""
-        import hulls
+        from hulls.generators import generate
+        from hulls.mesh import load_hull
 
         if self.generator is not None:
-            return hulls.generate(self.generator, **self.params)
-        return hulls.load_hull(self.mesh_path)
+            return generate(self.generator, **self.params)
+        return load_hull(self.mesh_path)
 
 
 # ----------------------------------------------------------------------- keys
@@ -289,7 +290,11 @@ def parse_variants(text: str, path="<variants>") -> list[Variant]:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
+        # Python >= 3.13 has exc.lineno; 3.11 only says "(at line N, column M)" or "(at end of document)".
         line = getattr(exc, "lineno", None)
+        if line is None:
+            m = re.search(r"at line (\d+)", str(exc))
+            line = int(m.group(1)) if m else (len(text.splitlines()) or 1) if "end of document" in str(exc) else None
         raise VariantsError(f"not valid TOML: {exc}. Fix the syntax at that line.", path, None, line) from None
 
     _check_keys(ctx, "", data, _TOP_KEYS)
