@@ -1,0 +1,29 @@
+"""Every numba flag used by the BEM kernels, in one place.
+
+* ``cache=True``: compiled machine code is stored next to the sources, so only
+  the first run on a machine pays the compilation (several seconds).
+* ``error_model="numpy"``: a division by zero gives inf/NaN instead of raising
+  inside the kernel; the typed wrappers check every output for NaN/inf and
+  raise an error that names the likely cause (degenerate or overlapping panels).
+* ``fastmath``: an explicit set WITHOUT ``nnan``/``ninf`` (so NaN checks keep
+  working) and without ``afn`` (approximate log/atan would spoil the exact
+  panel integrals). ``contract`` allows fused multiply-add; ``nsz`` and
+  ``arcp`` only allow sign-of-zero and reciprocal rewrites. Summation order is
+  NOT reassociated, so results are reproducible run to run and thread count to
+  thread count (each row is summed by one thread, in panel order).
+* ``parallel=True`` only for the row loops (``prange`` over target points, each
+  iteration writing only its own row of a caller-allocated output).
+"""
+
+from __future__ import annotations
+
+__all__ = ["FASTMATH", "NJIT", "NJIT_PARALLEL"]
+
+#: Allowed floating-point rewrites; never "fast", "nnan", "ninf" or "afn".
+FASTMATH = frozenset({"contract", "nsz", "arcp"})
+
+#: Flags of serial kernels (point functions called from the row loops).
+NJIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": set(FASTMATH)}
+
+#: Flags of the row-parallel kernels.
+NJIT_PARALLEL = {**NJIT, "parallel": True}

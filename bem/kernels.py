@@ -1,0 +1,265 @@
+"""Panel integrals of the Laplace Green function over flat triangles (numba).
+
+The Green function of the unbounded fluid (no free surface) is
+``G(x, y) = 1 / (4 pi |x - y|)`` (1/m), the fundamental solution of ``-Laplace``.
+A panel is a flat triangle with vertices ``(v0, v1, v2)`` counter-clockwise
+seen from the fluid, so its unit normal ``n = (v1 - v0) x (v2 - v0) / (2 A)``
+points out of the body into the fluid. All lengths in m.
+
+Two families of integrals, each exact or by quadrature:
+
+* double layer ``integral_T d/dn_y (1/|x - y|) dS_y``, which for a flat
+  triangle is the signed solid angle ``Omega_T(x) = integral_T (y - x).n / |y - x|^3 dS``
+  (sr); positive when x sees the back (body) side of the panel. Exact closed
+  form of Van Oosterom & Strackee (1983), IEEE Trans. Biomed. Eng. 30(2),
+  eq. (8): ``tan(Omega/2) = R0.(R1 x R2) / (r0 r1 r2 + (R0.R1) r2 + (R0.R2) r1 + (R1.R2) r0)``.
+  The principal value at a point inside the panel's own plane and triangle is 0.
+* single layer ``integral_T 1/(4 pi |x - y|) dS_y`` (m): exact closed form of
+  Wilton, Rao, Glisson, Schaubert, Al-Bundak & Butler (1984), IEEE Trans.
+  Antennas Propag. 32(3), eq. (4) (the same result as Newman 1986, J. Eng.
+  Math. 20, eq. 2.8), valid also at the singular self point; symmetric Gauss
+  rules on the triangle (Strang & Fix 1973 3-point degree-2, the 1-point
+  centroid rule) and, for far targets, the panel's multipole expansion to
+  second order (as accurate as the 3-point rule, at one square root).
+
+Layout: every array is C-contiguous float64. ``tri`` is (N, 9): the three
+vertices of panel j are ``tri[j, 0:3], tri[j, 3:6], tri[j, 6:9]``;
+``normals`` (N, 3) unit normals; ``centroids`` (N, 3); ``radius2`` (N,) the
+squared largest centroid-to-vertex distance (m^2); ``areas`` (N,) m^2;
+``moments`` (N, 6) the second-moment tensor of each panel about its centroid
+(Ixx, Iyy, Izz, Ixy, Ixz, Iyz) in m^4; ``qpoints`` (N, 9) the three
+Strang-Fix points of each panel.
+
+The point functions take the target coordinates as three scalars and a panel
+index; the row kernels (``*_matrix``) loop in parallel over targets (rows),
+each row written only by its own iteration, into an output the caller
+allocated. A row kernel takes ``self_index`` (M,) int64: the panel on which
+target i lies (its principal value is used), or -1 for a target off the
+surface.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from bem._numba_config import NJIT, NJIT_PARALLEL
+
+__all__ = [
+    "FOUR_PI",
+    "solid_angle",
+    "single_layer_exact",
+    "single_layer_centroid",
+    "single_layer_gauss3",
+    "single_layer_quadrupole",
+    "single_layer",
+    "solid_angle_matrix",
+    "single_layer_matrix",
+    "STRANG_FIX_3",
+]
+
+FOUR_PI = 4.0 * math.pi
+
+#: Barycentric coordinates of the symmetric 3-point degree-2 rule (Strang & Fix
+#: 1973, table 4.1): each point has weight 1/3 of the area.
+STRANG_FIX_3 = np.array([[2.0 / 3.0, 1.0 / 6.0, 1.0 / 6.0],
+                         [1.0 / 6.0, 2.0 / 3.0, 1.0 / 6.0],
+                         [1.0 / 6.0, 1.0 / 6.0, 2.0 / 3.0]])
+
+
+@njit(**NJIT)
+def solid_angle(x, y, z, tri, normals, areas, j):
+    """Signed solid angle (sr) of panel j seen from (x, y, z).
+
+    Van Oosterom & Strackee (1983) eq. (8). The numerator
+    ``R0.(R1 x R2)`` is computed as ``2 A n.(v0 - x)`` (identical in exact
+    arithmetic, ``R0.(R1 x R2) = R0.((R1 - R0) x (R2 - R0))``), which keeps its
+    relative accuracy for distant targets. Positive when x is on the body side
+    of the panel (``(v0 - x).n > 0``). Not for a target inside the triangle
+    itself (the principal value there is 0; callers handle the self panel).
+    """
+    ax = tri[j, 0] - x
+    ay = tri[j, 1] - y
+    az = tri[j, 2] - z
+    bx = tri[j, 3] - x
+    by = tri[j, 4] - y
+    bz = tri[j, 5] - z
+    cx = tri[j, 6] - x
+    cy = tri[j, 7] - y
+    cz = tri[j, 8] - z
+    ra = math.sqrt(ax * ax + ay * ay + az * az)
+    rb = math.sqrt(bx * bx + by * by + bz * bz)
+    rc = math.sqrt(cx * cx + cy * cy + cz * cz)
+    num = 2.0 * areas[j] * (ax * normals[j, 0] + ay * normals[j, 1] + az * normals[j, 2])
+    den = (ra * rb * rc
+           + (ax * bx + ay * by + az * bz) * rc
+           + (ax * cx + ay * cy + az * cz) * rb
+           + (bx * cx + by * cy + bz * cz) * ra)
+    return 2.0 * math.atan2(num, den)
+
+
+@njit(**NJIT)
+def single_layer_exact(x, y, z, tri, normals, j):
+    """``integral over panel j of 1/(4 pi |x - y|) dS_y`` in m, exact.
+
+    Wilton et al. (1984) eq. (4): with d the signed height of x above the
+    panel plane and, for each edge (from p to q, unit direction l, outward
+    in-plane normal u = l x n), t = (p - x).u the signed in-plane distance of
+    x to the edge line, l- = (p - x).l, l+ = l- + |q - p|, R-/R+ the distances
+    to p/q and R0^2 = t^2 + d^2:
+
+        integral 1/R dS = sum_edges t ln((R+ + l+)/(R- + l-))
+                          - |d| sum_edges [atan(t l+/(R0^2 + |d| R+)) - atan(t l-/(R0^2 + |d| R-))].
+
+    ``R + l`` is evaluated as ``R0^2 / (R - l)`` when l < 0 (same value, no
+    cancellation), and an edge whose line passes through x (R0 = 0) adds
+    nothing (t ln(.) -> 0). Valid at the self point (x = centroid, d = 0).
+    """
+    nx = normals[j, 0]
+    ny = normals[j, 1]
+    nz = normals[j, 2]
+    d = (x - tri[j, 0]) * nx + (y - tri[j, 1]) * ny + (z - tri[j, 2]) * nz
+    ad = abs(d)
+    d2 = d * d
+    sum_log = 0.0
+    sum_atan = 0.0
+    for e in range(3):
+        p = 3 * e
+        q = 3 * ((e + 1) % 3)
+        px = tri[j, p] - x
+        py = tri[j, p + 1] - y
+        pz = tri[j, p + 2] - z
+        qx = tri[j, q] - x
+        qy = tri[j, q + 1] - y
+        qz = tri[j, q + 2] - z
+        ex = qx - px
+        ey = qy - py
+        ez = qz - pz
+        length = math.sqrt(ex * ex + ey * ey + ez * ez)
+        lx = ex / length
+        ly = ey / length
+        lz = ez / length
+        # outward in-plane edge normal u = l x n (counter-clockwise panel)
+        ux = ly * nz - lz * ny
+        uy = lz * nx - lx * nz
+        uz = lx * ny - ly * nx
+        t = px * ux + py * uy + pz * uz
+        lm = px * lx + py * ly + pz * lz
+        lp = lm + length
+        rm = math.sqrt(px * px + py * py + pz * pz)
+        rp = math.sqrt(qx * qx + qy * qy + qz * qz)
+        r02 = t * t + d2
+        if r02 > 0.0:
+            fp = rp + lp if lp >= 0.0 else r02 / (rp - lp)
+            fm = rm + lm if lm >= 0.0 else r02 / (rm - lm)
+            sum_log += t * math.log(fp / fm)
+            if ad > 0.0:
+                sum_atan += math.atan(t * lp / (r02 + ad * rp)) - math.atan(t * lm / (r02 + ad * rm))
+    return (sum_log - ad * sum_atan) / FOUR_PI
+
+
+@njit(**NJIT)
+def single_layer_centroid(x, y, z, centroids, areas, j):
+    """Centroid (1-point, degree-1) rule for the single layer of panel j, m."""
+    dx = centroids[j, 0] - x
+    dy = centroids[j, 1] - y
+    dz = centroids[j, 2] - z
+    return areas[j] / (FOUR_PI * math.sqrt(dx * dx + dy * dy + dz * dz))
+
+
+@njit(**NJIT)
+def single_layer_gauss3(x, y, z, qpoints, areas, j):
+    """Strang-Fix 3-point (degree-2) rule for the single layer of panel j, m."""
+    s = 0.0
+    for k in range(3):
+        dx = qpoints[j, 3 * k] - x
+        dy = qpoints[j, 3 * k + 1] - y
+        dz = qpoints[j, 3 * k + 2] - z
+        s += 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+    return areas[j] * s / (3.0 * FOUR_PI)
+
+
+@njit(**NJIT)
+def single_layer_quadrupole(x, y, z, centroids, areas, moments, j):
+    """Single layer of panel j by its multipole expansion to second order, m.
+
+    Taylor expansion of 1/|x - y| about the centroid c (r = c - x, R = |r|,
+    the first moment vanishes about the centroid):
+    ``integral 1/|x - y| dS = A/R + (3 r.I.r - R^2 tr I) / (2 R^5) + O(A rho^3 / R^4)``
+    with ``I = integral (y - c)(y - c)^T dS`` the panel's second-moment tensor,
+    ``moments[j] = (Ixx, Iyy, Izz, Ixy, Ixz, Iyz)`` in m^4. Same degree as the
+    3-point rule (exact for quadratic variation) at the cost of one square root.
+    """
+    dx = centroids[j, 0] - x
+    dy = centroids[j, 1] - y
+    dz = centroids[j, 2] - z
+    r2 = dx * dx + dy * dy + dz * dz
+    inv_r = 1.0 / math.sqrt(r2)
+    ixx = moments[j, 0]
+    iyy = moments[j, 1]
+    izz = moments[j, 2]
+    rir = (ixx * dx * dx + iyy * dy * dy + izz * dz * dz
+           + 2.0 * (moments[j, 3] * dx * dy + moments[j, 4] * dx * dz + moments[j, 5] * dy * dz))
+    inv_r2 = inv_r * inv_r
+    return inv_r * (areas[j] + 0.5 * (3.0 * rir * inv_r2 - (ixx + iyy + izz)) * inv_r2) / FOUR_PI
+
+
+@njit(**NJIT)
+def single_layer(x, y, z, tri, normals, centroids, areas, radius2, moments, j, is_self, near2):
+    """Single layer of panel j at (x, y, z) by the rule its distance calls for, m.
+
+    With ``r2 = |x - c_j|^2`` and ``radius2[j]`` the panel's squared radius:
+    exact (Wilton et al. 1984) for the self panel and for ``r2 < near2 * radius2[j]``,
+    else the second-order multipole :func:`single_layer_quadrupole`.
+    ``near2`` is a squared distance ratio (dimensionless).
+    """
+    dx = centroids[j, 0] - x
+    dy = centroids[j, 1] - y
+    dz = centroids[j, 2] - z
+    r2 = dx * dx + dy * dy + dz * dz
+    if is_self or r2 < near2 * radius2[j]:
+        return single_layer_exact(x, y, z, tri, normals, j)
+    return single_layer_quadrupole(x, y, z, centroids, areas, moments, j)
+
+
+@njit(**NJIT_PARALLEL)
+def solid_angle_matrix(points, self_index, tri, normals, areas, out):
+    """``out[i, j] = Omega_j(points[i])`` (sr), with 0 on a target's own panel.
+
+    points (M, 3), self_index (M,) int64 (-1 off the surface), out (M, N).
+    """
+    m = points.shape[0]
+    n = tri.shape[0]
+    for i in prange(m):
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        s = self_index[i]
+        for j in range(n):
+            if j == s:
+                out[i, j] = 0.0
+            else:
+                out[i, j] = solid_angle(x, y, z, tri, normals, areas, j)
+
+
+@njit(**NJIT_PARALLEL)
+def single_layer_matrix(points, self_index, tri, normals, centroids, areas, radius2, moments,
+                        near2, out):
+    """``out[i, j] = integral over panel j of G(points[i], y) dS_y`` (m).
+
+    Rule per pair as in :func:`single_layer`; ``near2 = 0`` gives the multipole
+    rule everywhere except the self panel, ``near2 = inf`` the exact formula
+    everywhere. points (M, 3), self_index (M,) int64, out (M, N).
+    """
+    m = points.shape[0]
+    n = tri.shape[0]
+    for i in prange(m):
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        s = self_index[i]
+        for j in range(n):
+            out[i, j] = single_layer(x, y, z, tri, normals, centroids, areas, radius2, moments,
+                                     j, j == s, near2)

@@ -1,0 +1,309 @@
+"""Boundary operators on a closed triangle mesh: geometry, assembly, checks.
+
+The matrix layer between the panel integrals of :mod:`bem.kernels` and the
+six radiation problems of :mod:`bem.solver`. Collocation points are the panel
+centroids; the unknown potential is constant on each panel.
+
+Operators (i the collocation panel, j the source panel, G = 1/(4 pi |x - y|)):
+
+* single layer ``S[i, j] = integral_j G(c_i, y) dS_y`` (m);
+* double layer ``D[i, j] = integral_j dG/dn_y (c_i, y) dS_y = -Omega_j(c_i) / (4 pi)``
+  (dimensionless), with n_y the outward (into the fluid) normal; its principal
+  value on the own panel is 0, so on a closed surface every row of D sums to
+  exactly -1/2 (the solid angles of the other panels seen from a point on a
+  flat face add up to 2 pi).
+
+The exterior direct (Green's identity) formulation. For x in the fluid,
+``phi(x) = integral_S [phi dG/dn_y - G dphi/dn] dS_y`` (the fluid domain's
+normal is -n; the sphere at infinity adds nothing since phi = O(1/r)). Letting
+x tend to the surface from the fluid side, the double layer jumps by
+``+phi(x)/2`` (Kellogg 1929, ch. VI; the same jump that makes the rows of D
+sum to -1/2 instead of the exterior value 0), so on the surface
+
+    (1/2 I - D) phi = -S dphi/dn,                                  (*)
+
+a second-kind equation whose operator has its spectrum in (0, 1] on a smooth
+closed surface (on a sphere, (n + 1)/(2 n + 1) on the harmonics of degree n),
+so it is well conditioned and GMRES converges in a few iterations.
+
+Assembly fuses the two operators: each parallel row computes its row of the
+matrix ``1/2 I - D`` and, on the fly, the row of ``-S @ Q`` for the Neumann
+columns Q, so S is never stored and the memory is one N x N float64 matrix.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from bem._numba_config import NJIT_PARALLEL
+from bem.kernels import (
+    FOUR_PI,
+    STRANG_FIX_3,
+    single_layer,
+    single_layer_exact,
+    single_layer_matrix,
+    solid_angle,
+    solid_angle_matrix,
+)
+
+__all__ = [
+    "PanelGeometry",
+    "QuadratureRule",
+    "DEFAULT_RULE",
+    "assemble_direct",
+    "double_layer_operator",
+    "single_layer_operator",
+    "BemNumericalError",
+]
+
+
+class BemNumericalError(RuntimeError):
+    """A kernel produced NaN or inf: the mesh has a problem the checks missed."""
+
+
+@dataclass(frozen=True)
+class QuadratureRule:
+    """Which single-layer rule applies to which source panel, by distance.
+
+    With r the distance from the target to the source panel's centroid and
+    rho the panel radius (largest centroid-to-vertex distance): the exact
+    formula of Wilton et al. (1984) for ``r < near * rho`` (and always on the
+    own panel), else the panel's second-order multipole expansion (relative
+    error O((rho / r)^3)). ``near`` is dimensionless; ``near = inf`` means
+    exact everywhere. The double layer is always exact (solid angle).
+    """
+
+    near: float = 6.0
+
+    def __post_init__(self):
+        if not (self.near >= 0.0):
+            raise ValueError(f"QuadratureRule.near must be a distance ratio >= 0, got {self.near!r}.")
+
+    @property
+    def near2(self) -> float:
+        return float(self.near) ** 2
+
+
+DEFAULT_RULE = QuadratureRule()
+
+
+@dataclass(frozen=True)
+class PanelGeometry:
+    """Flat-triangle panels of a closed mesh, as flat float64 arrays for the kernels.
+
+    Attributes (N panels, lengths in m, body axes)
+    ----------
+    tri : (N, 9) vertices v0, v1, v2 of each panel, counter-clockwise seen from the fluid
+    normals : (N, 3) unit normals, out of the body into the fluid
+    centroids : (N, 3) collocation points
+    areas : (N,) m^2
+    radius2 : (N,) squared largest centroid-to-vertex distance, m^2
+    moments : (N, 6) second moments about the centroid (Ixx, Iyy, Izz, Ixy, Ixz, Iyz), m^4
+    qpoints : (N, 9) the three Strang-Fix quadrature points of each panel
+    """
+
+    tri: np.ndarray
+    normals: np.ndarray
+    centroids: np.ndarray
+    areas: np.ndarray
+    radius2: np.ndarray
+    moments: np.ndarray
+    qpoints: np.ndarray
+
+    @property
+    def n_panels(self) -> int:
+        return int(self.areas.shape[0])
+
+    @property
+    def size(self) -> float:
+        """Length scale of the mesh (bounding-box diagonal), m."""
+        v = self.tri.reshape(-1, 3)
+        return float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+
+    @classmethod
+    def from_mesh(cls, vertices, faces) -> "PanelGeometry":
+        """Validate a triangle mesh and lay it out for the kernels.
+
+        vertices (n, 3) float in m, faces (m, 3) integer indices into vertices,
+        counter-clockwise seen from outside (outward normals). The mesh is not
+        modified; problems raise ValueError naming the fix.
+        """
+        v = np.asarray(vertices, dtype=np.float64)
+        f = np.asarray(faces)
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise ValueError(f"Expected `vertices` of shape (n, 3) in m, got {v.shape}.")
+        if f.ndim != 2 or f.shape[1] != 3:
+            raise ValueError(f"Expected `faces` of shape (m, 3) (triangles only; split quads first), got {f.shape}.")
+        if f.shape[0] < 4:
+            raise ValueError(f"A closed surface needs at least 4 triangles, got {f.shape[0]}.")
+        if not np.issubdtype(f.dtype, np.integer):
+            if not np.all(np.equal(np.mod(f, 1), 0)):
+                raise ValueError("`faces` must hold integer vertex indices.")
+        f = f.astype(np.int64)
+        if not np.all(np.isfinite(v)):
+            raise ValueError("`vertices` hold NaN or inf coordinates; fix the mesh file or the generator.")
+        if f.min() < 0 or f.max() >= v.shape[0]:
+            raise ValueError(
+                f"`faces` index vertices outside 0..{v.shape[0] - 1} (got {f.min()}..{f.max()}); "
+                "faces must be 0-based indices into `vertices`."
+            )
+        p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+        cross = np.cross(p1 - p0, p2 - p0)
+        twice_area = np.linalg.norm(cross, axis=1)
+        scale = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+        bad = np.flatnonzero(twice_area <= 1e-12 * scale**2)
+        if bad.size:
+            raise ValueError(
+                f"{bad.size} degenerate (zero-area) panels, e.g. faces {bad[:5].tolist()}; remove them "
+                "(e.g. trimesh: mesh.update_faces(mesh.nondegenerate_faces()); mesh.merge_vertices())."
+            )
+        normals = cross / twice_area[:, None]
+        centroids = (p0 + p1 + p2) / 3.0
+        radius2 = np.max(np.stack([((p - centroids) ** 2).sum(axis=1) for p in (p0, p1, p2)]), axis=0)
+        corners = np.stack([p0, p1, p2], axis=1)  # (N, 3 vertices, 3 coords)
+        # integral (y - c)(y - c)^T dS = A/12 sum_k d_k d_k^T, d_k = v_k - c (the
+        # edge-midpoint rule, exact for quadratics; midpoints - c = -d_k / 2).
+        dk = corners - centroids[:, None, :]
+        second = (0.5 * twice_area / 12.0)[:, None, None] * np.einsum("nka,nkb->nab", dk, dk)
+        moments = np.stack([second[:, 0, 0], second[:, 1, 1], second[:, 2, 2],
+                            second[:, 0, 1], second[:, 0, 2], second[:, 1, 2]], axis=1)
+        qpoints = np.einsum("qk,nkc->nqc", STRANG_FIX_3, corners).reshape(-1, 9)
+        return cls(
+            tri=np.ascontiguousarray(corners.reshape(-1, 9)),
+            normals=np.ascontiguousarray(normals),
+            centroids=np.ascontiguousarray(centroids),
+            areas=np.ascontiguousarray(0.5 * twice_area),
+            radius2=np.ascontiguousarray(radius2),
+            moments=np.ascontiguousarray(moments),
+            qpoints=np.ascontiguousarray(qpoints),
+        )
+
+
+def _check_finite(name: str, a: np.ndarray) -> None:
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))
+        raise BemNumericalError(
+            f"The {name} holds NaN/inf (first at index {bad[0].tolist()}). This could be due to "
+            "overlapping or degenerate panels, or a collocation point lying on another panel: "
+            "check the mesh for duplicate faces and self-intersections (trimesh: "
+            "mesh.is_watertight, mesh.is_winding_consistent)."
+        )
+
+
+@njit(**NJIT_PARALLEL)
+def _direct_rows(row0, tri, normals, centroids, areas, radius2, moments, neumann, near2,
+                 out_matrix, out_rhs):
+    """Rows row0 .. row0 + len(out_matrix) of ``1/2 I - D`` and of ``-S @ neumann``, eq. (*).
+
+    ``D[i, j] = -Omega_j(c_i) / (4 pi)`` (Van Oosterom & Strackee 1983), 0 on
+    the own panel; ``S[i, j]`` by :func:`bem.kernels.single_layer` (exact on
+    the own panel, Wilton et al. 1984). out_matrix (m, N), out_rhs (m, k).
+    """
+    m = out_matrix.shape[0]
+    n = tri.shape[0]
+    k = neumann.shape[1]
+    for ii in prange(m):
+        i = row0 + ii
+        x = centroids[i, 0]
+        y = centroids[i, 1]
+        z = centroids[i, 2]
+        acc = np.zeros(k)
+        for j in range(n):
+            if j == i:
+                out_matrix[ii, j] = 0.5
+                s = single_layer_exact(x, y, z, tri, normals, j)
+            else:
+                out_matrix[ii, j] = solid_angle(x, y, z, tri, normals, areas, j) / FOUR_PI
+                s = single_layer(x, y, z, tri, normals, centroids, areas, radius2, moments, j, False,
+                                 near2)
+            for c in range(k):
+                acc[c] += s * neumann[j, c]
+        for c in range(k):
+            out_rhs[ii, c] = -acc[c]
+
+
+def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: QuadratureRule = DEFAULT_RULE,
+                    progress: bool = False, block_rows: int = 512) -> tuple[np.ndarray, np.ndarray]:
+    """The system of the exterior direct formulation (*): ``(1/2 I - D) phi = -S q``.
+
+    Parameters
+    ----------
+    geometry : the panels.
+    neumann : (N, k) Neumann data dphi/dn at the centroids, one column per problem.
+    rule : single-layer quadrature selection (the double layer is exact).
+    progress : show a tqdm bar over row blocks.
+    block_rows : rows assembled per kernel call (only matters for the progress bar).
+
+    Returns
+    -------
+    matrix : (N, N) float64 ``1/2 I - D`` (dimensionless), rows sum to 1 on a closed mesh.
+    rhs : (N, k) float64 ``-S @ neumann`` (units of the Neumann data times m).
+    """
+    g = geometry
+    q = np.ascontiguousarray(neumann, dtype=np.float64)
+    n = g.n_panels
+    if q.ndim != 2 or q.shape[0] != n:
+        raise ValueError(f"Expected `neumann` of shape ({n}, k), got {q.shape}.")
+    matrix = np.empty((n, n))
+    rhs = np.empty((n, q.shape[1]))
+    near2 = rule.near2
+    starts = range(0, n, block_rows)
+    if progress:
+        from tqdm.auto import tqdm
+
+        starts = tqdm(starts, desc="BEM assembly", unit="block", total=math.ceil(n / block_rows))
+    for r0 in starts:
+        r1 = min(r0 + block_rows, n)
+        _direct_rows(r0, g.tri, g.normals, g.centroids, g.areas, g.radius2, g.moments, q, near2,
+                     matrix[r0:r1], rhs[r0:r1])
+    _check_finite("BEM matrix", matrix)
+    _check_finite("BEM right-hand side", rhs)
+    return matrix, rhs
+
+
+def _targets(geometry: PanelGeometry, points, self_index):
+    if points is None:
+        return geometry.centroids, np.arange(geometry.n_panels, dtype=np.int64)
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3 or not np.all(np.isfinite(p)):
+        raise ValueError(f"Expected `points` of shape (M, 3) with finite coordinates in m, got {p.shape}.")
+    if self_index is None:
+        s = np.full(p.shape[0], -1, dtype=np.int64)
+    else:
+        s = np.ascontiguousarray(self_index, dtype=np.int64)
+        if s.shape != (p.shape[0],) or s.max(initial=-1) >= geometry.n_panels or s.min(initial=-1) < -1:
+            raise ValueError(f"`self_index` must be (M,) panel indices or -1, got shape {s.shape}.")
+    return p, s
+
+
+def double_layer_operator(geometry: PanelGeometry, points=None, self_index=None) -> np.ndarray:
+    """``D[i, j] = integral_j dG/dn_y (x_i, y) dS_y = -Omega_j(x_i) / (4 pi)``, exact.
+
+    Targets x_i are the centroids (default; then self_index is the diagonal and
+    D_ii = 0, the principal value) or ``points`` (M, 3) in m, with
+    ``self_index[i]`` the panel point i lies on, or -1 off the surface.
+    Dimensionless (M, N). Off the surface ``-sum_j D[i, j]`` is 1 inside the
+    body and 0 in the fluid.
+    """
+    p, s = _targets(geometry, points, self_index)
+    g = geometry
+    out = np.empty((p.shape[0], g.n_panels))
+    solid_angle_matrix(p, s, g.tri, g.normals, g.areas, out)
+    out /= -FOUR_PI
+    _check_finite("double-layer matrix", out)
+    return out
+
+
+def single_layer_operator(geometry: PanelGeometry, points=None, self_index=None,
+                          rule: QuadratureRule = DEFAULT_RULE) -> np.ndarray:
+    """``S[i, j] = integral_j G(x_i, y) dS_y`` in m (M, N); targets as in :func:`double_layer_operator`."""
+    p, s = _targets(geometry, points, self_index)
+    g = geometry
+    out = np.empty((p.shape[0], g.n_panels))
+    single_layer_matrix(p, s, g.tri, g.normals, g.centroids, g.areas, g.radius2, g.moments, rule.near2, out)
+    _check_finite("single-layer matrix", out)
+    return out

@@ -1,0 +1,394 @@
+"""The six radiation problems of a rigid hull and its fluid added-mass tensor.
+
+Unbounded ideal fluid at rest at infinity, no free surface. For a body moving
+with the twist ``Omega = (omega, v_O)`` (thesis order, body axes, about the
+reference point O) the potential is ``phi = sum_i Omega_i phi_i`` with
+
+    Laplace phi_i = 0 in the fluid,  dphi_i/dn = n_i on the hull,  phi_i -> 0 at infinity,
+
+``n_i = (r x n)_i`` for i = 0, 1, 2 (rotations, r = x - O) and ``n_(i-3)`` for
+i = 3, 4, 5 (translations), n the unit normal out of the body into the fluid
+(section 2.2 of the thesis; DESIGN.md "Conventions"). The fluid kinetic energy
+is ``T_f = -rho/2 integral phi dphi/dn dS``, so the fluid tensor is
+
+    JJ_f[i, j] = -rho integral_hull phi_i n_j dS                (6 x 6, seed order, about O).
+
+Discretisation: constant potential on flat triangles, collocation at the
+centroids, the exterior direct formulation ``(1/2 I - D) phi = -S q`` of
+:mod:`bem.operators`, and the same panel rule for the tensor integral
+(``phi_i`` constant per panel times ``n_j`` at the centroid times the area).
+Everything depends on O only through the Neumann columns ``(c - O) x n``,
+which are linear in O, so :meth:`kirchhoff.inertia.SpatialInertia.about`
+(eq. 2.17) holds for the discrete tensor to round-off; a rotated mesh gives the
+rotated tensor to round-off as well.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from bem.operators import DEFAULT_RULE, PanelGeometry, QuadratureRule, assemble_direct
+from kirchhoff.inertia import SpatialInertia
+
+__all__ = [
+    "AddedMassResult",
+    "PotentialSolution",
+    "GmresNotConvergedError",
+    "added_mass",
+    "solve_potentials",
+    "neumann_data",
+    "DIRECT_MAX_PANELS",
+    "GMRES_RTOL",
+]
+
+#: ``method="auto"`` uses dense LU up to this many panels, GMRES above.
+DIRECT_MAX_PANELS = 1500
+#: Relative residual ``|b - A x| / |b|`` at which GMRES stops, per column.
+GMRES_RTOL = 1e-10
+#: Krylov dimension before a restart; each basis vector is (N, 6) float64.
+GMRES_RESTART = 60
+#: Restart cycles before GMRES gives up.
+GMRES_MAX_CYCLES = 10
+
+_METHODS = ("auto", "direct", "gmres")
+
+
+class GmresNotConvergedError(RuntimeError):
+    """GMRES did not reach its tolerance: the mesh is probably not a closed, consistently oriented surface."""
+
+
+def neumann_data(centroids: np.ndarray, normals: np.ndarray, point) -> np.ndarray:
+    """The six Neumann columns ``dphi_i/dn`` at the panel centroids, (N, 6).
+
+    Columns 0-2 ``(c - O) x n`` (m, per rad/s), columns 3-5 ``n`` (per m/s),
+    with c the centroids (N, 3) and n the unit normals (N, 3) in m and body
+    axes, O = ``point`` (3,) in m.
+    """
+    r = np.asarray(centroids, dtype=np.float64) - np.asarray(point, dtype=np.float64)[None, :]
+    n = np.asarray(normals, dtype=np.float64)
+    return np.ascontiguousarray(np.hstack([np.cross(r, n), n]))
+
+
+@dataclass(frozen=True)
+class PotentialSolution:
+    """Surface potentials of the six radiation problems on a panel mesh.
+
+    Attributes (N panels, body axes, lengths in m)
+    ----------
+    potentials : (N, 6) ``phi_i`` at the centroids, seed order (p, q, r, u, v, w);
+        units of phi are m^2/s, so per unit velocity: m^2 per rad/s (columns 0-2)
+        and m per m/s (columns 3-5).
+    neumann : (N, 6) the boundary data ``dphi_i/dn`` they solve (m, dimensionless).
+    geometry : the panels (centroids, unit normals out of the body, areas, ...).
+    point : (3,) reference point O of the rotation columns, m.
+    method : "direct" (dense LU) or "gmres", the solver actually used.
+    iterations : GMRES block matrix products (each one (N, N) @ (N, k)); 0 for direct.
+    residual : largest relative residual ``|b - A x| / |b|`` over the six columns
+        (GMRES); NaN after a direct solve, whose LU factors overwrite the matrix.
+    time_assembly_s, time_solve_s : wall-clock seconds.
+    """
+
+    potentials: np.ndarray
+    neumann: np.ndarray
+    geometry: PanelGeometry
+    point: np.ndarray
+    method: str
+    iterations: int
+    residual: float
+    time_assembly_s: float
+    time_solve_s: float
+
+    @property
+    def centroids(self) -> np.ndarray:
+        return self.geometry.centroids
+
+    @property
+    def normals(self) -> np.ndarray:
+        return self.geometry.normals
+
+    @property
+    def areas(self) -> np.ndarray:
+        return self.geometry.areas
+
+
+def _gmres_columns(matrix: np.ndarray, rhs: np.ndarray, rtol: float, restart: int,
+                   max_cycles: int) -> tuple[np.ndarray, int, float]:
+    """Restarted GMRES (Saad & Schultz 1986) on each column of ``rhs``, sharing the products.
+
+    Every column has its own Krylov space and Givens rotations; the matrix is
+    applied to all still-unconverged columns at once (one pass over the N x N
+    matrix per iteration, instead of one per column). Stops a column when its
+    relative residual ``|b - A x| / |b|`` drops below ``rtol``; the final
+    residual is recomputed explicitly. Returns (x, block products, residual).
+    """
+    n, k = rhs.shape
+    x = np.zeros((n, k))
+    bnorm = np.linalg.norm(rhs, axis=0)
+    bnorm[bnorm == 0.0] = 1.0
+    products = 0
+    for _cycle in range(max_cycles):
+        r = rhs - matrix @ x if products else rhs.copy()
+        beta = np.linalg.norm(r, axis=0)
+        cols = np.flatnonzero(beta > rtol * bnorm)
+        if cols.size == 0:
+            break
+        nc = cols.size
+        basis = np.zeros((restart + 1, n, nc))
+        basis[0] = r[:, cols] / beta[cols]
+        hess = np.zeros((restart + 1, restart, nc))
+        cs = np.zeros((restart, nc))
+        sn = np.zeros((restart, nc))
+        g = np.zeros((restart + 1, nc))
+        g[0] = beta[cols]
+        steps = np.zeros(nc, dtype=np.int64)
+        active = np.ones(nc, dtype=bool)
+        for m in range(restart):
+            act = np.flatnonzero(active)
+            w = matrix @ basis[m][:, act]
+            products += 1
+            # classical Gram-Schmidt, twice (CGS2), vectorised over columns
+            h = np.einsum("inc,nc->ic", basis[: m + 1][:, :, act], w)
+            w -= np.einsum("inc,ic->nc", basis[: m + 1][:, :, act], h)
+            h2 = np.einsum("inc,nc->ic", basis[: m + 1][:, :, act], w)
+            w -= np.einsum("inc,ic->nc", basis[: m + 1][:, :, act], h2)
+            h += h2
+            hnext = np.linalg.norm(w, axis=0)
+            for a, c in enumerate(act):
+                col = np.append(h[:, a], hnext[a])
+                for i in range(m):  # apply the previous rotations
+                    t = cs[i, c] * col[i] + sn[i, c] * col[i + 1]
+                    col[i + 1] = -sn[i, c] * col[i] + cs[i, c] * col[i + 1]
+                    col[i] = t
+                rr = math.hypot(col[m], col[m + 1])
+                cs[m, c] = col[m] / rr
+                sn[m, c] = col[m + 1] / rr
+                col[m] = rr
+                col[m + 1] = 0.0
+                hess[: m + 2, m, c] = col
+                g[m + 1, c] = -sn[m, c] * g[m, c]
+                g[m, c] = cs[m, c] * g[m, c]
+                steps[c] = m + 1
+                if abs(g[m + 1, c]) <= rtol * bnorm[cols[c]] or hnext[a] == 0.0:
+                    active[c] = False
+                else:
+                    basis[m + 1][:, c] = w[:, a] / hnext[a]
+            if not active.any():
+                break
+        for c in range(nc):  # x += V_m y_m with H_m y_m = g_m (upper triangular)
+            s = steps[c]
+            y = scipy.linalg.solve_triangular(hess[:s, :s, c], g[:s, c])
+            x[:, cols[c]] += basis[:s, :, c].T @ y
+    residual = float(np.max(np.linalg.norm(rhs - matrix @ x, axis=0) / bnorm))
+    return x, products, residual
+
+
+def _check_method(method) -> str:
+    if method not in _METHODS:
+        raise ValueError(f"Unknown method {method!r}; expected one of {', '.join(map(repr, _METHODS))} "
+                         f"(auto = dense LU up to {DIRECT_MAX_PANELS} panels, GMRES above).")
+    return method
+
+
+def _check_point(point) -> np.ndarray:
+    p = np.asarray(point, dtype=np.float64) if not isinstance(point, str) else None
+    if p is None or p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"Expected `point` as three finite body coordinates in m (or \"centroid\"), got {point!r}.")
+    return p
+
+
+def solve_potentials(vertices, faces, point=(0.0, 0.0, 0.0), method: str = "auto", progress: bool = False,
+                     rule: QuadratureRule = DEFAULT_RULE) -> PotentialSolution:
+    """Solve the six radiation problems on a closed triangle mesh.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, m, body axes.
+    faces : (m, 3) int, counter-clockwise seen from the fluid (normals out of the body).
+    point : (3,) reference point O of the rotation problems, m, body axes.
+    method : "auto" (dense LU up to ``DIRECT_MAX_PANELS`` panels, GMRES above),
+        "direct" or "gmres" (tolerance ``GMRES_RTOL``).
+    progress : tqdm bars for the assembly.
+    rule : single-layer quadrature selection (see :class:`bem.operators.QuadratureRule`).
+
+    Returns a :class:`PotentialSolution` with phi (N, 6) at the centroids.
+    """
+    method = _check_method(method)
+    p = _check_point(point)
+    geometry = PanelGeometry.from_mesh(vertices, faces)
+    n = geometry.n_panels
+    q = neumann_data(geometry.centroids, geometry.normals, p)
+    t0 = time.perf_counter()
+    matrix, rhs = assemble_direct(geometry, q, rule=rule, progress=progress)
+    t1 = time.perf_counter()
+    chosen = method if method != "auto" else ("direct" if n <= DIRECT_MAX_PANELS else "gmres")
+    iterations = 0
+    if chosen == "gmres":
+        phi, iterations, residual = _gmres_columns(matrix, rhs, GMRES_RTOL, GMRES_RESTART, GMRES_MAX_CYCLES)
+        if residual > 10 * GMRES_RTOL:
+            if method == "gmres":
+                raise GmresNotConvergedError(
+                    f"GMRES reached only a relative residual {residual:.2e} (target {GMRES_RTOL:g}) after "
+                    f"{iterations} iterations on {n} panels. The second-kind system converges fast on a closed, "
+                    "consistently oriented surface: check the mesh is watertight with outward normals, "
+                    "or use method='direct'."
+                )
+            chosen = "direct"  # auto: fall back to LU on the same matrix
+    if chosen == "direct":
+        # LU in place (no second N x N copy); the residual cannot be recomputed afterwards.
+        lu = scipy.linalg.lu_factor(matrix, overwrite_a=True, check_finite=False)
+        phi = scipy.linalg.lu_solve(lu, rhs, check_finite=False)
+        del lu
+        residual = float("nan")
+    t2 = time.perf_counter()
+    if not np.all(np.isfinite(phi)):
+        raise ValueError(
+            "The potentials hold NaN/inf: the BEM system is singular. This could be due to overlapping or "
+            "degenerate panels, or a mesh that is not closed; check mesh.is_watertight."
+        )
+    return PotentialSolution(
+        potentials=phi, neumann=q, geometry=geometry, point=p, method=chosen, iterations=int(iterations),
+        residual=residual, time_assembly_s=t1 - t0, time_solve_s=t2 - t1,
+    )
+
+
+def _mesh_of(hull_or_mesh):
+    """(vertices, faces, volume_centroid or None) from a hulls.Hull or a (vertices, faces) pair."""
+    if hasattr(hull_or_mesh, "vertices") and hasattr(hull_or_mesh, "faces"):
+        return hull_or_mesh.vertices, hull_or_mesh.faces, getattr(hull_or_mesh, "volume_centroid", None)
+    if isinstance(hull_or_mesh, (tuple, list)) and len(hull_or_mesh) == 2:
+        return hull_or_mesh[0], hull_or_mesh[1], None
+    raise TypeError(
+        f"Expected a hulls.Hull or a (vertices, faces) pair, got {type(hull_or_mesh).__name__}; "
+        "load a mesh file with hulls.load_hull(path)."
+    )
+
+
+def _volume_centroid(vertices, faces) -> np.ndarray:
+    """Centroid of the enclosed volume (divergence theorem over signed tetrahedra), m."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    vol6 = np.einsum("ij,ij->i", a, np.cross(b, c))
+    total = vol6.sum()
+    if not total > 0:
+        raise ValueError(
+            f"The mesh encloses a volume of {total / 6:.3g} m^3 (<= 0): its normals point inwards or it is not "
+            "closed; fix the orientation (trimesh: mesh.fix_normals()) before asking for point='centroid'."
+        )
+    return (vol6[:, None] * (a + b + c)).sum(axis=0) / (4.0 * total)
+
+
+@dataclass(frozen=True)
+class AddedMassResult:
+    """The fluid added-mass tensor of a hull from the BEM, with its diagnostics.
+
+    Attributes
+    ----------
+    tensor : SpatialInertia, the symmetric part ``0.5 (JJ + JJ^T)`` of the
+        integrated tensor, seed order (omega, v), about ``point``, with ``rho``;
+        label "fluid (BEM)". J in kg m^2, D in kg m, M in kg.
+    raw_matrix : (6, 6) ``-rho integral phi_i n_j dS`` as integrated, before symmetrising.
+    potentials : (N, 6) surface potentials phi_i at the centroids per unit Omega_i
+        (m^2 per rad/s for columns 0-2, m per m/s for columns 3-5).
+    point : (3,) reference point O, m, body axes.
+    rho : fluid density, kg/m^3.
+    panels : number of panels N.
+    method : "direct" or "gmres", as used.
+    asymmetry : ``max |raw - raw^T| / max |raw|`` (discretisation error; 0 in the exact problem).
+    min_eigenvalue : smallest eigenvalue of ``tensor`` (mixed units; >= 0 expected).
+    time_assembly_s, time_solve_s : wall-clock seconds.
+    iterations : GMRES iterations (block products), 0 for direct.
+    solution : the full :class:`PotentialSolution` (geometry, Neumann data, residual).
+    """
+
+    tensor: SpatialInertia
+    raw_matrix: np.ndarray
+    potentials: np.ndarray
+    point: np.ndarray
+    rho: float
+    panels: int
+    method: str
+    asymmetry: float
+    min_eigenvalue: float
+    time_assembly_s: float
+    time_solve_s: float
+    iterations: int
+    solution: PotentialSolution = field(repr=False)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The symmetric 6x6 tensor, seed order."""
+        return self.tensor.matrix
+
+    @property
+    def J(self) -> np.ndarray:
+        return self.tensor.J
+
+    @property
+    def D(self) -> np.ndarray:
+        return self.tensor.D
+
+    @property
+    def M(self) -> np.ndarray:
+        return self.tensor.M
+
+
+def tensor_from_potentials(potentials: np.ndarray, neumann: np.ndarray, areas: np.ndarray, rho: float) -> np.ndarray:
+    """``JJ[i, j] = -rho sum_k phi_i(k) n_j(k) A_k``, the panel rule for ``-rho integral phi_i n_j dS``."""
+    return -rho * np.einsum("ki,kj,k->ij", potentials, neumann, areas)
+
+
+def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0), method: str = "auto",
+               progress: bool = False) -> AddedMassResult:
+    """The 6x6 fluid added-mass tensor of a rigid hull in an unbounded ideal fluid.
+
+    Parameters
+    ----------
+    hull_or_vertices_faces : a ``hulls.Hull`` or a ``(vertices (n, 3) m, faces (m, 3) int)`` pair;
+        closed, outward (counter-clockwise seen from outside) triangles, body axes.
+    rho : fluid density in kg/m^3 (> 0; sea water 1025, fresh water 1000).
+    point : reference point O in m, body axes, as three numbers, or "centroid" for the
+        centroid of the enclosed volume.
+    method : "auto" (dense LU up to ``DIRECT_MAX_PANELS`` panels, GMRES above), "direct", "gmres".
+    progress : tqdm bar for the assembly.
+
+    Returns
+    -------
+    AddedMassResult; ``result.tensor`` is the symmetric fluid tensor JJ_f = [[J, D], [D^T, M]]
+    in the seed order (omega, v) about ``point``.
+    """
+    if isinstance(rho, bool) or not isinstance(rho, (int, float, np.floating, np.integer)) \
+            or not (math.isfinite(rho) and rho > 0):
+        raise ValueError(f"rho must be a positive finite density in kg/m^3 (sea water 1025, fresh water 1000), got {rho!r}.")
+    _check_method(method)
+    vertices, faces, volume_centroid = _mesh_of(hull_or_vertices_faces)
+    if isinstance(point, str):
+        if point != "centroid":
+            raise ValueError(f"point must be three coordinates in m or the string \"centroid\", got {point!r}.")
+        p = np.asarray(volume_centroid if volume_centroid is not None else _volume_centroid(vertices, faces), dtype=float)
+    else:
+        p = _check_point(point)
+    sol = solve_potentials(vertices, faces, p, method=method, progress=progress)
+    raw = tensor_from_potentials(sol.potentials, sol.neumann, sol.geometry.areas, float(rho))
+    tensor = SpatialInertia(0.5 * (raw + raw.T), p, float(rho), "fluid (BEM)")
+    scale = np.abs(raw).max() or 1.0
+    return AddedMassResult(
+        tensor=tensor,
+        raw_matrix=raw,
+        potentials=sol.potentials,
+        point=p,
+        rho=float(rho),
+        panels=sol.geometry.n_panels,
+        method=sol.method,
+        asymmetry=float(np.abs(raw - raw.T).max() / scale),
+        min_eigenvalue=float(tensor.eigenvalues()[0]),
+        time_assembly_s=sol.time_assembly_s,
+        time_solve_s=sol.time_solve_s,
+        iterations=sol.iterations,
+        solution=sol,
+    )
