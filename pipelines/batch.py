@@ -1,0 +1,454 @@
+"""Batch runs of hull variants on Dask, every result stored as soon as it arrives.
+
+The driver (the process that calls :func:`run_batch`):
+
+1. reads the variants, builds each hull (generator or mesh file, validated) and
+   computes its key (``pipelines.variants.variant_key``). A mesh that cannot be
+   built is stored as failed at once, with its message; a variant whose key an
+   earlier one of the batch already has is a duplicate and computed once;
+2. skips keys the store already holds as done;
+3. claims each remaining key in the store just before submitting it (so that
+   two runs pointed at one store share the work instead of doubling it) and
+   submits one Dask task per key, pinned to a worker that has a free thread;
+4. takes results with ``as_completed`` and commits each one to the store in its
+   own transaction at once.
+
+A task never raises: a failure comes back as ``{"status": "failed", "error":
+"<Type>: message"}``. A task whose worker process dies is resubmitted on
+another worker; when it has killed ``max_worker_deaths`` workers it is stored
+as failed with ``KilledWorker: ...``, and the batch goes on. Because each task
+is pinned to a worker with a free thread and the default cluster's scheduler
+has ``allowed-failures = 0``, a worker's death is charged to exactly the task
+it was running, never to an innocent one queued behind it.
+
+A killed run loses nothing it had received; a rerun skips done rows, takes
+over the dead run's claims (its process is gone, or its lease expired) and
+computes the rest.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import os
+import sys
+import threading
+import time
+import warnings
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipelines.store import ResultsStore, RunIdentity, StoreError, code_version
+from pipelines.variants import Variant, load_variants, unloadable_key, variant_key
+
+__all__ = [
+    "BatchError",
+    "BatchSummary",
+    "batch_subparser",
+    "results_subparser",
+    "run_batch",
+    "solve_task",
+]
+
+log = logging.getLogger(__name__)
+
+
+class BatchError(ValueError):
+    """A batch cannot run as asked (bad arguments, no scheduler, lost scheduler)."""
+
+
+@dataclass(frozen=True)
+class BatchSummary:
+    """What one :func:`run_batch` call did.
+
+    Attributes:
+        total: variants in the batch.
+        done: results computed by this run and stored as done.
+        failed: variants stored as failed by this run (bad mesh, solver error, KilledWorker).
+        skipped: variants already done in the store (before or, by another run, during this run).
+        duplicates: variants with the same key (mesh + settings) as an earlier one of this batch.
+        elapsed_s: wall-clock time of the call, s, including starting and stopping the cluster.
+        store: path of the store.
+    """
+
+    total: int
+    done: int
+    failed: int
+    skipped: int
+    duplicates: int
+    elapsed_s: float
+    store: str
+
+    def text(self) -> str:
+        """One line for people."""
+        rate = self.done / self.elapsed_s * 60.0 if self.elapsed_s > 0 else 0.0
+        return (f"{self.total} variants: {self.done} computed, {self.failed} failed, {self.skipped} already done, "
+                f"{self.duplicates} duplicates; {self.elapsed_s:.1f} s ({rate:.1f} computed/min); store {self.store}")
+
+
+# ------------------------------------------------------------------ the task
+def _call_hook(hook: str, variant_id: str) -> None:
+    module_name, _, func_name = hook.partition(":")
+    if not module_name or not func_name:
+        raise BatchError(f"task_hook must be 'module:function', got {hook!r}.")
+    getattr(importlib.import_module(module_name), func_name)(variant_id)
+
+
+def solve_task(variant_id: str, vertices: np.ndarray, faces: np.ndarray, rho: float, point, method: str,
+               hook: str | None = None) -> dict:
+    """Compute one variant on a worker; returns a plain dict of numbers and strings, never raises.
+
+    ``vertices`` (n, 3) m and ``faces`` (m, 3) are the validated mesh the driver
+    built; ``rho`` kg/m^3; ``point`` ``"centroid"`` or (x, y, z) m; ``method`` of
+    ``bem.added_mass``. ``hook``, if given, is ``"module:function"`` called
+    with the variant id before the solve (fault injection in tests, or
+    instrumentation). See ``ResultsStore.record`` for the keys of the dict.
+    """
+    start = time.perf_counter()
+    out: dict = {"code_version": code_version()}
+    try:
+        from distributed import get_worker
+
+        out["worker"] = get_worker().address
+    except (ImportError, ValueError):
+        out["worker"] = f"pid {os.getpid()}"
+    try:
+        if hook:
+            _call_hook(hook, variant_id)
+        from bem import added_mass
+        from hulls.mesh import Hull
+
+        result = added_mass(Hull(vertices, faces, name=variant_id), rho=rho, point=point, method=method)
+        out.update(
+            status="done",
+            tensor=result.tensor.matrix.tolist(),
+            raw_matrix=np.asarray(result.raw_matrix, dtype=float).tolist(),
+            point=np.asarray(result.point, dtype=float).tolist(),
+            rho=float(result.rho),
+            panels=int(result.panels),
+            asymmetry=float(result.asymmetry),
+            min_eigenvalue=float(result.min_eigenvalue),
+            method=str(result.method),
+            iterations=None if result.iterations is None else int(result.iterations),
+            time_assembly_s=float(result.time_assembly_s),
+            time_solve_s=float(result.time_solve_s),
+        )
+    except Exception as exc:  # a task never raises: the failure is its result
+        out.update(status="failed", error=f"{type(exc).__name__}: {exc}", panels=int(len(faces)))
+    out["time_total_s"] = time.perf_counter() - start
+    return out
+
+
+# ------------------------------------------------------------------ preparing
+@dataclass(frozen=True)
+class _Job:
+    key: str
+    variant: Variant
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
+def _prepare(variants: list[Variant]):
+    """Build every hull in the driver; returns (jobs, build failures, duplicates)."""
+    jobs: dict[str, _Job] = {}
+    failures: list[tuple[str, Variant, dict]] = []
+    duplicates = 0
+    for v in variants:
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                hull = v.build()
+            for w in caught:
+                log.info("%s: %s", v.id, w.message)
+        except Exception as exc:  # MeshError and anything a generator raises
+            failures.append((unloadable_key(v), v, {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
+                                                     "code_version": code_version(), "worker": "driver"}))
+            continue
+        key = variant_key(hull.vertices, hull.faces, v.solver)
+        if key in jobs:
+            duplicates += 1
+            log.info("%s has the same mesh and settings as %s; computed once", v.id, jobs[key].variant.id)
+            continue
+        jobs[key] = _Job(key, v, np.asarray(hull.vertices), np.asarray(hull.faces))
+    return list(jobs.values()), failures, duplicates
+
+
+# ------------------------------------------------------------------ cluster
+def _local_cluster(workers: int, allowed_failures: int):
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({
+        "distributed.scheduler.allowed-failures": allowed_failures,
+        "distributed.scheduler.work-stealing": False,
+    }):
+        return LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address=None, silence_logs=logging.ERROR,
+            # No dashboard; the scheduler's small HTTP endpoint (health, metrics) on a free localhost port.
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+        )
+
+
+class _Heartbeat(threading.Thread):
+    """Renews the run's leases every lease/3 s, on its own store connection."""
+
+    def __init__(self, store_path, run: RunIdentity, lease_s: float):
+        super().__init__(name="kbem-lease", daemon=True)
+        self.store_path, self.identity, self.lease_s = store_path, run, lease_s
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        with ResultsStore(self.store_path, lease_s=self.lease_s) as store:
+            while not self.stop.wait(self.lease_s / 3.0):
+                try:
+                    store.renew(self.identity)
+                except Exception as exc:  # a missed renewal only risks duplicate work, never a loss
+                    log.warning("could not renew leases: %s", exc)
+
+
+def run_batch(variants, store_path, workers: int | None = None, scheduler: str | None = None,
+              progress: bool = True, lease_s: float = 300.0, poll_s: float = 0.5, max_worker_deaths: int = 2,
+              task_hook: str | None = None, stream=None) -> BatchSummary:
+    """Compute every variant not yet done in the store, on Dask.
+
+    Args:
+        variants: a variants TOML path, or a list of :class:`pipelines.variants.Variant`.
+        store_path: the SQLite results store (created if missing).
+        workers: worker processes of the local cluster (default 2), one thread each.
+            Not allowed together with ``scheduler``.
+        scheduler: address of a running Dask scheduler (``tcp://host:8786``) to use
+            instead of a local cluster.
+        progress: show a tqdm bar (done / failed / remaining, ETA) on ``stream``.
+        lease_s: claim lease, s; a run renews it every lease_s/3 s. Another run
+            takes over claims whose lease expired (or whose process is gone).
+        poll_s: how often to look again at variants another live run is computing, s.
+        max_worker_deaths: a variant that killed this many worker processes is
+            stored as failed (``KilledWorker``) instead of being tried again.
+        task_hook: ``"module:function"`` called on the worker with the variant id
+            before each solve (fault injection, instrumentation); the module must
+            be importable on the workers.
+        stream: where the progress bar goes (default stderr).
+
+    Returns:
+        :class:`BatchSummary`. Raises :class:`BatchError`, ``VariantsError`` or
+        ``StoreError`` for bad input, before anything is computed.
+    """
+    t0 = time.perf_counter()
+    if workers is not None and scheduler is not None:
+        raise BatchError("give either workers (a local cluster) or scheduler (an existing cluster), not both.")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise BatchError(f"workers must be a positive integer number of processes, got {workers!r}.")
+    if not isinstance(max_worker_deaths, int) or max_worker_deaths < 1:
+        raise BatchError(f"max_worker_deaths must be an integer >= 1, got {max_worker_deaths!r}.")
+    if isinstance(variants, (str, os.PathLike)):
+        variants = load_variants(variants)
+    variants = list(variants)
+    if not all(isinstance(v, Variant) for v in variants):
+        raise BatchError("variants must be a variants TOML path or a list of pipelines.variants.Variant.")
+
+    jobs, build_failures, duplicates = _prepare(variants)
+    run = RunIdentity.new()
+    done = failed = skipped = 0
+    with ResultsStore(store_path, lease_s=lease_s) as store:
+        for key, v, result in build_failures:
+            if store.record(key, v, result, run):
+                failed += 1
+        status = store.statuses(j.key for j in jobs)
+        todo = deque(j for j in jobs if status.get(j.key) != "done")
+        skipped = len(jobs) - len(todo)
+        if todo:
+            d, f, s = _compute(todo, store, run, store_path, workers, scheduler, progress, lease_s, poll_s,
+                               max_worker_deaths, task_hook, stream, len(build_failures))
+            done, failed, skipped = done + d, failed + f, skipped + s
+    return BatchSummary(len(variants), done, failed, skipped, duplicates, time.perf_counter() - t0, str(store_path))
+
+
+def _compute(todo, store, run, store_path, workers, scheduler, progress, lease_s, poll_s, max_worker_deaths,
+             task_hook, stream, already_failed, worker_timeout_s=120.0):
+    from distributed import Client, as_completed
+    from tqdm import tqdm
+
+    cluster = None
+    if scheduler is None:
+        cluster = _local_cluster(workers or 2, allowed_failures=0)
+        client = Client(cluster, set_as_default=False)
+    else:
+        try:
+            client = Client(scheduler, set_as_default=False, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise BatchError(f"cannot connect to the Dask scheduler at {scheduler!r}: {exc}. "
+                             "Check the address, or leave --scheduler out to start a local cluster.") from None
+
+    heartbeat = _Heartbeat(store_path, run, lease_s)
+    heartbeat.start()
+    bar = tqdm(total=len(todo) + already_failed, initial=already_failed, desc="kbem batch", unit="variant",
+               disable=not progress, file=stream or sys.stderr, dynamic_ncols=True)
+    done = failed = skipped = 0
+    deaths: dict[str, int] = {}
+    inflight: dict = {}  # future -> (job, worker address)
+    waiting: list = []  # jobs another live run holds
+    ac = as_completed(loop=client.loop)
+
+    def show():
+        bar.set_postfix(done=done, failed=failed + already_failed, remaining=len(todo) + len(waiting) + len(inflight),
+                        refresh=False)
+
+    def free_workers():
+        threads = client.nthreads()
+        used: dict[str, int] = {}
+        for _, addr in inflight.values():
+            used[addr] = used.get(addr, 0) + 1
+        slots = []
+        for addr, n in sorted(threads.items()):
+            slots += [addr] * max(0, n - used.get(addr, 0))
+        return slots
+
+    def fill():
+        nonlocal skipped
+        slots = free_workers() if todo else []
+        while todo and slots:
+            job = todo.popleft()
+            outcome = store.claim(job.key, job.variant, run)
+            if outcome == "done":
+                skipped += 1
+                bar.update(1)
+                continue
+            if outcome == "busy":
+                waiting.append(job)
+                continue
+            addr = slots.pop(0)
+            future = client.submit(
+                solve_task, job.variant.id, job.vertices, job.faces, job.variant.solver.rho,
+                job.variant.solver.point, job.variant.solver.method, task_hook,
+                key=f"kbem-solve-{job.key[:24]}-{run.run_id[:8]}-{deaths.get(job.key, 0)}",
+                workers=[addr], allow_other_workers=True, pure=False,
+            )
+            inflight[future] = (job, addr)
+            ac.add(future)
+        show()
+
+    no_workers_since = None
+    try:
+        fill()
+        while inflight or todo or waiting:
+            if not inflight:
+                if todo and not waiting:  # no worker yet (starting, or restarting after a death)
+                    no_workers_since = no_workers_since or time.monotonic()
+                    if time.monotonic() - no_workers_since > worker_timeout_s:
+                        raise BatchError(
+                            f"no Dask worker joined the scheduler within {worker_timeout_s:g} s; "
+                            "start workers (dask worker ADDRESS) or leave --scheduler out for a local cluster. "
+                            "Results received so far are stored."
+                        )
+                    time.sleep(min(poll_s, 0.2))
+                else:
+                    time.sleep(poll_s)
+                    todo.extend(waiting)
+                    waiting.clear()
+                fill()
+                continue
+            no_workers_since = None
+            future = next(ac)
+            job, addr = inflight.pop(future)
+            if future.status == "finished":
+                result = future.result()
+            elif future.status == "error":
+                exc = future.exception()
+                if type(exc).__name__ == "KilledWorker":
+                    deaths[job.key] = deaths.get(job.key, 0) + 1
+                    if deaths[job.key] < max_worker_deaths:
+                        log.warning("%s: worker %s died while computing it; trying again", job.variant.id, addr)
+                        todo.appendleft(job)
+                        future.release()
+                        fill()
+                        continue
+                    result = {"status": "failed", "error": (
+                        f"KilledWorker: the worker process died {deaths[job.key]} times while computing this "
+                        f"variant (last worker {addr}); it likely exhausts memory or crashes the interpreter."),
+                        "worker": addr}
+                else:
+                    result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "worker": addr}
+            else:
+                raise BatchError(f"the Dask task of {job.variant.id} was {future.status} (lost the scheduler?); "
+                                 "results received so far are stored, rerun to finish.")
+            future.release()
+            try:
+                written = store.record(job.key, job.variant, result, run)
+            except StoreError as exc:
+                written = store.record(job.key, job.variant, {"status": "failed", "error": f"StoreError: {exc}",
+                                                              "worker": result.get("worker")}, run)
+                result = {"status": "failed"}
+            if not written:
+                skipped += 1
+            elif result["status"] == "done":
+                done += 1
+            else:
+                failed += 1
+            show()
+            bar.update(1)
+            fill()
+    finally:
+        heartbeat.stop.set()
+        bar.close()
+        for future in inflight:
+            future.cancel()
+        try:
+            store.release(run)
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+            heartbeat.join(timeout=5)
+    return done, failed, skipped
+
+
+# ------------------------------------------------------------------ command line
+def batch_subparser(subparsers) -> argparse.ArgumentParser:
+    """Add ``kbem batch VARIANTS.toml --store STORE`` to an argparse subparsers object."""
+    p = subparsers.add_parser(
+        "batch",
+        help="compute the added mass of many hull variants on Dask into a results store",
+        description=(
+            "Compute the 6x6 added-mass tensor of every hull variant of a variants TOML file "
+            "(a generator with swept parameters, or mesh files) on a Dask cluster, and store each "
+            "result in a SQLite store as soon as it arrives. A rerun skips variants already done "
+            "and computes only what is missing (after a killed run, or a killed worker). Exit code 0 "
+            "if every variant is done, 1 if some failed (their messages are in the store: "
+            "`kbem results STORE`), 2 for bad input."
+        ),
+    )
+    p.add_argument("variants", type=Path, help="variants TOML file ([generator] or [meshes], [solver], rho in kg/m^3, point in m)")
+    p.add_argument("--store", type=Path, default=None,
+                   help="SQLite results store, created if missing (default: <variants file>.sqlite next to it)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the local Dask cluster, one thread each (default 2)")
+    p.add_argument("--scheduler", default=None,
+                   help="address of a running Dask scheduler, e.g. tcp://127.0.0.1:8786, instead of a local cluster")
+    p.add_argument("--lease", type=float, default=300.0,
+                   help="claim lease in s: another run takes over a variant whose claim is older (default 300)")
+    p.add_argument("--max-worker-deaths", type=int, default=2,
+                   help="a variant that killed this many worker processes is stored as failed (default 2)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_batch)
+    return p
+
+
+def cmd_batch(args) -> int:
+    """Run ``kbem batch``; prints the summary line; exit code 0 all done, 1 some failed."""
+    store = args.store if args.store is not None else args.variants.with_suffix(".sqlite")
+    summary = run_batch(args.variants, store, workers=args.workers, scheduler=args.scheduler,
+                        progress=not args.no_progress, lease_s=args.lease, max_worker_deaths=args.max_worker_deaths)
+    print(summary.text())
+    return 1 if summary.failed else 0
+
+
+def results_subparser(subparsers) -> argparse.ArgumentParser:
+    """Add ``kbem results STORE`` (tables, CSV, JSON, NetCDF, sweep plots); see ``pipelines.export``."""
+    from pipelines.export import results_subparser as add
+
+    return add(subparsers)
