@@ -359,13 +359,16 @@ def detect_symmetry(vertices, faces, center=None, rtol: float = 1e-6, atol: floa
     if inversion:
         generators.append(-np.eye(3))
     try:
-        group = SymmetryGroup.from_generators(generators, c, axial_axes=axial_axes[:1])
+        # Maps found at a loose tolerance are approximate: close and polish them to the nearest exact group.
+        group_atol = float(np.clip(20.0 * tol / length, 1e-8, 0.02))
+        group = SymmetryGroup.from_generators(generators, c, axial_axes=axial_axes[:1], atol=group_atol)
     except GroupTooLargeError as exc:
         raise SymmetryError(
             "The symmetries found at this tolerance are inconsistent (together they generate no finite "
             f"group): tol = {tol:.3g} m is probably too loose for this mesh. Lower rtol/atol. ({exc})"
         ) from exc
     if not axial_axes:
+        m.tol = 2.0 * tol  # the polished maps may differ from the measured ones by about the tolerance
         for Q in group.elements:
             if not m.full(Q):
                 raise SymmetryError(

@@ -227,3 +227,18 @@ def test_errors():
         SymmetryGroup.combine(SymmetryGroup.rotation(EX, 6), SymmetryGroup.mirror(EY), max_order=8)
     with pytest.raises(SymmetryError, match="not closed under composition"):
         SymmetryGroup(np.array([np.eye(3), so3_exp(EX * 2 * np.pi / 3)]))
+
+
+def test_noisy_generators_close_to_the_nearest_exact_group(rng):
+    """Maps measured on a CAD mesh are only approximately a group; with atol they close and are polished."""
+    exact = [so3_exp(EZ * 2 * np.pi / 6), np.eye(3) - 2 * np.outer(EX, EX)]
+    noisy = [so3_exp(rng.normal(scale=1e-5, size=3)) @ G for G in exact]
+    with pytest.raises(GroupTooLargeError):
+        SymmetryGroup.from_generators(noisy)  # taken as exact they generate no finite group
+    g = SymmetryGroup.from_generators(noisy, atol=1e-4)
+    assert (g.name, g.order) == ("C6v", 12)
+    ideal = SymmetryGroup.from_generators(exact)
+    for Q in g.elements:  # the polished group is exact (checked by the constructor) and near the ideal one
+        assert np.min(np.max(np.abs(ideal.elements - Q), axis=(1, 2))) < 1e-4
+    with pytest.raises(SymmetryError, match=r"atol must lie in \(0, 0.05\)"):
+        SymmetryGroup.from_generators(noisy, atol=0.1)
