@@ -4,3 +4,20 @@ Depends on: numpy, trimesh, kirchhoff (for symmetry groups).
 Public geometry is ``vertices (n, 3) float64`` in m and ``faces (m, 3) int64``,
 counter-clockwise seen from the fluid, so normals point out of the body.
 """
+
+from .generators import GENERATORS, ellipsoid, generate, sphere, spheroid
+from .mesh import Hull, MeshError, MeshQuality, MeshRepairWarning, load_hull, validate_hull
+
+__all__ = [
+    "GENERATORS",
+    "Hull",
+    "MeshError",
+    "MeshQuality",
+    "MeshRepairWarning",
+    "ellipsoid",
+    "generate",
+    "load_hull",
+    "sphere",
+    "spheroid",
+    "validate_hull",
+]
