@@ -71,6 +71,7 @@ from bem._numba_config import NJIT, NJIT_PARALLEL
 
 __all__ = [
     "FieldError",
+    "FlowField",
     "neumann_data",
     "motion_potential",
     "field_potential",
@@ -388,19 +389,6 @@ def _as_points(points):
     return p, single
 
 
-def _prepare(vertices, faces, phi, dphidn, points, near, mid):
-    panels = _Panels(vertices, faces)
-    phi_a, single_phi = _as_panel_data(phi, panels.n, "phi")
-    sig_a, single_sig = _as_panel_data(dphidn, panels.n, "dphidn")
-    if phi_a.shape[1] != sig_a.shape[1]:
-        raise FieldError(f"`phi` has {phi_a.shape[1]} columns but `dphidn` has {sig_a.shape[1]}; "
-                         "give one Neumann column per potential column (e.g. neumann_data(...) with the six modes).")
-    pts, single_pt = _as_points(points)
-    if not (near >= 0.0 and mid >= near):
-        raise FieldError(f"Need 0 <= near <= mid (panel radii), got near={near}, mid={mid}.")
-    return panels, phi_a, sig_a, pts, single_phi and single_sig, single_pt
-
-
 def _check(out, pts, what):
     bad = ~np.isfinite(out.reshape(out.shape[0], -1)).all(axis=1)
     if bad.any():
@@ -443,6 +431,60 @@ def motion_potential(potentials, Omega) -> np.ndarray:
     return p @ w
 
 
+class FlowField:
+    """A solved surface (panels, phi, dphi/dn) ready for repeated field evaluations.
+
+    The panel geometry and the per-panel data are validated and laid out once, so that many
+    small evaluations (streamline integration) do not repeat the set-up. Arguments and results
+    as `field_potential` / `field_velocity`.
+    """
+
+    def __init__(self, vertices, faces, phi, dphidn, *, near=NEAR_RADII, mid=MID_RADII):
+        if not (near >= 0.0 and mid >= near):
+            raise FieldError(f"Need 0 <= near <= mid (panel radii), got near={near}, mid={mid}.")
+        self._panels = _Panels(vertices, faces)
+        self._phi, single_phi = _as_panel_data(phi, self._panels.n, "phi")
+        self._sig, single_sig = _as_panel_data(dphidn, self._panels.n, "dphidn")
+        if self._phi.shape[1] != self._sig.shape[1]:
+            raise FieldError(f"`phi` has {self._phi.shape[1]} columns but `dphidn` has {self._sig.shape[1]}; "
+                             "give one Neumann column per potential column (e.g. neumann_data(...) with the six modes).")
+        self._single = single_phi and single_sig
+        self.near = float(near)
+        self.mid = float(mid)
+
+    @property
+    def n_panels(self) -> int:
+        return self._panels.n
+
+    @property
+    def panel_radius(self) -> np.ndarray:
+        """(N,) largest centroid-to-vertex distance of each panel, m."""
+        return np.sqrt(self._panels.radius2)
+
+    @property
+    def centroids(self) -> np.ndarray:
+        return self._panels.centroids
+
+    def _run(self, kernel, points, shape_tail):
+        pts, single_pt = _as_points(points)
+        out = np.empty((pts.shape[0], self._phi.shape[1]) + shape_tail)
+        p = self._panels
+        kernel(pts, p.tri, p.normals, p.centroids, p.areas, p.radius2, p.qnodes, p.qweights,
+               self._phi, self._sig, self.near ** 2, self.mid ** 2, out)
+        _check(out, pts, "velocity" if shape_tail else "potential")
+        if self._single:
+            out = out[:, 0]
+        return out[0] if single_pt else out
+
+    def potential(self, points) -> np.ndarray:
+        """phi at points (P, 3) m: (P,) or (P, k)."""
+        return self._run(_potential_kernel, points, ())
+
+    def velocity(self, points) -> np.ndarray:
+        """grad phi at points (P, 3) m: (P, 3) or (P, k, 3), m/s."""
+        return self._run(_velocity_kernel, points, (3,))
+
+
 def field_potential(vertices, faces, phi, dphidn, points, *, near=NEAR_RADII, mid=MID_RADII) -> np.ndarray:
     """The potential at field points by Green's representation (eq. F1 of the module docstring).
 
@@ -458,18 +500,7 @@ def field_potential(vertices, faces, phi, dphidn, points, *, near=NEAR_RADII, mi
     Returns:
         (P,) if phi and dphidn are 1-D, else (P, k); a single point drops the P axis.
     """
-    panels, phi_a, sig_a, pts, single_k, single_pt = _prepare(vertices, faces, phi, dphidn, points, near, mid)
-    out = np.empty((pts.shape[0], phi_a.shape[1]))
-    _run(_potential_kernel, panels, pts, phi_a, sig_a, near, mid, out)
-    _check(out, pts, "potential")
-    if single_k:
-        out = out[:, 0]
-    return out[0] if single_pt else out
-
-
-def _run(kernel, panels, pts, phi_a, sig_a, near, mid, out):
-    kernel(pts, panels.tri, panels.normals, panels.centroids, panels.areas, panels.radius2,
-           panels.qnodes, panels.qweights, phi_a, sig_a, float(near) ** 2, float(mid) ** 2, out)
+    return FlowField(vertices, faces, phi, dphidn, near=near, mid=mid).potential(points)
 
 
 def field_velocity(vertices, faces, phi, dphidn, points, *, near=NEAR_RADII, mid=MID_RADII) -> np.ndarray:
@@ -485,13 +516,7 @@ def field_velocity(vertices, faces, phi, dphidn, points, *, near=NEAR_RADII, mid
     Returns:
         (P, 3) if phi and dphidn are 1-D, else (P, k, 3); a single point drops the P axis.
     """
-    panels, phi_a, sig_a, pts, single_k, single_pt = _prepare(vertices, faces, phi, dphidn, points, near, mid)
-    out = np.empty((pts.shape[0], phi_a.shape[1], 3))
-    _run(_velocity_kernel, panels, pts, phi_a, sig_a, near, mid, out)
-    _check(out, pts, "velocity")
-    if single_k:
-        out = out[:, 0, :]
-    return out[0] if single_pt else out
+    return FlowField(vertices, faces, phi, dphidn, near=near, mid=mid).velocity(points)
 
 
 def _edge_neighbours(faces, n_vertices):

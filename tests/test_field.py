@@ -253,3 +253,20 @@ def test_errors_name_the_problem():
     with pytest.raises(FieldError, match="faces"):
         field_velocity(v, f + 1000, phi, phi, [2.0, 0, 0])
     assert field_velocity(v, f, phi, phi, [2.0, 0, 0]).shape == (3,)
+
+
+def test_field_from_the_solver_potentials_of_a_sphere():
+    import bem
+
+    v, f, h = icosphere(3)
+    result = bem.added_mass((v, f), rho=1000.0)
+    n6 = neumann_data(v, f)
+    x = np.vstack([directions(60) * r for r in (1.05, 1.5, 3.0)])
+    u = field_velocity(v, f, result.potentials, n6, x)  # (P, 6, 3)
+    u_translation = np.einsum("pkd,k->pd", u[:, 3:, :], U)
+    for block, distance in zip(range(3), (1.05, 1.5, 3.0)):
+        rows = slice(60 * block, 60 * (block + 1))
+        err = np.abs(u_translation[rows] - dipole_velocity(x[rows], 1.0, U)).max() / (np.linalg.norm(U) / distance ** 3)
+        assert err < (3.0 if distance < 1.1 else 0.5) * h ** 2, (distance, err)
+    # the rotation columns of the solved potentials set (almost) no fluid in motion
+    assert np.abs(u[:, :3, :]).max() < 0.1 * h ** 2
