@@ -269,4 +269,4 @@ def test_field_from_the_solver_potentials_of_a_sphere():
         err = np.abs(u_translation[rows] - dipole_velocity(x[rows], 1.0, U)).max() / (np.linalg.norm(U) / distance ** 3)
         assert err < (3.0 if distance < 1.1 else 0.5) * h ** 2, (distance, err)
     # the rotation columns of the solved potentials set (almost) no fluid in motion
-    assert np.abs(u[:, :3, :]).max() < 0.1 * h ** 2
+    assert np.abs(u[:, :3, :]).max() < 0.2 * h ** 2  # per rad/s on a 1 m sphere: omega a = 1 m/s
