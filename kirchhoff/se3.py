@@ -144,16 +144,16 @@ def so3_exp(w) -> np.ndarray:
 def so3_log(R) -> np.ndarray:
     """Rotation vector ``w`` (rad) with ``so3_exp(w) == R``, angle in [0, pi]."""
     R = _rotation(R)
-    cos_theta = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
-    theta = np.arccos(cos_theta)
+    s = vee(R - R.T)  # R - R^T = 2 sin(theta) hat(axis), so s = 2 sin(theta) axis
+    # atan2 keeps full accuracy near 0 and pi, where arccos of the trace loses half the digits.
+    theta = float(np.arctan2(0.5 * np.linalg.norm(s), 0.5 * (np.trace(R) - 1.0)))
     if theta < 1e-8:
-        return 0.5 * vee(R - R.T) * (1 + theta**2 / 6)  # R - R^T = 2 sin(theta) hat(axis)
+        return 0.5 * s * (1 + theta**2 / 6)
     if np.pi - theta < 1e-6:
-        # Near pi: axis from the symmetric part, R = 2 n n^T - 1.
-        B = 0.5 * (R + np.eye(3))
+        # Near pi: axis from the symmetric part, (R + R^T)/2 = cos(theta) 1 + (1 - cos(theta)) n n^T.
+        B = 0.5 * (0.5 * (R + R.T) + np.eye(3))
         n = B[np.argmax(np.diag(B))]
         n = n / np.linalg.norm(n)
-        s = vee(R - R.T)
         if s @ n < 0:
             n = -n
         return theta * n
