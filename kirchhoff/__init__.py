@@ -15,3 +15,15 @@ __all__ += [
     "SymmetryGroup", "SymmetryError", "GroupTooLargeError", "PointNotFixedError",
     "lamb_ellipsoid", "spheroid_k_factors", "ellipsoid_integrals", "EllipsoidAxesError",
 ]
+from kirchhoff.forces import (
+    BodyWrench, InertialWrench, TimeInertialWrench, TimeBodyWrench, GravityBuoyancy,
+    LinearDamping, QuadraticDamping, ForceSum,
+)
+from kirchhoff.dynamics import KirchhoffBody
+from kirchhoff.integrators import Trajectory, IntegrationError, simulate
+
+__all__ += [
+    "BodyWrench", "InertialWrench", "TimeInertialWrench", "TimeBodyWrench", "GravityBuoyancy",
+    "LinearDamping", "QuadraticDamping", "ForceSum",
+    "KirchhoffBody", "Trajectory", "IntegrationError", "simulate",
+]
