@@ -97,7 +97,7 @@ class SolverSettings:
     """How every variant of a batch is solved.
 
     Attributes:
-        method: solver method passed to ``bem.added_mass`` (e.g. ``"auto"``).
+        method: solver method of ``bem.added_mass``: ``"auto"``, ``"direct"`` or ``"gmres"``.
         rho: fluid density, kg/m^3.
         point: reference point, ``"centroid"`` (the hull's volume centroid) or
             ``(x, y, z)`` in m, body axes.
@@ -108,8 +108,13 @@ class SolverSettings:
     point: str | tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
-        if not isinstance(self.method, str) or not self.method:
-            raise VariantsError(f"solver method must be a non-empty string such as 'auto', got {self.method!r}.")
+        from bem.solver import _METHODS
+
+        if self.method not in _METHODS:
+            raise VariantsError(
+                f"solver method must be one of {', '.join(repr(m) for m in _METHODS)} "
+                f"(auto = dense LU for small meshes, GMRES for large), got {self.method!r}."
+            )
         if isinstance(self.rho, bool) or not isinstance(self.rho, (int, float)) or not math.isfinite(self.rho) or self.rho <= 0:
             raise VariantsError(f"rho must be a positive finite density in kg/m^3 (sea water 1025.0), got {self.rho!r}.")
         object.__setattr__(self, "rho", float(self.rho))

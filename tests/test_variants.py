@@ -91,6 +91,7 @@ def test_zip_of_unequal_lists_names_the_lengths_and_the_line(tmp_path):
          "field 'generator.params.length': generator 'sphere' takes no parameter 'length'; its parameters: radius, panels."),
         ('rho = -5\n[generator]\nname = "sphere"\n', 1, "rho must be a positive finite density in kg/m^3"),
         ('[solver]\npoint = [1, 2]\n[generator]\nname = "sphere"\n', 2, "field 'solver.point': point must be \"centroid\" or three finite numbers"),
+        ('[solver]\n\nmethod = "fmm"\n[generator]\nname = "sphere"\n', 3, "field 'solver.method': solver method must be one of 'auto', 'direct', 'gmres'"),
         ('[generator]\nname = "sphere"\nmode = "random"\n', 3, "must be \"grid\" (cartesian product) or \"zip\""),
         ('[generator]\nname = "sphere"\n[generator.params]\nradius = []\n', 4, "is an empty list"),
         ('rho = 1.0\n[solver]\nrho = 2.0\n[generator]\nname = "sphere"\n', 3, "given both at the top level and in [solver]"),
@@ -170,7 +171,7 @@ def test_key_depends_on_mesh_content_and_settings_not_on_source(tmp_path, monkey
         variant_key(hull.vertices, hull.faces, SolverSettings(rho=1000.0)),
         variant_key(hull.vertices, hull.faces, SolverSettings(point="centroid")),
         variant_key(hull.vertices, hull.faces, SolverSettings(point=(0.0, 0.0, 1e-9))),
-        variant_key(hull.vertices, hull.faces, SolverSettings(method="dense")),
+        variant_key(hull.vertices, hull.faces, SolverSettings(method="direct")),
     }
     monkeypatch.setattr(variants_module, "SCHEMA_VERSION", 2)
     others.add(variant_key(hull.vertices, hull.faces, s))
