@@ -5,18 +5,21 @@ Public geometry is ``vertices (n, 3) float64`` in m and ``faces (m, 3) int64``,
 counter-clockwise seen from the fluid, so normals point out of the body.
 """
 
-from .generators import GENERATORS, ellipsoid, generate, sphere, spheroid
+from .generators import GENERATORS, capsule, ellipsoid, generate, myring, screw_shell, sphere, spheroid
 from .mesh import Hull, MeshError, MeshQuality, MeshRepairWarning, load_hull, validate_hull
 
 __all__ = [
     "GENERATORS",
+    "capsule",
+    "ellipsoid",
+    "generate",
     "Hull",
+    "load_hull",
     "MeshError",
     "MeshQuality",
     "MeshRepairWarning",
-    "ellipsoid",
-    "generate",
-    "load_hull",
+    "myring",
+    "screw_shell",
     "sphere",
     "spheroid",
     "validate_hull",

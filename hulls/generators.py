@@ -22,16 +22,34 @@ length, and are pulled back onto x^2/a^2 + y^2/b^2 + z^2/c^2 = 1 after every
 step (a fixed number of vectorised iterations). This removes the distortion of
 x = const rings near the tips of a triaxial ellipsoid.
 
-Measured quality (aspect ratio normalised to 1 for an equilateral triangle,
-see `hulls.mesh.MeshQuality`), asserted in tests/test_hulls_generators.py:
+Bodies of revolution (capsule, Myring hull, screw) are not relaxed: their
+rings follow the exact profile and are already near-square.
 
-==============================  ===========  ==========  ==========
-body, panels                    max aspect   edge ratio  area ratio
-==============================  ===========  ==========  ==========
-sphere, 2000                    < 1.5        < 2.0       < 2.5
-ellipsoid (3, 1, 0.5), 4000     < 1.6        < 2.5       < 3.0
-ellipsoid (10, 1, 1), 4000      < 1.6        < 2.5       < 3.0
-==============================  ===========  ==========  ==========
+Ring counts are multiples of 4 (of k for the screw) and the band rule is
+mirror-equivariant, so the faces themselves (not only the vertices) are
+mirror images under y -> -y and z -> -z, and under x -> -x for bodies
+symmetric about x = 0; the screw mesh maps onto itself under the 2 pi / k
+rotation. Symmetry-reduced BEM solvers can rely on this.
+
+Measured quality (aspect ratio normalised to 1 for an equilateral triangle,
+see `hulls.mesh.MeshQuality`); the tests assert bounds slightly above these:
+
+=================================  ======  ==========  ==========  ==========
+body, requested panels             panels  max aspect  edge ratio  area ratio
+=================================  ======  ==========  ==========  ==========
+sphere, 2000                       2008    1.47        1.46        1.54
+ellipsoid (3, 1, 0.5), 4000        4008    1.43        1.45        1.59
+ellipsoid (10, 1, 1), 4000         4008    1.24        1.44        1.37
+oblate spheroid (0.5, 2), 2000     2008    1.51        1.56        1.71
+capsule r 0.1, length 3, 4000      3992    1.42        1.48        1.92
+myring (REMUS 100), 3000           2984    1.53        2.63        3.08
+screw_shell (defaults), 3000       3000    1.55        2.00        2.03
+=================================  ======  ==========  ==========  ==========
+
+For comparison, a scaled icosphere (5120 faces) of (10, 1, 1) has max aspect
+8.4 and edge ratio 11.9; of (3, 1, 0.5): 4.3 and 7.0. The Myring edge ratio
+comes from the sharp tail cone (half-angle 25 deg), where the last ring is
+small.
 """
 
 from __future__ import annotations
@@ -47,8 +65,13 @@ from .mesh import Hull, MeshError, validate_hull
 __all__ = [
     "GENERATORS",
     "PANEL_TOLERANCE",
+    "capsule",
     "ellipsoid",
     "generate",
+    "myring",
+    "myring_radius",
+    "screw_radius",
+    "screw_shell",
     "sphere",
     "spheroid",
 ]
@@ -318,9 +341,10 @@ def ellipsoid(axes=(3.0, 1.0, 0.5), panels: int = 4000) -> Hull:
             `PANEL_TOLERANCE` (5 %) for ``panels >= 200``.
 
     Ring mesh relaxed on the surface (see the module docstring); vertices lie
-    on the ellipsoid to round-off. On (3, 1, 0.5) and (10, 1, 1) with 4000
-    panels: max aspect ratio < 1.6, longest/shortest edge < 2.5, largest/
-    smallest area < 3 (a scaled icosphere of (10, 1, 1) has aspect ratio ~10).
+    on the ellipsoid to round-off and the mesh has its three mirror planes.
+    On (3, 1, 0.5) and (10, 1, 1) with 4000 panels: max aspect ratio < 1.5,
+    longest/shortest edge < 1.6, largest/smallest area < 1.7 (a scaled
+    icosphere of (10, 1, 1) has max aspect 8.4, edge ratio 12).
     """
     try:
         a, b, c = axes
@@ -350,11 +374,229 @@ def spheroid(a: float = 2.0, b: float = 1.0, panels: int = 3000) -> Hull:
     return _ellipsoid_mesh(a, b, b, panels, f"spheroid_{a:g}x{b:g}")
 
 
+# ------------------------------------------------------------ bodies of revolution
+def _revolution_mesh(radius: Callable, x0: float, x1: float, panels: int, name: str, symmetric: bool) -> Hull:
+    """Ring mesh of the body of revolution r = radius(x) about the x axis, x0 <= x <= x1.
+
+    ``radius`` must vanish at x0 and x1 (the poles). Vertices lie exactly on
+    the surface: each ring point is (x_j, radius(x_j) cos phi, radius(x_j) sin phi).
+    Ring counts are multiples of 4, so the mesh has the mirror planes y = 0 and
+    z = 0 (and x = 0 with ``symmetric``, for a profile symmetric about the middle).
+    """
+    profile = _Profile(x0, x1, radius)
+    x_j, counts = profile.choose(panels, multiple=4, symmetric=symmetric)
+
+    def ring_points(x, t):
+        r = radius(x)
+        phi = 2.0 * np.pi * t
+        return np.stack([x, r * np.cos(phi), r * np.sin(phi)], axis=1)
+
+    vertices, faces = _ring_mesh(x_j, counts, ring_points, symmetric=symmetric)
+
+    def normal(p):
+        # outward in the meridian plane: perpendicular to the profile chord direction
+        return _axial_outward(p, profile)
+
+    _check_outward(vertices, faces, normal, name)
+    return validate_hull(vertices, faces, name=name)
+
+
+def _axial_outward(p: np.ndarray, profile: _Profile) -> np.ndarray:
+    """Outward unit normal of a body of revolution at points p, from the tabulated profile."""
+    x = np.clip(p[:, 0], profile.x[0], profile.x[-1])
+    rho = np.hypot(p[:, 1], p[:, 2])
+    safe = np.where(rho > 0, rho, 1.0)
+    e_r = np.stack([np.zeros_like(rho), p[:, 1] / safe, p[:, 2] / safe], axis=1)
+    # meridian tangent (dx, dr) ~ (1, r'); outward normal (-r', 1), with the
+    # slope taken from the arc-length table so the blunt ends stay finite
+    s = np.interp(x, profile.x, profile.s)
+    ds = 1e-6 * profile.s[-1]
+    xa, xb = np.interp(s - ds, profile.s, profile.x), np.interp(s + ds, profile.s, profile.x)
+    ra, rb = np.interp(s - ds, profile.s, profile.r), np.interp(s + ds, profile.s, profile.r)
+    n = np.stack([-(rb - ra), (xb - xa)], axis=1)
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    return n[:, :1] * np.array([1.0, 0.0, 0.0]) + n[:, 1:] * e_r
+
+
+def capsule(radius: float = 0.5, length: float = 3.0, panels: int = 3000) -> Hull:
+    """Capsule: a cylinder of ``radius`` (m) with hemispherical caps, total ``length`` (m) along x.
+
+    Centred at the origin, poles at x = +-length/2; ``length >= 2 radius``
+    (equality gives a sphere). ``panels`` triangles within 5 %.
+    """
+    radius = _positive("radius", radius, "capsule")
+    length = _positive("length", length, "capsule")
+    if length < 2.0 * radius:
+        raise MeshError(
+            f"capsule: parameter 'length' ({length:g} m) must be at least 2 x radius ({2 * radius:g} m): "
+            "it is the total length including both hemispherical caps."
+        )
+    panels = _panel_count(panels, "capsule")
+    half_cylinder = 0.5 * length - radius
+
+    def r(x):
+        cap = np.clip(np.abs(x) - half_cylinder, 0.0, radius)
+        return np.sqrt(np.clip(radius**2 - cap**2, 0.0, None))
+
+    return _revolution_mesh(r, -0.5 * length, 0.5 * length, panels, f"capsule_{radius:g}x{length:g}", True)
+
+
+def myring_radius(xi, nose_length, mid_length, tail_length, diameter, n=2.0, theta_deg=25.0):
+    """Myring's hull radius (m) at distance ``xi`` (m) behind the nose tip.
+
+    Myring (1976): nose ``r = d/2 (1 - ((xi - a)/a)^2)^(1/n)`` for 0 <= xi <= a,
+    cylinder ``r = d/2`` for a <= xi <= a + b, tail, with eta = xi - a - b,
+    ``r = d/2 - (3 d / (2 c^2) - tan(theta) / c) eta^2 + (d / c^3 - tan(theta) / c^2) eta^3``
+    for 0 <= eta <= c; it closes at a point with half-angle theta. Zero outside.
+    """
+    a, b, c, d = nose_length, mid_length, tail_length, diameter
+    xi = np.asarray(xi, dtype=np.float64)
+    tan = math.tan(math.radians(theta_deg))
+    nose = 0.5 * d * np.clip(1.0 - ((xi - a) / a) ** 2, 0.0, None) ** (1.0 / n)
+    eta = xi - a - b
+    tail = 0.5 * d - (1.5 * d / c**2 - tan / c) * eta**2 + (d / c**3 - tan / c**2) * eta**3
+    r = np.where(xi < a, nose, np.where(eta <= 0.0, 0.5 * d, tail))
+    return np.where((xi <= 0.0) | (xi >= a + b + c), 0.0, np.maximum(r, 0.0))
+
+
+def myring(
+    nose_length: float = 0.191,
+    mid_length: float = 0.654,
+    tail_length: float = 0.541,
+    diameter: float = 0.191,
+    n: float = 2.0,
+    theta_deg: float = 25.0,
+    panels: int = 3000,
+) -> Hull:
+    """Myring-type torpedo hull (see `myring_radius`); x forward, nose towards +x.
+
+    Lengths in m, ``theta_deg`` the tail half-angle in degrees, ``n`` the nose
+    exponent (2: elliptic nose). The defaults are the Myring parameters of the
+    REMUS 100 AUV given by Prestero (2001, MIT thesis): a = 0.191, b = 0.654,
+    c = 0.541, d = 0.191 m, n = 2, theta = 25 deg. This full profile is
+    a + b + c = 1.386 m long; the vehicle itself (1.33 m in that
+    configuration, about 1.6 m with more payload modules) cuts 1.65 cm off the
+    nose and 3.68 cm off the tail. Here the tail closes at a point.
+
+    The body is centred on the middle of its length: nose tip at
+    x = +L/2, tail tip at x = -L/2, L = a + b + c. ``panels`` within 5 %.
+    """
+    a = _positive("nose_length", nose_length, "myring")
+    b = _positive("mid_length", mid_length, "myring") if mid_length != 0 else 0.0
+    c = _positive("tail_length", tail_length, "myring")
+    d = _positive("diameter", diameter, "myring")
+    n = _positive("n", n, "myring")
+    theta = float(theta_deg)
+    if not 0.0 < theta < 90.0:
+        raise MeshError(f"myring: parameter 'theta_deg' must be between 0 and 90 degrees, got {theta_deg!r}.")
+    panels = _panel_count(panels, "myring")
+    eta = np.linspace(0.0, c, 2001)[1:-1]
+    tail = myring_radius(a + b + eta, a, b, c, d, n, theta)
+    if np.any(tail <= 0.0) or np.any(np.diff(tail) > 0.0):
+        tan_max = 3.0 * d / (2.0 * c)
+        raise MeshError(
+            f"myring: the tail cubic with theta_deg = {theta:g} does not decrease monotonically from "
+            f"d/2 to 0 over the tail length {c:g} m. For this d and c choose theta_deg below "
+            f"{math.degrees(math.atan(tan_max)):.3g} deg (tan(theta) < 3 d / (2 c)) or a longer tail."
+        )
+    length = a + b + c
+
+    def r(x):
+        return myring_radius(0.5 * length - x, a, b, c, d, n, theta)
+
+    return _revolution_mesh(r, -0.5 * length, 0.5 * length, panels, f"myring_{length:g}x{d:g}", False)
+
+
+def screw_radius(x, phi, length, radius, k, twist_deg, lobe_amplitude):
+    """Radius (m) of `screw_shell` at axial position x (m) and polar angle phi (rad).
+
+    ``r = r0(x) (1 + eps cos(k (phi - tau x)))`` with the spheroidal mean profile
+    ``r0 = radius sqrt(1 - (2 x / length)^2)``, eps = lobe_amplitude and the
+    helical twist rate tau = radians(twist_deg) / length (rad/m).
+    """
+    tau = math.radians(twist_deg) / length
+    r0 = radius * np.sqrt(np.clip(1.0 - (2.0 * np.asarray(x) / length) ** 2, 0.0, None))
+    return r0 * (1.0 + lobe_amplitude * np.cos(k * (phi - tau * np.asarray(x))))
+
+
+def screw_shell(
+    k: int = 3,
+    twist_deg: float = 180.0,
+    length: float = 2.0,
+    radius: float = 0.3,
+    lobe_amplitude: float = 0.15,
+    panels: int = 3000,
+) -> Hull:
+    """A chiral "underwater screw" hull: k lobes twisted helically along x.
+
+    Surface ``r(x, phi)`` of `screw_radius`: a spheroid-like body of ``length``
+    (m) and mean maximum ``radius`` (m), centred at the origin, closed at the
+    axis at x = +-length/2, whose cross-sections have k lobes of relative
+    height ``lobe_amplitude`` (0 <= eps < 0.5) that turn by ``twist_deg``
+    degrees from one end to the other (right-handed about +x for positive
+    twist).
+
+    Symmetry: rotation by 2 pi / k about x (the mesh maps onto itself exactly:
+    ring counts are multiples of k), and the half-turns about the axes
+    perpendicular to x through the lobe crests at x = 0 (group D_k; the
+    mesh itself only has the exact k-fold rotation). For ``twist_deg != 0``
+    and ``lobe_amplitude > 0`` there is no mirror plane: the body is chiral,
+    so rotation about x couples to translation along x (the D block of the
+    added-mass tensor). ``panels`` within 5 %.
+    """
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise MeshError(f"screw_shell: parameter 'k' must be a positive integer (number of lobes), got {k!r}.")
+    k = int(k)
+    length = _positive("length", length, "screw_shell")
+    radius = _positive("radius", radius, "screw_shell")
+    try:
+        twist = float(twist_deg)
+        eps = float(lobe_amplitude)
+    except (TypeError, ValueError):
+        raise MeshError(
+            f"screw_shell: 'twist_deg' and 'lobe_amplitude' must be numbers, got {twist_deg!r} and {lobe_amplitude!r}."
+        ) from None
+    if not math.isfinite(twist):
+        raise MeshError(f"screw_shell: parameter 'twist_deg' must be finite, got {twist_deg!r}.")
+    if not 0.0 <= eps < 0.5:
+        raise MeshError(
+            f"screw_shell: parameter 'lobe_amplitude' must be in [0, 0.5), got {lobe_amplitude!r}; "
+            "deeper lobes fold the panels of the uniform-angle rings."
+        )
+    panels = _panel_count(panels, "screw_shell")
+    phi = np.linspace(0.0, 2.0 * np.pi, 4097)
+    lobe = 1.0 + eps * np.cos(k * phi)
+    speed = np.hypot(lobe, -eps * k * np.sin(k * phi))
+    perimeter_factor = float(np.sum(0.5 * (speed[1:] + speed[:-1]) * np.diff(phi))) / (2.0 * np.pi)
+    profile = _Profile(
+        -0.5 * length,
+        0.5 * length,
+        lambda x: perimeter_factor * radius * np.sqrt(np.clip(1.0 - (2.0 * x / length) ** 2, 0.0, None)),
+    )
+    x_j, counts = profile.choose(panels, multiple=k, symmetric=False)
+
+    def ring_points(x, t):
+        angle = 2.0 * np.pi * t
+        r = screw_radius(x, angle, length, radius, k, twist, eps)
+        return np.stack([x, r * np.cos(angle), r * np.sin(angle)], axis=1)
+
+    def sector_ties(p):
+        return np.where(np.mod(k * p, 1.0) < 0.5, -1.0, 1.0)
+
+    vertices, faces = _ring_mesh(x_j, counts, ring_points, tie_sign=sector_ties)
+    name = f"screw_k{k}_{twist:g}deg"
+    _check_outward(vertices, faces, lambda p: _axial_outward(p, profile), name)
+    return validate_hull(vertices, faces, name=name)
+
+
 # ------------------------------------------------------------------- registry
 GENERATORS: dict[str, Callable[..., Hull]] = {
     "sphere": sphere,
     "ellipsoid": ellipsoid,
     "spheroid": spheroid,
+    "capsule": capsule,
+    "myring": myring,
+    "screw_shell": screw_shell,
 }
 
 
