@@ -142,6 +142,13 @@ def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     return so3_exp(axis * angle)
 
 
+def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rotations (q, 3, 3) by several angles (rad) about one unit axis (Rodrigues)."""
+    W = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
+    return np.eye(3) + s * W + (1.0 - c) * (W @ W)
+
+
 def _reflection(normal: np.ndarray) -> np.ndarray:
     return np.eye(3) - 2.0 * np.outer(normal, normal)
 
@@ -166,6 +173,18 @@ class _Matcher:
     def quick(self, Q: np.ndarray) -> bool:
         d, _ = self.tree.query(self.subset @ Q.T, distance_upper_bound=self.tol * (1 + 1e-9))
         return bool(np.all(np.isfinite(d)))
+
+    def quick_many(self, Qs: np.ndarray) -> np.ndarray:
+        """`quick` for a stack (q, 3, 3) of maps at once (4 points first, then the subset); boolean (q,)."""
+        ok = np.ones(len(Qs), dtype=bool)
+        for pts in (self.subset[:4], self.subset):
+            idx = np.flatnonzero(ok)
+            if len(idx) == 0:
+                break
+            mapped = np.einsum("qij,pj->qpi", Qs[idx], pts).reshape(-1, 3)
+            d, _ = self.tree.query(mapped, distance_upper_bound=self.tol * (1 + 1e-9))
+            ok[idx] = np.all(np.isfinite(d).reshape(len(idx), -1), axis=1)
+        return ok
 
     def full(self, Q: np.ndarray) -> bool:
         for M in (Q, Q.T):
@@ -303,8 +322,10 @@ def detect_symmetry(vertices, faces, center=None, rtol: float = 1e-6, atol: floa
     rotations: list[tuple[np.ndarray, int]] = []  # (axis, largest order k)
     rotoreflections: list[np.ndarray] = []
     axial_axes: list[np.ndarray] = []
+    ks = np.arange(2, max_order + 1)
     for a in axes:
-        orders = [k for k in range(2, max_order + 1) if m.quick(_rotation(a, 2 * np.pi / k))]
+        turns = _rotations(a, 2 * np.pi / ks)
+        orders = [int(k) for k in ks[m.quick_many(turns)]]
         is_unique = unique_axis is not None and abs(abs(a @ unique_axis) - 1.0) < 1e-6
         if is_unique:
             # Orders above max_order: the largest divisor of the ring-size gcd that passes.
@@ -339,7 +360,9 @@ def detect_symmetry(vertices, faces, center=None, rtol: float = 1e-6, atol: floa
     Sn = normals @ S
     along = np.einsum("ij,ij->i", Sn, normals)
     normals = _unique_directions(normals[np.linalg.norm(Sn - along[:, None] * normals, axis=1) <= s_tol])
-    mirrors = [n for n in normals if m.maps(_reflection(n))]
+    reflections = np.array([_reflection(n) for n in normals]).reshape(-1, 3, 3)
+    maybe = m.quick_many(reflections) if len(normals) else np.zeros(0, dtype=bool)
+    mirrors = [n for n, Q in zip(normals[maybe], reflections[maybe]) if m.maps(Q)]
 
     inversion = m.maps(-np.eye(3))
 

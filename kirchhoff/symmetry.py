@@ -141,8 +141,8 @@ def _canonical_axis(a: np.ndarray) -> np.ndarray:
 
 def _rotation_axis_angle(R: np.ndarray) -> tuple[np.ndarray, float]:
     """Axis (unit, sign canonical) and angle in [0, pi] of a proper rotation."""
-    cos_t = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
-    angle = float(np.arccos(cos_t))
+    sin_t = 0.5 * np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    angle = float(np.arctan2(sin_t, 0.5 * (np.trace(R) - 1.0)))  # accurate near 0 and pi, unlike arccos
     w, v = np.linalg.eigh(0.5 * (R + R.T))
     axis = v[:, np.argmin(np.abs(w - 1.0))]
     return _canonical_axis(axis), angle
@@ -367,7 +367,7 @@ def _describe(elements, center, axial_axes, name) -> str:
 # ----------------------------------------------------------------------------
 # the group
 # ----------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SymmetryGroup:
     """A finite group of orthogonal maps ``x -> c + Q (x - c)``, acting on 6x6 tensors by eq. 2.19.
 
@@ -568,7 +568,8 @@ class SymmetryGroup:
                     f"The symmetry group {self.description} does not fix the tensor's reference point "
                     f"({', '.join(_fmt(x) for x in tensor.point)}) m: one of its maps sends it to "
                     f"({', '.join(_fmt(x) for x in image)}) m, so eq. 2.19 does not apply there. "
-                    "Project about a fixed point, e.g. group.project(t.about(group.center)).about(t.point)."
+                    "Project about a fixed point: group.project(t, via_center=True), which is "
+                    "group.project(t.about(group.center)).about(t.point)."
                 )
             return tensor.matrix
         m = np.asarray(tensor, dtype=float)
@@ -585,7 +586,7 @@ class SymmetryGroup:
         # eq. 2.19: JJ -> Ad_Q^T JJ Ad_Q, averaged over the group.
         return np.einsum("gji,jk,gkl->il", A, m, A) / len(A)
 
-    def project(self, tensor):
+    def project(self, tensor, via_center: bool = False):
         """Orthogonal projection onto the tensors invariant under the group (the group average of eq. 2.19).
 
         ``tensor`` is a :class:`SpatialInertia` about a point fixed by the
@@ -594,7 +595,13 @@ class SymmetryGroup:
         a SpatialInertia keeps its point, rho and label. The result is the
         invariant tensor nearest to the input in the Frobenius norm; it is
         positive (semi-)definite if the input is (an average of congruences).
+
+        With ``via_center=True`` a SpatialInertia about any point is moved to
+        the centre (eq. 2.17), projected there, and moved back; eq. 2.17 is
+        exact, so this is the symmetric tensor about the original point.
         """
+        if via_center and isinstance(tensor, SpatialInertia):
+            return self.project(tensor.about(self.center)).about(tensor.point)
         m = self._matrix_of(tensor)
         p = self._average(m)
         if isinstance(tensor, SpatialInertia):

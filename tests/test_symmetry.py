@@ -159,10 +159,16 @@ def test_point_not_fixed_by_the_group_is_an_error(rng):
     t = SpatialInertia(random_spd(rng), point=(0.5, 0.0, 0.0))
     g = SymmetryGroup.mirror(EX)  # the plane x = 0 sends (0.5, 0, 0) to (-0.5, 0, 0)
     with pytest.raises(PointNotFixedError, match=r"does not fix the tensor's reference point \(0.5, 0, 0\) m.*"
-                                                  r"\(-0.5, 0, 0\) m.*t.about\(group.center\)"):
+                                                  r"\(-0.5, 0, 0\) m.*group.project\(t, via_center=True\)"):
         g.project(t)
     with pytest.raises(PointNotFixedError):
         g.projection_residual(t)
+    # Moving to the centre and back is exact (eq. 2.17); the result is mirror-symmetric about x = 0.
+    p = g.project(t, via_center=True)
+    np.testing.assert_array_equal(p.point, t.point)
+    assert g.is_invariant(p.about((0.0, 0.0, 0.0)), rtol=1e-13)
+    assert np.abs(p.D - g.project(t.about((0, 0, 0))).D).max() > 1e-3  # D changes with the point (eq. 2.17)
+    np.testing.assert_allclose(p.M, g.project(t.about((0, 0, 0))).M, atol=1e-13)
     # The same plane placed through the point is fine.
     assert SymmetryGroup.mirror(EX, center=(0.5, 3.0, 0.0)).project(t).point[0] == 0.5
 
