@@ -303,6 +303,8 @@ def detect_symmetry(vertices, faces, center=None, rtol: float = 1e-6, atol: floa
     s_tol = m.s_tol
     degenerate = [abs(lam[1] - lam[0]) <= s_tol, abs(lam[2] - lam[1]) <= s_tol]
     isotropic = all(degenerate)
+    # Directions closer than this angle (rad) are the same axis: a node error tol tilts an axis by ~tol/size.
+    ang = max(1e-7, 10.0 * tol / length)
     unique_axis = None
     if degenerate[0] != degenerate[1]:
         unique_axis = vec[:, 2] if degenerate[0] else vec[:, 0]
@@ -317,7 +319,7 @@ def detect_symmetry(vertices, faces, center=None, rtol: float = 1e-6, atol: floa
     Sd = dirs @ S
     along = np.einsum("ij,ij->i", Sd, dirs)
     off_axis = np.linalg.norm(Sd - along[:, None] * dirs, axis=1)
-    axes = _unique_directions(dirs[off_axis <= s_tol])
+    axes = _unique_directions(dirs[off_axis <= s_tol], ang)
 
     rotations: list[tuple[np.ndarray, int]] = []  # (axis, largest order k)
     rotoreflections: list[np.ndarray] = []
@@ -326,7 +328,7 @@ def detect_symmetry(vertices, faces, center=None, rtol: float = 1e-6, atol: floa
     for a in axes:
         turns = _rotations(a, 2 * np.pi / ks)
         orders = [int(k) for k in ks[m.quick_many(turns)]]
-        is_unique = unique_axis is not None and abs(abs(a @ unique_axis) - 1.0) < 1e-6
+        is_unique = unique_axis is not None and np.linalg.norm(np.cross(a, unique_axis)) < ang
         if is_unique:
             # Orders above max_order: the largest divisor of the ring-size gcd that passes.
             for k in _divisors_descending(_ring_gcd(P, a, tol)):
@@ -359,7 +361,7 @@ def detect_symmetry(vertices, faces, center=None, rtol: float = 1e-6, atol: floa
     normals = np.concatenate(normals)
     Sn = normals @ S
     along = np.einsum("ij,ij->i", Sn, normals)
-    normals = _unique_directions(normals[np.linalg.norm(Sn - along[:, None] * normals, axis=1) <= s_tol])
+    normals = _unique_directions(normals[np.linalg.norm(Sn - along[:, None] * normals, axis=1) <= s_tol], ang)
     reflections = np.array([_reflection(n) for n in normals]).reshape(-1, 3, 3)
     maybe = m.quick_many(reflections) if len(normals) else np.zeros(0, dtype=bool)
     mirrors = [n for n, Q in zip(normals[maybe], reflections[maybe]) if m.maps(Q)]
@@ -371,9 +373,9 @@ def detect_symmetry(vertices, faces, center=None, rtol: float = 1e-6, atol: floa
         a = axial_axes[0]
         # Under SO(2) about a, all mirrors through a are one class, and so are the half turns across a;
         # one of each, with the mirror across a and the inversion, generates the whole group.
-        through = [n for n in mirrors if abs(n @ a) < 1e-6]
-        across = [n for n in mirrors if abs(abs(n @ a) - 1.0) < 1e-6]
-        half_turns = [b for b, _ in rotations if abs(b @ a) < 1e-6]
+        through = [n for n in mirrors if abs(n @ a) < ang]
+        across = [n for n in mirrors if np.linalg.norm(np.cross(n, a)) < ang]
+        half_turns = [b for b, _ in rotations if abs(b @ a) < ang]
         generators = [_rotation(a, 2 * np.pi / 4)] + [_rotation(b, np.pi) for b in half_turns[:1]]
         generators += [_reflection(n) for n in through[:1] + across[:1]]
     else:

@@ -130,7 +130,17 @@ def test_cad_tolerance():
     mesh = trimesh.creation.cylinder(radius=0.5, height=2.0, sections=6)
     V = mesh.vertices + rng.normal(scale=1e-5, size=mesh.vertices.shape)
     assert detect_symmetry(V, mesh.faces).name == "C1"  # default rtol = 1e-6 of the size
-    assert detect_symmetry(V, mesh.faces, atol=2e-4).name == "D6h"
+    g = detect_symmetry(V, mesh.faces, atol=2e-4)
+    assert g.name == "D6h"
+    # The group is exact (the constructor checks closure) and close to the ideal one.
+    ideal = detect_symmetry(mesh.vertices, mesh.faces)
+    for Q in g.elements:
+        assert np.min(np.max(np.abs(ideal.elements - Q), axis=(1, 2))) < 1e-3
+    # A noisy body of revolution is axial at the CAD tolerance.
+    fine = trimesh.creation.cylinder(radius=0.5, height=2.0, sections=64)
+    W = fine.vertices + rng.normal(scale=1e-5, size=fine.vertices.shape)
+    assert detect_symmetry(W, fine.faces).name == "C1"
+    assert detect_symmetry(W, fine.faces, atol=2e-4).name == "D∞h"
 
 
 def test_given_center():
