@@ -27,3 +27,12 @@ __all__ += [
     "LinearDamping", "QuadraticDamping", "ForceSum",
     "KirchhoffBody", "Trajectory", "IntegrationError", "simulate",
 ]
+from kirchhoff.regulator import KirchhoffRegulator, fluid_wrench
+from kirchhoff.control import (
+    Linearization, linearize, pole_placement, VelocityController, SteadyMotion, steady_motions,
+)
+
+__all__ += [
+    "KirchhoffRegulator", "fluid_wrench",
+    "Linearization", "linearize", "pole_placement", "VelocityController", "SteadyMotion", "steady_motions",
+]

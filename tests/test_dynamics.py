@@ -198,3 +198,75 @@ def test_force_shape_errors():
         TimeBodyWrench(3.0)
     with pytest.raises(ValueError, match=r"function\(t\)"):
         TimeBodyWrench(lambda t: np.zeros(2)).wrench(0.0, np.eye(4), np.zeros(6))
+
+
+# -- the Kirchhoff regulator (section 4.6) ---------------------------------------------
+
+def regulator_setup(rng):
+    from kirchhoff.lamb import lamb_ellipsoid
+
+    rho = 1025.0
+    axes = (0.9, 0.3, 0.2)
+    m = rho * 4.0 / 3.0 * np.pi * np.prod(axes) * 0.98
+    rigid = SpatialInertia.rigid_body(m, (0.05, 0.0, -0.03), [3.0, 9.0, 10.0])
+    fluid = lamb_ellipsoid(axes, rho)
+    applied = (BodyWrench([0.5, -1.0, 0.2, 10.0, 0.0, -5.0]),
+               GravityBuoyancy(m, m / (0.98 * rho), (0.05, 0.0, -0.03), (0.0, 0.0, 0.0), rho=rho))
+    return rigid, fluid, applied
+
+
+def test_regulator_wrench_is_the_fluid_wrench_of_the_rigid_body_acceleration(rng):
+    """M_f of 4.10 solves the implicit relation M_f = -(JJ_f a + ad* JJ_f Omega), a from 4.7."""
+    from kirchhoff.regulator import KirchhoffRegulator, fluid_wrench
+
+    rigid, fluid, applied = regulator_setup(rng)
+    reg = KirchhoffRegulator(rigid, fluid, applied)
+    rigid_body = KirchhoffBody(rigid, (reg,))
+    total_body = KirchhoffBody(rigid + fluid, applied)
+    for _ in range(3):
+        g, Om = random_pose(rng), rng.normal(size=6)
+        Ma = ForceSum(applied).wrench(0.0, g, Om)
+        Mf = reg.fluid_part(Om, Ma)
+        a_rigid = rigid_body.acceleration(0.0, g, Om)
+        np.testing.assert_allclose(fluid_wrench(fluid, Om, a_rigid), Mf, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(a_rigid, total_body.acceleration(0.0, g, Om), rtol=1e-10, atol=1e-12)
+        # 4.18: the same M_f from the sensed total M_a + M_f
+        np.testing.assert_allclose(reg.fluid_part_from_sensed(Om, Ma + Mf), Mf, rtol=1e-10, atol=1e-10)
+        # and the implicit relation solved directly as a linear system in M_f:
+        # M_f = -JJ_f JJ_b^-1 (M_a + M_f - ad* JJ_b Om) - ad* JJ_f Om
+        from kirchhoff.se3 import ad_star
+
+        B = fluid.matrix @ np.linalg.inv(rigid.matrix)
+        rhs = -B @ (Ma - ad_star(Om) @ rigid.matrix @ Om) - ad_star(Om) @ fluid.matrix @ Om
+        np.testing.assert_allclose(np.linalg.solve(np.eye(6) + B, rhs), Mf, rtol=1e-10, atol=1e-10)
+
+
+def test_regulated_rigid_body_reproduces_the_kirchhoff_trajectory(rng):
+    from kirchhoff.integrators import simulate
+    from kirchhoff.regulator import KirchhoffRegulator
+
+    rigid, fluid, applied = regulator_setup(rng)
+    lowered = KirchhoffBody(rigid, (KirchhoffRegulator(rigid, fluid, applied),))
+    total = KirchhoffBody(rigid + fluid, applied)
+    Om0 = np.array([0.3, -0.2, 0.5, 1.0, 0.1, -0.2])
+    g0 = pose(so3_exp([0.2, -0.1, 0.4]))
+    a = simulate(lowered, Om0, g0, t_span=(0.0, 3.0), dt=0.01)
+    b = simulate(total, Om0, g0, t_span=(0.0, 3.0), dt=0.01)
+    assert not a.compiled and b.compiled
+    np.testing.assert_allclose(a.velocities, b.velocities, rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(a.poses, b.poses, rtol=1e-9, atol=1e-10)
+    # the rigid body alone (no regulator) moves differently
+    alone = simulate(KirchhoffBody(rigid, applied), Om0, g0, t_span=(0.0, 3.0), dt=0.01)
+    assert np.abs(alone.velocities[-1] - b.velocities[-1]).max() > 0.1
+
+
+def test_regulator_errors(rng):
+    from kirchhoff.regulator import KirchhoffRegulator, fluid_wrench
+
+    rigid, fluid, _ = regulator_setup(rng)
+    with pytest.raises(NotPositiveError, match="KirchhoffRegulator: .*not positive semi-definite"):
+        KirchhoffRegulator(rigid, SpatialInertia(-np.eye(6)))
+    with pytest.raises(ValueError, match="must be a SpatialInertia"):
+        KirchhoffRegulator(np.eye(6), fluid)
+    with pytest.raises(ValueError, match=r"`Omega_dot` to have shape \(6,\)"):
+        fluid_wrench(fluid, np.zeros(6), np.zeros(3))
