@@ -46,6 +46,10 @@ myring (REMUS 100), 3000           2984    1.53        2.63        3.08
 screw_shell (defaults), 3000       3000    1.55        2.00        2.03
 =================================  ======  ==========  ==========  ==========
 
+Finer ellipsoid meshes keep the shape: at 16000 and 40000 panels the max
+aspect ratio stays below 2 (1.8 and 2.0 on (3, 1, 0.5)), the mean below 1.04.
+Generation takes about 0.1 s per 4000 panels.
+
 For comparison, a scaled icosphere (5120 faces) of (10, 1, 1) has max aspect
 8.4 and edge ratio 11.9; of (3, 1, 0.5): 4.3 and 7.0. The Myring edge ratio
 comes from the sharp tail cone (half-angle 25 deg), where the last ring is
@@ -97,6 +101,16 @@ def _positive(name: str, value, generator: str) -> float:
         raise MeshError(
             f"{generator}: parameter '{name}' must be a positive finite number, got {value!r}."
         )
+    return number
+
+
+def _non_negative(name: str, value, generator: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise MeshError(f"{generator}: parameter '{name}' must be a number (m), got {value!r}.") from None
+    if not math.isfinite(number) or number < 0.0:
+        raise MeshError(f"{generator}: parameter '{name}' must be zero or a positive finite number, got {value!r}.")
     return number
 
 
@@ -482,7 +496,7 @@ def myring(
     x = +L/2, tail tip at x = -L/2, L = a + b + c. ``panels`` within 5 %.
     """
     a = _positive("nose_length", nose_length, "myring")
-    b = _positive("mid_length", mid_length, "myring") if mid_length != 0 else 0.0
+    b = _non_negative("mid_length", mid_length, "myring")
     c = _positive("tail_length", tail_length, "myring")
     d = _positive("diameter", diameter, "myring")
     n = _positive("n", n, "myring")

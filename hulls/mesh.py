@@ -84,7 +84,7 @@ def _readonly(array: np.ndarray) -> np.ndarray:
     return array
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class Hull:
     """A closed, oriented, watertight triangle mesh of one body.
 
@@ -121,6 +121,12 @@ class Hull:
         object.__setattr__(self, "vertices", _readonly(vertices))
         object.__setattr__(self, "faces", _readonly(faces.astype(np.int64)))
         object.__setattr__(self, "warnings", tuple(str(w) for w in self.warnings))
+
+    def __repr__(self) -> str:
+        return (
+            f"Hull(name={self.name!r}, n_vertices={self.n_vertices}, n_panels={self.n_panels}, "
+            f"length_scale={self.length_scale:.6g} m, repairs={len(self.warnings)})"
+        )
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -303,10 +309,16 @@ class Hull:
 
 # ---------------------------------------------------------------------- checks
 def _edge_table(faces: np.ndarray):
-    """Directed edges of all faces, their undirected keys, and unique keys with counts."""
+    """Directed edges of all faces, their undirected keys, and unique keys with counts.
+
+    Returns ``directed (3m, 2)``, ``keys (e, 2)`` (sorted vertex pairs),
+    ``inverse (3m,)`` (row of ``keys`` of each directed edge) and ``counts (e,)``.
+    """
     directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    undirected = np.sort(directed, axis=1)
-    keys, inverse, counts = np.unique(undirected, axis=0, return_inverse=True, return_counts=True)
+    lo, hi = directed.min(axis=1), directed.max(axis=1)
+    n = int(faces.max()) + 1
+    codes, inverse, counts = np.unique(lo * n + hi, return_inverse=True, return_counts=True)
+    keys = np.stack([codes // n, codes % n], axis=1)
     return directed, keys, inverse.ravel(), counts
 
 
@@ -556,7 +568,7 @@ def load_hull(path, name: str | None = None) -> Hull:
         raise MeshError(f"hull path '{path}' is not a file. Pass a mesh file such as hull.stl.")
     if path.stat().st_size == 0:
         raise MeshError(f"hull file '{path}' is empty (0 bytes). Re-export the mesh from your CAD tool.")
-    file_type = "".join(path.suffixes[-2:]).lower().lstrip(".") if path.name.lower().endswith(".tar.gz") else path.suffix.lower().lstrip(".")
+    file_type = path.suffix.lower().lstrip(".")
     known = trimesh.available_formats()
     if file_type not in known:
         raise MeshError(

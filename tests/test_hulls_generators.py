@@ -214,6 +214,10 @@ def test_myring_parameter_errors():
         myring(theta_deg=-5)
     with pytest.raises(MeshError, match=r"myring: parameter 'diameter' must be a positive finite number, got -0.2"):
         myring(diameter=-0.2)
+    with pytest.raises(MeshError, match=r"myring: parameter 'mid_length' must be zero or a positive finite number, got -1"):
+        myring(mid_length=-1)
+    # no cylinder at all is a valid hull
+    assert myring(mid_length=0.0, panels=500).volume > 0
 
 
 SCREW = dict(k=3, twist_deg=180.0, length=2.0, radius=0.3, lobe_amplitude=0.15)

@@ -47,6 +47,7 @@ def test_cube_properties_are_exact():
     np.testing.assert_allclose(outward, 0.5, atol=1e-14)
     assert hull.panel_size == pytest.approx(math.sqrt(0.5))
     assert hull.warnings == ()
+    assert repr(hull) == "Hull(name='cube', n_vertices=8, n_panels=12, length_scale=1.73205 m, repairs=0)"
 
 
 def test_hull_arrays_are_read_only_copies():
@@ -226,7 +227,7 @@ def test_clean_mesh_emits_no_warning():
 
 
 # ------------------------------------------------------------------- load_hull
-@pytest.mark.parametrize("suffix", ["stl", "obj", "ply", "off"])
+@pytest.mark.parametrize("suffix", ["stl", "obj", "ply", "off", "glb"])
 def test_export_load_round_trip(tmp_path, suffix):
     hull = validate_hull(*icosphere(2, radius=0.7), name="ball")
     path = hull.export(tmp_path / f"ball.{suffix}")
@@ -245,6 +246,20 @@ def test_export_load_round_trip(tmp_path, suffix):
     assert distance.max() < 1e-6
     assert np.unique(match).size == hull.n_panels
     np.testing.assert_allclose(loaded.normals, hull.normals[match], atol=1e-5)
+
+
+def test_failed_export_keeps_the_old_file_and_no_temporary(tmp_path, monkeypatch):
+    path = tmp_path / "hull.ply"
+    path.write_bytes(b"old contents")
+
+    def broken_replace(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr("hulls.mesh.os.replace", broken_replace)
+    with pytest.raises(OSError, match="disk full"):
+        validate_hull(*cube()).export(path)
+    assert path.read_bytes() == b"old contents"
+    assert [p.name for p in tmp_path.iterdir()] == ["hull.ply"]
 
 
 def test_export_unknown_suffix(tmp_path):
