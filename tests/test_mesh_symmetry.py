@@ -205,3 +205,17 @@ def test_declared_symmetry_other_errors():
     with pytest.raises(SymmetrySpecError, match="is a string, got int"):
         declared_symmetry(3)
     assert isinstance(declared_symmetry("xy"), SymmetryGroup)
+
+
+def test_detected_group_of_an_ellipsoid_mesh_leaves_lambs_tensor_unchanged():
+    from kirchhoff.lamb import lamb_ellipsoid
+
+    mesh = trimesh.creation.icosphere(subdivisions=1)
+    mesh.apply_scale([1.5, 0.6, 0.4])
+    g = detect_symmetry(mesh.vertices, mesh.faces)
+    exact = lamb_ellipsoid([1.5, 0.6, 0.4])
+    assert g.is_invariant(exact, rtol=1e-14)
+    # and it removes a perturbation that breaks the symmetry (a coupling D that no mirror allows)
+    bumped = exact.matrix.copy()
+    bumped[0, 3] = bumped[3, 0] = 0.01 * exact.matrix.max()
+    np.testing.assert_allclose(g.project(bumped), exact.matrix, atol=1e-12 * exact.matrix.max())
