@@ -183,8 +183,10 @@ class Hull:
         tri = self.triangles - c
         tet = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
         volume = float(tet.sum())
+        if volume == 0.0:
+            return volume, c
         moment = (tet[:, None] * tri.sum(axis=1) / 4.0).sum(axis=0)
-        return volume, moment / volume + c if volume != 0.0 else c
+        return volume, c + moment / volume
 
     @property
     def volume(self) -> float:

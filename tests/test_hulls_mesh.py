@@ -8,7 +8,7 @@ import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
-from hulls.mesh import EXPORT_FORMATS, Hull, MeshError, MeshRepairWarning, load_hull, validate_hull
+from hulls.mesh import EXPORT_FORMATS, MeshError, MeshRepairWarning, load_hull, validate_hull
 
 
 def icosphere(subdivisions=2, radius=1.0):
