@@ -104,33 +104,48 @@ def solid_angle_refined(x, v0, v1, v2, order: int = 16, levels: int = 4) -> floa
     return sum(solid_angle(x, a, b, c, order) for a, b, c in tris)
 
 
+def refined_rule(v0, v1, v2, order: int, levels: int):
+    """:func:`triangle_rule` on the triangle split ``4**levels`` times, as one point set."""
+    tris = [(np.asarray(v0, float), np.asarray(v1, float), np.asarray(v2, float))]
+    for _ in range(levels):
+        new = []
+        for a, b, c in tris:
+            ab, bc, ca = 0.5 * (a + b), 0.5 * (b + c), 0.5 * (c + a)
+            new += [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
+        tris = new
+    rules = [triangle_rule(a, b, c, order) for a, b, c in tris]
+    return np.vstack([r[0] for r in rules]), np.concatenate([r[1] for r in rules])
+
+
 def dense_direct_system(vertices, faces, neumann, order: int = 12, levels_near: int = 3):
     """Reference assembly of ``(1/2 I - D) phi = -S q`` with quadrature only.
 
     ``D[i, j] = -Omega_j(c_i) / (4 pi)`` and ``S[i, j]`` by Gauss rules (the
-    panels adjacent to a collocation point refined ``levels_near`` times), the
-    self term of S by :func:`single_layer_self`, D_ii = 0. O(N^2) Python:
-    meshes of a few hundred panels only.
+    panels near a collocation point refined ``levels_near`` times), the self
+    term of S by :func:`single_layer_self`, D_ii = 0. O(N^2) work with Python
+    loops: meshes of a few hundred panels only.
     """
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces)
     tris = v[f]
     cent = tris.mean(axis=1)
+    radius = np.max(np.linalg.norm(tris - cent[:, None, :], axis=2), axis=1)
+    normals = np.array([unit_normal(*t) for t in tris])
+    far_rules = [triangle_rule(*t, order) for t in tris]
+    near_rules = [refined_rule(*t, order, levels_near) for t in tris]
     n = len(f)
     D = np.zeros((n, n))
     S = np.zeros((n, n))
     for i in range(n):
         x = cent[i]
         for j in range(n):
-            a, b, c = tris[j]
             if i == j:
-                S[i, j] = single_layer_self(x, a, b, c)
+                S[i, j] = single_layer_self(x, *tris[j])
                 continue
-            close = np.min(np.linalg.norm(tris[j] - x, axis=1)) < 2.0 * np.max(np.linalg.norm(tris[j] - cent[j], axis=1))
-            if close:
-                S[i, j] = single_layer_refined(x, a, b, c, order, levels_near)
-                D[i, j] = -solid_angle_refined(x, a, b, c, order, levels_near) / FOUR_PI
-            else:
-                S[i, j] = single_layer(x, a, b, c, order)
-                D[i, j] = -solid_angle(x, a, b, c, order) / FOUR_PI
+            close = np.min(np.linalg.norm(tris[j] - x, axis=1)) < 2.0 * radius[j]
+            pts, w = (near_rules if close else far_rules)[j]
+            d = pts - x
+            r = np.linalg.norm(d, axis=1)
+            S[i, j] = np.sum(w / r) / FOUR_PI
+            D[i, j] = -np.sum(w * (d @ normals[j]) / r**3) / FOUR_PI
     return 0.5 * np.eye(n) - D, -S @ np.asarray(neumann, dtype=float), D, S
