@@ -188,3 +188,14 @@ def test_variant_needs_exactly_one_source():
         Variant(id="x", generator="sphere", mesh_path="a.stl")
     with pytest.raises(VariantsError, match="params only apply to generators"):
         Variant(id="x", mesh_path="a.stl", params={"radius": 1.0})
+
+
+def test_the_example_sweep_parses():
+    from pathlib import Path
+
+    vs = load_variants(Path(__file__).parent.parent / "examples" / "remus_sweep.toml")
+    assert [(v.params["diameter"], v.params["theta_deg"]) for v in vs] == [
+        (d, t) for d in (0.17, 0.191, 0.21) for t in (20.0, 25.0)
+    ]
+    assert all(v.generator == "myring" and v.params["panels"] == 1200 and v.params["nose_length"] == 0.191 for v in vs)
+    assert vs[0].solver == SolverSettings(method="auto", rho=1025.0, point="centroid")
