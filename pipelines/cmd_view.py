@@ -1,0 +1,115 @@
+"""``kbem view``: a rerun recording (.rrd) and/or PNG plots of a solved hull or of a simulation."""
+
+from __future__ import annotations
+
+import argparse
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["add_subparser", "run", "parse_motion", "load_result", "record_added_mass", "record_simulation"]
+
+from pipelines.viz_rerun import VizError, record_added_mass, record_simulation  # noqa: E402  (re-exported)
+
+HELP = """Visualise a result file.
+
+RESULT is either
+  * a solved hull: the NPZ written by `kbem added-mass ... --npz OUT.npz` (mesh, surface potentials,
+    tensor). The recording shows the six unit potentials on the hull, the surface pressure, the fluid
+    velocity on a plane and streamlines for the motion --motion; the PNG shows the pressure on the hull.
+  * a simulation: the NPZ written by `kbem simulate ... --out run.npz`. The recording shows the hull
+    moving (if the file holds the mesh), its path and axes, and time series of omega, v, energy,
+    impulse and actuator torques; the PNG shows the path (x-y, x-z) and the time series.
+The kind is detected from the arrays in the file. Without --rrd (and unless only --png is asked
+for), the recording is written next to RESULT with the suffix .rrd.
+"""
+
+
+def add_subparser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("view", help="rerun recording / PNG plots of a solved hull or a simulation",
+                              description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("result", type=Path, metavar="RESULT",
+                   help="NPZ from `kbem added-mass --npz` (solved hull) or `kbem simulate --out` (simulation)")
+    p.add_argument("--rrd", type=Path, metavar="FILE", help="write the rerun recording to FILE (.rrd; open with `rerun FILE`)")
+    p.add_argument("--motion", metavar="WX,WY,WZ,VX,VY,VZ", default=None,
+                   help="body motion Omega for the pressure, flow field and streamlines of a solved hull: angular "
+                        "velocity in rad/s then velocity of the reference point in m/s, body axes "
+                        "(default 0,0,0,1,0,0: 1 m/s surge)")
+    p.add_argument("--png", type=Path, metavar="FILE",
+                   help="write a PNG: the surface pressure in Pa (solved hull) or the path and time series (simulation)")
+    p.add_argument("--spawn", action="store_true",
+                   help="open the recording in the rerun viewer afterwards (needs a display; else an error, nothing is written)")
+    p.set_defaults(func=run)
+    return p
+
+
+def parse_motion(text: str | None) -> np.ndarray:
+    """'wx,wy,wz,vx,vy,vz' (rad/s, m/s) -> (6,); None -> unit surge."""
+    if text is None:
+        return np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 6 or not np.all(np.isfinite(values)) or not np.any(values):
+        raise VizError(f"--motion must be six numbers, not all zero, like 0,0,0.1,1,0,0 (wx,wy,wz in rad/s, "
+                       f"vx,vy,vz in m/s); got {text!r}.")
+    return np.array(values)
+
+
+def load_result(path: Path):
+    """('hull', SolvedHull) or ('simulation', SimulationData) from an NPZ file."""
+    from pipelines.viz_rerun import SimulationData, SolvedHull
+
+    path = Path(path)
+    if not path.exists():
+        raise VizError(f"{path}: no such file. Give the NPZ written by `kbem added-mass --npz` or `kbem simulate --out`.")
+    if path.is_dir():
+        raise VizError(f"{path} is a folder; give an NPZ file.")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise VizError(f"{path} is not a readable NPZ file ({exc}); give the NPZ written by `kbem added-mass --npz` "
+                       "or `kbem simulate --out`.") from None
+    if "potentials" in arrays and "faces" in arrays:
+        return "hull", SolvedHull.from_arrays(arrays)
+    if "times" in arrays and "poses" in arrays:
+        return "simulation", SimulationData.from_arrays(arrays)
+    raise VizError(f"{path} is neither a solved hull (needs vertices, faces, potentials) nor a simulation "
+                   f"(needs times, poses, velocities, energy); it holds {', '.join(sorted(arrays)) or 'nothing'}. "
+                   "Write one with `kbem added-mass --npz` or `kbem simulate --out`.")
+
+
+def run(args) -> int:
+    from bem.field import surface_pressure
+    from pipelines import plots
+    from pipelines.viz_rerun import _require_display, spawn_viewer
+
+    motion = parse_motion(args.motion)
+    kind, data = load_result(args.result)
+    if args.motion is not None and kind != "hull":
+        raise VizError("--motion applies to a solved hull only; a simulation already has its motion.")
+    if args.spawn:
+        _require_display()
+    rrd = args.rrd
+    if rrd is None and (args.png is None or args.spawn):
+        rrd = args.result.with_suffix(".rrd")
+    if rrd is not None:
+        if kind == "hull":
+            record_added_mass(data, None, rrd, motion)
+        else:
+            record_simulation(data, rrd)
+        print(f"wrote {rrd}")
+    if args.png is not None:
+        if kind == "hull":
+            p = surface_pressure(data.vertices, data.faces, data.potentials, motion, point=data.point, rho=data.rho)
+            plots.plot_hull_values(data.vertices, data.faces, p, args.png, label="p - p_inf (Pa)",
+                                   title=f"surface pressure, Omega = {motion.tolist()}, rho = {data.rho:g} kg/m^3")
+        else:
+            plots.plot_simulation(data, args.png)
+        print(f"wrote {args.png}")
+    if args.spawn and rrd is not None:
+        spawn_viewer(rrd)
+    return 0

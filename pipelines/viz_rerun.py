@@ -1,0 +1,567 @@
+"""Rerun recordings (.rrd) of a solved hull's flow and of a simulated motion.
+
+Two recordings, each written atomically to an ``.rrd`` file (open it with ``rerun FILE``):
+
+* `record_added_mass` (the flow of a solved hull, all static, body frame, m):
+
+  - ``hull/phi/<mode>`` for mode in omega_x, omega_y, omega_z, v_x, v_y, v_z: the hull mesh
+    coloured by the unit potential phi_i (m^2 per rad/s, m per m/s), each face one colour
+    (vertices duplicated per face: 3 N vertices), diverging colormap symmetric about 0; the six
+    hulls are laid out side by side by a Transform3D on each entity; ``hull/phi/<mode>/range``
+    is a text with the value range and the units.
+  - ``motion/pressure``: the hull coloured by ``p - p_inf`` (Pa) of the steady motion Omega
+    (`bem.field.surface_pressure`), ``motion/pressure/range`` the range in Pa;
+  - ``motion/velocity``: Arrows3D of the fluid velocity grad phi (m/s, absolute: relative to the
+    fluid at rest at infinity) on a grid in the plane through the hull centre spanned by the
+    direction of v and the hull's longest perpendicular axis; points inside the hull left out;
+    the arrows are scaled (factor in ``motion/velocity/scale``).
+  - ``motion/streamlines``: LineStrips3D of the flow relative to the body,
+    ``grad phi - (v + omega x r)``, integrated by RK4 with a fixed number of steps from seeds on
+    a plane upstream of the body, stopped when a line comes within one panel radius of the hull or
+    leaves the box. Only for a motion with a translation (v != 0).
+  - ``info``: a markdown text with the tensor, rho, point and motion.
+
+* `record_simulation` (a motion, timeline ``time`` in s, inertial frame, m):
+
+  - ``world/vehicle``: Transform3D (hull -> inertial pose) per output time;
+    ``world/vehicle/hull`` the hull mesh (if given), ``world/vehicle/axes`` the body axes;
+  - ``world/trajectory``: the path of the body origin O, ``world/com`` the centre of mass (if known);
+  - ``series/omega/{x,y,z}`` (rad/s), ``series/v/{x,y,z}`` (m/s), ``series/energy`` (J),
+    ``series/impulse/{Lx,Ly,Lz,Px,Py,Pz}`` (kg m^2/s, kg m/s, inertial), and for a vehicle with
+    internal actuators ``series/joints/<name>/{q,qdot,torque}`` (rad or m, rad/s or m/s, N m or N).
+
+The viewer is started only on request (``spawn=True``) and only if a display is available.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import subprocess
+import sys
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipelines.io import write_atomic
+
+__all__ = [
+    "VizError",
+    "SolvedHull",
+    "SimulationData",
+    "record_added_mass",
+    "record_simulation",
+    "flow_recording_bytes",
+    "simulation_recording_bytes",
+    "streamlines",
+    "spawn_viewer",
+    "display_available",
+    "MODE_NAMES",
+]
+
+log = logging.getLogger(__name__)
+
+#: The six modes in the thesis order Omega = (omega, v).
+MODE_NAMES = ("omega_x", "omega_y", "omega_z", "v_x", "v_y", "v_z")
+_MODE_UNITS = ("m^2 per rad/s",) * 3 + ("m per m/s",) * 3
+APPLICATION_ID = "kirchhoff-bem"
+
+
+class VizError(ValueError):
+    """Input that cannot be visualised; the message says why and what to do."""
+
+
+# ----------------------------------------------------------------------------- input types
+
+
+@dataclass(frozen=True)
+class SolvedHull:
+    """A hull with its six unit surface potentials, as needed for the flow recording.
+
+    vertices (n, 3) m and faces (N, 3) int (counter-clockwise seen from the fluid), body axes;
+    potentials (N, 6) phi_i at the panel centroids (seed order omega_x..z, v_x..z);
+    point (3,) the reference point O of the rotation modes, m; rho kg/m^3;
+    matrix (6, 6) the fluid tensor (seed order) or None.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    potentials: np.ndarray
+    point: np.ndarray
+    rho: float
+    matrix: np.ndarray | None = None
+
+    def __post_init__(self):
+        v = np.ascontiguousarray(self.vertices, dtype=float)
+        f = np.ascontiguousarray(self.faces)
+        p = np.ascontiguousarray(self.potentials, dtype=float)
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise VizError(f"Expected vertices of shape (n, 3), got {v.shape}.")
+        if f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer):
+            raise VizError(f"Expected integer faces of shape (N, 3), got {f.dtype} {f.shape}.")
+        if p.shape != (f.shape[0], 6):
+            raise VizError(f"Expected potentials of shape ({f.shape[0]}, 6), one column per mode, got {p.shape}; "
+                           "the solution does not belong to this mesh.")
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "faces", f.astype(np.int64))
+        object.__setattr__(self, "potentials", p)
+        object.__setattr__(self, "point", np.asarray(self.point, dtype=float).reshape(3))
+        object.__setattr__(self, "rho", float(self.rho))
+        if self.matrix is not None:
+            object.__setattr__(self, "matrix", np.asarray(self.matrix, dtype=float).reshape(6, 6))
+
+    @classmethod
+    def from_result(cls, result, hull) -> SolvedHull:
+        """From a `bem.AddedMassResult` and the Hull (or (vertices, faces)) it was solved on."""
+        vertices, faces = _mesh_of(hull)
+        return cls(vertices, faces, result.potentials, result.point, result.rho, getattr(result, "matrix", None))
+
+    @classmethod
+    def from_arrays(cls, arrays) -> SolvedHull:
+        """From the arrays of a ``kbem added-mass --npz`` file (keys vertices, faces, potentials, point, rho, matrix)."""
+        missing = [k for k in ("vertices", "faces", "potentials") if k not in arrays]
+        if missing:
+            raise VizError(f"Not a solved-hull file: it lacks {', '.join(missing)}. Write one with "
+                           "`kbem added-mass ... --npz OUT.npz`.")
+        point = arrays["point"] if "point" in arrays else np.zeros(3)
+        rho = float(arrays["rho"]) if "rho" in arrays else 1025.0
+        matrix = arrays["matrix"] if "matrix" in arrays else None
+        return cls(arrays["vertices"], arrays["faces"], arrays["potentials"], point, rho, matrix)
+
+
+@dataclass(frozen=True)
+class SimulationData:
+    """A simulated motion, as needed for the motion recording and the plots.
+
+    times (n,) s; poses (n, 4, 4) body -> inertial; velocities (n, 6) Omega = (omega rad/s, v m/s)
+    in body axes; energy (n,) J; impulse (n, 6) inertial impulse or None; joint_names, q, qdot,
+    torques ((n, k) each) for internal actuators or None; com (n, 3) m or None;
+    vertices/faces of the hull or None.
+    """
+
+    times: np.ndarray
+    poses: np.ndarray
+    velocities: np.ndarray
+    energy: np.ndarray
+    impulse: np.ndarray | None = None
+    joint_names: tuple = ()
+    q: np.ndarray | None = None
+    qdot: np.ndarray | None = None
+    torques: np.ndarray | None = None
+    com: np.ndarray | None = None
+    vertices: np.ndarray | None = None
+    faces: np.ndarray | None = None
+
+    def __post_init__(self):
+        t = np.asarray(self.times, dtype=float).reshape(-1)
+        n = t.size
+        if n < 1 or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
+            raise VizError("The simulation times must be a non-empty, finite, non-decreasing array (s).")
+        for name, shape in (("poses", (n, 4, 4)), ("velocities", (n, 6)), ("energy", (n,)),
+                            ("impulse", (n, 6)), ("com", (n, 3))):
+            a = getattr(self, name)
+            if a is None:
+                continue
+            a = np.asarray(a, dtype=float)
+            if a.shape != shape:
+                raise VizError(f"Expected simulation `{name}` of shape {shape} (one row per time), got {a.shape}.")
+            object.__setattr__(self, name, a)
+        object.__setattr__(self, "times", t)
+        names = tuple(str(x) for x in (self.joint_names if self.joint_names is not None else ()))
+        object.__setattr__(self, "joint_names", names)
+        for name in ("q", "qdot", "torques"):
+            a = getattr(self, name)
+            if a is None:
+                continue
+            a = np.asarray(a, dtype=float)
+            if a.ndim == 1:
+                a = a[:, None]
+            if a.shape[0] != n or (names and a.shape[1] != len(names)):
+                raise VizError(f"Expected `{name}` of shape ({n}, {len(names)}), one column per joint, got {a.shape}.")
+            object.__setattr__(self, name, a if a.shape[1] else None)
+        if (self.vertices is None) != (self.faces is None):
+            raise VizError("Give both hull vertices and faces, or neither.")
+
+    @property
+    def n_joints(self) -> int:
+        for a in (self.q, self.torques, self.qdot):
+            if a is not None:
+                return a.shape[1]
+        return 0
+
+    def joint_label(self, k: int) -> str:
+        return self.joint_names[k] if k < len(self.joint_names) else f"joint{k}"
+
+    @classmethod
+    def from_result(cls, result, hull=None) -> SimulationData:
+        """From a `kirchhoff.integrators.Trajectory`, a `kirchhoff.vehicle_sim.VehicleRun`, or a mapping of arrays."""
+        if isinstance(result, SimulationData):
+            data = result
+        elif hasattr(result, "keys"):
+            data = cls.from_arrays(result)
+        else:
+            data = cls.from_arrays({k: getattr(result, k) for k in _SIM_ATTRS if hasattr(result, k)})
+        if hull is not None:
+            v, f = _mesh_of(hull)
+            data = cls(data.times, data.poses, data.velocities, data.energy, data.impulse, data.joint_names,
+                       data.q, data.qdot, data.torques, data.com, v, f)
+        return data
+
+    @classmethod
+    def from_arrays(cls, a) -> SimulationData:
+        """From NPZ-style arrays (``kbem simulate --out``): times, poses, velocities or Omega, energy, ..."""
+        missing = [k for k in ("times", "poses") if k not in a]
+        vel = "velocities" if "velocities" in a else ("Omega" if "Omega" in a else None)
+        if missing or vel is None or "energy" not in a:
+            lacks = missing + ([] if vel else ["velocities (or Omega)"]) + ([] if "energy" in a else ["energy"])
+            raise VizError(f"Not a simulation file: it lacks {', '.join(lacks)}. Write one with "
+                           "`kbem simulate ... --out run.npz`.")
+        impulse = a["inertial_impulse"] if "inertial_impulse" in a else (a["impulse"] if "impulse" in a else None)
+        names = tuple(np.asarray(a["joint_names"]).reshape(-1).tolist()) if "joint_names" in a else ()
+        verts = next((a[k] for k in ("hull_vertices", "vertices") if k in a), None)
+        faces = next((a[k] for k in ("hull_faces", "faces") if k in a), None)
+        get = (lambda k: a[k] if k in a else None)
+        return cls(a["times"], a["poses"], a[vel], a["energy"], impulse, names, get("q"), get("qdot"),
+                   get("torques"), get("com"), verts, faces)
+
+
+_SIM_ATTRS = ("times", "poses", "velocities", "Omega", "energy", "inertial_impulse", "impulse", "joint_names",
+              "q", "qdot", "torques", "com")
+
+
+def _mesh_of(hull):
+    if hasattr(hull, "vertices") and hasattr(hull, "faces"):
+        return np.asarray(hull.vertices, dtype=float), np.asarray(hull.faces)
+    try:
+        v, f = hull
+    except (TypeError, ValueError):
+        raise VizError(f"Expected a Hull or a (vertices, faces) pair, got {type(hull).__name__}.") from None
+    return np.asarray(v, dtype=float), np.asarray(f)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _colors(values, cmap="coolwarm", symmetric=True):
+    """(m,) values -> (m, 3) uint8 colours and the (lo, hi) range of the colour scale."""
+    import matplotlib
+
+    vals = np.asarray(values, dtype=float)
+    if symmetric:
+        hi = float(np.abs(vals).max()) or 1.0
+        lo = -hi
+    else:
+        lo, hi = float(vals.min()), float(vals.max())
+        if hi <= lo:
+            hi = lo + 1.0
+    rgba = matplotlib.colormaps[cmap]((vals - lo) / (hi - lo))
+    return np.round(rgba[:, :3] * 255).astype(np.uint8), (lo, hi)
+
+
+def _face_colored_mesh(rr, vertices, faces, face_values, **color_args):
+    """Mesh3D with one colour per face: each face gets its own three vertices (3 N in all)."""
+    tri = vertices[faces].reshape(-1, 3)
+    normals = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    colors, rng = _colors(face_values, **color_args)
+    mesh = rr.Mesh3D(
+        vertex_positions=tri,
+        triangle_indices=np.arange(tri.shape[0], dtype=np.uint32).reshape(-1, 3),
+        vertex_normals=np.repeat(normals, 3, axis=0),
+        vertex_colors=np.repeat(colors, 3, axis=0),
+    )
+    return mesh, rng
+
+
+def _new_recording(rr):
+    return rr.RecordingStream(APPLICATION_ID, recording_id=str(uuid.uuid4()))
+
+
+def _motion(motion) -> np.ndarray:
+    if motion is None:
+        return np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+    w = np.asarray(motion, dtype=float).reshape(-1)
+    if w.shape != (6,) or not np.all(np.isfinite(w)) or not np.any(w):
+        raise VizError(f"The motion must be six finite numbers, not all zero: wx, wy, wz (rad/s), vx, vy, vz (m/s); "
+                       f"got {motion!r}.")
+    return w
+
+
+def _plane_axes(vertices, v):
+    """Two orthonormal in-plane directions: the direction of v (or the longest hull axis) and
+    the longest hull extent perpendicular to it."""
+    extent = np.ptp(vertices, axis=0)
+    e1 = v / np.linalg.norm(v) if np.linalg.norm(v) > 0 else np.eye(3)[int(np.argmax(extent))]
+    best = None
+    for axis in np.argsort(-extent):
+        c = np.eye(3)[axis] - np.eye(3)[axis] @ e1 * e1
+        if np.linalg.norm(c) > 1e-6:
+            best = c / np.linalg.norm(c)
+            break
+    return e1, best
+
+
+def _inside(flow_unit, points):
+    """True where points are inside the closed hull: the double layer of phi = 1 is -1 inside, 0 outside."""
+    return flow_unit.potential(points) < -0.5
+
+
+def streamlines(vertices, faces, potentials, motion, seeds, *, steps=200, length=None, point=(0.0, 0.0, 0.0)):
+    """Streamlines of the flow relative to the body, ``u_rel = grad phi - (v + omega x r)`` (body frame).
+
+    RK4 with ``steps`` fixed steps of ``dt = length / (steps |v|)`` (s) from each seed (S, 3), m; a
+    line stops when it comes within one panel radius of a panel centroid (at the hull) or leaves the
+    box of 4 hull sizes around the hull. ``length`` (m) defaults to 3 hull sizes. Returns a list of
+    (k_i, 3) arrays (k_i >= 1 points each).
+    """
+    from scipy.spatial import cKDTree
+
+    from bem.field import FlowField, motion_potential, neumann_data
+
+    w = _motion(motion)
+    v = np.asarray(vertices, dtype=float)
+    size = float(np.ptp(v, axis=0).max())
+    speed = float(np.linalg.norm(w[3:])) or float(np.linalg.norm(w[:3]) * size) or 1.0
+    length = 3.0 * size if length is None else float(length)
+    dt = length / (steps * speed)
+    o = np.asarray(point, dtype=float)
+    nd = neumann_data(v, faces, o)
+    flow = FlowField(v, faces, motion_potential(potentials, w), nd @ w)
+    tree = cKDTree(flow.centroids)
+    stop_distance = float(flow.panel_radius.max())
+    centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+
+    def rel(x):
+        return flow.velocity(x) - (w[3:] + np.cross(w[:3], x - o))
+
+    x = np.array(seeds, dtype=float).reshape(-1, 3)
+    lines = [[p.copy()] for p in x]
+    active = np.ones(len(x), dtype=bool)
+    active &= tree.query(x)[0] > stop_distance
+    for _ in range(steps):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        p = x[idx]
+        k1 = rel(p)
+        # an RK stage that would land at the hull ends the line there (no evaluation on the surface)
+        stage = p + 0.5 * dt * k1
+        ok = tree.query(stage)[0] > stop_distance
+        k2 = np.zeros_like(p)
+        k3 = np.zeros_like(p)
+        k4 = np.zeros_like(p)
+        if ok.any():
+            k2[ok] = rel(stage[ok])
+            s3 = p + 0.5 * dt * k2
+            ok &= tree.query(s3)[0] > stop_distance
+        if ok.any():
+            k3[ok] = rel((p + 0.5 * dt * k2)[ok])
+            s4 = p + dt * k3
+            ok &= tree.query(s4)[0] > stop_distance
+        if ok.any():
+            k4[ok] = rel((p + dt * k3)[ok])
+        new = p + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        ok &= tree.query(new)[0] > stop_distance
+        ok &= np.all(np.abs(new - centre) < 4.0 * size, axis=1)
+        for i, good, q in zip(idx, ok, new):
+            if good:
+                lines[i].append(q)
+        x[idx[ok]] = new[ok]
+        active[idx[~ok]] = False
+    return [np.array(line) for line in lines]
+
+
+def _upstream_seeds(vertices, v, e2, n_lines):
+    """Seeds upstream of the hull: a grid on the plane 1.5 hull sizes AHEAD of the body along v (the
+    fluid comes from there relative to the body), spanning 1.2 hull sizes along e2 and e1 x e2."""
+    size = float(np.ptp(vertices, axis=0).max())
+    centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+    e1 = v / np.linalg.norm(v)
+    e3 = np.cross(e1, e2)
+    half = 0.6 * size
+    rows = max(1, int(round(np.sqrt(n_lines))))
+    cols = max(1, n_lines // rows)
+    a = np.linspace(-half, half, cols)
+    b = np.linspace(-half, half, rows) if rows > 1 else np.zeros(1)
+    A, B = np.meshgrid(a, b)
+    return centre + 1.5 * size * e1 + A.ravel()[:, None] * e2 + B.ravel()[:, None] * e3
+
+
+# ----------------------------------------------------------------------------- recordings
+
+
+def flow_recording_bytes(solved: SolvedHull, motion=None, *, grid=24, n_streamlines=36, steps=160) -> bytes:
+    """The flow recording of a solved hull (entities in the module docstring) as .rrd bytes.
+
+    motion: Omega = (wx, wy, wz rad/s, vx, vy, vz m/s) for the pressure, velocity field and
+    streamlines; default a unit surge (0, 0, 0, 1, 0, 0). grid: arrows per side of the plane grid;
+    n_streamlines: number of seeds; steps: RK4 steps per streamline.
+    """
+    import rerun as rr
+
+    from bem.field import FlowField, motion_potential, neumann_data, surface_pressure
+
+    w = _motion(motion)
+    v, f = solved.vertices, solved.faces
+    rec = _new_recording(rr)
+    stream = rec.binary_stream()
+    rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    size = float(np.ptp(v, axis=0).max())
+    extent = np.ptp(v, axis=0)
+    ranges = []
+    for i, (name, unit) in enumerate(zip(MODE_NAMES, _MODE_UNITS)):
+        mesh, (lo, hi) = _face_colored_mesh(rr, v, f, solved.potentials[:, i])
+        entity = f"hull/phi/{name}"
+        offset = np.array([(i % 3) * 1.4 * extent[0], 0.0, -(i // 3) * 1.4 * extent[2] - 1.4 * extent[2]]) \
+            if extent[0] > 0 else np.zeros(3)
+        rec.log(entity, rr.Transform3D(translation=offset), static=True)
+        rec.log(entity, mesh, static=True)
+        pmin, pmax = float(solved.potentials[:, i].min()), float(solved.potentials[:, i].max())
+        text = f"phi_{name}: {pmin:.4g} .. {pmax:.4g} {unit}; colour scale {lo:.4g} .. {hi:.4g} (coolwarm)"
+        rec.log(f"{entity}/range", rr.TextDocument(text), static=True)
+        ranges.append(text)
+
+    nd = neumann_data(v, f, solved.point)
+    pressure = surface_pressure(v, f, solved.potentials, w, point=solved.point, rho=solved.rho)
+    mesh, (lo, hi) = _face_colored_mesh(rr, v, f, pressure)
+    rec.log("motion/pressure", mesh, static=True)
+    p_text = (f"p - p_inf for the steady motion Omega = {w.tolist()} (rad/s, m/s), rho = {solved.rho:g} kg/m^3: "
+              f"{pressure.min():.4g} .. {pressure.max():.4g} Pa; colour scale {lo:.4g} .. {hi:.4g} Pa (coolwarm)")
+    rec.log("motion/pressure/range", rr.TextDocument(p_text), static=True)
+
+    # velocity field on a plane through the hull centre
+    flow = FlowField(v, f, motion_potential(solved.potentials, w), nd @ w)
+    unit = FlowField(v, f, np.ones(len(f)), np.zeros(len(f)))
+    centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    e1, e2 = _plane_axes(v, w[3:])
+    s = np.linspace(-1.0, 1.0, grid) * size
+    S1, S2 = np.meshgrid(s, s)
+    pts = centre + S1.ravel()[:, None] * e1 + S2.ravel()[:, None] * e2
+    radius = float(flow.panel_radius.max())
+    from scipy.spatial import cKDTree
+
+    keep = cKDTree(flow.centroids).query(pts)[0] > 2.0 * radius
+    keep[keep] = ~_inside(unit, pts[keep])
+    pts = pts[keep]
+    vel = flow.velocity(pts) if len(pts) else np.zeros((0, 3))
+    vmax = float(np.linalg.norm(vel, axis=1).max()) if len(vel) else 0.0
+    spacing = s[1] - s[0]
+    scale = 0.9 * spacing / vmax if vmax > 0 else 1.0
+    speed = np.linalg.norm(vel, axis=1)
+    colors, _ = _colors(speed, cmap="viridis", symmetric=False) if len(vel) else (np.zeros((0, 3), np.uint8), None)
+    rec.log("motion/velocity", rr.Arrows3D(origins=pts, vectors=vel * scale, colors=colors), static=True)
+    rec.log("motion/velocity/scale", rr.TextDocument(
+        f"fluid velocity grad phi (absolute, body axes) at {len(pts)} points of the plane through {centre.tolist()} "
+        f"spanned by {e1.round(6).tolist()} and {e2.round(6).tolist()}; arrows are velocity x {scale:.4g} s "
+        f"(max |u| = {vmax:.4g} m/s)"), static=True)
+
+    if np.linalg.norm(w[3:]) > 0:
+        seeds = _upstream_seeds(v, w[3:], e2, n_streamlines)
+        lines = streamlines(v, f, solved.potentials, w, seeds, steps=steps, point=solved.point)
+        rec.log("motion/streamlines", rr.LineStrips3D(lines, radii=0.003 * size), static=True)
+        rec.log("motion/seeds", rr.Points3D(seeds, radii=0.01 * size), static=True)
+    info = ["# kirchhoff-bem flow", f"rho = {solved.rho:g} kg/m^3, point O = {solved.point.tolist()} m, "
+            f"{len(f)} panels", f"motion Omega = {w.tolist()} (omega rad/s, v m/s)", "", *ranges, p_text]
+    if solved.matrix is not None:
+        info += ["", "fluid tensor JJ_f (seed order omega, v; kg m^2, kg m, kg):", "```",
+                 np.array2string(solved.matrix, precision=6, max_line_width=200), "```"]
+    rec.log("info", rr.TextDocument("\n\n".join(info), media_type=rr.MediaType.MARKDOWN), static=True)
+    return stream.read()
+
+
+def simulation_recording_bytes(sim: SimulationData) -> bytes:
+    """The motion recording of a simulation (entities in the module docstring) as .rrd bytes."""
+    import rerun as rr
+
+    rec = _new_recording(rr)
+    stream = rec.binary_stream()
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    t = rr.TimeColumn("time", duration=sim.times)
+    R = sim.poses[:, :3, :3]
+    b = sim.poses[:, :3, 3]
+    rec.send_columns("world/vehicle", indexes=[t], columns=rr.Transform3D.columns(translation=b, mat3x3=R))
+    size = float(np.ptp(sim.vertices, axis=0).max()) if sim.vertices is not None else \
+        max(float(np.ptp(b, axis=0).max()) * 0.1, 1.0)
+    if sim.vertices is not None:
+        rec.log("world/vehicle/hull", rr.Mesh3D(vertex_positions=sim.vertices,
+                                                triangle_indices=np.asarray(sim.faces, dtype=np.uint32),
+                                                albedo_factor=[180, 180, 200, 255]), static=True)
+    rec.log("world/vehicle/axes", rr.Arrows3D(origins=np.zeros((3, 3)), vectors=0.6 * size * np.eye(3),
+                                              colors=[[230, 40, 40], [40, 200, 40], [40, 80, 230]],
+                                              labels=["x", "y", "z"]), static=True)
+    rec.log("world/trajectory", rr.LineStrips3D([b], radii=0.01 * size), static=True)
+    if sim.com is not None:
+        rec.log("world/com", rr.LineStrips3D([sim.com], radii=0.006 * size, colors=[[240, 160, 20]]), static=True)
+
+    def series(entity, values, label):
+        rec.log(entity, rr.SeriesLines(names=label), static=True)
+        rec.send_columns(entity, indexes=[t], columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
+
+    for k, axis in enumerate("xyz"):
+        series(f"series/omega/{axis}", sim.velocities[:, k], f"omega_{axis} (rad/s)")
+        series(f"series/v/{axis}", sim.velocities[:, 3 + k], f"v_{axis} (m/s)")
+    series("series/energy", sim.energy, "kinetic energy T (J)")
+    if sim.impulse is not None:
+        for k, name in enumerate(("Lx", "Ly", "Lz", "Px", "Py", "Pz")):
+            unit = "kg m^2/s" if k < 3 else "kg m/s"
+            series(f"series/impulse/{name}", sim.impulse[:, k], f"inertial impulse {name} ({unit})")
+    for j in range(sim.n_joints):
+        label = sim.joint_label(j)
+        for what, arr, unit in (("q", sim.q, "rad or m"), ("qdot", sim.qdot, "rad/s or m/s"),
+                                ("torque", sim.torques, "N m or N")):
+            if arr is not None:
+                series(f"series/joints/{label}/{what}", arr[:, j], f"{label} {what} ({unit})")
+    return stream.read()
+
+
+def record_added_mass(result, hull, path, motion=None, *, spawn=False, **options) -> Path:
+    """Write the flow recording of a solved hull to ``path`` (.rrd), atomically; returns the path.
+
+    result: a `bem.AddedMassResult` (or a `SolvedHull`, then ``hull`` may be None); hull: the Hull
+    or (vertices, faces) it was solved on; motion: Omega (6,) for pressure/flow/streamlines
+    (default unit surge); options: ``grid``, ``n_streamlines``, ``steps`` of `flow_recording_bytes`.
+    """
+    solved = result if isinstance(result, SolvedHull) else SolvedHull.from_result(result, hull)
+    if spawn:
+        _require_display()
+    out = write_atomic(path, flow_recording_bytes(solved, motion, **options))
+    if spawn:
+        spawn_viewer(out)
+    return out
+
+
+def record_simulation(result, path, hull=None, *, spawn=False) -> Path:
+    """Write the motion recording of a simulation result to ``path`` (.rrd), atomically; returns the path.
+
+    result: a `Trajectory`, a `VehicleRun`, a `SimulationData` or NPZ-style arrays; hull: the Hull
+    or (vertices, faces) to draw moving (optional).
+    """
+    sim = SimulationData.from_result(result, hull)
+    if spawn:
+        _require_display()
+    out = write_atomic(path, simulation_recording_bytes(sim))
+    if spawn:
+        spawn_viewer(out)
+    return out
+
+
+def display_available() -> bool:
+    """True if a graphical viewer can open here (a desktop OS, or DISPLAY / WAYLAND_DISPLAY set)."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _require_display():
+    if not display_available():
+        raise VizError("Cannot start the rerun viewer: no display (DISPLAY/WAYLAND_DISPLAY unset). Leave out "
+                       "--spawn and open the .rrd file later with `rerun FILE` on a machine with a screen.")
+
+
+def spawn_viewer(path) -> subprocess.Popen:
+    """Open ``path`` in the rerun viewer (a separate process; this call does not wait)."""
+    _require_display()
+    return subprocess.Popen([sys.executable, "-m", "rerun", str(path)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)

@@ -1,0 +1,252 @@
+"""Rerun recordings, PNG plots and `kbem view`, from real solver and simulator output.
+
+Recordings are read back with rerun's own reader (rerun.chunk.RrdReader, rerun-sdk 0.41) and
+checked for entity paths, counts and values; the flow arrows against the exact dipole flow.
+"""
+
+import re
+
+import numpy as np
+import pytest
+import trimesh
+
+import bem
+from kirchhoff.inertia import SpatialInertia
+from pipelines import plots
+from pipelines.cli import main
+from pipelines.io import save_npz_atomic
+from pipelines.viz_rerun import MODE_NAMES, SolvedHull, VizError, record_added_mass, record_simulation
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+RHO = 1000.0
+
+
+def read_rrd(path):
+    """{entity path: {column: [row values...]}} of a .rrd file (None where a row lacks a column),
+    the rows of timed entities sorted by time (static rows first)."""
+    from rerun.chunk import RrdReader
+
+    per_entity = {}
+    for chunk in RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        names = [n for n in batch.schema.names if n != "rerun.controls.RowId"]
+        columns = {n: batch.column(n).to_pylist() for n in names}
+        per_entity.setdefault(chunk.entity_path, []).extend(
+            {n: columns[n][k] for n in names} for k in range(batch.num_rows))
+    rows = {}
+    for entity, records in per_entity.items():
+        def key(r):
+            t = r.get("time")
+            return -np.inf if t is None else (t.total_seconds() if hasattr(t, "total_seconds") else t)
+        records.sort(key=key)
+        names = sorted({n for r in records for n in r})
+        rows[entity] = {n: [r.get(n) for r in records] for n in names}
+    return rows
+
+
+def text_of(rows, entity):
+    (value,) = [v for v in rows[entity]["TextDocument:text"] if v is not None]
+    return value[0]
+
+
+def seconds(values):
+    return np.array([t.total_seconds() if hasattr(t, "total_seconds") else t * 1e-9 for t in values])
+
+
+def rgb(packed):
+    """rerun packs colours as 0xRRGGBBAA."""
+    p = np.asarray(packed, dtype=np.uint64)
+    return np.stack([(p >> 24) & 255, (p >> 16) & 255, (p >> 8) & 255], axis=1).astype(int)
+
+
+@pytest.fixture(scope="module")
+def sphere_solution():
+    m = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    return v, f, bem.added_mass((v, f), rho=RHO)
+
+
+@pytest.fixture(scope="module")
+def rotor_run():
+    from kirchhoff.actuators import Constant
+    from kirchhoff.vehicle import InternalBody, Joint, Vehicle
+    from kirchhoff.vehicle_sim import simulate
+
+    hull = SpatialInertia.rigid_body(10.0, (0, 0, 0), np.diag([4.0, 4.0, 7.0]))
+    fluid = SpatialInertia.from_blocks(np.diag([0.5, 0.5, 0.0]), np.zeros((3, 3)), np.diag([3.0, 3.0, 1.0]))
+    rotor = InternalBody("rotor", Joint("revolute", (0, 0, 1)), SpatialInertia.rigid_body(1.0, (0, 0, 0), np.diag([0.3, 0.3, 1.5])))
+    vehicle = Vehicle(hull, fluid, (rotor,))
+    return simulate(vehicle, [Constant("rotor", 0.8)], duration=1.0, dt=0.01, Omega0=[0.0, 0.0, 0.0, 0.5, 0.1, 0.0])
+
+
+def test_flow_recording_entities_counts_and_values(sphere_solution, tmp_path):
+    v, f, result = sphere_solution
+    motion = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+    path = record_added_mass(result, (v, f), tmp_path / "flow.rrd", motion, grid=10, n_streamlines=9, steps=60)
+    rows = read_rrd(path)
+    for name in MODE_NAMES:
+        mesh = rows[f"/hull/phi/{name}"]
+        (positions,) = [p for p in mesh["Mesh3D:vertex_positions"] if p is not None]
+        (indices,) = [p for p in mesh["Mesh3D:triangle_indices"] if p is not None]
+        assert len(positions) == 3 * len(f) and len(indices) == len(f)  # one colour per face: duplicated vertices
+        text = text_of(rows, f"/hull/phi/{name}/range")
+        assert ("m^2 per rad/s" if name.startswith("omega") else "m per m/s") in text
+    # surge mode v_x: phi = -(1/2) n_x on the unit sphere: the front (x > 0) is blue, the back red
+    (colors,) = [c for c in rows["/hull/phi/v_x"]["Mesh3D:vertex_colors"] if c is not None]
+    face_rgb = rgb(colors)[::3]
+    cx = v[f].mean(axis=1)[:, 0]
+    front, back = face_rgb[np.argmax(cx)], face_rgb[np.argmin(cx)]
+    assert front[2] > front[0] + 60 and back[0] > back[2] + 60
+    text = text_of(rows, "/hull/phi/v_x/range")
+    lo, hi = (float(x) for x in re.search(r"phi_v_x: (\S+) \.\. (\S+) m per", text).groups())
+    assert lo == pytest.approx(-0.5, rel=0.03) and hi == pytest.approx(0.5, rel=0.03)
+    # pressure: stagnation p - p_inf = rho U^2 / 2 = 500 Pa at the nose, -5/8 rho U^2 at the equator
+    p_text = text_of(rows, "/motion/pressure/range")
+    p_lo, p_hi = (float(x) for x in re.search(r"kg/m\^3: (\S+) \.\. (\S+) Pa", p_text).groups())
+    # (320 panels, h = 0.3 a: no centroid sits exactly at the nose, and the surface gradient is O(h))
+    assert p_hi == pytest.approx(500.0, rel=0.12) and p_lo == pytest.approx(-625.0, rel=0.12)
+    # velocity arrows: outside the sphere, and parallel to the exact dipole flow with one scale
+    arrows = rows["/motion/velocity"]
+    origins = np.array(arrows["Arrows3D:origins"][0])
+    vectors = np.array(arrows["Arrows3D:vectors"][0])
+    assert 40 < len(origins) < 100 and np.linalg.norm(origins, axis=1).min() > 1.0
+    r = np.linalg.norm(origins, axis=1)[:, None]
+    exact = -0.5 * (motion[3:] / r ** 3 - 3.0 * (origins @ motion[3:])[:, None] * origins / r ** 5)
+    scale = np.sum(vectors * exact) / np.sum(exact * exact)
+    assert scale > 0
+    assert np.abs(vectors / scale - exact).max() < 0.05 * np.abs(exact).max()
+    # streamlines of the relative flow: one per seed, start at the seed, never inside, carried downstream
+    strips = rows["/motion/streamlines"]["LineStrips3D:strips"][0]
+    seeds = np.array(rows["/motion/seeds"]["Points3D:positions"][0])
+    assert len(strips) == len(seeds) == 9
+    for strip, seed in zip(strips, seeds):
+        s = np.array(strip)
+        assert np.allclose(s[0], seed, atol=1e-6)
+        assert len(s) > 10 and np.linalg.norm(s, axis=1).min() > 1.0
+        assert s[-1, 0] < s[0, 0] - 1.0  # relative to a body moving along +x the fluid streams towards -x
+    assert "fluid tensor" in text_of(rows, "/info")
+
+
+def test_simulation_recording_of_an_internally_actuated_vehicle(rotor_run, tmp_path):
+    mesh = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
+    path = record_simulation(rotor_run, tmp_path / "run.rrd", hull=(mesh.vertices, mesh.faces))
+    rows = read_rrd(path)
+    n = len(rotor_run.times)
+    tf = rows["/world/vehicle"]
+    assert len(tf["Transform3D:translation"]) == n
+    np.testing.assert_allclose(seconds(tf["time"]), rotor_run.times, atol=1e-9)
+    translations = np.array([row[0] for row in tf["Transform3D:translation"]])
+    np.testing.assert_allclose(translations, rotor_run.poses[:, :3, 3], rtol=1e-6, atol=1e-6)
+    assert len(rows["/world/vehicle/hull"]["Mesh3D:vertex_positions"][0]) == len(mesh.vertices)
+    assert len(rows["/world/vehicle/axes"]["Arrows3D:vectors"][0]) == 3
+    assert len(rows["/world/trajectory"]["LineStrips3D:strips"][0][0]) == n
+    energy = np.array([row[0] for row in rows["/series/energy"]["Scalars:scalars"] if row is not None])
+    np.testing.assert_allclose(energy, rotor_run.energy, rtol=1e-12)
+    torque = np.array([row[0] for row in rows["/series/joints/rotor/torque"]["Scalars:scalars"] if row is not None])
+    assert torque.shape == (n,) and np.allclose(torque, 0.8)
+    for entity in ("/series/omega/z", "/series/v/x", "/series/impulse/Lz", "/series/joints/rotor/q",
+                   "/series/joints/rotor/qdot"):
+        assert len([r for r in rows[entity]["Scalars:scalars"] if r is not None]) == n, entity
+    wz = np.array([row[0] for row in rows["/series/omega/z"]["Scalars:scalars"] if row is not None])
+    np.testing.assert_allclose(wz, rotor_run.Omega[:, 2], rtol=1e-12, atol=1e-15)
+    assert np.abs(wz[-1]) > 0.01  # the motor spins the hull the other way
+
+
+def test_simulation_recording_of_a_free_kirchhoff_trajectory(tmp_path):
+    from kirchhoff.dynamics import KirchhoffBody
+    from kirchhoff.integrators import simulate
+
+    JJ = SpatialInertia(np.diag([2.0, 3.0, 5.0, 11.0, 13.0, 17.0]))
+    traj = simulate(KirchhoffBody(JJ), [0.3, 0.1, -0.2, 1.0, 0.0, 0.2], t_span=(0.0, 2.0), dt=0.05)
+    rows = read_rrd(record_simulation(traj, tmp_path / "free.rrd"))
+    assert "/world/vehicle/hull" not in rows and "/series/joints" not in " ".join(rows)
+    px = np.array([row[0] for row in rows["/series/impulse/Px"]["Scalars:scalars"] if row is not None])
+    np.testing.assert_allclose(px, traj.inertial_impulse[:, 3], rtol=1e-12)
+    assert np.ptp(px) < 1e-6 * np.abs(px).max()  # conserved, as recorded
+
+
+def test_convergence_plot_from_solver_runs_with_the_exact_sphere(tmp_path):
+    studies = []
+    for s in (1, 2, 3):
+        m = trimesh.creation.icosphere(subdivisions=s, radius=1.0)
+        studies.append((len(m.faces), bem.added_mass((np.asarray(m.vertices), np.asarray(m.faces)), rho=RHO).matrix))
+    exact = np.zeros((6, 6))
+    exact[3:, 3:] = np.eye(3) * RHO * 2.0 / 3.0 * np.pi  # rho V / 2
+    orders = plots.convergence_orders(studies, exact, terms=[(3, 3), (4, 4), (5, 5)])
+    assert all(1.5 < p < 2.7 for p in orders.values()), orders
+    path = plots.plot_convergence(studies, tmp_path / "conv.png", exact, terms=[(3, 3), (4, 4), (5, 5)])
+    data = path.read_bytes()
+    assert data.startswith(PNG_MAGIC) and len(data) > 10_000
+    path = plots.plot_convergence(studies, tmp_path / "conv_self.png")  # against the finest mesh
+    assert path.read_bytes().startswith(PNG_MAGIC)
+    with pytest.raises(plots.PlotError, match="at least two"):
+        plots.plot_convergence(studies[:1], tmp_path / "x.png")
+
+
+def test_simulation_pngs(rotor_run, tmp_path):
+    for fn in (plots.plot_trajectory, plots.plot_time_series, plots.plot_simulation):
+        data = fn(rotor_run, tmp_path / f"{fn.__name__}.png").read_bytes()
+        assert data.startswith(PNG_MAGIC) and len(data) > 10_000, fn.__name__
+
+
+def test_hull_png(sphere_solution, tmp_path):
+    v, f, result = sphere_solution
+    data = plots.plot_hull_values(v, f, result.potentials[:, 3], tmp_path / "phi.png", label="phi_u (m per m/s)").read_bytes()
+    assert data.startswith(PNG_MAGIC) and len(data) > 10_000
+
+
+def _solved_npz(sphere_solution, path):
+    v, f, result = sphere_solution
+    if hasattr(result, "solution_arrays"):
+        arrays = result.solution_arrays((v, f)) if not hasattr(f, "vertices") else result.solution_arrays(f)
+    else:
+        arrays = dict(vertices=v, faces=f, potentials=result.potentials, point=result.point, rho=result.rho,
+                      matrix=result.matrix)
+    return save_npz_atomic(path, **arrays)
+
+
+def test_kbem_view_solved_hull_and_simulation(sphere_solution, rotor_run, tmp_path, capsys):
+    npz = _solved_npz(sphere_solution, tmp_path / "sphere.npz")
+    assert main(["view", str(npz), "--motion", "0,0,0.2,1,0,0", "--png", str(tmp_path / "p.png"),
+                 "--rrd", str(tmp_path / "s.rrd")]) == 0
+    assert (tmp_path / "p.png").read_bytes().startswith(PNG_MAGIC)
+    assert "/motion/streamlines" in read_rrd(tmp_path / "s.rrd")
+    mesh = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
+    run_npz = save_npz_atomic(tmp_path / "run.npz", **rotor_run.as_arrays(), hull_vertices=mesh.vertices,
+                              hull_faces=mesh.faces)
+    assert main(["view", str(run_npz)]) == 0  # default: run.rrd next to it
+    rows = read_rrd(tmp_path / "run.rrd")
+    assert len(rows["/world/vehicle"]["Transform3D:translation"]) == len(rotor_run.times)
+    assert "/world/vehicle/hull" in rows
+    assert main(["view", str(run_npz), "--png", str(tmp_path / "run.png")]) == 0
+    assert (tmp_path / "run.png").read_bytes().startswith(PNG_MAGIC)
+
+
+def test_kbem_view_errors(sphere_solution, tmp_path, capsys, monkeypatch):
+    assert main(["view", str(tmp_path / "missing.npz")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    other = save_npz_atomic(tmp_path / "other.npz", a=np.zeros(3))
+    assert main(["view", str(other)]) == 2
+    assert "neither a solved hull" in capsys.readouterr().err
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    assert main(["view", str(tmp_path / "junk.npz")]) == 2
+    assert "not a readable NPZ" in capsys.readouterr().err
+    npz = _solved_npz(sphere_solution, tmp_path / "sphere.npz")
+    for bad in ("1,2,3", "0,0,0,0,0,0", "a,b,c,d,e,f"):
+        assert main(["view", str(npz), "--motion", bad]) == 2
+        assert "--motion must be six numbers" in capsys.readouterr().err
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["view", str(npz), "--spawn", "--rrd", str(tmp_path / "never.rrd")]) == 2
+    assert "no display" in capsys.readouterr().err and not (tmp_path / "never.rrd").exists()
+    with pytest.raises(VizError, match="shape"):
+        SolvedHull(np.zeros((4, 3)), np.zeros((4, 3), dtype=int), np.zeros((3, 6)), np.zeros(3), RHO)
+
+
+def test_view_help_names_every_option_with_units(capsys):
+    with pytest.raises(SystemExit):
+        main(["view", "--help"])
+    out = capsys.readouterr().out
+    for option in ("--rrd", "--motion", "--png", "--spawn"):
+        assert option in out
+    assert "rad/s" in out and "m/s" in out and "Pa" in out
