@@ -114,6 +114,11 @@ def _ad(s: np.ndarray) -> np.ndarray:
     return out
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors (faster than np.cross for single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rotation by ``angle`` (rad) about the unit ``axis`` (Rodrigues)."""
     K = hat(axis)
@@ -292,6 +297,7 @@ class Vehicle:
     _masses: np.ndarray = field(init=False, repr=False)
     _coms: np.ndarray = field(init=False, repr=False)
     _base_moment: np.ndarray = field(init=False, repr=False)
+    _G_constant: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
         O = _vec3(self.point, "point")
@@ -352,6 +358,13 @@ class Vehicle:
         object.__setattr__(self, "n_joints", len(parts))
         object.__setattr__(self, "total_mass", float(mass_sum + sum(masses)))
         G = self.mass_matrix(np.zeros(self.n_joints))
+        Gc = G.copy()
+        for k, part in enumerate(self._parts):  # keep only what does not depend on q
+            if part.varying:
+                Gc[:6, :6] -= self.body_tensor(k, 0.0)
+                Gc[:6, 6 + k] = Gc[6 + k, :6] = 0.0
+                Gc[6 + k, 6 + k] = 0.0
+        object.__setattr__(self, "_G_constant", Gc)
         for k, name in enumerate(self.joint_names):
             if G[6 + k, 6 + k] <= 1e-12 * max(np.abs(G).max(), 1.0):
                 raise VehicleError(
@@ -457,19 +470,18 @@ class Vehicle:
         Omega = np.asarray(Omega, dtype=float)
         qdot = np.asarray(qdot, dtype=float)
         n = self.n_joints
-        G = np.zeros((6 + n, 6 + n))
-        G[:6, :6] = self._base
+        G = self._G_constant.copy()  # the parts of G(q) that do not vary, then the varying bodies
         rhs = np.zeros(6 + n)
         if n:
             rhs[6:] = tau
         for k, part in enumerate(self._parts):
-            I = self.body_tensor(k, q[k])
-            Is = I @ part.screw
-            G[:6, :6] += I
-            G[:6, 6 + k] = Is
-            G[6 + k, :6] = Is
-            G[6 + k, 6 + k] = part.screw @ Is
             if part.varying:
+                I = self.body_tensor(k, q[k])
+                Is = I @ part.screw
+                G[:6, :6] += I
+                G[:6, 6 + k] = Is
+                G[6 + k, :6] = Is
+                G[6 + k, 6 + k] = part.screw @ Is
                 V = Omega + part.screw * qdot[k]          # body twist, hull frame
                 Im = I - part.frozen
                 dIV = -(part.ad_screw.T @ (Im @ V) + Im @ (part.ad_screw @ V))
@@ -479,8 +491,8 @@ class Vehicle:
         w, u = Omega[:3], Omega[3:]
         pi, p = PO[:3], PO[3:]
         # ad*_Omega P = (w x pi + u x p, w x p), eq. 2.23
-        rhs[:3] -= np.cross(w, pi) + np.cross(u, p)
-        rhs[3:6] -= np.cross(w, p)
+        rhs[:3] -= _cross(w, pi) + _cross(u, p)
+        rhs[3:6] -= _cross(w, p)
         if wrench is not None:
             rhs[:6] += wrench
         xidot = np.linalg.solve(G, rhs)

@@ -32,7 +32,7 @@ from scipy.integrate import solve_ivp
 
 from kirchhoff.actuators import Actuator, VehicleState
 from kirchhoff.se3 import hat, se3_exp
-from kirchhoff.vehicle import Vehicle
+from kirchhoff.vehicle import Vehicle, _cross
 
 __all__ = ["SimulationError", "VehicleRun", "simulate", "METHODS"]
 
@@ -112,7 +112,7 @@ class VehicleRun:
 
 def _bracket(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """[a, b] = ad_a b in se(3): (wa x wb, wa x ub - wb x ua), section 2.1."""
-    return np.concatenate([np.cross(a[:3], b[:3]), np.cross(a[:3], b[3:]) - np.cross(b[:3], a[3:])])
+    return np.concatenate([_cross(a[:3], b[:3]), _cross(a[:3], b[3:]) - _cross(b[:3], a[3:])])
 
 
 def _dexpinv(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -248,7 +248,7 @@ def _rk4(system: _System, g0, x0, duration, dt, every):
         x4 = x + h * f3
         # Last stage at the left limit of t + h: a torque that jumps exactly at a step
         # boundary (pulse edges on the step grid) is then integrated without error.
-        f4 = system.rates(np.nextafter(t + h, -np.inf), g @ se3_exp(u4), x4)
+        f4 = system.rates(np.nextafter((i + 1) * h, -np.inf), g @ se3_exp(u4), x4)
         k4 = _dexpinv(u4, x4[:6])
         g = g @ se3_exp(h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4))
         x = x + h / 6.0 * (f1 + 2 * f2 + 2 * f3 + f4)

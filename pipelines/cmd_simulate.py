@@ -1,0 +1,152 @@
+"""``kbem simulate``: integrate an internally actuated vehicle described by a scenario file."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import logging
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["add_subparser", "run", "summary_table", "plot_run"]
+
+log = logging.getLogger(__name__)
+
+HELP = """Simulate a vehicle with internal rotors, a propeller shell and sliding masses (chapter 6 of
+FOI-R-0537-SE): Kirchhoff's equations for the hull (reduced Euler-Poincare on SE(3)) with Lagrange's
+equations for the joints, the fluid entering through the 6x6 tensors of the scenario file.
+
+SCENARIO is a TOML file (see examples/underwater_screw.toml and pipelines/scenario.py for every
+field); --example underwater-screw runs the built-in vehicle of section 6.3 instead. A table of the
+run (distance, speed, invariants: the inertial impulse and the energy-work balance) is printed; the
+time series go to --out (NPZ) and a figure to --plot (PNG). Outputs are written atomically. The exit
+code is 0 when the run completed, 1 when it diverged, 2 on a bad scenario.
+"""
+
+
+def add_subparser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("simulate", help="simulate an internally actuated vehicle from a scenario file",
+                              description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenario", nargs="?", type=Path, metavar="SCENARIO.toml",
+                   help="scenario file (TOML); omit with --example")
+    p.add_argument("--example", metavar="NAME", help="run a built-in scenario instead of a file: underwater-screw")
+    p.add_argument("--out", type=Path, metavar="RUN.npz",
+                   help="write the time series (s, m, rad, rad/s, m/s, N m, J; hull axes / inertial axes as named "
+                        "in the file's arrays) as NPZ; overrides [output].npz")
+    p.add_argument("--plot", type=Path, metavar="RUN.png",
+                   help="write a PNG: centre-of-mass path (m), joint rates (rad/s), motor torques (N m), energy "
+                        "and motor work (J); overrides [output].plot")
+    p.add_argument("--duration", type=float, metavar="S", help="override [simulation].duration, seconds")
+    p.add_argument("--dt", type=float, metavar="S", help="override [simulation].dt (RK4 step, output spacing), seconds")
+    p.add_argument("--integrator", choices=("rk4", "dop853"),
+                   help="override [simulation].integrator: rk4 = fixed-step Lie-group RK4, dop853 = adaptive reference")
+    p.set_defaults(func=run)
+    return p
+
+
+def summary_table(scenario, result) -> str:
+    """A table a person can read: the run and its invariants."""
+    d = result.com[-1] - result.com[0]
+    sim_time = float(result.times[-1])
+    rows = [
+        ("scenario", scenario.name),
+        ("integrator", f"{result.method}, dt = {result.dt:g} s"),
+        ("status", f"{result.status}: {result.message}"),
+        ("simulated time", f"{sim_time:.6g} s"),
+        ("wall time", f"{result.wall_time:.3g} s ({sim_time / max(result.wall_time, 1e-12):.3g} simulated s per wall s)"),
+        ("centre of mass moved", f"[{d[0]:.6g}, {d[1]:.6g}, {d[2]:.6g}] m, |d| = {np.linalg.norm(d):.6g} m"),
+        ("final speed of O", f"{np.linalg.norm(result.Omega[-1, 3:]):.6g} m/s"),
+        ("energy T(0) -> T(end)", f"{result.energy[0]:.6g} J -> {result.energy[-1]:.6g} J"),
+        ("motor work", f"{result.motor_work[-1]:.6g} J"),
+        ("max |T - T0 - W|", f"{result.energy_balance_error():.3g} J"),
+        ("max |impulse drift|", f"{result.impulse_drift():.3g} (kg m^2/s, kg m/s; inertial frame)"),
+    ]
+    for k, name in enumerate(result.joint_names):
+        unit = "rad" if scenario.vehicle.bodies and _kind(scenario, name) == "revolute" else "m"
+        rows.append((f"joint {name}", f"q = {result.q[-1, k]:.6g} {unit}, qdot = {result.qdot[-1, k]:.6g} {unit}/s"))
+    width = max(len(r[0]) for r in rows)
+    return "\n".join(f"{a:<{width}}  {b}" for a, b in rows)
+
+
+def _kind(scenario, name) -> str:
+    for b in scenario.vehicle.bodies:
+        if b.name == name:
+            return b.joint.kind
+    return "revolute"
+
+
+def plot_run(result, title: str = "") -> bytes:
+    """PNG bytes of a 2x2 figure of the run (matplotlib, Agg backend)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 2, figsize=(11, 8))
+    c = result.com
+    ax[0, 0].plot(c[:, 0], c[:, 1], label="y(x)")
+    ax[0, 0].plot(c[:, 0], c[:, 2], label="z(x)")
+    ax[0, 0].set_xlabel("x (m, inertial)")
+    ax[0, 0].set_ylabel("y, z (m)")
+    ax[0, 0].set_title("centre-of-mass path")
+    ax[0, 0].legend()
+    ax[0, 0].axis("equal")
+    for k, name in enumerate(result.joint_names):
+        ax[0, 1].plot(result.times, result.qdot[:, k], label=name)
+        ax[1, 0].plot(result.times, result.torques[:, k], label=name)
+    ax[0, 1].set_xlabel("t (s)")
+    ax[0, 1].set_ylabel("joint rate (rad/s or m/s)")
+    ax[0, 1].legend(fontsize=8)
+    ax[1, 0].set_xlabel("t (s)")
+    ax[1, 0].set_ylabel("motor torque (N m) / force (N)")
+    ax[1, 0].legend(fontsize=8)
+    ax[1, 1].plot(result.times, result.energy, label="kinetic energy T")
+    ax[1, 1].plot(result.times, result.energy[0] + result.motor_work + result.external_work, "--",
+                  label="T(0) + motor work")
+    ax[1, 1].set_xlabel("t (s)")
+    ax[1, 1].set_ylabel("J")
+    ax[1, 1].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def run(args) -> int:
+    import dataclasses
+
+    from pipelines.io import save_npz_atomic, write_atomic
+    from pipelines.scenario import example_scenario, load_scenario, run_scenario
+
+    if args.scenario is not None and args.example is not None:
+        raise ValueError("Give either a scenario file or --example NAME, not both.")
+    if args.scenario is None and args.example is None:
+        raise ValueError("No scenario given: pass SCENARIO.toml or --example underwater-screw.")
+    scenario = example_scenario(args.example) if args.example else load_scenario(args.scenario)
+    changes = {}
+    for opt, key in (("duration", "duration"), ("dt", "dt"), ("integrator", "integrator")):
+        value = getattr(args, opt)
+        if value is not None:
+            if opt in ("duration", "dt") and not (np.isfinite(value) and value > 0):
+                raise ValueError(f"--{opt} must be a positive number of seconds, got {value}.")
+            changes[key] = value
+    if changes:
+        scenario = dataclasses.replace(scenario, **changes)
+    npz = args.out if args.out is not None else scenario.npz
+    png = args.plot if args.plot is not None else scenario.plot
+    for path in (npz, png):  # fail before a long run, not after it
+        if path is not None and not Path(path).parent.is_dir():
+            raise ValueError(f"Cannot write {path}: folder {Path(path).parent} does not exist.")
+    log.info("simulating %s for %g s", scenario.name, scenario.duration)
+    result = run_scenario(scenario)
+    print(summary_table(scenario, result))
+    if npz is not None:
+        save_npz_atomic(npz, **result.as_arrays())
+        print(f"wrote {npz}")
+    if png is not None:
+        write_atomic(png, plot_run(result, scenario.name))
+        print(f"wrote {png}")
+    return 0 if result.status == "completed" else 1

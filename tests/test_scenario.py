@@ -1,0 +1,204 @@
+"""Scenario files (pipelines.scenario) and `kbem simulate` (pipelines.cmd_simulate)."""
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kirchhoff.vehicle import underwater_screw
+from pipelines.cli import main
+from pipelines.scenario import UNDERWATER_SCREW_TOML, ScenarioError, example_scenario, load_scenario, parse_scenario
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "underwater_screw.toml"
+
+SMALL = """\
+[vehicle]
+name = "small"
+
+[hull.rigid]
+mass = 4.0
+inertia = [1.0, 2.0, 2.0]
+
+[hull.fluid]
+matrix = [[0.2, 0, 0, 0, 0, 0], [0, 0.5, 0, 0, 0, 0.1], [0, 0, 0.5, 0, 0, 0],
+          [0, 0, 0, 1.0, 0, 0], [0, 0, 0, 0, 3.0, 0], [0, 0.1, 0, 0, 0, 3.0]]
+
+[[bodies]]
+name = "rotor"
+joint = "revolute"
+axis = [1.0, 0.0, 0.0]
+[bodies.rigid]
+mass = 1.0
+inertia = [0.5, 0.3, 0.3]
+
+[[bodies]]
+name = "slider"
+joint = "prismatic"
+axis = [1.0, 0.0, 0.0]
+[bodies.rigid]
+J = [[0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.01]]
+D = [[0, 0, 0], [0, 0, 0], [0, 0, 0]]
+M = [[2.0, 0, 0], [0, 2.0, 0], [0, 0, 2.0]]
+
+[[actuators]]
+type = "sine"
+joint = "slider"
+amplitude = 1.0
+frequency = 0.5
+
+[[actuators]]
+type = "step"
+joint = "rotor"
+level = 0.2
+time = 0.5
+
+[initial]
+velocity = [0.1, 0.0, 0.0]
+[initial.qdot]
+rotor = 1.0
+
+[simulation]
+integrator = "rk4"
+duration = 2.0
+dt = 0.01
+output_every = 5
+"""
+
+
+def _line_of(text: str, line: str, after: int = 0) -> int:
+    lines = text.splitlines()
+    for i in range(after, len(lines)):
+        if lines[i].strip().startswith(line):
+            return i + 1
+    raise AssertionError(f"{line!r} not in the text")
+
+
+def test_example_file_is_the_builtin_example_and_the_chapter6_vehicle():
+    assert EXAMPLE.read_text() == UNDERWATER_SCREW_TOML
+    s = load_scenario(EXAMPLE)
+    builtin = example_scenario("underwater-screw")
+    q = np.array([0.3, 1.0, -2.0, 0.5])
+    assert np.allclose(s.vehicle.mass_matrix(q), underwater_screw(reading="consistent").mass_matrix(q), atol=1e-14)
+    assert np.allclose(builtin.vehicle.mass_matrix(q), s.vehicle.mass_matrix(q))
+    assert [type(a).__name__ for a in s.actuators] == ["Pulse", "RollRegulator", "PulseTrain", "Pulse"]
+    assert s.duration == 60.0 and s.dt == 0.01 and s.integrator == "rk4"
+
+
+def test_small_scenario_parses_every_tensor_form_and_initial_state():
+    s = parse_scenario(SMALL, "small.toml")
+    v = s.vehicle
+    assert v.joint_names == ("rotor", "slider")
+    assert np.isclose(v.total_mass, 7.0)
+    assert np.allclose(s.qdot0, [1.0, 0.0]) and np.allclose(s.Omega0, [0, 0, 0, 0.1, 0, 0])
+    G = v.mass_matrix(np.zeros(2))
+    assert np.isclose(G[6, 6], 0.5) and np.isclose(G[7, 7], 2.0)
+    assert np.isclose(G[3, 3], 4.0 + 1.0 + 2.0 + 1.0)  # masses + fluid M_xx
+
+
+@pytest.mark.parametrize("old, new, field, message", [
+    ("duration = 2.0", "", "simulation.duration", "missing; add `duration = <number>`"),
+    ("duration = 2.0", "duration = -1.0", "simulation.duration", "must be > 0, got -1.0"),
+    ('joint = "prismatic"', 'joint = "hinge"', "bodies[1].joint",
+     "unknown joint type 'hinge'; expected one of revolute, prismatic, locked"),
+    ("axis = [1.0, 0.0, 0.0]\n[bodies.rigid]\nJ", 'axis = "x"\n[bodies.rigid]\nJ', "bodies[1].axis",
+     r"expected numbers of shape \(3,\), got 'x'"),
+    ('type = "sine"', 'type = "sawtooth"', "actuators[0].type",
+     "unknown actuator type 'sawtooth'; expected one of constant, step, pulse"),
+    ("joint = \"rotor\"\nlevel", "joint = \"propeller\"\nlevel", "actuators[1].joint",
+     "no movable joint named 'propeller'; the joints are rotor, slider"),
+    ("M = [[2.0, 0, 0], [0, 2.0, 0], [0, 0, 2.0]]", "M = [[2.0, 0, 0], [0, -2.0, 0], [0, 0, 2.0]]",
+     "bodies[1].rigid", "not positive semi-definite"),
+    ("mass = 4.0", 'mass = "heavy"', "hull.rigid.mass", "expected a number, got str 'heavy'"),
+    ("frequency = 0.5", "frequency = 0.5\nfrequncy = 1.0", "actuators[0].frequncy", "unknown field 'frequncy'"),
+    ("level = 0.2", "", "actuators[1].level", "missing; a 'step' actuator needs"),
+    ("rotor = 1.0", "wheel = 1.0", "initial.qdot.wheel", "no movable joint named 'wheel'"),
+    ("dt = 0.01", "dt = 0.3", "simulation.dt", "not a whole number of steps"),
+])
+def test_bad_scenarios_name_field_and_line(old, new, field, message):
+    assert old in SMALL
+    text = SMALL.replace(old, new, 1)
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(text, "bad.toml")
+    msg = str(info.value)
+    m = re.match(r"bad\.toml line (\d+): field (\S+): (.*)", msg, re.S)
+    assert m, msg
+    assert m.group(2) == field
+    assert re.search(message, m.group(3)), msg
+    # the line is that of the offending key, or of its table when the key is missing
+    key = field.split(".")[-1]
+    lines = text.splitlines()
+    line = int(m.group(1))
+    if new and key in new:
+        assert lines[line - 1].strip().startswith(key.split("[")[0]), (line, lines[line - 1])
+    else:
+        assert lines[line - 1].startswith("["), (line, lines[line - 1])
+
+
+def test_toml_syntax_error_has_the_line():
+    text = SMALL.replace("mass = 4.0", "mass = = 4.0")
+    with pytest.raises(ScenarioError, match=rf"bad.toml line {_line_of(text, 'mass = =')}: not valid TOML"):
+        parse_scenario(text, "bad.toml")
+
+
+def test_missing_table_and_non_spd_fluid_tensor():
+    text = SMALL.replace("[simulation]", "[simulatio]")
+    with pytest.raises(ScenarioError, match=rf"line {_line_of(text, '[simulatio]')}: field simulatio: unknown field"):
+        parse_scenario(text, "bad.toml")
+    text = SMALL.replace("[0, 0, 0, 1.0, 0, 0]", "[0, 0, 0, -1.0, 0, 0]")
+    with pytest.raises(ScenarioError, match=rf"line {_line_of(text, '[hull.fluid]')}: field hull.fluid: .*not positive semi-definite"):
+        parse_scenario(text, "bad.toml")
+
+
+def test_tensor_from_stored_added_mass_json(tmp_path):
+    J = np.diag([0.2, 0.5, 0.5])
+    M = np.diag([1.0, 3.0, 3.0])
+    matrix = np.block([[J, np.zeros((3, 3))], [np.zeros((3, 3)), M]])
+    (tmp_path / "hull.json").write_text(json.dumps({"rho": 1025.0, "point": [0, 0, 0], "order": "seed",
+                                                     "matrix": matrix.tolist()}))
+    start = SMALL.index("[hull.fluid]")
+    end = SMALL.index("[[bodies]]")
+    text = SMALL[:start] + '[hull.fluid]\njson = "hull.json"\n\n' + SMALL[end:]
+    (tmp_path / "s.toml").write_text(text)
+    s = load_scenario(tmp_path / "s.toml")
+    assert np.isclose(s.vehicle.mass_matrix(np.zeros(2))[4, 4], 4.0 + 1.0 + 2.0 + 3.0)
+    (tmp_path / "hull.json").write_text(json.dumps({"J": J.tolist()}))
+    with pytest.raises(ScenarioError, match=rf"line {_line_of(text, 'json =')}: field hull.fluid.json: .*not a `kbem added-mass --json` result"):
+        load_scenario(tmp_path / "s.toml")
+
+
+def test_cli_simulate_writes_npz_and_png_and_conserves(tmp_path, capsys):
+    (tmp_path / "s.toml").write_text(SMALL)
+    rc = main(["simulate", str(tmp_path / "s.toml"), "--out", str(tmp_path / "run.npz"),
+               "--plot", str(tmp_path / "run.png")])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "max |impulse drift|" in out and "simulated s per wall s" in out
+    data = np.load(tmp_path / "run.npz")
+    assert data["poses"].shape == (41, 4, 4)
+    assert list(data["joint_names"]) == ["rotor", "slider"]
+    assert np.abs(data["impulse"] - data["impulse"][0]).max() < 1e-10
+    assert np.abs(data["energy"] - data["energy"][0] - data["motor_work"]).max() < 1e-8
+    assert (tmp_path / "run.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_cli_bad_scenario_exit_code_2_and_nothing_written(tmp_path, capsys):
+    text = SMALL.replace('joint = "prismatic"', 'joint = "hinge"')
+    (tmp_path / "s.toml").write_text(text)
+    rc = main(["simulate", str(tmp_path / "s.toml"), "--out", str(tmp_path / "run.npz")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    line = _line_of(text, 'joint = "hinge"')
+    assert f"line {line}: field bodies[1].joint: unknown joint type 'hinge'" in err
+    assert not (tmp_path / "run.npz").exists()
+    assert main(["simulate", "--example", "no-such"]) == 2
+    assert "Unknown example 'no-such'; the built-in examples are underwater-screw" in capsys.readouterr().err
+
+
+def test_cli_builtin_example_propels_forward(tmp_path, capsys):
+    rc = main(["simulate", "--example", "underwater-screw", "--duration", "8", "--out", str(tmp_path / "r.npz")])
+    assert rc == 0
+    d = np.load(tmp_path / "r.npz")
+    assert d["com"][-1, 0] > 0.2
+    assert np.abs(d["com"][:, 1:]).max() < 1e-12  # no steering before t = 10 s: straight
