@@ -36,3 +36,12 @@ __all__ += [
     "KirchhoffRegulator", "fluid_wrench",
     "Linearization", "linearize", "pole_placement", "VelocityController", "SteadyMotion", "steady_motions",
 ]
+from kirchhoff.navigation import (
+    ImuModel, ImuSamples, NavigationResult, ClosedLoopResult, imu_from_trajectory, navigate,
+    simulate_with_navigation,
+)
+
+__all__ += [
+    "ImuModel", "ImuSamples", "NavigationResult", "ClosedLoopResult", "imu_from_trajectory", "navigate",
+    "simulate_with_navigation",
+]
