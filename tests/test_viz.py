@@ -61,9 +61,11 @@ def rgb(packed):
 
 @pytest.fixture(scope="module")
 def sphere_solution():
+    from hulls import validate_hull
+
     m = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
-    v, f = np.asarray(m.vertices), np.asarray(m.faces)
-    return v, f, bem.added_mass((v, f), rho=RHO)
+    hull = validate_hull(np.asarray(m.vertices), np.asarray(m.faces), name="icosphere")
+    return np.asarray(hull.vertices), np.asarray(hull.faces), bem.added_mass(hull, rho=RHO), hull
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +82,7 @@ def rotor_run():
 
 
 def test_flow_recording_entities_counts_and_values(sphere_solution, tmp_path):
-    v, f, result = sphere_solution
+    v, f, result, _ = sphere_solution
     motion = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0])
     path = record_added_mass(result, (v, f), tmp_path / "flow.rrd", motion, grid=10, n_streamlines=9, steps=60)
     rows = read_rrd(path)
@@ -190,15 +192,15 @@ def test_simulation_pngs(rotor_run, tmp_path):
 
 
 def test_hull_png(sphere_solution, tmp_path):
-    v, f, result = sphere_solution
+    v, f, result, _ = sphere_solution
     data = plots.plot_hull_values(v, f, result.potentials[:, 3], tmp_path / "phi.png", label="phi_u (m per m/s)").read_bytes()
     assert data.startswith(PNG_MAGIC) and len(data) > 10_000
 
 
 def _solved_npz(sphere_solution, path):
-    v, f, result = sphere_solution
-    if hasattr(result, "solution_arrays"):
-        arrays = result.solution_arrays((v, f)) if not hasattr(f, "vertices") else result.solution_arrays(f)
+    v, f, result, hull = sphere_solution
+    if hasattr(result, "solution_arrays"):  # what `kbem added-mass --npz` writes
+        arrays = result.solution_arrays(hull)
     else:
         arrays = dict(vertices=v, faces=f, potentials=result.potentials, point=result.point, rho=result.rho,
                       matrix=result.matrix)
