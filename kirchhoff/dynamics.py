@@ -77,6 +77,7 @@ class KirchhoffBody:
     forces: tuple = ()
     _cho: tuple = field(init=False, repr=False)
     _inverse: np.ndarray = field(init=False, repr=False)
+    _force_sum: ForceSum = field(init=False, repr=False)
 
     def __post_init__(self):
         if not isinstance(self.inertia, SpatialInertia):
@@ -91,8 +92,8 @@ class KirchhoffBody:
                 f"KirchhoffBody needs a symmetric positive definite total tensor (rigid body + fluid): {err}"
             ) from None
         forces = tuple(self.forces) if not hasattr(self.forces, "wrench") else (self.forces,)
-        ForceSum(forces)  # validates that each has a wrench method
         object.__setattr__(self, "forces", forces)
+        object.__setattr__(self, "_force_sum", ForceSum(forces))  # validates that each has a wrench method
         JJ = np.ascontiguousarray(0.5 * (self.inertia.matrix + self.inertia.matrix.T))
         cho = scipy.linalg.cho_factor(JJ)
         inv = scipy.linalg.cho_solve(cho, np.eye(6))
@@ -119,11 +120,11 @@ class KirchhoffBody:
     # -- forces ---------------------------------------------------------------------
     def wrench(self, t: float, g, Omega) -> np.ndarray:
         """Sum of the force models' wrenches (moment about O, force), body axes."""
-        return ForceSum(self.forces).wrench(t, _pose(g), _vec6(Omega, "Omega"))
+        return self._force_sum.wrench(t, _pose(g), _vec6(Omega, "Omega"))
 
     def numba_terms(self) -> NumbaTerms | None:
         """The forces in compiled form, or None if one of them is a Python function."""
-        return ForceSum(self.forces).numba_terms()
+        return self._force_sum.numba_terms()
 
     # -- equations of motion --------------------------------------------------------------
     def momentum(self, Omega) -> np.ndarray:
@@ -143,7 +144,7 @@ class KirchhoffBody:
         W = self.wrench(t, g, Omega)
         if extra_wrench is not None:
             W = W + _vec6(extra_wrench, "extra_wrench")
-        return scipy.linalg.cho_solve(self._cho, W - ad_star(Omega) @ (self.matrix @ Omega))
+        return self._inverse @ (W - ad_star(Omega) @ (self.matrix @ Omega))
 
     def momentum_rate(self, t: float, g, P, extra_wrench=None) -> np.ndarray:
         """dP/dt = W - ad*_Omega P with Omega = JJ^-1 P: the momentum form of eq. 2.23."""

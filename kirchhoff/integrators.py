@@ -43,8 +43,8 @@ wrench, inertial constant wrench, gravity/buoyancy, linear and quadratic
 damping, the linear velocity controller) ``"rk4"`` and ``"lie-poisson"`` run
 entirely in numba (> 1e6 RK4 steps/s for a free body). A force model on a
 Python function of time (``TimeInertialWrench``, ``TimeBodyWrench``, the
-Kirchhoff regulator, ...) selects a Python loop with the same scheme, about
-100x slower; ``Trajectory.compiled`` tells which path ran.
+Kirchhoff regulator, ...) selects a Python loop with the same scheme, some
+300x slower (~5e3 steps/s); ``Trajectory.compiled`` tells which path ran.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ import scipy.integrate
 
 from kirchhoff import _kernels as K
 from kirchhoff.dynamics import KirchhoffBody, casimirs, energy, inertial_impulse
-from kirchhoff.se3 import ad, pose, se3_exp
+from kirchhoff.se3 import ad, pose
 
 __all__ = ["Trajectory", "IntegrationError", "simulate", "rkmk4_step", "METHODS"]
 
@@ -215,9 +215,11 @@ def rkmk4_step(body: KirchhoffBody, t: float, g, Omega, h: float, extra_wrench=N
         A = ad(theta)
         return v + 0.5 * A @ v + A @ (A @ v) / 12.0
 
+    f = np.empty((4, 4))
+
     def stage(tau, theta, Om_s):
-        gs = g @ se3_exp(theta)
-        return body.acceleration(t + tau, gs, Om_s, extra_wrench)
+        K.se3_exp(theta, f)
+        return body.acceleration(t + tau, g @ f, Om_s, extra_wrench)
 
     k1 = stage(0.0, np.zeros(6), Om)
     t1 = Om
@@ -234,7 +236,8 @@ def rkmk4_step(body: KirchhoffBody, t: float, g, Omega, h: float, extra_wrench=N
     t4 = dexpinv_neg(th, O4)
     k4 = stage(h, th, O4)
     theta = h / 6.0 * (t1 + 2 * t2 + 2 * t3 + t4)
-    return g @ se3_exp(theta), Om + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    K.se3_exp(theta, f)
+    return g @ f, Om + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def _lie_poisson_step_python(body, t, g, P, h):
