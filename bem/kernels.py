@@ -26,6 +26,8 @@ Layout: every array is C-contiguous float64. ``tri`` is (N, 9): the three
 vertices of panel j are ``tri[j, 0:3], tri[j, 3:6], tri[j, 6:9]``;
 ``normals`` (N, 3) unit normals; ``centroids`` (N, 3); ``radius2`` (N,) the
 squared largest centroid-to-vertex distance (m^2); ``areas`` (N,) m^2;
+``edges`` (N, 12) the outward in-plane unit normals of the three edges
+(edge k from vertex k to k+1) and their lengths (u0, u1, u2, s0, s1, s2);
 ``moments`` (N, 6) the second-moment tensor of each panel about its centroid
 (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) in m^4; ``qpoints`` (N, 9) the three
 Strang-Fix points of each panel.
@@ -51,6 +53,7 @@ __all__ = [
     "FOUR_PI",
     "solid_angle",
     "single_layer_exact",
+    "panel_integrals",
     "single_layer_centroid",
     "single_layer_gauss3",
     "single_layer_quadrupole",
@@ -67,6 +70,21 @@ FOUR_PI = 4.0 * math.pi
 STRANG_FIX_3 = np.array([[2.0 / 3.0, 1.0 / 6.0, 1.0 / 6.0],
                          [1.0 / 6.0, 2.0 / 3.0, 1.0 / 6.0],
                          [1.0 / 6.0, 1.0 / 6.0, 2.0 / 3.0]])
+
+
+@njit(**NJIT)
+def _atan2(num, den):
+    """``atan2(num, den)``; for ``|num| < 0.05 den`` by its Taylor series to t^11.
+
+    The truncation error is below t^13/13, i.e. < 2e-17 relative for
+    |t| < 0.05: the same value as math.atan2 to round-off, at a fraction of
+    the cost (most panel pairs of a large mesh see each other under a tiny angle).
+    """
+    if den > 0.0 and abs(num) < 0.05 * den:
+        t = num / den
+        t2 = t * t
+        return t * (1.0 - t2 * (1.0 / 3.0 - t2 * (0.2 - t2 * (1.0 / 7.0 - t2 * (1.0 / 9.0 - t2 / 11.0)))))
+    return math.atan2(num, den)
 
 
 @njit(**NJIT)
@@ -97,7 +115,65 @@ def solid_angle(x, y, z, tri, normals, areas, j):
            + (ax * bx + ay * by + az * bz) * rc
            + (ax * cx + ay * cy + az * cz) * rb
            + (bx * cx + by * cy + bz * cz) * ra)
-    return 2.0 * math.atan2(num, den)
+    return 2.0 * _atan2(num, den)
+
+
+@njit(**NJIT)
+def panel_integrals(x, y, z, tri, normals, areas, edges, j, is_self):
+    """Solid angle (sr) and single layer (m) of panel j at (x, y, z), both exact, together.
+
+    The solid angle by Van Oosterom & Strackee (1983) eq. (8) (0 on the own
+    panel, ``is_self``, its principal value). The single layer by Newman
+    (1986), J. Eng. Math. 20, eq. (2.8) for a constant source on a flat
+    polygon, which reuses that solid angle and the vertex distances:
+
+        integral 1/|x - y| dS = sum_edges t_e ln((R_a + R_b + s_e)/(R_a + R_b - s_e)) + h Omega,
+
+    edge e from vertex a to b, length s_e, outward in-plane unit normal u_e,
+    ``t_e = (a - x).u_e``, R_a, R_b the distances from x to its end points,
+    ``h = (x - v0).n`` the height above the panel plane and Omega the solid
+    angle of :func:`solid_angle` (so ``h Omega <= 0``: for h > 0, Omega < 0).
+    The logarithm is evaluated as ``log1p(2 s/(R_a + R_b - s))`` (accurate for
+    distant targets too); an edge whose segment passes through x adds nothing
+    (t_e = 0). ``edges[j] = (u_0, u_1, u_2, s_0, s_1, s_2)``, edge k from
+    vertex k to vertex k+1.
+    Returns ``(Omega, integral G dS)`` with G = 1/(4 pi |x - y|).
+    """
+    ax = tri[j, 0] - x
+    ay = tri[j, 1] - y
+    az = tri[j, 2] - z
+    bx = tri[j, 3] - x
+    by = tri[j, 4] - y
+    bz = tri[j, 5] - z
+    cx = tri[j, 6] - x
+    cy = tri[j, 7] - y
+    cz = tri[j, 8] - z
+    ra = math.sqrt(ax * ax + ay * ay + az * az)
+    rb = math.sqrt(bx * bx + by * by + bz * bz)
+    rc = math.sqrt(cx * cx + cy * cy + cz * cz)
+    an = ax * normals[j, 0] + ay * normals[j, 1] + az * normals[j, 2]  # = -h
+    if is_self:
+        omega = 0.0
+    else:
+        den = (ra * rb * rc
+               + (ax * bx + ay * by + az * bz) * rc
+               + (ax * cx + ay * cy + az * cz) * rb
+               + (bx * cx + by * cy + bz * cz) * ra)
+        omega = 2.0 * _atan2(2.0 * areas[j] * an, den)
+    total = -an * omega
+    t = ax * edges[j, 0] + ay * edges[j, 1] + az * edges[j, 2]
+    g = ra + rb - edges[j, 9]
+    if t != 0.0 and g > 0.0:
+        total += t * math.log1p(2.0 * edges[j, 9] / g)
+    t = bx * edges[j, 3] + by * edges[j, 4] + bz * edges[j, 5]
+    g = rb + rc - edges[j, 10]
+    if t != 0.0 and g > 0.0:
+        total += t * math.log1p(2.0 * edges[j, 10] / g)
+    t = cx * edges[j, 6] + cy * edges[j, 7] + cz * edges[j, 8]
+    g = rc + ra - edges[j, 11]
+    if t != 0.0 and g > 0.0:
+        total += t * math.log1p(2.0 * edges[j, 11] / g)
+    return omega, total / FOUR_PI
 
 
 @njit(**NJIT)

@@ -43,9 +43,9 @@ from bem._numba_config import NJIT_PARALLEL
 from bem.kernels import (
     FOUR_PI,
     STRANG_FIX_3,
-    single_layer,
-    single_layer_exact,
+    panel_integrals,
     single_layer_matrix,
+    single_layer_quadrupole,
     solid_angle,
     solid_angle_matrix,
 )
@@ -102,6 +102,7 @@ class PanelGeometry:
     centroids : (N, 3) collocation points
     areas : (N,) m^2
     radius2 : (N,) squared largest centroid-to-vertex distance, m^2
+    edges : (N, 12) outward in-plane unit normals of edges k -> k+1 (9) and their lengths (3), m
     moments : (N, 6) second moments about the centroid (Ixx, Iyy, Izz, Ixy, Ixz, Iyz), m^4
     qpoints : (N, 9) the three Strang-Fix quadrature points of each panel
     """
@@ -111,6 +112,7 @@ class PanelGeometry:
     centroids: np.ndarray
     areas: np.ndarray
     radius2: np.ndarray
+    edges: np.ndarray
     moments: np.ndarray
     qpoints: np.ndarray
 
@@ -165,6 +167,10 @@ class PanelGeometry:
         centroids = (p0 + p1 + p2) / 3.0
         radius2 = np.max(np.stack([((p - centroids) ** 2).sum(axis=1) for p in (p0, p1, p2)]), axis=0)
         corners = np.stack([p0, p1, p2], axis=1)  # (N, 3 vertices, 3 coords)
+        vec = np.roll(corners, -1, axis=1) - corners  # edge k: vertex k -> k+1
+        lengths = np.linalg.norm(vec, axis=2)
+        outward = np.cross(vec / lengths[:, :, None], normals[:, None, :])  # u = l x n
+        edges = np.hstack([outward.reshape(-1, 9), lengths])
         # integral (y - c)(y - c)^T dS = A/12 sum_k d_k d_k^T, d_k = v_k - c (the
         # edge-midpoint rule, exact for quadratics; midpoints - c = -d_k / 2).
         dk = corners - centroids[:, None, :]
@@ -178,6 +184,7 @@ class PanelGeometry:
             centroids=np.ascontiguousarray(centroids),
             areas=np.ascontiguousarray(0.5 * twice_area),
             radius2=np.ascontiguousarray(radius2),
+            edges=np.ascontiguousarray(edges),
             moments=np.ascontiguousarray(moments),
             qpoints=np.ascontiguousarray(qpoints),
         )
@@ -195,35 +202,53 @@ def _check_finite(name: str, a: np.ndarray) -> None:
 
 
 @njit(**NJIT_PARALLEL)
-def _direct_rows(row0, tri, normals, centroids, areas, radius2, moments, neumann, near2,
+def _direct_rows(row0, tri, normals, centroids, areas, radius2, edges, moments, neumann, near2,
                  out_matrix, out_rhs):
     """Rows row0 .. row0 + len(out_matrix) of ``1/2 I - D`` and of ``-S @ neumann``, eq. (*).
 
-    ``D[i, j] = -Omega_j(c_i) / (4 pi)`` (Van Oosterom & Strackee 1983), 0 on
-    the own panel; ``S[i, j]`` by :func:`bem.kernels.single_layer` (exact on
-    the own panel, Wilton et al. 1984). out_matrix (m, N), out_rhs (m, k).
+    ``D[i, j] = -Omega_j(c_i) / (4 pi)`` (Van Oosterom & Strackee 1983, always
+    exact), 0 on the own panel. ``S[i, j]`` exact (Newman 1986, from the same
+    solid angle) on the own panel and for ``|c_i - c_j|^2 < near2 radius2[j]``,
+    else by the second-order multipole expansion. out_matrix (m, N), out_rhs
+    (m, 6), neumann (N, 6); the six accumulators stay in registers.
     """
     m = out_matrix.shape[0]
     n = tri.shape[0]
-    k = neumann.shape[1]
     for ii in prange(m):
         i = row0 + ii
         x = centroids[i, 0]
         y = centroids[i, 1]
         z = centroids[i, 2]
-        acc = np.zeros(k)
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        a4 = 0.0
+        a5 = 0.0
         for j in range(n):
-            if j == i:
-                out_matrix[ii, j] = 0.5
-                s = single_layer_exact(x, y, z, tri, normals, j)
+            dx = centroids[j, 0] - x
+            dy = centroids[j, 1] - y
+            dz = centroids[j, 2] - z
+            r2 = dx * dx + dy * dy + dz * dz
+            if j == i or r2 < near2 * radius2[j]:
+                omega, s = panel_integrals(x, y, z, tri, normals, areas, edges, j, j == i)
             else:
-                out_matrix[ii, j] = solid_angle(x, y, z, tri, normals, areas, j) / FOUR_PI
-                s = single_layer(x, y, z, tri, normals, centroids, areas, radius2, moments, j, False,
-                                 near2)
-            for c in range(k):
-                acc[c] += s * neumann[j, c]
-        for c in range(k):
-            out_rhs[ii, c] = -acc[c]
+                omega = solid_angle(x, y, z, tri, normals, areas, j)
+                s = single_layer_quadrupole(x, y, z, centroids, areas, moments, j)
+            out_matrix[ii, j] = omega / FOUR_PI
+            a0 += s * neumann[j, 0]
+            a1 += s * neumann[j, 1]
+            a2 += s * neumann[j, 2]
+            a3 += s * neumann[j, 3]
+            a4 += s * neumann[j, 4]
+            a5 += s * neumann[j, 5]
+        out_matrix[ii, i] = 0.5
+        out_rhs[ii, 0] = -a0
+        out_rhs[ii, 1] = -a1
+        out_rhs[ii, 2] = -a2
+        out_rhs[ii, 3] = -a3
+        out_rhs[ii, 4] = -a4
+        out_rhs[ii, 5] = -a5
 
 
 def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: QuadratureRule = DEFAULT_RULE,
@@ -233,7 +258,8 @@ def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: Quadratu
     Parameters
     ----------
     geometry : the panels.
-    neumann : (N, k) Neumann data dphi/dn at the centroids, one column per problem.
+    neumann : (N, 6) Neumann data dphi/dn at the centroids, one column per problem
+        (the six radiation problems; pad with zero columns for fewer).
     rule : single-layer quadrature selection (the double layer is exact).
     progress : show a tqdm bar over row blocks.
     block_rows : rows assembled per kernel call (only matters for the progress bar).
@@ -241,13 +267,13 @@ def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: Quadratu
     Returns
     -------
     matrix : (N, N) float64 ``1/2 I - D`` (dimensionless), rows sum to 1 on a closed mesh.
-    rhs : (N, k) float64 ``-S @ neumann`` (units of the Neumann data times m).
+    rhs : (N, 6) float64 ``-S @ neumann`` (units of the Neumann data times m).
     """
     g = geometry
     q = np.ascontiguousarray(neumann, dtype=np.float64)
     n = g.n_panels
-    if q.ndim != 2 or q.shape[0] != n:
-        raise ValueError(f"Expected `neumann` of shape ({n}, k), got {q.shape}.")
+    if q.shape != (n, 6):
+        raise ValueError(f"Expected `neumann` of shape ({n}, 6) (one column per radiation problem), got {q.shape}.")
     matrix = np.empty((n, n))
     rhs = np.empty((n, q.shape[1]))
     near2 = rule.near2
@@ -258,7 +284,7 @@ def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: Quadratu
         starts = tqdm(starts, desc="BEM assembly", unit="block", total=math.ceil(n / block_rows))
     for r0 in starts:
         r1 = min(r0 + block_rows, n)
-        _direct_rows(r0, g.tri, g.normals, g.centroids, g.areas, g.radius2, g.moments, q, near2,
+        _direct_rows(r0, g.tri, g.normals, g.centroids, g.areas, g.radius2, g.edges, g.moments, q, near2,
                      matrix[r0:r1], rhs[r0:r1])
     _check_finite("BEM matrix", matrix)
     _check_finite("BEM right-hand side", rhs)

@@ -158,7 +158,7 @@ def test_double_layer_rows_sum_to_minus_half_on_closed_mesh(rng):
     assert np.abs(D.sum(axis=1) + 0.5).max() < 1e-12
     assert np.all(np.diag(D) == 0.0)
     # The matrix of the direct formulation: rows sum to exactly 1.
-    A, _ = assemble_direct(g, np.ones((g.n_panels, 1)))
+    A, _ = assemble_direct(g, np.ones((g.n_panels, 6)))
     assert np.abs(A.sum(axis=1) - 1.0).max() < 1e-12
 
 
@@ -177,7 +177,7 @@ def test_assembly_matches_dense_quadrature_reference(rng):
     # The whole fused assembly against quadrature only (no closed forms).
     v, f = _rough_sphere(rng, subdivisions=1)
     g = PanelGeometry.from_mesh(v, f)
-    q = rng.normal(size=(g.n_panels, 2))
+    q = rng.normal(size=(g.n_panels, 6))
     A_ref, b_ref, D_ref, S_ref = naive.dense_direct_system(v, f, q, order=12, levels_near=2)
     A, b = assemble_direct(g, q, rule=QuadratureRule(near=np.inf))
     assert np.abs(A - A_ref).max() < 1e-9
@@ -214,3 +214,27 @@ def test_kernel_nan_is_reported_with_cause(geom):
         double_layer_operator(broken)
     with pytest.raises(BemNumericalError, match="overlapping or degenerate panels"):
         assemble_direct(broken, np.ones((broken.n_panels, 6)))
+
+
+def test_fused_panel_integrals_match_wilton_and_quadrature(rng, geom):
+    # The assembly's Newman form (edge logarithms + h Omega) against the
+    # independent Wilton et al. form and the quadrature references.
+    points = _random_points(rng, geom, [0.3, 1.0, 4.0, 30.0], 3)
+    for x in points:
+        omega, s = K.panel_integrals(*x, geom.tri, geom.normals, geom.areas, geom.edges, 0, False)
+        assert omega == pytest.approx(K.solid_angle(*x, geom.tri, geom.normals, geom.areas, 0), rel=1e-13, abs=1e-16)
+        assert s == pytest.approx(K.single_layer_exact(*x, geom.tri, geom.normals, 0), rel=1e-12)
+        assert s == pytest.approx(naive.single_layer_refined(x, *TRI, order=16, levels=4), rel=1e-9)
+    for bary in ([1 / 3, 1 / 3, 1 / 3], [0.05, 0.05, 0.9]):
+        x = np.asarray(bary) @ TRI
+        omega, s = K.panel_integrals(*x, geom.tri, geom.normals, geom.areas, geom.edges, 0, True)
+        assert omega == 0.0
+        assert s == pytest.approx(naive.single_layer_self(x, *TRI), rel=1e-12)
+
+
+def test_series_arctangent_equals_atan2():
+    # The short series is used below |t| = 0.05; it must agree with atan2 to round-off there.
+    t = np.concatenate([np.linspace(-0.0499, 0.0499, 101), [1e-12, -3e-7]])
+    for den in (1.0, 7.5):
+        for tt in t:
+            assert K._atan2(tt * den, den) == pytest.approx(np.arctan2(tt * den, den), rel=5e-16, abs=1e-300)  # 1-2 ulp

@@ -1,0 +1,141 @@
+"""Accuracy, time and memory of bem.added_mass on the sphere and Lamb's (3, 1, 0.5) ellipsoid.
+
+Every case runs in its own child process, so its peak memory (VmHWM of
+/proc/self/status, which sees numpy and numba allocations alike) is its own.
+The child first solves a tiny mesh (numba kernels loaded from the on-disk
+cache) and then times the case: these are warm figures. One extra child runs
+with an empty numba cache directory and reports the cold first call
+(compilation included) separately.
+
+    python benchmarks/bench_added_mass.py            # ~1k, 5k, 14k panels (a few minutes)
+    python benchmarks/bench_added_mass.py --quick    # ~1k panels only (CI smoke run)
+
+Errors are relative to the exact values (sphere: M = rho V/2, J = 0; the
+ellipsoid: Lamb's formulas, kirchhoff.lamb), in percent; for an exact zero
+(the sphere's J) the error is given relative to a^2 M instead. "vol" is the
+relative volume deficit of the mesh (the inscribed polyhedron), the error the
+geometry alone brings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+RHO = 1025.0
+ELLIPSOID = (3.0, 1.0, 0.5)
+
+
+def _status_kb(key: str) -> int:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith(key + ":"):
+                return int(line.split()[1])
+    raise RuntimeError(f"{key} not in /proc/self/status (Linux only)")
+
+
+def _mesh(shape: str, mesher: str, panels: int):
+    if mesher == "hulls":
+        from hulls import generators
+
+        hull = generators.sphere(1.0, panels) if shape == "sphere" else generators.ellipsoid(ELLIPSOID, panels)
+        return np.asarray(hull.vertices), np.asarray(hull.faces)
+    import trimesh  # affine image of an icosphere; `panels` is the subdivision level
+
+    m = trimesh.creation.icosphere(subdivisions=panels)
+    axes = np.ones(3) if shape == "sphere" else np.asarray(ELLIPSOID)
+    return np.asarray(m.vertices) * axes, np.asarray(m.faces)
+
+
+def _exact(shape: str):
+    from kirchhoff.lamb import lamb_ellipsoid
+
+    axes = (1.0, 1.0, 1.0) if shape == "sphere" else ELLIPSOID
+    return np.diag(lamb_ellipsoid(axes, RHO).matrix), float(np.prod(axes)) * 4.0 / 3.0 * np.pi
+
+
+def child(spec: dict) -> dict:
+    import bem
+
+    out = {}
+    if spec.get("cold"):
+        v, f = _mesh("sphere", "ico", 1)
+        t = time.perf_counter()
+        bem.added_mass((v, f), rho=RHO)
+        out["cold_first_call_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        bem.added_mass((v, f), rho=RHO)
+        out["warm_same_call_s"] = time.perf_counter() - t
+        return out
+    v, f = _mesh("sphere", "ico", 1)
+    bem.added_mass((v, f), rho=RHO)  # load the kernels (numba cache) before timing
+    v, f = _mesh(spec["shape"], spec["mesher"], spec["panels"])
+    base = _status_kb("VmRSS")
+    t = time.perf_counter()
+    res = bem.added_mass((v, f), rho=RHO, method=spec.get("method", "auto"))
+    wall = time.perf_counter() - t
+    exact, vol_exact = _exact(spec["shape"])
+    diag = np.diag(res.matrix)
+    scale = np.where(exact > 1e-9 * exact.max(), exact, exact[3:].max())  # sphere J: relative to a^2 M
+    tri = v[f]
+    vol = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
+    out.update(
+        panels=res.panels, method=res.method, iterations=res.iterations,
+        err=((diag - exact) / scale).tolist(), vol=vol / vol_exact - 1.0,
+        assembly=res.time_assembly_s, solve=res.time_solve_s, wall=wall,
+        peak_mb=_status_kb("VmHWM") / 1024.0, base_mb=base / 1024.0,
+        asym=res.asymmetry,
+    )
+    return out
+
+
+def _run_child(spec: dict, env=None) -> dict:
+    proc = subprocess.run([sys.executable, __file__, "--child", json.dumps(spec)], capture_output=True,
+                          text=True, env=env, check=False)
+    if proc.returncode != 0:
+        raise RuntimeError(f"benchmark case {spec} failed:\n{proc.stderr}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="only the ~1k-panel cases (CI smoke run)")
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(child(json.loads(args.child))))
+        return 0
+
+    counts = [1000] if args.quick else [1000, 5000, 14000]
+    cases = [("sphere", "hulls", n) for n in counts] + [("ellipsoid", "hulls", n) for n in counts]
+    cases += [("ellipsoid", "ico", s) for s in ([3] if args.quick else [3, 4])]
+
+    with tempfile.TemporaryDirectory() as cache:
+        cold = _run_child({"cold": True}, env={**os.environ, "NUMBA_CACHE_DIR": cache})
+    print(f"rho = {RHO:g} kg/m^3; cold first call (numba compilation, empty cache, 80 panels): "
+          f"{cold['cold_first_call_s']:.1f} s; the same call warm: {cold['warm_same_call_s'] * 1e3:.1f} ms")
+    print("mesh: hulls = hulls.generators (relaxed, uniform panels); ico = affine image of an icosphere")
+    print("errors in % of exact (sphere J: of a^2 M); vol = relative volume deficit of the mesh in %")
+    head = (f"{'shape':9} {'mesh':5} {'panels':>6} {'method':6} {'it':>3} "
+            + " ".join(f"{n:>7}" for n in ("J1", "J2", "J3", "M1", "M2", "M3"))
+            + f" {'vol':>7} {'asm s':>6} {'solve s':>7} {'total':>6} {'peak MB':>8} {'+MB':>6}")
+    print(head)
+    print("-" * len(head))
+    for shape, mesher, n in cases:
+        r = _run_child({"shape": shape, "mesher": mesher, "panels": n})
+        errs = " ".join(f"{100 * e:7.3f}" for e in r["err"])
+        print(f"{shape:9} {mesher:5} {r['panels']:6d} {r['method']:6} {r['iterations']:3d} {errs} "
+              f"{100 * r['vol']:7.3f} {r['assembly']:6.2f} {r['solve']:7.2f} {r['wall']:6.2f} "
+              f"{r['peak_mb']:8.0f} {r['peak_mb'] - r['base_mb']:6.0f}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
