@@ -1,6 +1,6 @@
 """Batch throughput on a local Dask cluster, and the cost of the results store.
 
-    python benchmarks/bench_batch.py            # 16 spheroids of ~800 panels, 1 and 2 workers
+    python benchmarks/bench_batch.py            # 16 spheroids of ~2000 panels, 1 and 2 workers
     python benchmarks/bench_batch.py --quick    # CI smoke run: 4 variants of ~200 panels
 
 Prints two tables:
@@ -18,6 +18,7 @@ import statistics
 import tempfile
 import time
 import warnings
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -42,12 +43,17 @@ def throughput(n: int, panels: int, workers: int, folder: Path) -> dict:
         raise RuntimeError(f"benchmark batch did not complete: {summary.text()}")
     with ResultsStore(store, mode="r") as s:
         rows = s.results("done")
+    # Steady rate: from the first claim to the last result, i.e. without cluster start and stop.
+    first = min(datetime.fromisoformat(r.created_at) for r in rows)
+    last = max(datetime.fromisoformat(r.finished_at) for r in rows)
+    steady_s = (last - first).total_seconds()
     return {
         "workers": workers,
         "variants": n,
         "panels": int(statistics.mean(r.panels for r in rows)),
         "elapsed_s": summary.elapsed_s,
         "per_min": n / summary.elapsed_s * 60.0,
+        "steady_per_min": n / steady_s * 60.0 if steady_s > 0 else float("nan"),
         "task_s": statistics.mean(r.time_total_s for r in rows),
     }
 
@@ -78,17 +84,19 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="smoke run: 4 variants of ~200 panels, 200 store writes")
     args = parser.parse_args(argv)
-    n, panels, writes = (4, 200, 200) if args.quick else (16, 800, 2000)
+    n, panels, writes = (4, 200, 200) if args.quick else (16, 2000, 2000)
     warnings.simplefilter("ignore")
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         rows = [throughput(n, panels, w, folder) for w in (1, 2)]
         over = store_overhead(writes, folder)
     print(f"Batch throughput: {n} spheroids (a = 1..2 m, b = 0.25 m), local cluster, 1 thread per worker")
-    print(f"{'workers':>7} {'variants':>8} {'panels':>6} {'elapsed s':>9} {'variants/min':>12} {'mean task s':>11}")
+    print(f"{'workers':>7} {'variants':>8} {'panels':>6} {'elapsed s':>9} {'variants/min':>12} "
+          f"{'steady /min':>11} {'mean task s':>11}")
     for r in rows:
         print(f"{r['workers']:>7} {r['variants']:>8} {r['panels']:>6} {r['elapsed_s']:>9.2f} {r['per_min']:>12.1f} "
-              f"{r['task_s']:>11.3f}")
+              f"{r['steady_per_min']:>11.1f} {r['task_s']:>11.3f}")
+    print("variants/min over the whole call (cluster start/stop included); steady: first claim to last result")
     print(f"speed-up 2 vs 1 worker: {rows[0]['elapsed_s'] / rows[1]['elapsed_s']:.2f}x (elapsed includes cluster start/stop)")
     print()
     print(f"Store overhead ({over['n']} results, one transaction each, WAL, synchronous=NORMAL)")

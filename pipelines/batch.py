@@ -182,9 +182,14 @@ def _local_cluster(workers: int, allowed_failures: int):
     import dask
     from distributed import LocalCluster
 
+    # One Dask thread per worker; the numba row loops of each worker get an equal share of the cores
+    # (dask already sets OMP/MKL/OPENBLAS_NUM_THREADS=1 in the workers).
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ.setdefault("NUMBA_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // workers)))
     with dask.config.set({
         "distributed.scheduler.allowed-failures": allowed_failures,
         "distributed.scheduler.work-stealing": False,
+        "distributed.nanny.pre-spawn-environ": environ,
     }):
         return LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -276,7 +281,11 @@ def _compute(todo, store, run, store_path, workers, scheduler, progress, lease_s
     cluster = None
     if scheduler is None:
         cluster = _local_cluster(workers or 2, allowed_failures=0)
-        client = Client(cluster, set_as_default=False)
+        try:
+            client = Client(cluster, set_as_default=False)
+        except BaseException:
+            cluster.close()
+            raise
     else:
         try:
             client = Client(scheduler, set_as_default=False, timeout="20s")

@@ -194,3 +194,19 @@ def test_export_refuses_another_schema(store_path):
     db.close()
     with pytest.raises(SchemaMismatchError, match="written by schema 7, this kbem reads 1; export it with that version"):
         export_results(path, "csv")
+
+
+def test_kbem_command_line_wiring(store_path, tmp_path, capsys):
+    from pipelines.cli import main
+
+    path, _ = store_path
+    assert main(["results", str(path), "--status", "done"]) == 0
+    assert "6 variants, 6 done, 0 failed, 0 running" in capsys.readouterr().out
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[generator]\nname = "sphere"\n[generator.params]\nradius = 1.0\nwidth = 2.0\n')
+    assert main(["batch", str(bad), "--store", str(tmp_path / "x.sqlite"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"kbem: error: {bad}:5: field 'generator.params.width': generator 'sphere' takes no parameter 'width'" in err
+    assert not (tmp_path / "x.sqlite").exists()  # nothing written for bad input
+    assert main(["results", str(tmp_path / "missing.sqlite")]) == 2
+    assert "not found. Run `kbem batch` first" in capsys.readouterr().err

@@ -123,6 +123,7 @@ def test_no_source_is_an_error_without_a_line(tmp_path):
         load_variants(tmp_path / "missing.toml")
 
 
+@pytest.mark.filterwarnings("ignore::hulls.mesh.MeshRepairWarning")
 def test_meshes_glob_and_files_relative_to_the_toml_folder(tmp_path):
     from hulls.generators import generate
 
@@ -150,6 +151,7 @@ def test_meshes_glob_and_files_relative_to_the_toml_folder(tmp_path):
         parse_variants('[solver]\npanels = 10\n[meshes]\nglob = "../hulls/*.stl"\n', path)
 
 
+@pytest.mark.filterwarnings("ignore::hulls.mesh.MeshRepairWarning")
 def test_key_depends_on_mesh_content_and_settings_not_on_source(tmp_path, monkeypatch):
     hull = Variant(id="g", generator="sphere", params={"radius": 0.5, "panels": 200}).build()
     hull.export(tmp_path / "s.stl")

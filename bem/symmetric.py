@@ -1,0 +1,496 @@
+"""Symmetry-reduced solution of the six radiation problems (mirror planes, k-fold rotations).
+
+A finite group G of orthogonal maps ``x -> C + Q (x - C)`` that maps the mesh
+onto itself *panel by panel* (panel i onto panel ``perm[g, i]``) leaves both
+boundary operators invariant, ``A[perm_g(i), perm_g(j)] = A[i, j]`` for
+``A = 1/2 I - D`` and for ``S`` (distances, areas and oriented normals are
+preserved; a reflection maps an outward panel to an outward panel). For an
+abelian G every irreducible representation is a character ``chi: G -> C``,
+and the system ``A phi = -S q`` of :mod:`bem.operators` splits into one
+independent problem per character:
+
+* the functions with ``f(perm_g(i)) = chi(g) f(i)`` form an invariant
+  subspace; such an f is fixed by its values on one representative panel r
+  per orbit, and vanishes on r unless chi is 1 on the stabiliser H_r of r;
+* on that subspace A acts by the folded matrix (rows and columns: the
+  representatives allowed for chi)
+
+      A_chi[r, s] = 1/|H_s| sum_g chi(g) A[r, perm_g(s)];
+
+* the Neumann data transform as the twist they belong to: with r = c - C the
+  rotation columns ``r x n`` are pseudo-vectors and the translation columns
+  ``n`` vectors, ``q[perm_g(i), :] = Ad_g q[i, :]``, ``Ad_g = diag(det(Q) Q, Q)``
+  (eq. 2.18, seed order (omega, v)); so do ``b = -S q`` and the potentials.
+  The part of the right-hand side in the chi subspace is therefore
+  ``b_chi[r, :] = P_chi b[r, :]`` with the 6 x 6 projector
+  ``P_chi = 1/|G| sum_g conj(chi(g)) Ad_g``, and characters with ``P_chi = 0``
+  carry none of the six problems and are skipped.
+
+The problems are: for one mirror plane (Z2) 2 real problems of N/2 unknowns;
+for two mirror planes (Z2 x Z2) 4 of N/4; for three (D2h, Z2^3) 6 of the 8
+characters carry a mode, N/8 each; for the k-fold rotation group C_k the
+characters are ``chi_m(g^j) = exp(2 pi i m j / k)`` (the block-circulant
+matrix diagonalised by the discrete Fourier transform over the group) and only
+m = 0 (axial rotation and translation) and m = +-1 (the transverse modes)
+carry a mode: one real and one complex problem of N/k (m = -1 is the complex
+conjugate of m = +1). Only the rows of the representatives are assembled
+(against all N panels, by the kernels of :mod:`bem.kernels` through
+:mod:`bem.operators`), so assembly costs N^2/|G| kernel evaluations and the LU
+factorisations about N^3/|G|^2.
+
+Characters are found for any abelian group from its multiplication table (the
+joint eigenvectors of the regular representation, rounded to exact roots of
+unity); for a non-abelian group (C_kv, D_k, ...) the solver uses a largest
+abelian subgroup found greedily (e.g. C_4h inside D_4h), which is exact, only
+less reduced.
+
+The result equals the full dense solve to round-off (1e-12 relative in the
+tests) when the mesh is exactly invariant; the check that it is uses a
+tolerance relative to the mesh size and raises :class:`MeshNotInvariantError`
+otherwise.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from scipy.spatial import cKDTree
+
+from bem.operators import (
+    DEFAULT_RULE,
+    PanelGeometry,
+    QuadratureRule,
+    double_layer_operator,
+    single_layer_operator,
+)
+from bem.solver import PotentialSolution, neumann_data
+from kirchhoff.symmetry import SymmetryGroup
+
+__all__ = [
+    "MeshNotInvariantError",
+    "SymmetryReduction",
+    "INVARIANCE_RTOL",
+    "panel_permutations",
+    "symmetry_reduction",
+    "solve_potentials_symmetric",
+]
+
+log = logging.getLogger(__name__)
+
+#: Default tolerance of the panel-by-panel invariance check, relative to the bounding-box diagonal.
+INVARIANCE_RTOL = 1e-8
+#: Rows of the representative panels assembled per kernel call.
+_BLOCK_ROWS = 256
+#: Two group elements / character values are equal below this.
+_EXACT = 1e-7
+
+
+class MeshNotInvariantError(ValueError):
+    """The mesh does not map onto itself panel by panel under a map of the symmetry group."""
+
+
+# ----------------------------------------------------------------------------
+# group bookkeeping
+# ----------------------------------------------------------------------------
+def _describe_map(Q: np.ndarray) -> str:
+    """'rotation by 120 deg about (1, 0, 0)', 'reflection in the plane with normal (0, 1, 0)', ..."""
+    det = float(np.linalg.det(Q))
+    P = Q if det > 0 else -Q
+    angle = math.degrees(math.acos(float(np.clip((np.trace(P) - 1.0) / 2.0, -1.0, 1.0))))
+    w, v = np.linalg.eig(P)
+    axis = np.real(v[:, int(np.argmin(np.abs(w - 1.0)))])
+    axis = axis / np.linalg.norm(axis)
+    text = "(" + ", ".join(f"{a:.3g}" for a in axis + 0.0) + ")"
+    if det > 0:
+        return f"rotation by {angle:.4g} deg about {text}"
+    if abs(angle - 180.0) < 1e-6:
+        return f"reflection in the plane with normal {text}"
+    if angle < 1e-6:
+        return "inversion"
+    return f"rotoreflection by {180.0 - angle:.4g} deg about {text}"
+
+
+def _twist_action(Q: np.ndarray) -> np.ndarray:
+    """``Ad_Q = diag(det(Q) Q, Q)`` (eq. 2.18): how (rotation, translation) columns transform."""
+    out = np.zeros((6, 6))
+    out[:3, :3] = np.linalg.det(Q) * Q
+    out[3:, 3:] = Q
+    return out
+
+
+def _multiplication_table(E: np.ndarray) -> np.ndarray:
+    """``table[a, b]`` = index of ``E[a] @ E[b]`` in E (a finite group, closed)."""
+    m = len(E)
+    tree = cKDTree(E.reshape(m, 9))
+    table = np.empty((m, m), dtype=np.int64)
+    for a in range(m):
+        d, idx = tree.query(np.einsum("ij,bjk->bik", E[a], E).reshape(m, 9))
+        if np.max(d) > _EXACT:
+            raise ValueError("The symmetry group's elements are not closed under products; build it with "
+                             "kirchhoff.symmetry.SymmetryGroup.from_generators.")
+        table[a] = idx
+    return table
+
+
+def _closure(subset: set[int], table: np.ndarray) -> set[int]:
+    out = set(subset) | {0}
+    while True:
+        new = {int(table[a, b]) for a in out for b in out} - out
+        if not new:
+            return out
+        out |= new
+
+
+def _element_orders(table: np.ndarray) -> np.ndarray:
+    m = len(table)
+    orders = np.ones(m, dtype=np.int64)
+    for a in range(m):
+        p = a
+        while p != 0:
+            p = int(table[p, a])
+            orders[a] += 1
+    return orders
+
+
+def _abelian_subgroup(table: np.ndarray) -> list[int]:
+    """Indices of a large abelian subgroup, greedily: elements of high order first (identity first)."""
+    m = len(table)
+    commutes = table == table.T
+    if commutes.all():
+        return list(range(m))
+    orders = _element_orders(table)
+    chosen = {0}
+    for a in sorted(range(1, m), key=lambda a: (-orders[a], a)):
+        if a in chosen or not all(commutes[a, b] for b in chosen):
+            continue
+        chosen = _closure(chosen | {a}, table)
+    return sorted(chosen)
+
+
+def _characters(table: np.ndarray) -> np.ndarray:
+    """All characters of an abelian group, (m, m) complex: ``chi[c, g]``, exact roots of unity.
+
+    The characters are the joint eigenvectors of the left-regular
+    representation ``(L_h f)(g) = f(h g)``: a generic combination
+    ``sum_h w_h L_h`` has the m distinct eigenvalues ``sum_h w_h chi(h)``.
+    Each eigenvector is normalised to 1 at the identity and rounded to the
+    nearest m-th root of unity, then checked to be a homomorphism.
+    """
+    m = len(table)
+    weights = np.exp(1j * 2.399963229728653 * np.arange(m)) * (1.0 + np.arange(m) / m)  # golden-angle phases
+    L = np.zeros((m, m), dtype=complex)
+    rows = np.arange(m)
+    for h in range(m):
+        L[rows, table[h]] += weights[h]
+    _, vectors = np.linalg.eig(L)
+    chars = (vectors / vectors[0]).T
+    turns = np.round(np.angle(chars) * m / (2.0 * np.pi))
+    chars = np.exp(2j * np.pi * turns / m)
+    chars[np.abs(chars.imag) < 1e-14] = chars.real[np.abs(chars.imag) < 1e-14]
+    chars.imag[np.abs(chars.imag) < 1e-14] = 0.0
+    chars.real[np.abs(chars.real) < 1e-14] = 0.0
+    ok = np.abs(chars[:, table] - chars[:, :, None] * chars[:, None, :]).max() < 1e-9
+    distinct = len({tuple(np.round(c, 6)) for c in chars}) == m
+    if not (ok and distinct):
+        raise RuntimeError("Could not separate the characters of the symmetry group (this is a bug, please report "
+                           "it with the group); use method='direct'.")
+    return chars
+
+
+# ----------------------------------------------------------------------------
+# the mesh under the group
+# ----------------------------------------------------------------------------
+def panel_permutations(geometry: PanelGeometry, group: SymmetryGroup, rtol: float = INVARIANCE_RTOL,
+                       strict: bool = True) -> np.ndarray:
+    """``perm[g, i]``: the panel onto which element g of ``group`` maps panel i, (|G|, N) int64.
+
+    A panel maps onto panel j if its centroid maps within ``tol = rtol * size``
+    (size the bounding-box diagonal, m) of panel j's centroid and each of its
+    three vertices within ``tol`` of a vertex of panel j; every element must
+    be a bijection of the panels. With ``strict`` a failing element raises
+    :class:`MeshNotInvariantError`; otherwise its row is filled with -1.
+    """
+    if not isinstance(group, SymmetryGroup):
+        raise TypeError(f"Expected a kirchhoff.symmetry.SymmetryGroup, got {type(group).__name__}; detect one with "
+                        "hulls.symmetry.detect_symmetry(vertices, faces) or declare one with "
+                        "hulls.symmetry.declared_symmetry('xy,xz').")
+    if not (math.isfinite(rtol) and 0.0 < rtol < 1e-2):
+        raise ValueError(f"rtol must be a small positive fraction of the mesh size (default {INVARIANCE_RTOL:g}), "
+                         f"got {rtol!r}.")
+    g = geometry
+    n = g.n_panels
+    tol = rtol * g.size
+    c0 = group.center
+    tree = cKDTree(g.centroids)
+    corners = g.tri.reshape(n, 3, 3)
+    perms = np.empty((group.order, n), dtype=np.int64)
+    for e, Q in enumerate(group.elements):
+        mapped = c0 + (g.centroids - c0) @ Q.T
+        dist, idx = tree.query(mapped)
+        problem = None
+        worst = int(np.argmax(dist))
+        if dist[worst] > tol:
+            problem = (f"panel {worst} (centroid {np.round(g.centroids[worst], 6).tolist()} m) maps to a point "
+                       f"{dist[worst]:.3g} m from the nearest panel centroid")
+        else:
+            image = c0 + (corners - c0) @ Q.T  # (n, 3, 3)
+            vdist = np.linalg.norm(image[:, :, None, :] - corners[idx][:, None, :, :], axis=3).min(axis=2).max(axis=1)
+            worst = int(np.argmax(vdist))
+            if vdist[worst] > tol:
+                problem = (f"panel {worst} maps onto the centroid of panel {idx[worst]} but its vertices miss that "
+                           f"panel's vertices by {vdist[worst]:.3g} m (the faces are split differently)")
+            elif np.unique(idx).size != n:
+                problem = "two panels map onto the same panel"
+        if problem is not None:
+            if strict:
+                raise MeshNotInvariantError(
+                    f"The mesh is not invariant under the {_describe_map(Q)} of the symmetry group "
+                    f"{group.name}: {problem}; tolerance {tol:.3g} m ({rtol:g} x the mesh size {g.size:.3g} m). "
+                    "The symmetry-reduced solver needs a mesh that maps onto itself panel by panel: use "
+                    "method='direct' (or 'gmres'), declare a smaller group, or build a symmetric mesh "
+                    "(e.g. the hulls.generators meshes, or mirror one half of the hull)."
+                )
+            perms[e] = -1
+        else:
+            perms[e] = idx
+    return perms
+
+
+@dataclass(frozen=True)
+class SymmetryReduction:
+    """How a mesh splits into independent problems under an abelian symmetry group.
+
+    Attributes
+    ----------
+    group : the abelian group actually used (a subgroup of the one given or detected), centre in m.
+    perms : (|G|, N) int64, ``perms[g, i]`` the image of panel i under element g.
+    representatives : (R,) int64, one panel per orbit (the smallest index).
+    orbits : (R, |G|) int64, ``orbits[r, g] = perms[g, representatives[r]]``.
+    stabiliser_size : (R,) int64, number of elements fixing each representative.
+    characters : (n_chi, |G|) complex, the characters that carry at least one of the six modes,
+        one of each complex-conjugate pair (``conjugate_pair[c]`` True when its conjugate is implied).
+    allowed : (n_chi, R) bool, the representatives that are unknowns of each character's problem.
+    projectors : (n_chi, 6, 6) complex, ``P_chi = 1/|G| sum_g conj(chi(g)) Ad_g``.
+    actions : (|G|, 6, 6) float, ``Ad_g`` in seed order (omega, v).
+    """
+
+    group: SymmetryGroup
+    perms: np.ndarray
+    representatives: np.ndarray
+    orbits: np.ndarray
+    stabiliser_size: np.ndarray
+    characters: np.ndarray
+    conjugate_pair: np.ndarray
+    allowed: np.ndarray
+    projectors: np.ndarray
+    actions: np.ndarray
+
+    @property
+    def problem_sizes(self) -> list[int]:
+        """Unknowns of each independent problem that is solved."""
+        return [int(a.sum()) for a in self.allowed]
+
+    @property
+    def is_complex(self) -> np.ndarray:
+        return np.abs(self.characters.imag).max(axis=1) > _EXACT
+
+    def memory_bytes(self) -> int:
+        """Bytes of the folded matrices (the peak of the solve, besides O(N) arrays and one row block)."""
+        n = self.perms.shape[1]
+        folded = sum((16 if c else 8) * s * s for s, c in zip(self.problem_sizes, self.is_complex))
+        return int(folded + 2 * 8 * _BLOCK_ROWS * n)
+
+    def describe(self) -> str:
+        sizes = ", ".join(f"{s}{' (complex)' if c else ''}" for s, c in zip(self.problem_sizes, self.is_complex))
+        return f"{self.group.name} (order {self.group.order}): {len(self.problem_sizes)} problems of {sizes} unknowns"
+
+
+def symmetry_reduction(geometry: PanelGeometry, group: SymmetryGroup | None = None, vertices=None, faces=None,
+                       rtol: float = INVARIANCE_RTOL) -> SymmetryReduction:
+    """Plan the symmetry-reduced solve of a mesh.
+
+    ``group`` given: every element must map the mesh onto itself panel by
+    panel (else :class:`MeshNotInvariantError`). ``group=None``: the group is
+    detected from ``vertices``/``faces`` by :func:`hulls.symmetry.detect_symmetry`
+    (which compares vertex sets only) and the elements that do not map the
+    panels are dropped (they form no part of the panel symmetry; logged).
+    A non-abelian group is reduced to a large abelian subgroup (logged).
+    """
+    if group is None:
+        if vertices is None or faces is None:
+            raise ValueError("symmetry_reduction(group=None) detects the group and needs `vertices` and `faces`.")
+        from hulls.symmetry import detect_symmetry
+
+        detected = detect_symmetry(vertices, faces)
+        perms = panel_permutations(geometry, detected, rtol, strict=False)
+        keep = np.flatnonzero(perms[:, 0] >= 0)
+        if keep.size < detected.order:
+            log.info("detected symmetry %s: %d of its %d maps do not map the panels onto each other, dropped",
+                     detected.name, detected.order - keep.size, detected.order)
+        elements = detected.elements[keep]
+        perms = perms[keep]
+        center = detected.center
+    else:
+        perms = panel_permutations(geometry, group, rtol, strict=True)
+        elements = group.elements
+        center = group.center
+    table = _multiplication_table(elements)
+    sub = _abelian_subgroup(table)
+    if len(sub) < len(elements):
+        log.info("symmetry group of order %d is not abelian; using an abelian subgroup of order %d",
+                 len(elements), len(sub))
+    elements = elements[sub]
+    perms = perms[sub]
+    used = SymmetryGroup(elements, center)  # re-validated: a group, identity first
+    table = _multiplication_table(used.elements)
+    m = used.order
+    n = geometry.n_panels
+    # orbits and stabilisers
+    rep_of = perms.min(axis=0)
+    representatives = np.flatnonzero(rep_of == np.arange(n))
+    orbits = perms[:, representatives].T.copy()  # (R, m)
+    stab = orbits == representatives[:, None]
+    chars_all = _characters(table)
+    actions = np.array([_twist_action(Q) for Q in used.elements])
+    projectors = np.einsum("cg,gij->cij", np.conj(chars_all), actions) / m
+    carries = np.abs(projectors).reshape(len(chars_all), -1).max(axis=1) > 1e-9
+    # keep one of each complex-conjugate pair
+    keep_idx: list[int] = []
+    pair: list[bool] = []
+    for c in np.flatnonzero(carries):
+        if np.abs(chars_all[c].imag).max() <= _EXACT:
+            keep_idx.append(int(c))
+            pair.append(False)
+            continue
+        conj = int(np.argmin(np.abs(chars_all - np.conj(chars_all[c])).max(axis=1)))
+        if conj in keep_idx:
+            continue
+        keep_idx.append(int(c))
+        pair.append(True)
+    chars = chars_all[keep_idx]
+    # chi must be 1 on the stabiliser of a representative for it to be an unknown
+    allowed = np.array([np.all(np.where(stab, np.abs(ch[None, :] - 1.0) < 1e-9, True), axis=1) for ch in chars])
+    return SymmetryReduction(
+        group=used, perms=perms, representatives=representatives, orbits=orbits,
+        stabiliser_size=stab.sum(axis=1).astype(np.int64), characters=chars, conjugate_pair=np.array(pair),
+        allowed=allowed, projectors=projectors[keep_idx], actions=actions,
+    )
+
+
+# ----------------------------------------------------------------------------
+# the solve
+# ----------------------------------------------------------------------------
+def _check_point(point) -> np.ndarray:
+    p = None if isinstance(point, str) else np.asarray(point, dtype=np.float64)
+    if p is None or p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"Expected `point` as three finite body coordinates in m, got {point!r}.")
+    return p
+
+
+def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: SymmetryGroup | None = None,
+                               progress: bool = False, rule: QuadratureRule = DEFAULT_RULE,
+                               rtol: float = INVARIANCE_RTOL,
+                               reduction: SymmetryReduction | None = None) -> PotentialSolution:
+    """The six radiation problems solved on the fundamental part of a symmetric mesh.
+
+    Same inputs and output as :func:`bem.solver.solve_potentials` (vertices
+    (n, 3) m, faces (m, 3) outward, ``point`` the reference point O in m),
+    plus ``group`` (a :class:`kirchhoff.symmetry.SymmetryGroup`, e.g. from
+    :func:`hulls.symmetry.declared_symmetry`; None detects it from the mesh),
+    ``rtol`` (invariance tolerance relative to the mesh size) and an optional
+    precomputed ``reduction`` from :func:`symmetry_reduction`. O need not be
+    fixed by the group: the problems are solved about the group centre C and
+    the rotation columns moved to O exactly (they are linear in O).
+
+    Returns a :class:`bem.solver.PotentialSolution` (potentials (N, 6) in the
+    original panel order, seed order (p, q, r, u, v, w)) with
+    ``method = "symmetric:<group name>"``, ``iterations = 0`` and
+    ``residual = NaN`` (the dense LU factors overwrite the folded matrices).
+    """
+    p = _check_point(point)
+    geometry = PanelGeometry.from_mesh(vertices, faces)
+    t0 = time.perf_counter()
+    red = reduction if reduction is not None else symmetry_reduction(geometry, group, vertices, faces, rtol)
+    if red.perms.shape[1] != geometry.n_panels:
+        raise ValueError(f"The `reduction` was planned for {red.perms.shape[1]} panels, the mesh has "
+                         f"{geometry.n_panels}; plan it with symmetry_reduction on this mesh.")
+    center = red.group.center
+    q_center = neumann_data(geometry.centroids, geometry.normals, center)
+    reps = red.representatives
+    n_rep = reps.size
+    # column layout of each character's problem: allowed representatives, in order
+    col_index = [np.flatnonzero(a) for a in red.allowed]
+    row_pos = []
+    for a in red.allowed:
+        pos = np.full(n_rep, -1, dtype=np.int64)
+        pos[a] = np.arange(int(a.sum()))
+        row_pos.append(pos)
+    complex_chi = red.is_complex
+    folded = [np.zeros((s, s), dtype=complex if c else float) for s, c in zip(red.problem_sizes, complex_chi)]
+    gathers = [red.orbits[cols] for cols in col_index]  # (n_chi_c, m) panel indices
+    weights = [red.characters[c][None, :] / red.stabiliser_size[cols][:, None] for c, cols in enumerate(col_index)]
+    rhs_rep = np.empty((n_rep, 6))
+    starts = range(0, n_rep, _BLOCK_ROWS)
+    if progress:
+        from tqdm.auto import tqdm
+
+        starts = tqdm(starts, desc=f"BEM assembly ({red.group.name})", unit="block",
+                      total=math.ceil(n_rep / _BLOCK_ROWS))
+    for r0 in starts:
+        r1 = min(r0 + _BLOCK_ROWS, n_rep)
+        rows = reps[r0:r1]
+        block = double_layer_operator(geometry, geometry.centroids[rows], rows)
+        block *= -1.0  # A = 1/2 I - D
+        block[np.arange(r1 - r0), rows] += 0.5
+        s_rows = single_layer_operator(geometry, geometry.centroids[rows], rows, rule=rule)
+        rhs_rep[r0:r1] = -(s_rows @ q_center)
+        del s_rows
+        for c in range(len(folded)):
+            pos = row_pos[c][r0:r1]
+            sel = np.flatnonzero(pos >= 0)
+            if sel.size == 0:
+                continue
+            sub = block[sel]
+            acc = np.zeros((sel.size, gathers[c].shape[0]), dtype=folded[c].dtype)
+            w = weights[c]
+            for e in range(red.group.order):
+                acc += sub[:, gathers[c][:, e]] * (w[:, e][None, :] if complex_chi[c] else w[:, e].real[None, :])
+            folded[c][pos[sel]] = acc
+        del block
+    t1 = time.perf_counter()
+    phi_rep = np.zeros((n_rep, 6))
+    for c in range(len(folded)):
+        cols = col_index[c]
+        b = rhs_rep[cols] @ red.projectors[c].T
+        if not complex_chi[c]:
+            b = b.real
+        live = np.flatnonzero(np.abs(b).max(axis=0) > 0.0)
+        lu = scipy.linalg.lu_factor(folded[c], overwrite_a=True, check_finite=False)
+        folded[c] = None
+        f = np.zeros(b.shape, dtype=b.dtype)
+        f[:, live] = scipy.linalg.lu_solve(lu, b[:, live], check_finite=False)
+        del lu
+        phi_rep[cols] += 2.0 * f.real if red.conjugate_pair[c] else f.real
+    # expand to every panel: phi[perm_g(r)] = Ad_g phi[r]
+    phi_c = np.empty((geometry.n_panels, 6))
+    for e in range(red.group.order):
+        phi_c[red.orbits[:, e]] = phi_rep @ red.actions[e].T
+    # move the rotation columns from C to O: (c - O) x n = (c - C) x n + (C - O) x n
+    shift = np.cross(np.eye(3), center - p).T  # shift[b, a] = (e_a x (C - O))_b
+    phi = phi_c.copy()
+    phi[:, :3] += phi_c[:, 3:] @ shift
+    t2 = time.perf_counter()
+    if not np.all(np.isfinite(phi)):
+        raise ValueError("The potentials hold NaN/inf: a reduced BEM system is singular. This could be due to "
+                         "overlapping or degenerate panels, or a mesh that is not closed; check mesh.is_watertight, "
+                         "or compare with method='direct'.")
+    return PotentialSolution(
+        potentials=phi, neumann=neumann_data(geometry.centroids, geometry.normals, p), geometry=geometry, point=p,
+        method=f"symmetric:{red.group.name}", iterations=0, residual=float("nan"),
+        time_assembly_s=t1 - t0, time_solve_s=t2 - t1,
+    )

@@ -1,0 +1,132 @@
+"""Symmetry-reduced solves against the full dense solve: mirrors, k-fold rotations, errors."""
+
+import numpy as np
+import pytest
+
+import hulls.generators as gen
+from bem.operators import PanelGeometry
+from bem.solver import solve_potentials, tensor_from_potentials
+from bem.symmetric import (
+    MeshNotInvariantError,
+    _abelian_subgroup,
+    _characters,
+    _multiplication_table,
+    panel_permutations,
+    solve_potentials_symmetric,
+    symmetry_reduction,
+)
+from hulls.symmetry import declared_symmetry
+from kirchhoff.symmetry import SymmetryGroup
+
+POINT = np.array([0.3, -0.2, 0.1])  # off every symmetry element: exercises the move of the rotation columns
+
+
+@pytest.fixture(scope="module")
+def ellipsoid_case():
+    h = gen.ellipsoid(axes=(3.0, 1.0, 0.5), panels=1000)
+    return h, solve_potentials(h.vertices, h.faces, POINT, method="direct")
+
+
+@pytest.fixture(scope="module", params=[3, 4])
+def screw_case(request):
+    h = gen.screw_shell(k=request.param, panels=1000)
+    return request.param, h, solve_potentials(h.vertices, h.faces, POINT, method="direct")
+
+
+def relative(a, b):
+    return float(np.abs(a - b).max() / np.abs(b).max())
+
+
+@pytest.mark.parametrize("spec, order, n_problems", [("xz", 2, 2), ("xz,xy", 4, 4), ("xy,xz,yz", 8, 6)])
+def test_mirror_groups_equal_full_solve(ellipsoid_case, spec, order, n_problems):
+    h, full = ellipsoid_case
+    group = declared_symmetry(spec)
+    red = symmetry_reduction(PanelGeometry.from_mesh(h.vertices, h.faces), group)
+    assert red.group.order == order
+    assert len(red.problem_sizes) == n_problems
+    assert sum(red.problem_sizes) <= h.n_panels
+    assert max(red.problem_sizes) <= 1.25 * h.n_panels / order
+    sym = solve_potentials_symmetric(h.vertices, h.faces, POINT, group=group, reduction=red)
+    assert sym.method == f"symmetric:{red.group.name}"
+    assert relative(sym.potentials, full.potentials) < 1e-10
+    np.testing.assert_array_equal(sym.neumann, full.neumann)
+    jj_sym = tensor_from_potentials(sym.potentials, sym.neumann, sym.areas, 1025.0)
+    jj_full = tensor_from_potentials(full.potentials, full.neumann, full.areas, 1025.0)
+    assert relative(jj_sym, jj_full) < 1e-10
+
+
+def test_kfold_rotation_equals_full_solve(screw_case):
+    k, h, full = screw_case
+    group = SymmetryGroup.rotation([1.0, 0.0, 0.0], k)
+    red = symmetry_reduction(PanelGeometry.from_mesh(h.vertices, h.faces), group)
+    # only the characters m = 0 and m = +-1 carry modes; m = -1 is the conjugate of m = +1
+    assert len(red.problem_sizes) == 2
+    assert red.is_complex.tolist().count(True) == 1
+    assert all(s == h.n_panels // k for s in red.problem_sizes)
+    sym = solve_potentials_symmetric(h.vertices, h.faces, POINT, group=group, reduction=red)
+    assert relative(sym.potentials, full.potentials) < 1e-10
+
+
+def test_detected_group_keeps_only_panel_maps(screw_case):
+    """detect_symmetry finds D_k on the vertex set of the screw; its faces only have C_k."""
+    k, h, full = screw_case
+    sym = solve_potentials_symmetric(h.vertices, h.faces, POINT)
+    assert sym.method == f"symmetric:C{k}"
+    assert relative(sym.potentials, full.potentials) < 1e-10
+
+
+def test_non_invariant_mesh_is_rejected(ellipsoid_case):
+    h, _ = ellipsoid_case
+    v = np.array(h.vertices)
+    v[5] *= 1.0 + 1e-4  # one vertex moved off its mirror image
+    with pytest.raises(MeshNotInvariantError, match=r"not invariant under the reflection .*method='direct'"):
+        solve_potentials_symmetric(v, h.faces, group=declared_symmetry("xz"))
+    with pytest.raises(MeshNotInvariantError, match=r"rotation by 90 deg about \(1, 0, 0\)"):
+        panel_permutations(PanelGeometry.from_mesh(h.vertices, h.faces), declared_symmetry("c4:x"))
+
+
+def test_differently_split_faces_are_rejected():
+    """Same vertex set, one quad split along its other diagonal: the panels no longer map onto each other."""
+    h = gen.ellipsoid(axes=(3.0, 1.0, 0.5), panels=400)
+    f = np.array(h.faces)
+    edges = {}
+    pair = None
+    for i, tri in enumerate(f):  # find two faces sharing an edge and flip it
+        for a in range(3):
+            e = tuple(sorted((tri[a], tri[(a + 1) % 3])))
+            if e in edges and i > 50:
+                pair = (edges[e], i, e)
+                break
+            edges[e] = i
+        if pair:
+            break
+    i, j, (a, b) = pair
+    c = [x for x in f[i] if x not in (a, b)][0]
+    d = [x for x in f[j] if x not in (a, b)][0]
+    # keep the orientation of face i: rotate it so that (a, b) is in order (x, a, b) or (x, b, a)
+    ti = list(f[i])
+    k = ti.index(c)
+    p, q = ti[(k + 1) % 3], ti[(k + 2) % 3]
+    f[i] = [c, p, d]
+    f[j] = [c, d, q]
+    with pytest.raises(MeshNotInvariantError, match=r"panel \d+ .* maps to a point"):
+        solve_potentials_symmetric(h.vertices, f, group=declared_symmetry("xz,xy,yz"))
+
+
+def test_characters_and_abelian_subgroup():
+    d4h = SymmetryGroup.combine(SymmetryGroup.rotation([0, 0, 1], 4), SymmetryGroup.mirror([0, 0, 1]),
+                                SymmetryGroup.mirror([1, 0, 0]))
+    assert d4h.order == 16
+    table = _multiplication_table(d4h.elements)
+    sub = _abelian_subgroup(table)
+    assert len(sub) == 8  # C4h: the 4-fold rotations times the horizontal mirror
+    E = d4h.elements[sub]
+    assert np.abs(np.einsum("aij,bjk->abik", E, E) - np.einsum("bij,ajk->abik", E, E)).max() < 1e-12
+    c6 = SymmetryGroup.rotation([1, 0, 0], 6)
+    t6 = _multiplication_table(c6.elements)
+    chi = _characters(t6)
+    assert chi.shape == (6, 6)
+    np.testing.assert_allclose(np.abs(chi), 1.0, atol=1e-14)
+    np.testing.assert_allclose(chi[:, t6], chi[:, :, None] * chi[:, None, :], atol=1e-12)
+    # orthogonality of distinct characters
+    np.testing.assert_allclose(chi @ chi.conj().T / 6, np.eye(6), atol=1e-12)
