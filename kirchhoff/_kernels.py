@@ -273,58 +273,60 @@ def rkmk4_step(h, g, Omega, JJ, JJinv, body_wrench, rows, linear, quadratic, g_o
     """One Runge-Kutta-Munthe-Kaas step of order 4 for dg/dt = g Omega^ (2.4) and 2.23.
 
     Writes g(t + h) = g exp(theta) and Omega(t + h), theta from classical RK4
-    applied to dtheta/dt = dexp^-1_{-theta}(Omega), theta(0) = 0. The stages
-    need only the rotation exp(theta_w x) (forces do not depend on b).
+    applied to dtheta/dt = dexp^-1_{-theta}(Omega), theta(0) = 0: stage s has
+    theta_s = c_s h T_{s-1}, Omega_s = Omega + c_s h k_{s-1} (c = 0, 1/2, 1/2, 1),
+    T_s = dexp^-1_{-theta_s}(Omega_s), k_s = dOmega/dt(g exp(theta_s), Omega_s),
+    and theta = h sum b_s T_s, Omega_out = Omega + h sum b_s k_s
+    (b = 1/6, 1/3, 1/3, 1/6). The stages need only the rotation
+    exp(theta_w x) (forces do not depend on b). The stages are a loop so that
+    the inlined kernels appear once (compile time).
     Scratch: work (RK_WORK,), Rs and Q (3, 3), f (4, 4).
     """
     need_rotation = rows.shape[0] > 0
-    k1 = work[0:6]
-    k2 = work[6:12]
-    k3 = work[12:18]
-    k4 = work[18:24]
-    t2 = work[24:30]
-    t3 = work[30:36]
-    t4 = work[36:42]
-    Om = work[42:48]
-    th = work[48:54]
-    tmp = work[54:72]
-    # stage 1: theta = 0
-    _stage(JJ, JJinv, g, Omega, body_wrench, rows, linear, quadratic, k1, tmp)
-    # stage 2
+    k = work[0:6]
+    T = work[6:12]
+    Om = work[12:18]
+    th = work[18:24]
+    tsum = work[24:30]
+    ksum = work[30:36]
+    tmp = work[36:54]
     for i in range(6):
-        th[i] = 0.5 * h * Omega[i]
-        Om[i] = Omega[i] + 0.5 * h * k1[i]
-    dexpinv_neg_apply(th, Om, t2, tmp)
-    if need_rotation:
-        so3_exp(th[:3], Q)
-        compose_rotation(g, Q, Rs)
-    else:
-        for i in range(3):
-            for j in range(3):
-                Rs[i, j] = g[i, j]
-    _stage(JJ, JJinv, Rs, Om, body_wrench, rows, linear, quadratic, k2, tmp)
-    # stage 3
+        tsum[i] = 0.0
+        ksum[i] = 0.0
+    for s in range(4):
+        if s == 0:
+            c = 0.0
+            b = 1.0 / 6.0
+        elif s == 3:
+            c = 1.0
+            b = 1.0 / 6.0
+        else:
+            c = 0.5
+            b = 1.0 / 3.0
+        for i in range(6):
+            th[i] = c * h * T[i]
+            Om[i] = Omega[i] + c * h * k[i]
+        if s == 0:
+            for i in range(6):
+                th[i] = 0.0
+                Om[i] = Omega[i]
+                T[i] = Omega[i]          # dexp^-1 at theta = 0 is the identity
+        else:
+            dexpinv_neg_apply(th, Om, T, tmp)
+        if need_rotation and s > 0:
+            so3_exp(th[:3], Q)
+            compose_rotation(g, Q, Rs)
+        else:
+            for i in range(3):
+                for j in range(3):
+                    Rs[i, j] = g[i, j]
+        _stage(JJ, JJinv, Rs, Om, body_wrench, rows, linear, quadratic, k, tmp)
+        for i in range(6):
+            tsum[i] += b * T[i]
+            ksum[i] += b * k[i]
     for i in range(6):
-        th[i] = 0.5 * h * t2[i]
-        Om[i] = Omega[i] + 0.5 * h * k2[i]
-    dexpinv_neg_apply(th, Om, t3, tmp)
-    if need_rotation:
-        so3_exp(th[:3], Q)
-        compose_rotation(g, Q, Rs)
-    _stage(JJ, JJinv, Rs, Om, body_wrench, rows, linear, quadratic, k3, tmp)
-    # stage 4
-    for i in range(6):
-        th[i] = h * t3[i]
-        Om[i] = Omega[i] + h * k3[i]
-    dexpinv_neg_apply(th, Om, t4, tmp)
-    if need_rotation:
-        so3_exp(th[:3], Q)
-        compose_rotation(g, Q, Rs)
-    _stage(JJ, JJinv, Rs, Om, body_wrench, rows, linear, quadratic, k4, tmp)
-    # combine
-    for i in range(6):
-        th[i] = h / 6.0 * (Omega[i] + 2.0 * t2[i] + 2.0 * t3[i] + t4[i])
-        Omega_out[i] = Omega[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        th[i] = h * tsum[i]
+        Omega_out[i] = Omega[i] + h * ksum[i]
     se3_exp(th, f)
     compose(g, f, g_out)
 
