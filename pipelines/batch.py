@@ -267,16 +267,45 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
         todo = deque(j for j in jobs if status.get(j.key) != "done")
         skipped = len(jobs) - len(todo)
         if todo:
-            d, f, s = _compute(todo, store, run, store_path, workers, scheduler, progress, lease_s, poll_s,
-                               max_worker_deaths, task_hook, stream, len(build_failures))
+            opts = _Options(workers, scheduler, progress, lease_s, poll_s, max_worker_deaths, task_hook, stream)
+            d, f, s = _compute(todo, store, run, store_path, opts, len(build_failures))
             done, failed, skipped = done + d, failed + f, skipped + s
     return BatchSummary(len(variants), done, failed, skipped, duplicates, time.perf_counter() - t0, str(store_path))
 
 
-def _compute(todo, store, run, store_path, workers, scheduler, progress, lease_s, poll_s, max_worker_deaths,
-             task_hook, stream, already_failed, worker_timeout_s=120.0):
+@dataclass(frozen=True)
+class _Options:
+    """The run_batch arguments the compute loop needs."""
+
+    workers: int | None
+    scheduler: str | None
+    progress: bool
+    lease_s: float
+    poll_s: float
+    max_worker_deaths: int
+    task_hook: str | None
+    stream: object
+    worker_timeout_s: float = 120.0
+
+
+def _compute(todo, store, run, store_path, opts: _Options, already_failed: int):
+    # distributed logs its INFO chatter (scheduler/nanny start and stop) through the root logger; keep
+    # only its errors while the batch runs: what matters (failures, KilledWorker) is in the store.
+    dlog = logging.getLogger("distributed")
+    old_level = dlog.level
+    dlog.setLevel(max(logging.ERROR, old_level))
+    try:
+        return _compute_quietly(todo, store, run, store_path, opts, already_failed)
+    finally:
+        dlog.setLevel(old_level)
+
+
+def _compute_quietly(todo, store, run, store_path, opts: _Options, already_failed: int):
     from distributed import Client, as_completed
     from tqdm import tqdm
+
+    workers, scheduler, lease_s, poll_s = opts.workers, opts.scheduler, opts.lease_s, opts.poll_s
+    max_worker_deaths, task_hook, worker_timeout_s = opts.max_worker_deaths, opts.task_hook, opts.worker_timeout_s
 
     cluster = None
     if scheduler is None:
@@ -296,7 +325,7 @@ def _compute(todo, store, run, store_path, workers, scheduler, progress, lease_s
     heartbeat = _Heartbeat(store_path, run, lease_s)
     heartbeat.start()
     bar = tqdm(total=len(todo) + already_failed, initial=already_failed, desc="kbem batch", unit="variant",
-               disable=not progress, file=stream or sys.stderr, dynamic_ncols=True)
+               disable=not opts.progress, file=opts.stream or sys.stderr, dynamic_ncols=True)
     done = failed = skipped = 0
     deaths: dict[str, int] = {}
     inflight: dict = {}  # future -> (job, worker address)
