@@ -277,6 +277,16 @@ class GravityBuoyancy(ForceModel):
         """rho V g in N."""
         return self.rho * self.volume * self.gravity
 
+    def potential(self, g) -> float:
+        """Potential energy (J) whose negative gradient is this wrench:
+        ``m g up . (b + R r_G) - rho V g up . (b + R r_B)``, zero at the inertial origin."""
+        g = np.asarray(g, dtype=float)
+        if g.shape != (4, 4):
+            raise ValueError(f"Expected the pose `g` to be a 4x4 matrix [[R, b], [0, 1]], got shape {g.shape}.")
+        R, b = g[:3, :3], g[:3, 3]
+        return float(self.weight * self.up @ (b + R @ self.center_of_gravity)
+                     - self.buoyancy * self.up @ (b + R @ self.center_of_buoyancy))
+
     def numba_terms(self):
         zero = np.zeros(3)
         rows = np.array([

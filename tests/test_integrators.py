@@ -244,3 +244,32 @@ def test_step_is_adjusted_to_the_span(tumbling):
     np.testing.assert_allclose(tr.times, [0.0, 0.25, 0.5, 0.75, 1.0])
     tr = simulate(tumbling, OMEGA0, t_span=(0.0, 1.0), dt=0.1, save_every=3)
     np.testing.assert_allclose(tr.times, [0.0, 0.3, 0.6, 0.9, 1.0])
+
+
+def test_lie_poisson_bounds_the_total_energy_with_gravity(tumbling):
+    """Conservative forcing (off-centre gravity and buoyancy): T + V stays bounded.
+
+    Neutrally buoyant with r_G off r_B (a heavy top in a fluid); over 2e4 steps the
+    Lie-Poisson (Lagrange-d'Alembert) error of T + V is the same in the first
+    and the last quarter (measured 2.8e-5 and 3.3e-5 at h = 0.01 s), while
+    RKMK4 drifts secularly (h = 0.05 s: 1.7e-5 and 9.8e-5); potential(g) is
+    checked as the wrench's potential by a finite difference along the motion.
+    """
+    gb = GravityBuoyancy(10.0, 10.0 / 1025.0, (0.05, -0.02, -0.1), (0.0, 0.0, 0.05))
+    body = tumbling.with_forces(gb)
+    lp = simulate(body, OMEGA0, t_span=(0.0, 200.0), dt=0.01, method="lie-poisson", save_every=20)
+    V = np.array([gb.potential(g) for g in lp.poses])
+    E = lp.energy + V
+    dE = np.abs(E - E[0]) / abs(E[0])
+    n = len(dE)
+    assert dE.max() < 1e-3
+    assert dE[3 * n // 4:].max() < 1.5 * dE[: n // 4].max()
+    rk = simulate(body, OMEGA0, t_span=(0.0, 200.0), dt=0.05, save_every=4)
+    dE_rk = np.abs(rk.energy + np.array([gb.potential(g) for g in rk.poses]) - E[0]) / abs(E[0])
+    m = len(dE_rk)
+    assert dE_rk[3 * m // 4:].max() > 3 * dE_rk[: m // 4].max()
+    # dV/dt = -Omega . W along the motion (W the gravity/buoyancy wrench)
+    g, Om = lp.poses[5], lp.velocities[5]
+    eps = 1e-6
+    dV = (gb.potential(g @ se3_exp(eps * Om)) - gb.potential(g @ se3_exp(-eps * Om))) / (2 * eps)
+    assert dV == pytest.approx(-Om @ gb.wrench(0.0, g, Om), rel=1e-7)
