@@ -6,7 +6,8 @@ The driver (the process that calls :func:`run_batch`):
    computes its key (``pipelines.variants.variant_key``). A mesh that cannot be
    built is stored as failed at once, with its message; a variant whose key an
    earlier one of the batch already has is a duplicate and computed once;
-2. skips keys the store already holds as done;
+2. skips keys the store already holds as done, and drops the old failure of a
+   variant whose mesh now builds (a fixed file has a new key);
 3. claims each remaining key in the store just before submitting it (so that
    two runs pointed at one store share the work instead of doubling it) and
    submits one Dask task per key, pinned to a worker that has a free thread;
@@ -263,6 +264,8 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
         for key, v, result in build_failures:
             if store.record(key, v, result, run):
                 failed += 1
+        for job in jobs:
+            store.drop_superseded_failures(job.key, job.variant)
         status = store.statuses(j.key for j in jobs)
         todo = deque(j for j in jobs if status.get(j.key) != "done")
         skipped = len(jobs) - len(todo)

@@ -449,6 +449,20 @@ class ResultsStore:
             raise
         return True
 
+    def drop_superseded_failures(self, key: str, variant: Variant) -> int:
+        """Delete failed rows of the same variant (source, params, solver) under another key; returns how many.
+
+        A mesh file that could not be read is stored as failed under a key of its
+        bytes; once the file is fixed its mesh has a new key, and the old failure
+        no longer describes anything. Called by a run that built the variant.
+        """
+        self._require_write()
+        cur = self._db.execute(
+            "DELETE FROM results WHERE status = 'failed' AND key != ? AND source = ? AND params = ? AND solver = ?",
+            (key, variant.source, json.dumps(variant.params), json.dumps(variant.solver.as_dict())),
+        )
+        return cur.rowcount
+
     # ------------------------------------------------------------- reading
     def statuses(self, keys=None) -> dict[str, str]:
         """Status of every row (or of the given keys that have a row): key -> status."""

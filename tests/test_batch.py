@@ -123,6 +123,14 @@ def test_cli_batch_of_mesh_files_equals_direct_calls_and_records_the_broken_one(
     with ResultsStore(store_path, mode="r") as store:
         assert store.counts() == {"done": 4, "failed": 1, "running": 0}
 
+    # The broken file fixed: computed, and its old failure gone.
+    generate("spheroid", a=2.0, b=0.25, panels=300).export(hulls_dir / "h5_broken.stl")
+    assert args.func(args) == 0
+    assert "6 variants: 1 computed, 0 failed, 4 already done, 1 duplicates" in capsys.readouterr().out
+    with ResultsStore(store_path, mode="r") as store:
+        assert store.counts() == {"done": 5, "failed": 0, "running": 0}
+        assert [r.variant_id for r in store.results()][-1] == "hulls/h5_broken.stl"
+
 
 def test_killed_workers_retry_once_then_record_killedworker(tmp_path, monkeypatch):
     hook = _hook_module(tmp_path, monkeypatch, "kbem_kill_hook", f"""

@@ -209,3 +209,15 @@ def test_concurrent_claims_from_two_processes_never_overlap(tmp_path):
     assert a | b == set(range(200))
     with ResultsStore(path, mode="r") as store:
         assert store.counts() == {"done": 0, "failed": 0, "running": 200}
+
+
+def test_a_fixed_variant_drops_its_old_failure_only(tmp_path, rng):
+    run = RunIdentity.new()
+    v, other = _variant(1), _variant(2)
+    with ResultsStore(tmp_path / "s.sqlite") as store:
+        store.record("old-bytes", v, {"status": "failed", "error": "MeshError: not a mesh"}, run)
+        store.record("other", other, {"status": "failed", "error": "MeshError: empty"}, run)
+        store.record("same-source-other-rho", _variant(1, rho=1000.0), {"status": "failed", "error": "E: x"}, run)
+        assert store.drop_superseded_failures("new-mesh", v) == 1
+        assert store.drop_superseded_failures("new-mesh", v) == 0
+        assert sorted(store.statuses()) == ["other", "same-source-other-rho"]
