@@ -34,7 +34,7 @@ from kirchhoff.control import VelocityController
 from kirchhoff.dynamics import KirchhoffBody
 from kirchhoff.forces import STANDARD_GRAVITY
 from kirchhoff.integrators import Trajectory, _finish, _grid, _check_Omega, _check_pose, rkmk4_step
-from kirchhoff.se3 import hat, so3_exp
+from kirchhoff.se3 import so3_exp
 
 __all__ = [
     "ImuModel",
