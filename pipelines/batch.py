@@ -251,6 +251,9 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
         raise BatchError(f"workers must be a positive integer number of processes, got {workers!r}.")
     if not isinstance(max_worker_deaths, int) or max_worker_deaths < 1:
         raise BatchError(f"max_worker_deaths must be an integer >= 1, got {max_worker_deaths!r}.")
+    if task_hook is not None and (not isinstance(task_hook, str) or task_hook.count(":") != 1
+                                  or not all(task_hook.split(":"))):
+        raise BatchError(f"task_hook must be 'module:function', got {task_hook!r}.")
     if isinstance(variants, (str, os.PathLike)):
         variants = load_variants(variants)
     variants = list(variants)

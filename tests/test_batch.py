@@ -19,8 +19,8 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from pipelines.batch import batch_subparser, run_batch
-from pipelines.store import ResultsStore
+from pipelines.batch import BatchError, _Heartbeat, batch_subparser, run_batch
+from pipelines.store import ResultsStore, RunIdentity
 from pipelines.variants import SolverSettings, Variant, variant_key
 
 pytestmark = pytest.mark.filterwarnings("ignore::hulls.mesh.MeshRepairWarning")
@@ -252,3 +252,31 @@ def test_two_concurrent_runs_on_one_store_compute_each_variant_once(tmp_path, mo
     with ResultsStore(store_path, mode="r") as store:
         assert store.counts() == {"done": 8, "failed": 0, "running": 0}
         assert sorted(r.variant_id for r in store.results()) == sorted(v.id for v in vs)
+
+
+def test_bad_arguments_are_refused_before_anything_runs(tmp_path):
+    vs = _spheroids(1)
+    store = tmp_path / "s.sqlite"
+    with pytest.raises(BatchError, match="either workers .* or scheduler"):
+        run_batch(vs, store, workers=2, scheduler="tcp://127.0.0.1:1")
+    with pytest.raises(BatchError, match="workers must be a positive integer number of processes, got 0"):
+        run_batch(vs, store, workers=0)
+    with pytest.raises(BatchError, match="task_hook must be 'module:function', got 'nohook'"):
+        run_batch(vs, store, task_hook="nohook")
+    with pytest.raises(BatchError, match="list of pipelines.variants.Variant"):
+        run_batch(["a.stl"], store)
+    assert not store.exists()
+
+
+def test_heartbeat_renews_the_leases_of_its_run(tmp_path):
+    run = RunIdentity.new()
+    with ResultsStore(tmp_path / "s.sqlite", lease_s=0.3) as store:
+        store.claim("k", Variant(id="x", mesh_path="/x.stl"), run)
+        first = store._db.execute("SELECT lease_until FROM results").fetchone()[0]
+        beat = _Heartbeat(tmp_path / "s.sqlite", run, 0.3)
+        beat.start()
+        time.sleep(0.45)
+        beat.stop.set()
+        beat.join(timeout=5)
+        renewed = store._db.execute("SELECT lease_until FROM results").fetchone()[0]
+    assert renewed > first + 0.05
