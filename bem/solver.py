@@ -84,6 +84,7 @@ class PotentialSolution:
         units of phi are m^2/s, so per unit velocity: m^2 per rad/s (columns 0-2)
         and m per m/s (columns 3-5).
     neumann : (N, 6) the boundary data ``dphi_i/dn`` they solve (m, dimensionless).
+    vertices, faces : the mesh as given (validated copies), m and 0-based indices.
     geometry : the panels (centroids, unit normals out of the body, areas, ...).
     point : (3,) reference point O of the rotation columns, m.
     method : "direct" (dense LU) or "gmres", the solver actually used.
@@ -95,6 +96,8 @@ class PotentialSolution:
 
     potentials: np.ndarray
     neumann: np.ndarray
+    vertices: np.ndarray
+    faces: np.ndarray
     geometry: PanelGeometry
     point: np.ndarray
     method: str
@@ -251,7 +254,8 @@ def solve_potentials(vertices, faces, point=(0.0, 0.0, 0.0), method: str = "auto
             "degenerate panels, or a mesh that is not closed; check mesh.is_watertight."
         )
     return PotentialSolution(
-        potentials=phi, neumann=q, geometry=geometry, point=p, method=chosen, iterations=int(iterations),
+        potentials=phi, neumann=q, vertices=np.array(vertices, dtype=np.float64),
+        faces=np.array(faces, dtype=np.int64), geometry=geometry, point=p, method=chosen, iterations=int(iterations),
         residual=residual, time_assembly_s=t1 - t0, time_solve_s=t2 - t1,
     )
 
@@ -336,6 +340,30 @@ class AddedMassResult:
     @property
     def M(self) -> np.ndarray:
         return self.tensor.M
+
+    def solution_arrays(self, hull=None) -> dict[str, np.ndarray]:
+        """Plain arrays of the solution, e.g. for an NPZ file (SI units, seed order).
+
+        Keys: vertices (n, 3) m, faces (m, 3), centroids, normals (N, 3), areas (N,) m^2,
+        potentials and neumann (N, 6), point (3,) m, rho () kg/m^3, matrix and
+        raw_matrix (6, 6). With ``hull`` (a hulls.Hull) its vertices and faces are
+        written instead of the solver's copies; it must be the mesh that was solved.
+        """
+        sol = self.solution
+        vertices, faces = sol.vertices, sol.faces
+        if hull is not None:
+            vertices, faces = np.asarray(hull.vertices, dtype=np.float64), np.asarray(hull.faces, dtype=np.int64)
+            if faces.shape != sol.faces.shape or not np.array_equal(faces, sol.faces) \
+                    or not np.allclose(vertices, sol.vertices, rtol=0, atol=1e-12 * sol.geometry.size):
+                raise ValueError("solution_arrays(hull): this hull is not the mesh that was solved; "
+                                 "pass the same hull or none.")
+        return {
+            "vertices": vertices, "faces": faces,
+            "centroids": sol.geometry.centroids, "normals": sol.geometry.normals, "areas": sol.geometry.areas,
+            "potentials": self.potentials, "neumann": sol.neumann,
+            "point": self.point, "rho": np.array(self.rho),
+            "matrix": self.matrix, "raw_matrix": self.raw_matrix,
+        }
 
 
 def tensor_from_potentials(potentials: np.ndarray, neumann: np.ndarray, areas: np.ndarray, rho: float) -> np.ndarray:

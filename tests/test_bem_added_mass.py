@@ -205,3 +205,18 @@ def test_bad_method_and_input():
     v, f = icosphere(1)
     with pytest.raises(ValueError, match="normals point inwards"):
         bem.added_mass((v, f[:, ::-1]), point="centroid")
+
+
+def test_solution_arrays():
+    v, f = icosphere(1)
+    res = bem.added_mass((v, f), rho=1000.0, point=(0.1, 0.0, 0.0))
+    a = res.solution_arrays()
+    assert np.array_equal(a["faces"], f) and np.array_equal(a["vertices"], v)
+    assert a["potentials"].shape == (80, 6) and float(a["rho"]) == 1000.0
+    assert np.array_equal(a["matrix"], res.matrix) and np.array_equal(a["point"], [0.1, 0.0, 0.0])
+    # The exact fluid energy of any motion from the arrays alone: -rho/2 sum phi dphi/dn dA.
+    Omega = np.array([0.1, 0.2, -0.3, 1.0, 0.5, -0.2])
+    T = -0.5 * 1000.0 * np.sum((a["potentials"] @ Omega) * (a["neumann"] @ Omega) * a["areas"])
+    assert T == pytest.approx(0.5 * Omega @ res.raw_matrix @ Omega, rel=1e-12)
+    with pytest.raises(ValueError, match="not the mesh that was solved"):
+        res.solution_arrays(type("H", (), {"vertices": v * 2.0, "faces": f})())
