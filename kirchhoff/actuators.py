@@ -31,6 +31,8 @@ __all__ = [
     "Table",
     "RollRegulator",
     "JointPD",
+    "RotorRateControl",
+    "rotor_rate_control",
     "ACTUATOR_TYPES",
 ]
 
@@ -304,6 +306,82 @@ class JointPD(Actuator):
 
     def value(self, t, state):
         return self.kp * (self.q_ref - state.q_of(self.joint)) + self.kd * (self.qdot_ref - state.qdot_of(self.joint))
+
+
+class RotorRateControl:
+    """The velocity controller of chapter 5 (figure 5.1) acting through internal rotors.
+
+    ``controller`` is a :class:`kirchhoff.control.VelocityController` designed
+    for the vehicle with its joints locked (``Vehicle.summed_tensor``): the
+    wrench ``W = ad*_{Omega0} JJ Omega0 + L (Omega_hat - Omega0)``, L = K + JJ P
+    (eq. 5.10). A sealed vehicle can only make moments (the reaction -tau a_k
+    of each rotor on the hull), so only the moment rows of W are realised, and
+    only the angular-velocity error is fed back: the linear velocity of a
+    sealed vehicle cannot be acted on, and its strapdown estimate (eqs.
+    5.11-5.12, kirchhoff.navigation.navigate) therefore does not enter this
+    loop. The measured angular velocity is that of the gyro of ``imu``
+    (:class:`kirchhoff.navigation.ImuModel`, its bias included; omega_hat =
+    omega + bias is the angular part of the navigation estimate). Rotor torques
+    solve ``sum_k tau_k a_k = -M_c`` in the least-squares sense (hull axes).
+
+    Use :func:`rotor_rate_control` to get one actuator per rotor joint.
+    """
+
+    def __init__(self, controller, axes, imu=None):
+        from kirchhoff.navigation import ImuModel
+
+        self.controller = controller
+        imu = ImuModel() if imu is None else imu
+        if not isinstance(imu, ImuModel):
+            raise ActuatorError(f"`imu` must be a kirchhoff.navigation.ImuModel, got {type(imu).__name__}.")
+        if imu.noisy:
+            raise ActuatorError("RotorRateControl evaluates the gyro continuously (no sampling), so it cannot draw "
+                                "IMU noise; use an ImuModel with gyro_noise = 0 (a bias is fine).")
+        self.imu = imu
+        A = np.asarray(axes, dtype=float).T
+        if A.ndim != 2 or A.shape[0] != 3:
+            raise ActuatorError(f"`axes` must be a list of 3-vectors (hull axes), got shape {A.T.shape}.")
+        if np.linalg.matrix_rank(A) < 3:
+            raise ActuatorError(f"The rotor axes span only {np.linalg.matrix_rank(A)} dimension(s); three "
+                                "independent axes are needed to make any moment.")
+        self._allocation = -np.linalg.pinv(A)
+
+    def torques(self, state: VehicleState) -> np.ndarray:
+        gyro = state.Omega[:3] + self.imu.gyro_bias
+        err = np.concatenate([gyro - self.controller.Omega0[:3], np.zeros(3)])
+        moment = (self.controller._bias + self.controller.L @ err)[:3]
+        return self._allocation @ moment
+
+
+@dataclass(frozen=True)
+class _RateChannel(Actuator):
+    joint: str
+    shared: RotorRateControl
+    index: int
+
+    def value(self, t, state):
+        return float(self.shared.torques(state)[self.index])
+
+
+def rotor_rate_control(vehicle, joints, Omega0, poles, imu=None) -> tuple:
+    """Actuators for the rotor ``joints`` (revolute, names) that hold the hull angular velocity ``Omega0[:3]``.
+
+    ``Omega0`` (6,) rad/s, m/s (hull axes; its linear part enters the design
+    through K and the feed-forward), ``poles`` (6,) 1/s for P = diag(poles) or
+    a (6, 6) P; the controller is designed on the locked vehicle's tensor at
+    q = 0 (kirchhoff.control.VelocityController). See :class:`RotorRateControl`.
+    """
+    from kirchhoff.control import VelocityController
+
+    axes = []
+    for name in joints:
+        body = next((b for b in vehicle.bodies if b.name == name), None)
+        if body is None or body.joint.kind != "revolute":
+            raise ActuatorError(f"{name!r} is not a revolute joint of the vehicle; rotor rate control needs rotors.")
+        axes.append(body.joint.axis)
+    controller = VelocityController(vehicle.summed_tensor(np.zeros(vehicle.n_joints)), Omega0, poles)
+    shared = RotorRateControl(controller, axes, imu)
+    return tuple(_RateChannel(name, shared, i) for i, name in enumerate(joints))
 
 
 #: Scenario-file names of the actuator types.

@@ -216,3 +216,33 @@ def test_axisymmetric_tensor_pattern_for_x_axis():
     t = axisymmetric_tensor((1, 0, 0), 1.3, 2.4, 10.0, 15.0, D_axial=0.9, D_transverse=1.0, delta=0.8)
     assert np.allclose(t.D, [[0.9, 0, 0], [0, 1.0, -0.8], [0, 0.8, 1.0]])
     assert np.allclose(t.J, np.diag([1.3, 2.4, 2.4]))
+
+
+def test_rotor_rate_control_holds_the_commanded_yaw_rate_with_internal_rotors_only():
+    """Chapter-5 velocity controller (kirchhoff.control) through rotors, fed by the gyro of kirchhoff.navigation."""
+    from kirchhoff.actuators import rotor_rate_control
+    from kirchhoff.navigation import ImuModel
+
+    v = underwater_screw()
+    rotors = ("roll_rotor", "pitch_rotor", "yaw_rotor")
+    Omega0 = np.array([0.0, 0.0, 0.2, 0.0, 0.0, 0.0])
+    acts = rotor_rate_control(v, rotors, Omega0, poles=[-2.0] * 6)
+    run = simulate(v, acts, duration=6.0, dt=0.01, output_every=10)
+    assert np.allclose(run.Omega[-1, :3], [0.0, 0.0, 0.2], atol=1e-4)
+    assert run.impulse_drift() < 1e-12  # the moments are internal
+    assert run.energy_balance_error() < 1e-8 * run.energy.max()
+    # the yaw rotor carries the counter angular momentum: G row of yaw_rotor . xi = its joint momentum, zero
+    k = v.index("yaw_rotor")
+    G = v.mass_matrix(run.q[-1])
+    xi = np.concatenate([run.Omega[-1], run.qdot[-1]])
+    assert abs(G[2] @ xi) < 1e-10  # total angular impulse about z stays zero
+    # a gyro bias b is regulated away in the measurement: the true rate settles at 0.2 - b
+    biased = rotor_rate_control(v, rotors, Omega0, [-2.0] * 6, imu=ImuModel(gyro_bias=[0.0, 0.0, 0.01]))
+    run_b = simulate(v, biased, duration=6.0, dt=0.01, output_every=10)
+    assert np.isclose(run_b.Omega[-1, 2], 0.19, atol=1e-4)
+    with pytest.raises(ActuatorError, match="cannot draw IMU noise"):
+        rotor_rate_control(v, rotors, Omega0, [-2.0] * 6, imu=ImuModel(gyro_noise=0.01))
+    with pytest.raises(ActuatorError, match=r"span only 1 dimension\(s\); three independent axes are needed"):
+        rotor_rate_control(v, ("roll_rotor", "propeller"), Omega0, [-2.0] * 6)
+    with pytest.raises(ActuatorError, match="'wheel' is not a revolute joint of the vehicle"):
+        rotor_rate_control(v, ("wheel",), Omega0, [-2.0] * 6)
