@@ -13,7 +13,9 @@ for every 6x6::
                          [bodies.rigid] and/or [bodies.fluid] (body at q = 0)
     [[actuators]]        type = constant | step | pulse | pulse_train | sine | table |
                          roll_regulator | pd, joint = "<body name>", and the
-                         parameters of kirchhoff.actuators (e.g. level, start, duration)
+                         parameters of kirchhoff.actuators (e.g. level, start, duration);
+                         or type = "rate_control" with joints = [...], omega, poles,
+                         gyro_bias (the chapter-5 controller through rotors)
     [initial]            position (m), rotation (rotation vector, rad), omega (rad/s),
                          velocity (m/s, of O, hull axes); [initial.q], [initial.qdot]
                          by joint name (rad, m, rad/s, m/s)
@@ -440,7 +442,13 @@ def parse_scenario(text: str, source: str = "<scenario>", base_dir=".") -> Scena
                     where = f"bodies[{i}]"
         raise r.error(where if bodies else "hull", str(exc)) from None
 
-    actuators = tuple(_actuator(r, a, f"actuators[{i}]", vehicle) for i, a in enumerate(r.tables(data, "", "actuators")))
+    actuators = []
+    for i, a in enumerate(r.tables(data, "", "actuators")):
+        if a.get("type") == "rate_control":
+            actuators += _rate_control(r, a, f"actuators[{i}]", vehicle)
+        else:
+            actuators.append(_actuator(r, a, f"actuators[{i}]", vehicle))
+    actuators = tuple(actuators)
 
     ini = r.table(data, "", "initial", required=False) or {}
     r.no_unknown(ini, "initial", {"position", "rotation", "omega", "velocity", "q", "qdot"})
@@ -484,10 +492,40 @@ def _joint_values(r: _Reader, ini, key, vehicle) -> np.ndarray:
     return out
 
 
+def _rate_control(r: _Reader, a: dict, path: str, vehicle: Vehicle) -> list:
+    """``type = "rate_control"``: the chapter-5 velocity controller through rotors (kirchhoff.actuators.rotor_rate_control).
+
+    Fields: ``joints`` (names of >= 3 rotors with independent axes), ``omega``
+    (rad/s, hull axes, the commanded hull angular velocity), ``poles`` (six
+    closed-loop poles, 1/s), ``gyro_bias`` (rad/s, hull axes; default 0).
+    """
+    from kirchhoff.actuators import rotor_rate_control
+    from kirchhoff.navigation import ImuModel
+
+    r.no_unknown(a, path, {"type", "joints", "omega", "poles", "gyro_bias"})
+    joints = a.get("joints")
+    if not isinstance(joints, list) or not all(isinstance(j, str) for j in joints):
+        raise r.error(f"{path}.joints", f"expected a list of rotor joint names, got {joints!r}.")
+    for j in joints:
+        if j not in vehicle.joint_names:
+            raise r.error(f"{path}.joints", f"no movable joint named {j!r}; the joints are {', '.join(vehicle.joint_names)}.")
+    omega = r.array(a, path, "omega", [(3,)])
+    poles = r.array(a, path, "poles", [(6,)])
+    if np.any(poles >= 0):
+        raise r.error(f"{path}.poles", f"closed-loop poles must be negative (1/s) for a stable loop, got {poles.tolist()}.")
+    bias = r.array(a, path, "gyro_bias", [(3,)], default=(0.0, 0.0, 0.0))
+    try:
+        return list(rotor_rate_control(vehicle, tuple(joints), np.concatenate([omega, np.zeros(3)]), poles,
+                                       imu=ImuModel(gyro_bias=bias)))
+    except ValueError as exc:
+        raise r.error(path, str(exc)) from None
+
+
 def _actuator(r: _Reader, a: dict, path: str, vehicle: Vehicle):
     kind = r.string(a, path, "type")
     if kind not in ACTUATOR_TYPES:
-        raise r.error(f"{path}.type", f"unknown actuator type {kind!r}; expected one of {', '.join(ACTUATOR_TYPES)}.")
+        raise r.error(f"{path}.type", f"unknown actuator type {kind!r}; expected one of "
+                                      f"{', '.join([*ACTUATOR_TYPES, 'rate_control'])}.")
     joint = r.string(a, path, "joint")
     if joint not in vehicle.joint_names:
         raise r.error(f"{path}.joint", f"no movable joint named {joint!r}; the joints are "

@@ -202,3 +202,42 @@ def test_cli_builtin_example_propels_forward(tmp_path, capsys):
     d = np.load(tmp_path / "r.npz")
     assert d["com"][-1, 0] > 0.2
     assert np.abs(d["com"][:, 1:]).max() < 1e-12  # no steering before t = 10 s: straight
+
+
+def test_fluid_tensor_from_a_generated_hull_through_the_bem(tmp_path):
+    """[hull.fluid] generator = "sphere": the BEM tensor, M = rho V / 2 (to discretisation error), J = D = 0."""
+    start = SMALL.index("[hull.fluid]")
+    end = SMALL.index("[[bodies]]")
+    text = SMALL[:start] + ('[hull.fluid]\ngenerator = "sphere"\npanels = 600\nrho = 1000.0\n'
+                            '[hull.fluid.params]\nradius = 0.2\n\n') + SMALL[end:]
+    s = parse_scenario(text, "bem.toml")
+    G = s.vehicle.mass_matrix(np.zeros(2))
+    added = G[3, 3] - (4.0 + 1.0 + 2.0)
+    exact = 1000.0 * 4 / 3 * np.pi * 0.2**3 / 2
+    assert added == pytest.approx(exact, rel=0.03)
+    bad = text.replace('generator = "sphere"', 'generator = "cube"')
+    with pytest.raises(ScenarioError, match=rf"bem.toml line {_line_of(bad, 'generator =')}: field hull.fluid.generator: .*cube"):
+        parse_scenario(bad, "bem.toml")
+
+
+def test_rate_control_actuator_in_a_scenario():
+    text = UNDERWATER_SCREW_TOML.split("[[actuators]]")[0] + """
+[[actuators]]
+type = "rate_control"
+joints = ["roll_rotor", "pitch_rotor", "yaw_rotor"]
+omega = [0.0, 0.1, 0.0]
+poles = [-2.0, -2.0, -2.0, -2.0, -2.0, -2.0]
+
+[simulation]
+duration = 5.0
+dt = 0.01
+"""
+    from pipelines.scenario import run_scenario
+
+    s = parse_scenario(text, "rate.toml")
+    assert len(s.actuators) == 3
+    run = run_scenario(s)
+    assert np.allclose(run.Omega[-1, :3], [0.0, 0.1, 0.0], atol=1e-4)
+    bad = text.replace("poles = [-2.0, -2.0,", "poles = [2.0, -2.0,")
+    with pytest.raises(ScenarioError, match=rf"line {_line_of(bad, 'poles =')}: field actuators\[0\].poles: closed-loop poles must be negative"):
+        parse_scenario(bad, "rate.toml")
