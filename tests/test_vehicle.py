@@ -246,3 +246,15 @@ def test_rotor_rate_control_holds_the_commanded_yaw_rate_with_internal_rotors_on
         rotor_rate_control(v, ("roll_rotor", "propeller"), Omega0, [-2.0] * 6)
     with pytest.raises(ActuatorError, match="'wheel' is not a revolute joint of the vehicle"):
         rotor_rate_control(v, ("wheel",), Omega0, [-2.0] * 6)
+
+
+def test_vehicle_without_joints_matches_the_single_body_kirchhoff_integrator():
+    """Independent implementation check: kirchhoff.dynamics/integrators (a teammate's single-body code)."""
+    from kirchhoff.dynamics import KirchhoffBody
+    from kirchhoff.integrators import simulate as simulate_body
+
+    rigid, fluid = _hull()
+    Omega0 = np.array([0.3, -0.5, 0.8, 0.2, 0.1, -0.3])
+    ours = simulate(Vehicle(rigid, fluid), duration=2.0, dt=0.01, Omega0=Omega0)
+    theirs = simulate_body(KirchhoffBody(rigid + fluid), Omega0, t_span=(0.0, 2.0), dt=0.01)
+    assert np.allclose(ours.poses[-1], theirs.poses[-1], atol=1e-9)
