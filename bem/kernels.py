@@ -32,6 +32,9 @@ squared largest centroid-to-vertex distance (m^2); ``areas`` (N,) m^2;
 (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) in m^4; ``qpoints`` (N, 9) the three
 Strang-Fix points of each panel.
 
+``table`` (23, N) is the same data transposed for the vectorised far-field
+pass :func:`far_field_row` (one contiguous row per attribute, see ``TABLE_*``).
+
 The point functions take the target coordinates as three scalars and a panel
 index; the row kernels (``*_matrix``) loop in parallel over targets (rows),
 each row written only by its own iteration, into an output the caller
@@ -57,6 +60,9 @@ __all__ = [
     "single_layer_centroid",
     "single_layer_gauss3",
     "single_layer_quadrupole",
+    "far_field_row",
+    "panel_table",
+    "SERIES_LIMIT",
     "single_layer",
     "solid_angle_matrix",
     "single_layer_matrix",
@@ -72,6 +78,22 @@ STRANG_FIX_3 = np.array([[2.0 / 3.0, 1.0 / 6.0, 1.0 / 6.0],
                          [1.0 / 6.0, 1.0 / 6.0, 2.0 / 3.0]])
 
 
+#: Rows of the transposed panel table: vertices (0-8), 2 A n (9-11), centroid
+#: (12-14), area (15), second moments Ixx Iyy Izz Ixy Ixz Iyz (16-21), radius^2 (22).
+TABLE_V, TABLE_AN, TABLE_C, TABLE_AREA, TABLE_MOM, TABLE_RAD2, TABLE_ROWS = 0, 9, 12, 15, 16, 22, 23
+
+#: |tan(Omega/2)| below which the arctangent is its series (see :func:`_atan2`).
+SERIES_LIMIT = 0.05
+
+
+def panel_table(tri, normals, centroids, areas, moments, radius2) -> np.ndarray:
+    """The (23, N) transposed panel table of :func:`far_field_row` (rows ``TABLE_*``)."""
+    return np.ascontiguousarray(np.vstack([
+        np.asarray(tri).T, (2.0 * np.asarray(areas)[:, None] * np.asarray(normals)).T,
+        np.asarray(centroids).T, np.asarray(areas)[None, :], np.asarray(moments).T, np.asarray(radius2)[None, :],
+    ]), dtype=np.float64)
+
+
 @njit(**NJIT)
 def _atan2(num, den):
     """``atan2(num, den)``; for ``|num| < 0.05 den`` by its Taylor series to t^11.
@@ -80,7 +102,7 @@ def _atan2(num, den):
     |t| < 0.05: the same value as math.atan2 to round-off, at a fraction of
     the cost (most panel pairs of a large mesh see each other under a tiny angle).
     """
-    if den > 0.0 and abs(num) < 0.05 * den:
+    if den > 0.0 and abs(num) < SERIES_LIMIT * den:
         t = num / den
         t2 = t * t
         return t * (1.0 - t2 * (1.0 / 3.0 - t2 * (0.2 - t2 * (1.0 / 7.0 - t2 * (1.0 / 9.0 - t2 / 11.0)))))
@@ -298,6 +320,56 @@ def single_layer(x, y, z, tri, normals, centroids, areas, radius2, moments, j, i
     if is_self or r2 < near2 * radius2[j]:
         return single_layer_exact(x, y, z, tri, normals, j)
     return single_layer_quadrupole(x, y, z, centroids, areas, moments, j)
+
+
+@njit(**NJIT)
+def far_field_row(x, y, z, table, near2, omega, single, exact):
+    """Solid angles and single layers of all panels at one target, far-field formulas.
+
+    For every panel j, without branches (so the loop vectorises):
+    ``omega[j]`` the solid angle (Van Oosterom & Strackee 1983, its
+    arctangent by the series of :func:`_atan2`), ``single[j]`` the single layer
+    by the second-order multipole (:func:`single_layer_quadrupole`), and
+    ``exact[j] = True`` where these do not apply and the caller must use
+    :func:`panel_integrals`: the series is outside its range
+    (``|tan(Omega/2)| >= SERIES_LIMIT`` or den <= 0), or the target is within
+    ``sqrt(near2)`` panel radii of the centroid. table (23, N) from
+    :func:`panel_table`; omega, single (N,) float64 and exact (N,) bool are
+    written, not read.
+    """
+    n = table.shape[1]
+    for j in range(n):
+        ax = table[0, j] - x
+        ay = table[1, j] - y
+        az = table[2, j] - z
+        bx = table[3, j] - x
+        by = table[4, j] - y
+        bz = table[5, j] - z
+        cx = table[6, j] - x
+        cy = table[7, j] - y
+        cz = table[8, j] - z
+        ra = math.sqrt(ax * ax + ay * ay + az * az)
+        rb = math.sqrt(bx * bx + by * by + bz * bz)
+        rc = math.sqrt(cx * cx + cy * cy + cz * cz)
+        num = table[9, j] * ax + table[10, j] * ay + table[11, j] * az
+        den = (ra * rb * rc + (ax * bx + ay * by + az * bz) * rc
+               + (ax * cx + ay * cy + az * cz) * rb + (bx * cx + by * cy + bz * cz) * ra)
+        t = num / den
+        t2 = t * t
+        omega[j] = 2.0 * t * (1.0 - t2 * (1.0 / 3.0 - t2 * (0.2 - t2 * (1.0 / 7.0 - t2 * (1.0 / 9.0 - t2 / 11.0)))))
+        dx = table[12, j] - x
+        dy = table[13, j] - y
+        dz = table[14, j] - z
+        r2 = dx * dx + dy * dy + dz * dz
+        inv_r = 1.0 / math.sqrt(r2)
+        inv_r2 = inv_r * inv_r
+        ixx = table[16, j]
+        iyy = table[17, j]
+        izz = table[18, j]
+        rir = (ixx * dx * dx + iyy * dy * dy + izz * dz * dz
+               + 2.0 * (table[19, j] * dx * dy + table[20, j] * dx * dz + table[21, j] * dy * dz))
+        single[j] = inv_r * (table[15, j] + 0.5 * (3.0 * rir * inv_r2 - (ixx + iyy + izz)) * inv_r2) / FOUR_PI
+        exact[j] = (r2 < near2 * table[22, j]) | (abs(num) >= SERIES_LIMIT * den) | (den <= 0.0)
 
 
 @njit(**NJIT_PARALLEL)

@@ -43,10 +43,10 @@ from bem._numba_config import NJIT_PARALLEL
 from bem.kernels import (
     FOUR_PI,
     STRANG_FIX_3,
+    far_field_row,
     panel_integrals,
+    panel_table,
     single_layer_matrix,
-    single_layer_quadrupole,
-    solid_angle,
     solid_angle_matrix,
 )
 
@@ -105,6 +105,7 @@ class PanelGeometry:
     edges : (N, 12) outward in-plane unit normals of edges k -> k+1 (9) and their lengths (3), m
     moments : (N, 6) second moments about the centroid (Ixx, Iyy, Izz, Ixy, Ixz, Iyz), m^4
     qpoints : (N, 9) the three Strang-Fix quadrature points of each panel
+    table : (23, N) the same data transposed for the vectorised far-field pass
     """
 
     tri: np.ndarray
@@ -115,6 +116,7 @@ class PanelGeometry:
     edges: np.ndarray
     moments: np.ndarray
     qpoints: np.ndarray
+    table: np.ndarray
 
     @property
     def n_panels(self) -> int:
@@ -178,15 +180,18 @@ class PanelGeometry:
         moments = np.stack([second[:, 0, 0], second[:, 1, 1], second[:, 2, 2],
                             second[:, 0, 1], second[:, 0, 2], second[:, 1, 2]], axis=1)
         qpoints = np.einsum("qk,nkc->nqc", STRANG_FIX_3, corners).reshape(-1, 9)
+        tri = np.ascontiguousarray(corners.reshape(-1, 9))
+        areas = 0.5 * twice_area
         return cls(
-            tri=np.ascontiguousarray(corners.reshape(-1, 9)),
+            tri=tri,
             normals=np.ascontiguousarray(normals),
             centroids=np.ascontiguousarray(centroids),
-            areas=np.ascontiguousarray(0.5 * twice_area),
+            areas=np.ascontiguousarray(areas),
             radius2=np.ascontiguousarray(radius2),
             edges=np.ascontiguousarray(edges),
             moments=np.ascontiguousarray(moments),
             qpoints=np.ascontiguousarray(qpoints),
+            table=panel_table(tri, normals, centroids, areas, moments, radius2),
         )
 
 
@@ -202,15 +207,16 @@ def _check_finite(name: str, a: np.ndarray) -> None:
 
 
 @njit(**NJIT_PARALLEL)
-def _direct_rows(row0, tri, normals, centroids, areas, radius2, edges, moments, neumann, near2,
-                 out_matrix, out_rhs):
+def _direct_rows(row0, table, tri, normals, centroids, areas, edges, neumann_t, near2, out_matrix, out_rhs):
     """Rows row0 .. row0 + len(out_matrix) of ``1/2 I - D`` and of ``-S @ neumann``, eq. (*).
 
-    ``D[i, j] = -Omega_j(c_i) / (4 pi)`` (Van Oosterom & Strackee 1983, always
-    exact), 0 on the own panel. ``S[i, j]`` exact (Newman 1986, from the same
-    solid angle) on the own panel and for ``|c_i - c_j|^2 < near2 radius2[j]``,
-    else by the second-order multipole expansion. out_matrix (m, N), out_rhs
-    (m, 6), neumann (N, 6); the six accumulators stay in registers.
+    ``D[i, j] = -Omega_j(c_i) / (4 pi)`` (Van Oosterom & Strackee 1983, exact),
+    0 on the own panel. ``S[i, j]`` exact (Newman 1986, from the same solid
+    angle) on the own panel and within ``sqrt(near2)`` panel radii, else by the
+    second-order multipole expansion. Per row: a vectorised far-field pass
+    (:func:`bem.kernels.far_field_row`), exact integrals where it flags them,
+    then the six right-hand-side sums. out_matrix (m, N), out_rhs (m, 6),
+    neumann_t (6, N) the transposed Neumann data.
     """
     m = out_matrix.shape[0]
     n = tri.shape[0]
@@ -219,30 +225,33 @@ def _direct_rows(row0, tri, normals, centroids, areas, radius2, edges, moments, 
         x = centroids[i, 0]
         y = centroids[i, 1]
         z = centroids[i, 2]
+        row = out_matrix[ii]
+        single = np.empty(n)
+        exact = np.empty(n, dtype=np.bool_)
+        far_field_row(x, y, z, table, near2, row, single, exact)
+        exact[i] = True
+        for j in range(n):
+            if exact[j]:
+                omega, s = panel_integrals(x, y, z, tri, normals, areas, edges, j, j == i)
+                row[j] = omega
+                single[j] = s
+        for j in range(n):
+            row[j] *= 1.0 / FOUR_PI
+        row[i] = 0.5
         a0 = 0.0
         a1 = 0.0
         a2 = 0.0
         a3 = 0.0
         a4 = 0.0
         a5 = 0.0
-        for j in range(n):
-            dx = centroids[j, 0] - x
-            dy = centroids[j, 1] - y
-            dz = centroids[j, 2] - z
-            r2 = dx * dx + dy * dy + dz * dz
-            if j == i or r2 < near2 * radius2[j]:
-                omega, s = panel_integrals(x, y, z, tri, normals, areas, edges, j, j == i)
-            else:
-                omega = solid_angle(x, y, z, tri, normals, areas, j)
-                s = single_layer_quadrupole(x, y, z, centroids, areas, moments, j)
-            out_matrix[ii, j] = omega / FOUR_PI
-            a0 += s * neumann[j, 0]
-            a1 += s * neumann[j, 1]
-            a2 += s * neumann[j, 2]
-            a3 += s * neumann[j, 3]
-            a4 += s * neumann[j, 4]
-            a5 += s * neumann[j, 5]
-        out_matrix[ii, i] = 0.5
+        for j in range(n):  # six independent sums (no reassociation needed to pipeline them)
+            s = single[j]
+            a0 += s * neumann_t[0, j]
+            a1 += s * neumann_t[1, j]
+            a2 += s * neumann_t[2, j]
+            a3 += s * neumann_t[3, j]
+            a4 += s * neumann_t[4, j]
+            a5 += s * neumann_t[5, j]
         out_rhs[ii, 0] = -a0
         out_rhs[ii, 1] = -a1
         out_rhs[ii, 2] = -a2
@@ -274,8 +283,9 @@ def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: Quadratu
     n = g.n_panels
     if q.shape != (n, 6):
         raise ValueError(f"Expected `neumann` of shape ({n}, 6) (one column per radiation problem), got {q.shape}.")
+    qt = np.ascontiguousarray(q.T)
     matrix = np.empty((n, n))
-    rhs = np.empty((n, q.shape[1]))
+    rhs = np.empty((n, 6))
     near2 = rule.near2
     starts = range(0, n, block_rows)
     if progress:
@@ -284,7 +294,7 @@ def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: Quadratu
         starts = tqdm(starts, desc="BEM assembly", unit="block", total=math.ceil(n / block_rows))
     for r0 in starts:
         r1 = min(r0 + block_rows, n)
-        _direct_rows(r0, g.tri, g.normals, g.centroids, g.areas, g.radius2, g.edges, g.moments, q, near2,
+        _direct_rows(r0, g.table, g.tri, g.normals, g.centroids, g.areas, g.edges, qt, near2,
                      matrix[r0:r1], rhs[r0:r1])
     _check_finite("BEM matrix", matrix)
     _check_finite("BEM right-hand side", rhs)
