@@ -11,13 +11,18 @@
   ``arcp`` only allow sign-of-zero and reciprocal rewrites. Summation order is
   NOT reassociated, so results are reproducible run to run and thread count to
   thread count (each row is summed by one thread, in panel order).
+* ``reassoc`` is added for ONE kernel only, the dense matrix product of the
+  GMRES iterations (``NJIT_PARALLEL_SUM``): reassociating its row sums lets
+  them vectorise, which makes the product memory-bound (about 3x faster than
+  sequential sums, and than BLAS dgemm with six columns). The order is fixed
+  at compile time, so results are still the same run to run.
 * ``parallel=True`` only for the row loops (``prange`` over target points, each
   iteration writing only its own row of a caller-allocated output).
 """
 
 from __future__ import annotations
 
-__all__ = ["FASTMATH", "NJIT", "NJIT_PARALLEL"]
+__all__ = ["FASTMATH", "NJIT", "NJIT_PARALLEL", "NJIT_PARALLEL_SUM"]
 
 #: Allowed floating-point rewrites; never "fast", "nnan", "ninf" or "afn".
 FASTMATH = frozenset({"contract", "nsz", "arcp"})
@@ -27,3 +32,6 @@ NJIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": set(FA
 
 #: Flags of the row-parallel kernels.
 NJIT_PARALLEL = {**NJIT, "parallel": True}
+
+#: Flags of the dense matrix product (vectorised, reassociated row sums).
+NJIT_PARALLEL_SUM = {**NJIT_PARALLEL, "fastmath": set(FASTMATH) | {"reassoc"}}

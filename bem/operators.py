@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from bem._numba_config import NJIT_PARALLEL
+from bem._numba_config import NJIT_PARALLEL, NJIT_PARALLEL_SUM
 from bem.kernels import (
     FOUR_PI,
     STRANG_FIX_3,
@@ -55,6 +55,7 @@ __all__ = [
     "QuadratureRule",
     "DEFAULT_RULE",
     "assemble_direct",
+    "matmat6",
     "double_layer_operator",
     "single_layer_operator",
     "BemNumericalError",
@@ -299,6 +300,83 @@ def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: Quadratu
     _check_finite("BEM matrix", matrix)
     _check_finite("BEM right-hand side", rhs)
     return matrix, rhs
+
+
+@njit(**NJIT_PARALLEL_SUM)
+def _matmat6_rows(matrix, xt, out):
+    """``out = matrix @ xt.T`` for six columns: matrix (m, n), xt (6, n), out (m, 6).
+
+    Two rows per iteration share the loads of xt; twelve independent sums.
+    Memory-bound: one pass over the matrix.
+    """
+    m = matrix.shape[0]
+    n = matrix.shape[1]
+    for ib in prange((m + 1) // 2):
+        i = 2 * ib
+        k = min(i + 1, m - 1)
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        a4 = 0.0
+        a5 = 0.0
+        b0 = 0.0
+        b1 = 0.0
+        b2 = 0.0
+        b3 = 0.0
+        b4 = 0.0
+        b5 = 0.0
+        for j in range(n):
+            a = matrix[i, j]
+            b = matrix[k, j]
+            x0 = xt[0, j]
+            x1 = xt[1, j]
+            x2 = xt[2, j]
+            x3 = xt[3, j]
+            x4 = xt[4, j]
+            x5 = xt[5, j]
+            a0 += a * x0
+            a1 += a * x1
+            a2 += a * x2
+            a3 += a * x3
+            a4 += a * x4
+            a5 += a * x5
+            b0 += b * x0
+            b1 += b * x1
+            b2 += b * x2
+            b3 += b * x3
+            b4 += b * x4
+            b5 += b * x5
+        out[i, 0] = a0
+        out[i, 1] = a1
+        out[i, 2] = a2
+        out[i, 3] = a3
+        out[i, 4] = a4
+        out[i, 5] = a5
+        out[k, 0] = b0
+        out[k, 1] = b1
+        out[k, 2] = b2
+        out[k, 3] = b3
+        out[k, 4] = b4
+        out[k, 5] = b5
+
+
+def matmat6(matrix: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``matrix @ x`` for a C-contiguous float64 (m, n) matrix and x (n, k), k <= 6.
+
+    The product of the GMRES iterations: one memory-bound pass over the
+    matrix for all six radiation problems (x is padded to six columns).
+    """
+    if matrix.dtype != np.float64 or not matrix.flags.c_contiguous or matrix.ndim != 2:
+        raise ValueError("matmat6 needs a C-contiguous float64 matrix (the assembled BEM matrix).")
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2 or x.shape[0] != matrix.shape[1] or x.shape[1] > 6:
+        raise ValueError(f"Expected x of shape ({matrix.shape[1]}, k <= 6), got {x.shape}.")
+    xt = np.zeros((6, x.shape[0]))
+    xt[: x.shape[1]] = x.T
+    out = np.empty((matrix.shape[0], 6))
+    _matmat6_rows(matrix, xt, out)
+    return out[:, : x.shape[1]]
 
 
 def _targets(geometry: PanelGeometry, points, self_index):

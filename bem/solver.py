@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from bem.operators import DEFAULT_RULE, PanelGeometry, QuadratureRule, assemble_direct
+from bem.operators import DEFAULT_RULE, PanelGeometry, QuadratureRule, assemble_direct, matmat6
 from kirchhoff.inertia import SpatialInertia
 
 __all__ = [
@@ -135,7 +135,7 @@ def _gmres_columns(matrix: np.ndarray, rhs: np.ndarray, rtol: float, restart: in
     bnorm[bnorm == 0.0] = 1.0
     products = 0
     for _cycle in range(max_cycles):
-        r = rhs - matrix @ x if products else rhs.copy()
+        r = rhs - matmat6(matrix, x) if products else rhs.copy()
         beta = np.linalg.norm(r, axis=0)
         cols = np.flatnonzero(beta > rtol * bnorm)
         if cols.size == 0:
@@ -152,7 +152,7 @@ def _gmres_columns(matrix: np.ndarray, rhs: np.ndarray, rtol: float, restart: in
         active = np.ones(nc, dtype=bool)
         for m in range(restart):
             act = np.flatnonzero(active)
-            w = matrix @ basis[m][:, act]
+            w = matmat6(matrix, basis[m][:, act])
             products += 1
             # classical Gram-Schmidt, twice (CGS2), vectorised over columns
             h = np.einsum("inc,nc->ic", basis[: m + 1][:, :, act], w)
@@ -186,7 +186,7 @@ def _gmres_columns(matrix: np.ndarray, rhs: np.ndarray, rtol: float, restart: in
             s = steps[c]
             y = scipy.linalg.solve_triangular(hess[:s, :s, c], g[:s, c])
             x[:, cols[c]] += basis[:s, :, c].T @ y
-    residual = float(np.max(np.linalg.norm(rhs - matrix @ x, axis=0) / bnorm))
+    residual = float(np.max(np.linalg.norm(rhs - matmat6(matrix, x), axis=0) / bnorm))
     return x, products, residual
 
 

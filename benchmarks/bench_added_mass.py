@@ -3,9 +3,11 @@
 Every case runs in its own child process, so its peak memory (VmHWM of
 /proc/self/status, which sees numpy and numba allocations alike) is its own.
 The child first solves a tiny mesh (numba kernels loaded from the on-disk
-cache) and then times the case: these are warm figures. One extra child runs
-with an empty numba cache directory and reports the cold first call
-(compilation included) separately.
+cache), then solves the case twice: "first" is the wall time of the first
+solve (it also pays the first touch of the N x N matrix memory, which on a
+virtual machine can cost seconds), the assembly/solve columns are the second,
+warm, solve. One extra child runs with an empty numba cache directory and
+reports the cold first call (compilation included) separately.
 
     python benchmarks/bench_added_mass.py            # ~1k, 5k, 14k panels (a few minutes)
     python benchmarks/bench_added_mass.py --quick    # ~1k panels only (CI smoke run)
@@ -68,16 +70,19 @@ def child(spec: dict) -> dict:
     if spec.get("cold"):
         v, f = _mesh("sphere", "ico", 1)
         t = time.perf_counter()
-        bem.added_mass((v, f), rho=RHO)
+        bem.added_mass((v, f), rho=RHO, method="gmres")  # compiles assembly and product kernels
         out["cold_first_call_s"] = time.perf_counter() - t
         t = time.perf_counter()
-        bem.added_mass((v, f), rho=RHO)
+        bem.added_mass((v, f), rho=RHO, method="gmres")
         out["warm_same_call_s"] = time.perf_counter() - t
         return out
     v, f = _mesh("sphere", "ico", 1)
-    bem.added_mass((v, f), rho=RHO)  # load the kernels (numba cache) before timing
+    bem.added_mass((v, f), rho=RHO, method="gmres")  # load the kernels (numba cache) before timing
     v, f = _mesh(spec["shape"], spec["mesher"], spec["panels"])
     base = _status_kb("VmRSS")
+    t = time.perf_counter()
+    bem.added_mass((v, f), rho=RHO, method=spec.get("method", "auto"))
+    first = time.perf_counter() - t
     t = time.perf_counter()
     res = bem.added_mass((v, f), rho=RHO, method=spec.get("method", "auto"))
     wall = time.perf_counter() - t
@@ -89,7 +94,7 @@ def child(spec: dict) -> dict:
     out.update(
         panels=res.panels, method=res.method, iterations=res.iterations,
         err=((diag - exact) / scale).tolist(), vol=vol / vol_exact - 1.0,
-        assembly=res.time_assembly_s, solve=res.time_solve_s, wall=wall,
+        assembly=res.time_assembly_s, solve=res.time_solve_s, wall=wall, first=first,
         peak_mb=_status_kb("VmHWM") / 1024.0, base_mb=base / 1024.0,
         asym=res.asymmetry,
     )
@@ -119,20 +124,23 @@ def main(argv=None) -> int:
 
     with tempfile.TemporaryDirectory() as cache:
         cold = _run_child({"cold": True}, env={**os.environ, "NUMBA_CACHE_DIR": cache})
-    print(f"rho = {RHO:g} kg/m^3; cold first call (numba compilation, empty cache, 80 panels): "
+    print(f"rho = {RHO:g} kg/m^3; cold first call (numba compilation, empty cache, 80 panels, GMRES): "
           f"{cold['cold_first_call_s']:.1f} s; the same call warm: {cold['warm_same_call_s'] * 1e3:.1f} ms")
     print("mesh: hulls = hulls.generators (relaxed, uniform panels); ico = affine image of an icosphere")
-    print("errors in % of exact (sphere J: of a^2 M); vol = relative volume deficit of the mesh in %")
+    print("errors in % of exact (sphere J: of a^2 M); vol = relative volume error of the mesh in %;")
+    print("first = wall s of the first solve in the process; asm/solve/total = the second (warm) solve;")
+    print(f"peak = VmHWM of the child, +MB = above its resident size before the solves; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at start")
     head = (f"{'shape':9} {'mesh':5} {'panels':>6} {'method':6} {'it':>3} "
             + " ".join(f"{n:>7}" for n in ("J1", "J2", "J3", "M1", "M2", "M3"))
-            + f" {'vol':>7} {'asm s':>6} {'solve s':>7} {'total':>6} {'peak MB':>8} {'+MB':>6}")
+            + f" {'vol':>7} {'first':>6} {'asm s':>6} {'solve s':>7} {'total':>6} {'peak MB':>8} {'+MB':>6}")
     print(head)
     print("-" * len(head))
     for shape, mesher, n in cases:
         r = _run_child({"shape": shape, "mesher": mesher, "panels": n})
         errs = " ".join(f"{100 * e:7.3f}" for e in r["err"])
         print(f"{shape:9} {mesher:5} {r['panels']:6d} {r['method']:6} {r['iterations']:3d} {errs} "
-              f"{100 * r['vol']:7.3f} {r['assembly']:6.2f} {r['solve']:7.2f} {r['wall']:6.2f} "
+              f"{100 * r['vol']:7.3f} {r['first']:6.2f} {r['assembly']:6.2f} {r['solve']:7.2f} {r['wall']:6.2f} "
               f"{r['peak_mb']:8.0f} {r['peak_mb'] - r['base_mb']:6.0f}", flush=True)
     return 0
 

@@ -238,3 +238,14 @@ def test_series_arctangent_equals_atan2():
     for den in (1.0, 7.5):
         for tt in t:
             assert K._atan2(tt * den, den) == pytest.approx(np.arctan2(tt * den, den), rel=5e-16, abs=1e-300)  # 1-2 ulp
+
+
+def test_matmat6_matches_numpy(rng):
+    from bem.operators import matmat6
+
+    for m, n, k in ((7, 7, 6), (8, 5, 3), (1, 4, 1)):
+        A = rng.normal(size=(m, n))
+        x = rng.normal(size=(n, k))
+        assert np.allclose(matmat6(A, x), A @ x, rtol=1e-13, atol=1e-13)
+    with pytest.raises(ValueError, match="k <= 6"):
+        matmat6(np.ones((3, 3)), np.ones((3, 7)))
