@@ -55,7 +55,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import scipy.linalg
@@ -385,6 +385,16 @@ def symmetry_reduction(geometry: PanelGeometry, group: SymmetryGroup | None = No
 # ----------------------------------------------------------------------------
 # the solve
 # ----------------------------------------------------------------------------
+def potential_solution(vertices, faces, **values) -> PotentialSolution:
+    """A :class:`bem.solver.PotentialSolution` from its values, with the mesh as given if the type carries it."""
+    names = {f.name for f in fields(PotentialSolution)}
+    if "vertices" in names:
+        values["vertices"] = np.array(vertices, dtype=np.float64)
+    if "faces" in names:
+        values["faces"] = np.array(faces, dtype=np.int64)
+    return PotentialSolution(**values)
+
+
 def _check_point(point) -> np.ndarray:
     p = None if isinstance(point, str) else np.asarray(point, dtype=np.float64)
     if p is None or p.shape != (3,) or not np.all(np.isfinite(p)):
@@ -489,8 +499,8 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
         raise ValueError("The potentials hold NaN/inf: a reduced BEM system is singular. This could be due to "
                          "overlapping or degenerate panels, or a mesh that is not closed; check mesh.is_watertight, "
                          "or compare with method='direct'.")
-    return PotentialSolution(
-        potentials=phi, neumann=neumann_data(geometry.centroids, geometry.normals, p), geometry=geometry, point=p,
+    return potential_solution(
+        vertices, faces, potentials=phi, neumann=neumann_data(geometry.centroids, geometry.normals, p), geometry=geometry, point=p,
         method=f"symmetric:{red.group.name}", iterations=0, residual=float("nan"),
         time_assembly_s=t1 - t0, time_solve_s=t2 - t1,
     )

@@ -1,0 +1,638 @@
+"""Matrix-free and fast-multipole solution of the six radiation problems: O(N) memory.
+
+The system is the exterior direct formulation of :mod:`bem.operators`,
+``(1/2 I - D) phi = -S q``, solved by GMRES without ever storing an N x N
+matrix. Each product is split by distance, with r the distance between the
+target centroid c_i and the source centroid c_j and rho_j the source panel's
+radius:
+
+* near field, ``r < near * rho_j`` (and the own panel): the exact panel
+  integrals of :mod:`bem.kernels` (solid angle of Van Oosterom & Strackee
+  1983; single layer exact, as the dense assembly does for those pairs),
+  stored as a sparse CSR matrix with O(N) entries (about 90 per row at
+  ``near = 6``);
+* far field, everything: each panel replaced by point sources and point
+  dipoles at ``far = "gauss3"`` (the three Strang-Fix points, weights A/3;
+  degree 2, relative error O((rho/r)^3)) or ``"centroid"`` (one point,
+  O((rho/r)^2)). The sums
+
+      (S_far q)_i = sum_p w_p q_p / (4 pi |c_i - y_p|),
+      (D_far x)_i = sum_p w_p x_p n_p.(c_i - y_p) / (4 pi |c_i - y_p|^3)
+
+  are evaluated either by a parallel numba direct sum (``backend="numba"``:
+  O(N^2) time, O(N) memory) or by the fast multipole method of fmm3dpy
+  (``backend="fmm"``, ``lfmm3d`` with one density per right-hand side, nd <= 6,
+  O(N log N));
+* the near-field correction: the CSR matrix holds ``exact - far model`` on
+  the near pairs, so ``A x = -D_far x + C x`` with C sparse (its diagonal
+  carries the 1/2).
+
+The right-hand side ``-S q`` is computed the same way (S applied to the six
+Neumann columns at once). GMRES (restarted, one Krylov space per column, all
+unconverged columns sharing each product) and can be right-preconditioned
+by a block-Jacobi preconditioner: the exact near-field matrix restricted to
+spatial clusters of about ``block_size`` panels (recursive coordinate
+bisection), each block LU-factorised. Measured, it does not pay: the
+second-kind operator already has its spectrum in (0, 1] with the slow modes
+global (low harmonics), so GMRES needs about 7 products for 1e-6 and 10 for
+1e-8 with or without it; it is off by default.
+
+Accuracy: the operator differs from the dense one of :func:`bem.solver.solve_potentials`
+only in the far field (point-source model beyond ``near`` panel radii, and the
+FMM tolerance), which on a 5k-panel (3, 1, 0.5) ellipsoid changes the
+added-mass tensor by 5.6e-6 relative with ``gauss3`` and 1.2e-4 with
+``centroid`` (see tests/test_bem_matrix_free.py and
+benchmarks/bench_scale.py), far below the discretisation error of a mesh that
+needs this solver.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+from numba import njit, prange
+from scipy.spatial import cKDTree
+
+from bem._numba_config import NJIT_PARALLEL
+from bem.kernels import FOUR_PI, STRANG_FIX_3, single_layer, single_layer_exact, solid_angle
+from bem.operators import DEFAULT_RULE, BemNumericalError, PanelGeometry, QuadratureRule
+from bem.solver import GmresNotConvergedError, PotentialSolution, neumann_data
+from bem.symmetric import potential_solution
+
+__all__ = [
+    "MatrixFreeOperator",
+    "BlockJacobi",
+    "FarField",
+    "fmm_available",
+    "block_gmres",
+    "solve_potentials_matrix_free",
+    "MATRIX_FREE_RTOL",
+    "FMM_EPS",
+]
+
+log = logging.getLogger(__name__)
+
+#: Relative residual ``|b - A x| / |b|`` at which the matrix-free GMRES stops, per column.
+MATRIX_FREE_RTOL = 1e-7
+#: Requested relative precision of the FMM sums (fmm3dpy ``eps``).
+FMM_EPS = 1e-8
+#: Krylov vectors kept before a restart.
+RESTART = 40
+#: Block products before GMRES gives up.
+MAX_PRODUCTS = 400
+
+_BACKENDS = ("auto", "numba", "fmm")
+_FAR_RULES = ("gauss3", "centroid")
+
+
+def fmm_available() -> bool:
+    """True if fmm3dpy can be imported (the optional extra for the fast multipole backend)."""
+    try:
+        import fmm3dpy  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+# ----------------------------------------------------------------------------
+# numba kernels
+# ----------------------------------------------------------------------------
+@njit(**NJIT_PARALLEL)
+def _near_field(indptr, indices, tri, normals, centroids, areas, radius2, moments, points, weights,
+                n_points, near2, q, out_a, out_corr, out_rhs):
+    """Exact near-field entries of ``1/2 I - D``, and their correction to the point-source far model.
+
+    Row i (target c_i), entries p of the CSR pattern (source panel j = indices[p]):
+    ``out_a[p]`` the exact ``1/2 delta_ij + Omega_j(c_i) / (4 pi)``;
+    ``out_corr[p] = out_a[p] + D_far[i, j]`` (the far model of A is ``-D_far``);
+    ``out_rhs[i, c] = -sum_p (S[i, j] - S_far[i, j]) q[j, c]``, the near-field
+    correction of ``-S q`` (six columns). Far model of panel j: the points
+    ``points[j*n_points + k]`` with weights ``weights[...]`` (m^2); a point at
+    the target itself is skipped (it is left out of the far sum too).
+    """
+    n = indptr.shape[0] - 1
+    for i in prange(n):
+        x = centroids[i, 0]
+        y = centroids[i, 1]
+        z = centroids[i, 2]
+        r0 = 0.0
+        r1 = 0.0
+        r2 = 0.0
+        r3 = 0.0
+        r4 = 0.0
+        r5 = 0.0
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            if j == i:
+                a = 0.5
+                s = single_layer_exact(x, y, z, tri, normals, j)
+            else:
+                a = solid_angle(x, y, z, tri, normals, areas, j) / FOUR_PI
+                s = single_layer(x, y, z, tri, normals, centroids, areas, radius2, moments, j, False, near2)
+            d_far = 0.0
+            s_far = 0.0
+            for k in range(n_points):
+                m = j * n_points + k
+                dx = x - points[m, 0]
+                dy = y - points[m, 1]
+                dz = z - points[m, 2]
+                rr = dx * dx + dy * dy + dz * dz
+                if rr > 0.0:
+                    inv = 1.0 / math.sqrt(rr)
+                    s_far += weights[m] * inv
+                    d_far += weights[m] * (normals[j, 0] * dx + normals[j, 1] * dy + normals[j, 2] * dz) * inv * inv * inv
+            out_a[p] = a
+            out_corr[p] = a + d_far / FOUR_PI
+            ds = s - s_far / FOUR_PI
+            r0 += ds * q[j, 0]
+            r1 += ds * q[j, 1]
+            r2 += ds * q[j, 2]
+            r3 += ds * q[j, 3]
+            r4 += ds * q[j, 4]
+            r5 += ds * q[j, 5]
+        out_rhs[i, 0] = -r0
+        out_rhs[i, 1] = -r1
+        out_rhs[i, 2] = -r2
+        out_rhs[i, 3] = -r3
+        out_rhs[i, 4] = -r4
+        out_rhs[i, 5] = -r5
+
+
+@njit(**NJIT_PARALLEL)
+def _far_double_layer(targets, points, point_normals, density, out):
+    """``out[i, c] = sum_p density[p, c] n_p.(t_i - y_p) / (4 pi |t_i - y_p|^3)``, six columns.
+
+    targets (M, 3), points (P, 3) and their unit normals (P, 3) in m, density
+    (P, 6) in m^2 times the unknown; a point at the target is skipped.
+    """
+    m = targets.shape[0]
+    n = points.shape[0]
+    for i in prange(m):
+        x = targets[i, 0]
+        y = targets[i, 1]
+        z = targets[i, 2]
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        a4 = 0.0
+        a5 = 0.0
+        for p in range(n):
+            dx = x - points[p, 0]
+            dy = y - points[p, 1]
+            dz = z - points[p, 2]
+            rr = dx * dx + dy * dy + dz * dz
+            if rr > 0.0:
+                inv = 1.0 / math.sqrt(rr)
+                k = (point_normals[p, 0] * dx + point_normals[p, 1] * dy + point_normals[p, 2] * dz) * inv * inv * inv
+                a0 += k * density[p, 0]
+                a1 += k * density[p, 1]
+                a2 += k * density[p, 2]
+                a3 += k * density[p, 3]
+                a4 += k * density[p, 4]
+                a5 += k * density[p, 5]
+        out[i, 0] = a0 / FOUR_PI
+        out[i, 1] = a1 / FOUR_PI
+        out[i, 2] = a2 / FOUR_PI
+        out[i, 3] = a3 / FOUR_PI
+        out[i, 4] = a4 / FOUR_PI
+        out[i, 5] = a5 / FOUR_PI
+
+
+@njit(**NJIT_PARALLEL)
+def _far_single_layer(targets, points, density, out):
+    """``out[i, c] = sum_p density[p, c] / (4 pi |t_i - y_p|)``, six columns (a point at the target skipped)."""
+    m = targets.shape[0]
+    n = points.shape[0]
+    for i in prange(m):
+        x = targets[i, 0]
+        y = targets[i, 1]
+        z = targets[i, 2]
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        a4 = 0.0
+        a5 = 0.0
+        for p in range(n):
+            dx = x - points[p, 0]
+            dy = y - points[p, 1]
+            dz = z - points[p, 2]
+            rr = dx * dx + dy * dy + dz * dz
+            if rr > 0.0:
+                inv = 1.0 / math.sqrt(rr)
+                a0 += inv * density[p, 0]
+                a1 += inv * density[p, 1]
+                a2 += inv * density[p, 2]
+                a3 += inv * density[p, 3]
+                a4 += inv * density[p, 4]
+                a5 += inv * density[p, 5]
+        out[i, 0] = a0 / FOUR_PI
+        out[i, 1] = a1 / FOUR_PI
+        out[i, 2] = a2 / FOUR_PI
+        out[i, 3] = a3 / FOUR_PI
+        out[i, 4] = a4 / FOUR_PI
+        out[i, 5] = a5 / FOUR_PI
+
+
+# ----------------------------------------------------------------------------
+# far field
+# ----------------------------------------------------------------------------
+class FarField:
+    """Point-source / point-dipole model of every panel, summed directly (numba) or by FMM (fmm3dpy).
+
+    ``single(q)`` returns ``S_far q`` and ``double(x)`` returns ``D_far x`` at
+    the panel centroids for (N, k) panel values, k <= 6 (units of the input times m,
+    and of the input, respectively).
+    """
+
+    def __init__(self, geometry: PanelGeometry, far: str = "gauss3", backend: str = "numba",
+                 fmm_eps: float = FMM_EPS):
+        if far not in _FAR_RULES:
+            raise ValueError(f"Unknown far-field rule {far!r}; expected one of {', '.join(map(repr, _FAR_RULES))}.")
+        if backend not in ("numba", "fmm"):
+            raise ValueError(f"Unknown far-field backend {backend!r}; expected 'numba' or 'fmm'.")
+        if backend == "fmm" and not fmm_available():
+            raise ImportError("backend='fmm' needs fmm3dpy (pip install fmm3dpy, or the 'fast' extra); "
+                              "use backend='numba' for the direct sum.")
+        if not (math.isfinite(fmm_eps) and 1e-15 <= fmm_eps < 1e-2):
+            raise ValueError(f"fmm_eps must be a relative precision in [1e-15, 1e-2), got {fmm_eps!r}.")
+        g = geometry
+        n = g.n_panels
+        self.n_panels = n
+        self.far = far
+        self.backend = backend
+        self.fmm_eps = float(fmm_eps)
+        self.n_points = 3 if far == "gauss3" else 1
+        if far == "gauss3":
+            self.points = np.ascontiguousarray(g.qpoints.reshape(n * 3, 3))
+            self.weights = np.repeat(g.areas / 3.0, 3)
+        else:
+            self.points = np.ascontiguousarray(g.centroids)
+            self.weights = np.ascontiguousarray(g.areas)
+        self.owner = np.repeat(np.arange(n), self.n_points)
+        self.point_normals = np.ascontiguousarray(g.normals[self.owner])
+        self.targets = np.ascontiguousarray(g.centroids)
+        self.evaluations = 0
+        self.time_s = 0.0
+
+    def _density(self, values: np.ndarray) -> np.ndarray:
+        return self.weights[:, None] * values[self.owner]
+
+    def _pad6(self, values: np.ndarray) -> np.ndarray:
+        out = np.zeros((values.shape[0], 6))
+        out[:, : values.shape[1]] = values
+        return out
+
+    def _fmm(self, density: np.ndarray, dipole: bool) -> np.ndarray:
+        import fmm3dpy
+
+        k = density.shape[1]
+        src = np.asfortranarray(self.points.T)
+        same = self.n_points == 1  # sources are the targets: evaluate at the sources (self term dropped)
+        kwargs = {"eps": self.fmm_eps, "sources": src, "nd": k}
+        if dipole:
+            vec = density.T[:, None, :] * self.point_normals.T[None, :, :]  # (k, 3, P)
+            kwargs["dipvec"] = np.asfortranarray(vec[0] if k == 1 else vec)
+        else:
+            kwargs["charges"] = np.asfortranarray(density[:, 0] if k == 1 else density.T)
+        if same:
+            out = fmm3dpy.lfmm3d(pg=1, **kwargs)
+            pot = out.pot
+        else:
+            out = fmm3dpy.lfmm3d(targets=np.asfortranarray(self.targets.T), pgt=1, **kwargs)
+            pot = out.pottarg
+        if getattr(out, "ier", 0):
+            raise BemNumericalError(f"fmm3dpy.lfmm3d failed with error code {out.ier} (out of memory?); "
+                                    "use backend='numba' or fewer panels.")
+        return np.asarray(pot, dtype=np.float64).reshape(k, -1).T
+
+    def _evaluate(self, values: np.ndarray, dipole: bool) -> np.ndarray:
+        t0 = time.perf_counter()
+        v = np.asarray(values, dtype=np.float64)
+        if v.ndim != 2 or v.shape[0] != self.n_panels or not 1 <= v.shape[1] <= 6:
+            raise ValueError(f"Expected panel values of shape ({self.n_panels}, k), 1 <= k <= 6, got {v.shape}.")
+        k = v.shape[1]
+        density = self._density(v)
+        if self.backend == "fmm":
+            out = self._fmm(density, dipole)
+        else:
+            d6 = self._pad6(density)
+            out6 = np.empty((self.n_panels, 6))
+            if dipole:
+                _far_double_layer(self.targets, self.points, self.point_normals, d6, out6)
+            else:
+                _far_single_layer(self.targets, self.points, d6, out6)
+            out = out6[:, :k]
+        self.evaluations += 1
+        self.time_s += time.perf_counter() - t0
+        return out
+
+    def single(self, q: np.ndarray) -> np.ndarray:
+        return self._evaluate(q, dipole=False)
+
+    def double(self, x: np.ndarray) -> np.ndarray:
+        return self._evaluate(x, dipole=True)
+
+
+# ----------------------------------------------------------------------------
+# the operator and its preconditioner
+# ----------------------------------------------------------------------------
+def _near_pattern(geometry: PanelGeometry, near: float) -> tuple[np.ndarray, np.ndarray]:
+    """CSR pattern (indptr, indices) of the pairs with ``|c_i - c_j| < near * rho_j``, self included, sorted."""
+    g = geometry
+    n = g.n_panels
+    rho = np.sqrt(g.radius2)
+    tree = cKDTree(g.centroids)
+    pairs = tree.sparse_distance_matrix(tree, near * float(rho.max()), output_type="ndarray")
+    i = pairs["i"].astype(np.int64)
+    j = pairs["j"].astype(np.int64)
+    d = pairs["v"]
+    del pairs
+    keep = (d * d < near * near * g.radius2[j]) | (i == j)
+    i, j = i[keep], j[keep]
+    order = np.lexsort((j, i))
+    i, j = i[order], j[order]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(i, minlength=n), out=indptr[1:])
+    return indptr, np.ascontiguousarray(j)
+
+
+def _clusters(points: np.ndarray, size: int) -> list[np.ndarray]:
+    """Recursive coordinate bisection of the points into index sets of at most ``size`` (>= size/2)."""
+    out = []
+    stack = [np.arange(len(points))]
+    while stack:
+        idx = stack.pop()
+        if idx.size <= size:
+            out.append(np.sort(idx))
+            continue
+        p = points[idx]
+        axis = int(np.argmax(p.max(axis=0) - p.min(axis=0)))
+        order = idx[np.argsort(p[:, axis], kind="stable")]
+        half = order.size // 2
+        stack.extend([order[:half], order[half:]])
+    return out
+
+
+class BlockJacobi:
+    """Block-Jacobi preconditioner: the near-field matrix on spatial clusters, each block LU-factorised.
+
+    ``apply(v)`` returns ``M^-1 v`` for (N, k) v, with M the block-diagonal part
+    of the exact near-field matrix ``A_near`` over the clusters.
+    """
+
+    def __init__(self, near_matrix: scipy.sparse.csr_matrix, centroids: np.ndarray, block_size: int = 256):
+        if isinstance(block_size, bool) or not isinstance(block_size, (int, np.integer)) or block_size < 1:
+            raise ValueError(f"block_size must be a positive number of panels, got {block_size!r}.")
+        self.blocks = _clusters(centroids, int(block_size))
+        self.factors = []
+        for idx in self.blocks:
+            sub = near_matrix[idx][:, idx].toarray()
+            self.factors.append(scipy.linalg.lu_factor(sub, check_finite=False))
+
+    def apply(self, v: np.ndarray) -> np.ndarray:
+        out = np.empty_like(v)
+        for idx, lu in zip(self.blocks, self.factors):
+            out[idx] = scipy.linalg.lu_solve(lu, v[idx], check_finite=False)
+        return out
+
+
+@dataclass
+class MatrixFreeOperator:
+    """``x -> (1/2 I - D) x`` without the dense matrix: sparse near-field correction + far-field sums.
+
+    Build with :meth:`build`. ``matvec(x)`` takes (N, k) panel values (k <= 6).
+    ``rhs`` is ``-S q`` for the Neumann data ``q`` it was built with (N, 6).
+    ``near_matrix`` (CSR) is the exact near-field part of ``1/2 I - D``.
+    """
+
+    geometry: PanelGeometry
+    far_field: FarField
+    correction: scipy.sparse.csr_matrix
+    near_matrix: scipy.sparse.csr_matrix
+    rhs: np.ndarray
+    near: float
+    products: int = 0
+
+    @classmethod
+    def build(cls, geometry: PanelGeometry, neumann: np.ndarray, backend: str = "numba", far: str = "gauss3",
+              rule: QuadratureRule = DEFAULT_RULE, near: float | None = None, fmm_eps: float = FMM_EPS
+              ) -> "MatrixFreeOperator":
+        """Assemble the near field (exact, CSR) and the right-hand side ``-S q`` (far sum + near correction).
+
+        ``near`` (in panel radii, default ``rule.near``) is where the exact near
+        field stops; it must be at least ``rule.near`` so that the single layer
+        is exact wherever the dense assembly makes it exact.
+        """
+        g = geometry
+        n = g.n_panels
+        q = np.ascontiguousarray(neumann, dtype=np.float64)
+        if q.shape != (n, 6):
+            raise ValueError(f"Expected `neumann` of shape ({n}, 6), got {q.shape}.")
+        near = float(rule.near if near is None else near)
+        if not (math.isfinite(near) and near >= rule.near):
+            raise ValueError(f"near must be a finite distance ratio >= rule.near = {rule.near:g} (panel radii), "
+                             f"got {near!r}.")
+        far_field = FarField(g, far=far, backend=backend, fmm_eps=fmm_eps)
+        indptr, indices = _near_pattern(g, near)
+        nnz = indices.size
+        a = np.empty(nnz)
+        corr = np.empty(nnz)
+        rhs_near = np.empty((n, 6))
+        _near_field(indptr, indices, g.tri, g.normals, g.centroids, g.areas, g.radius2, g.moments,
+                    far_field.points, far_field.weights, far_field.n_points, rule.near2, q, a, corr, rhs_near)
+        for name, arr in (("near-field matrix", a), ("near-field correction", corr), ("near right-hand side", rhs_near)):
+            if not np.all(np.isfinite(arr)):
+                raise BemNumericalError(
+                    f"The {name} holds NaN/inf. This could be due to overlapping or degenerate panels, or a "
+                    "collocation point lying on another panel: check the mesh for duplicate faces and "
+                    "self-intersections (trimesh: mesh.is_watertight, mesh.is_winding_consistent)."
+                )
+        near_matrix = scipy.sparse.csr_matrix((a, indices, indptr), shape=(n, n))
+        correction = scipy.sparse.csr_matrix((corr, indices, indptr), shape=(n, n))
+        rhs = rhs_near - far_field.single(q)
+        return cls(g, far_field, correction, near_matrix, rhs, near)
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        self.products += 1
+        return self.correction @ x - self.far_field.double(x)
+
+    def memory_bytes(self) -> int:
+        """Bytes held by the sparse matrices (the O(N) part that grows fastest)."""
+        return int(self.correction.data.nbytes * 2 + self.correction.indices.nbytes + self.correction.indptr.nbytes)
+
+
+# ----------------------------------------------------------------------------
+# GMRES on several right-hand sides
+# ----------------------------------------------------------------------------
+def block_gmres(matvec, rhs: np.ndarray, precondition=None, rtol: float = MATRIX_FREE_RTOL,
+                restart: int = RESTART, max_products: int = MAX_PRODUCTS, progress: bool = False
+                ) -> tuple[np.ndarray, int, float]:
+    """Right-preconditioned restarted GMRES (Saad & Schultz 1986) on each column of ``rhs``.
+
+    Every column has its own Krylov space and Givens rotations, but one call
+    ``matvec(V)`` serves all unconverged columns (one FMM or direct sum per
+    iteration, not one per column). ``precondition(V)`` applies M^-1 (right
+    preconditioning: the residual GMRES minimises is the true residual).
+    Stops a column at ``|b - A x| / |b| <= rtol``; at each restart the
+    residual is recomputed explicitly. Returns (x, products, residual).
+    """
+    n, k = rhs.shape
+    prec = precondition if precondition is not None else (lambda v: v)
+    x = np.zeros((n, k))
+    bnorm = np.linalg.norm(rhs, axis=0)
+    bnorm[bnorm == 0.0] = 1.0
+    products = 0
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(desc="GMRES", unit="product", total=None)
+    residual = np.inf
+    try:
+        while True:
+            if products:
+                r = rhs - matvec(x)
+                products += 1
+            else:
+                r = rhs.copy()
+            beta = np.linalg.norm(r, axis=0)
+            rel = beta / bnorm
+            residual = float(rel.max())
+            if bar is not None:
+                bar.update(1 if products else 0)
+                bar.set_postfix(residual=f"{residual:.1e}")
+            cols = np.flatnonzero(rel > rtol)
+            if cols.size == 0 or products >= max_products:
+                break
+            nc = cols.size
+            basis = np.zeros((restart + 1, n, nc))
+            basis[0] = r[:, cols] / beta[cols]
+            hess = np.zeros((restart + 1, restart, nc))
+            cs = np.zeros((restart, nc))
+            sn = np.zeros((restart, nc))
+            g = np.zeros((restart + 1, nc))
+            g[0] = beta[cols]
+            steps = np.zeros(nc, dtype=np.int64)
+            live = np.ones(nc, dtype=bool)
+            for m in range(restart):
+                act = np.flatnonzero(live)
+                w = matvec(prec(basis[m][:, act]))
+                products += 1
+                vb = basis[: m + 1][:, :, act]
+                h = np.einsum("inc,nc->ic", vb, w)
+                w -= np.einsum("inc,ic->nc", vb, h)
+                h2 = np.einsum("inc,nc->ic", vb, w)  # second Gram-Schmidt pass (CGS2)
+                w -= np.einsum("inc,ic->nc", vb, h2)
+                h += h2
+                wnorm = np.linalg.norm(w, axis=0)
+                for a, c in enumerate(act):
+                    col = np.concatenate([h[:, a], [wnorm[a]]])
+                    for i in range(m):
+                        t = cs[i, c] * col[i] + sn[i, c] * col[i + 1]
+                        col[i + 1] = -sn[i, c] * col[i] + cs[i, c] * col[i + 1]
+                        col[i] = t
+                    rr = math.hypot(col[m], col[m + 1])
+                    cs[m, c], sn[m, c] = col[m] / rr, col[m + 1] / rr
+                    col[m], col[m + 1] = rr, 0.0
+                    hess[: m + 2, m, c] = col
+                    g[m + 1, c] = -sn[m, c] * g[m, c]
+                    g[m, c] = cs[m, c] * g[m, c]
+                    steps[c] = m + 1
+                    if abs(g[m + 1, c]) <= 0.5 * rtol * bnorm[cols[c]] or wnorm[a] == 0.0:
+                        live[c] = False
+                    else:
+                        basis[m + 1][:, c] = w[:, a] / wnorm[a]
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(residual=f"{float(np.max(np.abs(g[m + 1]) / bnorm[cols])):.1e}")
+                if not live.any() or products >= max_products:
+                    break
+            update = np.zeros((n, nc))
+            for c in range(nc):
+                s = steps[c]
+                y = scipy.linalg.solve_triangular(hess[:s, :s, c], g[:s, c])
+                update[:, c] = basis[:s, :, c].T @ y
+            x[:, cols] += prec(update)
+    finally:
+        if bar is not None:
+            bar.close()
+    return x, products, residual
+
+
+# ----------------------------------------------------------------------------
+# the solve
+# ----------------------------------------------------------------------------
+def _check_point(point) -> np.ndarray:
+    p = None if isinstance(point, str) else np.asarray(point, dtype=np.float64)
+    if p is None or p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"Expected `point` as three finite body coordinates in m, got {point!r}.")
+    return p
+
+
+def solve_potentials_matrix_free(vertices, faces, point=(0.0, 0.0, 0.0), backend: str = "auto",
+                                 progress: bool = False, rule: QuadratureRule = DEFAULT_RULE,
+                                 rtol: float = MATRIX_FREE_RTOL, far: str = "gauss3", near: float | None = None,
+                                 fmm_eps: float = FMM_EPS, block_size: int = 256,
+                                 precondition: bool = False) -> PotentialSolution:
+    """The six radiation problems by GMRES with a matrix-free or FMM product, in O(N) memory.
+
+    Same inputs and output as :func:`bem.solver.solve_potentials` (vertices
+    (n, 3) m, faces (m, 3) outward, ``point`` O in m, ``progress`` tqdm bars,
+    ``rule`` the single-layer rule), plus:
+
+    backend : "numba" (parallel direct far-field sum, O(N^2) time), "fmm"
+        (fmm3dpy, O(N log N)), or "auto" (fmm if fmm3dpy is installed and
+        N > 20000, else numba).
+    rtol : GMRES relative residual per column.
+    far : far-field point model, "gauss3" (3 points per panel) or "centroid".
+    near : exact near-field radius in panel radii (default ``rule.near``).
+    fmm_eps : FMM precision (keep it below rtol).
+    block_size : panels per block of the block-Jacobi preconditioner.
+    precondition : use the block-Jacobi preconditioner (off by default: on the second-kind
+        system it does not lower the iteration count, measured 10 -> 12 products on a
+        5k-panel ellipsoid; the slow modes are global, not local).
+
+    Returns a :class:`bem.solver.PotentialSolution` with ``method`` "matrix-free"
+    or "fmm", ``iterations`` the block products and ``residual`` the largest
+    relative residual (of the matrix-free operator) over the six columns.
+    Raises :class:`bem.solver.GmresNotConvergedError` if GMRES stalls.
+    """
+    if backend not in _BACKENDS:
+        raise ValueError(f"Unknown backend {backend!r}; expected one of {', '.join(map(repr, _BACKENDS))}.")
+    if not (math.isfinite(rtol) and 0.0 < rtol < 1.0):
+        raise ValueError(f"rtol must be a relative residual in (0, 1), got {rtol!r}.")
+    p = _check_point(point)
+    geometry = PanelGeometry.from_mesh(vertices, faces)
+    n = geometry.n_panels
+    if backend == "auto":
+        backend = "fmm" if (n > 20000 and fmm_available()) else "numba"
+    q = neumann_data(geometry.centroids, geometry.normals, p)
+    t0 = time.perf_counter()
+    op = MatrixFreeOperator.build(geometry, q, backend=backend, far=far, rule=rule, near=near, fmm_eps=fmm_eps)
+    pre = BlockJacobi(op.near_matrix, geometry.centroids, block_size).apply if precondition else None
+    t1 = time.perf_counter()
+    log.info("matrix-free operator: %d panels, %d near pairs (%.1f per row), far field %s/%s, %.1f s",
+             n, op.near_matrix.nnz, op.near_matrix.nnz / n, backend, far, t1 - t0)
+    phi, products, residual = block_gmres(op.matvec, op.rhs, pre, rtol=rtol, progress=progress)
+    t2 = time.perf_counter()
+    if not residual <= 10.0 * rtol:
+        raise GmresNotConvergedError(
+            f"Matrix-free GMRES reached only a relative residual {residual:.2e} (target {rtol:g}) after "
+            f"{products} products on {n} panels. The second-kind system converges fast on a closed, consistently "
+            "oriented surface: check the mesh is watertight with outward normals, or use method='direct'."
+        )
+    if not np.all(np.isfinite(phi)):
+        raise ValueError("The potentials hold NaN/inf: check the mesh is closed (mesh.is_watertight).")
+    return potential_solution(
+        vertices, faces, potentials=phi, neumann=q, geometry=geometry, point=p,
+        method="fmm" if backend == "fmm" else "matrix-free", iterations=int(products), residual=residual,
+        time_assembly_s=t1 - t0, time_solve_s=t2 - t1,
+    )
