@@ -220,3 +220,38 @@ def test_solution_arrays():
     assert T == pytest.approx(0.5 * Omega @ res.raw_matrix @ Omega, rel=1e-12)
     with pytest.raises(ValueError, match="not the mesh that was solved"):
         res.solution_arrays(type("H", (), {"vertices": v * 2.0, "faces": f})())
+
+
+@pytest.mark.parametrize("make, axes", [
+    (lambda g: g.sphere(1.0, 2000), (1.0, 1.0, 1.0)),
+    (lambda g: g.spheroid(2.0, 1.0, 2000), (2.0, 1.0, 1.0)),
+    (lambda g: g.ellipsoid((3.0, 1.0, 0.5), 2000), (3.0, 1.0, 0.5)),
+])
+def test_hull_generators_against_lamb(make, axes):
+    # The project's relaxed (uniform-panel) meshes, passed as hulls.Hull. Same
+    # criterion as above; on these meshes the errors are 0.6-2.2 delta.
+    from hulls import generators
+
+    hull = make(generators)
+    res = bem.added_mass(hull, rho=1.0, point="centroid")
+    assert np.allclose(res.point, hull.volume_centroid) and np.abs(res.point).max() < 1e-12
+    delta = 1.0 - hull.volume / (4.0 / 3.0 * np.pi * np.prod(axes))
+    exact = np.diag(lamb_ellipsoid(axes, 1.0).matrix)
+    diag = np.diag(res.matrix)
+    for block in (slice(0, 3), slice(3, 6)):
+        scale = exact[block].max()
+        for d, e in zip(diag[block], exact[block]):
+            if e > 1e-9 * scale:
+                assert abs(d / e - 1.0) < 2.5 * delta, (axes, d, e, delta)
+            else:  # zero roll inertia of a body of revolution: relative to a^2 M
+                assert abs(d) < 1e-4 * max(scale, exact[3:].max() * max(axes) ** 2)
+    assert res.method == "gmres" and res.iterations < 20
+    assert res.solution.residual < 1e-9
+
+
+def test_progress_bar_does_not_change_the_result(capsys):
+    mesh = icosphere(2)
+    quiet = bem.added_mass(mesh, rho=1.0)
+    shown = bem.added_mass(mesh, rho=1.0, progress=True)
+    assert np.array_equal(quiet.raw_matrix, shown.raw_matrix)
+    assert "BEM assembly" in capsys.readouterr().err
