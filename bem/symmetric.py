@@ -63,6 +63,7 @@ from scipy.spatial import cKDTree
 
 from bem.operators import (
     DEFAULT_RULE,
+    BemNumericalError,
     PanelGeometry,
     QuadratureRule,
     double_layer_operator,
@@ -86,6 +87,8 @@ log = logging.getLogger(__name__)
 INVARIANCE_RTOL = 1e-8
 #: Rows of the representative panels assembled per kernel call.
 _BLOCK_ROWS = 256
+#: Relative residual to which each folded problem is solved by GMRES (the full LU solve to round-off).
+SUB_RTOL = 1e-12
 #: Two group elements / character values are equal below this.
 _EXACT = 1e-7
 
@@ -402,25 +405,105 @@ def _check_point(point) -> np.ndarray:
     return p
 
 
+def _solve_folded(matrix: np.ndarray, rhs: np.ndarray, sub_solver: str) -> tuple[np.ndarray, int]:
+    """Solve one folded problem ``matrix x = rhs`` (real or complex); returns (x, GMRES products)."""
+    if sub_solver not in ("gmres", "lu"):
+        raise ValueError(f"sub_solver must be 'gmres' or 'lu', got {sub_solver!r}.")
+    if sub_solver == "gmres":
+        import bem.operators as ops
+        from bem.matrix_free import block_gmres
+
+        product = getattr(ops, "matmat6", None) or (lambda a, v: a @ v)
+        if np.iscomplexobj(matrix):
+            ar = np.ascontiguousarray(matrix.real)
+            ai = np.ascontiguousarray(matrix.imag)
+            n = ar.shape[0]
+
+            def matvec(v):  # (Ar + i Ai)(vr + i vi), real and imaginary parts stacked
+                vr, vi = v[:n], v[n:]
+                return np.vstack([product(ar, vr) - product(ai, vi), product(ai, vr) + product(ar, vi)])
+
+            y, products, residual = block_gmres(matvec, np.vstack([rhs.real, rhs.imag]), rtol=SUB_RTOL,
+                                                restart=60, max_products=300)
+            x = y[:n] + 1j * y[n:]
+        else:
+            a = np.ascontiguousarray(matrix)
+            x, products, residual = block_gmres(lambda v: product(a, v), np.ascontiguousarray(rhs),
+                                                rtol=SUB_RTOL, restart=60, max_products=300)
+        if residual <= 10.0 * SUB_RTOL:
+            return x, products
+        log.info("folded GMRES stalled at residual %.2e; solving by LU", residual)
+    lu = scipy.linalg.lu_factor(matrix, check_finite=False)
+    return scipy.linalg.lu_solve(lu, rhs, check_finite=False), 0
+
+
+def _row_assembler(geometry: PanelGeometry, neumann: np.ndarray, rule: QuadratureRule):
+    """``f(row0, out_matrix, out_rhs)``: rows row0 .. row0 + m of ``1/2 I - D`` and of ``-S @ neumann``.
+
+    Uses the fused row kernel of :mod:`bem.operators` (the one ``assemble_direct``
+    runs, so the folded rows are exactly the full solve's rows), binding its
+    arguments by name from the geometry; if its signature is not one this
+    adapter knows, falls back to the public ``double_layer_operator`` and
+    ``single_layer_operator`` (the same integrals, to round-off).
+    """
+    import inspect
+
+    import bem.operators as ops
+
+    kernel = getattr(ops, "_direct_rows", None)
+    q = np.ascontiguousarray(neumann, dtype=np.float64)
+    fixed = {"neumann": q, "neumann_t": np.ascontiguousarray(q.T), "near2": rule.near2}
+    names = None
+    if kernel is not None:
+        try:
+            names = list(inspect.signature(getattr(kernel, "py_func", kernel)).parameters)
+        except (TypeError, ValueError):
+            names = None
+    if names and names[0] == "row0" and names[-2:] == ["out_matrix", "out_rhs"] and all(
+            n in fixed or hasattr(geometry, n) for n in names[1:-2]):
+        args = [fixed[n] if n in fixed else getattr(geometry, n) for n in names[1:-2]]
+
+        def rows(row0, out_matrix, out_rhs):
+            kernel(row0, *args, out_matrix, out_rhs)
+
+        return rows
+
+    def rows_public(row0, out_matrix, out_rhs):
+        idx = np.arange(row0, row0 + out_matrix.shape[0])
+        out_matrix[:] = double_layer_operator(geometry, geometry.centroids[idx], idx)
+        out_matrix *= -1.0
+        out_matrix[np.arange(idx.size), idx] += 0.5
+        out_rhs[:] = -(single_layer_operator(geometry, geometry.centroids[idx], idx, rule=rule) @ q)
+
+    return rows_public
+
+
 def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: SymmetryGroup | None = None,
                                progress: bool = False, rule: QuadratureRule = DEFAULT_RULE,
                                rtol: float = INVARIANCE_RTOL,
-                               reduction: SymmetryReduction | None = None) -> PotentialSolution:
+                               reduction: SymmetryReduction | None = None,
+                               sub_solver: str = "gmres") -> PotentialSolution:
     """The six radiation problems solved on the fundamental part of a symmetric mesh.
 
     Same inputs and output as :func:`bem.solver.solve_potentials` (vertices
     (n, 3) m, faces (m, 3) outward, ``point`` the reference point O in m),
     plus ``group`` (a :class:`kirchhoff.symmetry.SymmetryGroup`, e.g. from
     :func:`hulls.symmetry.declared_symmetry`; None detects it from the mesh),
-    ``rtol`` (invariance tolerance relative to the mesh size) and an optional
-    precomputed ``reduction`` from :func:`symmetry_reduction`. O need not be
+    ``rtol`` (invariance tolerance relative to the mesh size), an optional
+    precomputed ``reduction`` from :func:`symmetry_reduction`, and
+    ``sub_solver``: "gmres" (default: GMRES to ``SUB_RTOL`` on each folded
+    system with the memory-bound product of :mod:`bem.operators`; falls back
+    to LU if it stalls) or "lu" (dense LU per problem; on a busy 2-core
+    machine multithreaded LAPACK right after the numba assembly was measured
+    up to 20x slower than its single-thread time). O need not be
     fixed by the group: the problems are solved about the group centre C and
     the rotation columns moved to O exactly (they are linear in O).
 
     Returns a :class:`bem.solver.PotentialSolution` (potentials (N, 6) in the
     original panel order, seed order (p, q, r, u, v, w)) with
-    ``method = "symmetric:<group name>"``, ``iterations = 0`` and
-    ``residual = NaN`` (the dense LU factors overwrite the folded matrices).
+    ``method = "symmetric:<group name>"``, ``iterations`` the GMRES products
+    summed over the problems (0 with LU) and ``residual = NaN`` (each problem
+    is solved to ``SUB_RTOL``).
     """
     p = _check_point(point)
     geometry = PanelGeometry.from_mesh(vertices, faces)
@@ -430,9 +513,16 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
         raise ValueError(f"The `reduction` was planned for {red.perms.shape[1]} panels, the mesh has "
                          f"{geometry.n_panels}; plan it with symmetry_reduction on this mesh.")
     center = red.group.center
-    q_center = neumann_data(geometry.centroids, geometry.normals, center)
     reps = red.representatives
     n_rep = reps.size
+    # Panels reordered with the representatives first, so that their rows are rows 0 .. R-1 of a
+    # geometry that the (row-range) assembly kernels accept; `where[i]` is panel i's new position.
+    order = np.concatenate([reps, np.setdiff1d(np.arange(geometry.n_panels), reps)])
+    where = np.empty_like(order)
+    where[order] = np.arange(order.size)
+    reordered = PanelGeometry.from_mesh(vertices, np.asarray(faces)[order])
+    q_center = neumann_data(reordered.centroids, reordered.normals, center)
+    rows_kernel = _row_assembler(reordered, q_center, rule)
     # column layout of each character's problem: allowed representatives, in order
     col_index = [np.flatnonzero(a) for a in red.allowed]
     row_pos = []
@@ -442,9 +532,10 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
         row_pos.append(pos)
     complex_chi = red.is_complex
     folded = [np.zeros((s, s), dtype=complex if c else float) for s, c in zip(red.problem_sizes, complex_chi)]
-    gathers = [red.orbits[cols] for cols in col_index]  # (n_chi_c, m) panel indices
+    gathers = [where[red.orbits[cols]] for cols in col_index]  # (n_chi_c, m) columns of the reordered rows
     weights = [red.characters[c][None, :] / red.stabiliser_size[cols][:, None] for c, cols in enumerate(col_index)]
     rhs_rep = np.empty((n_rep, 6))
+    block = np.empty((min(_BLOCK_ROWS, n_rep), geometry.n_panels))
     starts = range(0, n_rep, _BLOCK_ROWS)
     if progress:
         from tqdm.auto import tqdm
@@ -453,13 +544,7 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
                       total=math.ceil(n_rep / _BLOCK_ROWS))
     for r0 in starts:
         r1 = min(r0 + _BLOCK_ROWS, n_rep)
-        rows = reps[r0:r1]
-        block = double_layer_operator(geometry, geometry.centroids[rows], rows)
-        block *= -1.0  # A = 1/2 I - D
-        block[np.arange(r1 - r0), rows] += 0.5
-        s_rows = single_layer_operator(geometry, geometry.centroids[rows], rows, rule=rule)
-        rhs_rep[r0:r1] = -(s_rows @ q_center)
-        del s_rows
+        rows_kernel(r0, block[: r1 - r0], rhs_rep[r0:r1])
         for c in range(len(folded)):
             pos = row_pos[c][r0:r1]
             sel = np.flatnonzero(pos >= 0)
@@ -471,20 +556,27 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
             for e in range(red.group.order):
                 acc += sub[:, gathers[c][:, e]] * (w[:, e][None, :] if complex_chi[c] else w[:, e].real[None, :])
             folded[c][pos[sel]] = acc
-        del block
+    del block
+    for name, arr in (("BEM matrix", folded), ("BEM right-hand side", [rhs_rep])):
+        if not all(np.all(np.isfinite(a)) for a in arr):
+            raise BemNumericalError(
+                f"The {name} holds NaN/inf. This could be due to overlapping or degenerate panels, or a "
+                "collocation point lying on another panel: check the mesh for duplicate faces and "
+                "self-intersections (trimesh: mesh.is_watertight, mesh.is_winding_consistent)."
+            )
     t1 = time.perf_counter()
     phi_rep = np.zeros((n_rep, 6))
+    iterations = 0
     for c in range(len(folded)):
         cols = col_index[c]
         b = rhs_rep[cols] @ red.projectors[c].T
         if not complex_chi[c]:
             b = b.real
         live = np.flatnonzero(np.abs(b).max(axis=0) > 0.0)
-        lu = scipy.linalg.lu_factor(folded[c], overwrite_a=True, check_finite=False)
-        folded[c] = None
         f = np.zeros(b.shape, dtype=b.dtype)
-        f[:, live] = scipy.linalg.lu_solve(lu, b[:, live], check_finite=False)
-        del lu
+        f[:, live], products = _solve_folded(folded[c], b[:, live], sub_solver)
+        folded[c] = None
+        iterations += products
         phi_rep[cols] += 2.0 * f.real if red.conjugate_pair[c] else f.real
     # expand to every panel: phi[perm_g(r)] = Ad_g phi[r]
     phi_c = np.empty((geometry.n_panels, 6))
@@ -501,6 +593,6 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
                          "or compare with method='direct'.")
     return potential_solution(
         vertices, faces, potentials=phi, neumann=neumann_data(geometry.centroids, geometry.normals, p), geometry=geometry, point=p,
-        method=f"symmetric:{red.group.name}", iterations=0, residual=float("nan"),
+        method=f"symmetric:{red.group.name}", iterations=int(iterations), residual=float("nan"),
         time_assembly_s=t1 - t0, time_solve_s=t2 - t1,
     )
