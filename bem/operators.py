@@ -34,6 +34,7 @@ columns Q, so S is never stored and the memory is one N x N float64 matrix.
 from __future__ import annotations
 
 import math
+import mmap
 from dataclasses import dataclass
 
 import numpy as np
@@ -197,6 +198,10 @@ class PanelGeometry:
 
 
 def _check_finite(name: str, a: np.ndarray) -> None:
+    # The sum is NaN/inf iff an entry is (the entries are bounded, no overflow):
+    # no N x N boolean temporary for the common, clean case.
+    if np.isfinite(a.sum()):
+        return
     if not np.all(np.isfinite(a)):
         bad = np.argwhere(~np.isfinite(a))
         raise BemNumericalError(
@@ -261,6 +266,21 @@ def _direct_rows(row0, table, tri, normals, centroids, areas, edges, neumann_t, 
         out_rhs[ii, 5] = -a5
 
 
+def _allocate_matrix(n: int) -> np.ndarray:
+    """An uninitialised C-contiguous (n, n) float64 array in private anonymous memory.
+
+    Same as ``np.empty((n, n))`` except that the pages are ordinary 4 KiB ones:
+    numpy asks for transparent huge pages on large arrays, and on the virtual
+    machines we measured, the first touch of gigabytes of fresh huge pages
+    stalls for seconds (4.4 s for the 1.6 GB of 14,000 panels, against 0.5 s
+    here). The memory is returned when the array is garbage-collected.
+    """
+    if n * n * 8 < (64 << 20):
+        return np.empty((n, n))
+    buffer = mmap.mmap(-1, n * n * 8, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    return np.frombuffer(buffer, dtype=np.float64).reshape(n, n)
+
+
 def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: QuadratureRule = DEFAULT_RULE,
                     progress: bool = False, block_rows: int = 512) -> tuple[np.ndarray, np.ndarray]:
     """The system of the exterior direct formulation (*): ``(1/2 I - D) phi = -S q``.
@@ -285,7 +305,7 @@ def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: Quadratu
     if q.shape != (n, 6):
         raise ValueError(f"Expected `neumann` of shape ({n}, 6) (one column per radiation problem), got {q.shape}.")
     qt = np.ascontiguousarray(q.T)
-    matrix = np.empty((n, n))
+    matrix = _allocate_matrix(n)
     rhs = np.empty((n, 6))
     near2 = rule.near2
     starts = range(0, n, block_rows)
