@@ -25,6 +25,7 @@ rotated tensor to round-off as well.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -57,6 +58,8 @@ GMRES_MAX_CYCLES = 10
 
 _METHODS = ("auto", "direct", "gmres")
 
+log = logging.getLogger(__name__)
+
 
 class GmresNotConvergedError(RuntimeError):
     """GMRES did not reach its tolerance: the mesh is probably not a closed, consistently oriented surface."""
@@ -87,7 +90,8 @@ class PotentialSolution:
     vertices, faces : the mesh as given (validated copies), m and 0-based indices.
     geometry : the panels (centroids, unit normals out of the body, areas, ...).
     point : (3,) reference point O of the rotation columns, m.
-    method : "direct" (dense LU) or "gmres", the solver actually used.
+    method : the solver actually used: "direct" (dense LU), "gmres", or "direct after gmres"
+        (``method="auto"`` only, when GMRES missed its tolerance).
     iterations : GMRES block matrix products (each one (N, N) @ (N, k)); 0 for direct.
     residual : largest relative residual ``|b - A x| / |b|`` over the six columns
         (GMRES); NaN after a direct solve, whose LU factors overwrite the matrix.
@@ -240,11 +244,16 @@ def solve_potentials(vertices, faces, point=(0.0, 0.0, 0.0), method: str = "auto
                     "consistently oriented surface: check the mesh is watertight with outward normals, "
                     "or use method='direct'."
                 )
-            chosen = "direct"  # auto: fall back to LU on the same matrix
-    if chosen == "direct":
-        # LU in place (no second N x N copy); the residual cannot be recomputed afterwards.
-        lu = scipy.linalg.lu_factor(matrix, overwrite_a=True, check_finite=False)
-        phi = scipy.linalg.lu_solve(lu, rhs, check_finite=False)
+            log.warning("GMRES reached only a relative residual %.2e after %d iterations on %d panels; "
+                        "solving by dense LU instead", residual, iterations, n)
+            chosen = "direct after gmres"  # auto: fall back to LU on the same matrix
+    if chosen.startswith("direct"):
+        # LU of the transpose, which is the Fortran-ordered view of the C-ordered
+        # matrix, so LAPACK factors it in place (no second N x N copy); then
+        # solve A x = (A^T)^T x = b with trans=1. The residual cannot be
+        # recomputed afterwards.
+        lu = scipy.linalg.lu_factor(matrix.T, overwrite_a=True, check_finite=False)
+        phi = scipy.linalg.lu_solve(lu, rhs, trans=1, check_finite=False)
         del lu
         residual = float("nan")
     t2 = time.perf_counter()
@@ -302,7 +311,7 @@ class AddedMassResult:
     point : (3,) reference point O, m, body axes.
     rho : fluid density, kg/m^3.
     panels : number of panels N.
-    method : "direct" or "gmres", as used.
+    method : "direct", "gmres" or "direct after gmres", as used (see :class:`PotentialSolution`).
     asymmetry : ``max |raw - raw^T| / max |raw|`` (discretisation error; 0 in the exact problem).
     min_eigenvalue : smallest eigenvalue of ``tensor`` (mixed units; >= 0 expected).
     time_assembly_s, time_solve_s : wall-clock seconds.

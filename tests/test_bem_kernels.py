@@ -249,3 +249,22 @@ def test_matmat6_matches_numpy(rng):
         assert np.allclose(matmat6(A, x), A @ x, rtol=1e-13, atol=1e-13)
     with pytest.raises(ValueError, match="k <= 6"):
         matmat6(np.ones((3, 3)), np.ones((3, 7)))
+
+
+def test_assembly_is_identical_for_any_thread_count(rng):
+    # Each row is computed by one thread, in panel order: no races, no
+    # thread-dependent summation order, so the results agree bit for bit.
+    import numba
+
+    v, f = _rough_sphere(rng, subdivisions=2)
+    g = PanelGeometry.from_mesh(v, f)
+    q = rng.normal(size=(g.n_panels, 6))
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        A1, b1 = assemble_direct(g, q)
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        A2, b2 = assemble_direct(g, q)
+    finally:
+        numba.set_num_threads(before)
+    assert np.array_equal(A1, A2) and np.array_equal(b1, b2)
