@@ -59,7 +59,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 import scipy.linalg
+from numba import njit, prange
 from scipy.spatial import cKDTree
+
+from bem._numba_config import NJIT_PARALLEL
 
 from bem.operators import (
     DEFAULT_RULE,
@@ -405,6 +408,33 @@ def _check_point(point) -> np.ndarray:
     return p
 
 
+@njit(**NJIT_PARALLEL)
+def _fold_rows(block, sel, dest, gather, wr, wi, out_r, out_i):
+    """Fold assembled rows by the group: ``out[dest[t], s] = sum_g w[s, g] block[sel[t], gather[s, g]]``.
+
+    block (b, N) rows of the representatives against all panels, gather (n_c, |G|)
+    the columns of the orbit of each unknown, w = wr + i wi the character weights
+    ``chi(g) / |H_s|``; the imaginary part is written only if out_i has the rows
+    (a complex character). Each iteration writes only its own output row.
+    """
+    nc = gather.shape[0]
+    m = gather.shape[1]
+    cplx = out_i.shape[0] == out_r.shape[0]
+    for t in prange(sel.shape[0]):
+        i = sel[t]
+        d = dest[t]
+        for s in range(nc):
+            ar = 0.0
+            ai = 0.0
+            for e in range(m):
+                v = block[i, gather[s, e]]
+                ar += wr[s, e] * v
+                ai += wi[s, e] * v
+            out_r[d, s] = ar
+            if cplx:
+                out_i[d, s] = ai
+
+
 def _solve_folded(matrix: np.ndarray, rhs: np.ndarray, sub_solver: str) -> tuple[np.ndarray, int]:
     """Solve one folded problem ``matrix x = rhs`` (real or complex); returns (x, GMRES products)."""
     if sub_solver not in ("gmres", "lu"):
@@ -531,9 +561,12 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
         pos[a] = np.arange(int(a.sum()))
         row_pos.append(pos)
     complex_chi = red.is_complex
-    folded = [np.zeros((s, s), dtype=complex if c else float) for s, c in zip(red.problem_sizes, complex_chi)]
+    folded = [np.zeros((s, s)) for s in red.problem_sizes]  # real parts
+    folded_im = [np.zeros((s, s) if c else (1, 1)) for s, c in zip(red.problem_sizes, complex_chi)]
     gathers = [where[red.orbits[cols]] for cols in col_index]  # (n_chi_c, m) columns of the reordered rows
     weights = [red.characters[c][None, :] / red.stabiliser_size[cols][:, None] for c, cols in enumerate(col_index)]
+    weights_r = [np.ascontiguousarray(w.real) for w in weights]
+    weights_i = [np.ascontiguousarray(w.imag) for w in weights]
     rhs_rep = np.empty((n_rep, 6))
     block = np.empty((min(_BLOCK_ROWS, n_rep), geometry.n_panels))
     starts = range(0, n_rep, _BLOCK_ROWS)
@@ -548,16 +581,10 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
         for c in range(len(folded)):
             pos = row_pos[c][r0:r1]
             sel = np.flatnonzero(pos >= 0)
-            if sel.size == 0:
-                continue
-            sub = block[sel]
-            acc = np.zeros((sel.size, gathers[c].shape[0]), dtype=folded[c].dtype)
-            w = weights[c]
-            for e in range(red.group.order):
-                acc += sub[:, gathers[c][:, e]] * (w[:, e][None, :] if complex_chi[c] else w[:, e].real[None, :])
-            folded[c][pos[sel]] = acc
+            if sel.size:
+                _fold_rows(block, sel, pos[sel], gathers[c], weights_r[c], weights_i[c], folded[c], folded_im[c])
     del block
-    for name, arr in (("BEM matrix", folded), ("BEM right-hand side", [rhs_rep])):
+    for name, arr in (("BEM matrix", folded + folded_im), ("BEM right-hand side", [rhs_rep])):
         if not all(np.all(np.isfinite(a)) for a in arr):
             raise BemNumericalError(
                 f"The {name} holds NaN/inf. This could be due to overlapping or degenerate panels, or a "
@@ -574,8 +601,10 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
             b = b.real
         live = np.flatnonzero(np.abs(b).max(axis=0) > 0.0)
         f = np.zeros(b.shape, dtype=b.dtype)
-        f[:, live], products = _solve_folded(folded[c], b[:, live], sub_solver)
-        folded[c] = None
+        matrix = folded[c] + 1j * folded_im[c] if complex_chi[c] else folded[c]
+        folded[c] = folded_im[c] = None
+        f[:, live], products = _solve_folded(matrix, b[:, live], sub_solver)
+        del matrix
         iterations += products
         phi_rep[cols] += 2.0 * f.real if red.conjugate_pair[c] else f.real
     # expand to every panel: phi[perm_g(r)] = Ad_g phi[r]

@@ -1,0 +1,150 @@
+"""kbem against Capytaine 3.0 on the same meshes: time, peak memory, error against Lamb's exact values.
+
+The meshes come from our generators (sphere radius 1, ellipsoid (3, 1, 0.5));
+both codes get exactly the same vertices and faces. Capytaine solves the six
+rigid-body radiation problems of a body without free surface
+(``free_surface=inf``, ``water_depth=inf``, so the frequency does not matter;
+``omega=inf``), constant panels, its default (indirect) method and engine, and
+the plain mesh (no symmetry declared). kbem runs twice: "kbem dense" (the full
+dense solve, ``bem.solver.solve_potentials``, no symmetry) and "kbem auto"
+(``bem.method.solve_potentials_auto``: detects the mesh's symmetry and
+picks the solver). Each run is a child process of its own, one after the
+other, so "peak GB" (VmHWM) and the time are its own; the time covers the solve only
+(mesh import and numba/LAPACK warm-up on a small mesh are excluded).
+
+    python benchmarks/vs_capytaine.py           # sphere and ellipsoid at ~5k and ~14k panels (~4 min, 11 GB peak)
+    python benchmarks/vs_capytaine.py --quick   # ~1k panels (CI smoke run); skips Capytaine if not installed
+
+Errors are the largest relative error of the diagonal added-mass terms
+against Lamb (kirchhoff.lamb), percent: "err M" translations; "err J"
+rotations (for the sphere, whose J is 0, |J| / (a^2 M) instead). The ratio
+is Capytaine time / kbem time. Target: at 5k and 14k panels kbem at least 5x
+faster than Capytaine with equal or smaller error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+RHO = 1025.0
+BODIES = {"sphere": (1.0, 1.0, 1.0), "ellipsoid": (3.0, 1.0, 0.5)}
+
+
+def _vmhwm_bytes() -> int:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    return -1
+
+
+def _mesh(body: str, panels: int):
+    import hulls.generators as gen
+
+    h = gen.sphere(1.0, panels=panels) if body == "sphere" else gen.ellipsoid(BODIES[body], panels=panels)
+    return np.array(h.vertices), np.array(h.faces)
+
+
+def _errors(body: str, diag_seed_order: np.ndarray) -> tuple[float, float]:
+    from kirchhoff.lamb import lamb_ellipsoid
+
+    exact = np.diag(lamb_ellipsoid(BODIES[body], RHO).matrix)
+    err_m = np.abs(diag_seed_order[3:] - exact[3:]) / exact[3:]
+    if body == "sphere":
+        err_j = np.abs(diag_seed_order[:3]) / (1.0 * exact[3:])
+    else:
+        err_j = np.abs(diag_seed_order[:3] - exact[:3]) / exact[:3]
+    return float(err_m.max() * 100), float(err_j.max() * 100)
+
+
+def _kbem(vertices, faces, auto: bool) -> tuple[np.ndarray, str]:
+    from bem.method import solve_potentials_auto
+    from bem.solver import solve_potentials, tensor_from_potentials
+
+    if auto:
+        sol, _ = solve_potentials_auto(vertices, faces)
+    else:
+        sol = solve_potentials(vertices, faces)
+    jj = tensor_from_potentials(sol.potentials, sol.neumann, sol.areas, RHO)
+    return np.diag(0.5 * (jj + jj.T)), sol.method
+
+
+def _capytaine(vertices, faces) -> tuple[np.ndarray, str]:
+    import capytaine as cpt
+
+    mesh = cpt.Mesh(vertices=vertices, faces=faces)
+    body = cpt.FloatingBody(mesh=mesh, dofs=cpt.rigid_body_dofs(rotation_center=(0.0, 0.0, 0.0)))
+    problems = [cpt.RadiationProblem(body=body, radiating_dof=dof, free_surface=np.inf, water_depth=np.inf,
+                                     omega=np.inf, rho=RHO) for dof in body.dofs]
+    results = cpt.BEMSolver().solve_all(problems, progress_bar=False)
+    marine = ["Surge", "Sway", "Heave", "Roll", "Pitch", "Yaw"]
+    am = {r.radiating_dof: r.added_mass for r in results}
+    diag_marine = np.array([float(np.real(am[d][d])) for d in marine])
+    return np.concatenate([diag_marine[3:], diag_marine[:3]]), "capytaine"
+
+
+def child(spec: dict) -> dict:
+    solver = spec["solver"]
+    warm_v, warm_f = _mesh("sphere", 1600)
+    run = (lambda v, f: _capytaine(v, f)) if solver == "capytaine" else (lambda v, f: _kbem(v, f, solver == "auto"))
+    run(warm_v, warm_f)
+    v, f = _mesh(spec["body"], spec["panels"])
+    t0 = time.perf_counter()
+    diag, method = run(v, f)
+    wall = time.perf_counter() - t0
+    err_m, err_j = _errors(spec["body"], diag)
+    return {"panels": int(len(f)), "time_s": wall, "peak_bytes": _vmhwm_bytes(), "err_M_pct": err_m,
+            "err_J_pct": err_j, "method": method}
+
+
+def run_child(spec: dict) -> dict:
+    proc = subprocess.run([sys.executable, __file__, "--child", json.dumps(spec)], capture_output=True, text=True)
+    if proc.returncode != 0:
+        lines = proc.stderr.strip().splitlines()
+        return {"error": lines[-1] if lines else f"exit {proc.returncode}"}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="~1k panels only; skip Capytaine if not installed")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        print(json.dumps(child(json.loads(args.child))))
+        return 0
+    have_capytaine = importlib.util.find_spec("capytaine") is not None
+    if not have_capytaine:
+        if not args.quick:
+            sys.stderr.write("error: Capytaine is not installed (pip install capytaine, the 'bench' extra); "
+                             "run with --quick to time kbem alone.\n")
+            return 2
+        print("Capytaine not installed: kbem only.")
+    sizes = [1000] if args.quick else [5000, 14000]
+    solvers = ["dense", "auto"] + (["capytaine"] if have_capytaine else [])
+    print(f"{'body':<10} {'panels':>7} {'solver':<22} {'time s':>8} {'peak GB':>8} {'err M %':>8} {'err J %':>8} "
+          f"{'capy/kbem':>9}")
+    for body in BODIES:
+        for n in sizes:
+            rows = {s: run_child({"solver": s, "body": body, "panels": n}) for s in solvers}
+            capy = rows.get("capytaine", {}).get("time_s")
+            for s, r in rows.items():
+                if "error" in r:
+                    print(f"{body:<10} {n:>7} {s:<22} FAILED: {r['error']}")
+                    continue
+                label = f"kbem {s} ({r['method']})" if s != "capytaine" else "capytaine 3.0"
+                ratio = f"{capy / r['time_s']:9.1f}" if capy and s != "capytaine" else f"{'':9}"
+                print(f"{body:<10} {r['panels']:>7} {label:<22} {r['time_s']:8.2f} {r['peak_bytes'] / 1e9:8.2f} "
+                      f"{r['err_M_pct']:8.4f} {r['err_J_pct']:8.4f} {ratio}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
