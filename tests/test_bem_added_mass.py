@@ -76,6 +76,25 @@ def test_sphere_added_mass_converges_at_second_order(sphere_results):
     assert err[-1] < 1.5e-3  # 5120 panels: -0.127 % (volume deficit of the mesh alone: -0.216 %)
 
 
+def test_sphere_error_is_the_facet_geometry(sphere_results):
+    # Error budget: integrating the EXACT sphere potential -(a/2) cos(theta)
+    # over the inscribed facets (their normals and areas, as the BEM does) is
+    # already off by about the facet area deficit; the BEM potential adds less
+    # than 10 % of the total error on top (1280 panels: -0.479 % of -0.510 %;
+    # 5120: -0.120 % of -0.127 %). So the dominant term is the mesh, not the solve.
+    exact = 2.0 * np.pi / 3.0
+    for res in sphere_results[1:]:
+        sol = res.solution
+        c, n, A = sol.centroids, sol.normals, sol.areas
+        phi_exact = -0.5 * c[:, 0] / np.linalg.norm(c, axis=1)
+        m_exact_phi = -np.sum(phi_exact * n[:, 0] * A)
+        total = res.M[0, 0] - exact
+        from_potential = res.M[0, 0] - m_exact_phi
+        assert total < 0 and abs(from_potential) < 0.1 * abs(total), (total, from_potential)
+        area_deficit = 1.0 - A.sum() / (4.0 * np.pi)
+        assert abs(m_exact_phi / exact - 1.0 + area_deficit) < 0.1 * area_deficit
+
+
 @pytest.mark.parametrize("axes, subdivisions", [
     ((2.0, 1.0, 1.0), 3),   # prolate spheroid (J1 = 0)
     ((1.0, 1.0, 0.4), 3),   # oblate spheroid (J3 = 0)
