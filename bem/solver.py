@@ -47,6 +47,13 @@ __all__ = [
     "GMRES_RTOL",
 ]
 
+# Linear solvers. The matrix ``1/2 I - D`` has the exact diagonal 1/2 (the own
+# panel's principal value is 0), so a diagonal (Jacobi) preconditioner would be
+# a no-op; unpreconditioned GMRES converges in 7-10 iterations on spheres and
+# ellipsoids up to aspect 10, 16 on a cube and 30 on a (1, 1, 0.02) disk, so no
+# preconditioner is used. Each iteration is one pass over the matrix for all six
+# right-hand sides at once (``bem.operators.matmat6``).
+
 #: ``method="auto"`` uses dense LU up to this many panels, GMRES above.
 DIRECT_MAX_PANELS = 1500
 #: Relative residual ``|b - A x| / |b|`` at which GMRES stops, per column.

@@ -100,6 +100,7 @@ def test_sphere_error_is_the_facet_geometry(sphere_results):
     ((1.0, 1.0, 0.4), 3),   # oblate spheroid (J3 = 0)
     ((1.5, 1.0, 0.7), 3),   # triaxial
     ((3.0, 1.0, 0.5), 4),   # the benchmark triaxial shape, 5120 panels
+    ((1.0, 1.0, 0.1), 4),   # thin oblate: opposite faces 0.2 apart, near-singular integrals
 ])
 def test_lamb_ellipsoid(axes, subdivisions):
     v, f = ellipsoid_mesh(axes, subdivisions)
