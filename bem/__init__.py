@@ -14,6 +14,7 @@ from bem.solver import (
     GmresNotConvergedError,
     PotentialSolution,
     added_mass,
+    added_mass_from_solution,
     neumann_data,
     solve_potentials,
 )
@@ -26,6 +27,7 @@ __all__ = [
     "PotentialSolution",
     "QuadratureRule",
     "added_mass",
+    "added_mass_from_solution",
     "neumann_data",
     "solve_potentials",
 ]

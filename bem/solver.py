@@ -41,7 +41,9 @@ __all__ = [
     "PotentialSolution",
     "GmresNotConvergedError",
     "added_mass",
+    "added_mass_from_solution",
     "solve_potentials",
+    "tensor_from_potentials",
     "neumann_data",
     "DIRECT_MAX_PANELS",
     "GMRES_RTOL",
@@ -418,6 +420,21 @@ def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0
     else:
         p = _check_point(point)
     sol = solve_potentials(vertices, faces, p, method=method, progress=progress)
+    return added_mass_from_solution(sol, float(rho))
+
+
+def added_mass_from_solution(solution: PotentialSolution, rho: float) -> AddedMassResult:
+    """The :class:`AddedMassResult` of solved radiation problems (any solver that fills a
+    :class:`PotentialSolution`), for a fluid of density ``rho`` (kg/m^3).
+
+    ``JJ = -rho sum_k phi_i(k) n_j(k) A_k`` about ``solution.point``; the tensor is its
+    symmetric part, the raw matrix and its asymmetry are kept as diagnostics.
+    """
+    if not (isinstance(rho, (int, float, np.floating, np.integer)) and not isinstance(rho, bool)
+            and math.isfinite(rho) and rho > 0):
+        raise ValueError(f"rho must be a positive finite density in kg/m^3 (sea water 1025, fresh water 1000), got {rho!r}.")
+    sol = solution
+    p = np.asarray(sol.point, dtype=float)
     raw = tensor_from_potentials(sol.potentials, sol.neumann, sol.geometry.areas, float(rho))
     tensor = SpatialInertia(0.5 * (raw + raw.T), p, float(rho), "fluid (BEM)")
     scale = np.abs(raw).max() or 1.0

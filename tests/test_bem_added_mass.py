@@ -275,3 +275,15 @@ def test_progress_bar_does_not_change_the_result(capsys):
     shown = bem.added_mass(mesh, rho=1.0, progress=True)
     assert np.array_equal(quiet.raw_matrix, shown.raw_matrix)
     assert "BEM assembly" in capsys.readouterr().err
+
+
+def test_result_from_a_solution_scales_with_rho():
+    # The tensor is linear in rho; building it from a stored solution gives the same numbers.
+    mesh = icosphere(2)
+    sol = bem.solve_potentials(*mesh, point=(0.1, 0.2, 0.3))
+    a = bem.added_mass_from_solution(sol, 1000.0)
+    b = bem.added_mass(mesh, rho=1025.0, point=(0.1, 0.2, 0.3))
+    assert np.allclose(a.matrix * 1.025, b.matrix, rtol=1e-12, atol=1e-12 * np.abs(b.matrix).max())
+    assert np.allclose(a.tensor.scaled_density(1025.0).matrix, b.matrix, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="rho must be a positive finite density"):
+        bem.added_mass_from_solution(sol, -1.0)
