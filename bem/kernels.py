@@ -14,10 +14,13 @@ Two families of integrals, each exact or by quadrature:
   form of Van Oosterom & Strackee (1983), IEEE Trans. Biomed. Eng. 30(2),
   eq. (8): ``tan(Omega/2) = R0.(R1 x R2) / (r0 r1 r2 + (R0.R1) r2 + (R0.R2) r1 + (R1.R2) r0)``.
   The principal value at a point inside the panel's own plane and triangle is 0.
-* single layer ``integral_T 1/(4 pi |x - y|) dS_y`` (m): exact closed form of
-  Wilton, Rao, Glisson, Schaubert, Al-Bundak & Butler (1984), IEEE Trans.
-  Antennas Propag. 32(3), eq. (4) (the same result as Newman 1986, J. Eng.
-  Math. 20, eq. 2.8), valid also at the singular self point; symmetric Gauss
+* single layer ``integral_T 1/(4 pi |x - y|) dS_y`` (m): two independent
+  exact closed forms, both valid at the singular self point: Wilton, Rao,
+  Glisson, Schaubert, Al-Bundak & Butler (1984), IEEE Trans. Antennas Propag.
+  32(3), eq. (4) (:func:`single_layer_exact`), and Newman (1986), J. Eng.
+  Math. 20, eq. (2.8), which reuses the solid angle (:func:`panel_integrals`,
+  the one the assembly uses; the tests check the two against each other and
+  against quadrature); symmetric Gauss
   rules on the triangle (Strang & Fix 1973 3-point degree-2, the 1-point
   centroid rule) and, for far targets, the panel's multipole expansion to
   second order (as accurate as the 3-point rule, at one square root).
@@ -33,7 +36,8 @@ squared largest centroid-to-vertex distance (m^2); ``areas`` (N,) m^2;
 Strang-Fix points of each panel.
 
 ``table`` (23, N) is the same data transposed for the vectorised far-field
-pass :func:`far_field_row` (one contiguous row per attribute, see ``TABLE_*``).
+pass :func:`far_field_row` (one contiguous row per attribute, see
+:func:`panel_table`).
 
 The point functions take the target coordinates as three scalars and a panel
 index; the row kernels (``*_matrix``) loop in parallel over targets (rows),
@@ -78,16 +82,16 @@ STRANG_FIX_3 = np.array([[2.0 / 3.0, 1.0 / 6.0, 1.0 / 6.0],
                          [1.0 / 6.0, 1.0 / 6.0, 2.0 / 3.0]])
 
 
-#: Rows of the transposed panel table: vertices (0-8), 2 A n (9-11), centroid
-#: (12-14), area (15), second moments Ixx Iyy Izz Ixy Ixz Iyz (16-21), radius^2 (22).
-TABLE_V, TABLE_AN, TABLE_C, TABLE_AREA, TABLE_MOM, TABLE_RAD2, TABLE_ROWS = 0, 9, 12, 15, 16, 22, 23
-
 #: |tan(Omega/2)| below which the arctangent is its series (see :func:`_atan2`).
 SERIES_LIMIT = 0.05
 
 
 def panel_table(tri, normals, centroids, areas, moments, radius2) -> np.ndarray:
-    """The (23, N) transposed panel table of :func:`far_field_row` (rows ``TABLE_*``)."""
+    """The (23, N) transposed panel table of :func:`far_field_row`.
+
+    Rows: vertices v0, v1, v2 (0-8), 2 A n (9-11), centroid (12-14), area (15),
+    second moments Ixx Iyy Izz Ixy Ixz Iyz (16-21), squared radius (22).
+    """
     return np.ascontiguousarray(np.vstack([
         np.asarray(tri).T, (2.0 * np.asarray(areas)[:, None] * np.asarray(normals)).T,
         np.asarray(centroids).T, np.asarray(areas)[None, :], np.asarray(moments).T, np.asarray(radius2)[None, :],
