@@ -275,9 +275,17 @@ def _allocate_matrix(n: int) -> np.ndarray:
     stalls for seconds (4.4 s for the 1.6 GB of 14,000 panels, against 0.5 s
     here). The memory is returned when the array is garbage-collected.
     """
-    if n * n * 8 < (64 << 20):
-        return np.empty((n, n))
-    buffer = mmap.mmap(-1, n * n * 8, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    nbytes = n * n * 8
+    try:
+        if nbytes < (64 << 20):
+            return np.empty((n, n))
+        buffer = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    except (MemoryError, OSError) as exc:
+        raise MemoryError(
+            f"The dense BEM matrix of {n} panels needs {nbytes / 1e9:.1f} GB, which could not be allocated "
+            f"({exc}). Use a coarser mesh, a symmetric mesh with the symmetric solver, or the matrix-free "
+            "solver (bem.matrix_free), whose memory grows linearly with the panel count."
+        ) from None
     return np.frombuffer(buffer, dtype=np.float64).reshape(n, n)
 
 

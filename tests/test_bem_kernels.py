@@ -268,3 +268,14 @@ def test_assembly_is_identical_for_any_thread_count(rng):
     finally:
         numba.set_num_threads(before)
     assert np.array_equal(A1, A2) and np.array_equal(b1, b2)
+
+
+def test_matrix_too_large_names_the_fix():
+    from bem.operators import _allocate_matrix
+
+    # 10^6 panels: an 8 TB dense matrix, refused by the kernel's overcommit heuristic.
+    with pytest.raises(MemoryError, match="needs 8000.0 GB.*matrix-free"):
+        _allocate_matrix(10**6)
+    a = _allocate_matrix(3000)  # 72 MB: the mmap path, an ordinary writable C array
+    a[:] = 1.0
+    assert a.flags.c_contiguous and a.flags.writeable and a.sum() == 9e6
