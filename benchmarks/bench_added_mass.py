@@ -12,6 +12,11 @@ reports the cold first call (compilation included) separately.
     python benchmarks/bench_added_mass.py            # ~1k, 5k, 14k panels (a few minutes)
     python benchmarks/bench_added_mass.py --quick    # ~1k panels only (CI smoke run)
 
+The dominant error is the mesh, not the solve: the tensor integral runs over
+the facets, whose total area an inscribed mesh underestimates (see
+tests/test_bem_added_mass.py::test_sphere_error_is_the_facet_geometry), so the
+"ico-a" rows show what a mesh that straddles the surface gains.
+
 Errors are relative to the exact values (sphere: M = rho V/2, J = 0; the
 ellipsoid: Lamb's formulas, kirchhoff.lamb), in percent; for an exact zero
 (the sphere's J) the error is given relative to a^2 M instead. "vol" is the
@@ -53,7 +58,10 @@ def _mesh(shape: str, mesher: str, panels: int):
 
     m = trimesh.creation.icosphere(subdivisions=panels)
     axes = np.ones(3) if shape == "sphere" else np.asarray(ELLIPSOID)
-    return np.asarray(m.vertices) * axes, np.asarray(m.faces)
+    v = np.asarray(m.vertices)
+    if mesher == "ico-a":  # vertices pushed out so the unit polyhedron has the sphere's area 4 pi
+        v = v * np.sqrt(4.0 * np.pi / m.area)
+    return v * axes, np.asarray(m.faces)
 
 
 def _exact(shape: str):
@@ -121,12 +129,15 @@ def main(argv=None) -> int:
     counts = [1000] if args.quick else [1000, 5000, 14000]
     cases = [("sphere", "hulls", n) for n in counts] + [("ellipsoid", "hulls", n) for n in counts]
     cases += [("ellipsoid", "ico", s) for s in ([3] if args.quick else [3, 4])]
+    cases += [(shape, "ico-a", s) for shape in ("sphere", "ellipsoid") for s in ([3] if args.quick else [3, 4])]
 
     with tempfile.TemporaryDirectory() as cache:
         cold = _run_child({"cold": True}, env={**os.environ, "NUMBA_CACHE_DIR": cache})
     print(f"rho = {RHO:g} kg/m^3; cold first call (numba compilation, empty cache, 80 panels, GMRES): "
           f"{cold['cold_first_call_s']:.1f} s; the same call warm: {cold['warm_same_call_s'] * 1e3:.1f} ms")
-    print("mesh: hulls = hulls.generators (relaxed, uniform panels); ico = affine image of an icosphere")
+    print("mesh: hulls = hulls.generators (relaxed, uniform panels); ico = affine image of an icosphere "
+          "(vertices on the surface); ico-a = the same with the vertices pushed out by the factor that gives "
+          "the unit icosphere the sphere's area (facets straddle the surface)")
     print("errors in % of exact (sphere J: of a^2 M); vol = relative volume error of the mesh in %;")
     print("first = wall s of the first solve in the process; asm/solve/total = the second (warm) solve;")
     print(f"peak = VmHWM of the child, +MB = above its resident size before the solves; load average "
