@@ -56,6 +56,8 @@ __all__ = [
     "QuadratureRule",
     "DEFAULT_RULE",
     "assemble_direct",
+    "check_closed_surface",
+    "CLOSED_SURFACE_TOL",
     "matmat6",
     "double_layer_operator",
     "single_layer_operator",
@@ -290,7 +292,7 @@ def _allocate_matrix(n: int) -> np.ndarray:
 
 
 def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: QuadratureRule = DEFAULT_RULE,
-                    progress: bool = False, block_rows: int = 512) -> tuple[np.ndarray, np.ndarray]:
+                    progress: bool = False, block_rows: int = 512, return_row_sums: bool = False):
     """The system of the exterior direct formulation (*): ``(1/2 I - D) phi = -S q``.
 
     Parameters
@@ -301,11 +303,13 @@ def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: Quadratu
     rule : single-layer quadrature selection (the double layer is exact).
     progress : show a tqdm bar over row blocks.
     block_rows : rows assembled per kernel call (only matters for the progress bar).
+    return_row_sums : also return the row sums of the matrix (see :func:`check_closed_surface`).
 
     Returns
     -------
     matrix : (N, N) float64 ``1/2 I - D`` (dimensionless), rows sum to 1 on a closed mesh.
     rhs : (N, 6) float64 ``-S @ neumann`` (units of the Neumann data times m).
+    row_sums : (N,) only with ``return_row_sums``.
     """
     g = geometry
     q = np.ascontiguousarray(neumann, dtype=np.float64)
@@ -325,9 +329,42 @@ def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: Quadratu
         r1 = min(r0 + block_rows, n)
         _direct_rows(r0, g.table, g.tri, g.normals, g.centroids, g.areas, g.edges, qt, near2,
                      matrix[r0:r1], rhs[r0:r1])
-    _check_finite("BEM matrix", matrix)
+    row_sums = matrix.sum(axis=1)  # one pass; NaN/inf in a row shows in its sum
+    if not np.all(np.isfinite(row_sums)):
+        _check_finite("BEM matrix", matrix)
     _check_finite("BEM right-hand side", rhs)
+    if return_row_sums:
+        return matrix, rhs, row_sums
     return matrix, rhs
+
+
+#: Largest ``|row sum - 1|`` of ``1/2 I - D`` accepted as a closed, outward surface.
+CLOSED_SURFACE_TOL = 1e-6
+
+
+def check_closed_surface(row_sums: np.ndarray, tol: float = CLOSED_SURFACE_TOL) -> float:
+    """Raise ValueError unless the mesh is a closed surface with outward normals; return the defect.
+
+    On a closed, consistently outward polyhedron the solid angles of the other
+    panels seen from a panel's centroid add up to exactly 2 pi, so every row
+    of ``1/2 I - D`` sums to 1 (to round-off, ~1e-13). Inward normals give 0,
+    a hole or a flipped patch gives values in between on the rows near it.
+    """
+    defect = np.abs(np.asarray(row_sums) - 1.0)
+    worst = float(defect.max())
+    if worst > tol:
+        bad = np.flatnonzero(defect > tol)
+        inward = bool(np.all(np.abs(np.asarray(row_sums)) < 1e-6))
+        what = ("its normals point into the body (faces wound clockwise seen from outside)" if inward else
+                f"it is not closed or not consistently oriented near {bad.size} panels, e.g. faces "
+                f"{bad[:5].tolist()}")
+        raise ValueError(
+            f"The mesh is not a closed surface with outward normals: {what}. The solid angles seen from a "
+            f"panel must add up to 2 pi; here they are off by up to {4 * np.pi * worst:.3g} sr. "
+            "Validate it with hulls.validate_hull (it orients and checks watertightness) or fix it in "
+            "trimesh (mesh.fill_holes(); mesh.fix_normals())."
+        )
+    return worst
 
 
 @njit(**NJIT_PARALLEL_SUM)

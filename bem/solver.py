@@ -33,7 +33,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from bem.operators import DEFAULT_RULE, PanelGeometry, QuadratureRule, assemble_direct, matmat6
+from bem.operators import (
+    DEFAULT_RULE,
+    PanelGeometry,
+    QuadratureRule,
+    assemble_direct,
+    check_closed_surface,
+    matmat6,
+)
 from kirchhoff.inertia import SpatialInertia
 
 __all__ = [
@@ -239,7 +246,8 @@ def solve_potentials(vertices, faces, point=(0.0, 0.0, 0.0), method: str = "auto
     n = geometry.n_panels
     q = neumann_data(geometry.centroids, geometry.normals, p)
     t0 = time.perf_counter()
-    matrix, rhs = assemble_direct(geometry, q, rule=rule, progress=progress)
+    matrix, rhs, row_sums = assemble_direct(geometry, q, rule=rule, progress=progress, return_row_sums=True)
+    check_closed_surface(row_sums)
     t1 = time.perf_counter()
     chosen = method if method != "auto" else ("direct" if n <= DIRECT_MAX_PANELS else "gmres")
     iterations = 0

@@ -287,3 +287,15 @@ def test_result_from_a_solution_scales_with_rho():
     assert np.allclose(a.tensor.scaled_density(1025.0).matrix, b.matrix, rtol=1e-12, atol=1e-12)
     with pytest.raises(ValueError, match="rho must be a positive finite density"):
         bem.added_mass_from_solution(sol, -1.0)
+
+
+def test_open_or_inward_mesh_is_refused():
+    v, f = icosphere(2)
+    with pytest.raises(ValueError, match="normals point into the body"):
+        bem.added_mass((v, f[:, ::-1]))
+    with pytest.raises(ValueError, match="not closed or not consistently oriented near"):
+        bem.added_mass((v, f[1:]))  # one face missing
+    flipped = f.copy()
+    flipped[:10] = flipped[:10, ::-1]
+    with pytest.raises(ValueError, match="not closed or not consistently oriented near"):
+        bem.added_mass((v, flipped))
