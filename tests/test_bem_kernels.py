@@ -188,6 +188,9 @@ def test_assembly_matches_dense_quadrature_reference(rng):
     assert np.abs(S - S_ref).max() < 1e-4 * S_ref.max()
     _, b_default = assemble_direct(g, q)
     assert np.abs(b_default - b_ref).max() < 1e-4 * np.abs(b_ref).max()
+    # The public single-layer operator (Wilton form near) and the fused assembly
+    # (Newman form near) apply the same rule: equal to round-off.
+    assert np.abs(b_default + S @ q).max() < 1e-12 * np.abs(b_default).max()
 
 
 def test_degenerate_panel_is_rejected():
