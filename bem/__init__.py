@@ -16,6 +16,7 @@ from bem.solver import (
     added_mass,
     added_mass_from_solution,
     neumann_data,
+    symmetrised,
     solve_potentials,
 )
 
@@ -30,4 +31,5 @@ __all__ = [
     "added_mass_from_solution",
     "neumann_data",
     "solve_potentials",
+    "symmetrised",
 ]

@@ -28,7 +28,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg
@@ -334,6 +334,9 @@ class AddedMassResult:
     time_assembly_s, time_solve_s : wall-clock seconds.
     iterations : GMRES iterations (block products), 0 for direct.
     solution : the full :class:`PotentialSolution` (geometry, Neumann data, residual).
+    symmetry : description of the group the tensor was projected with ("none" if not).
+    projection_residual : ``|JJ - P(JJ)|_F / |JJ|_F`` of that projection (0 without one).
+    method_reason : why ``method`` was used (the chooser's reason, or "chosen by the user").
     """
 
     tensor: SpatialInertia
@@ -349,6 +352,9 @@ class AddedMassResult:
     time_solve_s: float
     iterations: int
     solution: PotentialSolution = field(repr=False)
+    symmetry: str = "none"
+    projection_residual: float = 0.0
+    method_reason: str = ""
 
     @property
     def matrix(self) -> np.ndarray:
@@ -398,7 +404,7 @@ def tensor_from_potentials(potentials: np.ndarray, neumann: np.ndarray, areas: n
 
 
 def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0), method: str = "auto",
-               progress: bool = False) -> AddedMassResult:
+               progress: bool = False, symmetry=None) -> AddedMassResult:
     """The 6x6 fluid added-mass tensor of a rigid hull in an unbounded ideal fluid.
 
     Parameters
@@ -408,8 +414,17 @@ def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0
     rho : fluid density in kg/m^3 (> 0; sea water 1025, fresh water 1000).
     point : reference point O in m, body axes, as three numbers, or "centroid" for the
         centroid of the enclosed volume.
-    method : "auto" (dense LU up to ``DIRECT_MAX_PANELS`` panels, GMRES above), "direct", "gmres".
+    method : "auto" (chosen by :func:`bem.method.choose_method` from the panel count, the
+        symmetry of the mesh and the free memory; the reason is in ``result.method_reason``),
+        "direct" (dense LU), "gmres" (dense GMRES), "symmetric" (solved on the fundamental part
+        of a mirror/rotation-symmetric mesh), "matrix-free" or "fmm" (O(N) memory, GMRES).
     progress : tqdm bar for the assembly.
+    symmetry : None (no projection), "auto" (the group detected on the mesh,
+        :func:`hulls.symmetry.detect_symmetry`), "none", a declaration such as "xy,xz" or
+        "c3:x" (:func:`hulls.symmetry.declared_symmetry`), or a
+        :class:`kirchhoff.symmetry.SymmetryGroup`. With a group the returned tensor is
+        projected onto the structure it allows (eqs. 2.27-2.38) and the residual of that
+        projection is reported; ``raw_matrix`` keeps the tensor as integrated.
 
     Returns
     -------
@@ -419,7 +434,9 @@ def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0
     if isinstance(rho, bool) or not isinstance(rho, (int, float, np.floating, np.integer)) \
             or not (math.isfinite(rho) and rho > 0):
         raise ValueError(f"rho must be a positive finite density in kg/m^3 (sea water 1025, fresh water 1000), got {rho!r}.")
-    _check_method(method)
+    if method not in ADDED_MASS_METHODS:
+        raise ValueError(f"Unknown method {method!r}; expected one of {', '.join(map(repr, ADDED_MASS_METHODS))} "
+                         "(auto picks from the panel count, the symmetry and the free memory).")
     vertices, faces, volume_centroid = _mesh_of(hull_or_vertices_faces)
     if isinstance(point, str):
         if point != "centroid":
@@ -427,8 +444,77 @@ def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0
         p = np.asarray(volume_centroid if volume_centroid is not None else _volume_centroid(vertices, faces), dtype=float)
     else:
         p = _check_point(point)
-    sol = solve_potentials(vertices, faces, p, method=method, progress=progress)
-    return added_mass_from_solution(sol, float(rho))
+    group = _symmetry_group(symmetry, vertices, faces)
+    sol, reason = _solve_by_method(vertices, faces, p, method, progress, group, detect=symmetry is not None)
+    result = added_mass_from_solution(sol, float(rho))
+    result = replace(result, method_reason=reason)
+    return symmetrised(result, group) if group is not None else result
+
+
+#: Methods that ``added_mass`` accepts: the dense ones of this module, and the
+#: symmetry-reduced, matrix-free and fast-multipole solvers of bem.symmetric / bem.matrix_free.
+ADDED_MASS_METHODS = ("auto", "direct", "gmres", "symmetric", "matrix-free", "fmm")
+
+
+def _symmetry_group(symmetry, vertices, faces):
+    """None, a SymmetryGroup given by the user, or the group detected on the mesh for "auto"."""
+    if symmetry is None or (isinstance(symmetry, str) and symmetry == "none"):
+        return None
+    if isinstance(symmetry, str):
+        if symmetry != "auto":
+            from hulls.symmetry import declared_symmetry
+
+            return declared_symmetry(symmetry)
+        from hulls.symmetry import detect_symmetry
+
+        return detect_symmetry(vertices, faces)
+    if not hasattr(symmetry, "project"):
+        raise ValueError(f"symmetry must be None, 'auto', 'none', a declaration like 'xy,xz' or a "
+                         f"kirchhoff.symmetry.SymmetryGroup; got {type(symmetry).__name__}.")
+    return symmetry
+
+
+def _solve_by_method(vertices, faces, p, method, progress, group, detect):
+    """Dispatch to the solver named by ``method``; returns (solution, why this method)."""
+    if method == "auto":
+        from bem.method import solve_potentials_auto
+
+        try:
+            sol, choice = solve_potentials_auto(vertices, faces, p, progress=progress, group=group, detect=detect)
+        except Exception as exc:  # a declared group the panels do not follow: solve without the reduction
+            from bem.symmetric import MeshNotInvariantError
+
+            if not isinstance(exc, MeshNotInvariantError):
+                raise
+            sol, choice = solve_potentials_auto(vertices, faces, p, progress=progress, group=None, detect=False)
+        return sol, choice.reason
+    if method == "symmetric":
+        from bem.symmetric import solve_potentials_symmetric
+
+        return solve_potentials_symmetric(vertices, faces, p, group=group, progress=progress), "chosen by the user"
+    if method in ("matrix-free", "fmm"):
+        from bem.matrix_free import solve_potentials_matrix_free
+
+        backend = "fmm" if method == "fmm" else "numba"
+        return solve_potentials_matrix_free(vertices, faces, p, backend=backend, progress=progress), "chosen by the user"
+    return solve_potentials(vertices, faces, p, method=method, progress=progress), "chosen by the user"
+
+
+def symmetrised(result: AddedMassResult, group) -> AddedMassResult:
+    """The result with its tensor projected onto the structure the symmetry group allows.
+
+    The projection is the group average of eq. 2.19 (kirchhoff.symmetry), taken
+    about the group's centre and moved back to the result's point (eq. 2.17), so
+    any reference point works. ``projection_residual`` is
+    ``|JJ - P(JJ)|_F / |JJ|_F`` of the symmetric BEM tensor: the part that the
+    symmetry forbids, i.e. discretisation error of a symmetric hull.
+    """
+    raw_tensor = result.tensor
+    projected = group.project(raw_tensor, via_center=True)
+    residual = float(np.linalg.norm(raw_tensor.matrix - projected.matrix) / (np.linalg.norm(raw_tensor.matrix) or 1.0))
+    tensor = SpatialInertia(projected.matrix, raw_tensor.point, raw_tensor.rho, "fluid (BEM, symmetrised)")
+    return replace(result, tensor=tensor, symmetry=group.description, projection_residual=residual,
+                   min_eigenvalue=float(tensor.eigenvalues()[0]))
 
 
 def added_mass_from_solution(solution: PotentialSolution, rho: float) -> AddedMassResult:

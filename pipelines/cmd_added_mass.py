@@ -42,13 +42,20 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--order", choices=("seed", "marine"), default="seed",
                    help="order of the printed table: seed = thesis (p, q, r, u, v, w) i.e. [[J, D], [D^T, M]]; "
                         "marine = (u, v, w, p, q, r) i.e. [[M, D^T], [D, J]]. The JSON is always in seed order.")
-    p.add_argument("--method", choices=("auto", "direct", "gmres"), default="auto",
-                   help="linear solver: direct LU, GMRES on the second-kind equation, or auto (chosen from the panel count)")
+    p.add_argument("--method", choices=("auto", "direct", "gmres", "symmetric", "matrix-free", "fmm"), default="auto",
+                   help="solver: auto (chosen from the panel count, the symmetry and the free memory; the choice is "
+                        "printed), direct (dense LU), gmres (dense, second-kind equation), symmetric (fundamental part "
+                        "of a mirror/rotation-symmetric mesh), matrix-free or fmm (O(N) memory, for 50k+ panels)")
     p.add_argument("--symmetry", default="auto", metavar="auto|none|SPEC",
                    help="symmetry group used to symmetrise the tensor: auto = detected from the mesh, none, or declared "
                         "(e.g. 'xy,xz', 'c3:x'); the raw tensor is reported beside it")
     p.add_argument("--json", type=Path, metavar="OUT", help="write the result as JSON (seed order, SI units) to this file")
     p.add_argument("--npz", type=Path, metavar="OUT", help="write the solution (mesh, surface potentials, tensor) as NPZ, for `kbem view`")
+    p.add_argument("--rrd", type=Path, metavar="OUT.rrd",
+                   help="write a rerun recording: the hull coloured by each mode's surface potential, the surface "
+                        "pressure, velocity arrows and streamlines for --motion")
+    p.add_argument("--motion", default="0,0,0,1,0,0", metavar="P,Q,R,U,V,W",
+                   help="body motion Omega = (omega rad/s, v m/s) drawn in the --rrd recording (default surge at 1 m/s)")
     p.add_argument("--progress", action="store_true", help="show progress bars for assembly and solve")
     p.set_defaults(func=run)
     return p
@@ -66,6 +73,17 @@ def parse_point(text: str) -> np.ndarray | str:
     if len(values) != 3 or not np.all(np.isfinite(values)):
         raise ValueError(f"--point must be 'centroid' or three finite numbers in m like 0,0,0.1; got {text!r}.")
     return np.array(values)
+
+
+def parse_motion(text: str) -> np.ndarray:
+    """Six numbers (omega in rad/s, v in m/s), seed order."""
+    try:
+        values = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        values = np.zeros(0)
+    if values.shape != (6,) or not np.all(np.isfinite(values)):
+        raise ValueError(f"--motion must be six finite numbers p,q,r,u,v,w (rad/s, m/s) like 0,0,0,1,0,0; got {text!r}.")
+    return values
 
 
 def _number_or_list(text: str):
@@ -116,7 +134,7 @@ def hull_from_args(args):
 
 
 def _symmetry_from_arg(spec: str, hull):
-    """The symmetry group to project with, or None."""
+    """The symmetry group to project with: detected ('auto'), declared, or None ('none')."""
     spec = spec.strip().lower()
     if spec == "none":
         return None
@@ -124,17 +142,21 @@ def _symmetry_from_arg(spec: str, hull):
 
     if spec == "auto":
         return detect_symmetry(hull.vertices, hull.faces)
-    return declared_symmetry(spec)
+    return declared_symmetry(spec, center=hull.volume_centroid)
 
 
 def run(args) -> int:
     import bem
-    from pipelines.io import save_npz_atomic, write_json_atomic
+    from pipelines.io import check_output_path, save_npz_atomic, write_json_atomic
     from pipelines.report import added_mass_report, added_mass_json
 
+    for out in (args.json, args.npz, args.rrd):
+        if out is not None:
+            check_output_path(out)
     if not (np.isfinite(args.rho) and args.rho > 0):
         raise ValueError(f"--rho must be a positive density in kg/m^3 (sea water 1025, fresh water 1000); got {args.rho}.")
     point = parse_point(args.point)
+    motion = parse_motion(args.motion)
     hull = hull_from_args(args)
     symmetry = _symmetry_from_arg(args.symmetry, hull)
     result = bem.added_mass(hull, rho=args.rho, point=point, method=args.method, progress=args.progress, symmetry=symmetry)
@@ -145,4 +167,9 @@ def run(args) -> int:
     if args.npz is not None:
         save_npz_atomic(args.npz, **result.solution_arrays(hull))
         print(f"wrote {args.npz}")
+    if args.rrd is not None:
+        from pipelines.viz_rerun import record_added_mass
+
+        record_added_mass(result, hull, args.rrd, motion=motion)
+        print(f"wrote {args.rrd}")
     return 0

@@ -41,6 +41,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--dt", type=float, metavar="S", help="override [simulation].dt (RK4 step, output spacing), seconds")
     p.add_argument("--integrator", choices=("rk4", "dop853"),
                    help="override [simulation].integrator: rk4 = fixed-step Lie-group RK4, dop853 = adaptive reference")
+    p.add_argument("--rrd", type=Path, metavar="RUN.rrd",
+                   help="write a rerun recording of the run: the hull moving in inertial axes, its path and axes, and "
+                        "the time series (open it with `rerun RUN.rrd`)")
     p.set_defaults(func=run)
     return p
 
@@ -118,7 +121,7 @@ def plot_run(result, title: str = "") -> bytes:
 def run(args) -> int:
     import dataclasses
 
-    from pipelines.io import save_npz_atomic, write_atomic
+    from pipelines.io import check_output_path, save_npz_atomic, write_atomic
     from pipelines.scenario import example_scenario, load_scenario, run_scenario
 
     if args.scenario is not None and args.example is not None:
@@ -137,9 +140,9 @@ def run(args) -> int:
         scenario = dataclasses.replace(scenario, **changes)
     npz = args.out if args.out is not None else scenario.npz
     png = args.plot if args.plot is not None else scenario.plot
-    for path in (npz, png):  # fail before a long run, not after it
-        if path is not None and not Path(path).parent.is_dir():
-            raise ValueError(f"Cannot write {path}: folder {Path(path).parent} does not exist.")
+    for path in (npz, png, args.rrd):  # fail before a long run, not after it
+        if path is not None:
+            check_output_path(path)
     log.info("simulating %s for %g s", scenario.name, scenario.duration)
     result = run_scenario(scenario)
     print(summary_table(scenario, result))
@@ -149,4 +152,9 @@ def run(args) -> int:
     if png is not None:
         write_atomic(png, plot_run(result, scenario.name))
         print(f"wrote {png}")
+    if args.rrd is not None:
+        from pipelines.viz_rerun import record_simulation
+
+        record_simulation(result, args.rrd)
+        print(f"wrote {args.rrd}")
     return 0 if result.status == "completed" else 1

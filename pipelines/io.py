@@ -9,11 +9,16 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_atomic", "write_json_atomic", "save_npz_atomic", "OutputError"]
+__all__ = ["write_atomic", "write_json_atomic", "save_npz_atomic", "check_output_path", "OutputError"]
 
 
 class OutputError(ValueError):
     """An output file cannot be written where the user asked."""
+
+
+def check_output_path(path) -> Path:
+    """Refuse an output path that cannot be written (missing folder, a folder), before any work is done."""
+    return _check_target(path)
 
 
 def _check_target(path: Path) -> Path:

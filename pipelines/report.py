@@ -10,8 +10,9 @@ from pipelines.tables import UNITS_NOTE, tensor_table
 __all__ = ["added_mass_report", "added_mass_json"]
 
 
-def _fmt_point(p) -> str:
-    return "(" + ", ".join(f"{x:.6g}" for x in p) + ") m"
+def _fmt_point(p, scale: float = 1.0) -> str:
+    """Coordinates in m; round-off below 1e-12 of the hull's size shows as 0."""
+    return "(" + ", ".join(f"{0.0 if abs(x) < 1e-12 * scale else x:.6g}" for x in p) + ") m"
 
 
 def added_mass_report(result, hull, order: str = "seed") -> str:
@@ -21,7 +22,8 @@ def added_mass_report(result, hull, order: str = "seed") -> str:
                   else "marine (u, v, w, p, q, r): [[M, D^T], [D, J]]")
     lines = [
         f"hull        {hull.name}: {hull.n_panels} panels, volume {hull.volume:.6g} m^3, "
-        f"centroid {_fmt_point(hull.volume_centroid)}",
+        f"centroid {_fmt_point(hull.volume_centroid, hull.length_scale)}",
+        *[f"repaired    {w}" for w in hull.warnings],
         f"fluid       rho = {result.rho:g} kg/m^3, unbounded, ideal",
         f"point       {_fmt_point(result.point)} (body axes)",
         f"order       {order_text}",
@@ -32,7 +34,8 @@ def added_mass_report(result, hull, order: str = "seed") -> str:
         tensor_table(t, order),
         "",
         "diagnostics",
-        f"  method              {result.method}" + (f", {result.iterations} GMRES iterations" if result.iterations else ""),
+        f"  method              {result.method}" + (f", {result.iterations} GMRES iterations" if result.iterations else "")
+        + (f" ({result.method_reason})" if result.method_reason else ""),
         f"  raw asymmetry       {result.asymmetry:.2e} (relative, max |JJ - JJ^T| / max |JJ|)",
         f"  smallest eigenvalue {result.min_eigenvalue:.6g} (of the symmetric part; >= 0 expected)",
         f"  time                assembly {result.time_assembly_s:.3f} s, solve {result.time_solve_s:.3f} s",
@@ -63,6 +66,7 @@ def added_mass_json(result, hull) -> dict:
                  "warnings": list(hull.warnings)},
         "diagnostics": {
             "method": result.method,
+            "method_reason": result.method_reason,
             "iterations": int(result.iterations),
             "asymmetry": result.asymmetry,
             "min_eigenvalue": result.min_eigenvalue,
