@@ -1,12 +1,16 @@
 """Generated hulls: closed, outward, near-uniform triangle meshes of analytic bodies.
 
 Every generator returns a validated `hulls.mesh.Hull` whose vertices lie on
-the exact analytic surface (up to round-off). All bodies have x as their long
-axis / axis of symmetry; see each docstring for where the origin is.
+the exact analytic surface (up to round-off). Bodies of revolution have x as
+their axis; ellipsoids take their semi-axes along x, y, z in any order (the
+ring axis is chosen per shape, see `_ring_axes`); see each docstring for where
+the origin is.
 
 How the meshes are made
 -----------------------
-All bodies are meshed with *rings*: cross-sections x = const spaced at equal
+All bodies are meshed with *rings*: cross-sections x = const (for an
+ellipsoid, along the axis of roundest cross-sections, built in a cyclically
+permuted frame) spaced at equal
 arc length along a mean meridian (spacing ``h sqrt(3)/2``, the height of an
 equilateral triangle of side ``h``), each ring carrying a number of points
 proportional to its perimeter (spacing ``h``). Neighbouring rings are joined
@@ -296,11 +300,13 @@ def _relax(
     return v
 
 
-def _check_outward(vertices: np.ndarray, faces: np.ndarray, normal: Callable, what: str) -> None:
+def _check_outward(
+    vertices: np.ndarray, faces: np.ndarray, normal: Callable, what: str, error: type = RuntimeError
+) -> None:
     tri = vertices[faces]
     face_normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     if np.any(np.einsum("ij,ij->i", face_normal, normal(tri.mean(axis=1))) <= 0.0):
-        raise RuntimeError(f"{what}: mesh generation produced folded panels; this is a bug, please report it")
+        raise error(f"{what}: mesh generation produced folded panels; this is a bug, please report it")
 
 
 # ------------------------------------------------------------------ ellipsoids
@@ -319,7 +325,62 @@ def _ellipse_perimeter(b: float, c: float) -> float:
     return float(np.sum(0.5 * (speed[1:] + speed[:-1]) * np.diff(phi)))
 
 
+def _ring_axes(axes) -> list[int]:
+    """Axes (0, 1, 2) along which to try ring-meshing an ellipsoid, best first.
+
+    A ring mesh along x of a body whose x = const sections are flat ellipses
+    that are not much shorter than the body (an oblate (1, 1, 0.3), or
+    (1, 3, 0.5) whose long axis is y) folds panels near the x tips during the
+    relaxation. The sections perpendicular to axis k have the two other
+    semi-axes, with aspect max/min. For a > b > c the middle axis is never
+    best (its sections have the largest aspect a/c), so the candidates are the
+    longest axis (aspect b/c) and the shortest (aspect a/b), tried in order of
+    increasing aspect, ties to the longer axis, then to the lower index (so x
+    is kept whenever it is as good: spheres, spheroids about x, (3, 1, 0.5)).
+    Neither choice alone works everywhere (measured: the longest axis folds
+    (1, 1, 0.3) and (1, 0.9, 0.1), the shortest folds (1, 0.5, c) for every
+    c), hence the fallback to the second candidate.
+    """
+    longest = min(range(3), key=lambda k: (-axes[k], k))
+    shortest = min(range(3), key=lambda k: (axes[k], k))
+
+    def aspect(k):
+        others = [axes[i] for i in range(3) if i != k]
+        return round(max(others) / min(others), 12)
+
+    candidates = {longest, shortest}
+    return sorted(candidates, key=lambda k: (aspect(k), -axes[k], k))
+
+
+class _FoldedPanels(RuntimeError):
+    """Internal: the relaxed ring mesh has a panel facing inward."""
+
+
 def _ellipsoid_mesh(a: float, b: float, c: float, panels: int, name: str) -> Hull:
+    axes = np.array([a, b, c])
+    for k in _ring_axes((a, b, c)):
+        # mesh in a cyclically permuted frame whose x is the ring axis (a
+        # cyclic permutation has det +1, so the faces stay outward), then map
+        # the vertices back; the mirror planes map onto mirror planes
+        perm = [k, (k + 1) % 3, (k + 2) % 3]
+        try:
+            local_vertices, faces = _ellipsoid_mesh_along_x(*axes[perm], panels, name)
+        except _FoldedPanels:
+            continue
+        vertices = np.empty_like(local_vertices)
+        vertices[:, perm] = local_vertices
+        return validate_hull(vertices, faces, name=name)
+    raise RuntimeError(
+        f"{name}: mesh generation produced folded panels along every candidate ring axis; "
+        "this is a bug, please report it with the axes and panel count"
+    )
+
+
+def _ellipsoid_mesh_along_x(a: float, b: float, c: float, panels: int, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and faces of the relaxed ring mesh of the ellipsoid (a, b, c), rings along x.
+
+    Raises `_FoldedPanels` if the relaxation folded a panel.
+    """
     axes = np.array([a, b, c])
     radius = _ellipse_perimeter(b, c) / (2.0 * np.pi)
     profile = _Profile(-a, a, lambda x: radius * np.sqrt(np.clip(1.0 - (x / a) ** 2, 0.0, None)))
@@ -342,8 +403,8 @@ def _ellipsoid_mesh(a: float, b: float, c: float, panels: int, name: str) -> Hul
     fixed = np.zeros(len(vertices), dtype=bool)
     fixed[[0, -1]] = True
     vertices = _relax(vertices, faces, project, normal, fixed)
-    _check_outward(vertices, faces, normal, name)
-    return validate_hull(vertices, faces, name=name)
+    _check_outward(vertices, faces, normal, name, _FoldedPanels)
+    return vertices, faces
 
 
 def ellipsoid(axes=(3.0, 1.0, 0.5), panels: int = 4000) -> Hull:

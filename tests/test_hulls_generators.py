@@ -142,6 +142,40 @@ def test_ellipsoid_mesh_has_the_three_mirror_planes(axes):
         assert faces_map_to_faces(hull, perm)
 
 
+# Oblate and y- or z-long ellipsoids: the ring axis is chosen per shape (a
+# ring mesh along x folded (1, 1, 0.3) and (1, 3, 0.5) before).
+AXIS_SHAPES = [(1.0, 1.0, 0.3), (1.0, 1.0, 0.1), (0.5, 1.0, 2.0), (1.0, 3.0, 0.5), (0.3, 1.0, 1.0)]
+
+
+@pytest.mark.parametrize("axes", AXIS_SHAPES)
+def test_ellipsoid_of_any_orientation_is_closed_outward_and_converges(axes):
+    a = np.asarray(axes)
+    volume = 4.0 / 3.0 * math.pi * a.prod()
+    deficits = []
+    for panels in (500, 5000):
+        hull = ellipsoid(axes, panels)
+        assert_closed_outward(hull, panels)
+        np.testing.assert_allclose(np.sum((hull.vertices / a) ** 2, axis=1), 1.0, atol=1e-12)
+        assert np.all(np.einsum("ij,ij->i", hull.normals, hull.centroids / a**2) > 0)
+        assert hull.quality().max_aspect_ratio < 2.0
+        # inscribed polyhedron: strictly inside, deficit O(h^2) with an order-one
+        # constant in units of the smallest radius of curvature min(a)^2 / max(a)
+        deficit = (volume - hull.volume) / volume
+        assert 0.0 < deficit < 2.0 * (hull.panel_size * a.max() / a.min() ** 2) ** 2
+        deficits.append(deficit)
+    # ten times the panels: h^2 drops by ten
+    assert 7.0 < deficits[0] / deficits[1] < 13.0
+
+
+@pytest.mark.parametrize("axes", [(1.0, 1.0, 0.3), (0.5, 1.0, 2.0), (1.0, 3.0, 0.5)])
+def test_reoriented_ellipsoid_mesh_keeps_the_three_mirror_planes(axes):
+    hull = ellipsoid(axes, 1500)
+    for mirror in np.diag([-1.0, 1.0, 1.0]), np.diag([1.0, -1.0, 1.0]), np.diag([1.0, 1.0, -1.0]):
+        perm, mismatch = mirror_map(hull, mirror)
+        assert mismatch < 1e-10
+        assert faces_map_to_faces(hull, perm)
+
+
 # -------------------------------------------------------- bodies of revolution
 def radial(hull):
     return np.hypot(hull.vertices[:, 1], hull.vertices[:, 2])
