@@ -62,7 +62,7 @@ import scipy.linalg
 from numba import njit, prange
 from scipy.spatial import cKDTree
 
-from bem._numba_config import NJIT_PARALLEL
+from bem._numba_config import NJIT_PARALLEL, NJIT_PARALLEL_SUM
 
 from bem.operators import (
     DEFAULT_RULE,
@@ -409,60 +409,122 @@ def _check_point(point) -> np.ndarray:
 
 
 @njit(**NJIT_PARALLEL)
-def _fold_rows(block, sel, dest, gather, wr, wi, out_r, out_i):
-    """Fold assembled rows by the group: ``out[dest[t], s] = sum_g w[s, g] block[sel[t], gather[s, g]]``.
+def _fold_rows(block, gather, weights_r, weights_i, row_dest, col_dest, offset, size, is_cplx, out_r, out_i):
+    """Fold assembled rows for every character in one pass over the block.
 
-    block (b, N) rows of the representatives against all panels, gather (n_c, |G|)
-    the columns of the orbit of each unknown, w = wr + i wi the character weights
-    ``chi(g) / |H_s|``; the imaginary part is written only if out_i has the rows
-    (a complex character). Each iteration writes only its own output row.
+    ``out_c[row_dest[c, t], col_dest[c, s]] = sum_g w_c[s, g] block[t, gather[s, g]]``
+    for each character c, with block (b, N) the rows of representatives
+    against all panels, gather (R, |G|) the columns of the orbit of each
+    representative, ``w_c = weights_r[c] + i weights_i[c]`` (R, |G|) the
+    character weights ``chi_c(g) / |H_s|``. Each output matrix c is stored
+    flat (row-major, ``size[c]`` columns) from ``offset[c]`` in out_r, its
+    imaginary part (complex characters only, ``is_cplx[c]``) at the same
+    offset in out_i; -1 in row_dest / col_dest means "not an unknown of c".
+    The orbit's |G| entries are loaded once for all characters. Each
+    iteration writes only its own output rows.
     """
-    nc = gather.shape[0]
+    nb = block.shape[0]
+    nr = gather.shape[0]
     m = gather.shape[1]
-    cplx = out_i.shape[0] == out_r.shape[0]
-    for t in prange(sel.shape[0]):
-        i = sel[t]
-        d = dest[t]
-        for s in range(nc):
-            ar = 0.0
-            ai = 0.0
+    nchar = row_dest.shape[0]
+    for t in prange(nb):
+        v = np.empty(m)
+        for s in range(nr):
             for e in range(m):
-                v = block[i, gather[s, e]]
-                ar += wr[s, e] * v
-                ai += wi[s, e] * v
-            out_r[d, s] = ar
-            if cplx:
-                out_i[d, s] = ai
+                v[e] = block[t, gather[s, e]]
+            for c in range(nchar):
+                d = row_dest[c, t]
+                k = col_dest[c, s]
+                if d < 0 or k < 0:
+                    continue
+                ar = 0.0
+                for e in range(m):
+                    ar += weights_r[c, s, e] * v[e]
+                at = offset[c] + d * size[c] + k
+                out_r[at] = ar
+                if is_cplx[c]:
+                    ai = 0.0
+                    for e in range(m):
+                        ai += weights_i[c, s, e] * v[e]
+                    out_i[at] = ai
 
 
-def _solve_folded(matrix: np.ndarray, rhs: np.ndarray, sub_solver: str) -> tuple[np.ndarray, int]:
-    """Solve one folded problem ``matrix x = rhs`` (real or complex); returns (x, GMRES products)."""
+@njit(**NJIT_PARALLEL_SUM)
+def _complex_product(ar, ai, xt, out):
+    """``out = [Ar Xr - Ai Xi | Ai Xr + Ar Xi]`` for xt = [Xr | Xi].T (2k, n), one pass over Ar and Ai.
+
+    ar, ai (n, n) the real and imaginary parts of a folded complex matrix;
+    out (n, 2k). Memory-bound: each matrix row is read once for all columns.
+    """
+    n = ar.shape[0]
+    kk = xt.shape[0] // 2
+    for i in prange(n):
+        for c in range(kk):
+            s_rr = 0.0
+            s_ii = 0.0
+            s_ir = 0.0
+            s_ri = 0.0
+            for j in range(n):
+                a = ar[i, j]
+                b = ai[i, j]
+                xr = xt[c, j]
+                xi = xt[kk + c, j]
+                s_rr += a * xr
+                s_ii += b * xi
+                s_ir += b * xr
+                s_ri += a * xi
+            out[i, c] = s_rr - s_ii
+            out[i, kk + c] = s_ir + s_ri
+
+
+def _range_basis(projector: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``P.T = U @ V`` with U (6, r), V (r, 6), r the rank of the 6 x 6 projector ``P``.
+
+    The right-hand side ``b @ P.T`` of a character is then ``(b @ U) @ V``:
+    only r independent columns need a solve (r = 2 for each character of a
+    k-fold rotation that carries modes, instead of 4 live columns).
+    """
+    u, s, vh = np.linalg.svd(projector.T)
+    r = int(np.sum(s > 1e-9 * max(1.0, float(s[0]))))
+    return u[:, :r] * s[:r], vh[:r]
+
+
+def _solve_folded(ar: np.ndarray, ai: np.ndarray | None, rhs: np.ndarray, sub_solver: str
+                  ) -> tuple[np.ndarray, int]:
+    """Solve one folded problem ``(ar + i ai) x = rhs`` (``ai`` None: real); returns (x, GMRES products).
+
+    GMRES products: :func:`bem.operators.matmat6` (one pass over the matrix)
+    for a real problem, :func:`_complex_product` (one pass over both parts)
+    for a complex one, whose real and imaginary parts GMRES sees stacked.
+    """
     if sub_solver not in ("gmres", "lu"):
         raise ValueError(f"sub_solver must be 'gmres' or 'lu', got {sub_solver!r}.")
+    n = ar.shape[0]
     if sub_solver == "gmres":
         import bem.operators as ops
         from bem.matrix_free import block_gmres
 
-        product = getattr(ops, "matmat6", None) or (lambda a, v: a @ v)
-        if np.iscomplexobj(matrix):
-            ar = np.ascontiguousarray(matrix.real)
-            ai = np.ascontiguousarray(matrix.imag)
-            n = ar.shape[0]
-
+        if ai is not None:
             def matvec(v):  # (Ar + i Ai)(vr + i vi), real and imaginary parts stacked
-                vr, vi = v[:n], v[n:]
-                return np.vstack([product(ar, vr) - product(ai, vi), product(ai, vr) + product(ar, vi)])
+                k = v.shape[1]
+                xt = np.empty((2 * k, n))
+                xt[:k] = v[:n].T
+                xt[k:] = v[n:].T
+                out = np.empty((n, 2 * k))
+                _complex_product(ar, ai, xt, out)
+                return np.vstack([out[:, :k], out[:, k:]])
 
             y, products, residual = block_gmres(matvec, np.vstack([rhs.real, rhs.imag]), rtol=SUB_RTOL,
                                                 restart=60, max_products=300)
             x = y[:n] + 1j * y[n:]
         else:
-            a = np.ascontiguousarray(matrix)
-            x, products, residual = block_gmres(lambda v: product(a, v), np.ascontiguousarray(rhs),
+            product = getattr(ops, "matmat6", None) or (lambda a, v: a @ v)
+            x, products, residual = block_gmres(lambda v: product(ar, v), np.ascontiguousarray(rhs),
                                                 rtol=SUB_RTOL, restart=60, max_products=300)
         if residual <= 10.0 * SUB_RTOL:
             return x, products
         log.info("folded GMRES stalled at residual %.2e; solving by LU", residual)
+    matrix = ar if ai is None else ar + 1j * ai
     lu = scipy.linalg.lu_factor(matrix, check_finite=False)
     return scipy.linalg.lu_solve(lu, rhs, check_finite=False), 0
 
@@ -561,12 +623,16 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
         pos[a] = np.arange(int(a.sum()))
         row_pos.append(pos)
     complex_chi = red.is_complex
-    folded = [np.zeros((s, s)) for s in red.problem_sizes]  # real parts
-    folded_im = [np.zeros((s, s) if c else (1, 1)) for s, c in zip(red.problem_sizes, complex_chi)]
-    gathers = [where[red.orbits[cols]] for cols in col_index]  # (n_chi_c, m) columns of the reordered rows
-    weights = [red.characters[c][None, :] / red.stabiliser_size[cols][:, None] for c, cols in enumerate(col_index)]
-    weights_r = [np.ascontiguousarray(w.real) for w in weights]
-    weights_i = [np.ascontiguousarray(w.imag) for w in weights]
+    n_chi = len(col_index)
+    sizes = np.array(red.problem_sizes, dtype=np.int64)
+    offset = np.zeros(n_chi, dtype=np.int64)
+    offset[1:] = np.cumsum(sizes * sizes)[:-1]
+    folded_r = np.zeros(int(np.sum(sizes * sizes)))  # every folded matrix, flat, row-major
+    gather = np.ascontiguousarray(where[red.orbits])  # (R, |G|) columns of each orbit in the reordered rows
+    w = red.characters[:, None, :] / red.stabiliser_size[None, :, None]  # (n_chi, R, |G|)
+    weights_r = np.ascontiguousarray(w.real)
+    weights_i = np.ascontiguousarray(w.imag)
+    col_dest = np.ascontiguousarray(np.stack(row_pos)) if n_chi else np.zeros((0, n_rep), dtype=np.int64)
     rhs_rep = np.empty((n_rep, 6))
     block = np.empty((min(_BLOCK_ROWS, n_rep), geometry.n_panels))
     starts = range(0, n_rep, _BLOCK_ROWS)
@@ -575,16 +641,15 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
 
         starts = tqdm(starts, desc=f"BEM assembly ({red.group.name})", unit="block",
                       total=math.ceil(n_rep / _BLOCK_ROWS))
+    # imaginary parts at the same offsets as the real parts (allocated only if a character is complex)
+    out_i_view = np.zeros(folded_r.size if complex_chi.any() else 1)
     for r0 in starts:
         r1 = min(r0 + _BLOCK_ROWS, n_rep)
         rows_kernel(r0, block[: r1 - r0], rhs_rep[r0:r1])
-        for c in range(len(folded)):
-            pos = row_pos[c][r0:r1]
-            sel = np.flatnonzero(pos >= 0)
-            if sel.size:
-                _fold_rows(block, sel, pos[sel], gathers[c], weights_r[c], weights_i[c], folded[c], folded_im[c])
+        _fold_rows(block[: r1 - r0], gather, weights_r, weights_i, np.ascontiguousarray(col_dest[:, r0:r1]),
+                   col_dest, offset, sizes, complex_chi, folded_r, out_i_view)
     del block
-    for name, arr in (("BEM matrix", folded + folded_im), ("BEM right-hand side", [rhs_rep])):
+    for name, arr in (("BEM matrix", [folded_r, out_i_view]), ("BEM right-hand side", [rhs_rep])):
         if not all(np.all(np.isfinite(a)) for a in arr):
             raise BemNumericalError(
                 f"The {name} holds NaN/inf. This could be due to overlapping or degenerate panels, or a "
@@ -594,19 +659,20 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     t1 = time.perf_counter()
     phi_rep = np.zeros((n_rep, 6))
     iterations = 0
-    for c in range(len(folded)):
+    for c in range(n_chi):
         cols = col_index[c]
-        b = rhs_rep[cols] @ red.projectors[c].T
-        if not complex_chi[c]:
-            b = b.real
-        live = np.flatnonzero(np.abs(b).max(axis=0) > 0.0)
-        f = np.zeros(b.shape, dtype=b.dtype)
-        matrix = folded[c] + 1j * folded_im[c] if complex_chi[c] else folded[c]
-        folded[c] = folded_im[c] = None
-        f[:, live], products = _solve_folded(matrix, b[:, live], sub_solver)
-        del matrix
+        s = int(sizes[c])
+        span = slice(int(offset[c]), int(offset[c]) + s * s)
+        ar = folded_r[span].reshape(s, s)
+        ai = out_i_view[span].reshape(s, s) if complex_chi[c] else None
+        # P.T = u @ v: only rank(P) columns are solved (a real character has a real projector)
+        u, v = _range_basis(red.projectors[c].real if ai is None else red.projectors[c])
+        b = np.ascontiguousarray(rhs_rep[cols] @ u)
+        f, products = _solve_folded(ar, ai, b, sub_solver)
         iterations += products
+        f = f @ v
         phi_rep[cols] += 2.0 * f.real if red.conjugate_pair[c] else f.real
+    del folded_r, out_i_view
     # expand to every panel: phi[perm_g(r)] = Ad_g phi[r]
     phi_c = np.empty((geometry.n_panels, 6))
     for e in range(red.group.order):
