@@ -1,0 +1,204 @@
+"""Richardson extrapolation of the added-mass tensor over two generated meshes.
+
+With constant flat panels and centroid collocation on the generated hulls
+(vertices on the smooth surface), the error of every tensor entry is, to
+leading order, proportional to h^2, the squared panel size, i.e. to 1 / N for
+a mesh of N near-uniform panels: both the facet geometry (the inscribed
+polyhedron misses a volume ~ area x sagitta ~ h^2) and the panel quadrature
+contribute at that order. Two solves at N_f and N_c ~ N_f / ratio panels of
+the same generator then eliminate the leading term:
+
+    A(N) = A* + C / N + o(1/N)  =>  A* ~ (N_f A_f - N_c A_c) / (N_f - N_c),
+
+with the actual panel counts N_f, N_c of the two meshes (the generators only
+hit the requested count to within a few percent). The model, and so the
+extrapolation, needs the *same* family of meshes at two resolutions: a
+generator called twice, never a fixed user mesh (there is no coarser version
+of it to solve).
+
+Measured (relative errors of the six diagonal terms, method "gmres", fine
+mesh ~5000 panels of `hulls.generators`, ratio 4, i.e. + ~1250 panels):
+
+===================  ==================  ==========================
+body                 raw, worst term     extrapolated, worst term
+===================  ==================  ==========================
+sphere               M1 -0.134 %         M2 +0.007 %
+spheroid (2, 1, 1)   J3 -0.320 %         J3 -0.017 %
+ellipsoid (3,1,0.5)  J1 -0.961 %         M1 -0.123 % (others 0.06 %)
+ellipsoid (10,1,1)   J3 -0.612 %         M1 -0.996 % (others 0.03 %)
+ellipsoid (1,1,0.3)  J1 -0.710 %         J2 -0.122 %
+spheroid (0.5, 2)    J2 -0.848 %         J2 -0.276 %
+===================  ==================  ==========================
+
+Where it fails the raw error is not 1/N-clean at these counts: the surge
+term M1 of slender bodies (dominated by the tips, where a uniform mesh has few
+panels; on (10, 1, 1) it is +3.4 %, +1.2 %, +0.1 % at 1250, 2500, 5000
+panels), and the rim of oblate bodies, whose radius of curvature (b^2/a =
+0.09 m on (1, 1, 0.3)) is comparable to the panel size there. The error
+estimate ``|A_f - A*|`` is the correction applied: where the 1/N model holds
+it equals the error of the fine result and bounds that of the extrapolated
+one; where the two differ much, neither result is converged, so both are kept.
+
+Depends on: numpy, hulls (Hull), kirchhoff (SpatialInertia), bem.solver.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hulls.mesh import Hull
+from kirchhoff.inertia import SpatialInertia
+
+from bem.solver import AddedMassResult, added_mass
+
+__all__ = ["ExtrapolatedResult", "ExtrapolationError", "extrapolated_added_mass", "richardson"]
+
+#: Smallest coarse panel count: below it the 1/N regime has not started (the
+#: generators also round the ring counts more coarsely).
+MIN_COARSE_PANELS = 200
+#: The actual fine/coarse panel counts must differ at least by this factor,
+#: else the extrapolation divides by a small N_f - N_c and amplifies noise.
+MIN_ACTUAL_RATIO = 1.5
+
+
+class ExtrapolationError(ValueError):
+    """Bad arguments to :func:`extrapolated_added_mass` (the message says the fix)."""
+
+
+@dataclass(frozen=True)
+class ExtrapolatedResult:
+    """The Richardson-extrapolated added-mass tensor and the two solves it came from.
+
+    Attributes
+    ----------
+    tensor : SpatialInertia, the extrapolated symmetric fluid tensor, seed order (omega, v),
+        about the fine result's point, label "fluid (BEM, Richardson)"; J in kg m^2, D in kg m,
+        M in kg.
+    fine, coarse : the two :class:`bem.AddedMassResult` (each projected on its symmetry group
+        when one was used).
+    error_estimate : (6, 6) ``|fine - extrapolated|`` per entry, same units as the tensor: the
+        size of the 1/N correction, an estimate of the error of the fine result.
+    panels_fine, panels_coarse : the actual panel counts N_f, N_c.
+    """
+
+    tensor: SpatialInertia
+    fine: AddedMassResult = field(repr=False)
+    coarse: AddedMassResult = field(repr=False)
+    error_estimate: np.ndarray
+    panels_fine: int
+    panels_coarse: int
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The extrapolated (6, 6) tensor (seed order, SI units)."""
+        return self.tensor.matrix
+
+    @property
+    def relative_error_estimate(self) -> np.ndarray:
+        """(6,) ``error_estimate`` of the diagonal over the extrapolated diagonal (dimensionless);
+        an exactly zero diagonal term (the sphere's J) is scaled by the largest diagonal term of
+        its block instead."""
+        diag = np.abs(np.diag(self.tensor.matrix))
+        scale = np.concatenate([np.full(3, diag[:3].max()), np.full(3, diag[3:].max())])
+        scale = np.where(diag > 1e-9 * scale, diag, scale)
+        scale = np.where(scale > 0.0, scale, 1.0)
+        return np.diag(self.error_estimate) / scale
+
+
+def richardson(fine: np.ndarray, coarse: np.ndarray, panels_fine: int, panels_coarse: int) -> np.ndarray:
+    """Eliminate the 1/N term: ``(N_f fine - N_c coarse) / (N_f - N_c)`` (same units as the input).
+
+    ``fine`` and ``coarse`` are arrays of one shape computed on meshes of ``panels_fine`` >
+    ``panels_coarse`` panels of the same family.
+    """
+    n_f, n_c = int(panels_fine), int(panels_coarse)
+    if n_f <= n_c:
+        raise ExtrapolationError(
+            f"Richardson extrapolation needs panels_fine > panels_coarse, got {n_f} and {n_c}; "
+            "pass the finer result first."
+        )
+    fine, coarse = np.asarray(fine, dtype=float), np.asarray(coarse, dtype=float)
+    if fine.shape != coarse.shape:
+        raise ExtrapolationError(f"Expected fine and coarse of one shape, got {fine.shape} and {coarse.shape}.")
+    return (n_f * fine - n_c * coarse) / (n_f - n_c)
+
+
+def extrapolated_added_mass(
+    make_hull: Callable[[int], Hull], panels: int, ratio: float = 4.0, **added_mass_kwargs
+) -> ExtrapolatedResult:
+    """Added-mass tensor extrapolated to infinitely many panels from two meshes of one generator.
+
+    Parameters
+    ----------
+    make_hull : called as ``make_hull(n)`` with a panel count, returns a closed outward
+        :class:`hulls.Hull` of about ``n`` panels, the same body at every n, e.g.
+        ``lambda n: hulls.ellipsoid((3, 1, 0.5), n)``. A fixed user mesh cannot be
+        extrapolated (it has no coarser sibling): use :func:`bem.added_mass` on it.
+    panels : requested panel count of the fine mesh (the coarse one gets ``panels / ratio``).
+    ratio : fine / coarse panel-count ratio, > 1 (default 4: h halves). The coarse solve costs
+        about ``1 / ratio^2`` of the fine one with a dense solver.
+    **added_mass_kwargs : passed to :func:`bem.added_mass` for both solves (rho in kg/m^3,
+        point in m, method, progress, symmetry). ``symmetry`` defaults to "auto": both
+        tensors are projected on the detected group before extrapolating, so entries that
+        the symmetry makes zero stay zero.
+
+    Returns
+    -------
+    ExtrapolatedResult with the extrapolated tensor, both solves, ``error_estimate =
+    |fine - extrapolated|`` per entry and the actual panel counts.
+    """
+    if not callable(make_hull):
+        raise ExtrapolationError(
+            f"make_hull must be a callable n -> Hull (e.g. lambda n: hulls.sphere(1.0, n)), got {make_hull!r}; "
+            "a fixed mesh cannot be extrapolated, use bem.added_mass on it."
+        )
+    if isinstance(panels, bool) or not isinstance(panels, (int, np.integer)):
+        raise ExtrapolationError(f"panels must be an integer panel count, got {panels!r}.")
+    if isinstance(ratio, bool) or not isinstance(ratio, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(ratio) or ratio <= 1.0:
+        raise ExtrapolationError(f"ratio must be a number > 1 (fine / coarse panels, e.g. 4), got {ratio!r}.")
+    coarse_request = int(round(int(panels) / float(ratio)))
+    if coarse_request < MIN_COARSE_PANELS:
+        raise ExtrapolationError(
+            f"the coarse mesh would have {coarse_request} panels (panels {int(panels)} / ratio {float(ratio):g}); "
+            f"at least {MIN_COARSE_PANELS} are needed for the 1/N error model. "
+            f"Ask for panels >= {int(np.ceil(MIN_COARSE_PANELS * float(ratio)))} or a smaller ratio."
+        )
+    kwargs = {"symmetry": "auto", **added_mass_kwargs}
+    hulls_ = []
+    for n in (int(panels), coarse_request):
+        hull = make_hull(n)
+        if not isinstance(hull, Hull):
+            raise ExtrapolationError(
+                f"make_hull({n}) must return a hulls.Hull, got {type(hull).__name__}; "
+                "wrap a generator, e.g. lambda n: hulls.ellipsoid((3, 1, 0.5), n)."
+            )
+        hulls_.append(hull)
+    n_f, n_c = hulls_[0].n_panels, hulls_[1].n_panels
+    if n_f < MIN_ACTUAL_RATIO * n_c:
+        raise ExtrapolationError(
+            f"make_hull returned {n_f} and {n_c} panels for requests of {int(panels)} and {coarse_request}: "
+            f"their ratio is below {MIN_ACTUAL_RATIO:g}, too close to extrapolate. make_hull must honour "
+            "its panel count (a fixed mesh cannot be extrapolated) and ratio must be at least 2."
+        )
+    fine = added_mass(hulls_[0], **kwargs)
+    coarse = added_mass(hulls_[1], **kwargs)
+    if not np.allclose(fine.point, coarse.point, rtol=0.0, atol=1e-9 * max(1.0, float(np.abs(fine.point).max()))):
+        raise ExtrapolationError(
+            f"the fine and coarse reference points differ ({fine.point} and {coarse.point} m): with "
+            "point='centroid' the volume centroids of the two meshes differ; pass the point in m instead."
+        )
+    matrix = richardson(fine.tensor.matrix, coarse.tensor.matrix, n_f, n_c)
+    matrix = 0.5 * (matrix + matrix.T)
+    tensor = SpatialInertia(matrix, fine.point, fine.rho, "fluid (BEM, Richardson)")
+    return ExtrapolatedResult(
+        tensor=tensor,
+        fine=fine,
+        coarse=coarse,
+        error_estimate=np.abs(fine.tensor.matrix - matrix),
+        panels_fine=n_f,
+        panels_coarse=n_c,
+    )

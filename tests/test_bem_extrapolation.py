@@ -1,0 +1,102 @@
+"""Richardson extrapolation of the added-mass tensor over two generated meshes (bem.extrapolation)."""
+
+import numpy as np
+import pytest
+
+import hulls
+from bem.extrapolation import ExtrapolatedResult, ExtrapolationError, extrapolated_added_mass, richardson
+from kirchhoff.lamb import lamb_ellipsoid
+
+RHO = 1025.0
+
+
+def diagonal_errors(matrix, exact):
+    """Relative errors of the diagonal terms that are not zero by symmetry, and their mask."""
+    d, e = np.diag(matrix), np.diag(exact)
+    mask = np.abs(e) > 1e-9 * np.abs(e).max()
+    return (d - e)[mask] / e[mask], mask
+
+
+@pytest.fixture(scope="module")
+def ellipsoid_3_1_05():
+    axes = (3.0, 1.0, 0.5)
+    result = extrapolated_added_mass(lambda n: hulls.ellipsoid(axes, n), 5000, rho=RHO, method="gmres")
+    return result, lamb_ellipsoid(axes, RHO).matrix
+
+
+@pytest.fixture(scope="module")
+def spheroid_2_1():
+    result = extrapolated_added_mass(lambda n: hulls.spheroid(2.0, 1.0, n), 5000, rho=RHO, method="gmres")
+    return result, lamb_ellipsoid((2.0, 1.0, 1.0), RHO).matrix
+
+
+def test_richardson_removes_an_exact_one_over_n_term():
+    exact = np.arange(36.0).reshape(6, 6)
+    c = np.full((6, 6), 3.0)
+    np.testing.assert_allclose(richardson(exact + c / 4000, exact + c / 1000, 4000, 1000), exact, atol=1e-12)
+
+
+def test_extrapolated_beats_the_fine_mesh_on_the_spheroid(spheroid_2_1):
+    result, exact = spheroid_2_1
+    assert isinstance(result, ExtrapolatedResult)
+    assert result.panels_fine > 3 * result.panels_coarse
+    fine, mask = diagonal_errors(result.fine.tensor.matrix, exact)
+    extrapolated, _ = diagonal_errors(result.matrix, exact)
+    # raw: the inscribed 5000-panel mesh is 0.13-0.32 % low (volume deficit 0.26 %)
+    assert np.abs(fine).max() > 2.5e-3
+    # the 1/N term removed: the rest is o(1/N), measured 0.017 % at most (J3)
+    assert np.abs(extrapolated).max() < 5e-4
+    assert np.all(np.abs(extrapolated) < 0.2 * np.abs(fine))
+
+
+def test_extrapolated_beats_the_fine_mesh_on_lambs_ellipsoid(ellipsoid_3_1_05):
+    result, exact = ellipsoid_3_1_05
+    fine, _ = diagonal_errors(result.fine.tensor.matrix, exact)
+    extrapolated, _ = diagonal_errors(result.matrix, exact)
+    # raw at ~5000 panels: J1 -0.96 %, the worst term
+    assert np.abs(fine).max() > 8e-3
+    # measured: M1 -0.123 % (its raw error, -0.073 %, is not 1/N-clean), the others within 0.06 %
+    assert np.abs(extrapolated).max() < 1.5e-3
+    assert np.abs(np.delete(extrapolated, 3)).max() < 1e-3
+    assert np.abs(extrapolated).max() < 0.2 * np.abs(fine).max()
+    # the symmetry projection happened before extrapolating: the zeros of D2h stay zero
+    off = result.matrix - np.diag(np.diag(result.matrix))
+    assert np.abs(off).max() < 1e-12 * np.abs(result.matrix).max()
+
+
+def test_error_estimate_bounds_the_true_error(spheroid_2_1, ellipsoid_3_1_05):
+    for (result, exact), unclean in ((spheroid_2_1, []), (ellipsoid_3_1_05, [3])):
+        mask = np.abs(np.diag(exact)) > 1e-9 * np.abs(np.diag(exact)).max()
+        estimate = np.diag(result.error_estimate)
+        true_extrapolated = np.abs(np.diag(result.matrix) - np.diag(exact))
+        true_fine = np.abs(np.diag(result.fine.tensor.matrix) - np.diag(exact))
+        slack = 1e-12 * np.abs(exact).max()
+        # the estimate is the size of the fine error (where the 1/N model holds they are
+        # equal up to the o(1/N) rest; factor 2 leaves room for that rest)
+        assert np.all(true_fine[mask] <= 2.0 * estimate[mask] + slack)
+        # and it bounds the extrapolated error on every term whose raw error is 1/N-clean;
+        # the exception is M1 of (3, 1, 0.5) (raw -0.07 % at 5000 panels, +0.08 % at 1250)
+        clean = mask.copy()
+        clean[unclean] = False
+        assert np.all(true_extrapolated[clean] <= estimate[clean] + slack)
+        relative = result.relative_error_estimate[mask]
+        np.testing.assert_allclose(relative, estimate[mask] / np.abs(np.diag(result.matrix))[mask], rtol=1e-12)
+
+
+def test_misuse_raises_with_the_fix():
+    sphere = hulls.sphere(1.0, 400)
+    with pytest.raises(ExtrapolationError, match="fixed mesh cannot be extrapolated"):
+        extrapolated_added_mass(sphere, 2000)
+    with pytest.raises(ExtrapolationError, match="ratio must be a number > 1"):
+        extrapolated_added_mass(lambda n: hulls.sphere(1.0, n), 2000, ratio=1.0)
+    with pytest.raises(ExtrapolationError, match="Ask for panels >= 800"):
+        extrapolated_added_mass(lambda n: hulls.sphere(1.0, n), 600)
+    with pytest.raises(ExtrapolationError, match="must return a hulls.Hull"):
+        extrapolated_added_mass(lambda n: (sphere.vertices, sphere.faces), 2000)
+    with pytest.raises(ExtrapolationError, match="too close to extrapolate"):
+        extrapolated_added_mass(lambda n: sphere, 2000)
+    with pytest.raises(ExtrapolationError, match="panels must be an integer"):
+        extrapolated_added_mass(lambda n: hulls.sphere(1.0, n), 2000.5)
+    with pytest.raises(ExtrapolationError, match="panels_fine > panels_coarse"):
+        richardson(np.zeros(3), np.zeros(3), 100, 400)
+    assert issubclass(ExtrapolationError, ValueError)
