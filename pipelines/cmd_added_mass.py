@@ -57,6 +57,10 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--motion", default="0,0,0,1,0,0", metavar="P,Q,R,U,V,W",
                    help="body motion Omega = (omega rad/s, v m/s) drawn in the --rrd recording (default surge at 1 m/s)")
     p.add_argument("--progress", action="store_true", help="show progress bars for assembly and solve")
+    p.add_argument("--extrapolate", action="store_true",
+                   help="generated hulls only: solve also a mesh of about --panels / 4 panels and Richardson-"
+                        "extrapolate in 1/N (bem.extrapolation); the table and the JSON 'matrix' are the "
+                        "extrapolated tensor, with both panel counts and the per-term error estimate")
     p.set_defaults(func=run)
     return p
 
@@ -120,6 +124,11 @@ def hull_from_args(args):
         if generator_only:
             raise ValueError(f"--{generator_only[0]} only applies to a generated hull (--hull NAME), not to a mesh file.")
         return hulls.load_hull(args.mesh)
+    return hulls.generate(args.hull, **generator_params(args))
+
+
+def generator_params(args) -> dict:
+    """The keyword parameters of the generated hull named by --hull, --axes, --radius, --panels, --param."""
     params = parse_params(args.param)
     if args.axes is not None:
         axes = _number_or_list(args.axes)
@@ -130,7 +139,31 @@ def hull_from_args(args):
         params["radius"] = args.radius
     if args.panels is not None:
         params["panels"] = args.panels
-    return hulls.generate(args.hull, **params)
+    return params
+
+
+def _extrapolate(args, hull, point, symmetry):
+    """Richardson extrapolation over the generator of --hull (fine: --panels, coarse: a quarter)."""
+    import inspect
+
+    import hulls
+    from bem.extrapolation import extrapolated_added_mass
+
+    if args.hull is None:
+        raise ValueError(
+            "--extrapolate needs a generated hull (--hull NAME): it solves the same body at two panel counts, "
+            "and a mesh file has only one. Drop --extrapolate for a mesh file, or mesh the body with --hull."
+        )
+    params = generator_params(args)
+    panels = params.pop("panels", None)
+    if panels is None:
+        panels = inspect.signature(hulls.GENERATORS[args.hull]).parameters["panels"].default
+    # "auto": each mesh is projected on the group detected on it; a declared group (built on the
+    # fine hull's centroid) is used for both
+    group = "auto" if args.symmetry.strip().lower() == "auto" else symmetry
+    return extrapolated_added_mass(lambda n: hulls.generate(args.hull, panels=n, **params), int(panels),
+                                   rho=args.rho, point=point, method=args.method, progress=args.progress,
+                                   symmetry=group)
 
 
 def _symmetry_from_arg(spec: str, hull):
@@ -157,12 +190,23 @@ def run(args) -> int:
         raise ValueError(f"--rho must be a positive density in kg/m^3 (sea water 1025, fresh water 1000); got {args.rho}.")
     point = parse_point(args.point)
     motion = parse_motion(args.motion)
+    if args.extrapolate and args.mesh is not None:
+        raise ValueError(
+            "--extrapolate needs a generated hull (--hull NAME): it solves the same body at two panel counts, "
+            "and a mesh file has only one. Drop --extrapolate for a mesh file, or mesh the body with --hull."
+        )
     hull = hull_from_args(args)
     symmetry = _symmetry_from_arg(args.symmetry, hull)
-    result = bem.added_mass(hull, rho=args.rho, point=point, method=args.method, progress=args.progress, symmetry=symmetry)
-    print(added_mass_report(result, hull, order=args.order))
+    extrapolated = None
+    if args.extrapolate:
+        extrapolated = _extrapolate(args, hull, point, symmetry)
+        result = extrapolated.fine
+    else:
+        result = bem.added_mass(hull, rho=args.rho, point=point, method=args.method, progress=args.progress,
+                                symmetry=symmetry)
+    print(added_mass_report(result, hull, order=args.order, extrapolated=extrapolated))
     if args.json is not None:
-        write_json_atomic(args.json, added_mass_json(result, hull))
+        write_json_atomic(args.json, added_mass_json(result, hull, extrapolated=extrapolated))
         print(f"\nwrote {args.json}")
     if args.npz is not None:
         save_npz_atomic(args.npz, **result.solution_arrays(hull))

@@ -15,9 +15,40 @@ def _fmt_point(p, scale: float = 1.0) -> str:
     return "(" + ", ".join(f"{0.0 if abs(x) < 1e-12 * scale else x:.6g}" for x in p) + ") m"
 
 
-def added_mass_report(result, hull, order: str = "seed") -> str:
-    """Labelled text: the hull, the conditions, the tensor and the diagnostics."""
-    t: SpatialInertia = result.tensor
+_DIAGONAL = ("J1 (p)", "J2 (q)", "J3 (r)", "M1 (u)", "M2 (v)", "M3 (w)")
+_DIAGONAL_UNITS = ("kg m^2",) * 3 + ("kg",) * 3
+
+
+def _extrapolation_lines(extrapolated) -> list[str]:
+    diag = np.diag(extrapolated.tensor.matrix)
+    estimate = np.diag(extrapolated.error_estimate)
+    relative = extrapolated.relative_error_estimate
+    lines = [
+        "",
+        f"Richardson extrapolation in 1/N: fine {extrapolated.panels_fine} panels, coarse "
+        f"{extrapolated.panels_coarse} panels (A = (N_f A_f - N_c A_c) / (N_f - N_c))",
+        f"  {'term':8} {'extrapolated':>14} {'fine':>14} {'error estimate':>15} {'relative':>9}",
+    ]
+    fine = np.diag(extrapolated.fine.tensor.matrix)
+    for k in range(6):
+        lines.append(f"  {_DIAGONAL[k]:8} {diag[k]:14.6g} {fine[k]:14.6g} {estimate[k]:15.3g} {100 * relative[k]:8.3f}% "
+                     f"{_DIAGONAL_UNITS[k]}")
+    lines.append("  error estimate = |fine - extrapolated|: the error of the fine result where the error is "
+                 "1/N-clean; the tensor above is the extrapolated one")
+    return lines
+
+
+def added_mass_report(result, hull, order: str = "seed", extrapolated=None) -> str:
+    """Labelled text: the hull, the conditions, the tensor and the diagnostics.
+
+    With ``extrapolated`` (a :class:`bem.extrapolation.ExtrapolatedResult` whose fine result is
+    ``result``) the table is the extrapolated tensor, followed by the two panel counts and the
+    error estimate of each diagonal term.
+    """
+    t: SpatialInertia = result.tensor if extrapolated is None else extrapolated.tensor
+    what = ("symmetrised" if result.symmetry != "none" else "symmetric part")
+    if extrapolated is not None:
+        what = f"Richardson-extrapolated from {extrapolated.panels_fine} and {extrapolated.panels_coarse} panels"
     order_text = ("seed (p, q, r, u, v, w): [[J, D], [D^T, M]]" if order == "seed"
                   else "marine (u, v, w, p, q, r): [[M, D^T], [D, J]]")
     lines = [
@@ -30,10 +61,11 @@ def added_mass_report(result, hull, order: str = "seed") -> str:
         f"symmetry    {result.symmetry}" + (f" (projection residual {result.projection_residual:.2e})"
                                              if result.symmetry != "none" else ""),
         "",
-        f"fluid added-mass tensor ({'symmetrised' if result.symmetry != 'none' else 'symmetric part'}), {UNITS_NOTE}",
+        f"fluid added-mass tensor ({what}), {UNITS_NOTE}",
         tensor_table(t, order),
+        *(_extrapolation_lines(extrapolated) if extrapolated is not None else []),
         "",
-        "diagnostics",
+        "diagnostics" + (" (of the fine solve)" if extrapolated is not None else ""),
         f"  method              {result.method}" + (f", {result.iterations} GMRES iterations" if result.iterations else "")
         + (f" ({result.method_reason})" if result.method_reason else ""),
         f"  raw asymmetry       {result.asymmetry:.2e} (relative, max |JJ - JJ^T| / max |JJ|)",
@@ -43,10 +75,15 @@ def added_mass_report(result, hull, order: str = "seed") -> str:
     return "\n".join(lines)
 
 
-def added_mass_json(result, hull) -> dict:
-    """JSON-ready dict. ``matrix`` is the fluid tensor in seed order (omega, v), SI units."""
-    t: SpatialInertia = result.tensor
-    return {
+def added_mass_json(result, hull, extrapolated=None) -> dict:
+    """JSON-ready dict. ``matrix`` is the fluid tensor in seed order (omega, v), SI units.
+
+    With ``extrapolated`` (whose fine result is ``result``), ``matrix``, J, D, M are the
+    extrapolated tensor and ``"extrapolated"`` holds the fine and coarse matrices, their panel
+    counts and the per-entry error estimate; the other fields describe the fine solve.
+    """
+    t: SpatialInertia = result.tensor if extrapolated is None else extrapolated.tensor
+    out = {
         "rho": result.rho,
         "rho_units": "kg/m^3",
         "point": t.point.tolist(),
@@ -74,3 +111,15 @@ def added_mass_json(result, hull) -> dict:
             "time_solve_s": result.time_solve_s,
         },
     }
+    if extrapolated is not None:
+        out["extrapolated"] = {
+            "model": "Richardson in 1/N: (N_f A_f - N_c A_c) / (N_f - N_c)",
+            "panels_fine": int(extrapolated.panels_fine),
+            "panels_coarse": int(extrapolated.panels_coarse),
+            "fine_matrix": extrapolated.fine.tensor.matrix.tolist(),
+            "coarse_matrix": extrapolated.coarse.tensor.matrix.tolist(),
+            "error_estimate": np.asarray(extrapolated.error_estimate).tolist(),
+            "relative_error_estimate_diagonal": np.asarray(extrapolated.relative_error_estimate).tolist(),
+            "coarse_time_s": extrapolated.coarse.time_assembly_s + extrapolated.coarse.time_solve_s,
+        }
+    return out

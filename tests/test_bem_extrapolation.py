@@ -100,3 +100,41 @@ def test_misuse_raises_with_the_fix():
     with pytest.raises(ExtrapolationError, match="panels_fine > panels_coarse"):
         richardson(np.zeros(3), np.zeros(3), 100, 400)
     assert issubclass(ExtrapolationError, ValueError)
+
+
+# ------------------------------------------------------------------ kbem added-mass --extrapolate
+def run_cli(argv, capsys):
+    from pipelines.cli import main
+
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_cli_extrapolate_table_and_json(tmp_path, capsys):
+    import json
+
+    out_json = tmp_path / "e.json"
+    code, out, _ = run_cli(["added-mass", "--hull", "spheroid", "--param", "a=2", "--param", "b=1", "--panels", 2000,
+                            "--method", "gmres", "--extrapolate", "--json", out_json], capsys)
+    assert code == 0
+    assert "Richardson-extrapolated from 2000 and 504 panels" in out
+    assert "error estimate" in out and "coarse 504 panels" in out
+    data = json.loads(out_json.read_text())
+    ext = data["extrapolated"]
+    assert ext["panels_fine"] == 2000 and ext["panels_coarse"] == 504
+    exact = np.diag(lamb_ellipsoid((2.0, 1.0, 1.0), RHO).matrix)
+    # the JSON matrix is the extrapolated one, closer to Lamb than the fine one
+    m, fine = np.diag(np.array(data["matrix"])), np.diag(np.array(ext["fine_matrix"]))
+    assert np.abs(m[3:] / exact[3:] - 1).max() < 0.25 * np.abs(fine[3:] / exact[3:] - 1).max()
+    np.testing.assert_allclose(np.array(ext["error_estimate"]), np.abs(np.array(ext["fine_matrix"]) - data["matrix"]),
+                               atol=1e-9 * np.abs(exact).max())
+
+
+def test_cli_extrapolate_refuses_a_mesh_file(tmp_path, capsys):
+    path = tmp_path / "hull.stl"
+    path.write_text("solid x\nendsolid x\n")
+    code, _, err = run_cli(["added-mass", path, "--extrapolate", "--json", tmp_path / "o.json"], capsys)
+    assert code == 2
+    assert "--extrapolate needs a generated hull" in err and "--hull" in err
+    assert not (tmp_path / "o.json").exists()
