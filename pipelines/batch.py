@@ -99,15 +99,25 @@ def _call_hook(hook: str, variant_id: str) -> None:
     getattr(importlib.import_module(module_name), func_name)(variant_id)
 
 
+def _use_numba_threads(threads: int | None) -> None:
+    """Run this task's numba loops on ``threads`` threads (capped by what numba launched)."""
+    if threads is None:
+        return
+    import numba
+
+    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+
+
 def solve_task(variant_id: str, vertices: np.ndarray, faces: np.ndarray, rho: float, point, method: str,
-               hook: str | None = None) -> dict:
+               hook: str | None = None, numba_threads: int | None = None) -> dict:
     """Compute one variant on a worker; returns a plain dict of numbers and strings, never raises.
 
     ``vertices`` (n, 3) m and ``faces`` (m, 3) are the validated mesh the driver
     built; ``rho`` kg/m^3; ``point`` ``"centroid"`` or (x, y, z) m; ``method`` of
     ``bem.added_mass``. ``hook``, if given, is ``"module:function"`` called
     with the variant id before the solve (fault injection in tests, or
-    instrumentation). See ``ResultsStore.record`` for the keys of the dict.
+    instrumentation). ``numba_threads``: threads for the numba loops of this task (the driver
+    gives each local worker cores / workers). See ``ResultsStore.record`` for the keys of the dict.
     """
     start = time.perf_counter()
     out: dict = {"code_version": code_version()}
@@ -123,7 +133,10 @@ def solve_task(variant_id: str, vertices: np.ndarray, faces: np.ndarray, rho: fl
         from bem import added_mass
         from hulls.mesh import Hull
 
-        result = added_mass(Hull(vertices, faces, name=variant_id), rho=rho, point=point, method=method)
+        _use_numba_threads(numba_threads)
+        # Symmetrised on the detected group, as `kbem added-mass` does; the raw tensor is stored beside it.
+        result = added_mass(Hull(vertices, faces, name=variant_id), rho=rho, point=point, method=method,
+                            symmetry="auto")
         out.update(
             status="done",
             tensor=result.tensor.matrix.tolist(),
@@ -183,14 +196,13 @@ def _local_cluster(workers: int, allowed_failures: int):
     import dask
     from distributed import LocalCluster
 
-    # One Dask thread per worker; the numba row loops of each worker get an equal share of the cores
-    # (dask already sets OMP/MKL/OPENBLAS_NUM_THREADS=1 in the workers).
-    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
-    environ.setdefault("NUMBA_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // workers)))
+    # One Dask thread per worker (dask sets OMP/MKL/OPENBLAS_NUM_THREADS=1 in the workers); each task
+    # gives its numba row loops an equal share of the cores (solve_task). NUMBA_NUM_THREADS is not put
+    # in the spawn environment: the nanny sets it in this process's os.environ too, and numba refuses a
+    # changed NUMBA_NUM_THREADS once its own threads run here.
     with dask.config.set({
         "distributed.scheduler.allowed-failures": allowed_failures,
         "distributed.scheduler.work-stealing": False,
-        "distributed.nanny.pre-spawn-environ": environ,
     }):
         return LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -316,12 +328,14 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
     cluster = None
     if scheduler is None:
         cluster = _local_cluster(workers or 2, allowed_failures=0)
+        threads_per_task = max(1, (os.cpu_count() or 1) // (workers or 2))  # local workers share the cores
         try:
             client = Client(cluster, set_as_default=False)
         except BaseException:
             cluster.close()
             raise
     else:
+        threads_per_task = None  # a remote worker uses its own cores
         try:
             client = Client(scheduler, set_as_default=False, timeout="20s")
         except (OSError, TimeoutError) as exc:
@@ -368,7 +382,7 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
             addr = slots.pop(0)
             future = client.submit(
                 solve_task, job.variant.id, job.vertices, job.faces, job.variant.solver.rho,
-                job.variant.solver.point, job.variant.solver.method, task_hook,
+                job.variant.solver.point, job.variant.solver.method, task_hook, threads_per_task,
                 key=f"kbem-solve-{job.key[:24]}-{run.run_id[:8]}-{deaths.get(job.key, 0)}",
                 workers=[addr], allow_other_workers=True, pure=False,
             )

@@ -343,7 +343,7 @@ def _tensor_from_bem(r: _Reader, d, path, form, point, label) -> SpatialInertia:
             hull = hulls.generate(name, **params)
         else:
             hull = hulls.load_hull(r.path(d, path, "mesh"))
-        result = bem.added_mass(hull, rho=rho, point=point)
+        result = bem.added_mass(hull, rho=rho, point=point, symmetry="auto")  # symmetrised on the detected group
     except ScenarioError:
         raise
     except ValueError as exc:

@@ -48,7 +48,8 @@ _DIRECT = textwrap.dedent("""
     out = []
     for spec in json.loads(sys.stdin.read()):
         solver = SolverSettings(**spec.pop("solver"))
-        r = added_mass(Variant(solver=solver, **spec).build(), rho=solver.rho, point=solver.point, method=solver.method)
+        r = added_mass(Variant(solver=solver, **spec).build(), rho=solver.rho, point=solver.point, method=solver.method,
+                       symmetry="auto")
         out.append({"tensor": r.tensor.matrix.tolist(), "raw": r.raw_matrix.tolist(), "point": r.point.tolist(),
                     "rho": r.rho, "panels": r.panels, "method": r.method, "asymmetry": r.asymmetry,
                     "min_eigenvalue": r.min_eigenvalue})
