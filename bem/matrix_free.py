@@ -73,6 +73,8 @@ __all__ = [
     "block_gmres",
     "solve_potentials_matrix_free",
     "MATRIX_FREE_RTOL",
+    "FMM_SOLVE_EPS",
+    "FMM_SOLVE_RTOL",
     "FMM_EPS",
 ]
 
@@ -80,8 +82,15 @@ log = logging.getLogger(__name__)
 
 #: Relative residual ``|b - A x| / |b|`` at which the matrix-free GMRES stops, per column.
 MATRIX_FREE_RTOL = 1e-7
-#: Requested relative precision of the FMM sums (fmm3dpy ``eps``).
+#: Requested relative precision of the FMM sums (fmm3dpy ``eps``) when given explicitly to FarField / build.
 FMM_EPS = 1e-8
+#: Defaults of :func:`solve_potentials_matrix_free` with the FMM backend: FMM precision, GMRES residual and
+#: far model. fmm3dpy's time grows fast with the digits (100k surface points, six dipole densities, 2 cores:
+#: 17.7 s at eps 1e-3, 33.6 s at 1e-5); 1e-4 perturbs the far field far below the discretisation error
+#: of a mesh that needs this solver (benchmarks/bench_scale.py reports the error against Lamb).
+FMM_SOLVE_EPS = 1e-4
+FMM_SOLVE_RTOL = 1e-5
+FMM_SOLVE_FAR = "centroid"
 #: Krylov vectors kept before a restart.
 RESTART = 40
 #: Block products before GMRES gives up.
@@ -253,7 +262,7 @@ class FarField:
     """
 
     def __init__(self, geometry: PanelGeometry, far: str = "gauss3", backend: str = "numba",
-                 fmm_eps: float = FMM_EPS):
+                 fmm_eps: float = FMM_EPS, fmm_split: bool = True):
         if far not in _FAR_RULES:
             raise ValueError(f"Unknown far-field rule {far!r}; expected one of {', '.join(map(repr, _FAR_RULES))}.")
         if backend not in ("numba", "fmm"):
@@ -269,6 +278,7 @@ class FarField:
         self.far = far
         self.backend = backend
         self.fmm_eps = float(fmm_eps)
+        self.fmm_split = bool(fmm_split)
         self.n_points = 3 if far == "gauss3" else 1
         if far == "gauss3":
             self.points = np.ascontiguousarray(g.qpoints.reshape(n * 3, 3))
@@ -290,15 +300,16 @@ class FarField:
         out[:, : values.shape[1]] = values
         return out
 
-    def _fmm(self, density: np.ndarray, dipole: bool) -> np.ndarray:
+    def _fmm_call(self, density: np.ndarray, dipole: bool) -> np.ndarray:
+        """One ``lfmm3d`` call for (P, k) densities (nd = k); returns the potentials (N, k)."""
         import fmm3dpy
 
         k = density.shape[1]
-        src = np.asfortranarray(self.points.T)
+        src = self._fmm_sources
         same = self.n_points == 1  # sources are the targets: evaluate at the sources (self term dropped)
         kwargs = {"eps": self.fmm_eps, "sources": src, "nd": k}
         if dipole:
-            vec = density.T[:, None, :] * self.point_normals.T[None, :, :]  # (k, 3, P)
+            vec = density.T[:, None, :] * self._fmm_normals[None, :, :]  # (k, 3, P)
             kwargs["dipvec"] = np.asfortranarray(vec[0] if k == 1 else vec)
         else:
             kwargs["charges"] = np.asfortranarray(density[:, 0] if k == 1 else density.T)
@@ -306,12 +317,28 @@ class FarField:
             out = fmm3dpy.lfmm3d(pg=1, **kwargs)
             pot = out.pot
         else:
-            out = fmm3dpy.lfmm3d(targets=np.asfortranarray(self.targets.T), pgt=1, **kwargs)
+            out = fmm3dpy.lfmm3d(targets=self._fmm_targets, pgt=1, **kwargs)
             pot = out.pottarg
         if getattr(out, "ier", 0):
             raise BemNumericalError(f"fmm3dpy.lfmm3d failed with error code {out.ier} (out of memory?); "
                                     "use backend='numba' or fewer panels.")
         return np.asarray(pot, dtype=np.float64).reshape(k, -1).T
+
+    def _fmm(self, density: np.ndarray, dipole: bool) -> np.ndarray:
+        """The FMM sums of every column: one nd=1 call per column (``fmm_split``) or one call with nd = k.
+
+        Measured with fmm3dpy 2.1.0 on 100k surface points (2 cores, eps 1e-3):
+        six nd=1 dipole calls take 10.9 s, one nd=6 call 17.7 s; so columns are
+        split by default.
+        """
+        if not hasattr(self, "_fmm_sources"):
+            self._fmm_sources = np.asfortranarray(self.points.T)
+            self._fmm_normals = np.asfortranarray(self.point_normals.T)
+            self._fmm_targets = np.asfortranarray(self.targets.T)
+        if self.fmm_split and density.shape[1] > 1:
+            return np.column_stack([self._fmm_call(density[:, c:c + 1], dipole)[:, 0]
+                                    for c in range(density.shape[1])])
+        return self._fmm_call(density, dipole)
 
     def _evaluate(self, values: np.ndarray, dipole: bool) -> np.ndarray:
         t0 = time.perf_counter()
@@ -579,8 +606,8 @@ def _check_point(point) -> np.ndarray:
 
 def solve_potentials_matrix_free(vertices, faces, point=(0.0, 0.0, 0.0), backend: str = "auto",
                                  progress: bool = False, rule: QuadratureRule = DEFAULT_RULE,
-                                 rtol: float = MATRIX_FREE_RTOL, far: str = "gauss3", near: float | None = None,
-                                 fmm_eps: float = FMM_EPS, block_size: int = 256,
+                                 rtol: float | None = None, far: str | None = None, near: float | None = None,
+                                 fmm_eps: float | None = None, block_size: int = 256,
                                  precondition: bool = False) -> PotentialSolution:
     """The six radiation problems by GMRES with a matrix-free or FMM product, in O(N) memory.
 
@@ -591,10 +618,13 @@ def solve_potentials_matrix_free(vertices, faces, point=(0.0, 0.0, 0.0), backend
     backend : "numba" (parallel direct far-field sum, O(N^2) time), "fmm"
         (fmm3dpy, O(N log N)), or "auto" (fmm if fmm3dpy is installed and
         N > 20000, else numba).
-    rtol : GMRES relative residual per column.
-    far : far-field point model, "gauss3" (3 points per panel) or "centroid".
+    rtol : GMRES relative residual per column (default ``MATRIX_FREE_RTOL`` = 1e-7 with
+        numba, ``FMM_SOLVE_RTOL`` = 1e-5 with fmm).
+    far : far-field point model, "gauss3" (3 points per panel) or "centroid" (default
+        gauss3 with numba; centroid with fmm: the sources are then the targets, N points
+        instead of 3N + N, several times faster, 1.2e-4 relative on the tensor at 5k).
     near : exact near-field radius in panel radii (default ``rule.near``).
-    fmm_eps : FMM precision (keep it below rtol).
+    fmm_eps : FMM precision (default ``FMM_SOLVE_EPS`` = 1e-4).
     block_size : panels per block of the block-Jacobi preconditioner.
     precondition : use the block-Jacobi preconditioner (off by default: on the second-kind
         system it does not lower the iteration count, measured 10 -> 12 products on a
@@ -607,13 +637,17 @@ def solve_potentials_matrix_free(vertices, faces, point=(0.0, 0.0, 0.0), backend
     """
     if backend not in _BACKENDS:
         raise ValueError(f"Unknown backend {backend!r}; expected one of {', '.join(map(repr, _BACKENDS))}.")
-    if not (math.isfinite(rtol) and 0.0 < rtol < 1.0):
-        raise ValueError(f"rtol must be a relative residual in (0, 1), got {rtol!r}.")
     p = _check_point(point)
     geometry = PanelGeometry.from_mesh(vertices, faces)
     n = geometry.n_panels
     if backend == "auto":
         backend = "fmm" if (n > 20000 and fmm_available()) else "numba"
+    fmm = backend == "fmm"
+    rtol = (FMM_SOLVE_RTOL if fmm else MATRIX_FREE_RTOL) if rtol is None else rtol
+    far = (FMM_SOLVE_FAR if fmm else "gauss3") if far is None else far
+    fmm_eps = (FMM_SOLVE_EPS if fmm else FMM_EPS) if fmm_eps is None else fmm_eps
+    if not (math.isfinite(rtol) and 0.0 < rtol < 1.0):
+        raise ValueError(f"rtol must be a relative residual in (0, 1), got {rtol!r}.")
     q = neumann_data(geometry.centroids, geometry.normals, p)
     t0 = time.perf_counter()
     op = MatrixFreeOperator.build(geometry, q, backend=backend, far=far, rule=rule, near=near, fmm_eps=fmm_eps)

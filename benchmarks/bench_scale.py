@@ -81,8 +81,8 @@ def child(spec: dict) -> dict:
         group = declared_symmetry(spec["group"]) if spec.get("group") else None
         sol = solve_potentials_symmetric(h.vertices, h.faces, group=group)
     else:
-        sol = solve_potentials_matrix_free(h.vertices, h.faces, backend=method, rtol=spec.get("rtol", 1e-7),
-                                           far=spec.get("far", "gauss3"))
+        sol = solve_potentials_matrix_free(h.vertices, h.faces, backend=method, rtol=spec.get("rtol"),
+                                           far=spec.get("far"), fmm_eps=spec.get("fmm_eps"))
     wall = time.perf_counter() - t0
     out = {"panels": h.n_panels, "method": sol.method, "time_s": wall, "assembly_s": sol.time_assembly_s,
            "solve_s": sol.time_solve_s, "iterations": sol.iterations, "peak_bytes": _vmhwm_bytes()}
@@ -161,8 +161,8 @@ def main(argv=None) -> int:
         else:
             fsizes = [2000] if args.quick else [20000, 50000, 100000] + ([250000] if args.huge else [])
             for n in fsizes:
-                spec = {"hull": "ellipsoid", "panels": n, "method": "fmm", "rtol": 1e-6 if n > 20000 else 1e-7}
-                print(_row(f"ellipsoid fmm (rtol {spec['rtol']:g})", run_child(spec)), flush=True)
+                spec = {"hull": "ellipsoid", "panels": n, "method": "fmm"}  # solver defaults (centroid, eps 1e-4)
+                print(_row("ellipsoid fmm (defaults)", run_child(spec)), flush=True)
     return 0
 
 

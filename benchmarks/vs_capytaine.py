@@ -4,8 +4,15 @@ The meshes come from our generators (sphere radius 1, ellipsoid (3, 1, 0.5));
 both codes get exactly the same vertices and faces. Capytaine solves the six
 rigid-body radiation problems of a body without free surface
 (``free_surface=inf``, ``water_depth=inf``, so the frequency does not matter;
-``omega=inf``), constant panels, its default (indirect) method and engine, and
-the plain mesh (no symmetry declared). kbem runs twice: "kbem dense" (the full
+``omega=inf``; with ``free_surface=inf`` Capytaine's Delhommeau Green
+function reduces to the Rankine source 1/r, so no wave term is computed),
+constant panels, and the plain mesh (no symmetry declared). It uses
+Capytaine's best method for this problem: ``BEMSolver(method="direct")``
+(the potential formulation, as WAMIT and kbem; Capytaine's *default* is
+``"indirect"``, the source formulation, whose added mass on these meshes is
+several times less accurate, e.g. 1.49 % off on the 5k sphere against 0.03 %)
+with the default engine ``DefaultMatrixEngine(linear_solver="lu_decomposition")``
+(dense matrices, LU). ``--capytaine-method indirect`` times the default instead. kbem runs twice: "kbem dense" (the full
 dense solve, ``bem.solver.solve_potentials``, no symmetry) and "kbem auto"
 (``bem.method.solve_potentials_auto``: detects the mesh's symmetry and
 picks the solver). Each run is a child process of its own, one after the
@@ -76,24 +83,25 @@ def _kbem(vertices, faces, auto: bool) -> tuple[np.ndarray, str]:
     return np.diag(0.5 * (jj + jj.T)), sol.method
 
 
-def _capytaine(vertices, faces) -> tuple[np.ndarray, str]:
+def _capytaine(vertices, faces, method: str = "direct") -> tuple[np.ndarray, str]:
     import capytaine as cpt
 
     mesh = cpt.Mesh(vertices=vertices, faces=faces)
     body = cpt.FloatingBody(mesh=mesh, dofs=cpt.rigid_body_dofs(rotation_center=(0.0, 0.0, 0.0)))
     problems = [cpt.RadiationProblem(body=body, radiating_dof=dof, free_surface=np.inf, water_depth=np.inf,
                                      omega=np.inf, rho=RHO) for dof in body.dofs]
-    results = cpt.BEMSolver().solve_all(problems, progress_bar=False)
+    engine = cpt.DefaultMatrixEngine(linear_solver="lu_decomposition")
+    results = cpt.BEMSolver(engine=engine, method=method).solve_all(problems, progress_bar=False)
     marine = ["Surge", "Sway", "Heave", "Roll", "Pitch", "Yaw"]
     am = {r.radiating_dof: r.added_mass for r in results}
     diag_marine = np.array([float(np.real(am[d][d])) for d in marine])
-    return np.concatenate([diag_marine[3:], diag_marine[:3]]), "capytaine"
+    return np.concatenate([diag_marine[3:], diag_marine[:3]]), f"capytaine {method}"
 
 
 def child(spec: dict) -> dict:
     solver = spec["solver"]
     warm_v, warm_f = _mesh("sphere", 1600)
-    run = (lambda v, f: _capytaine(v, f)) if solver == "capytaine" else (lambda v, f: _kbem(v, f, solver == "auto"))
+    run = (lambda v, f: _capytaine(v, f, spec.get("capytaine_method", "direct"))) if solver == "capytaine" else (lambda v, f: _kbem(v, f, solver == "auto"))
     run(warm_v, warm_f)
     v, f = _mesh(spec["body"], spec["panels"])
     t0 = time.perf_counter()
@@ -115,6 +123,10 @@ def run_child(spec: dict) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="~1k panels only; skip Capytaine if not installed")
+    parser.add_argument("--capytaine-method", choices=("direct", "indirect"), default="direct",
+                        help="Capytaine's boundary integral equation (default: direct, its most accurate here)")
+    parser.add_argument("--sizes", type=int, nargs="+", help="panel counts (default 5000 14000)")
+    parser.add_argument("--bodies", nargs="+", choices=tuple(BODIES), help="bodies (default: all)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
@@ -127,19 +139,20 @@ def main(argv=None) -> int:
                              "run with --quick to time kbem alone.\n")
             return 2
         print("Capytaine not installed: kbem only.")
-    sizes = [1000] if args.quick else [5000, 14000]
+    sizes = args.sizes or ([1000] if args.quick else [5000, 14000])
     solvers = ["dense", "auto"] + (["capytaine"] if have_capytaine else [])
     print(f"{'body':<10} {'panels':>7} {'solver':<22} {'time s':>8} {'peak GB':>8} {'err M %':>8} {'err J %':>8} "
           f"{'capy/kbem':>9}")
-    for body in BODIES:
+    for body in args.bodies or BODIES:
         for n in sizes:
-            rows = {s: run_child({"solver": s, "body": body, "panels": n}) for s in solvers}
+            rows = {s: run_child({"solver": s, "body": body, "panels": n, "capytaine_method": args.capytaine_method})
+                    for s in solvers}
             capy = rows.get("capytaine", {}).get("time_s")
             for s, r in rows.items():
                 if "error" in r:
                     print(f"{body:<10} {n:>7} {s:<22} FAILED: {r['error']}")
                     continue
-                label = f"kbem {s} ({r['method']})" if s != "capytaine" else "capytaine 3.0"
+                label = f"kbem {s} ({r['method']})" if s != "capytaine" else f"{r['method']} (3.0)"
                 ratio = f"{capy / r['time_s']:9.1f}" if capy and s != "capytaine" else f"{'':9}"
                 print(f"{body:<10} {r['panels']:>7} {label:<22} {r['time_s']:8.2f} {r['peak_bytes'] / 1e9:8.2f} "
                       f"{r['err_M_pct']:8.4f} {r['err_J_pct']:8.4f} {ratio}", flush=True)
