@@ -153,3 +153,13 @@ def test_auto_dispatch_runs_matrix_free_when_memory_is_short(capsys):
     assert relative(sym.potentials, ref.potentials) < 1e-10
     assert main(["20000", "--memory-gb", "1", "--no-fmm"]) == 0
     assert capsys.readouterr().out.startswith("matrix-free: the dense matrix needs")
+
+
+@pytest.mark.skipif(not fmm_available(), reason="fmm3dpy is not installed (optional extra 'fast')")
+def test_fmm_one_call_per_column_equals_one_call(small, rng):
+    _, g, _ = small
+    x = rng.normal(size=(g.n_panels, 6))
+    split = FarField(g, far="centroid", backend="fmm", fmm_eps=1e-10, fmm_split=True)
+    joint = FarField(g, far="centroid", backend="fmm", fmm_eps=1e-10, fmm_split=False)
+    assert relative(split.double(x), joint.double(x)) < 1e-9
+    assert relative(split.single(x), joint.single(x)) < 1e-9

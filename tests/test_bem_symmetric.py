@@ -130,3 +130,22 @@ def test_characters_and_abelian_subgroup():
     np.testing.assert_allclose(chi[:, t6], chi[:, :, None] * chi[:, None, :], atol=1e-12)
     # orthogonality of distinct characters
     np.testing.assert_allclose(chi @ chi.conj().T / 6, np.eye(6), atol=1e-12)
+
+
+def test_complex_product_and_range_basis(rng):
+    """The one-pass complex product equals numpy's; P.T = U V with rank(P) columns."""
+    from bem.symmetric import _complex_product, _range_basis
+
+    n, k = 37, 3
+    a = rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))
+    x = rng.normal(size=(n, k)) + 1j * rng.normal(size=(n, k))
+    xt = np.ascontiguousarray(np.vstack([x.real.T, x.imag.T]))
+    out = np.empty((n, 2 * k))
+    _complex_product(np.ascontiguousarray(a.real), np.ascontiguousarray(a.imag), xt, out)
+    np.testing.assert_allclose(out[:, :k] + 1j * out[:, k:], a @ x, rtol=1e-12, atol=1e-12)
+    h = gen.screw_shell(k=3, panels=300)
+    red = symmetry_reduction(PanelGeometry.from_mesh(h.vertices, h.faces), SymmetryGroup.rotation([1.0, 0, 0], 3))
+    for c, proj in enumerate(red.projectors):
+        u, v = _range_basis(proj)
+        assert u.shape[1] == 2  # m = 0: (p, u); m = 1: one transverse rotation and one translation
+        np.testing.assert_allclose(u @ v, proj.T, atol=1e-12)
