@@ -500,8 +500,8 @@ class MatrixFreeOperator:
 # GMRES on several right-hand sides
 # ----------------------------------------------------------------------------
 def block_gmres(matvec, rhs: np.ndarray, precondition=None, rtol: float = MATRIX_FREE_RTOL,
-                restart: int = RESTART, max_products: int = MAX_PRODUCTS, progress: bool = False
-                ) -> tuple[np.ndarray, int, float]:
+                restart: int = RESTART, max_products: int = MAX_PRODUCTS, progress: bool = False,
+                verify: bool = True) -> tuple[np.ndarray, int, float]:
     """Right-preconditioned restarted GMRES (Saad & Schultz 1986) on each column of ``rhs``.
 
     Every column has its own Krylov space and Givens rotations, but one call
@@ -509,7 +509,11 @@ def block_gmres(matvec, rhs: np.ndarray, precondition=None, rtol: float = MATRIX
     iteration, not one per column). ``precondition(V)`` applies M^-1 (right
     preconditioning: the residual GMRES minimises is the true residual).
     Stops a column at ``|b - A x| / |b| <= rtol``; at each restart the
-    residual is recomputed explicitly. Returns (x, products, residual).
+    residual is recomputed explicitly. With ``verify=False`` the product that
+    recomputes it after the last cycle is skipped when every column met
+    ``rtol`` by GMRES's own (Givens) residual estimate, which is then returned
+    (saves one product: one FMM evaluation of ~6, measured the same solution).
+    Returns (x, products, residual).
     """
     n, k = rhs.shape
     prec = precondition if precondition is not None else (lambda v: v)
@@ -523,8 +527,12 @@ def block_gmres(matvec, rhs: np.ndarray, precondition=None, rtol: float = MATRIX
 
         bar = tqdm(desc="GMRES", unit="product", total=None)
     residual = np.inf
+    estimated = None
     try:
         while True:
+            if estimated is not None and not verify:
+                residual = estimated
+                break
             if products:
                 r = rhs - matvec(x)
                 products += 1
@@ -582,6 +590,10 @@ def block_gmres(matvec, rhs: np.ndarray, precondition=None, rtol: float = MATRIX
                     bar.set_postfix(residual=f"{float(np.max(np.abs(g[m + 1]) / bnorm[cols])):.1e}")
                 if not live.any() or products >= max_products:
                     break
+            if not live.any():
+                est = np.abs(g[steps, np.arange(nc)]) / bnorm[cols]
+                others = np.delete(rel, cols)
+                estimated = float(max(est.max(), others.max() if others.size else 0.0))
             update = np.zeros((n, nc))
             for c in range(nc):
                 s = steps[c]
@@ -655,7 +667,7 @@ def solve_potentials_matrix_free(vertices, faces, point=(0.0, 0.0, 0.0), backend
     t1 = time.perf_counter()
     log.info("matrix-free operator: %d panels, %d near pairs (%.1f per row), far field %s/%s, %.1f s",
              n, op.near_matrix.nnz, op.near_matrix.nnz / n, backend, far, t1 - t0)
-    phi, products, residual = block_gmres(op.matvec, op.rhs, pre, rtol=rtol, progress=progress)
+    phi, products, residual = block_gmres(op.matvec, op.rhs, pre, rtol=rtol, progress=progress, verify=not fmm)
     t2 = time.perf_counter()
     if not residual <= 10.0 * rtol:
         raise GmresNotConvergedError(
