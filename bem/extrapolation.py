@@ -16,28 +16,39 @@ extrapolation, needs the *same* family of meshes at two resolutions: a
 generator called twice, never a fixed user mesh (there is no coarser version
 of it to solve).
 
-Measured (relative errors of the six diagonal terms, method "gmres", fine
-mesh ~5000 panels of `hulls.generators`, ratio 4, i.e. + ~1250 panels):
+Two ways to get the pair: ``make_hull`` called at N and N / ratio (two
+independent meshes), or, better, ``refine``: the fine mesh is a nested
+refinement of the coarse one (`hulls.generators.refine_ellipsoid` for the
+sphere, spheroids and ellipsoids: every panel split in four, new vertices on
+the surface). Independent ring meshes have different layouts, whose 1/N error
+constants differ by up to ~0.1 % of a term (M1 of (3, 1, 0.5): +0.077 % at
+1248 panels, -0.073 % at 5008), which the extrapolation cannot remove; a
+nested pair shares one expansion (on affine icospheres, nested by
+construction, the same extrapolation is within 0.005 %).
 
-===================  ==================  ==========================
-body                 raw, worst term     extrapolated, worst term
-===================  ==================  ==========================
-sphere               M1 -0.134 %         M2 +0.007 %
-spheroid (2, 1, 1)   J3 -0.320 %         J3 -0.017 %
-ellipsoid (3,1,0.5)  J1 -0.961 %         M1 -0.123 % (others 0.06 %)
-ellipsoid (10,1,1)   J3 -0.612 %         M1 -0.996 % (others 0.03 %)
-ellipsoid (1,1,0.3)  J1 -0.710 %         J2 -0.122 %
-spheroid (0.5, 2)    J2 -0.848 %         J2 -0.276 %
-===================  ==================  ==========================
+Measured (relative errors of the six diagonal terms, method "gmres", worst
+term; coarse ~1250 panels, fine ~5000):
 
-Where it fails the raw error is not 1/N-clean at these counts: the surge
-term M1 of slender bodies (dominated by the tips, where a uniform mesh has few
-panels; on (10, 1, 1) it is +3.4 %, +1.2 %, +0.1 % at 1250, 2500, 5000
-panels), and the rim of oblate bodies, whose radius of curvature (b^2/a =
-0.09 m on (1, 1, 0.3)) is comparable to the panel size there. The error
-estimate ``|A_f - A*|`` is the correction applied: where the 1/N model holds
-it equals the error of the fine result and bounds that of the extrapolated
-one; where the two differ much, neither result is converged, so both are kept.
+===================  ===========  ====================  ======================
+body                 raw 5000     extrapolated, indep.  extrapolated, nested
+===================  ===========  ====================  ======================
+sphere               M1 -0.134 %  M2 +0.007 %           < 0.001 %
+spheroid (2, 1, 1)   J3 -0.320 %  J3 -0.017 %           J2 -0.009 %
+ellipsoid (3,1,0.5)  J1 -0.961 %  M1 -0.123 %           J2 -0.087 %
+ellipsoid (10,1,1)   J3 -0.612 %  M1 -0.996 %           M1 -0.694 %
+ellipsoid (1,1,0.3)  J1 -0.710 %  J2 -0.122 %           J1 -0.145 %
+spheroid (0.5, 2)    J2 -0.848 %  J2 -0.276 %           J2 -0.298 %
+===================  ===========  ====================  ======================
+
+Where it falls short, a uniform mesh of ~1250 panels does not resolve the
+body: the tips of a slender body (radius of curvature b^2/a = 0.1 m on
+(10, 1, 1), panel size 0.3 m; the surge term M1 lives there) and the rim of an
+oblate one (c^2/a = 0.09 m on (1, 1, 0.3)); the error is not yet in its 1/N
+regime and more panels are the cure. The error estimate ``|A_f - A*|`` is the
+correction applied: where the 1/N model holds it is the error of the fine
+result and bounds that of the extrapolated one (on every term of the first
+four rows, nested); on the two oblate rows it does not, which is the sign of
+the pre-asymptotic regime.
 
 Depends on: numpy, hulls (Hull), kirchhoff (SpatialInertia), bem.solver.
 """
@@ -82,6 +93,7 @@ class ExtrapolatedResult:
     error_estimate : (6, 6) ``|fine - extrapolated|`` per entry, same units as the tensor: the
         size of the 1/N correction, an estimate of the error of the fine result.
     panels_fine, panels_coarse : the actual panel counts N_f, N_c.
+    nested : True if the fine mesh is ``refine(coarse mesh)``, False for two independent meshes.
     """
 
     tensor: SpatialInertia
@@ -90,6 +102,7 @@ class ExtrapolatedResult:
     error_estimate: np.ndarray
     panels_fine: int
     panels_coarse: int
+    nested: bool = False
 
     @property
     def matrix(self) -> np.ndarray:
@@ -127,7 +140,11 @@ def richardson(fine: np.ndarray, coarse: np.ndarray, panels_fine: int, panels_co
 
 
 def extrapolated_added_mass(
-    make_hull: Callable[[int], Hull], panels: int, ratio: float = 4.0, **added_mass_kwargs
+    make_hull: Callable[[int], Hull],
+    panels: int,
+    ratio: float = 4.0,
+    refine: Callable[[Hull], Hull] | None = None,
+    **added_mass_kwargs,
 ) -> ExtrapolatedResult:
     """Added-mass tensor extrapolated to infinitely many panels from two meshes of one generator.
 
@@ -140,6 +157,11 @@ def extrapolated_added_mass(
     panels : requested panel count of the fine mesh (the coarse one gets ``panels / ratio``).
     ratio : fine / coarse panel-count ratio, > 1 (default 4: h halves). The coarse solve costs
         about ``1 / ratio^2`` of the fine one with a dense solver.
+    refine : optional ``refine(coarse_hull) -> fine_hull``, a nested refinement of the coarse
+        mesh (e.g. ``lambda h: hulls.generators.refine_ellipsoid(h, axes)``, 4x the panels): then only the
+        coarse mesh, of ``panels / ratio`` panels, comes from ``make_hull``. Recommended where
+        available: independently generated meshes have different layouts whose 1/N error
+        constants differ (up to ~0.1 % of a term), a nested pair shares one expansion.
     **added_mass_kwargs : passed to :func:`bem.added_mass` for both solves (rho in kg/m^3,
         point in m, method, progress, symmetry). ``symmetry`` defaults to "auto": both
         tensors are projected on the detected group before extrapolating, so entries that
@@ -168,21 +190,30 @@ def extrapolated_added_mass(
             f"Ask for panels >= {int(np.ceil(MIN_COARSE_PANELS * float(ratio)))} or a smaller ratio."
         )
     kwargs = {"symmetry": "auto", **added_mass_kwargs}
-    hulls_ = []
-    for n in (int(panels), coarse_request):
-        hull = make_hull(n)
+    if refine is not None and not callable(refine):
+        raise ExtrapolationError(f"refine must be None or a callable Hull -> Hull (a nested refinement), got {refine!r}.")
+
+    def checked(hull, what):
         if not isinstance(hull, Hull):
             raise ExtrapolationError(
-                f"make_hull({n}) must return a hulls.Hull, got {type(hull).__name__}; "
+                f"{what} must return a hulls.Hull, got {type(hull).__name__}; "
                 "wrap a generator, e.g. lambda n: hulls.ellipsoid((3, 1, 0.5), n)."
             )
-        hulls_.append(hull)
+        return hull
+
+    coarse_hull = checked(make_hull(coarse_request), f"make_hull({coarse_request})")
+    if refine is None:
+        fine_hull = checked(make_hull(int(panels)), f"make_hull({int(panels)})")
+    else:
+        fine_hull = checked(refine(coarse_hull), "refine(coarse hull)")
+    hulls_ = [fine_hull, coarse_hull]
     n_f, n_c = hulls_[0].n_panels, hulls_[1].n_panels
     if n_f < MIN_ACTUAL_RATIO * n_c:
         raise ExtrapolationError(
-            f"make_hull returned {n_f} and {n_c} panels for requests of {int(panels)} and {coarse_request}: "
+            f"the fine and coarse meshes have {n_f} and {n_c} panels (requests {int(panels)} and {coarse_request}): "
             f"their ratio is below {MIN_ACTUAL_RATIO:g}, too close to extrapolate. make_hull must honour "
-            "its panel count (a fixed mesh cannot be extrapolated) and ratio must be at least 2."
+            "its panel count (a fixed mesh cannot be extrapolated), refine must add panels, and ratio "
+            "must be at least 2."
         )
     fine = added_mass(hulls_[0], **kwargs)
     coarse = added_mass(hulls_[1], **kwargs)
@@ -201,4 +232,5 @@ def extrapolated_added_mass(
         error_estimate=np.abs(fine.tensor.matrix - matrix),
         panels_fine=n_f,
         panels_coarse=n_c,
+        nested=refine is not None,
     )

@@ -75,6 +75,7 @@ __all__ = [
     "PANEL_TOLERANCE",
     "capsule",
     "ellipsoid",
+    "refine_ellipsoid",
     "generate",
     "myring",
     "myring_radius",
@@ -447,6 +448,78 @@ def spheroid(a: float = 2.0, b: float = 1.0, panels: int = 3000) -> Hull:
     b = _positive("b", b, "spheroid")
     panels = _panel_count(panels, "spheroid")
     return _ellipsoid_mesh(a, b, b, panels, f"spheroid_{a:g}x{b:g}")
+
+
+def _subdivide(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Midpoint subdivision: every triangle into four (orientation kept).
+
+    Returns the old vertices followed by the edge midpoints, the faces, and
+    the (n_edges, 2) endpoints of each new vertex's edge.
+    """
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    unique, inverse = np.unique(edges, axis=0, return_inverse=True)
+    m01, m12, m20 = len(vertices) + inverse.reshape(3, -1)
+    a, b, c = faces.T
+    new_faces = np.concatenate([
+        np.stack([a, m01, m20], axis=1),
+        np.stack([m01, b, m12], axis=1),
+        np.stack([m20, m12, c], axis=1),
+        np.stack([m01, m12, m20], axis=1),
+    ])
+    midpoints = 0.5 * (vertices[unique[:, 0]] + vertices[unique[:, 1]])
+    return np.vstack([vertices, midpoints]), new_faces.astype(np.int64), unique
+
+
+def refine_ellipsoid(hull: Hull, axes, levels: int = 1) -> Hull:
+    """The mesh of ``hull`` (on the ellipsoid of semi-axes ``axes``, m) with every panel split in four, ``levels`` times.
+
+    Each edge midpoint moves onto x^2/a^2 + y^2/b^2 + z^2/c^2 = 1 along the
+    mean of the surface normals at the edge's ends (the root of a quadratic),
+    so the vertices stay exactly on the surface and the new panels keep the
+    shape of the old ones. The result has 4^levels times the panels, keeps
+    every symmetry of ``hull`` (the rule commutes with the mirror planes) and
+    is a *nested* refinement: the error of a panel method on it follows the
+    same expansion in h^2 as on ``hull``, which is what Richardson
+    extrapolation (`bem.extrapolation`) needs. Meshes generated independently
+    at N and N / 4 panels have different ring layouts, whose error constants
+    differ by up to ~0.1 % of a term.
+    """
+    try:
+        semi = np.array([float(v) for v in axes])
+    except (TypeError, ValueError):
+        raise MeshError(f"refine_ellipsoid: 'axes' must be three semi-axes (a, b, c) in m, got {axes!r}.") from None
+    if semi.shape != (3,) or not np.all(np.isfinite(semi)) or np.any(semi <= 0.0):
+        raise MeshError(f"refine_ellipsoid: 'axes' must be three positive semi-axes (a, b, c) in m, got {axes!r}.")
+    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 0:
+        raise MeshError(f"refine_ellipsoid: 'levels' must be a non-negative integer, got {levels!r}.")
+    vertices = np.array(hull.vertices, dtype=np.float64)
+    off = np.abs(np.sum((vertices / semi) ** 2, axis=1) - 1.0).max()
+    if off > 1e-9:
+        raise MeshError(
+            f"refine_ellipsoid: the vertices of {hull.name!r} are not on the ellipsoid {tuple(semi)} "
+            f"(|x^2/a^2 + y^2/b^2 + z^2/c^2 - 1| up to {off:.2g}); pass the axes the hull was generated with."
+        )
+    faces = np.array(hull.faces, dtype=np.int64)
+    for _ in range(int(levels)):
+        n_old = len(vertices)
+        vertices, faces, ends = _subdivide(vertices, faces)
+        g = vertices[ends] / semi**2
+        g /= np.linalg.norm(g, axis=2)[:, :, None]
+        d = g.sum(axis=1)
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        m = vertices[n_old:]
+        # |(m + t d) / a|^2 = 1: A t^2 + 2 B t + C = 0, the root near t = 0 (m is inside)
+        qa = np.sum((d / semi) ** 2, axis=1)
+        qb = np.sum(m * d / semi**2, axis=1)
+        qc = np.sum((m / semi) ** 2, axis=1) - 1.0
+        vertices[n_old:] = m + ((-qb + np.sqrt(qb * qb - qa * qc)) / qa)[:, None] * d
+    def normal(p):
+        n = p / semi**2
+        return n / np.linalg.norm(n, axis=1)[:, None]
+
+    name = hull.name if levels == 0 else f"{hull.name}_refined{int(levels)}"
+    _check_outward(vertices, faces, normal, name)
+    return validate_hull(vertices, faces, name=name)
 
 
 # ------------------------------------------------------------ bodies of revolution

@@ -162,8 +162,34 @@ def _extrapolate(args, hull, point, symmetry):
     # fine hull's centroid) is used for both
     group = "auto" if args.symmetry.strip().lower() == "auto" else symmetry
     return extrapolated_added_mass(lambda n: hulls.generate(args.hull, panels=n, **params), int(panels),
+                                   refine=_nested_refinement(args.hull, params),
                                    rho=args.rho, point=point, method=args.method, progress=args.progress,
                                    symmetry=group)
+
+
+def _nested_refinement(name: str, params: dict):
+    """``refine(hull)`` for the ellipsoid family (sphere, spheroid, ellipsoid), else None.
+
+    A nested refinement makes the Richardson pair share one error expansion (see
+    `bem.extrapolation`); the other generators are extrapolated over two independent meshes.
+    """
+    import inspect
+
+    import hulls
+    from hulls.generators import refine_ellipsoid
+
+    if name not in ("sphere", "spheroid", "ellipsoid"):
+        return None
+    bound = inspect.signature(hulls.GENERATORS[name]).bind_partial(**params)
+    bound.apply_defaults()
+    values = bound.arguments
+    if name == "sphere":
+        axes = (values["radius"],) * 3
+    elif name == "spheroid":
+        axes = (values["a"], values["b"], values["b"])
+    else:
+        axes = tuple(values["axes"])
+    return lambda hull: refine_ellipsoid(hull, tuple(float(a) for a in axes))
 
 
 def _symmetry_from_arg(spec: str, hull):

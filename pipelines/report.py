@@ -26,7 +26,9 @@ def _extrapolation_lines(extrapolated) -> list[str]:
     lines = [
         "",
         f"Richardson extrapolation in 1/N: fine {extrapolated.panels_fine} panels, coarse "
-        f"{extrapolated.panels_coarse} panels (A = (N_f A_f - N_c A_c) / (N_f - N_c))",
+        f"{extrapolated.panels_coarse} panels, "
+        f"{'the fine mesh a nested refinement of the coarse' if extrapolated.nested else 'two independent meshes'} "
+        "(A = (N_f A_f - N_c A_c) / (N_f - N_c))",
         f"  {'term':8} {'extrapolated':>14} {'fine':>14} {'error estimate':>15} {'relative':>9}",
     ]
     fine = np.diag(extrapolated.fine.tensor.matrix)
@@ -116,6 +118,7 @@ def added_mass_json(result, hull, extrapolated=None) -> dict:
             "model": "Richardson in 1/N: (N_f A_f - N_c A_c) / (N_f - N_c)",
             "panels_fine": int(extrapolated.panels_fine),
             "panels_coarse": int(extrapolated.panels_coarse),
+            "nested": bool(extrapolated.nested),
             "fine_matrix": extrapolated.fine.tensor.matrix.tolist(),
             "coarse_matrix": extrapolated.coarse.tensor.matrix.tolist(),
             "error_estimate": np.asarray(extrapolated.error_estimate).tolist(),

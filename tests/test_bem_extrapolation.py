@@ -5,6 +5,7 @@ import pytest
 
 import hulls
 from bem.extrapolation import ExtrapolatedResult, ExtrapolationError, extrapolated_added_mass, richardson
+from hulls.generators import refine_ellipsoid
 from kirchhoff.lamb import lamb_ellipsoid
 
 RHO = 1025.0
@@ -19,15 +20,27 @@ def diagonal_errors(matrix, exact):
 
 @pytest.fixture(scope="module")
 def ellipsoid_3_1_05():
+    """Nested pair: the 1248-panel ring mesh and its refinement (4992 panels)."""
     axes = (3.0, 1.0, 0.5)
-    result = extrapolated_added_mass(lambda n: hulls.ellipsoid(axes, n), 5000, rho=RHO, method="gmres")
+    result = extrapolated_added_mass(lambda n: hulls.ellipsoid(axes, n), 5000, refine=lambda h: refine_ellipsoid(h, axes),
+                                     rho=RHO, method="gmres")
     return result, lamb_ellipsoid(axes, RHO).matrix
 
 
 @pytest.fixture(scope="module")
 def spheroid_2_1():
-    result = extrapolated_added_mass(lambda n: hulls.spheroid(2.0, 1.0, n), 5000, rho=RHO, method="gmres")
+    """Nested pair on the (2, 1, 1) spheroid."""
+    result = extrapolated_added_mass(lambda n: hulls.spheroid(2.0, 1.0, n), 5000,
+                                     refine=lambda h: refine_ellipsoid(h, (2.0, 1.0, 1.0)), rho=RHO, method="gmres")
     return result, lamb_ellipsoid((2.0, 1.0, 1.0), RHO).matrix
+
+
+@pytest.fixture(scope="module")
+def ellipsoid_independent():
+    """Independently generated meshes of 5008 and 1248 panels (no refine)."""
+    axes = (3.0, 1.0, 0.5)
+    result = extrapolated_added_mass(lambda n: hulls.ellipsoid(axes, n), 5000, rho=RHO, method="gmres")
+    return result, lamb_ellipsoid(axes, RHO).matrix
 
 
 def test_richardson_removes_an_exact_one_over_n_term():
@@ -39,48 +52,70 @@ def test_richardson_removes_an_exact_one_over_n_term():
 def test_extrapolated_beats_the_fine_mesh_on_the_spheroid(spheroid_2_1):
     result, exact = spheroid_2_1
     assert isinstance(result, ExtrapolatedResult)
-    assert result.panels_fine > 3 * result.panels_coarse
+    assert result.nested and result.panels_fine == 4 * result.panels_coarse
     fine, mask = diagonal_errors(result.fine.tensor.matrix, exact)
     extrapolated, _ = diagonal_errors(result.matrix, exact)
-    # raw: the inscribed 5000-panel mesh is 0.13-0.32 % low (volume deficit 0.26 %)
+    # raw: the inscribed ~5000-panel mesh is 0.13-0.32 % low (volume deficit 0.26 %)
     assert np.abs(fine).max() > 2.5e-3
-    # the 1/N term removed: the rest is o(1/N), measured 0.017 % at most (J3)
-    assert np.abs(extrapolated).max() < 5e-4
-    assert np.all(np.abs(extrapolated) < 0.2 * np.abs(fine))
+    # the 1/N term removed: the rest is o(1/N), measured 0.009 % at most (J2)
+    assert np.abs(extrapolated).max() < 1e-4 * 3
+    assert np.all(np.abs(extrapolated) < 0.1 * np.abs(fine))
 
 
 def test_extrapolated_beats_the_fine_mesh_on_lambs_ellipsoid(ellipsoid_3_1_05):
     result, exact = ellipsoid_3_1_05
     fine, _ = diagonal_errors(result.fine.tensor.matrix, exact)
     extrapolated, _ = diagonal_errors(result.matrix, exact)
-    # raw at ~5000 panels: J1 -0.96 %, the worst term
+    # raw at 4992 panels: J1 -1.0 %, the worst term
     assert np.abs(fine).max() > 8e-3
-    # measured: M1 -0.123 % (its raw error, -0.073 %, is not 1/N-clean), the others within 0.06 %
-    assert np.abs(extrapolated).max() < 1.5e-3
-    assert np.abs(np.delete(extrapolated, 3)).max() < 1e-3
-    assert np.abs(extrapolated).max() < 0.2 * np.abs(fine).max()
+    # the product target: every diagonal term within 0.1 % (measured: 0.087 % at most, J2)
+    assert np.abs(extrapolated).max() < 1e-3
+    assert np.abs(extrapolated).max() < 0.15 * np.abs(fine).max()
     # the symmetry projection happened before extrapolating: the zeros of D2h stay zero
     off = result.matrix - np.diag(np.diag(result.matrix))
     assert np.abs(off).max() < 1e-12 * np.abs(result.matrix).max()
 
 
+def test_independent_meshes_extrapolate_less_cleanly(ellipsoid_independent, ellipsoid_3_1_05):
+    result, exact = ellipsoid_independent
+    assert result.panels_fine == 5008 and result.panels_coarse == 1248
+    extrapolated, _ = diagonal_errors(result.matrix, exact)
+    fine, _ = diagonal_errors(result.fine.tensor.matrix, exact)
+    # still a gain over the fine mesh (worst 0.96 % -> 0.123 %, M1, whose error constant changes
+    # between the two ring layouts: raw +0.077 % at 1248, -0.073 % at 5008 panels)
+    assert np.abs(extrapolated).max() < 1.5e-3
+    assert np.abs(extrapolated).max() < 0.2 * np.abs(fine).max()
+    nested, _ = diagonal_errors(ellipsoid_3_1_05[0].matrix, exact)
+    assert np.abs(nested).max() < np.abs(extrapolated).max()
+
+
 def test_error_estimate_bounds_the_true_error(spheroid_2_1, ellipsoid_3_1_05):
-    for (result, exact), unclean in ((spheroid_2_1, []), (ellipsoid_3_1_05, [3])):
+    for result, exact in (spheroid_2_1, ellipsoid_3_1_05):
         mask = np.abs(np.diag(exact)) > 1e-9 * np.abs(np.diag(exact)).max()
-        estimate = np.diag(result.error_estimate)
-        true_extrapolated = np.abs(np.diag(result.matrix) - np.diag(exact))
-        true_fine = np.abs(np.diag(result.fine.tensor.matrix) - np.diag(exact))
+        estimate = np.diag(result.error_estimate)[mask]
+        true_extrapolated = np.abs(np.diag(result.matrix) - np.diag(exact))[mask]
+        true_fine = np.abs(np.diag(result.fine.tensor.matrix) - np.diag(exact))[mask]
         slack = 1e-12 * np.abs(exact).max()
-        # the estimate is the size of the fine error (where the 1/N model holds they are
-        # equal up to the o(1/N) rest; factor 2 leaves room for that rest)
-        assert np.all(true_fine[mask] <= 2.0 * estimate[mask] + slack)
-        # and it bounds the extrapolated error on every term whose raw error is 1/N-clean;
-        # the exception is M1 of (3, 1, 0.5) (raw -0.07 % at 5000 panels, +0.08 % at 1250)
-        clean = mask.copy()
-        clean[unclean] = False
-        assert np.all(true_extrapolated[clean] <= estimate[clean] + slack)
+        # it bounds the extrapolated error on every term
+        assert np.all(true_extrapolated <= estimate + slack)
+        # and the fine error to a factor 2 (equal up to the o(1/N) rest; where the fine error is
+        # itself near zero, as M1 of (3, 1, 0.5), the estimate is conservative)
+        assert np.all(true_fine <= 2.0 * estimate + slack)
         relative = result.relative_error_estimate[mask]
-        np.testing.assert_allclose(relative, estimate[mask] / np.abs(np.diag(result.matrix))[mask], rtol=1e-12)
+        np.testing.assert_allclose(relative, estimate / np.abs(np.diag(result.matrix))[mask], rtol=1e-12)
+
+
+def test_refine_ellipsoid_is_nested_and_on_the_surface():
+    axes = (3.0, 1.0, 0.5)
+    coarse = hulls.ellipsoid(axes, 500)
+    fine = refine_ellipsoid(coarse, axes)
+    assert fine.n_panels == 4 * coarse.n_panels
+    np.testing.assert_array_equal(fine.vertices[: coarse.n_vertices], coarse.vertices)
+    np.testing.assert_allclose(np.sum((fine.vertices / np.array(axes)) ** 2, axis=1), 1.0, atol=1e-12)
+    assert fine.quality().max_aspect_ratio < 1.1 * coarse.quality().max_aspect_ratio
+    assert coarse.volume < fine.volume < 4.0 / 3.0 * np.pi * np.prod(axes)
+    with pytest.raises(ValueError, match="pass the axes the hull was generated with"):
+        refine_ellipsoid(coarse, (3.0, 1.0, 0.6))
 
 
 def test_misuse_raises_with_the_fix():
@@ -97,6 +132,10 @@ def test_misuse_raises_with_the_fix():
         extrapolated_added_mass(lambda n: sphere, 2000)
     with pytest.raises(ExtrapolationError, match="panels must be an integer"):
         extrapolated_added_mass(lambda n: hulls.sphere(1.0, n), 2000.5)
+    with pytest.raises(ExtrapolationError, match="refine must be None or a callable"):
+        extrapolated_added_mass(lambda n: hulls.sphere(1.0, n), 2000, refine=3)
+    with pytest.raises(ExtrapolationError, match="too close to extrapolate"):
+        extrapolated_added_mass(lambda n: hulls.sphere(1.0, n), 2000, refine=lambda h: h)
     with pytest.raises(ExtrapolationError, match="panels_fine > panels_coarse"):
         richardson(np.zeros(3), np.zeros(3), 100, 400)
     assert issubclass(ExtrapolationError, ValueError)
@@ -118,17 +157,25 @@ def test_cli_extrapolate_table_and_json(tmp_path, capsys):
     code, out, _ = run_cli(["added-mass", "--hull", "spheroid", "--param", "a=2", "--param", "b=1", "--panels", 2000,
                             "--method", "gmres", "--extrapolate", "--json", out_json], capsys)
     assert code == 0
-    assert "Richardson-extrapolated from 2000 and 504 panels" in out
-    assert "error estimate" in out and "coarse 504 panels" in out
+    # the spheroid is extrapolated over a nested pair: coarse 504 panels, fine 4 x 504
+    assert "Richardson-extrapolated from 2016 and 504 panels" in out
+    assert "error estimate" in out and "coarse 504 panels" in out and "nested refinement" in out
     data = json.loads(out_json.read_text())
     ext = data["extrapolated"]
-    assert ext["panels_fine"] == 2000 and ext["panels_coarse"] == 504
+    assert ext["panels_fine"] == 2016 and ext["panels_coarse"] == 504 and ext["nested"] is True
     exact = np.diag(lamb_ellipsoid((2.0, 1.0, 1.0), RHO).matrix)
     # the JSON matrix is the extrapolated one, closer to Lamb than the fine one
     m, fine = np.diag(np.array(data["matrix"])), np.diag(np.array(ext["fine_matrix"]))
     assert np.abs(m[3:] / exact[3:] - 1).max() < 0.25 * np.abs(fine[3:] / exact[3:] - 1).max()
     np.testing.assert_allclose(np.array(ext["error_estimate"]), np.abs(np.array(ext["fine_matrix"]) - data["matrix"]),
                                atol=1e-9 * np.abs(exact).max())
+
+
+def test_cli_extrapolate_other_generators_use_independent_meshes(capsys):
+    code, out, _ = run_cli(["added-mass", "--hull", "capsule", "--radius", 0.3, "--param", "length=1.5",
+                            "--panels", 1200, "--method", "gmres", "--extrapolate"], capsys)
+    assert code == 0
+    assert "two independent meshes" in out
 
 
 def test_cli_extrapolate_refuses_a_mesh_file(tmp_path, capsys):
