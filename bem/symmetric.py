@@ -35,8 +35,15 @@ m = 0 (axial rotation and translation) and m = +-1 (the transverse modes)
 carry a mode: one real and one complex problem of N/k (m = -1 is the complex
 conjugate of m = +1). Only the rows of the representatives are assembled
 (against all N panels, by the kernels of :mod:`bem.kernels` through
-:mod:`bem.operators`), so assembly costs N^2/|G| kernel evaluations and the LU
-factorisations about N^3/|G|^2.
+:mod:`bem.operators`), so assembly costs N^2/|G| kernel evaluations; each
+block of rows is folded for every character in one pass (:func:`_fold_rows`:
+the |G| entries of an orbit are read once). Each folded problem is solved by
+GMRES with a one-pass product (the complex ones by :func:`_complex_product`,
+reading the real and imaginary parts once per product), on only
+rank(P_chi) right-hand sides: ``b P_chi^T = (b U) V`` (2 per character for
+a k-fold rotation instead of 4 live columns), so all problems together
+solve 6 columns, each product costing N^2/|G|^2 (real) or 4 N^2/|G|^2
+(complex) multiply-adds.
 
 Characters are found for any abelian group from its multiplication table (the
 joint eigenvectors of the regular representation, rounded to exact roots of

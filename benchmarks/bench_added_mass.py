@@ -9,6 +9,14 @@ virtual machine can cost seconds), the assembly/solve columns are the second,
 warm, solve. One extra child runs with an empty numba cache directory and
 reports the cold first call (compilation included) separately.
 
+A second table gives what `bem.extrapolation` ships: Richardson
+extrapolation in 1/N over a coarse ring mesh of ~N/4 panels and its nested
+refinement (hulls.generators.refine_ellipsoid, N panels), beside the raw
+errors of that fine mesh, on the sphere, (3, 1, 0.5) and the checks (2, 1, 1),
+(10, 1, 1) and the oblate (1, 1, 0.3); "est" is the largest relative error
+estimate |fine - extrapolated| / extrapolated, "cost" the wall time of both
+solves (coarse + fine) against the fine solve alone.
+
     python benchmarks/bench_added_mass.py            # ~1k, 5k, 14k panels (a few minutes)
     python benchmarks/bench_added_mass.py --quick    # ~1k panels only (CI smoke run)
 
@@ -71,9 +79,55 @@ def _exact(shape: str):
     return np.diag(lamb_ellipsoid(axes, RHO).matrix), float(np.prod(axes)) * 4.0 / 3.0 * np.pi
 
 
+#: Bodies of the extrapolation table: name -> semi-axes (m).
+EXTRAPOLATION_SHAPES = {
+    "sphere": (1.0, 1.0, 1.0),
+    "(3,1,.5)": ELLIPSOID,
+    "(2,1,1)": (2.0, 1.0, 1.0),
+    "(10,1,1)": (10.0, 1.0, 1.0),
+    "(1,1,.3)": (1.0, 1.0, 0.3),
+}
+
+
+def _relative(diag, exact):
+    scale = np.where(np.abs(exact) > 1e-9 * np.abs(exact).max(), exact, exact[3:].max())
+    return (diag - exact) / scale
+
+
+def child_extrapolated(spec: dict) -> dict:
+    """Raw fine, and Richardson over the nested pair, on one ellipsoid (timed)."""
+    import bem
+    from bem.extrapolation import extrapolated_added_mass
+    from hulls import generators
+    from kirchhoff.lamb import lamb_ellipsoid
+
+    v, f = _mesh("sphere", "ico", 1)
+    bem.added_mass((v, f), rho=RHO, method="gmres")  # load the kernels before timing
+    axes = tuple(spec["axes"])
+    exact = np.diag(lamb_ellipsoid(axes, RHO).matrix)
+    make = lambda n: generators.ellipsoid(axes, n)  # noqa: E731
+    refine = lambda h: generators.refine_ellipsoid(h, axes)  # noqa: E731
+    extrapolated_added_mass(make, 400, refine=refine, rho=RHO)  # warm-up at the same method choice path
+    t = time.perf_counter()
+    res = extrapolated_added_mass(make, spec["panels"], refine=refine, rho=RHO)
+    wall = time.perf_counter() - t
+    fine_wall = res.fine.time_assembly_s + res.fine.time_solve_s
+    coarse_wall = res.coarse.time_assembly_s + res.coarse.time_solve_s
+    return dict(
+        panels=res.panels_fine, coarse=res.panels_coarse, method=res.fine.method,
+        raw=_relative(np.diag(res.fine.tensor.matrix), exact).tolist(),
+        ext=_relative(np.diag(res.matrix), exact).tolist(),
+        est=float(np.abs(res.relative_error_estimate).max()),
+        bounded=bool(np.all(np.abs(np.diag(res.matrix) - exact) <= np.diag(res.error_estimate) + 1e-12 * exact.max())),
+        wall=wall, fine_wall=fine_wall, coarse_wall=coarse_wall,
+    )
+
+
 def child(spec: dict) -> dict:
     import bem
 
+    if spec.get("extrapolate"):
+        return child_extrapolated(spec)
     out = {}
     if spec.get("cold"):
         v, f = _mesh("sphere", "ico", 1)
@@ -153,6 +207,26 @@ def main(argv=None) -> int:
         print(f"{shape:9} {mesher:5} {r['panels']:6d} {r['method']:6} {r['iterations']:3d} {errs} "
               f"{100 * r['vol']:7.3f} {r['first']:6.2f} {r['assembly']:6.2f} {r['solve']:7.2f} {r['wall']:6.2f} "
               f"{r['peak_mb']:8.0f} {r['peak_mb'] - r['base_mb']:6.0f}", flush=True)
+
+    print()
+    print("shipped: bem.extrapolation, Richardson in 1/N over a ring mesh of ~N/4 panels and its nested "
+          "refinement (N panels); raw = that fine mesh alone; errors in % as above; est = largest relative "
+          "error estimate in %; bound = estimate >= true error on every term; asm+solve s of coarse, fine")
+    head = (f"{'body':9} {'N_f':>5} {'N_c':>5} {'method':6} {'':3} "
+            + " ".join(f"{n:>7}" for n in ("J1", "J2", "J3", "M1", "M2", "M3"))
+            + f" {'est':>6} {'bound':>5} {'coarse':>6} {'fine':>6} {'total':>6}")
+    print(head)
+    print("-" * len(head))
+    n_fine = 1000 if args.quick else 5000
+    for name, axes in EXTRAPOLATION_SHAPES.items():
+        r = _run_child({"extrapolate": True, "axes": list(axes), "panels": n_fine})
+        raw = " ".join(f"{100 * e:7.3f}" for e in r["raw"])
+        ext = " ".join(f"{100 * e:7.3f}" for e in r["ext"])
+        print(f"{name:9} {r['panels']:5d} {'':5} {r['method']:6} raw {raw} {'':6} {'':5} {'':6} "
+              f"{r['fine_wall']:6.2f}")
+        print(f"{'':9} {r['panels']:5d} {r['coarse']:5d} {'':6} ext {ext} {100 * r['est']:6.3f} "
+              f"{'yes' if r['bounded'] else 'no':>5} {r['coarse_wall']:6.2f} {r['fine_wall']:6.2f} {r['wall']:6.2f}",
+              flush=True)
     return 0
 
 
