@@ -111,12 +111,20 @@ class ExtrapolatedResult:
 
     @property
     def relative_error_estimate(self) -> np.ndarray:
-        """(6,) ``error_estimate`` of the diagonal over the extrapolated diagonal (dimensionless);
-        an exactly zero diagonal term (the sphere's J) is scaled by the largest diagonal term of
-        its block instead."""
+        """(6,) ``error_estimate`` of each diagonal term over that term (dimensionless).
+
+        A term below 0.1 % of its block's reference, i.e. zero by symmetry up to the
+        discretisation (the sphere's J, J1 of a body of revolution about x), is scaled instead
+        by that reference: the largest term of its block, and for the J block at least
+        ``M_max L^2`` with ``L^3 = M_max / rho`` (the displaced volume's length scale), so
+        that round-off on an all-zero J block reads as zero.
+        """
         diag = np.abs(np.diag(self.tensor.matrix))
-        scale = np.concatenate([np.full(3, diag[:3].max()), np.full(3, diag[3:].max())])
-        scale = np.where(diag > 1e-9 * scale, diag, scale)
+        m_max = diag[3:].max()
+        rho = self.tensor.rho if self.tensor.rho else 1000.0
+        j_ref = max(diag[:3].max(), m_max * (m_max / rho) ** (2.0 / 3.0))
+        block = np.array([j_ref] * 3 + [m_max] * 3)
+        scale = np.where(diag > 1e-3 * block, diag, block)
         scale = np.where(scale > 0.0, scale, 1.0)
         return np.diag(self.error_estimate) / scale
 

@@ -107,7 +107,7 @@ def child_extrapolated(spec: dict) -> dict:
     exact = np.diag(lamb_ellipsoid(axes, RHO).matrix)
     make = lambda n: generators.ellipsoid(axes, n)  # noqa: E731
     refine = lambda h: generators.refine_ellipsoid(h, axes)  # noqa: E731
-    extrapolated_added_mass(make, 400, refine=refine, rho=RHO)  # warm-up at the same method choice path
+    extrapolated_added_mass(make, 800, refine=refine, rho=RHO)  # warm-up (method choice, symmetry detection)
     t = time.perf_counter()
     res = extrapolated_added_mass(make, spec["panels"], refine=refine, rho=RHO)
     wall = time.perf_counter() - t
