@@ -15,6 +15,8 @@ discontinuity.
 
 from __future__ import annotations
 
+import abc
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -87,13 +89,14 @@ def _nonnegative(x, name: str) -> float:
     return v
 
 
-class Actuator:
+class Actuator(abc.ABC):
     """Base: ``joint`` (str) and ``value(t, state)`` in N m or N."""
 
     joint: str
 
-    def value(self, t: float, state: VehicleState) -> float:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abc.abstractmethod
+    def value(self, t: float, state: VehicleState) -> float:
+        """Implemented by every subclass."""
 
     def breakpoints(self, t_end: float) -> tuple[float, ...]:
         return ()

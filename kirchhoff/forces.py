@@ -19,6 +19,8 @@ gravity pulls along -z). For the marine NED convention (z down) pass
 
 from __future__ import annotations
 
+import abc
+
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -119,15 +121,16 @@ class NumbaTerms:
         return out - self.linear @ Omega - self.quadratic @ (np.abs(Omega) * Omega)
 
 
-class ForceModel:
+class ForceModel(abc.ABC):
     """Base of the force models: ``wrench(t, g, Omega)`` in body axes, about O.
 
     Subclasses implement ``wrench``; those constant in time also implement
     ``numba_terms`` (the default returns None: Python path only).
     """
 
-    def wrench(self, t: float, g, Omega) -> np.ndarray:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abc.abstractmethod
+    def wrench(self, t: float, g, Omega) -> np.ndarray:
+        """Implemented by every subclass."""
 
     def numba_terms(self) -> NumbaTerms | None:
         return None
