@@ -29,6 +29,10 @@ x = const rings near the tips of a triaxial ellipsoid.
 Bodies of revolution (capsule, Myring hull, screw) are not relaxed: their
 rings follow the exact profile and are already near-square.
 
+`refine_ellipsoid` splits every panel of an ellipsoid mesh in four (edge
+midpoints moved onto the surface): a nested 4x finer mesh of the same
+layout, for Richardson extrapolation (`bem.extrapolation`).
+
 Ring counts are multiples of 4 (of k for the screw) and the band rule is
 mirror-equivariant, so the faces themselves (not only the vertices) are
 mirror images under y -> -y and z -> -z, and under x -> -x for bodies
@@ -513,6 +517,7 @@ def refine_ellipsoid(hull: Hull, axes, levels: int = 1) -> Hull:
         qb = np.sum(m * d / semi**2, axis=1)
         qc = np.sum((m / semi) ** 2, axis=1) - 1.0
         vertices[n_old:] = m + ((-qb + np.sqrt(qb * qb - qa * qc)) / qa)[:, None] * d
+
     def normal(p):
         n = p / semi**2
         return n / np.linalg.norm(n, axis=1)[:, None]
