@@ -97,8 +97,8 @@ log = logging.getLogger(__name__)
 INVARIANCE_RTOL = 1e-8
 #: Rows of the representative panels assembled per kernel call.
 _BLOCK_ROWS = 256
-#: Relative residual to which each folded problem is solved by GMRES (the full LU solve to round-off).
-SUB_RTOL = 1e-12
+#: Relative residual to which each folded problem is solved by GMRES (the full GMRES solve: 1e-10).
+SUB_RTOL = 1e-11
 #: Two group elements / character values are equal below this.
 _EXACT = 1e-7
 
@@ -416,19 +416,21 @@ def _check_point(point) -> np.ndarray:
 
 
 @njit(**NJIT_PARALLEL)
-def _fold_rows(block, gather, weights_r, weights_i, row_dest, col_dest, offset, size, is_cplx, out_r, out_i):
+def _fold_rows(block, gather, inv_stab, chi_r, chi_i, row_dest, col_dest, offset, size, is_cplx, out_r, out_i):
     """Fold assembled rows for every character in one pass over the block.
 
-    ``out_c[row_dest[c, t], col_dest[c, s]] = sum_g w_c[s, g] block[t, gather[s, g]]``
+    ``out_c[row_dest[c, t], col_dest[c, s]] = 1/|H_s| sum_g chi_c(g) block[t, gather[s, g]]``
     for each character c, with block (b, N) the rows of representatives
     against all panels, gather (R, |G|) the columns of the orbit of each
-    representative, ``w_c = weights_r[c] + i weights_i[c]`` (R, |G|) the
-    character weights ``chi_c(g) / |H_s|``. Each output matrix c is stored
-    flat (row-major, ``size[c]`` columns) from ``offset[c]`` in out_r, its
-    imaginary part (complex characters only, ``is_cplx[c]``) at the same
-    offset in out_i; -1 in row_dest / col_dest means "not an unknown of c".
-    The orbit's |G| entries are loaded once for all characters. Each
-    iteration writes only its own output rows.
+    representative, inv_stab (R,) the 1/|H_s|, ``chi_r + i chi_i`` (n_chi, |G|)
+    the characters. Each output matrix c is stored flat (row-major,
+    ``size[c]`` columns) from ``offset[c]`` in out_r, its imaginary part
+    (complex characters only, ``is_cplx[c]``) at the same offset in out_i;
+    -1 in row_dest / col_dest means "not an unknown of c". The |G| entries
+    of an orbit are loaded once for all characters; with the panels ordered
+    orbit-element by orbit-element (see :func:`solve_potentials_symmetric`)
+    ``gather[s, g]`` grows with s, so each of the |G| streams of loads is
+    sequential. Each iteration writes only its own output rows.
     """
     nb = block.shape[0]
     nr = gather.shape[0]
@@ -436,24 +438,27 @@ def _fold_rows(block, gather, weights_r, weights_i, row_dest, col_dest, offset, 
     nchar = row_dest.shape[0]
     for t in prange(nb):
         v = np.empty(m)
+        base = np.empty(nchar, dtype=np.int64)
+        for c in range(nchar):
+            d = row_dest[c, t]
+            base[c] = offset[c] + d * size[c] if d >= 0 else -1
         for s in range(nr):
+            h = inv_stab[s]
             for e in range(m):
-                v[e] = block[t, gather[s, e]]
+                v[e] = block[t, gather[s, e]] * h
             for c in range(nchar):
-                d = row_dest[c, t]
                 k = col_dest[c, s]
-                if d < 0 or k < 0:
+                if base[c] < 0 or k < 0:
                     continue
                 ar = 0.0
                 for e in range(m):
-                    ar += weights_r[c, s, e] * v[e]
-                at = offset[c] + d * size[c] + k
-                out_r[at] = ar
+                    ar += chi_r[c, e] * v[e]
+                out_r[base[c] + k] = ar
                 if is_cplx[c]:
                     ai = 0.0
                     for e in range(m):
-                        ai += weights_i[c, s, e] * v[e]
-                    out_i[at] = ai
+                        ai += chi_i[c, e] * v[e]
+                    out_i[base[c] + k] = ai
 
 
 @njit(**NJIT_PARALLEL_SUM)
@@ -496,6 +501,26 @@ def _range_basis(projector: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u[:, :r] * s[:r], vh[:r]
 
 
+def _zeros(count: int) -> np.ndarray:
+    """``count`` zero float64 in private anonymous memory of ordinary 4 KiB pages.
+
+    Same as ``np.zeros(count)`` except for large arrays: numpy asks for
+    transparent huge pages, whose first touch was measured to stall for
+    seconds on these virtual machines (see ``bem.operators._allocate_matrix``);
+    anonymous mmap pages are zero-filled by the kernel.
+    """
+    import mmap
+
+    if count * 8 < (64 << 20):
+        return np.zeros(max(count, 1))
+    try:
+        buffer = mmap.mmap(-1, count * 8, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    except (MemoryError, OSError) as exc:
+        raise MemoryError(f"The folded BEM matrices need {count * 8 / 1e9:.2f} GB, which could not be allocated "
+                          f"({exc}); use a coarser mesh or the matrix-free solver (method='matrix-free').") from None
+    return np.frombuffer(buffer, dtype=np.float64)
+
+
 def _solve_folded(ar: np.ndarray, ai: np.ndarray | None, rhs: np.ndarray, sub_solver: str
                   ) -> tuple[np.ndarray, int]:
     """Solve one folded problem ``(ar + i ai) x = rhs`` (``ai`` None: real); returns (x, GMRES products).
@@ -522,12 +547,12 @@ def _solve_folded(ar: np.ndarray, ai: np.ndarray | None, rhs: np.ndarray, sub_so
                 return np.vstack([out[:, :k], out[:, k:]])
 
             y, products, residual = block_gmres(matvec, np.vstack([rhs.real, rhs.imag]), rtol=SUB_RTOL,
-                                                restart=60, max_products=300)
+                                                restart=60, max_products=300, verify=False)
             x = y[:n] + 1j * y[n:]
         else:
             product = getattr(ops, "matmat6", None) or (lambda a, v: a @ v)
             x, products, residual = block_gmres(lambda v: product(ar, v), np.ascontiguousarray(rhs),
-                                                rtol=SUB_RTOL, restart=60, max_products=300)
+                                                rtol=SUB_RTOL, restart=60, max_products=300, verify=False)
         if residual <= 10.0 * SUB_RTOL:
             return x, products
         log.info("folded GMRES stalled at residual %.2e; solving by LU", residual)
@@ -616,7 +641,16 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     n_rep = reps.size
     # Panels reordered with the representatives first, so that their rows are rows 0 .. R-1 of a
     # geometry that the (row-range) assembly kernels accept; `where[i]` is panel i's new position.
-    order = np.concatenate([reps, np.setdiff1d(np.arange(geometry.n_panels), reps)])
+    # Further panels follow element by element (the images of every representative under g_1, then
+    # g_2, ...), so that the columns of each orbit element are contiguous for the fold.
+    seen = np.zeros(geometry.n_panels, dtype=bool)
+    parts = []
+    for e in range(red.group.order):
+        col = red.orbits[:, e]
+        fresh = col[~seen[col]]
+        parts.append(fresh)
+        seen[col] = True
+    order = np.concatenate(parts)
     where = np.empty_like(order)
     where[order] = np.arange(order.size)
     reordered = PanelGeometry.from_mesh(vertices, np.asarray(faces)[order])
@@ -634,11 +668,11 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     sizes = np.array(red.problem_sizes, dtype=np.int64)
     offset = np.zeros(n_chi, dtype=np.int64)
     offset[1:] = np.cumsum(sizes * sizes)[:-1]
-    folded_r = np.zeros(int(np.sum(sizes * sizes)))  # every folded matrix, flat, row-major
+    folded_r = _zeros(int(np.sum(sizes * sizes)))  # every folded matrix, flat, row-major
     gather = np.ascontiguousarray(where[red.orbits])  # (R, |G|) columns of each orbit in the reordered rows
-    w = red.characters[:, None, :] / red.stabiliser_size[None, :, None]  # (n_chi, R, |G|)
-    weights_r = np.ascontiguousarray(w.real)
-    weights_i = np.ascontiguousarray(w.imag)
+    inv_stab = 1.0 / red.stabiliser_size.astype(np.float64)
+    chi_r = np.ascontiguousarray(red.characters.real)
+    chi_i = np.ascontiguousarray(red.characters.imag)
     col_dest = np.ascontiguousarray(np.stack(row_pos)) if n_chi else np.zeros((0, n_rep), dtype=np.int64)
     rhs_rep = np.empty((n_rep, 6))
     block = np.empty((min(_BLOCK_ROWS, n_rep), geometry.n_panels))
@@ -649,15 +683,15 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
         starts = tqdm(starts, desc=f"BEM assembly ({red.group.name})", unit="block",
                       total=math.ceil(n_rep / _BLOCK_ROWS))
     # imaginary parts at the same offsets as the real parts (allocated only if a character is complex)
-    out_i_view = np.zeros(folded_r.size if complex_chi.any() else 1)
+    out_i_view = _zeros(folded_r.size if complex_chi.any() else 1)
     for r0 in starts:
         r1 = min(r0 + _BLOCK_ROWS, n_rep)
         rows_kernel(r0, block[: r1 - r0], rhs_rep[r0:r1])
-        _fold_rows(block[: r1 - r0], gather, weights_r, weights_i, np.ascontiguousarray(col_dest[:, r0:r1]),
+        _fold_rows(block[: r1 - r0], gather, inv_stab, chi_r, chi_i, np.ascontiguousarray(col_dest[:, r0:r1]),
                    col_dest, offset, sizes, complex_chi, folded_r, out_i_view)
     del block
     for name, arr in (("BEM matrix", [folded_r, out_i_view]), ("BEM right-hand side", [rhs_rep])):
-        if not all(np.all(np.isfinite(a)) for a in arr):
+        if not all(math.isfinite(float(np.sum(a))) for a in arr):  # a NaN or inf entry spoils the sum
             raise BemNumericalError(
                 f"The {name} holds NaN/inf. This could be due to overlapping or degenerate panels, or a "
                 "collocation point lying on another panel: check the mesh for duplicate faces and "
