@@ -416,7 +416,8 @@ def _check_point(point) -> np.ndarray:
 
 
 @njit(**NJIT_PARALLEL)
-def _fold_rows(block, gather, inv_stab, chi_r, chi_i, row_dest, col_dest, offset, size, is_cplx, out_r, out_i):
+def _fold_rows(block, gather, inv_stab, chi_r, chi_i, row_dest, col_dest, offset, size, is_cplx, out_r, out_i,
+               n_free, seg_start):
     """Fold assembled rows for every character in one pass over the block.
 
     ``out_c[row_dest[c, t], col_dest[c, s]] = 1/|H_s| sum_g chi_c(g) block[t, gather[s, g]]``
@@ -430,7 +431,11 @@ def _fold_rows(block, gather, inv_stab, chi_r, chi_i, row_dest, col_dest, offset
     of an orbit are loaded once for all characters; with the panels ordered
     orbit-element by orbit-element (see :func:`solve_potentials_symmetric`)
     ``gather[s, g]`` grows with s, so each of the |G| streams of loads is
-    sequential. Each iteration writes only its own output rows.
+    sequential. Fast path: the first ``n_free`` representatives have free
+    orbits and are unknowns of every character at columns 0 .. n_free - 1,
+    and their images under element e are the contiguous columns
+    ``seg_start[e] + s``; their entries are folded by stride-1 (vectorised)
+    passes over the row. Each iteration writes only its own output rows.
     """
     nb = block.shape[0]
     nr = gather.shape[0]
@@ -442,7 +447,28 @@ def _fold_rows(block, gather, inv_stab, chi_r, chi_i, row_dest, col_dest, offset
         for c in range(nchar):
             d = row_dest[c, t]
             base[c] = offset[c] + d * size[c] if d >= 0 else -1
-        for s in range(nr):
+        for c in range(nchar):
+            if base[c] < 0:
+                continue
+            b0 = base[c]
+            cr = chi_r[c, 0]
+            for s in range(n_free):
+                out_r[b0 + s] = cr * block[t, s]
+            for e in range(1, m):
+                cr = chi_r[c, e]
+                g0 = seg_start[e]
+                for s in range(n_free):
+                    out_r[b0 + s] += cr * block[t, g0 + s]
+            if is_cplx[c]:
+                ci = chi_i[c, 0]
+                for s in range(n_free):
+                    out_i[b0 + s] = ci * block[t, s]
+                for e in range(1, m):
+                    ci = chi_i[c, e]
+                    g0 = seg_start[e]
+                    for s in range(n_free):
+                        out_i[b0 + s] += ci * block[t, g0 + s]
+        for s in range(n_free, nr):
             h = inv_stab[s]
             for e in range(m):
                 v[e] = block[t, gather[s, e]] * h
@@ -637,7 +663,13 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
         raise ValueError(f"The `reduction` was planned for {red.perms.shape[1]} panels, the mesh has "
                          f"{geometry.n_panels}; plan it with symmetry_reduction on this mesh.")
     center = red.group.center
-    reps = red.representatives
+    # representatives with a free orbit first (the fast path of _fold_rows); local copies in that order
+    rep_perm = np.argsort(red.stabiliser_size > 1, kind="stable")
+    reps = red.representatives[rep_perm]
+    orbits = red.orbits[rep_perm]
+    allowed = red.allowed[:, rep_perm]
+    stab_size = red.stabiliser_size[rep_perm]
+    n_free = int(np.sum(stab_size == 1))
     n_rep = reps.size
     # Panels reordered with the representatives first, so that their rows are rows 0 .. R-1 of a
     # geometry that the (row-range) assembly kernels accept; `where[i]` is panel i's new position.
@@ -645,10 +677,16 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     # g_2, ...), so that the columns of each orbit element are contiguous for the fold.
     seen = np.zeros(geometry.n_panels, dtype=bool)
     parts = []
+    # The images of the free representatives come first in each element's part (they are never seen
+    # before), so those of element e are the contiguous columns seg_start[e] + s, s < n_free.
+    seg_start = np.zeros(red.group.order, dtype=np.int64)
+    at = 0
     for e in range(red.group.order):
-        col = red.orbits[:, e]
+        col = orbits[:, e]
         fresh = col[~seen[col]]
+        seg_start[e] = at
         parts.append(fresh)
+        at += fresh.size
         seen[col] = True
     order = np.concatenate(parts)
     where = np.empty_like(order)
@@ -657,9 +695,9 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     q_center = neumann_data(reordered.centroids, reordered.normals, center)
     rows_kernel = _row_assembler(reordered, q_center, rule)
     # column layout of each character's problem: allowed representatives, in order
-    col_index = [np.flatnonzero(a) for a in red.allowed]
+    col_index = [np.flatnonzero(a) for a in allowed]
     row_pos = []
-    for a in red.allowed:
+    for a in allowed:
         pos = np.full(n_rep, -1, dtype=np.int64)
         pos[a] = np.arange(int(a.sum()))
         row_pos.append(pos)
@@ -669,8 +707,8 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     offset = np.zeros(n_chi, dtype=np.int64)
     offset[1:] = np.cumsum(sizes * sizes)[:-1]
     folded_r = _zeros(int(np.sum(sizes * sizes)))  # every folded matrix, flat, row-major
-    gather = np.ascontiguousarray(where[red.orbits])  # (R, |G|) columns of each orbit in the reordered rows
-    inv_stab = 1.0 / red.stabiliser_size.astype(np.float64)
+    gather = np.ascontiguousarray(where[orbits])  # (R, |G|) columns of each orbit in the reordered rows
+    inv_stab = 1.0 / stab_size.astype(np.float64)
     chi_r = np.ascontiguousarray(red.characters.real)
     chi_i = np.ascontiguousarray(red.characters.imag)
     col_dest = np.ascontiguousarray(np.stack(row_pos)) if n_chi else np.zeros((0, n_rep), dtype=np.int64)
@@ -688,7 +726,7 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
         r1 = min(r0 + _BLOCK_ROWS, n_rep)
         rows_kernel(r0, block[: r1 - r0], rhs_rep[r0:r1])
         _fold_rows(block[: r1 - r0], gather, inv_stab, chi_r, chi_i, np.ascontiguousarray(col_dest[:, r0:r1]),
-                   col_dest, offset, sizes, complex_chi, folded_r, out_i_view)
+                   col_dest, offset, sizes, complex_chi, folded_r, out_i_view, n_free, seg_start)
     del block
     for name, arr in (("BEM matrix", [folded_r, out_i_view]), ("BEM right-hand side", [rhs_rep])):
         if not all(math.isfinite(float(np.sum(a))) for a in arr):  # a NaN or inf entry spoils the sum
@@ -717,7 +755,7 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     # expand to every panel: phi[perm_g(r)] = Ad_g phi[r]
     phi_c = np.empty((geometry.n_panels, 6))
     for e in range(red.group.order):
-        phi_c[red.orbits[:, e]] = phi_rep @ red.actions[e].T
+        phi_c[orbits[:, e]] = phi_rep @ red.actions[e].T
     # move the rotation columns from C to O: (c - O) x n = (c - C) x n + (C - O) x n
     shift = np.cross(np.eye(3), center - p).T  # shift[b, a] = (e_a x (C - O))_b
     phi = phi_c.copy()
