@@ -21,8 +21,11 @@ radius:
 
   are evaluated either by a parallel numba direct sum (``backend="numba"``:
   O(N^2) time, O(N) memory) or by the fast multipole method of fmm3dpy
-  (``backend="fmm"``, ``lfmm3d`` with one density per right-hand side, nd <= 6,
-  O(N log N));
+  (``backend="fmm"``, ``lfmm3d``, one call per right-hand side: measured
+  faster than one call with nd = 6; O(N log N)). The FMM solve defaults to
+  the centroid model (sources = targets), eps 1e-4 and GMRES rtol 1e-5:
+  100k panels in about 66 s and 1.3 GB on 2 shared cores
+  (benchmarks/bench_scale.py);
 * the near-field correction: the CSR matrix holds ``exact - far model`` on
   the near pairs, so ``A x = -D_far x + C x`` with C sparse (its diagonal
   carries the 1/2).
