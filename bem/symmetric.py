@@ -728,13 +728,17 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
         _fold_rows(block[: r1 - r0], gather, inv_stab, chi_r, chi_i, np.ascontiguousarray(col_dest[:, r0:r1]),
                    col_dest, offset, sizes, complex_chi, folded_r, out_i_view, n_free, seg_start)
     del block
-    for name, arr in (("BEM matrix", [folded_r, out_i_view]), ("BEM right-hand side", [rhs_rep])):
-        if not all(math.isfinite(float(np.sum(a))) for a in arr):  # a NaN or inf entry spoils the sum
+
+    def check_finite(name, arrays):
+        if not all(math.isfinite(float(np.sum(a))) for a in arrays):  # a NaN or inf entry spoils the sum
             raise BemNumericalError(
                 f"The {name} holds NaN/inf. This could be due to overlapping or degenerate panels, or a "
                 "collocation point lying on another panel: check the mesh for duplicate faces and "
                 "self-intersections (trimesh: mesh.is_watertight, mesh.is_winding_consistent)."
             )
+
+    check_finite("BEM right-hand side", [rhs_rep])
+    # the folded matrices are checked only if a solution is not finite (a NaN entry makes it NaN)
     t1 = time.perf_counter()
     phi_rep = np.zeros((n_rep, 6))
     iterations = 0
@@ -748,6 +752,8 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
         u, v = _range_basis(red.projectors[c].real if ai is None else red.projectors[c])
         b = np.ascontiguousarray(rhs_rep[cols] @ u)
         f, products = _solve_folded(ar, ai, b, sub_solver)
+        if not np.all(np.isfinite(f)):
+            check_finite("BEM matrix", [ar] if ai is None else [ar, ai])
         iterations += products
         f = f @ v
         phi_rep[cols] += 2.0 * f.real if red.conjugate_pair[c] else f.real

@@ -2,7 +2,8 @@
 
 Every case runs in its own child process (this script with ``--child``), so
 its peak memory (VmHWM of /proc/self/status: numpy, numba and Fortran
-allocations alike) and its time are its own. The child first solves a tiny
+allocations alike) and its time are its own; the full and symmetric
+solves are timed best of 3 (the machine is shared). The child first solves a tiny
 mesh so that numba compilation (cached on disk) is not timed.
 
     python benchmarks/bench_scale.py                 # symmetric 5k/14k, matrix-free 20k, FMM 20k/50k/100k
@@ -73,17 +74,19 @@ def child(spec: dict) -> dict:
     solve_potentials_symmetric(warm.vertices, warm.faces)
     solve_potentials_matrix_free(warm.vertices, warm.faces, backend="numba")
     h = _hull(spec["hull"], spec["panels"])
-    t0 = time.perf_counter()
     method = spec["method"]
-    if method == "full":
-        sol = solve_potentials(h.vertices, h.faces)
-    elif method == "symmetric":
-        group = declared_symmetry(spec["group"]) if spec.get("group") else None
-        sol = solve_potentials_symmetric(h.vertices, h.faces, group=group)
-    else:
-        sol = solve_potentials_matrix_free(h.vertices, h.faces, backend=method, rtol=spec.get("rtol"),
-                                           far=spec.get("far"), fmm_eps=spec.get("fmm_eps"))
-    wall = time.perf_counter() - t0
+    wall = float("inf")
+    for _ in range(int(spec.get("repeat", 1))):  # best of `repeat`: the machine is shared
+        t0 = time.perf_counter()
+        if method == "full":
+            sol = solve_potentials(h.vertices, h.faces)
+        elif method == "symmetric":
+            group = declared_symmetry(spec["group"]) if spec.get("group") else None
+            sol = solve_potentials_symmetric(h.vertices, h.faces, group=group)
+        else:
+            sol = solve_potentials_matrix_free(h.vertices, h.faces, backend=method, rtol=spec.get("rtol"),
+                                               far=spec.get("far"), fmm_eps=spec.get("fmm_eps"))
+        wall = min(wall, time.perf_counter() - t0)
     out = {"panels": h.n_panels, "method": sol.method, "time_s": wall, "assembly_s": sol.time_assembly_s,
            "solve_s": sol.time_solve_s, "iterations": sol.iterations, "peak_bytes": _vmhwm_bytes()}
     if spec["hull"] == "ellipsoid":
@@ -143,13 +146,13 @@ def main(argv=None) -> int:
                 if kind == "screw3" and n > 5000:
                     continue
                 ref_file = os.path.join(tmp, f"{kind}_{n}.npy")
-                full = run_child({"hull": kind, "panels": n, "method": "full", "save": ref_file})
+                full = run_child({"hull": kind, "panels": n, "method": "full", "save": ref_file, "repeat": 3})
                 print(_row(f"{kind} full (dense auto)", full), flush=True)
                 for k2, group, label in cases:
                     if k2 != kind:
                         continue
                     r = run_child({"hull": kind, "panels": n, "method": "symmetric", "group": group,
-                                   "compare": ref_file})
+                                   "compare": ref_file, "repeat": 3})
                     print(_row(f"{kind} {label}", r, full.get("time_s")), flush=True)
     if args.only in (None, "mf"):
         for n in ([2000] if args.quick else [20000]):
