@@ -10,7 +10,8 @@ constant panels, and the plain mesh (no symmetry declared). It uses
 Capytaine's best method for this problem: ``BEMSolver(method="direct")``
 (the potential formulation, as WAMIT and kbem; Capytaine's *default* is
 ``"indirect"``, the source formulation, whose added mass on these meshes is
-several times less accurate, e.g. 1.49 % off on the 5k sphere against 0.03 %)
+far less accurate: measured at 5k panels 1.49 % (sphere) and 2.87 % / 3.38 %
+(ellipsoid M / J) off, against 0.091 % and 0.41 % / 1.00 % with "direct")
 with the default engine ``DefaultMatrixEngine(linear_solver="lu_decomposition")``
 (dense matrices, LU). ``--capytaine-method indirect`` times the default instead. kbem runs twice: "kbem dense" (the full
 dense solve, ``bem.solver.solve_potentials``, no symmetry) and "kbem auto"
@@ -19,7 +20,8 @@ picks the solver). Each run is a child process of its own, one after the
 other, so "peak GB" (VmHWM) and the time are its own; the time covers the solve only
 (mesh import and numba/LAPACK warm-up on a small mesh are excluded).
 
-    python benchmarks/vs_capytaine.py           # sphere and ellipsoid at ~5k and ~14k panels (~4 min, 11 GB peak)
+    python benchmarks/vs_capytaine.py           # sphere and ellipsoid at ~5k and ~14k panels (~4 min, 11.3 GB peak)
+    python benchmarks/vs_capytaine.py --sizes 5000 --bodies sphere --capytaine-method indirect
     python benchmarks/vs_capytaine.py --quick   # ~1k panels (CI smoke run); skips Capytaine if not installed
 
 Errors are the largest relative error of the diagonal added-mass terms
