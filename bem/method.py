@@ -50,8 +50,9 @@ log = logging.getLogger(__name__)
 
 #: Fraction of the free memory a solve may plan to use.
 MEMORY_MARGIN = 0.6
-#: Below this many panels the numba direct far-field sum beats fmm3dpy (measured, benchmarks/bench_scale.py).
-FMM_MIN_PANELS = 60000
+#: Below this many panels the numba direct sum beats fmm3dpy (benchmarks/bench_scale.py, 2 shared cores:
+#: at 20k panels numba 19 s, FMM 25 s; FMM 66 s at 50k, where the O(N^2) numba sum extrapolates to ~120 s).
+FMM_MIN_PANELS = 40000
 #: Memory of the matrix-free solver per panel: near-field CSR (~90 pairs x 2 x 12 bytes), GMRES basis (41 x 6 x 8), ...
 MATRIX_FREE_BYTES_PER_PANEL = 5000
 
