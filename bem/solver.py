@@ -54,6 +54,8 @@ __all__ = [
     "neumann_data",
     "DIRECT_MAX_PANELS",
     "GMRES_RTOL",
+    "SymmetryMismatchError",
+    "symmetrised",
 ]
 
 # Linear solvers. The matrix ``1/2 I - D`` has the exact diagonal 1/2 (the own
@@ -500,6 +502,14 @@ def _solve_by_method(vertices, faces, p, method, progress, group, detect):
     return solve_potentials(vertices, faces, p, method=method, progress=progress), "chosen by the user"
 
 
+#: Largest projection residual accepted as discretisation error; above it the group is not the hull's.
+SYMMETRY_RESIDUAL_MAX = 1e-2
+
+
+class SymmetryMismatchError(ValueError):
+    """A symmetry group was imposed on a hull that does not have it."""
+
+
 def symmetrised(result: AddedMassResult, group) -> AddedMassResult:
     """The result with its tensor projected onto the structure the symmetry group allows.
 
@@ -512,6 +522,12 @@ def symmetrised(result: AddedMassResult, group) -> AddedMassResult:
     raw_tensor = result.tensor
     projected = group.project(raw_tensor, via_center=True)
     residual = float(np.linalg.norm(raw_tensor.matrix - projected.matrix) / (np.linalg.norm(raw_tensor.matrix) or 1.0))
+    if residual > SYMMETRY_RESIDUAL_MAX:
+        raise SymmetryMismatchError(
+            f"The BEM tensor is far from the structure that {group.description} allows: projection residual "
+            f"{residual:.3g} (at most {SYMMETRY_RESIDUAL_MAX:g} for discretisation error). The hull does not have "
+            "this symmetry; use symmetry 'auto' (detected on the mesh) or 'none', or declare the right group."
+        )
     tensor = SpatialInertia(projected.matrix, raw_tensor.point, raw_tensor.rho, "fluid (BEM, symmetrised)")
     return replace(result, tensor=tensor, symmetry=group.description, projection_residual=residual,
                    min_eigenvalue=float(tensor.eigenvalues()[0]))

@@ -123,6 +123,10 @@ def _non_negative(name: str, value, generator: str) -> float:
     return number
 
 
+#: Largest panel count a generator makes (the matrix-free solver handles 250k in about 3 min).
+MAX_PANELS = 1_000_000
+
+
 def _panel_count(panels, generator: str) -> int:
     if isinstance(panels, bool) or not isinstance(panels, (int, np.integer)):
         if not (isinstance(panels, float) and panels.is_integer()):
@@ -132,6 +136,11 @@ def _panel_count(panels, generator: str) -> int:
         raise MeshError(
             f"{generator}: parameter 'panels' must be at least {MIN_PANELS}, got {panels}. "
             "Ask for more panels (a BEM needs hundreds to thousands)."
+        )
+    if panels > MAX_PANELS:
+        raise MeshError(
+            f"{generator}: parameter 'panels' must be at most {MAX_PANELS:,}, got {panels:,}. A smooth hull's "
+            "added mass converges as 1/N: 5,000-20,000 panels give 0.1-0.5 %, 250,000 take minutes."
         )
     return panels
 

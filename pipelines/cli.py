@@ -44,7 +44,15 @@ def _add_optional_commands(sub, module_name: str) -> None:
             getattr(module, attr)(sub)
 
 
+def _short_warning(message, category, filename, lineno, line=None) -> str:
+    """Warnings on stderr as one line a user reads, not a source location."""
+    return f"kbem: warning: {message}\n"
+
+
 def main(argv=None) -> int:
+    import warnings
+
+    warnings.formatwarning = _short_warning
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")

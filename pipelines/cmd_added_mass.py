@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,13 @@ import numpy as np
 __all__ = ["add_subparser", "parse_point", "parse_params", "hull_from_args", "add_hull_arguments"]
 
 log = logging.getLogger(__name__)
+
+#: Bounding-box diagonal (m) above which a mesh file is probably not in metres (the largest submarines are ~175 m).
+LARGEST_PLAUSIBLE_HULL_M = 1000.0
+
+
+class UnitsWarning(UserWarning):
+    """The mesh looks as if it is not in metres."""
 
 HELP = """Compute the 6x6 fluid added-mass tensor of a closed hull by the boundary-element method.
 
@@ -28,6 +36,8 @@ def add_hull_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--axes", metavar="A,B,C", help="ellipsoid semi-axes along x, y, z in m (with --hull ellipsoid), e.g. 3,1,0.5")
     p.add_argument("--radius", type=float, metavar="R", help="radius in m (sphere, capsule)")
     p.add_argument("--panels", type=int, metavar="N", help="target number of triangular panels of a generated hull (default: the generator's)")
+    p.add_argument("--scale", type=float, metavar="FACTOR",
+                   help="multiply the mesh file's coordinates by FACTOR to get metres (0.001 for a file in mm)")
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="any other generator parameter, repeatable, lengths in m and angles in degrees, e.g. --param diameter=0.19")
 
@@ -119,11 +129,22 @@ def hull_from_args(args):
         raise ValueError("Give either a mesh file or --hull NAME, not both.")
     if args.mesh is None and args.hull is None:
         raise ValueError("No hull given: pass a mesh file (e.g. hull.stl) or --hull NAME (e.g. --hull ellipsoid --axes 3,1,0.5).")
+    if args.scale is not None and args.mesh is None:
+        raise ValueError("--scale applies to a mesh file; a generated hull takes its sizes in m.")
     generator_only = [name for name in ("axes", "radius", "panels") if getattr(args, name) is not None] + (["param"] if args.param else [])
     if args.mesh is not None:
         if generator_only:
             raise ValueError(f"--{generator_only[0]} only applies to a generated hull (--hull NAME), not to a mesh file.")
-        return hulls.load_hull(args.mesh)
+        hull = hulls.load_hull(args.mesh)
+        if args.scale is not None:
+            if not (np.isfinite(args.scale) and args.scale > 0):
+                raise ValueError(f"--scale must be a positive factor (0.001 for millimetres), got {args.scale}.")
+            hull = hull.scaled(args.scale)
+        elif hull.length_scale > LARGEST_PLAUSIBLE_HULL_M:
+            warnings.warn(
+                f"the hull {hull.name!r} is {hull.length_scale:.4g} m across: a mesh file in millimetres? "
+                "Coordinates are read as metres; pass --scale 0.001 for mm.", UnitsWarning, stacklevel=2)
+        return hull
     return hulls.generate(args.hull, **generator_params(args))
 
 
@@ -206,12 +227,10 @@ def _symmetry_from_arg(spec: str, hull):
 
 def run(args) -> int:
     import bem
-    from pipelines.io import check_output_path, save_npz_atomic, write_json_atomic
+    from pipelines.io import check_output_paths, save_npz_atomic, write_json_atomic
     from pipelines.report import added_mass_report, added_mass_json
 
-    for out in (args.json, args.npz, args.rrd):
-        if out is not None:
-            check_output_path(out)
+    check_output_paths(args.json, args.npz, args.rrd)
     if not (np.isfinite(args.rho) and args.rho > 0):
         raise ValueError(f"--rho must be a positive density in kg/m^3 (sea water 1025, fresh water 1000); got {args.rho}.")
     point = parse_point(args.point)

@@ -121,7 +121,7 @@ def plot_run(result, title: str = "") -> bytes:
 def run(args) -> int:
     import dataclasses
 
-    from pipelines.io import check_output_path, save_npz_atomic, write_atomic
+    from pipelines.io import check_output_paths, save_npz_atomic, write_atomic
     from pipelines.scenario import example_scenario, load_scenario, run_scenario
 
     if args.scenario is not None and args.example is not None:
@@ -140,9 +140,7 @@ def run(args) -> int:
         scenario = dataclasses.replace(scenario, **changes)
     npz = args.out if args.out is not None else scenario.npz
     png = args.plot if args.plot is not None else scenario.plot
-    for path in (npz, png, args.rrd):  # fail before a long run, not after it
-        if path is not None:
-            check_output_path(path)
+    check_output_paths(npz, png, args.rrd)  # fail before a long run, not after it
     log.info("simulating %s for %g s", scenario.name, scenario.duration)
     result = run_scenario(scenario)
     print(summary_table(scenario, result))

@@ -96,6 +96,9 @@ def run(args) -> int:
     rrd = args.rrd
     if rrd is None and (args.png is None or args.spawn):
         rrd = args.result.with_suffix(".rrd")
+    from pipelines.io import check_output_paths
+
+    check_output_paths(rrd, args.png)
     if rrd is not None:
         if kind == "hull":
             record_added_mass(data, None, rrd, motion)

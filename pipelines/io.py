@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_atomic", "write_json_atomic", "save_npz_atomic", "check_output_path", "OutputError"]
+__all__ = ["write_atomic", "write_json_atomic", "save_npz_atomic", "check_output_path", "check_output_paths",
+           "OutputError"]
 
 
 class OutputError(ValueError):
@@ -17,8 +18,31 @@ class OutputError(ValueError):
 
 
 def check_output_path(path) -> Path:
-    """Refuse an output path that cannot be written (missing folder, a folder), before any work is done."""
-    return _check_target(path)
+    """Refuse an output path that cannot be written, before any work is done.
+
+    Checks the folder exists, the path is not a folder, and a file can really be
+    created in that folder (a temporary probe file, removed at once): permissions,
+    read-only file systems and pseudo file systems such as /proc all fail here.
+    """
+    path = _check_target(path)
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=path.parent)
+    except OSError as exc:
+        raise OutputError(f"Cannot write {path}: {exc.strerror.lower() if exc.strerror else exc} in folder "
+                          f"{path.parent}. Choose a folder you can write to.") from None
+    os.close(fd)
+    os.unlink(probe)
+    return path
+
+
+def check_output_paths(*paths) -> list[Path]:
+    """:func:`check_output_path` for each given path (None skipped), and no path given twice."""
+    checked = [check_output_path(p) for p in paths if p is not None]
+    resolved = [p.resolve() for p in checked]
+    for i, p in enumerate(resolved):
+        if p in resolved[:i]:
+            raise OutputError(f"The same output file {checked[i]} is given for two outputs; give each its own file.")
+    return checked
 
 
 def _check_target(path: Path) -> Path:

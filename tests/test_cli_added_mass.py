@@ -181,3 +181,41 @@ def test_console_script_help_lists_units():
     assert done.returncode == 0
     for words in ("kg/m^3", "in m", "seed", "marine"):
         assert words in done.stdout
+
+
+def test_declared_symmetry_the_hull_lacks_is_refused(tmp_path, capsys):
+    # A 3-fold axis on a (3, 1, 0.5) ellipsoid would force M_vv = M_ww although they differ by a factor ~4.
+    code, out, err = run(["added-mass", "--hull", "ellipsoid", "--panels", "400", "--symmetry", "c3:x",
+                          "--json", tmp_path / "o.json"], capsys)
+    assert code == 2 and "does not have this symmetry" in err and "projection residual" in err
+    assert not (tmp_path / "o.json").exists()
+
+
+def test_panel_count_has_an_upper_bound(capsys):
+    code, out, err = run(["added-mass", "--hull", "sphere", "--panels", "100000000"], capsys)
+    assert code == 2 and "must be at most 1,000,000" in err
+
+
+@pytest.mark.parametrize("second", ["/proc/x.rrd", "same"])
+def test_every_output_is_checked_before_anything_is_written(second, tmp_path, capsys):
+    first = tmp_path / "same.json"
+    other = tmp_path / "same.json" if second == "same" else second
+    code, out, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--json", first, "--rrd", other], capsys)
+    assert code == 2
+    assert ("Cannot write /proc/x.rrd" in err) if second != "same" else ("given for two outputs" in err)
+    assert not first.exists()
+
+
+def test_a_mesh_in_millimetres_is_flagged_and_scale_fixes_it(tmp_path, capsys, sphere_mesh):
+    v, f = sphere_mesh
+    path = write_mesh(tmp_path / "ball_mm.ply", 1000.0 * v, f)
+    with pytest.warns(UserWarning, match="millimetres"):
+        code, out, err = run(["added-mass", path, "--symmetry", "none", "--json", tmp_path / "mm.json"], capsys)
+    assert code == 0
+    code, out, err = run(["added-mass", path, "--scale", "0.001", "--symmetry", "none", "--json", tmp_path / "m.json"],
+                         capsys)
+    assert code == 0
+    m_mm = np.array(json.loads((tmp_path / "mm.json").read_text())["M"])
+    m_m = np.array(json.loads((tmp_path / "m.json").read_text())["M"])
+    # Added mass scales with length^3: a factor 1e9 between the two readings of the same file.
+    np.testing.assert_allclose(m_mm, 1e9 * m_m, rtol=1e-9, atol=1e-6 * np.abs(m_mm).max())
