@@ -67,6 +67,10 @@ def load_result(path: Path):
         raise VizError(f"{path}: no such file. Give the NPZ written by `kbem added-mass --npz` or `kbem simulate --out`.")
     if path.is_dir():
         raise VizError(f"{path} is a folder; give an NPZ file.")
+    with open(path, "rb") as f:
+        if f.read(4) != b"PK\x03\x04":  # an NPZ is a zip archive
+            raise VizError(f"{path} is not an NPZ file (an NPZ is a zip archive of arrays); give the NPZ written by "
+                           "`kbem added-mass --npz` or `kbem simulate --out`.")
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}

@@ -556,7 +556,12 @@ def load_scenario(path) -> Scenario:
     p = Path(path)
     if not p.is_file():
         raise ScenarioError(f"Scenario file {p} does not exist.")
-    return parse_scenario(p.read_text(), source=str(p), base_dir=p.parent)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ScenarioError(f"Scenario file {p} is not a TOML text file (it holds binary data); give a scenario "
+                            "such as examples/underwater_screw.toml.") from None
+    return parse_scenario(text, source=str(p), base_dir=p.parent)
 
 
 def run_scenario(s: Scenario) -> VehicleRun:

@@ -284,7 +284,10 @@ def load_variants(path) -> list[Variant]:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise VariantsError(f"variants file not found: '{path}'. Check the path.") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError:
+        raise VariantsError(f"variants file '{path}' is not a TOML text file (it holds binary data); give a "
+                            "variants file such as examples/remus_sweep.toml.") from None
+    except OSError as exc:
         raise VariantsError(f"cannot read variants file '{path}': {exc}.") from None
     return parse_variants(text, path)
 
