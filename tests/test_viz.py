@@ -232,7 +232,7 @@ def test_kbem_view_errors(sphere_solution, tmp_path, capsys, monkeypatch):
     assert "neither a solved hull" in capsys.readouterr().err
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     assert main(["view", str(tmp_path / "junk.npz")]) == 2
-    assert "not a readable NPZ" in capsys.readouterr().err
+    assert "is not an NPZ file" in capsys.readouterr().err
     npz = _solved_npz(sphere_solution, tmp_path / "sphere.npz")
     for bad in ("1,2,3", "0,0,0,0,0,0", "a,b,c,d,e,f"):
         assert main(["view", str(npz), "--motion", bad]) == 2
