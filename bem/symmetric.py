@@ -69,7 +69,7 @@ import scipy.linalg
 from numba import njit, prange
 from scipy.spatial import cKDTree
 
-from bem._numba_config import NJIT_PARALLEL, NJIT_PARALLEL_SUM
+from bem._numba_config import NJIT, NJIT_PARALLEL, NJIT_PARALLEL_SUM
 
 from bem.operators import (
     DEFAULT_RULE,
@@ -99,6 +99,9 @@ INVARIANCE_RTOL = 1e-8
 _BLOCK_ROWS = 256
 #: Relative residual to which each folded problem is solved by GMRES (the full GMRES solve: 1e-10).
 SUB_RTOL = 1e-11
+#: Output columns folded per tile by :func:`_fold_rows` (4 KiB of float64: a tile and the block
+#: entries it reads stay in the L1 cache across the |G| passes).
+_FOLD_TILE = 512
 #: Two group elements / character values are equal below this.
 _EXACT = 1e-7
 
@@ -218,6 +221,30 @@ def _characters(table: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------
 # the mesh under the group
 # ----------------------------------------------------------------------------
+@njit(**NJIT)
+def _vertex_miss(image, tri, idx):
+    """``out[i]``: the largest distance from a vertex of ``image[i]`` to the nearest vertex of panel ``idx[i]``.
+
+    image, tri (N, 9) the three vertices of each panel (m); idx (N,) int64.
+    """
+    n = image.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        j = idx[i]
+        worst = 0.0
+        for a in range(3):
+            best = np.inf
+            for b in range(3):
+                d2 = 0.0
+                for c in range(3):
+                    d = image[i, 3 * a + c] - tri[j, 3 * b + c]
+                    d2 += d * d
+                best = min(best, d2)
+            worst = max(worst, best)
+        out[i] = math.sqrt(worst)
+    return out
+
+
 def panel_permutations(geometry: PanelGeometry, group: SymmetryGroup, rtol: float = INVARIANCE_RTOL,
                        strict: bool = True) -> np.ndarray:
     """``perm[g, i]``: the panel onto which element g of ``group`` maps panel i, (|G|, N) int64.
@@ -243,6 +270,9 @@ def panel_permutations(geometry: PanelGeometry, group: SymmetryGroup, rtol: floa
     corners = g.tri.reshape(n, 3, 3)
     perms = np.empty((group.order, n), dtype=np.int64)
     for e, Q in enumerate(group.elements):
+        if np.array_equal(Q, np.eye(3)):  # the identity maps every panel onto itself
+            perms[e] = np.arange(n)
+            continue
         mapped = c0 + (g.centroids - c0) @ Q.T
         dist, idx = tree.query(mapped)
         problem = None
@@ -252,12 +282,12 @@ def panel_permutations(geometry: PanelGeometry, group: SymmetryGroup, rtol: floa
                        f"{dist[worst]:.3g} m from the nearest panel centroid")
         else:
             image = c0 + (corners - c0) @ Q.T  # (n, 3, 3)
-            vdist = np.linalg.norm(image[:, :, None, :] - corners[idx][:, None, :, :], axis=3).min(axis=2).max(axis=1)
+            vdist = _vertex_miss(np.ascontiguousarray(image.reshape(n, 9)), g.tri, idx)
             worst = int(np.argmax(vdist))
             if vdist[worst] > tol:
                 problem = (f"panel {worst} maps onto the centroid of panel {idx[worst]} but its vertices miss that "
                            f"panel's vertices by {vdist[worst]:.3g} m (the faces are split differently)")
-            elif np.unique(idx).size != n:
+            elif np.bincount(idx, minlength=n).max() != 1:
                 problem = "two panels map onto the same panel"
         if problem is not None:
             if strict:
@@ -447,27 +477,29 @@ def _fold_rows(block, gather, inv_stab, chi_r, chi_i, row_dest, col_dest, offset
         for c in range(nchar):
             d = row_dest[c, t]
             base[c] = offset[c] + d * size[c] if d >= 0 else -1
-        for c in range(nchar):
-            if base[c] < 0:
-                continue
-            b0 = base[c]
-            cr = chi_r[c, 0]
-            for s in range(n_free):
-                out_r[b0 + s] = cr * block[t, s]
-            for e in range(1, m):
-                cr = chi_r[c, e]
-                g0 = seg_start[e]
-                for s in range(n_free):
-                    out_r[b0 + s] += cr * block[t, g0 + s]
-            if is_cplx[c]:
-                ci = chi_i[c, 0]
-                for s in range(n_free):
-                    out_i[b0 + s] = ci * block[t, s]
+        for s0 in range(0, n_free, _FOLD_TILE):  # tiles of the output row: its updates stay in L1
+            s1 = min(s0 + _FOLD_TILE, n_free)
+            for c in range(nchar):
+                if base[c] < 0:
+                    continue
+                b0 = base[c]
+                cr = chi_r[c, 0]
+                for s in range(s0, s1):
+                    out_r[b0 + s] = cr * block[t, s]
                 for e in range(1, m):
-                    ci = chi_i[c, e]
+                    cr = chi_r[c, e]
                     g0 = seg_start[e]
-                    for s in range(n_free):
-                        out_i[b0 + s] += ci * block[t, g0 + s]
+                    for s in range(s0, s1):
+                        out_r[b0 + s] += cr * block[t, g0 + s]
+                if is_cplx[c]:
+                    ci = chi_i[c, 0]
+                    for s in range(s0, s1):
+                        out_i[b0 + s] = ci * block[t, s]
+                    for e in range(1, m):
+                        ci = chi_i[c, e]
+                        g0 = seg_start[e]
+                        for s in range(s0, s1):
+                            out_i[b0 + s] += ci * block[t, g0 + s]
         for s in range(n_free, nr):
             h = inv_stab[s]
             for e in range(m):
@@ -515,6 +547,53 @@ def _complex_product(ar, ai, xt, out):
             out[i, kk + c] = s_ir + s_ri
 
 
+@njit(**NJIT_PARALLEL_SUM)
+def _real_product2(a, xt, out):
+    """``out = a @ xt.T`` for two columns: a (n, n), xt (2, n), out (n, 2); one pass over a.
+
+    Two rows per iteration share the loads of xt (four independent sums). The real
+    folded problems have rank(P_chi) <= 2 right-hand sides; padding them to the six
+    columns of :func:`bem.operators.matmat6` triples the multiply-adds per matrix entry.
+    """
+    n = a.shape[0]
+    m = a.shape[1]
+    for ib in prange((n + 1) // 2):
+        i = 2 * ib
+        k = min(i + 1, n - 1)
+        s0 = 0.0
+        s1 = 0.0
+        t0 = 0.0
+        t1 = 0.0
+        for j in range(m):
+            p = a[i, j]
+            q = a[k, j]
+            x0 = xt[0, j]
+            x1 = xt[1, j]
+            s0 += p * x0
+            s1 += p * x1
+            t0 += q * x0
+            t1 += q * x1
+        out[i, 0] = s0
+        out[i, 1] = s1
+        out[k, 0] = t0
+        out[k, 1] = t1
+
+
+def _real_product(a: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``a @ v`` for a real folded matrix and v (n, k): :func:`_real_product2` for k <= 2, else matmat6."""
+    k = v.shape[1]
+    if k > 2:
+        import bem.operators as ops
+
+        product = getattr(ops, "matmat6", None)
+        return product(a, v) if product is not None and k <= 6 else a @ v
+    xt = np.zeros((2, v.shape[0]))
+    xt[:k] = v.T
+    out = np.empty((a.shape[0], 2))
+    _real_product2(a, xt, out)
+    return out[:, :k]
+
+
 def _range_basis(projector: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``P.T = U @ V`` with U (6, r), V (r, 6), r the rank of the 6 x 6 projector ``P``.
 
@@ -559,7 +638,6 @@ def _solve_folded(ar: np.ndarray, ai: np.ndarray | None, rhs: np.ndarray, sub_so
         raise ValueError(f"sub_solver must be 'gmres' or 'lu', got {sub_solver!r}.")
     n = ar.shape[0]
     if sub_solver == "gmres":
-        import bem.operators as ops
         from bem.matrix_free import block_gmres
 
         if ai is not None:
@@ -576,8 +654,7 @@ def _solve_folded(ar: np.ndarray, ai: np.ndarray | None, rhs: np.ndarray, sub_so
                                                 restart=60, max_products=300, verify=False)
             x = y[:n] + 1j * y[n:]
         else:
-            product = getattr(ops, "matmat6", None) or (lambda a, v: a @ v)
-            x, products, residual = block_gmres(lambda v: product(ar, v), np.ascontiguousarray(rhs),
+            x, products, residual = block_gmres(lambda v: _real_product(ar, v), np.ascontiguousarray(rhs),
                                                 rtol=SUB_RTOL, restart=60, max_products=300, verify=False)
         if residual <= 10.0 * SUB_RTOL:
             return x, products
@@ -585,6 +662,19 @@ def _solve_folded(ar: np.ndarray, ai: np.ndarray | None, rhs: np.ndarray, sub_so
     matrix = ar if ai is None else ar + 1j * ai
     lu = scipy.linalg.lu_factor(matrix, check_finite=False)
     return scipy.linalg.lu_solve(lu, rhs, check_finite=False), 0
+
+
+def _permuted_geometry(geometry: PanelGeometry, order: np.ndarray) -> PanelGeometry:
+    """The geometry of the panels ``order`` (a permutation): every per-panel array reindexed.
+
+    Equal, bit for bit, to ``PanelGeometry.from_mesh(vertices, faces[order])`` (each
+    field is computed panel by panel), without validating and recomputing the mesh again.
+    """
+    values = {}
+    for f in fields(PanelGeometry):
+        a = getattr(geometry, f.name)
+        values[f.name] = np.ascontiguousarray(a[:, order] if f.name == "table" else a[order])
+    return PanelGeometry(**values)
 
 
 def _row_assembler(geometry: PanelGeometry, neumann: np.ndarray, rule: QuadratureRule):
@@ -628,6 +718,20 @@ def _row_assembler(geometry: PanelGeometry, neumann: np.ndarray, rule: Quadratur
     return rows_public
 
 
+#: Wall-clock seconds of the stages of the last :func:`solve_potentials_symmetric` call (a profile, not API):
+#: "geometry", "plan" (symmetry_reduction), "order", "reordered_geometry", "setup", "assembly" (row
+#: kernel and fold; "fold" the fold alone), "solve" (the folded problems), "expand".
+PROFILE: dict = {}
+_stage_clock = [0.0]
+
+
+def _stage(name: str | None) -> None:
+    t = time.perf_counter()
+    if name is not None:
+        PROFILE[name] = t - _stage_clock[0]
+    _stage_clock[0] = t
+
+
 def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: SymmetryGroup | None = None,
                                progress: bool = False, rule: QuadratureRule = DEFAULT_RULE,
                                rtol: float = INVARIANCE_RTOL,
@@ -655,14 +759,18 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     summed over the problems (0 with LU) and ``residual = NaN`` (each problem
     is solved to ``SUB_RTOL``).
     """
+    _stage(None)
+    PROFILE.clear()
     p = _check_point(point)
     geometry = PanelGeometry.from_mesh(vertices, faces)
     t0 = time.perf_counter()
+    _stage('geometry')
     red = reduction if reduction is not None else symmetry_reduction(geometry, group, vertices, faces, rtol)
     if red.perms.shape[1] != geometry.n_panels:
         raise ValueError(f"The `reduction` was planned for {red.perms.shape[1]} panels, the mesh has "
                          f"{geometry.n_panels}; plan it with symmetry_reduction on this mesh.")
     center = red.group.center
+    _stage('plan')
     # representatives with a free orbit first (the fast path of _fold_rows); local copies in that order
     rep_perm = np.argsort(red.stabiliser_size > 1, kind="stable")
     reps = red.representatives[rep_perm]
@@ -691,8 +799,10 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     order = np.concatenate(parts)
     where = np.empty_like(order)
     where[order] = np.arange(order.size)
-    reordered = PanelGeometry.from_mesh(vertices, np.asarray(faces)[order])
+    _stage('order')
+    reordered = _permuted_geometry(geometry, order)
     q_center = neumann_data(reordered.centroids, reordered.normals, center)
+    _stage('reordered_geometry')
     rows_kernel = _row_assembler(reordered, q_center, rule)
     # column layout of each character's problem: allowed representatives, in order
     col_index = [np.flatnonzero(a) for a in allowed]
@@ -722,11 +832,15 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
                       total=math.ceil(n_rep / _BLOCK_ROWS))
     # imaginary parts at the same offsets as the real parts (allocated only if a character is complex)
     out_i_view = _zeros(folded_r.size if complex_chi.any() else 1)
+    _stage('setup')
     for r0 in starts:
         r1 = min(r0 + _BLOCK_ROWS, n_rep)
         rows_kernel(r0, block[: r1 - r0], rhs_rep[r0:r1])
+        t_fold = time.perf_counter()
         _fold_rows(block[: r1 - r0], gather, inv_stab, chi_r, chi_i, np.ascontiguousarray(col_dest[:, r0:r1]),
                    col_dest, offset, sizes, complex_chi, folded_r, out_i_view, n_free, seg_start)
+        PROFILE["fold"] = PROFILE.get("fold", 0.0) + time.perf_counter() - t_fold
+    _stage('assembly')
     del block
 
     def check_finite(name, arrays):
@@ -759,6 +873,7 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
         phi_rep[cols] += 2.0 * f.real if red.conjugate_pair[c] else f.real
     del folded_r, out_i_view
     # expand to every panel: phi[perm_g(r)] = Ad_g phi[r]
+    _stage('solve')
     phi_c = np.empty((geometry.n_panels, 6))
     for e in range(red.group.order):
         phi_c[orbits[:, e]] = phi_rep @ red.actions[e].T
@@ -766,6 +881,7 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     shift = np.cross(np.eye(3), center - p).T  # shift[b, a] = (e_a x (C - O))_b
     phi = phi_c.copy()
     phi[:, :3] += phi_c[:, 3:] @ shift
+    _stage('expand')
     t2 = time.perf_counter()
     if not np.all(np.isfinite(phi)):
         raise ValueError("The potentials hold NaN/inf: a reduced BEM system is singular. This could be due to "
