@@ -266,15 +266,27 @@ def panel_permutations(geometry: PanelGeometry, group: SymmetryGroup, rtol: floa
     n = g.n_panels
     tol = rtol * g.size
     c0 = group.center
-    tree = cKDTree(g.centroids)
+    tree = None
     corners = g.tri.reshape(n, 3, 3)
     perms = np.empty((group.order, n), dtype=np.int64)
+    done: list[int] = []  # elements whose panel map is known (not the identity)
     for e, Q in enumerate(group.elements):
         if np.array_equal(Q, np.eye(3)):  # the identity maps every panel onto itself
             perms[e] = np.arange(n)
             continue
         mapped = c0 + (g.centroids - c0) @ Q.T
-        dist, idx = tree.query(mapped)
+        # Q = Q_a Q_b for two elements already mapped: the candidate map is perm_a o perm_b (then checked
+        # like a nearest-centroid one; the KD-tree query only where no product is known or it fails)
+        idx = next((perms[a][perms[b]] for a in done for b in done
+                    if np.abs(group.elements[a] @ group.elements[b] - Q).max() < _EXACT), None)
+        if idx is not None:
+            dist = np.sqrt(((mapped - g.centroids[idx]) ** 2).sum(axis=1))
+            if dist.max() > tol:
+                idx = None
+        if idx is None:
+            if tree is None:
+                tree = cKDTree(g.centroids)
+            dist, idx = tree.query(mapped)
         problem = None
         worst = int(np.argmax(dist))
         if dist[worst] > tol:
@@ -301,6 +313,7 @@ def panel_permutations(geometry: PanelGeometry, group: SymmetryGroup, rtol: floa
             perms[e] = -1
         else:
             perms[e] = idx
+            done.append(e)
     return perms
 
 

@@ -149,3 +149,18 @@ def test_complex_product_and_range_basis(rng):
         u, v = _range_basis(proj)
         assert u.shape[1] == 2  # m = 0: (p, u); m = 1: one transverse rotation and one translation
         np.testing.assert_allclose(u @ v, proj.T, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind, spec", [("ellipsoid", "xy,xz,yz"), ("screw4", "c4:x"), ("screw3", "c3:x")])
+def test_panel_permutations_match_nearest_centroids(kind, spec):
+    """Maps composed from earlier elements (perm_a o perm_b) equal the nearest-centroid maps of every element."""
+    h = gen.ellipsoid(axes=(3.0, 1.0, 0.5), panels=600) if kind == "ellipsoid" else gen.screw_shell(k=int(kind[5:]),
+                                                                                                      panels=600)
+    geometry = PanelGeometry.from_mesh(h.vertices, h.faces)
+    group = declared_symmetry(spec)
+    perms = panel_permutations(geometry, group)
+    c, c0 = geometry.centroids, group.center
+    for e, Q in enumerate(group.elements):
+        mapped = c0 + (c - c0) @ Q.T
+        nearest = np.argmin(((mapped[:, None, :] - c[None, :, :]) ** 2).sum(axis=2), axis=1)
+        np.testing.assert_array_equal(perms[e], nearest)
