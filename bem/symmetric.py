@@ -664,11 +664,14 @@ def _zeros(count: int) -> np.ndarray:
     Same as ``np.zeros(count)`` except for large arrays: numpy asks for
     transparent huge pages, whose first touch was measured to stall for
     seconds on these virtual machines (see ``bem.operators._allocate_matrix``);
-    anonymous mmap pages are zero-filled by the kernel.
+    anonymous mmap pages are zero-filled by the kernel. Measured for the 50 MB of
+    the C2v folded matrices at 5k panels (fresh processes, best of 3): huge pages
+    0.09-0.18 s per solve (the fold stalling 20-110 ms on the first touch), 4 KiB
+    pages 0.11-0.12 s; hence from 4 MiB on, not only above 64 MiB.
     """
     import mmap
 
-    if count * 8 < (64 << 20):
+    if count * 8 < (4 << 20):  # numpy asks for huge pages from 4 MiB
         return np.zeros(max(count, 1))
     try:
         buffer = mmap.mmap(-1, count * 8, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
@@ -882,7 +885,9 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     chi_i = np.ascontiguousarray(red.characters.imag)
     col_dest = np.ascontiguousarray(np.stack(row_pos)) if n_chi else np.zeros((0, n_rep), dtype=np.int64)
     rhs_rep = np.empty((n_rep, 6))
-    block = np.empty((min(_BLOCK_ROWS, n_rep), geometry.n_panels))
+    block_rows = min(_BLOCK_ROWS, n_rep)
+    block = _zeros(block_rows * geometry.n_panels)[: block_rows * geometry.n_panels].reshape(
+        block_rows, geometry.n_panels)  # 4 KiB pages, as the folded matrices
     starts = range(0, n_rep, _BLOCK_ROWS)
     if progress:
         from tqdm.auto import tqdm
