@@ -112,7 +112,7 @@ def _row(label: str, r: dict, ref_time: float | None = None) -> str:
     speed = f"{ref_time / r['time_s']:6.2f}x" if ref_time else "      "
     errs = (f"{r['err_M_pct']:8.4f} {r['err_J_pct']:8.4f}" if "err_M_pct" in r else f"{'':8} {'':8}")
     vs = f"{r['vs_full']:9.1e}" if "vs_full" in r else f"{'':9}"
-    return (f"{label:<34} {r['panels']:>7} {r['time_s']:8.1f} {r['assembly_s']:7.1f} {r['solve_s']:7.1f} "
+    return (f"{label:<34} {r['panels']:>7} {r['time_s']:8.3f} {r['assembly_s']:7.3f} {r['solve_s']:7.3f} "
             f"{r['iterations']:>5} {r['peak_bytes'] / 1e9:7.2f} {speed} {errs} {vs}")
 
 
