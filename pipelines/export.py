@@ -248,7 +248,8 @@ def results_table(rows: list[StoredResult], meta: dict | None = None, store_name
             body.append([r.variant_id, r.status, "" if r.panels is None else str(r.panels)] + [""] * 10)
             continue
         t = r.tensor
-        point = "(" + ", ".join(f"{x:.4g}" for x in r.point) + ")"
+        scale = max(1.0, float(np.abs(r.point).max()))  # round-off of a centroid on a symmetry plane shows as 0
+        point = "(" + ", ".join(f"{0.0 if abs(x) < 1e-12 * scale else x:.4g}" for x in r.point) + ")"
         body.append([r.variant_id, r.status, str(r.panels), f"{r.rho:g}", point]
                     + [f"{t[k, k]:.6g}" for k in (3, 4, 5, 0, 1, 2)]
                     + [f"{np.abs(t[:3, 3:]).max():.3g}", f"{r.asymmetry:.2g}"])
