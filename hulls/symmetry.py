@@ -123,30 +123,30 @@ def _canonical(D: np.ndarray) -> np.ndarray:
 
 
 def _unique_directions(D: np.ndarray, angle: float = 1e-6) -> np.ndarray:
-    """Remove directions that repeat another one (either sign) within ``angle`` rad."""
+    """Remove directions that repeat another one (either sign) within ``angle`` rad; the first of each kept."""
     if len(D) == 0:
         return D.reshape(0, 3)
     D = _canonical(D)
-    tree = cKDTree(D)
-    keep = np.ones(len(D), dtype=bool)
-    for i in range(len(D)):
-        if not keep[i]:
-            continue
-        for j in tree.query_ball_point(D[i], angle) + tree.query_ball_point(-D[i], angle):
-            if j != i:
-                keep[j] = False
-    return D[keep]
+    n = len(D)
+    pairs = cKDTree(np.concatenate([D, -D])).query_pairs(angle, output_type="ndarray") % n
+    graph = scipy.sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    _, first = np.unique(labels, return_index=True)
+    return D[np.sort(first)]
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     return so3_exp(axis * angle)
 
 
-def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Rotations (q, 3, 3) by several angles (rad) about one unit axis (Rodrigues)."""
-    W = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
-    return np.eye(3) + s * W + (1.0 - c) * (W @ W)
+def _rotations_about_many(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rotations (a, q, 3, 3) by each of q angles (rad) about each of a unit axes (Rodrigues)."""
+    W = np.zeros((len(axes), 3, 3))
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
+    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = axes[:, 2], -axes[:, 1], axes[:, 0]
+    WW = W @ W
+    s, c = np.sin(angles)[None, :, None, None], np.cos(angles)[None, :, None, None]
+    return np.eye(3) + s * W[:, None] + (1.0 - c) * WW[:, None]
 
 
 def _reflection(normal: np.ndarray) -> np.ndarray:
@@ -175,9 +175,9 @@ class _Matcher:
         return bool(np.all(np.isfinite(d)))
 
     def quick_many(self, Qs: np.ndarray) -> np.ndarray:
-        """`quick` for a stack (q, 3, 3) of maps at once (4 points first, then the subset); boolean (q,)."""
+        """`quick` for a stack (q, 3, 3) of maps at once (1 point, then 4, then the subset); boolean (q,)."""
         ok = np.ones(len(Qs), dtype=bool)
-        for pts in (self.subset[:4], self.subset):
+        for pts in (self.subset[:1], self.subset[:4], self.subset):
             idx = np.flatnonzero(ok)
             if len(idx) == 0:
                 break
@@ -325,10 +325,20 @@ def detect_symmetry(vertices, faces, center=None, rtol: float = 1e-6, atol: floa
     rotoreflections: list[np.ndarray] = []
     axial_axes: list[np.ndarray] = []
     ks = np.arange(2, max_order + 1)
-    for a in axes:
-        turns = _rotations(a, 2 * np.pi / ks)
-        orders = [int(k) for k in ks[m.quick_many(turns)]]
-        is_unique = unique_axis is not None and np.linalg.norm(np.cross(a, unique_axis)) < ang
+    # The quick test of every (axis, order) pair at once, in chunks: an isotropic S (a sphere) makes every
+    # vertex, edge and face direction a candidate, thousands of axes, and a Python loop over them was slow.
+    passes = np.zeros((len(axes), len(ks)), dtype=bool)
+    for lo in range(0, len(axes), 2048):
+        turns = _rotations_about_many(axes[lo:lo + 2048], 2 * np.pi / ks)
+        passes[lo:lo + 2048] = m.quick_many(turns.reshape(-1, 3, 3)).reshape(-1, len(ks))
+    if unique_axis is not None:
+        is_unique_all = np.linalg.norm(np.cross(axes, unique_axis), axis=1) < ang
+    else:
+        is_unique_all = np.zeros(len(axes), dtype=bool)
+    for a, quick_orders, is_unique in zip(axes, passes, is_unique_all):
+        if not (quick_orders.any() or is_unique):
+            continue
+        orders = [int(k) for k in ks[quick_orders]]
         if is_unique:
             # Orders above max_order: the largest divisor of the ring-size gcd that passes.
             for k in _divisors_descending(_ring_gcd(P, a, tol)):
@@ -362,7 +372,7 @@ def detect_symmetry(vertices, faces, center=None, rtol: float = 1e-6, atol: floa
     Sn = normals @ S
     along = np.einsum("ij,ij->i", Sn, normals)
     normals = _unique_directions(normals[np.linalg.norm(Sn - along[:, None] * normals, axis=1) <= s_tol], ang)
-    reflections = np.array([_reflection(n) for n in normals]).reshape(-1, 3, 3)
+    reflections = np.eye(3) - 2.0 * np.einsum("ni,nj->nij", normals, normals)
     maybe = m.quick_many(reflections) if len(normals) else np.zeros(0, dtype=bool)
     mirrors = [n for n, Q in zip(normals[maybe], reflections[maybe]) if m.maps(Q)]
 
