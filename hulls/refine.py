@@ -1,0 +1,216 @@
+"""Nested refinement of a closed triangle mesh onto the smooth surface it samples.
+
+A tessellated hull (a CAD export, a generator's mesh) has its vertices on the
+body's surface and flat facets between them. :func:`refine_smooth` splits
+every triangle into four and puts each new edge-midpoint vertex on a smooth
+surface reconstructed from the mesh alone, so the refined mesh is a *nested*
+refinement of the same body: the vertices stay on the surface, the facets
+halve in size. That pair is what Richardson extrapolation of a panel method
+needs (:mod:`bem.extrapolation`), with no access to the body's equation.
+
+The reconstruction, per edge (a, b) with unit surface normals n_a, n_b at its
+ends: the curve through a and b perpendicular to n_a and n_b (a quadratic
+Hermite arc) passes its middle at
+
+    m = (a + b) / 2 + w d,   w = -(b - a) . (n_a - n_b) / 8,   d = (n_a + n_b) / |n_a + n_b|,
+
+which for an arc of radius R and chord L is the sagitta L^2 / (8 R) up to
+O(L^4 / R^3). The vertex normals are Max's (1999) weighted sum of the facet
+normals around a vertex, ``sum (e1 x e2) / (|e1|^2 |e2|^2)`` over the
+corner's two edges e1, e2, exact for any triangulation inscribed in a sphere
+and second-order accurate on a smooth surface.
+
+Sharp edges stay sharp. An edge whose two facets meet at more than
+``crease_angle_deg`` (default 30 degrees) is a crease: its midpoint is not
+moved, and the normals at its end vertices are averaged separately on each
+side (per face corner, over the facets reachable around the vertex without
+crossing a crease), so a flat face next to a rim stays flat. A cube refines to
+the same cube; a faceted body meshed too coarsely for its curvature is
+treated as having edges wherever its facets turn by more than the angle.
+
+Depends on: numpy, scipy.sparse, hulls.mesh.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse
+import scipy.sparse.csgraph
+
+from .mesh import Hull, MeshError, validate_hull
+
+__all__ = ["DEFAULT_CREASE_ANGLE_DEG", "corner_normals", "refine_smooth", "subdivide"]
+
+#: Facets meeting at a larger angle (degrees) are taken as a sharp edge of the body.
+DEFAULT_CREASE_ANGLE_DEG = 45.0
+#: A midpoint never moves further than this fraction of its edge's length (a quarter
+#: circle's sagitta is 0.21 of its chord): a guard against folding on a mesh far too
+#: coarse for its curvature.
+MAX_OFFSET_FRACTION = 0.25
+
+
+def subdivide(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Midpoint subdivision: every triangle into four, orientation kept.
+
+    Returns the old vertices followed by one midpoint per edge, the (4 m, 3)
+    faces, the (n_edges, 2) sorted end vertices of each new vertex's edge, and
+    ``slot_edge`` (m, 3): the edge index of face f's edge k -> k + 1.
+    """
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    unique, inverse = np.unique(edges, axis=0, return_inverse=True)
+    inverse = inverse.reshape(3, -1)
+    m01, m12, m20 = len(vertices) + inverse
+    a, b, c = faces.T
+    new_faces = np.concatenate([
+        np.stack([a, m01, m20], axis=1),
+        np.stack([m01, b, m12], axis=1),
+        np.stack([m20, m12, c], axis=1),
+        np.stack([m01, m12, m20], axis=1),
+    ])
+    midpoints = 0.5 * (vertices[unique[:, 0]] + vertices[unique[:, 1]])
+    return np.vstack([vertices, midpoints]), new_faces.astype(np.int64), unique, np.ascontiguousarray(inverse.T)
+
+
+def _check_crease_angle(crease_angle_deg) -> float:
+    try:
+        angle = float(crease_angle_deg)
+    except (TypeError, ValueError):
+        raise MeshError(f"crease_angle_deg must be an angle in degrees, got {crease_angle_deg!r}.") from None
+    if not 0.0 < angle < 180.0:
+        raise MeshError(
+            f"crease_angle_deg must lie strictly between 0 and 180 degrees (facets turning by more are a "
+            f"sharp edge; 30 is a good default), got {crease_angle_deg!r}."
+        )
+    return angle
+
+
+def _edge_pairs(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each directed face edge (f, k): k -> k+1, the (face, slot) of the same edge in the other face.
+
+    Returns ``other_face`` and ``other_slot``, both (m, 3). Needs a closed, consistently
+    oriented manifold (every edge in exactly two faces, once in each direction).
+    """
+    m = len(faces)
+    start = faces.reshape(-1)
+    end = np.roll(faces, -1, axis=1).reshape(-1)
+    n = int(faces.max()) + 1
+    key = start * n + end
+    reverse = end * n + start
+    order = np.argsort(key)
+    pos = np.searchsorted(key[order], reverse)
+    if np.any(pos >= len(key)) or np.any(key[order[np.minimum(pos, len(key) - 1)]] != reverse):
+        raise MeshError("refine_smooth needs a closed, consistently oriented mesh; validate it first "
+                        "(hulls.validate_hull).")
+    twin = order[pos]
+    return (twin // 3).reshape(m, 3), (twin % 3).reshape(m, 3)
+
+
+def corner_normals(vertices, faces, crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG) -> np.ndarray:
+    """Unit surface normals at every face corner, (m, 3 corners, 3), out of the body.
+
+    Max's (1999) weights, summed per smoothing group: the corners around a
+    vertex that are connected through edges which are not creases (facets
+    turning by less than ``crease_angle_deg``). On a smooth mesh every corner
+    of a vertex gets the same normal.
+    """
+    return _corner_normals(vertices, faces, _check_crease_angle(crease_angle_deg))[0]
+
+
+def _corner_normals(vertices, faces, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`corner_normals` and, per corner, whether it is a sharp point (m, 3) bool.
+
+    A corner is sharp where its facet's normal is more than ``angle`` (degrees) from the
+    corner normal: the tip of a cone, where the facets around a vertex turn gradually (no
+    crease between neighbours) but the vertex has no tangent plane.
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces, dtype=np.int64)
+    tri = V[F]  # (m, 3, 3)
+    e1 = np.roll(tri, -1, axis=1) - tri  # corner k: to vertex k+1
+    e2 = np.roll(tri, 1, axis=1) - tri  # corner k: to vertex k-1
+    weight = np.cross(e1, e2) / (np.einsum("fki,fki->fk", e1, e1) * np.einsum("fki,fki->fk", e2, e2))[..., None]
+    face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    face_n /= np.linalg.norm(face_n, axis=1)[:, None]
+
+    other_face, other_slot = _edge_pairs(F)
+    m = len(F)
+    f_idx = np.repeat(np.arange(m), 3).reshape(m, 3)
+    k_idx = np.tile(np.arange(3), (m, 1))
+    smooth = np.einsum("fi,fki->fk", face_n, face_n[other_face]) > np.cos(np.radians(angle))
+    # Edge (f, k): k -> k+1 is edge (g, l): l -> l+1 reversed, so vertex k of f is vertex l+1 of g,
+    # and vertex k+1 of f is vertex l of g. Join those corners where the edge is smooth.
+    g, l, f, k = other_face[smooth], other_slot[smooth], f_idx[smooth], k_idx[smooth]
+    rows = np.concatenate([3 * f + k, 3 * f + (k + 1) % 3])
+    cols = np.concatenate([3 * g + (l + 1) % 3, 3 * g + l])
+    graph = scipy.sparse.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(3 * m, 3 * m))
+    _, group = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    total = np.zeros((group.max() + 1, 3))
+    np.add.at(total, group, weight.reshape(-1, 3))
+    normals = total[group]
+    length = np.linalg.norm(normals, axis=1)
+    # A group whose weights cancel (a needle tip): fall back to the facet normal.
+    fallback = face_n[np.repeat(np.arange(m), 3)]
+    normals = np.where((length > 0.0)[:, None], normals / np.where(length > 0.0, length, 1.0)[:, None], fallback)
+    normals = normals.reshape(m, 3, 3)
+    sharp = np.einsum("fki,fi->fk", normals, face_n) < np.cos(np.radians(angle))
+    return normals, sharp
+
+
+def refine_smooth(hull: Hull, levels: int = 1, crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG) -> Hull:
+    """``hull`` with every panel split in four, new vertices on the reconstructed smooth surface.
+
+    Parameters
+    ----------
+    hull : a closed, outward :class:`hulls.Hull` (vertices in m) whose vertices lie on the
+        body's surface.
+    levels : how many times to split (4^levels times the panels).
+    crease_angle_deg : facets meeting at more than this angle (degrees) are a sharp edge of the
+        body, left sharp.
+
+    Returns
+    -------
+    A validated Hull named ``<name>_smooth<levels>``. It keeps every vertex of ``hull`` and
+    every symmetry of it that maps vertices to vertices (the construction commutes with rigid
+    maps and reflections). The reconstruction needs panels small against the radii of
+    curvature; where the facets turn by more than the crease angle the body is taken as
+    edged there.
+    """
+    if not isinstance(hull, Hull):
+        raise MeshError(f"refine_smooth expects a hulls.Hull (load_hull or a generator), got {type(hull).__name__}.")
+    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 0:
+        raise MeshError(f"refine_smooth: 'levels' must be a non-negative integer, got {levels!r}.")
+    _check_crease_angle(crease_angle_deg)
+    vertices = np.array(hull.vertices, dtype=np.float64)
+    faces = np.array(hull.faces, dtype=np.int64)
+    for _ in range(int(levels)):
+        normals, sharp = _corner_normals(vertices, faces, float(crease_angle_deg))
+        n_old = len(vertices)
+        new_vertices, new_faces, ends, slot_edge = subdivide(vertices, faces)
+        # Each edge is seen from two faces; across a smooth edge both give the same normals.
+        # Take the ends' corner normals from the first face that holds the edge.
+        flat = slot_edge.reshape(-1)
+        _, first = np.unique(flat, return_index=True)
+        f, k = first // 3, first % 3
+        a, b = vertices[faces[f, k]], vertices[faces[f, (k + 1) % 3]]
+        na, nb = normals[f, k], normals[f, (k + 1) % 3]
+        other_face, _ = _edge_pairs(faces)
+        face_n = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+        face_n /= np.linalg.norm(face_n, axis=1)[:, None]
+        crease = np.einsum("ei,ei->e", face_n[f], face_n[other_face[f, k]]) <= np.cos(np.radians(crease_angle_deg))
+        chord = b - a
+        offset = -np.einsum("ei,ei->e", chord, na - nb) / 8.0
+        direction = na + nb
+        size = np.linalg.norm(direction, axis=1)
+        # A sharp edge, or an edge from a sharp point (a cone's generator), stays straight.
+        ok = ~crease & ~sharp[f, k] & ~sharp[f, (k + 1) % 3] & (size > 1e-3)
+        direction = direction / np.where(size > 0.0, size, 1.0)[:, None]
+        limit = MAX_OFFSET_FRACTION * np.linalg.norm(chord, axis=1)
+        offset = np.where(ok, np.clip(offset, -limit, limit), 0.0)
+        new_vertices[n_old:] += offset[:, None] * direction
+        vertices, faces = new_vertices, new_faces
+    name = hull.name if levels == 0 else f"{hull.name}_smooth{int(levels)}"
+    refined = validate_hull(vertices, faces, name=name)
+    if refined.n_panels != hull.n_panels * 4 ** int(levels) or refined.volume <= 0.0:
+        raise MeshError(f"refine_smooth: refining {hull.name!r} folded panels (the mesh is too coarse for its "
+                        "curvature); refine it with more panels first or lower crease_angle_deg.")
+    return refined
