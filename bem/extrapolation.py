@@ -13,8 +13,8 @@ the same generator then eliminate the leading term:
 with the actual panel counts N_f, N_c of the two meshes (the generators only
 hit the requested count to within a few percent). The model, and so the
 extrapolation, needs the *same* family of meshes at two resolutions: a
-generator called twice, never a fixed user mesh (there is no coarser version
-of it to solve).
+generator called twice, or a mesh and its nested refinement (below, for a
+fixed mesh, which has no coarser version to solve).
 
 Two ways to get the pair: ``make_hull`` called at N and N / ratio (two
 independent meshes), or, better, ``refine``: the fine mesh is a nested
@@ -50,7 +50,29 @@ result and bounds that of the extrapolated one (on every term of the first
 four rows, nested); on the two oblate rows it does not, which is the sign of
 the pre-asymptotic regime.
 
-Depends on: numpy, hulls (Hull), kirchhoff (SpatialInertia), bem.solver.
+A mesh file (a CAD export) has no generator, but its vertices lie on the
+body's surface: :func:`extrapolated_added_mass_of_mesh` takes the mesh as the
+coarse one and :func:`hulls.refine.refine_smooth` (every panel split in four,
+the new vertices on a smooth surface reconstructed from vertex normals,
+creases kept sharp) as its nested fine one, so no body equation is needed.
+The fine solve has 4 N panels, which costs 4-16 times the solve of the mesh
+itself. Measured on the generator meshes used as if they were files (worst
+diagonal term against Lamb):
+
+=====================  =======  ==========  =============================
+body                   panels   raw         extrapolated, smooth refinement
+=====================  =======  ==========  =============================
+sphere                 5000     -0.134 %    < 0.001 %
+sphere                 14008    -0.046 %    < 0.001 %
+ellipsoid (3, 1, 0.5)  5008     -0.961 %    -0.091 % (J2)
+ellipsoid (3, 1, 0.5)  14000    -0.348 %    -0.010 % (J2)
+=====================  =======  ==========  =============================
+
+(the exact projection of `refine_ellipsoid` gives -0.005 % at 5008: the
+reconstructed midpoints there are off by up to 5 mm at the (3, 1, 0.5) tips,
+whose radius of curvature, 0.083 m, is about one panel).
+
+Depends on: numpy, hulls (Hull, refine), kirchhoff (SpatialInertia), bem.solver.
 """
 
 from __future__ import annotations
@@ -60,12 +82,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hulls.mesh import Hull
+from hulls.mesh import Hull, MeshError
+from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, refine_smooth
 from kirchhoff.inertia import SpatialInertia
 
 from bem.solver import AddedMassResult, added_mass
 
-__all__ = ["ExtrapolatedResult", "ExtrapolationError", "extrapolated_added_mass", "richardson"]
+__all__ = ["ExtrapolatedResult", "ExtrapolationError", "extrapolated_added_mass",
+           "extrapolated_added_mass_of_mesh", "richardson"]
 
 #: Smallest coarse panel count: below it the 1/N regime has not started (the
 #: generators also round the ring counts more coarsely).
@@ -94,6 +118,9 @@ class ExtrapolatedResult:
         size of the 1/N correction, an estimate of the error of the fine result.
     panels_fine, panels_coarse : the actual panel counts N_f, N_c.
     nested : True if the fine mesh is ``refine(coarse mesh)``, False for two independent meshes.
+    fine_hull, coarse_hull : the two meshes that were solved (write the fine result's
+        solution with ``fine.solution_arrays(fine_hull)``).
+    refinement : how the fine mesh was made, in words (for reports).
     """
 
     tensor: SpatialInertia
@@ -103,6 +130,9 @@ class ExtrapolatedResult:
     panels_fine: int
     panels_coarse: int
     nested: bool = False
+    fine_hull: Hull | None = field(default=None, repr=False)
+    coarse_hull: Hull | None = field(default=None, repr=False)
+    refinement: str = ""
 
     @property
     def matrix(self) -> np.ndarray:
@@ -160,8 +190,8 @@ def extrapolated_added_mass(
     ----------
     make_hull : called as ``make_hull(n)`` with a panel count, returns a closed outward
         :class:`hulls.Hull` of about ``n`` panels, the same body at every n, e.g.
-        ``lambda n: hulls.ellipsoid((3, 1, 0.5), n)``. A fixed user mesh cannot be
-        extrapolated (it has no coarser sibling): use :func:`bem.added_mass` on it.
+        ``lambda n: hulls.ellipsoid((3, 1, 0.5), n)``. For a fixed mesh (a file) use
+        :func:`extrapolated_added_mass_of_mesh`.
     panels : requested panel count of the fine mesh (the coarse one gets ``panels / ratio``).
     ratio : fine / coarse panel-count ratio, > 1 (default 4: h halves). The coarse solve costs
         about ``1 / ratio^2`` of the fine one with a dense solver.
@@ -183,7 +213,7 @@ def extrapolated_added_mass(
     if not callable(make_hull):
         raise ExtrapolationError(
             f"make_hull must be a callable n -> Hull (e.g. lambda n: hulls.sphere(1.0, n)), got {make_hull!r}; "
-            "a fixed mesh cannot be extrapolated, use bem.added_mass on it."
+            "for a fixed mesh use extrapolated_added_mass_of_mesh(hull)."
         )
     if isinstance(panels, bool) or not isinstance(panels, (int, np.integer)):
         raise ExtrapolationError(f"panels must be an integer panel count, got {panels!r}.")
@@ -214,17 +244,65 @@ def extrapolated_added_mass(
         fine_hull = checked(make_hull(int(panels)), f"make_hull({int(panels)})")
     else:
         fine_hull = checked(refine(coarse_hull), "refine(coarse hull)")
-    hulls_ = [fine_hull, coarse_hull]
-    n_f, n_c = hulls_[0].n_panels, hulls_[1].n_panels
+    n_f, n_c = fine_hull.n_panels, coarse_hull.n_panels
     if n_f < MIN_ACTUAL_RATIO * n_c:
         raise ExtrapolationError(
             f"the fine and coarse meshes have {n_f} and {n_c} panels (requests {int(panels)} and {coarse_request}): "
             f"their ratio is below {MIN_ACTUAL_RATIO:g}, too close to extrapolate. make_hull must honour "
-            "its panel count (a fixed mesh cannot be extrapolated), refine must add panels, and ratio "
+            "its panel count (for a fixed mesh use extrapolated_added_mass_of_mesh), refine must add panels, and ratio "
             "must be at least 2."
         )
-    fine = added_mass(hulls_[0], **kwargs)
-    coarse = added_mass(hulls_[1], **kwargs)
+    refinement = "the fine mesh a nested refinement of the coarse" if refine is not None else "two independent meshes"
+    return _extrapolate_pair(fine_hull, coarse_hull, refine is not None, refinement, kwargs)
+
+
+def extrapolated_added_mass_of_mesh(hull: Hull, crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG,
+                                    **added_mass_kwargs) -> ExtrapolatedResult:
+    """Added-mass tensor of a fixed mesh, extrapolated to infinitely many panels.
+
+    The mesh is the coarse one; the fine one is its nested refinement onto the smooth
+    surface its vertices sample (:func:`hulls.refine.refine_smooth`, 4x the panels, facets
+    turning by more than ``crease_angle_deg`` degrees kept as sharp edges). For a body with
+    sharp edges the extrapolation removes the 1/N error of the smooth parts; the error at an
+    edge converges more slowly and is only reduced.
+
+    Parameters
+    ----------
+    hull : a closed outward :class:`hulls.Hull` (``hulls.load_hull(path)``) of at least
+        ``MIN_COARSE_PANELS`` panels, vertices on the body's surface, m.
+    crease_angle_deg : the sharp-edge threshold, degrees (default 45).
+    **added_mass_kwargs : as in :func:`extrapolated_added_mass`.
+
+    Returns
+    -------
+    ExtrapolatedResult (``nested`` True, ``fine_hull`` the refined mesh). The fine solve has
+    4 N panels: about 4-16 times the cost of :func:`bem.added_mass` on ``hull``.
+    """
+    if not isinstance(hull, Hull):
+        raise ExtrapolationError(
+            f"expected a hulls.Hull (hulls.load_hull(path) or a generator), got {type(hull).__name__}."
+        )
+    if hull.n_panels < MIN_COARSE_PANELS:
+        raise ExtrapolationError(
+            f"the mesh has {hull.n_panels} panels; at least {MIN_COARSE_PANELS} are needed for the 1/N error "
+            "model of the extrapolation. Use a finer mesh, or drop the extrapolation."
+        )
+    try:
+        fine_hull = refine_smooth(hull, crease_angle_deg=crease_angle_deg)
+    except MeshError as exc:
+        raise ExtrapolationError(str(exc)) from exc
+    kwargs = {"symmetry": "auto", **added_mass_kwargs}
+    return _extrapolate_pair(fine_hull, hull, True,
+                             f"the fine mesh the coarse one refined onto its smooth surface "
+                             f"(crease angle {float(crease_angle_deg):g} deg)", kwargs)
+
+
+def _extrapolate_pair(fine_hull: Hull, coarse_hull: Hull, nested: bool, refinement: str,
+                      kwargs: dict) -> ExtrapolatedResult:
+    """Solve both meshes, check they share the reference point, and extrapolate."""
+    n_f, n_c = fine_hull.n_panels, coarse_hull.n_panels
+    fine = added_mass(fine_hull, **kwargs)
+    coarse = added_mass(coarse_hull, **kwargs)
     if not np.allclose(fine.point, coarse.point, rtol=0.0, atol=1e-9 * max(1.0, float(np.abs(fine.point).max()))):
         raise ExtrapolationError(
             f"the fine and coarse reference points differ ({fine.point} and {coarse.point} m): with "
@@ -240,5 +318,8 @@ def extrapolated_added_mass(
         error_estimate=np.abs(fine.tensor.matrix - matrix),
         panels_fine=n_f,
         panels_coarse=n_c,
-        nested=refine is not None,
+        nested=nested,
+        fine_hull=fine_hull,
+        coarse_hull=coarse_hull,
+        refinement=refinement,
     )

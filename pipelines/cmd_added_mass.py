@@ -68,9 +68,14 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                    help="body motion Omega = (omega rad/s, v m/s) drawn in the --rrd recording (default surge at 1 m/s)")
     p.add_argument("--progress", action="store_true", help="show progress bars for assembly and solve")
     p.add_argument("--extrapolate", action="store_true",
-                   help="generated hulls only: solve also a mesh of about --panels / 4 panels and Richardson-"
-                        "extrapolate in 1/N (bem.extrapolation); the table and the JSON 'matrix' are the "
-                        "extrapolated tensor, with both panel counts and the per-term error estimate")
+                   help="Richardson-extrapolate in 1/N (bem.extrapolation): a generated hull is solved also at "
+                        "about --panels / 4 panels; a mesh file also refined to 4x its panels onto the smooth "
+                        "surface its vertices sample (sharp edges kept, see --crease-angle; the fine solve costs "
+                        "4-16x the mesh's). The table and the JSON 'matrix' are the extrapolated tensor, with "
+                        "both panel counts and the per-term error estimate")
+    p.add_argument("--crease-angle", type=float, default=None, metavar="DEG",
+                   help="with --extrapolate on a mesh file: facets meeting at more than DEG degrees are a sharp "
+                        "edge of the body, left sharp by the refinement (default 45)")
     p.set_defaults(func=run)
     return p
 
@@ -170,18 +175,20 @@ def _extrapolate(args, hull, point, symmetry):
     import hulls
     from bem.extrapolation import extrapolated_added_mass
 
+    # "auto": each mesh is projected on the group detected on it; a declared group (built on the
+    # fine hull's centroid) is used for both
+    group = "auto" if args.symmetry.strip().lower() == "auto" else symmetry
     if args.hull is None:
-        raise ValueError(
-            "--extrapolate needs a generated hull (--hull NAME): it solves the same body at two panel counts, "
-            "and a mesh file has only one. Drop --extrapolate for a mesh file, or mesh the body with --hull."
-        )
+        from bem.extrapolation import extrapolated_added_mass_of_mesh
+        from hulls.refine import DEFAULT_CREASE_ANGLE_DEG
+
+        crease = DEFAULT_CREASE_ANGLE_DEG if args.crease_angle is None else args.crease_angle
+        return extrapolated_added_mass_of_mesh(hull, crease_angle_deg=crease, rho=args.rho, point=point,
+                                               method=args.method, progress=args.progress, symmetry=group)
     params = generator_params(args)
     panels = params.pop("panels", None)
     if panels is None:
         panels = inspect.signature(hulls.GENERATORS[args.hull]).parameters["panels"].default
-    # "auto": each mesh is projected on the group detected on it; a declared group (built on the
-    # fine hull's centroid) is used for both
-    group = "auto" if args.symmetry.strip().lower() == "auto" else symmetry
     return extrapolated_added_mass(lambda n: hulls.generate(args.hull, panels=n, **params), int(panels),
                                    refine=_nested_refinement(args.hull, params),
                                    rho=args.rho, point=point, method=args.method, progress=args.progress,
@@ -235,17 +242,16 @@ def run(args) -> int:
         raise ValueError(f"--rho must be a positive density in kg/m^3 (sea water 1025, fresh water 1000); got {args.rho}.")
     point = parse_point(args.point)
     motion = parse_motion(args.motion)
-    if args.extrapolate and args.mesh is not None:
-        raise ValueError(
-            "--extrapolate needs a generated hull (--hull NAME): it solves the same body at two panel counts, "
-            "and a mesh file has only one. Drop --extrapolate for a mesh file, or mesh the body with --hull."
-        )
+    if args.crease_angle is not None and not (args.extrapolate and args.mesh is not None):
+        raise ValueError("--crease-angle applies to --extrapolate on a mesh file (it steers the refinement of "
+                         "the mesh); drop it, or add --extrapolate.")
     hull = hull_from_args(args)
     symmetry = _symmetry_from_arg(args.symmetry, hull)
     extrapolated = None
     if args.extrapolate:
         extrapolated = _extrapolate(args, hull, point, symmetry)
-        result = extrapolated.fine
+        # the report, the NPZ and the recording describe the fine solve, on its own mesh
+        result, hull = extrapolated.fine, extrapolated.fine_hull
     else:
         result = bem.added_mass(hull, rho=args.rho, point=point, method=args.method, progress=args.progress,
                                 symmetry=symmetry)

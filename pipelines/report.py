@@ -27,7 +27,7 @@ def _extrapolation_lines(extrapolated) -> list[str]:
         "",
         f"Richardson extrapolation in 1/N: fine {extrapolated.panels_fine} panels, coarse "
         f"{extrapolated.panels_coarse} panels, "
-        f"{'the fine mesh a nested refinement of the coarse' if extrapolated.nested else 'two independent meshes'} "
+        f"{extrapolated.refinement} "
         "(A = (N_f A_f - N_c A_c) / (N_f - N_c))",
         f"  {'term':8} {'extrapolated':>14} {'fine':>14} {'error estimate':>15} {'relative':>9}",
     ]
@@ -119,6 +119,7 @@ def added_mass_json(result, hull, extrapolated=None) -> dict:
             "panels_fine": int(extrapolated.panels_fine),
             "panels_coarse": int(extrapolated.panels_coarse),
             "nested": bool(extrapolated.nested),
+            "refinement": extrapolated.refinement,
             "fine_matrix": extrapolated.fine.tensor.matrix.tolist(),
             "coarse_matrix": extrapolated.coarse.tensor.matrix.tolist(),
             "error_estimate": np.asarray(extrapolated.error_estimate).tolist(),

@@ -120,7 +120,7 @@ def test_refine_ellipsoid_is_nested_and_on_the_surface():
 
 def test_misuse_raises_with_the_fix():
     sphere = hulls.sphere(1.0, 400)
-    with pytest.raises(ExtrapolationError, match="fixed mesh cannot be extrapolated"):
+    with pytest.raises(ExtrapolationError, match="for a fixed mesh use extrapolated_added_mass_of_mesh"):
         extrapolated_added_mass(sphere, 2000)
     with pytest.raises(ExtrapolationError, match="ratio must be a number > 1"):
         extrapolated_added_mass(lambda n: hulls.sphere(1.0, n), 2000, ratio=1.0)
@@ -178,10 +178,67 @@ def test_cli_extrapolate_other_generators_use_independent_meshes(capsys):
     assert "two independent meshes" in out
 
 
-def test_cli_extrapolate_refuses_a_mesh_file(tmp_path, capsys):
+def test_cli_extrapolate_a_mesh_file_over_its_smooth_refinement(tmp_path, capsys):
+    import json
+
+    import trimesh
+
+    axes = (2.0, 1.0, 1.0)
+    coarse = hulls.spheroid(2.0, 1.0, 1200)
     path = tmp_path / "hull.stl"
-    path.write_text("solid x\nendsolid x\n")
-    code, _, err = run_cli(["added-mass", path, "--extrapolate", "--json", tmp_path / "o.json"], capsys)
-    assert code == 2
-    assert "--extrapolate needs a generated hull" in err and "--hull" in err
+    trimesh.Trimesh(coarse.vertices, coarse.faces, process=False).export(path)
+    out_json, out_npz = tmp_path / "e.json", tmp_path / "e.npz"
+    code, out, _ = run_cli(["added-mass", path, "--extrapolate", "--json", out_json, "--npz", out_npz], capsys)
+    assert code == 0
+    n_c = coarse.n_panels
+    assert f"Richardson-extrapolated from {4 * n_c} and {n_c} panels" in out
+    assert "refined onto its smooth surface (crease angle 45 deg)" in out
+    data = json.loads(out_json.read_text())
+    assert data["extrapolated"]["nested"] is True and data["panels"] == 4 * n_c
+    exact = np.diag(lamb_ellipsoid(axes, RHO).matrix)
+    extrapolated = np.abs(np.diag(np.array(data["matrix"]))[1:] / exact[1:] - 1)
+    fine = np.abs(np.diag(np.array(data["extrapolated"]["fine_matrix"]))[1:] / exact[1:] - 1)
+    # from the mesh alone: 0.01-0.06 % off Lamb where the fine mesh (4 x 1200 panels) is 0.12-0.37 % off
+    assert extrapolated.max() < 1e-3 and np.all(extrapolated < 0.2 * fine)
+    # the NPZ holds the fine solve on its own (refined) mesh
+    saved = np.load(out_npz)
+    assert saved["faces"].shape == (4 * n_c, 3) and saved["potentials"].shape == (4 * n_c, 6)
+
+
+def test_cli_extrapolate_generated_hull_writes_the_fine_mesh_npz(tmp_path, capsys):
+    # the fine mesh of a generated hull is the refined coarse one, not the --panels mesh
+    out_npz = tmp_path / "s.npz"
+    code, out, err = run_cli(["added-mass", "--hull", "sphere", "--panels", 1000, "--extrapolate", "--npz", out_npz],
+                             capsys)
+    assert code == 0, err
+    saved = np.load(out_npz)
+    assert saved["faces"].shape[0] == saved["potentials"].shape[0]
+
+
+def test_cli_crease_angle_needs_extrapolate_on_a_mesh_file(tmp_path, capsys):
+    code, _, err = run_cli(["added-mass", "--hull", "sphere", "--crease-angle", 30, "--json", tmp_path / "o.json"],
+                           capsys)
+    assert code == 2 and "--crease-angle applies to --extrapolate on a mesh file" in err
     assert not (tmp_path / "o.json").exists()
+
+
+def test_extrapolated_added_mass_of_mesh_on_the_sphere():
+    from bem.extrapolation import extrapolated_added_mass_of_mesh
+
+    sphere = hulls.sphere(1.0, 1280)
+    result = extrapolated_added_mass_of_mesh(sphere, rho=RHO)
+    exact = lamb_ellipsoid((1.0, 1.0, 1.0), RHO).matrix
+    m = np.diag(result.matrix)[3:] / exact[3, 3] - 1
+    raw = np.diag(result.coarse.tensor.matrix)[3:] / exact[3, 3] - 1
+    # Max's vertex normals are exact on a sphere and the Hermite midpoints are off by
+    # L^4 / (128 R^3) only, so the pair is as good as an exactly projected one:
+    # 0.5 % raw at 1280 panels, below 0.002 % extrapolated
+    assert np.abs(raw).max() > 3e-3
+    assert np.abs(m).max() < 2e-5
+    assert result.fine_hull.n_panels == 4 * sphere.n_panels and result.coarse_hull is sphere
+    with pytest.raises(ExtrapolationError, match="at least 200 are needed"):
+        extrapolated_added_mass_of_mesh(hulls.sphere(1.0, 40))
+    with pytest.raises(ExtrapolationError, match="expected a hulls.Hull"):
+        extrapolated_added_mass_of_mesh((sphere.vertices, sphere.faces))
+    with pytest.raises(ExtrapolationError, match="crease_angle_deg must lie strictly between 0 and 180"):
+        extrapolated_added_mass_of_mesh(sphere, crease_angle_deg=200)
