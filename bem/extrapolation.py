@@ -301,6 +301,12 @@ def _extrapolate_pair(fine_hull: Hull, coarse_hull: Hull, nested: bool, refineme
                       kwargs: dict) -> ExtrapolatedResult:
     """Solve both meshes, check they share the reference point, and extrapolate."""
     n_f, n_c = fine_hull.n_panels, coarse_hull.n_panels
+    if nested and isinstance(kwargs.get("symmetry"), str) and kwargs["symmetry"] == "auto":
+        # a nested refinement keeps the coarse mesh's symmetry: detect it once, on the smaller mesh
+        # (added_mass still checks that the fine mesh follows it)
+        from hulls.symmetry import detect_symmetry
+
+        kwargs = {**kwargs, "symmetry": detect_symmetry(coarse_hull.vertices, coarse_hull.faces)}
     fine = added_mass(fine_hull, **kwargs)
     coarse = added_mass(coarse_hull, **kwargs)
     if not np.allclose(fine.point, coarse.point, rtol=0.0, atol=1e-9 * max(1.0, float(np.abs(fine.point).max()))):

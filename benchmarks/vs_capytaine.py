@@ -19,6 +19,23 @@ dense solve, ``bem.solver.solve_potentials``, no symmetry) and "kbem auto"
 picks the solver). Each run is a child process of its own, one after the
 other, so "peak GB" (VmHWM) and the time are its own; the time covers the solve only
 (mesh import and numba/LAPACK warm-up on a small mesh are excluded).
+"kbem extrapolated" is what ``kbem added-mass MESH --extrapolate`` does with
+the same mesh and nothing else: it refines the mesh to 4x its panels onto the
+smooth surface its vertices sample (hulls.refine.refine_smooth, vertex
+normals only, no knowledge of the body), solves both ("auto") and
+Richardson-extrapolates; its time covers the refinement and both solves.
+
+Why the raw errors on the sphere differ (measured, 5000 panels): both codes
+solve the inscribed polyhedron, whose own added mass is 0.193 % below the
+sphere's (found by solving its flat 4x and 16x subdivisions, the same
+polyhedron, 20k and 80k panels). kbem integrates every panel exactly (solid
+angles, Wilton near field, second-order multipoles far off) and lands 0.064 %
+above the polyhedron's value (-0.134 % vs the sphere); Capytaine's one-point
+far-field rule for both operators adds an error of the opposite sign, +0.10 %
+above it, which cancels part of the geometric error (-0.091 % vs the sphere).
+Replacing kbem's far field by the one-point rule beyond 4 panel radii moves it
+to -0.04 %, i.e. the smaller raw error is a cancellation, not accuracy; the
+extrapolated row removes the geometric error itself.
 
     python benchmarks/vs_capytaine.py           # sphere and ellipsoid at ~5k and ~14k panels (~4 min, 11.3 GB peak)
     python benchmarks/vs_capytaine.py --sizes 5000 --bodies sphere --capytaine-method indirect
@@ -73,16 +90,32 @@ def _errors(body: str, diag_seed_order: np.ndarray) -> tuple[float, float]:
     return float(err_m.max() * 100), float(err_j.max() * 100)
 
 
-def _kbem(vertices, faces, auto: bool) -> tuple[np.ndarray, str]:
+def _kbem(vertices, faces, auto: bool, group=None) -> tuple[np.ndarray, str]:
     from bem.method import solve_potentials_auto
     from bem.solver import solve_potentials, tensor_from_potentials
 
     if auto:
-        sol, _ = solve_potentials_auto(vertices, faces)
+        sol, _ = solve_potentials_auto(vertices, faces, group=group)
     else:
         sol = solve_potentials(vertices, faces)
     jj = tensor_from_potentials(sol.potentials, sol.neumann, sol.areas, RHO)
     return np.diag(0.5 * (jj + jj.T)), sol.method
+
+
+def _kbem_extrapolated(vertices, faces) -> tuple[np.ndarray, str]:
+    """The given mesh and its smooth refinement (4x the panels, from the mesh alone), both "auto", Richardson."""
+    from bem.extrapolation import richardson
+    from hulls.mesh import validate_hull
+    from hulls.refine import refine_smooth
+
+    from hulls.symmetry import detect_symmetry
+
+    coarse = validate_hull(vertices, faces, name="mesh")
+    fine = refine_smooth(coarse)
+    group = detect_symmetry(coarse.vertices, coarse.faces)  # the refinement keeps it (as in bem.extrapolation)
+    d_fine, method = _kbem(fine.vertices, fine.faces, auto=True, group=group)
+    d_coarse, _ = _kbem(coarse.vertices, coarse.faces, auto=True, group=group)
+    return richardson(d_fine, d_coarse, fine.n_panels, coarse.n_panels), f"x4, {method}"
 
 
 def _capytaine(vertices, faces, method: str = "direct") -> tuple[np.ndarray, str]:
@@ -103,7 +136,14 @@ def _capytaine(vertices, faces, method: str = "direct") -> tuple[np.ndarray, str
 def child(spec: dict) -> dict:
     solver = spec["solver"]
     warm_v, warm_f = _mesh("sphere", 1600)
-    run = (lambda v, f: _capytaine(v, f, spec.get("capytaine_method", "direct"))) if solver == "capytaine" else (lambda v, f: _kbem(v, f, solver == "auto"))
+    if solver == "capytaine":
+        def run(v, f):
+            return _capytaine(v, f, spec.get("capytaine_method", "direct"))
+    elif solver == "extrapolated":
+        run = _kbem_extrapolated
+    else:
+        def run(v, f):
+            return _kbem(v, f, solver == "auto")
     run(warm_v, warm_f)
     v, f = _mesh(spec["body"], spec["panels"])
     t0 = time.perf_counter()
@@ -142,8 +182,8 @@ def main(argv=None) -> int:
             return 2
         print("Capytaine not installed: kbem only.")
     sizes = args.sizes or ([1000] if args.quick else [5000, 14000])
-    solvers = ["dense", "auto"] + (["capytaine"] if have_capytaine else [])
-    print(f"{'body':<10} {'panels':>7} {'solver':<22} {'time s':>8} {'peak GB':>8} {'err M %':>8} {'err J %':>8} "
+    solvers = ["dense", "auto", "extrapolated"] + (["capytaine"] if have_capytaine else [])
+    print(f"{'body':<10} {'panels':>7} {'solver':<34} {'time s':>8} {'peak GB':>8} {'err M %':>8} {'err J %':>8} "
           f"{'capy/kbem':>9}")
     for body in args.bodies or BODIES:
         for n in sizes:
@@ -152,11 +192,11 @@ def main(argv=None) -> int:
             capy = rows.get("capytaine", {}).get("time_s")
             for s, r in rows.items():
                 if "error" in r:
-                    print(f"{body:<10} {n:>7} {s:<22} FAILED: {r['error']}")
+                    print(f"{body:<10} {n:>7} {s:<34} FAILED: {r['error']}")
                     continue
                 label = f"kbem {s} ({r['method']})" if s != "capytaine" else f"{r['method']} (3.0)"
                 ratio = f"{capy / r['time_s']:9.1f}" if capy and s != "capytaine" else f"{'':9}"
-                print(f"{body:<10} {r['panels']:>7} {label:<22} {r['time_s']:8.2f} {r['peak_bytes'] / 1e9:8.2f} "
+                print(f"{body:<10} {r['panels']:>7} {label:<34} {r['time_s']:8.2f} {r['peak_bytes'] / 1e9:8.2f} "
                       f"{r['err_M_pct']:8.4f} {r['err_J_pct']:8.4f} {ratio}", flush=True)
     return 0
 

@@ -123,15 +123,15 @@ def _canonical(D: np.ndarray) -> np.ndarray:
 
 
 def _unique_directions(D: np.ndarray, angle: float = 1e-6) -> np.ndarray:
-    """Remove directions that repeat another one (either sign) within ``angle`` rad; the first of each kept."""
+    """Remove directions that repeat another one (either sign) to within about ``angle`` rad.
+
+    Directions are snapped to a grid of spacing ``angle`` after the sign is fixed; two that
+    fall into neighbouring cells both survive, which only costs a redundant candidate.
+    """
     if len(D) == 0:
         return D.reshape(0, 3)
     D = _canonical(D)
-    n = len(D)
-    pairs = cKDTree(np.concatenate([D, -D])).query_pairs(angle, output_type="ndarray") % n
-    graph = scipy.sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
-    _, first = np.unique(labels, return_index=True)
+    _, first = np.unique(np.round(D / angle).astype(np.int64), axis=0, return_index=True)
     return D[np.sort(first)]
 
 
@@ -335,9 +335,8 @@ def detect_symmetry(vertices, faces, center=None, rtol: float = 1e-6, atol: floa
         is_unique_all = np.linalg.norm(np.cross(axes, unique_axis), axis=1) < ang
     else:
         is_unique_all = np.zeros(len(axes), dtype=bool)
-    for a, quick_orders, is_unique in zip(axes, passes, is_unique_all):
-        if not (quick_orders.any() or is_unique):
-            continue
+    candidates = np.flatnonzero(passes.any(axis=1) | is_unique_all)
+    for a, quick_orders, is_unique in zip(axes[candidates], passes[candidates], is_unique_all[candidates]):
         orders = [int(k) for k in ks[quick_orders]]
         if is_unique:
             # Orders above max_order: the largest divisor of the ring-size gcd that passes.
