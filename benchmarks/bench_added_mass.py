@@ -15,7 +15,10 @@ refinement (hulls.generators.refine_ellipsoid, N panels), beside the raw
 errors of that fine mesh, on the sphere, (3, 1, 0.5) and the checks (2, 1, 1),
 (10, 1, 1) and the oblate (1, 1, 0.3); "est" is the largest relative error
 estimate |fine - extrapolated| / extrapolated, "cost" the wall time of both
-solves (coarse + fine) against the fine solve alone.
+solves (coarse + fine) against the fine solve alone. The "msh" rows take the
+coarse ring mesh as if it were a file and refine it from the mesh alone
+(`bem.extrapolation.extrapolated_added_mass_of_mesh`, hulls.refine.refine_smooth):
+what `kbem added-mass MESH --extrapolate` gets without the body's equation.
 
     python benchmarks/bench_added_mass.py            # ~1k, 5k, 14k panels (a few minutes)
     python benchmarks/bench_added_mass.py --quick    # ~1k panels only (CI smoke run)
@@ -107,9 +110,18 @@ def child_extrapolated(spec: dict) -> dict:
     exact = np.diag(lamb_ellipsoid(axes, RHO).matrix)
     make = lambda n: generators.ellipsoid(axes, n)  # noqa: E731
     refine = lambda h: generators.refine_ellipsoid(h, axes)  # noqa: E731
-    extrapolated_added_mass(make, 800, refine=refine, rho=RHO)  # warm-up (method choice, symmetry detection)
+    if spec.get("from_mesh"):
+        # the coarse ring mesh taken as a file: its fine mesh is the smooth refinement of the mesh alone
+        from bem.extrapolation import extrapolated_added_mass_of_mesh
+
+        def solve(n):
+            return extrapolated_added_mass_of_mesh(make(round(n / 4)), rho=RHO)
+    else:
+        def solve(n):
+            return extrapolated_added_mass(make, n, refine=refine, rho=RHO)
+    solve(800)  # warm-up (method choice, symmetry detection)
     t = time.perf_counter()
-    res = extrapolated_added_mass(make, spec["panels"], refine=refine, rho=RHO)
+    res = solve(spec["panels"])
     wall = time.perf_counter() - t
     fine_wall = res.fine.time_assembly_s + res.fine.time_solve_s
     coarse_wall = res.coarse.time_assembly_s + res.coarse.time_solve_s
@@ -211,7 +223,8 @@ def main(argv=None) -> int:
     print()
     print("shipped: bem.extrapolation, Richardson in 1/N over a ring mesh of ~N/4 panels and its nested "
           "refinement (N panels); raw = that fine mesh alone; errors in % as above; est = largest relative "
-          "error estimate in %; bound = estimate >= true error on every term; asm+solve s of coarse, fine")
+          "error estimate in %; bound = estimate >= true error on every term; asm+solve s of coarse, fine; "
+          "msh = the coarse mesh refined from the mesh alone (hulls.refine.refine_smooth)")
     head = (f"{'body':9} {'N_f':>5} {'N_c':>5} {'method':6} {'':3} "
             + " ".join(f"{n:>7}" for n in ("J1", "J2", "J3", "M1", "M2", "M3"))
             + f" {'est':>6} {'bound':>5} {'coarse':>6} {'fine':>6} {'total':>6}")
@@ -225,6 +238,11 @@ def main(argv=None) -> int:
         print(f"{name:9} {r['panels']:5d} {'':5} {r['method']:6} raw {raw} {'':6} {'':5} {'':6} "
               f"{r['fine_wall']:6.2f}")
         print(f"{'':9} {r['panels']:5d} {r['coarse']:5d} {'':6} ext {ext} {100 * r['est']:6.3f} "
+              f"{'yes' if r['bounded'] else 'no':>5} {r['coarse_wall']:6.2f} {r['fine_wall']:6.2f} {r['wall']:6.2f}",
+              flush=True)
+        r = _run_child({"extrapolate": True, "from_mesh": True, "axes": list(axes), "panels": n_fine})
+        ext = " ".join(f"{100 * e:7.3f}" for e in r["ext"])
+        print(f"{'':9} {r['panels']:5d} {r['coarse']:5d} {'':6} msh {ext} {100 * r['est']:6.3f} "
               f"{'yes' if r['bounded'] else 'no':>5} {r['coarse_wall']:6.2f} {r['fine_wall']:6.2f} {r['wall']:6.2f}",
               flush=True)
     return 0

@@ -33,13 +33,15 @@ Depends on: numpy, scipy.sparse, hulls.mesh.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
 
 from .mesh import Hull, MeshError, validate_hull
 
-__all__ = ["DEFAULT_CREASE_ANGLE_DEG", "corner_normals", "refine_smooth", "subdivide"]
+__all__ = ["CoarseMeshWarning", "DEFAULT_CREASE_ANGLE_DEG", "corner_normals", "refine_smooth", "subdivide"]
 
 #: Facets meeting at a larger angle (degrees) are taken as a sharp edge of the body.
 DEFAULT_CREASE_ANGLE_DEG = 45.0
@@ -47,6 +49,18 @@ DEFAULT_CREASE_ANGLE_DEG = 45.0
 #: circle's sagitta is 0.21 of its chord): a guard against folding on a mesh far too
 #: coarse for its curvature.
 MAX_OFFSET_FRACTION = 0.25
+#: Facets turning by more than this (degrees) across a smooth edge resolve the curvature
+#: poorly; more than COARSE_EDGE_FRACTION of such edges triggers a CoarseMeshWarning.
+#: Measured on ellipsoid ring meshes: 0 % of the edges on a 1200-panel (2, 1, 1) spheroid and
+#: 1.1 % on a 5008-panel (3, 1, 0.5) ellipsoid (extrapolated from the mesh to 0.02 % and
+#: 0.09 %); 18 % on a 240-panel spheroid and 12 % on a 1248-panel (3, 1, 0.5), where the
+#: mesh-only extrapolation is off by 1.4 % and more.
+COARSE_TURN_DEG = 20.0
+COARSE_EDGE_FRACTION = 0.02
+
+
+class CoarseMeshWarning(UserWarning):
+    """The mesh is too coarse for its curvature for the smooth reconstruction to be reliable."""
 
 
 def subdivide(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -196,7 +210,16 @@ def refine_smooth(hull: Hull, levels: int = 1, crease_angle_deg: float = DEFAULT
         other_face, _ = _edge_pairs(faces)
         face_n = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
         face_n /= np.linalg.norm(face_n, axis=1)[:, None]
-        crease = np.einsum("ei,ei->e", face_n[f], face_n[other_face[f, k]]) <= np.cos(np.radians(crease_angle_deg))
+        cos_turn = np.einsum("ei,ei->e", face_n[f], face_n[other_face[f, k]])
+        crease = cos_turn <= np.cos(np.radians(crease_angle_deg))
+        coarse = ~crease & (cos_turn < np.cos(np.radians(COARSE_TURN_DEG)))
+        if coarse.mean() > COARSE_EDGE_FRACTION:
+            warnings.warn(
+                f"{hull.name!r}: {int(coarse.sum())} of {len(coarse)} edges ({100 * coarse.mean():.0f} %) have facets "
+                f"turning by {COARSE_TURN_DEG:g}-{float(crease_angle_deg):g} degrees: the mesh is coarse for its "
+                "curvature there, so the reconstructed surface, and an extrapolation built on it, is unreliable. "
+                "Use a mesh with smaller panels where the body curves.",
+                CoarseMeshWarning, stacklevel=2)
         chord = b - a
         offset = -np.einsum("ei,ei->e", chord, na - nb) / 8.0
         direction = na + nb

@@ -109,3 +109,16 @@ def test_only_a_hull_is_accepted():
     sphere = hulls.sphere(1.0, 200)
     with pytest.raises(MeshError, match="expects a hulls.Hull"):
         refine_smooth((sphere.vertices, sphere.faces))
+
+
+def test_a_mesh_too_coarse_for_its_curvature_is_flagged():
+    from hulls.refine import CoarseMeshWarning
+
+    with pytest.warns(CoarseMeshWarning, match="coarse for its curvature"):
+        refine_smooth(hulls.ellipsoid((3.0, 1.0, 0.5), 1248))
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CoarseMeshWarning)
+        refine_smooth(hulls.ellipsoid((3.0, 1.0, 0.5), 5000))
+        refine_smooth(hulls.spheroid(2.0, 1.0, 1200))
