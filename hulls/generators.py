@@ -73,6 +73,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .mesh import Hull, MeshError, validate_hull
+from .refine import subdivide
 
 __all__ = [
     "GENERATORS",
@@ -463,26 +464,6 @@ def spheroid(a: float = 2.0, b: float = 1.0, panels: int = 3000) -> Hull:
     return _ellipsoid_mesh(a, b, b, panels, f"spheroid_{a:g}x{b:g}")
 
 
-def _subdivide(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Midpoint subdivision: every triangle into four (orientation kept).
-
-    Returns the old vertices followed by the edge midpoints, the faces, and
-    the (n_edges, 2) endpoints of each new vertex's edge.
-    """
-    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    unique, inverse = np.unique(edges, axis=0, return_inverse=True)
-    m01, m12, m20 = len(vertices) + inverse.reshape(3, -1)
-    a, b, c = faces.T
-    new_faces = np.concatenate([
-        np.stack([a, m01, m20], axis=1),
-        np.stack([m01, b, m12], axis=1),
-        np.stack([m20, m12, c], axis=1),
-        np.stack([m01, m12, m20], axis=1),
-    ])
-    midpoints = 0.5 * (vertices[unique[:, 0]] + vertices[unique[:, 1]])
-    return np.vstack([vertices, midpoints]), new_faces.astype(np.int64), unique
-
-
 def refine_ellipsoid(hull: Hull, axes, levels: int = 1) -> Hull:
     """The mesh of ``hull`` (on the ellipsoid of semi-axes ``axes``, m) with every panel split in four, ``levels`` times.
 
@@ -515,7 +496,7 @@ def refine_ellipsoid(hull: Hull, axes, levels: int = 1) -> Hull:
     faces = np.array(hull.faces, dtype=np.int64)
     for _ in range(int(levels)):
         n_old = len(vertices)
-        vertices, faces, ends = _subdivide(vertices, faces)
+        vertices, faces, ends, _ = subdivide(vertices, faces)
         g = vertices[ends] / semi**2
         g /= np.linalg.norm(g, axis=2)[:, :, None]
         d = g.sum(axis=1)

@@ -26,7 +26,7 @@ def test_ellipsoid_midpoints_land_near_the_surface_and_symmetry_is_kept():
     coarse = hulls.ellipsoid(tuple(axes), 1500)
     fine = refine_smooth(coarse)
     level = np.sum((fine.vertices / axes) ** 2, axis=1) - 1.0
-    flat = hulls.generators._subdivide(coarse.vertices, coarse.faces)[0]
+    flat = hulls.refine.subdivide(coarse.vertices, coarse.faces)[0]
     level_flat = np.sum((flat / axes) ** 2, axis=1) - 1.0
     new = slice(coarse.n_vertices, None)
     # the flat midpoints are inside by the sagitta; the reconstruction removes 98 % of it on
