@@ -25,14 +25,14 @@ Two integrators:
 from __future__ import annotations
 
 import time as _time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from kirchhoff.actuators import Actuator, VehicleState
 from kirchhoff.se3 import hat, se3_exp
-from kirchhoff.vehicle import Vehicle, _cross
+from kirchhoff.vehicle import Vehicle, _cross, _mass_and_com
 
 __all__ = ["SimulationError", "VehicleRun", "simulate", "METHODS"]
 
@@ -66,6 +66,18 @@ class VehicleRun:
     status : "completed" or "diverged"
     message : what happened, in words
     wall_time : s of computer time spent integrating
+    body_names, body_kinds : every internal body of the vehicle (movable and locked, in the
+        vehicle's order) and its joint type ("revolute", "prismatic", "locked"); a movable body's
+        joint coordinate is the column of q named after it
+    body_axes : (k, 3) unit joint axis, hull axes
+    body_points : (k, 3) a point on the joint axis, m, hull coordinates
+    body_centers : (k, 3) the body's centre at q = 0, m, hull coordinates: its centre of mass, or for
+        a massless (fluid-only) body the joint point
+    body_masses : (k,) rigid mass, kg (0 for a massless propeller shell)
+    body_radii : (k,) radius of gyration about the joint axis through the centre, m:
+        ``sqrt(a^T J_c a / m)`` of the rigid tensor, or of the fluid tensor (m = tr(M) / 3) for a
+        massless body (0 for a point mass). What the joints look like, for drawing the run; runs
+        made before these existed have them empty.
     """
 
     times: np.ndarray
@@ -85,6 +97,13 @@ class VehicleRun:
     status: str
     message: str
     wall_time: float
+    body_names: tuple = ()
+    body_kinds: tuple = ()
+    body_axes: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    body_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    body_centers: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    body_masses: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    body_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def energy_balance_error(self) -> float:
         """``max |T(t) - T(0) - W_motor(t) - W_ext(t)|`` in J."""
@@ -107,6 +126,9 @@ class VehicleRun:
             "motor_work": self.motor_work, "external_work": self.external_work, "com": self.com,
             "joint_names": np.array(self.joint_names, dtype=str), "method": np.array(self.method),
             "dt": np.array(self.dt), "status": np.array(self.status), "message": np.array(self.message),
+            "body_names": np.array(self.body_names, dtype=str), "body_kinds": np.array(self.body_kinds, dtype=str),
+            "body_axes": self.body_axes, "body_points": self.body_points, "body_centers": self.body_centers,
+            "body_masses": self.body_masses, "body_radii": self.body_radii,
         }
 
 
@@ -329,4 +351,36 @@ def _result(system, times, poses, xs, method, dt, status, message, wall) -> Vehi
         times=times, poses=poses, Omega=Omega, q=q, qdot=qdot, torques=torques, energy=energy, impulse=impulse,
         motor_work=xs[:, -2].copy(), external_work=xs[:, -1].copy(), com=com, joint_names=v.joint_names,
         method=method, dt=float(dt), status=status, message=message, wall_time=float(wall),
+        **_body_geometry(v),
     )
+
+
+def _body_geometry(v: Vehicle) -> dict:
+    """The joints and sizes of the vehicle's internal bodies (the ``body_*`` fields of VehicleRun)."""
+    kinds, axes, points, centers, masses, radii = [], [], [], [], [], []
+    for body in v.bodies:
+        a, p = body.joint.axis, body.joint.point
+        m, c = _mass_and_com(body.rigid, v.point)
+        if m > 0:
+            centre = v.point + c
+            t = body.rigid.about(centre)
+            scale = m
+        else:  # a massless body (the propeller shell of section 6.2): the shape of its fluid tensor
+            centre = p.copy()
+            t = body.fluid.about(centre) if body.fluid is not None else None
+            scale = float(np.trace(t.M)) / 3.0 if t is not None else 0.0
+        axial = float(a @ t.J @ a) if t is not None else 0.0
+        kinds.append(body.joint.kind)
+        axes.append(a)
+        points.append(p)
+        centers.append(centre)
+        masses.append(m)
+        radii.append(float(np.sqrt(max(axial, 0.0) / scale)) if scale > 0 else 0.0)
+    def vectors(x):
+        return np.array(x, dtype=float).reshape(-1, 3)
+
+    return {
+        "body_names": tuple(b.name for b in v.bodies), "body_kinds": tuple(kinds), "body_axes": vectors(axes),
+        "body_points": vectors(points), "body_centers": vectors(centers), "body_masses": np.array(masses, dtype=float),
+        "body_radii": np.array(radii, dtype=float),
+    }
