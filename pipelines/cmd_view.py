@@ -19,8 +19,12 @@ RESULT is either
     tensor). The recording shows the six unit potentials on the hull, the surface pressure, the fluid
     velocity on a plane and streamlines for the motion --motion; the PNG shows the pressure on the hull.
   * a simulation: the NPZ written by `kbem simulate ... --out run.npz`. The recording shows the hull
-    moving (if the file holds the mesh), its path and axes, and time series of omega, v, energy,
-    impulse and actuator torques; the PNG shows the path (x-y, x-z) and the time series.
+    moving (if the file holds the mesh), its path and axes, every internal body moving with its joint
+    in the hull (world/vehicle/bodies/NAME: a rotor as a disc, a propeller shell as a ring, turning by
+    the joint angle about the joint axis; a sliding mass as a box at its joint position), and time
+    series of omega, v, energy, impulse, joint angles/positions, rates and actuator torques; the PNG
+    shows the path (x-y, x-z) and the time series. Files written before runs stored their bodies'
+    joints still load: their joints are then time series only.
 The kind is detected from the arrays in the file. Without --rrd (and unless only --png is asked
 for), the recording is written next to RESULT with the suffix .rrd.
 """

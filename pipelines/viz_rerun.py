@@ -25,6 +25,18 @@ Two recordings, each written atomically to an ``.rrd`` file (open it with ``reru
 
   - ``world/vehicle``: Transform3D (hull -> inertial pose) per output time;
     ``world/vehicle/hull`` the hull mesh (if given), ``world/vehicle/axes`` the body axes;
+  - ``world/vehicle/bodies/<name>`` for every internal body (children of the hull, so they move
+    with it; hull coordinates): a static Transform3D to the joint point (revolute) or to the body's
+    centre at q = 0 (prismatic, locked); ``.../<name>/joint`` the joint motion per output time, a
+    rotation by the joint angle q about the joint axis (revolute; the angle wrapped to (-pi, pi],
+    float32 as rerun stores it) or a translation q * axis (prismatic), with the exact joint
+    coordinate alongside as the float64 value ``joint_q`` (rad or m); ``.../<name>/joint/shape``
+    what turns or slides: a rotor as a disc of alternating sectors with its rim and a marked spoke
+    (radius sqrt(2) x its radius of gyration: the uniform disc of the same inertia), a massless
+    propeller shell as a ring with three spokes, a sliding mass as a box, a locked body as a sphere
+    (or ``.../<name>/joint/mesh``, the body's own mesh, when given); ``.../<name>/axis`` the joint
+    axis (revolute) and ``.../<name>/rail`` the range of travel (prismatic), both fixed in the hull
+    (``<name>`` is the body's name escaped as an entity path part);
   - ``world/trajectory``: the path of the body origin O, ``world/com`` the centre of mass (if known);
   - ``series/omega/{x,y,z}`` (rad/s), ``series/v/{x,y,z}`` (m/s), ``series/energy`` (J),
     ``series/impulse/{Lx,Ly,Lz,Px,Py,Pz}`` (kg m^2/s, kg m/s, inertial), and for a vehicle with
@@ -35,6 +47,7 @@ The viewer is started only on request (``spawn=True``) and only if a display is 
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import subprocess
@@ -51,6 +64,7 @@ __all__ = [
     "VizError",
     "SolvedHull",
     "SimulationData",
+    "BodyDrawing",
     "record_added_mass",
     "record_simulation",
     "flow_recording_bytes",
@@ -132,13 +146,95 @@ class SolvedHull:
 
 
 @dataclass(frozen=True)
+class BodyDrawing:
+    """How one internal body of a vehicle is drawn: its joint and its size (hull coordinates, q = 0, m).
+
+    name: the body and its joint (the column of q named so holds its joint coordinate);
+    kind: "revolute" (q in rad), "prismatic" (q in m) or "locked" (no coordinate);
+    axis (3,) unit joint axis, hull axes; point (3,) a point on the axis, m (revolute joints);
+    center (3,) the body's centre at q = 0, m; mass kg (0 for a massless propeller shell);
+    radius m, the radius of gyration about the axis (0 for a point mass);
+    vertices (n, 3) m / faces (m, 3) the body's own mesh at q = 0 in hull coordinates, or None.
+    """
+
+    name: str
+    kind: str
+    axis: np.ndarray
+    point: np.ndarray
+    center: np.ndarray
+    mass: float = 0.0
+    radius: float = 0.0
+    vertices: np.ndarray | None = None
+    faces: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.kind not in ("revolute", "prismatic", "locked"):
+            raise VizError(f"Body {self.name!r}: unknown joint type {self.kind!r}; expected revolute, prismatic "
+                           "or locked.")
+        for name in ("axis", "point", "center"):
+            a = np.asarray(getattr(self, name), dtype=float).reshape(-1)
+            if a.shape != (3,) or not np.all(np.isfinite(a)):
+                raise VizError(f"Body {self.name!r}: expected `{name}` to be 3 finite numbers (hull axes), got "
+                               f"{getattr(self, name)!r}.")
+            object.__setattr__(self, name, a)
+        n = np.linalg.norm(self.axis)
+        if n < 1e-12:
+            raise VizError(f"Body {self.name!r}: the joint axis is the zero vector.")
+        object.__setattr__(self, "axis", self.axis / n)
+        object.__setattr__(self, "name", str(self.name))
+        object.__setattr__(self, "mass", float(self.mass))
+        object.__setattr__(self, "radius", float(self.radius))
+        if (self.vertices is None) != (self.faces is None):
+            raise VizError(f"Body {self.name!r}: give both mesh vertices and faces, or neither.")
+        if self.vertices is not None:
+            v, f = _mesh_of((self.vertices, self.faces))
+            object.__setattr__(self, "vertices", v)
+            object.__setattr__(self, "faces", f)
+
+    @property
+    def origin(self) -> np.ndarray:
+        """Origin of the body's joint frame in hull coordinates: the joint point (revolute) or the centre."""
+        return self.point if self.kind == "revolute" else self.center
+
+
+def _bodies_of(get) -> tuple:
+    """BodyDrawings from the ``body_*`` arrays of a run (``get(key)`` -> array or None); () if absent."""
+    names = get("body_names")
+    if names is None:
+        return ()
+    names = [str(x) for x in np.asarray(names).reshape(-1).tolist()]
+    k = len(names)
+    kinds = get("body_kinds")
+    kinds = ["revolute"] * k if kinds is None else [str(x) for x in np.asarray(kinds).reshape(-1).tolist()]
+
+    def vecs(key, default):
+        a = get(key)
+        return np.tile(default, (k, 1)) if a is None else np.asarray(a, dtype=float).reshape(-1, 3)
+
+    def scalars(key):
+        a = get(key)
+        return np.zeros(k) if a is None else np.asarray(a, dtype=float).reshape(-1)
+
+    axes, points = vecs("body_axes", [1.0, 0.0, 0.0]), vecs("body_points", [0.0, 0.0, 0.0])
+    centers = get("body_centers")
+    centers = points if centers is None else np.asarray(centers, dtype=float).reshape(-1, 3)
+    masses, radii = scalars("body_masses"), scalars("body_radii")
+    if not (len(kinds) == len(axes) == len(points) == len(centers) == len(masses) == len(radii) == k):
+        raise VizError(f"The body_* arrays of this run disagree in length ({k} body names); the file is damaged. "
+                       "Write it again with `kbem simulate ... --out run.npz`.")
+    return tuple(BodyDrawing(n, kind, a, p, c, m, r)
+                 for n, kind, a, p, c, m, r in zip(names, kinds, axes, points, centers, masses, radii))
+
+
+@dataclass(frozen=True)
 class SimulationData:
     """A simulated motion, as needed for the motion recording and the plots.
 
     times (n,) s; poses (n, 4, 4) body -> inertial; velocities (n, 6) Omega = (omega rad/s, v m/s)
     in body axes; energy (n,) J; impulse (n, 6) inertial impulse or None; joint_names, q, qdot,
     torques ((n, k) each) for internal actuators or None; com (n, 3) m or None;
-    vertices/faces of the hull or None.
+    vertices/faces of the hull or None; bodies: the internal bodies to draw (`BodyDrawing`, each
+    movable one with its column of q named after it), () to draw none.
     """
 
     times: np.ndarray
@@ -153,6 +249,7 @@ class SimulationData:
     com: np.ndarray | None = None
     vertices: np.ndarray | None = None
     faces: np.ndarray | None = None
+    bodies: tuple = ()
 
     def __post_init__(self):
         t = np.asarray(self.times, dtype=float).reshape(-1)
@@ -183,6 +280,14 @@ class SimulationData:
             object.__setattr__(self, name, a if a.shape[1] else None)
         if (self.vertices is None) != (self.faces is None):
             raise VizError("Give both hull vertices and faces, or neither.")
+        bodies = tuple(self.bodies or ())
+        for b in bodies:
+            if not isinstance(b, BodyDrawing):
+                raise VizError(f"Expected the bodies to be BodyDrawing objects, got {type(b).__name__}.")
+            if b.kind != "locked" and (self.q is None or b.name not in names[:self.q.shape[1]]):
+                raise VizError(f"Body {b.name!r} is on a {b.kind} joint but the run has no joint coordinate named so "
+                               f"(joints: {', '.join(names) or 'none'}); the bodies do not belong to this run.")
+        object.__setattr__(self, "bodies", bodies)
 
     @property
     def n_joints(self) -> int:
@@ -195,8 +300,12 @@ class SimulationData:
         return self.joint_names[k] if k < len(self.joint_names) else f"joint{k}"
 
     @classmethod
-    def from_result(cls, result, hull=None) -> SimulationData:
-        """From a `kirchhoff.integrators.Trajectory`, a `kirchhoff.vehicle_sim.VehicleRun`, or a mapping of arrays."""
+    def from_result(cls, result, hull=None, body_meshes=None) -> SimulationData:
+        """From a `kirchhoff.integrators.Trajectory`, a `kirchhoff.vehicle_sim.VehicleRun`, or a mapping of arrays.
+
+        hull: the hull's Hull or (vertices, faces); body_meshes: {body name: Hull or (vertices, faces)},
+        each body's own mesh at q = 0 in hull coordinates (m), drawn instead of its disc or box.
+        """
         if isinstance(result, SimulationData):
             data = result
         elif hasattr(result, "keys"):
@@ -205,8 +314,17 @@ class SimulationData:
             data = cls.from_arrays({k: getattr(result, k) for k in _SIM_ATTRS if hasattr(result, k)})
         if hull is not None:
             v, f = _mesh_of(hull)
-            data = cls(data.times, data.poses, data.velocities, data.energy, data.impulse, data.joint_names,
-                       data.q, data.qdot, data.torques, data.com, v, f)
+            data = dataclasses.replace(data, vertices=v, faces=f)
+        if body_meshes:
+            known = {b.name for b in data.bodies}
+            unknown = sorted(set(body_meshes) - known)
+            if unknown:
+                raise VizError(f"Meshes given for {', '.join(unknown)}, which the run has no body of; its bodies are "
+                               f"{', '.join(sorted(known)) or 'none'}.")
+            bodies = tuple(dataclasses.replace(b, vertices=_mesh_of(body_meshes[b.name])[0],
+                                               faces=_mesh_of(body_meshes[b.name])[1])
+                           if b.name in body_meshes else b for b in data.bodies)
+            data = dataclasses.replace(data, bodies=bodies)
         return data
 
     @classmethod
@@ -224,11 +342,12 @@ class SimulationData:
         faces = next((a[k] for k in ("hull_faces", "faces") if k in a), None)
         get = (lambda k: a[k] if k in a else None)
         return cls(a["times"], a["poses"], a[vel], a["energy"], impulse, names, get("q"), get("qdot"),
-                   get("torques"), get("com"), verts, faces)
+                   get("torques"), get("com"), verts, faces, _bodies_of(get))
 
 
 _SIM_ATTRS = ("times", "poses", "velocities", "Omega", "energy", "inertial_impulse", "impulse", "joint_names",
-              "q", "qdot", "torques", "com")
+              "q", "qdot", "torques", "com", "body_names", "body_kinds", "body_axes", "body_points", "body_centers",
+              "body_masses", "body_radii")
 
 
 def _mesh_of(hull):
@@ -471,6 +590,90 @@ def flow_recording_bytes(solved: SolvedHull, motion=None, *, grid=24, n_streamli
     return stream.read()
 
 
+_BODY_COLORS = ((240, 140, 30), (60, 170, 230), (120, 200, 80), (220, 80, 160), (160, 120, 230), (230, 210, 60))
+
+
+def _wrap_angle(q):
+    """Angles (rad) wrapped to (-pi, pi]: the same rotation, and float32 keeps it to ~2e-7 rad."""
+    return np.pi - np.remainder(np.pi - np.asarray(q, dtype=float), 2.0 * np.pi)
+
+
+def _perpendicular_frame(axis):
+    """Two unit vectors e1, e2 with (e1, e2, axis) right-handed and orthonormal."""
+    helper = np.eye(3)[int(np.argmin(np.abs(axis)))]
+    e1 = np.cross(axis, helper)
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(axis, e1)
+
+
+def _disc(rr, centre, axis, radius, color, sectors=16):
+    """A flat disc perpendicular to ``axis`` whose sectors alternate between two shades (so that its
+    turning shows), one vertex triple per sector."""
+    e1, e2 = _perpendicular_frame(axis)
+    angles = np.linspace(0.0, 2.0 * np.pi, sectors + 1)
+    rim = centre + radius * (np.cos(angles)[:, None] * e1 + np.sin(angles)[:, None] * e2)
+    tri = np.stack([np.repeat(centre[None], sectors, axis=0), rim[:-1], rim[1:]], axis=1).reshape(-1, 3)
+    light = tuple(int(c + (255 - c) * 0.6) for c in color)
+    colors = np.array([color if i % 2 == 0 else light for i in range(sectors)], dtype=np.uint8)
+    return rr.Mesh3D(vertex_positions=tri, triangle_indices=np.arange(len(tri), dtype=np.uint32).reshape(-1, 3),
+                     vertex_normals=np.tile(axis, (len(tri), 1)), vertex_colors=np.repeat(colors, 3, axis=0)), rim
+
+
+def _log_body(rr, rec, t, sim: SimulationData, body: BodyDrawing, color, size):
+    """``world/vehicle/bodies/<name>``: the joint frame, the joint motion per time and the drawing."""
+    entity = f"world/vehicle/bodies/{rr.escape_entity_path_part(body.name)}"
+    origin = body.origin
+    rec.log(entity, rr.Transform3D(translation=origin), static=True)
+    offset = body.center - origin  # the body's centre in its joint frame
+    width = 0.004 * size
+    if body.kind != "locked":
+        q = sim.q[:, sim.joint_names.index(body.name)]
+        if body.kind == "revolute":
+            motion = rr.Transform3D.columns(rotation_axis_angle=[rr.RotationAxisAngle(axis=body.axis, radians=x)
+                                                                 for x in _wrap_angle(q)])
+        else:
+            motion = rr.Transform3D.columns(translation=q[:, None] * body.axis)
+        rec.send_columns(f"{entity}/joint", indexes=[t], columns=[*motion, *rr.AnyValues.columns(joint_q=q)])
+    shape = f"{entity}/joint/shape"
+    label = f"{body.name} ({body.kind})"
+    if body.vertices is not None:
+        rec.log(f"{entity}/joint/mesh", rr.Mesh3D(vertex_positions=body.vertices - origin,
+                                                  triangle_indices=np.asarray(body.faces, dtype=np.uint32),
+                                                  albedo_factor=[*color, 255]), static=True)
+    elif body.kind == "revolute":
+        radius = np.sqrt(2.0) * body.radius if body.radius > 0 else 0.15 * size
+        if body.mass > 0:  # a rotor: the uniform disc of the same axial inertia
+            disc, rim = _disc(rr, offset, body.axis, radius, color)
+            rec.log(shape, disc, static=True)
+            rec.log(f"{shape}/rim", rr.LineStrips3D([rim, [offset, rim[0]]], radii=width, colors=[[30, 30, 30]],
+                                                    labels=[label, ""]), static=True)
+        else:  # a massless propeller shell: a ring with three spokes
+            e1, e2 = _perpendicular_frame(body.axis)
+            angles = np.linspace(0.0, 2.0 * np.pi, 65)
+            ring = offset + radius * (np.cos(angles)[:, None] * e1 + np.sin(angles)[:, None] * e2)
+            spokes = [[offset, offset + radius * (np.cos(a) * e1 + np.sin(a) * e2)]
+                      for a in (0.0, 2.0 * np.pi / 3.0, 4.0 * np.pi / 3.0)]
+            rec.log(shape, rr.LineStrips3D([ring, *spokes], radii=2.0 * width, colors=[color],
+                                           labels=[label, "", "", ""]), static=True)
+    elif body.kind == "prismatic":
+        half = max(body.radius, 0.04 * size)
+        rec.log(shape, rr.Boxes3D(centers=[offset], half_sizes=[[half] * 3], colors=[color], labels=[label],
+                                  fill_mode="solid"), static=True)
+    else:
+        half = max(body.radius, 0.04 * size)
+        rec.log(shape, rr.Ellipsoids3D(centers=[offset], half_sizes=[[half] * 3], colors=[color], labels=[label],
+                                       fill_mode="solid"), static=True)
+    if body.kind == "revolute":
+        reach = 1.3 * (np.sqrt(2.0) * body.radius if body.radius > 0 else 0.15 * size)
+        rec.log(f"{entity}/axis", rr.Arrows3D(origins=[offset], vectors=[reach * body.axis], colors=[color],
+                                             radii=width), static=True)
+    elif body.kind == "prismatic":
+        half = max(body.radius, 0.04 * size)
+        lo, hi = float(q.min()) - half, float(q.max()) + half
+        rec.log(f"{entity}/rail", rr.LineStrips3D([[offset + lo * body.axis, offset + hi * body.axis]],
+                                                  radii=width, colors=[[90, 90, 90]]), static=True)
+
+
 def simulation_recording_bytes(sim: SimulationData) -> bytes:
     """The motion recording of a simulation (entities in the module docstring) as .rrd bytes."""
     import rerun as rr
@@ -492,6 +695,8 @@ def simulation_recording_bytes(sim: SimulationData) -> bytes:
                                               colors=[[230, 40, 40], [40, 200, 40], [40, 80, 230]],
                                               labels=["x", "y", "z"]), static=True)
     rec.log("world/trajectory", rr.LineStrips3D([b], radii=0.01 * size), static=True)
+    for k, body in enumerate(sim.bodies):
+        _log_body(rr, rec, t, sim, body, _BODY_COLORS[k % len(_BODY_COLORS)], size)
     if sim.com is not None:
         rec.log("world/com", rr.LineStrips3D([sim.com], radii=0.006 * size, colors=[[240, 160, 20]]), static=True)
 
@@ -509,10 +714,11 @@ def simulation_recording_bytes(sim: SimulationData) -> bytes:
             series(f"series/impulse/{name}", sim.impulse[:, k], f"inertial impulse {name} ({unit})")
     for j in range(sim.n_joints):
         label = sim.joint_label(j)
+        part = rr.escape_entity_path_part(label)
         for what, arr, unit in (("q", sim.q, "rad or m"), ("qdot", sim.qdot, "rad/s or m/s"),
                                 ("torque", sim.torques, "N m or N")):
             if arr is not None:
-                series(f"series/joints/{label}/{what}", arr[:, j], f"{label} {what} ({unit})")
+                series(f"series/joints/{part}/{what}", arr[:, j], f"{label} {what} ({unit})")
     return stream.read()
 
 
@@ -532,13 +738,14 @@ def record_added_mass(result, hull, path, motion=None, *, spawn=False, **options
     return out
 
 
-def record_simulation(result, path, hull=None, *, spawn=False) -> Path:
+def record_simulation(result, path, hull=None, *, body_meshes=None, spawn=False) -> Path:
     """Write the motion recording of a simulation result to ``path`` (.rrd), atomically; returns the path.
 
     result: a `Trajectory`, a `VehicleRun`, a `SimulationData` or NPZ-style arrays; hull: the Hull
-    or (vertices, faces) to draw moving (optional).
+    or (vertices, faces) to draw moving (optional); body_meshes: {body name: Hull or (vertices,
+    faces)} at q = 0 in hull coordinates (m), drawn turning/sliding instead of a disc or box (optional).
     """
-    sim = SimulationData.from_result(result, hull)
+    sim = SimulationData.from_result(result, hull, body_meshes)
     if spawn:
         _require_display()
     out = write_atomic(path, simulation_recording_bytes(sim))

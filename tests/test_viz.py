@@ -252,3 +252,167 @@ def test_view_help_names_every_option_with_units(capsys):
     for option in ("--rrd", "--motion", "--png", "--spawn"):
         assert option in out
     assert "rad/s" in out and "m/s" in out and "Pa" in out
+
+
+# ----------------------------------------------------------------------------- internal bodies drawn moving
+
+
+@pytest.fixture(scope="module")
+def bodies_run():
+    """Two rotors (one eccentric, off O), a sliding mass and a locked mass, each driven hard enough to move."""
+    from kirchhoff.actuators import Constant, Sine
+    from kirchhoff.vehicle import InternalBody, Joint, Vehicle
+    from kirchhoff.vehicle_sim import simulate
+
+    hull = SpatialInertia.rigid_body(20.0, (0, 0, 0), np.diag([4.0, 6.0, 7.0]))
+    fluid = SpatialInertia.from_blocks(np.diag([0.5, 1.0, 1.0]), np.zeros((3, 3)), np.diag([3.0, 8.0, 8.0]))
+    bodies = (
+        InternalBody("spin", Joint("revolute", (1, 0, 0)),
+                     SpatialInertia.rigid_body(1.0, (0, 0, 0), np.diag([0.2, 0.1, 0.1]))),
+        InternalBody("wheel", Joint("revolute", (0, 0, 1), point=(0.3, 0.0, 0.1)),
+                     SpatialInertia.rigid_body(0.5, (0.35, 0.05, 0.1), np.diag([0.01, 0.01, 0.02]))),
+        InternalBody("slider", Joint("prismatic", (0, 1, 0)),
+                     SpatialInertia.rigid_body(2.0, (0.0, 0.1, -0.05), 1e-3 * np.eye(3))),
+        InternalBody("ballast", Joint("locked"), SpatialInertia.rigid_body(3.0, (-0.2, 0.0, -0.1), 1e-2 * np.eye(3))),
+    )
+    vehicle = Vehicle(hull, fluid, bodies, point=(0.05, 0.0, 0.0))
+    run = simulate(vehicle, [Constant("spin", 0.5), Constant("wheel", 0.05), Sine("slider", 4.0, 1.0)],
+                   duration=1.0, dt=0.01, Omega0=[0.0, 0.0, 0.1, 0.3, 0.0, 0.0])
+    return vehicle, run
+
+
+def _rotation(axis, angle):
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def test_run_describes_its_bodies(bodies_run):
+    vehicle, run = bodies_run
+    assert run.body_names == ("spin", "wheel", "slider", "ballast")
+    assert run.body_kinds == ("revolute", "revolute", "prismatic", "locked")
+    np.testing.assert_allclose(run.body_points[1], [0.3, 0.0, 0.1])
+    np.testing.assert_allclose(run.body_centers, [[0, 0, 0], [0.35, 0.05, 0.1], [0.0, 0.1, -0.05], [-0.2, 0, -0.1]],
+                               atol=1e-12)
+    np.testing.assert_allclose(run.body_masses, [1.0, 0.5, 2.0, 3.0])
+    # radius of gyration about the joint axis through the centre of mass: sqrt(J_axial / m)
+    np.testing.assert_allclose(run.body_radii, np.sqrt([0.2, 0.04, 1e-3 / 2.0, 1e-2 / 3.0]), rtol=1e-12)
+    arrays = run.as_arrays()
+    assert {"body_names", "body_kinds", "body_axes", "body_points", "body_centers", "body_masses",
+            "body_radii"} <= set(arrays)
+
+
+def test_recording_draws_every_internal_body_moving_with_its_joint(bodies_run, tmp_path):
+    vehicle, run = bodies_run
+    rows = read_rrd(record_simulation(run, tmp_path / "bodies.rrd"))
+    n = len(run.times)
+    bodies = sorted({e.split("/")[4] for e in rows if e.startswith("/world/vehicle/bodies/")})
+    assert bodies == sorted(run.body_names)  # one entity per internal body, children of the moving hull
+    for name in run.body_names:
+        assert f"/world/vehicle/bodies/{name}/joint/shape" in rows, name
+    assert "/world/vehicle/bodies/ballast/joint" not in rows  # locked: drawn, but has no motion
+    for k, name in enumerate(run.body_names[:3]):
+        j = run.joint(name)
+        joint = rows[f"/world/vehicle/bodies/{name}/joint"]
+        np.testing.assert_allclose(seconds(joint["time"]), run.times, atol=1e-9)
+        # the exact joint coordinate at every logged step
+        np.testing.assert_allclose([v[0] for v in joint["joint_q"]], run.q[:, j], rtol=1e-12, atol=1e-12)
+        assert np.ptp(run.q[:, j]) > 0.05, name  # it does move
+        frame = np.array(rows[f"/world/vehicle/bodies/{name}"]["Transform3D:translation"][0][0])
+        if run.body_kinds[k] == "revolute":
+            np.testing.assert_allclose(frame, run.body_points[k], atol=1e-7)
+            rot = [v[0] for v in joint["Transform3D:rotation_axis_angle"]]
+            assert len(rot) == n and len({r["angle"] for r in rot}) > n // 2  # the transform changes over time
+            np.testing.assert_allclose([r["axis"] for r in rot], np.tile(run.body_axes[k], (n, 1)), atol=1e-7)
+            angle = np.array([r["angle"] for r in rot])
+            # rerun stores the angle as float32: it is the joint angle wrapped to (-pi, pi], rounded once
+            wrapped = np.pi - np.remainder(np.pi - run.q[:, j], 2 * np.pi)
+            np.testing.assert_array_equal(angle, wrapped.astype(np.float32).astype(float))
+            assert np.all((angle > -np.pi - 1e-6) & (angle <= np.pi + 1e-6))
+            np.testing.assert_allclose(np.cos(angle - run.q[:, j]), 1.0, atol=1e-12)
+        else:
+            np.testing.assert_allclose(frame, run.body_centers[k], atol=1e-7)
+            shift = np.array([v[0] for v in joint["Transform3D:translation"]])
+            exact = run.q[:, j, None] * run.body_axes[k]
+            np.testing.assert_array_equal(shift, exact.astype(np.float32).astype(float))
+    # composing the logged transforms puts the eccentric wheel's centre where the vehicle's kinematics does
+    k = run.body_names.index("wheel")
+    j = run.joint("wheel")
+    rot = rows["/world/vehicle/bodies/wheel/joint"]["Transform3D:rotation_axis_angle"]
+    angle = np.array([v[0]["angle"] for v in rot])
+    p, c, O = run.body_points[k], run.body_centers[k], vehicle.point
+    for i in (0, n // 2, n - 1):
+        drawn = p + _rotation(run.body_axes[k], angle[i]) @ (c - p)
+        R, b = vehicle.joint_transform(j, run.q[i, j])
+        np.testing.assert_allclose(drawn, O + R @ (c - O) + b, atol=1e-6)
+    # the disc is centred on the body, perpendicular to the axis, of the uniform disc's radius sqrt(2) k
+    disc = np.array(rows["/world/vehicle/bodies/wheel/joint/shape"]["Mesh3D:vertex_positions"][0])
+    rim = disc.reshape(-1, 3, 3)[:, 1]
+    np.testing.assert_allclose(disc.reshape(-1, 3, 3)[:, 0], np.tile(c - p, (len(rim), 1)), atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(rim - (c - p), axis=1), np.sqrt(2.0) * run.body_radii[k], rtol=1e-6)
+    np.testing.assert_allclose((rim - (c - p)) @ run.body_axes[k], 0.0, atol=1e-6)
+    assert "/world/vehicle/bodies/slider/rail" in rows and "/world/vehicle/bodies/spin/axis" in rows
+    # and the time series of the joints as before
+    q = np.array([r[0] for r in rows["/series/joints/slider/q"]["Scalars:scalars"] if r is not None])
+    np.testing.assert_allclose(q, run.q[:, run.joint("slider")], rtol=1e-12, atol=1e-15)
+
+
+def test_body_meshes_and_npz_files_old_and_new(bodies_run, tmp_path, capsys):
+    vehicle, run = bodies_run
+    box = trimesh.creation.box(extents=(0.05, 0.3, 0.3))
+    rows = read_rrd(record_simulation(run, tmp_path / "mesh.rrd", body_meshes={"spin": (box.vertices, box.faces)}))
+    mesh = np.array(rows["/world/vehicle/bodies/spin/joint/mesh"]["Mesh3D:vertex_positions"][0])
+    np.testing.assert_allclose(mesh, box.vertices - run.body_points[0], atol=1e-6)
+    assert "/world/vehicle/bodies/spin/joint/shape" not in rows
+    with pytest.raises(VizError, match="no body of"):
+        record_simulation(run, tmp_path / "x.rrd", body_meshes={"rudder": (box.vertices, box.faces)})
+    # `kbem simulate --out` files hold the bodies; `kbem view` draws them
+    arrays = run.as_arrays()
+    new = save_npz_atomic(tmp_path / "new.npz", **arrays)
+    assert main(["view", str(new), "--rrd", str(tmp_path / "new.rrd")]) == 0
+    rows = read_rrd(tmp_path / "new.rrd")
+    angle = [v[0]["angle"] for v in rows["/world/vehicle/bodies/spin/joint"]["Transform3D:rotation_axis_angle"]]
+    assert len(angle) == len(run.times)
+    # a file written before the bodies were stored still loads: the hull moves, the joints are series only
+    old = save_npz_atomic(tmp_path / "old.npz", **{k: v for k, v in arrays.items() if not k.startswith("body_")})
+    assert main(["view", str(old), "--rrd", str(tmp_path / "old.rrd")]) == 0
+    rows = read_rrd(tmp_path / "old.rrd")
+    assert not any(e.startswith("/world/vehicle/bodies") for e in rows) and "/series/joints/spin/q" in rows
+    # bodies that do not belong to the run are refused
+    from pipelines.viz_rerun import BodyDrawing, SimulationData
+
+    with pytest.raises(VizError, match="no joint coordinate named"):
+        SimulationData(run.times, run.poses, run.Omega, run.energy, bodies=(
+            BodyDrawing("spin", "revolute", (1, 0, 0), (0, 0, 0), (0, 0, 0), 1.0, 0.4),))
+
+
+def test_underwater_screw_recording_turns_its_propeller_and_rotors(tmp_path, capsys):
+    from pathlib import Path
+
+    toml = Path(__file__).resolve().parents[1] / "examples" / "underwater_screw.toml"
+    out = tmp_path / "screw.npz"
+    assert main(["simulate", str(toml), "--duration", "2", "--out", str(out), "--rrd", str(tmp_path / "s.rrd")]) == 0
+    with np.load(out) as npz:
+        q, names = npz["q"], list(npz["joint_names"])
+    rows = read_rrd(tmp_path / "s.rrd")
+    assert names == ["propeller", "roll_rotor", "pitch_rotor", "yaw_rotor"]
+    assert "/world/vehicle/bodies/propeller/joint/shape" in rows  # a ring: the massless shell
+    for j, name in enumerate(names):
+        joint = rows[f"/world/vehicle/bodies/{name}/joint"]
+        np.testing.assert_allclose([v[0] for v in joint["joint_q"]], q[:, j], rtol=1e-12, atol=1e-12)
+    spin = [v[0]["angle"] for v in rows["/world/vehicle/bodies/propeller/joint"]["Transform3D:rotation_axis_angle"]]
+    assert len(set(spin)) > len(spin) // 2 and np.abs(q[-1, 0]) > 1.0  # spun up by the motor
+
+
+def test_body_names_are_escaped_into_entity_paths(tmp_path):
+    from pipelines.viz_rerun import BodyDrawing, SimulationData
+
+    times = np.linspace(0.0, 1.0, 5)
+    poses = np.tile(np.eye(4), (5, 1, 1))
+    q = np.linspace(0.0, 4.0, 5)
+    sim = SimulationData(times, poses, np.zeros((5, 6)), np.ones(5), joint_names=("roll rotor",), q=q,
+                         bodies=(BodyDrawing("roll rotor", "revolute", (2, 0, 0), (0, 0, 0), (0, 0, 0), 1.0, 0.3),))
+    rows = read_rrd(record_simulation(sim, tmp_path / "esc.rrd"))
+    joint = rows[r"/world/vehicle/bodies/roll\ rotor/joint"]
+    np.testing.assert_array_equal([v[0] for v in joint["joint_q"]], q)
+    np.testing.assert_allclose([v[0]["axis"] for v in joint["Transform3D:rotation_axis_angle"]], [[1, 0, 0]] * 5)
+    assert r"/series/joints/roll\ rotor/q" in rows
