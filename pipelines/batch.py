@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import math
 import os
 import sys
 import threading
@@ -43,13 +44,14 @@ from pathlib import Path
 
 import numpy as np
 
-from pipelines.store import ResultsStore, RunIdentity, StoreError, code_version
+from pipelines.store import ResultsStore, RunIdentity, StoreError, check_store, code_version
 from pipelines.variants import Variant, load_variants, unloadable_key, variant_key
 
 __all__ = [
     "BatchError",
     "BatchSummary",
     "batch_subparser",
+    "check_scheduler",
     "results_subparser",
     "run_batch",
     "solve_task",
@@ -192,6 +194,96 @@ def _prepare(variants: list[Variant]):
 
 
 # ------------------------------------------------------------------ cluster
+#: How long :func:`check_scheduler` waits for a scheduler to answer, s.
+SCHEDULER_TIMEOUT_S = 5.0
+
+_START_A_SCHEDULER = ("Check the address, or start a scheduler (`dask scheduler`, it prints its address, e.g. "
+                      "tcp://HOST:8786) and workers (`dask worker tcp://HOST:8786`), or leave --scheduler out "
+                      "to compute on a local cluster.")
+
+
+async def _scheduler_identity(address: str, timeout_s: float) -> dict:
+    from distributed.comm import connect
+
+    comm = await connect(address, timeout=timeout_s)
+    try:
+        await comm.write({"op": "identity", "reply": True})
+        return await comm.read()
+    finally:
+        comm.abort()
+
+
+def _run_coroutine(coro):
+    """``asyncio.run``, on a thread of its own when this thread already runs an event loop (Jupyter)."""
+    import asyncio
+    from concurrent.futures import ThreadPoolExecutor
+
+    try:
+        asyncio.get_running_loop()
+    except RuntimeError:
+        return asyncio.run(coro)
+    with ThreadPoolExecutor(1) as pool:
+        return pool.submit(asyncio.run, coro).result()
+
+
+def check_scheduler(address, timeout_s: float | None = None) -> None:
+    """Refuse a scheduler address that is malformed, unreachable or not a Dask scheduler, within ``timeout_s`` s.
+
+    Called by :func:`run_batch` before the store is opened, so that a wrong
+    address leaves nothing behind. Raises :class:`BatchError` naming the
+    address, what went wrong and how to start a scheduler.
+    """
+    import asyncio
+    import socket
+
+    timeout_s = SCHEDULER_TIMEOUT_S if timeout_s is None else float(timeout_s)
+    if not isinstance(address, str) or not address.strip():
+        raise BatchError(f"scheduler must be an address such as tcp://127.0.0.1:8786, got {address!r}. "
+                         + _START_A_SCHEDULER)
+    from distributed.comm import parse_address, registry
+    from distributed.comm.addressing import parse_host_port
+
+    try:
+        scheme, loc = parse_address(address)
+        registry.get_backend(scheme)  # an unknown scheme (a typo of tcp://) is a ValueError
+        host = port = None
+        if scheme in ("tcp", "tls"):
+            host, port = parse_host_port(loc)
+    except ValueError as exc:
+        raise BatchError(f"the scheduler address {address!r} is not valid ({exc}); give it as "
+                         f"tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786. " + _START_A_SCHEDULER) from None
+    if host is not None:  # fail fast on a refused port or an unknown host, before dask's retry loop
+        try:
+            socket.create_connection((host, port), timeout=timeout_s).close()
+        except socket.gaierror as exc:
+            raise BatchError(f"the Dask scheduler at {address} is unreachable: host {host!r} is unknown "
+                             f"({exc.strerror or exc}). " + _START_A_SCHEDULER) from None
+        except (socket.timeout, TimeoutError):
+            raise BatchError(f"the Dask scheduler at {address} is unreachable: no answer within {timeout_s:g} s. "
+                             + _START_A_SCHEDULER) from None
+        except OSError as exc:
+            why = (exc.strerror or str(exc)).lower()
+            raise BatchError(f"the Dask scheduler at {address} is unreachable: {why} (no scheduler listens "
+                             f"there). " + _START_A_SCHEDULER) from None
+    try:
+        identity = _run_coroutine(asyncio.wait_for(_scheduler_identity(address, timeout_s), timeout_s))
+    except (asyncio.TimeoutError, TimeoutError):
+        raise BatchError(f"{address} accepts connections but did not answer as a Dask scheduler within "
+                         f"{timeout_s:g} s; it is likely another program. " + _START_A_SCHEDULER) from None
+    except OSError as exc:  # CommClosedError too: refused, reset, closed during the handshake
+        raise BatchError(f"the Dask scheduler at {address} is unreachable ({exc}). " + _START_A_SCHEDULER) from None
+    except ValueError as exc:  # an address its scheme cannot parse (inproc://garbage)
+        raise BatchError(f"the scheduler address {address!r} is not valid ({exc}); give it as tcp://HOST:PORT, "
+                         "e.g. tcp://127.0.0.1:8786. " + _START_A_SCHEDULER) from None
+    except Exception:  # a reply that is not Dask's protocol (another program behind the port)
+        raise BatchError(f"{address} answers, but not as a Dask scheduler (its reply is not Dask's protocol; "
+                         "another program?). " + _START_A_SCHEDULER) from None
+    kind = identity.get("type") if isinstance(identity, dict) else None
+    if kind != "Scheduler":
+        raise BatchError(f"{address} answers, but as a Dask {kind or 'peer of unknown type'}, not a scheduler "
+                         "(a worker's address?). Give the scheduler's address. " + _START_A_SCHEDULER)
+
+
 def _local_cluster(workers: int, allowed_failures: int):
     import dask
     from distributed import LocalCluster
@@ -261,7 +353,11 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
         raise BatchError("give either workers (a local cluster) or scheduler (an existing cluster), not both.")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise BatchError(f"workers must be a positive integer number of processes, got {workers!r}.")
-    if not isinstance(max_worker_deaths, int) or max_worker_deaths < 1:
+    if isinstance(lease_s, bool) or not isinstance(lease_s, (int, float)) or not (0 < lease_s < math.inf):
+        raise BatchError(f"lease must be a positive, finite number of seconds (default 300), got {lease_s!r}.")
+    if isinstance(poll_s, bool) or not isinstance(poll_s, (int, float)) or not (0 < poll_s < math.inf):
+        raise BatchError(f"poll_s must be a positive, finite number of seconds, got {poll_s!r}.")
+    if isinstance(max_worker_deaths, bool) or not isinstance(max_worker_deaths, int) or max_worker_deaths < 1:
         raise BatchError(f"max_worker_deaths must be an integer >= 1, got {max_worker_deaths!r}.")
     if task_hook is not None and (not isinstance(task_hook, str) or task_hook.count(":") != 1
                                   or not all(task_hook.split(":"))):
@@ -271,6 +367,9 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
     variants = list(variants)
     if not all(isinstance(v, Variant) for v in variants):
         raise BatchError("variants must be a variants TOML path or a list of pipelines.variants.Variant.")
+    check_store(store_path)  # before the meshes are built: a wrong store path fails at once, untouched
+    if scheduler is not None:
+        check_scheduler(scheduler)  # before the store is opened: a wrong address leaves nothing behind
 
     jobs, build_failures, duplicates = _prepare(variants)
     run = RunIdentity.new()
@@ -309,6 +408,8 @@ class _Options:
 def _compute(todo, store, run, store_path, opts: _Options, already_failed: int):
     # distributed logs its INFO chatter (scheduler/nanny start and stop) through the root logger; keep
     # only its errors while the batch runs: what matters (failures, KilledWorker) is in the store.
+    import distributed  # noqa: F401  first import sets the "distributed" logger to INFO: do it before quieting it
+
     dlog = logging.getLogger("distributed")
     old_level = dlog.level
     dlog.setLevel(max(logging.ERROR, old_level))
@@ -498,6 +599,16 @@ def batch_subparser(subparsers) -> argparse.ArgumentParser:
 
 def cmd_batch(args) -> int:
     """Run ``kbem batch``; prints the summary line; exit code 0 all done, 1 some failed."""
+    if args.workers is not None and args.scheduler is not None:
+        raise BatchError("--workers sets the size of a local cluster and --scheduler uses a running one: give one "
+                         "of them, not both (the workers of a running cluster are started with `dask worker`).")
+    if args.workers is not None and args.workers < 1:
+        raise BatchError(f"--workers must be a positive number of worker processes, got {args.workers}.")
+    if not (0 < args.lease < math.inf):
+        raise BatchError(f"--lease must be a positive, finite number of seconds (default 300), got {args.lease:g}.")
+    if args.max_worker_deaths < 1:
+        raise BatchError(f"--max-worker-deaths must be 1 or more (1: a variant that kills its worker once is "
+                         f"stored as failed), got {args.max_worker_deaths}.")
     store = args.store if args.store is not None else args.variants.with_suffix(".sqlite")
     summary = run_batch(args.variants, store, workers=args.workers, scheduler=args.scheduler,
                         progress=not args.no_progress, lease_s=args.lease, max_worker_deaths=args.max_worker_deaths)

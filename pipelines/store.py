@@ -43,6 +43,7 @@ __all__ = [
     "SchemaMismatchError",
     "StoreError",
     "StoredResult",
+    "check_store",
     "code_version",
 ]
 
@@ -209,6 +210,47 @@ def _opt_int(result: dict, name: str) -> int | None:
     return None if x is None else int(x)
 
 
+def _check_writable(path: Path) -> None:
+    """Refuse a store that cannot be written: a missing or read-only folder (SQLite's WAL files live beside the
+    store), or a read-only store file. A probe file is created and removed at once; nothing else is touched."""
+    import tempfile
+
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise StoreError(f"cannot create store {path}: folder {parent} does not exist. Create it first or choose "
+                         "another path.")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=parent)
+    except OSError as exc:
+        why = (exc.strerror or str(exc)).lower()
+        raise StoreError(f"cannot write store {path}: {why} in folder {parent}. Choose a folder you can write "
+                         "to (the store and its -wal/-shm files live there).") from None
+    os.close(fd)
+    os.unlink(probe)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise StoreError(f"cannot write store {path}: the file is read-only. Make it writable or give another "
+                         "file name.")
+
+
+def check_store(path) -> None:
+    """Refuse, before any work and without writing anything, a store that ``ResultsStore(path, "w")`` would refuse.
+
+    A folder, a folder that is missing or read-only, a read-only file, a file that is not a results store, or
+    a store of another schema version raise :class:`StoreError` with the fix. A missing file is fine (it is
+    created when the first result is stored).
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise StoreError(f"store {path} is a folder; give the store's file name, e.g. {path / 'results.sqlite'}.")
+    _check_writable(path)
+    if path.is_file() and path.stat().st_size > 0:
+        with ResultsStore(path, mode="r") as store:
+            if store.schema_version != SCHEMA_VERSION:
+                raise SchemaMismatchError(
+                    f"store {path} was written by schema {store.schema_version}, this kbem writes "
+                    f"{SCHEMA_VERSION}; export it with that version or start a new store.")
+
+
 class ResultsStore:
     """A SQLite results store (see the module docstring).
 
@@ -231,15 +273,15 @@ class ResultsStore:
         self.path = Path(path)
         self.mode = mode
         self.lease_s = float(lease_s)
+        if self.path.is_dir():
+            raise StoreError(f"store {self.path} is a folder; give the store's file name, e.g. {self.path / 'results.sqlite'}.")
         if mode == "r" and not self.path.is_file():
             raise StoreError(f"store {self.path} not found. Run `kbem batch` first or check the path.")
-        if mode == "w" and not self.path.parent.is_dir():
-            raise StoreError(f"cannot create store {self.path}: folder {self.path.parent} does not exist.")
+        if mode == "w":
+            _check_writable(self.path)
         try:
             self._db = sqlite3.connect(str(self.path), timeout=busy_timeout_s, isolation_level=None)
             self._db.execute(f"PRAGMA busy_timeout = {int(busy_timeout_s * 1000)}")
-            self._db.execute("PRAGMA journal_mode = WAL")
-            self._db.execute("PRAGMA synchronous = NORMAL")
             self._init_schema()
         except sqlite3.DatabaseError as exc:
             if hasattr(self, "_db"):
@@ -253,8 +295,15 @@ class ResultsStore:
 
     # ------------------------------------------------------------- schema
     def _init_schema(self) -> None:
+        # An existing file is checked before anything is written to it: another program's SQLite database or
+        # a store of another schema is refused untouched (no tables, index or journal mode added).
         db = self._db
+        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if tables or self.mode == "r":
+            self._check_version(tables)
         if self.mode == "w":
+            db.execute("PRAGMA journal_mode = WAL")
+            db.execute("PRAGMA synchronous = NORMAL")
             db.execute("BEGIN IMMEDIATE")
             try:
                 for statement in _DDL.strip().split(";"):
@@ -268,11 +317,12 @@ class ResultsStore:
             except BaseException:
                 db.execute("ROLLBACK")
                 raise
+            self._check_version({"meta"})  # a run that created the store at the same moment agrees
+
+    def _check_version(self, tables) -> None:
         row = None
-        try:
-            row = db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
-        except sqlite3.OperationalError:
-            pass
+        if "meta" in tables:
+            row = self._db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
         if row is None:
             raise StoreError(f"store {self.path} has no schema version: it was not written by `kbem batch`. "
                              "Give another file name for a new store.")
