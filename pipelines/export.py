@@ -52,7 +52,10 @@ __all__ = [
     "results_json",
     "results_subparser",
     "results_table",
+    "check_outputs",
+    "short_reason",
     "sweep_plot",
+    "sweep_png",
     "term_index",
 ]
 
@@ -230,6 +233,23 @@ def results_dataset(rows: list[StoredResult], meta: dict | None = None):
     return xr.Dataset(data_vars=data, coords=coords, attrs=attrs)
 
 
+#: Characters of a failure's message shown in the table's ``reason`` column (the whole message follows below it).
+REASON_WIDTH = 60
+
+
+def short_reason(error: str | None, width: int = REASON_WIDTH) -> str:
+    """A failure's message on one line of at most ``width`` characters: whitespace collapsed, cut at a word
+    boundary when one is near, ``...`` when cut. Keeps the ``<Type>:`` prefix, which names the kind of failure."""
+    text = " ".join(str(error or "unknown error").split())
+    if len(text) <= width:
+        return text
+    cut = text[:width - 3]
+    space = cut.rfind(" ")
+    if space >= (width - 3) * 2 // 3:
+        cut = cut[:space]
+    return cut.rstrip(" ,;:.") + "..."
+
+
 def results_table(rows: list[StoredResult], meta: dict | None = None, store_name: str = "", full: bool = False) -> str:
     """Aligned text for people: one line per variant, then failures with their messages."""
     from pipelines.tables import UNITS_NOTE, tensor_table
@@ -241,18 +261,19 @@ def results_table(rows: list[StoredResult], meta: dict | None = None, store_name
         f"Fluid added mass about `point` (m, body axes), thesis order (omega, v) = p q r u v w; {UNITS_NOTE}",
     ]
     header = ["variant", "status", "panels", "rho kg/m^3", "point m", "M11 kg", "M22 kg", "M33 kg",
-              "J11 kg m^2", "J22 kg m^2", "J33 kg m^2", "max|D| kg m", "asymmetry"]
+              "J11 kg m^2", "J22 kg m^2", "J33 kg m^2", "max|D| kg m", "asymmetry", "reason"]
     body = []
     for r in rows:
         if r.tensor is None:
-            body.append([r.variant_id, r.status, "" if r.panels is None else str(r.panels)] + [""] * 10)
+            reason = short_reason(r.error) if r.status == "failed" else ""
+            body.append([r.variant_id, r.status, "" if r.panels is None else str(r.panels)] + [""] * 10 + [reason])
             continue
         t = r.tensor
         scale = max(1.0, float(np.abs(r.point).max()))  # round-off of a centroid on a symmetry plane shows as 0
         point = "(" + ", ".join(f"{0.0 if abs(x) < 1e-12 * scale else x:.4g}" for x in r.point) + ")"
         body.append([r.variant_id, r.status, str(r.panels), f"{r.rho:g}", point]
                     + [f"{t[k, k]:.6g}" for k in (3, 4, 5, 0, 1, 2)]
-                    + [f"{np.abs(t[:3, 3:]).max():.3g}", f"{r.asymmetry:.2g}"])
+                    + [f"{np.abs(t[:3, 3:]).max():.3g}", f"{r.asymmetry:.2g}", ""])
     widths = [max(len(x) for x in col) for col in zip(header, *body)]
     lines.append("  ".join(h.ljust(w) for h, w in zip(header, widths)).rstrip())
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in body]
@@ -274,8 +295,16 @@ def sweep_plot(rows: list[StoredResult], terms, param: str, path) -> Path:
     """PNG of ``terms`` (e.g. ``["M11", "J22"]``) of the done rows against generator parameter ``param``.
 
     One panel per term; when other parameters vary too, one line per
-    combination of them. Written atomically.
+    combination of them. Written atomically (see :func:`sweep_png`).
     """
+    from pipelines.io import check_output_path, write_atomic
+
+    path = check_output_path(path)
+    return write_atomic(path, sweep_png(rows, terms, param))
+
+
+def sweep_png(rows: list[StoredResult], terms, param: str) -> bytes:
+    """The PNG bytes of :func:`sweep_plot`; raises :class:`ExportError` for an unknown term or parameter."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -313,19 +342,12 @@ def sweep_plot(rows: list[StoredResult], terms, param: str, path) -> Path:
     fig.suptitle(f"added mass vs {param}; rho {r0.rho:g} kg/m^3, point {r0.solver.get('point')}, seed order",
                  fontsize="medium")
     fig.tight_layout()
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent if str(path.parent) else ".")
-    os.close(fd)
+    buf = io.BytesIO()
     try:
-        fig.savefig(tmp, format="png", dpi=120)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        fig.savefig(buf, format="png", dpi=120)
     finally:
         plt.close(fig)
-    return path
+    return buf.getvalue()
 
 
 # ------------------------------------------------------------------ writing
@@ -341,11 +363,34 @@ def _write_netcdf_atomic(ds, path: Path) -> None:
         raise
 
 
+def check_outputs(store_path, *paths) -> list[Path]:
+    """Refuse output paths that cannot be written, that repeat, or that would overwrite the store (or its
+    -wal/-shm/-journal files) -- before anything is read or written. ``None`` entries are skipped."""
+    from pipelines.io import OutputError, check_output_paths
+
+    try:
+        checked = check_output_paths(*paths)
+    except OutputError as exc:
+        raise ExportError(str(exc)) from None
+    store = Path(store_path)
+    guarded = [store] + [store.with_name(store.name + suffix) for suffix in ("-wal", "-shm", "-journal")]
+    for path in checked:
+        for g in guarded:
+            same = path.resolve() == g.resolve()
+            if not same and path.exists() and g.exists():
+                same = os.path.samefile(path, g)
+            if same:
+                raise ExportError(f"cannot write {path}: it is {'the results store' if g == store else 'part of the results store'} "
+                                  f"{store}, which would be lost. Give another output file name.")
+    return checked
+
+
 def export_results(store_path, fmt: str = "table", out=None, status: str | None = None, full: bool = False,
                    stream=None) -> str | None:
     """Export a store as ``fmt`` to ``out`` (atomically), or return the text when ``out`` is None.
 
-    ``netcdf`` needs ``out``. ``status`` keeps only rows with that status.
+    ``netcdf`` needs ``out``. ``status`` keeps only rows with that status. ``out`` is checked (writable, not
+    the store itself) before the store is read.
     """
     from pipelines.io import write_atomic
 
@@ -354,9 +399,7 @@ def export_results(store_path, fmt: str = "table", out=None, status: str | None 
     if fmt == "netcdf" and out is None:
         raise ExportError("NetCDF is binary: give --out FILE.nc.")
     if out is not None:
-        out = Path(out)
-        if not (out.parent if str(out.parent) else Path(".")).is_dir():
-            raise ExportError(f"cannot write {out}: folder {out.parent} does not exist.")
+        out = check_outputs(store_path, out)[0]
     rows, meta = _rows(store_path, status)
     if fmt == "netcdf":
         _write_netcdf_atomic(results_dataset(rows, meta), out)
@@ -404,15 +447,31 @@ def results_subparser(subparsers) -> argparse.ArgumentParser:
 
 def cmd_results(args, stream=None) -> int:
     """Run ``kbem results``; the table/CSV/JSON goes to ``stream`` (stdout) unless --out is given."""
+    from pipelines.io import write_atomic
+
     stream = stream or sys.stdout
     if args.plot is not None and (not args.term or not args.param):
         raise ExportError("--plot needs --term (e.g. --term M11) and --param (e.g. --param diameter).")
     if args.plot is None and (args.term or args.param):
         raise ExportError("--term and --param only apply with --plot PNG.")
-    text = export_results(args.store, args.format, args.out, args.status, args.full)
-    if text is not None:
-        stream.write(text)
+    if args.format == "netcdf" and args.out is None:
+        raise ExportError("NetCDF is binary: give --out FILE.nc.")
+    for term in args.term or ():
+        term_index(term)
+    check_outputs(args.store, args.out, args.plot)
+    # Everything is made before anything is written: a bad --param leaves no --out file behind.
+    png = None
     if args.plot is not None:
         rows, _ = _rows(args.store, "done")
-        sweep_plot(rows, args.term, args.param, args.plot)
+        png = sweep_png(rows, args.term, args.param)
+    if args.format == "netcdf":
+        export_results(args.store, "netcdf", args.out, args.status, args.full)
+    else:
+        text = export_results(args.store, args.format, None, args.status, args.full)
+        if args.out is None:
+            stream.write(text)
+        else:
+            write_atomic(args.out, text)
+    if png is not None:
+        write_atomic(args.plot, png)
     return 0

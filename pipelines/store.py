@@ -244,11 +244,14 @@ def check_store(path) -> None:
         raise StoreError(f"store {path} is a folder; give the store's file name, e.g. {path / 'results.sqlite'}.")
     _check_writable(path)
     if path.is_file() and path.stat().st_size > 0:
-        with ResultsStore(path, mode="r") as store:
-            if store.schema_version != SCHEMA_VERSION:
-                raise SchemaMismatchError(
-                    f"store {path} was written by schema {store.schema_version}, this kbem writes "
-                    f"{SCHEMA_VERSION}; export it with that version or start a new store.")
+        try:
+            with ResultsStore(path, mode="r") as store:
+                version = store.schema_version
+        except SchemaMismatchError as exc:
+            version = exc.version
+        if version != SCHEMA_VERSION:
+            raise SchemaMismatchError(f"store {path} was written by schema {version}, this kbem writes "
+                                      f"{SCHEMA_VERSION}; export it with that version or start a new store.")
 
 
 class ResultsStore:
@@ -331,10 +334,12 @@ class ResultsStore:
         allowed = (SCHEMA_VERSION,) if self.mode == "w" else READABLE_SCHEMAS
         if version not in allowed:
             reads = ", ".join(str(v) for v in allowed)
-            raise SchemaMismatchError(
+            error = SchemaMismatchError(
                 f"store {self.path} was written by schema {version}, this kbem "
                 f"{'writes' if self.mode == 'w' else 'reads'} {reads}; export it with that version or start a new store."
             )
+            error.version = version
+            raise error
 
     def meta(self) -> dict[str, str]:
         """The meta table: schema_version, created_at, created_by."""

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from pipelines.batch import results_subparser
-from pipelines.export import (ENTRY_UNITS, ExportError, export_results, results_csv, sweep_plot, term_index)
+from pipelines.export import (ENTRY_UNITS, ExportError, export_results, results_csv, short_reason, sweep_plot,
+                              term_index)
 from pipelines.store import ResultsStore, RunIdentity, SchemaMismatchError
 from pipelines.variants import SolverSettings, Variant
 
@@ -210,3 +211,71 @@ def test_kbem_command_line_wiring(store_path, tmp_path, capsys):
     assert not (tmp_path / "x.sqlite").exists()  # nothing written for bad input
     assert main(["results", str(tmp_path / "missing.sqlite")]) == 2
     assert "not found. Run `kbem batch` first" in capsys.readouterr().err
+
+
+def test_failed_rows_show_a_short_reason_in_the_default_table(store_path, tmp_path):
+    path, _ = store_path
+    long = "KilledWorker: the worker process died 2 times while computing this variant (last worker tcp://10.0.0.7:4242); it likely exhausts memory"
+    with ResultsStore(path) as store:
+        store.record("keylong", Variant(id="huge.stl", mesh_path="/data/huge.stl"),
+                     {"status": "failed", "error": long + "\n  and a second line"}, RunIdentity.new())
+    text = export_results(path, "table")  # no --full
+    header = text.splitlines()[2]
+    assert header.endswith("reason")
+    broken = next(x for x in text.splitlines() if x.startswith("broken.stl "))
+    assert broken.endswith("MeshError: hull file 'broken.stl' is empty, \"quoted\", comma")
+    huge = next(x for x in text.splitlines() if x.startswith("huge.stl "))
+    reason = huge.split("failed", 1)[1].strip()
+    assert reason.startswith("KilledWorker: the worker process died 2 times") and reason.endswith("...")
+    assert len(reason) <= 60 and "\n" not in reason
+    assert f"  huge.stl: {long}\n  and a second line" in text  # the whole message stays below the table
+    pending = next(x for x in text.splitlines() if x.startswith("pending.stl "))
+    assert pending.split() == ["pending.stl", "running"]  # no reason for a row that has not failed
+    assert short_reason("A: short") == "A: short"
+    assert short_reason("X: " + "word " * 30) == "X: " + " ".join(["word"] * 10) + "..."
+    assert len(short_reason("Y: " + "z" * 200)) == 60
+
+
+def test_results_never_overwrite_the_store(store_path, tmp_path, capsys):
+    from pipelines.cli import main
+
+    path, _ = store_path
+    before = path.read_bytes()
+    for fmt in ("csv", "json", "table", "netcdf"):
+        assert main(["results", str(path), "--format", fmt, "--out", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert f"kbem: error: cannot write {path}: it is the results store {path}, which would be lost" in err
+    assert main(["results", str(path), "--plot", str(path), "--term", "M11", "--param", "diameter"]) == 2
+    assert "it is the results store" in capsys.readouterr().err
+    assert main(["results", str(path), "--out", str(path) + "-wal"]) == 2
+    assert "part of the results store" in capsys.readouterr().err
+    assert path.read_bytes() == before
+    with ResultsStore(path, mode="r") as store:
+        assert store.counts() == {"done": 6, "failed": 1, "running": 1}
+
+
+def test_results_outputs_are_checked_before_anything_is_written(store_path, tmp_path, capsys):
+    from pipelines.cli import main
+
+    path, _ = store_path
+    out, png = tmp_path / "r.csv", tmp_path / "r.png"
+    cases = [
+        (["--out", out, "--plot", png, "--term", "M11", "--param", "length"],
+         "no done variant has parameter 'length'; parameters in this store: axes, diameter"),
+        (["--out", out, "--plot", png, "--term", "M44", "--param", "diameter"], "unknown term 'M44'"),
+        (["--out", out, "--plot", tmp_path / "nope" / "r.png", "--term", "M11", "--param", "diameter"],
+         "folder " + str(tmp_path / "nope") + " does not exist. Create it first"),
+        (["--out", png, "--plot", png, "--term", "M11", "--param", "diameter"],
+         "The same output file"),
+        (["--out", tmp_path], "it is a folder. Give a file name"),
+    ]
+    for extra, words in cases:
+        assert main(["results", str(path), "--format", "csv", *map(str, extra)]) == 2
+        captured = capsys.readouterr()
+        assert words in captured.err and captured.out == ""
+        assert not out.exists() and not png.exists()
+    # without --out the table is not printed either when the plot cannot be written
+    assert main(["results", str(path), "--plot", str(tmp_path / "nope" / "r.png"), "--term", "M11",
+                 "--param", "diameter"]) == 2
+    assert capsys.readouterr().out == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.sqlite"]

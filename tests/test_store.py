@@ -9,7 +9,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from pipelines.store import ResultsStore, RunIdentity, SchemaMismatchError, StoreError
+from pipelines.store import ResultsStore, RunIdentity, SchemaMismatchError, StoreError, check_store
 from pipelines.variants import SCHEMA_VERSION, SolverSettings, Variant
 
 
@@ -221,3 +221,43 @@ def test_a_fixed_variant_drops_its_old_failure_only(tmp_path, rng):
         assert store.drop_superseded_failures("new-mesh", v) == 1
         assert store.drop_superseded_failures("new-mesh", v) == 0
         assert sorted(store.statuses()) == ["other", "same-source-other-rho"]
+
+
+def test_another_programs_database_is_refused_untouched(tmp_path):
+    """Opening for writing used to add our tables (and WAL mode) to any SQLite file and then use it."""
+    other = tmp_path / "app.sqlite"
+    db = sqlite3.connect(other)
+    db.execute("CREATE TABLE t (x)")
+    db.execute("INSERT INTO t VALUES (1)")
+    db.commit()
+    db.close()
+    before = other.read_bytes()
+    for mode in ("w", "r"):
+        with pytest.raises(StoreError, match="has no schema version: it was not written by `kbem batch`"):
+            ResultsStore(other, mode=mode)
+        with pytest.raises(StoreError, match="has no schema version"):
+            check_store(other)
+    assert other.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["app.sqlite"]
+
+
+def test_check_store_refuses_what_writing_would_refuse_and_writes_nothing(tmp_path):
+    check_store(tmp_path / "new.sqlite")  # a new file is fine, and is not created
+    assert not (tmp_path / "new.sqlite").exists()
+    with pytest.raises(StoreError, match="is a folder; give the store's file name"):
+        check_store(tmp_path)
+    with pytest.raises(StoreError, match="is a folder"):
+        ResultsStore(tmp_path, mode="r")
+    with pytest.raises(StoreError, match="folder .*missing does not exist. Create it first"):
+        check_store(tmp_path / "missing" / "s.sqlite")
+    old = tmp_path / "old.sqlite"
+    ResultsStore(old).close()
+    db = sqlite3.connect(old)
+    db.execute("UPDATE meta SET value = '99' WHERE name = 'schema_version'")
+    db.commit()
+    db.close()
+    with pytest.raises(SchemaMismatchError, match="written by schema 99, this kbem writes 1"):
+        check_store(old)
+    check_store(tmp_path / "fresh.sqlite")
+    ResultsStore(tmp_path / "fresh.sqlite").close()
+    check_store(tmp_path / "fresh.sqlite")  # an existing store of this schema passes
