@@ -118,6 +118,37 @@ def plot_run(result, title: str = "") -> bytes:
     return buf.getvalue()
 
 
+def _refuse_overwriting_inputs(outputs, inputs) -> None:
+    """An output path that is the scenario file or a file it reads (mesh, stored tensor) would destroy it."""
+    import os
+
+    for out in outputs:
+        for src in inputs:
+            if out.resolve() == Path(src).resolve() or (out.exists() and os.path.samefile(out, src)):
+                raise ValueError(f"Cannot write {out}: it is an input of this run ({src}), which would be lost. "
+                                 "Give the output another file name.")
+
+
+#: Bytes one stored sample of a run costs while it runs and in its result: the pose (4x4) and the state
+#: (twist, joint positions and rates) as Python-held arrays, then the same as result arrays with the
+#: quantities derived from them (energy, work, impulse, centre of mass, torques). A generous estimate.
+_BYTES_PER_SAMPLE, _BYTES_PER_SAMPLE_PER_JOINT = 1200, 160
+
+
+def _check_memory(scenario) -> None:
+    """Refuse a run whose stored time series would not fit in memory (dt tiny against the duration)."""
+    import psutil
+
+    samples = scenario.duration / (scenario.dt * scenario.output_every) + 2
+    need = samples * (_BYTES_PER_SAMPLE + _BYTES_PER_SAMPLE_PER_JOINT * scenario.vehicle.n_joints)
+    free = psutil.virtual_memory().available
+    if need > 0.5 * free:
+        raise ValueError(
+            f"The run would store {samples:.3g} samples (duration {scenario.duration:g} s / (dt {scenario.dt:g} s "
+            f"x output_every {scenario.output_every})), about {need / 1e9:.3g} GB, more than half of the "
+            f"{free / 1e9:.3g} GB of free memory. Raise [simulation].output_every or --dt, or shorten --duration.")
+
+
 def run(args) -> int:
     import dataclasses
 
@@ -140,7 +171,9 @@ def run(args) -> int:
         scenario = dataclasses.replace(scenario, **changes)
     npz = args.out if args.out is not None else scenario.npz
     png = args.plot if args.plot is not None else scenario.plot
-    check_output_paths(npz, png, args.rrd)  # fail before a long run, not after it
+    outputs = check_output_paths(npz, png, args.rrd)  # fail before a long run, not after it
+    _refuse_overwriting_inputs(outputs, scenario.inputs)
+    _check_memory(scenario)
     log.info("simulating %s for %g s", scenario.name, scenario.duration)
     result = run_scenario(scenario)
     print(summary_table(scenario, result))

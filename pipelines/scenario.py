@@ -167,6 +167,7 @@ class _Reader:
         self.source = source
         self.lines = key_lines(text)
         self.base_dir = base_dir
+        self.inputs: list[Path] = []  # files the scenario reads (meshes, stored tensors)
 
     def line(self, path: str) -> str:
         p = path
@@ -264,6 +265,7 @@ class _Reader:
         p = p if p.is_absolute() else self.base_dir / p
         if not p.is_file():
             raise self.error(self._join(path, key), f"file {p} does not exist.")
+        self.inputs.append(p)
         return p
 
 
@@ -379,6 +381,8 @@ class Scenario:
     npz: Path | None
     plot: Path | None
     source: str
+    #: Files the scenario was read from: the scenario file, meshes and stored tensors (outputs must not overwrite them).
+    inputs: tuple = ()
 
 
 _TOP = {"vehicle", "hull", "bodies", "actuators", "initial", "simulation", "output"}
@@ -478,7 +482,7 @@ def parse_scenario(text: str, source: str = "<scenario>", base_dir=".") -> Scena
     npz = Path(base_dir) / r.string(out, "output", "npz") if "npz" in out else None
     plot = Path(base_dir) / r.string(out, "output", "plot") if "plot" in out else None
     return Scenario(name, vehicle, actuators, g0, Omega0, q0, qdot0, integrator, float(duration), float(dt),
-                    int(output_every), float(rtol), float(atol), npz, plot, source)
+                    int(output_every), float(rtol), float(atol), npz, plot, source, tuple(r.inputs))
 
 
 def _joint_values(r: _Reader, ini, key, vehicle) -> np.ndarray:
@@ -554,6 +558,9 @@ def _actuator(r: _Reader, a: dict, path: str, vehicle: Vehicle):
 def load_scenario(path) -> Scenario:
     """Read and check a scenario file (paths in it are relative to its folder)."""
     p = Path(path)
+    if p.is_dir():
+        raise ScenarioError(f"Scenario file {p} is a folder; give a scenario TOML file such as "
+                            "examples/underwater_screw.toml.")
     if not p.is_file():
         raise ScenarioError(f"Scenario file {p} does not exist.")
     try:
@@ -561,7 +568,8 @@ def load_scenario(path) -> Scenario:
     except UnicodeDecodeError:
         raise ScenarioError(f"Scenario file {p} is not a TOML text file (it holds binary data); give a scenario "
                             "such as examples/underwater_screw.toml.") from None
-    return parse_scenario(text, source=str(p), base_dir=p.parent)
+    scenario = parse_scenario(text, source=str(p), base_dir=p.parent)
+    return dataclasses.replace(scenario, inputs=(p, *scenario.inputs))
 
 
 def run_scenario(s: Scenario) -> VehicleRun:

@@ -269,6 +269,38 @@ def _gearing_png(rows: list[dict]) -> bytes:
     return buf.getvalue()
 
 
+#: The PNGs the study writes into its --out folder.
+OUTPUTS = ("screw_paths_delta.png", "screw_gearing.png")
+
+
+def _check_arguments(args) -> None:
+    """Every argument checked before the first run (the study takes minutes): raises ValueError with the fix.
+
+    Sets ``args.panels`` to its default (1500) when not given.
+    """
+    from hulls.mesh import MeshError
+    from pipelines.io import check_output_path
+
+    if not args.out.is_dir():
+        what = "is a file, not a folder" if args.out.exists() else "does not exist"
+        raise ValueError(f"--out {args.out} {what}; give an existing folder for the PNGs (create it first).")
+    for name in OUTPUTS:
+        check_output_path(args.out / name)
+    if args.no_bem:
+        if args.panels is not None:
+            raise ValueError(f"--panels {args.panels} sets the BEM screw shell of part 4, which --no-bem skips; "
+                             "give one of them, not both.")
+        return
+    if args.panels is None:
+        args.panels = 1500
+    import hulls
+
+    try:  # the generator's own check (at least 40 panels), on the mesh part 4 will solve
+        hulls.generate("screw_shell", k=3, twist_deg=180.0, panels=args.panels)
+    except MeshError as exc:
+        raise ValueError(f"--panels {args.panels}: {exc}") from None
+
+
 def main(argv=None) -> int:
     from pipelines.io import write_atomic
 
@@ -276,11 +308,14 @@ def main(argv=None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("."), metavar="FOLDER", help="folder for the PNGs (must exist)")
     p.add_argument("--quick", action="store_true", help="short runs (dt 0.02 s, 20-30 s simulated): a smoke test")
-    p.add_argument("--panels", type=int, default=1500, metavar="N", help="panels of the BEM screw shell (default 1500)")
+    p.add_argument("--panels", type=int, default=None, metavar="N",
+                   help="panels of the BEM screw shell, at least 40 (default 1500); not with --no-bem")
     p.add_argument("--no-bem", action="store_true", help="skip part 4 (the BEM-computed screw shell)")
     args = p.parse_args(argv)
-    if not args.out.is_dir():
-        print(f"screw_study: error: folder {args.out} does not exist; create it first.", file=sys.stderr)
+    try:
+        _check_arguments(args)
+    except ValueError as exc:
+        print(f"screw_study: error: {exc}", file=sys.stderr)
         return 2
     dt = 0.02 if args.quick else 0.01
     long, short = (30.0, 16.0) if args.quick else (60.0, 30.0)
@@ -302,7 +337,7 @@ def main(argv=None) -> int:
                    f"{c.com[-1, 0]:.3f}", f"{c.lateral_max:.3e}", f"{c.per_turn:.5f}", f"{c.impulse_drift:.1e}"]
                   for c in cases],
                  ["reading", "delta", "roll reg", "steer", "x_end (m)", "max |y|,|z| (m)", "|d|/turn (m)", "impulse drift"]))
-    write_atomic(args.out / "screw_paths_delta.png", _paths_png(cases))
+    write_atomic(args.out / OUTPUTS[0], _paths_png(cases))
 
     print("\n3. Distance per propeller turn vs D1, D3, delta (section 6.5; roll regulated, no steering)")
     rows = gearing_sweep(short, dt)
@@ -310,7 +345,7 @@ def main(argv=None) -> int:
                    f"{r['predicted_forward']:.5f}", f"{r['per_turn']:.5f}", "yes" if r["varying_G"] else "no"]
                   for r in rows],
                  ["reading", "entry", "value", "forward/turn (m)", "predicted (m)", "|d|/turn (m)", "G(q) varies"]))
-    write_atomic(args.out / "screw_gearing.png", _gearing_png(rows))
+    write_atomic(args.out / OUTPUTS[1], _gearing_png(rows))
 
     if not args.no_bem:
         print(f"\n4. A chiral screw shell through the BEM ({args.panels} panels), k = 3, twist 180 deg, rho = 1025")
@@ -325,7 +360,7 @@ def main(argv=None) -> int:
                            "forward/turn (m)", "predicted (m)", "impulse drift", "delta about x=0.5 m"]))
         print("delta is zero about the centre (the shell's half-turn symmetries about y and z force it, D_k);\n"
               "about a point s on the axis it is -s M_t (eq. 2.17), without changing the motion.")
-    print(f"\nwrote {args.out / 'screw_paths_delta.png'} and {args.out / 'screw_gearing.png'}")
+    print(f"\nwrote {args.out / OUTPUTS[0]} and {args.out / OUTPUTS[1]}")
     return 0
 
 

@@ -241,3 +241,35 @@ dt = 0.01
     bad = text.replace("poles = [-2.0, -2.0,", "poles = [2.0, -2.0,")
     with pytest.raises(ScenarioError, match=rf"line {_line_of(bad, 'poles =')}: field actuators\[0\].poles: closed-loop poles must be negative"):
         parse_scenario(bad, "rate.toml")
+
+
+def test_cli_simulate_never_overwrites_its_inputs(tmp_path, capsys):
+    """--out/--plot/--rrd naming the scenario (or a file it reads) used to replace it with the output."""
+    matrix = np.diag([0.2, 0.5, 0.5, 1.0, 3.0, 3.0])
+    stored = tmp_path / "hull.json"
+    stored.write_text(json.dumps({"rho": 1025.0, "point": [0, 0, 0], "order": "seed", "matrix": matrix.tolist()}))
+    start, end = SMALL.index("[hull.fluid]"), SMALL.index("[[bodies]]")
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SMALL[:start] + '[hull.fluid]\njson = "hull.json"\n\n' + SMALL[end:])
+    before, stored_before = scenario.read_text(), stored.read_text()
+    for opt in ("--out", "--plot", "--rrd"):
+        assert main(["simulate", str(scenario), opt, str(scenario)]) == 2
+        err = capsys.readouterr().err
+        assert f"kbem: error: Cannot write {scenario}: it is an input of this run ({scenario}), which would be lost" in err
+    assert main(["simulate", str(scenario), "--out", str(stored)]) == 2
+    assert f"Cannot write {stored}: it is an input of this run" in capsys.readouterr().err
+    assert scenario.read_text() == before and stored.read_text() == stored_before
+    assert load_scenario(scenario).inputs == (scenario, stored)
+    assert main(["simulate", str(tmp_path)]) == 2
+    assert "is a folder; give a scenario TOML file" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hull.json", "s.toml"]
+
+
+def test_cli_simulate_refuses_a_run_that_cannot_fit_in_memory(tmp_path, capsys):
+    out = tmp_path / "r.npz"
+    assert main(["simulate", "--example", "underwater-screw", "--duration", "100", "--dt", "1e-9",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "The run would store 1e+10 samples" in err and "of free memory" in err
+    assert "Raise [simulation].output_every or --dt, or shorten --duration" in err
+    assert not out.exists()

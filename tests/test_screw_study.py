@@ -86,3 +86,25 @@ def test_as_printed_sideways_drift_is_fixed_in_the_rolling_hull():
     drift = np.unwrap(np.arctan2(v_in[k:, 2], v_in[k:, 1]))
     assert np.allclose(drift - drift[0], roll[k:] - roll[k], atol=1e-9)
     assert np.allclose(run.Omega[k:, 4] / run.Omega[k:, 3], -0.8 / 1.0, rtol=1e-9)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--panels", "0"], "--panels 0: screw_shell: parameter 'panels' must be at least 40, got 0"),
+    (["--panels", "-3"], "--panels -3: screw_shell: parameter 'panels' must be at least 40"),
+    (["--no-bem", "--panels", "500"], "--panels 500 sets the BEM screw shell of part 4, which --no-bem skips"),
+    (["--out", "{tmp}/missing"], "missing does not exist; give an existing folder for the PNGs"),
+    (["--out", "{tmp}/a_file"], "a_file is a file, not a folder"),
+])
+def test_study_arguments_are_checked_before_any_run(tmp_path, capsys, monkeypatch, argv, words):
+    import pipelines.screw_study as study
+
+    def no_run(*_, **__):
+        raise AssertionError("the study started before checking its arguments")
+
+    monkeypatch.setattr(study, "propulsion_run", no_run)
+    (tmp_path / "a_file").write_text("x")
+    out = ["--out", str(tmp_path)] if "--out" not in argv else []
+    assert study.main([a.format(tmp=tmp_path) for a in argv] + out + ["--quick"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("screw_study: error: ") and words in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]  # no PNG
