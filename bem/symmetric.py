@@ -36,13 +36,15 @@ carry a mode: one real and one complex problem of N/k (m = -1 is the complex
 conjugate of m = +1). Only the rows of the representatives are assembled
 (against all N panels, by the kernels of :mod:`bem.kernels` through
 :mod:`bem.operators`), so assembly costs N^2/|G| kernel evaluations; each
-block of rows is folded for every character in one pass (:func:`_fold_rows`:
-the |G| entries of an orbit are read once). Each folded problem is solved by
-GMRES with a one-pass product (the complex ones by :func:`_complex_product`,
-reading the real and imaginary parts once per product), on only
-rank(P_chi) right-hand sides: ``b P_chi^T = (b U) V`` (2 per character for
-a k-fold rotation instead of 4 live columns), so all problems together
-solve 6 columns, each product costing N^2/|G|^2 (real) or 4 N^2/|G|^2
+row is folded for every character right after it is computed, while it is
+in the cache (:func:`_assemble_folded`: the |G| entries of an orbit are read
+once; no block of full rows is stored). The folded problems are solved by
+GMRES in lockstep (:func:`_lockstep_gmres`: every column has its own Krylov
+space, but one parallel product, :func:`_folded_products`, serves the live
+columns of all problems, reading each matrix once), on only rank(P_chi)
+right-hand sides: ``b P_chi^T = (b U) V`` (2 per character for a k-fold
+rotation instead of 4 live columns), so all problems together solve 6
+columns, each product costing N^2/|G|^2 (real) or 4 N^2/|G|^2
 (complex) multiply-adds.
 
 Characters are found for any abelian group from its multiplication table (the
@@ -64,6 +66,7 @@ import math
 import time
 from dataclasses import dataclass, fields
 
+import numba
 import numpy as np
 import scipy.linalg
 from numba import njit, prange
@@ -76,8 +79,7 @@ from bem.operators import (
     BemNumericalError,
     PanelGeometry,
     QuadratureRule,
-    double_layer_operator,
-    single_layer_operator,
+    _direct_row,
 )
 from bem.solver import PotentialSolution, neumann_data
 from kirchhoff.symmetry import SymmetryGroup
@@ -95,13 +97,17 @@ log = logging.getLogger(__name__)
 
 #: Default tolerance of the panel-by-panel invariance check, relative to the bounding-box diagonal.
 INVARIANCE_RTOL = 1e-8
-#: Rows of the representative panels assembled per kernel call.
+#: Rows of the representative panels assembled (and folded) per kernel call (the progress bar's unit).
 _BLOCK_ROWS = 256
 #: Relative residual to which each folded problem is solved by GMRES (the full GMRES solve: 1e-10).
 SUB_RTOL = 1e-11
-#: Output columns folded per tile by :func:`_fold_rows` (4 KiB of float64: a tile and the block
+#: Output columns folded per tile by :func:`_fold_row` (4 KiB of float64: a tile and the row
 #: entries it reads stay in the L1 cache across the |G| passes).
 _FOLD_TILE = 512
+#: Folded matrices solved together (one GMRES product per step for all) up to this many bytes: from
+#: the second step on they are read from the cache (measured on the 2-core test machine: 57 GB/s for
+#: products over 6-50 MB, 35 GB/s over 100-200 MB); larger problems are solved one after the other.
+_CACHE_BYTES = 32 << 20
 #: Two group elements / character values are equal below this.
 _EXACT = 1e-7
 
@@ -221,23 +227,89 @@ def _characters(table: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------
 # the mesh under the group
 # ----------------------------------------------------------------------------
-@njit(**NJIT)
-def _vertex_miss(image, tri, idx):
-    """``out[i]``: the largest distance from a vertex of ``image[i]`` to the nearest vertex of panel ``idx[i]``.
+#: A direction of no symmetry (irrational components): the key by which centroids are sorted for matching.
+_KEY_DIRECTION = np.array([0.5773502691896258, 0.4472135954999579, 0.6832964758018249])
+_KEY_DIRECTION = _KEY_DIRECTION / np.linalg.norm(_KEY_DIRECTION)
 
-    image, tri (N, 9) the three vertices of each panel (m); idx (N,) int64.
+
+@njit(**NJIT)
+def _keys(points, direction):
+    """``points @ direction`` (M,), computed as :func:`_nearest_within` computes the key of a point."""
+    m = points.shape[0]
+    out = np.empty(m)
+    for i in range(m):
+        out[i] = points[i, 0] * direction[0] + points[i, 1] * direction[1] + points[i, 2] * direction[2]
+    return out
+
+
+@njit(**NJIT)
+def _nearest_within(points, centroids, keys, by_key, direction, tol):
+    """``(idx, dist)``: for each point the nearest centroid, if one is within ``tol`` (m); else (-1, inf).
+
+    points (M, 3), centroids (N, 3) m; ``keys`` (N,) the sorted ``centroids @ direction`` and
+    ``by_key`` (N,) int64 the centroids in that order. A centroid within tol of a point has its key
+    within tol of the point's key (``|d.(p - c)| <= |p - c|``), so only that window of the sorted
+    keys is searched (binary search, then a few candidates: no two centroids of a mesh share a key
+    along a direction of no symmetry). Where it returns -1 the caller finds the nearest centroid
+    farther away by a KD-tree, for the error message.
     """
-    n = image.shape[0]
+    m = points.shape[0]
+    n = keys.shape[0]
+    idx = np.full(m, -1, dtype=np.int64)
+    dist = np.full(m, np.inf)
+    tol2 = tol * tol
+    for i in range(m):
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        key = x * direction[0] + y * direction[1] + z * direction[2]
+        lo = 0
+        hi = n
+        while lo < hi:  # first key >= key - tol
+            mid = (lo + hi) // 2
+            if keys[mid] < key - tol:
+                lo = mid + 1
+            else:
+                hi = mid
+        best = np.inf
+        for k in range(lo, n):
+            if keys[k] > key + tol:
+                break
+            j = by_key[k]
+            dx = centroids[j, 0] - x
+            dy = centroids[j, 1] - y
+            dz = centroids[j, 2] - z
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 <= tol2 and d2 < best:
+                best = d2
+                idx[i] = j
+        if idx[i] >= 0:
+            dist[i] = math.sqrt(best)
+    return idx, dist
+
+
+@njit(**NJIT)
+def _vertex_miss(tri, Q, center, idx):
+    """``out[i]``: the largest distance from a vertex of the image of panel i to the nearest vertex of panel ``idx[i]``.
+
+    tri (N, 9) the three vertices of each panel (m); the image of a point x is
+    ``center + Q (x - center)``, Q (3, 3); idx (N,) int64.
+    """
+    n = tri.shape[0]
     out = np.empty(n)
+    image = np.empty(3)
     for i in range(n):
         j = idx[i]
         worst = 0.0
         for a in range(3):
+            for c in range(3):
+                image[c] = center[c] + (Q[c, 0] * (tri[i, 3 * a] - center[0]) + Q[c, 1] * (tri[i, 3 * a + 1] - center[1])
+                                        + Q[c, 2] * (tri[i, 3 * a + 2] - center[2]))
             best = np.inf
             for b in range(3):
                 d2 = 0.0
                 for c in range(3):
-                    d = image[i, 3 * a + c] - tri[j, 3 * b + c]
+                    d = image[c] - tri[j, 3 * b + c]
                     d2 += d * d
                 best = min(best, d2)
             worst = max(worst, best)
@@ -267,7 +339,7 @@ def panel_permutations(geometry: PanelGeometry, group: SymmetryGroup, rtol: floa
     tol = rtol * g.size
     c0 = group.center
     tree = None
-    corners = g.tri.reshape(n, 3, 3)
+    keys = by_key = None
     perms = np.empty((group.order, n), dtype=np.int64)
     done: list[int] = []  # elements whose panel map is known (not the identity)
     for e, Q in enumerate(group.elements):
@@ -276,25 +348,31 @@ def panel_permutations(geometry: PanelGeometry, group: SymmetryGroup, rtol: floa
             continue
         mapped = c0 + (g.centroids - c0) @ Q.T
         # Q = Q_a Q_b for two elements already mapped: the candidate map is perm_a o perm_b (then checked
-        # like a nearest-centroid one; the KD-tree query only where no product is known or it fails)
+        # like a nearest-centroid one; the search of the centroids only where no product is known or it fails)
         idx = next((perms[a][perms[b]] for a in done for b in done
                     if np.abs(group.elements[a] @ group.elements[b] - Q).max() < _EXACT), None)
         if idx is not None:
             dist = np.sqrt(((mapped - g.centroids[idx]) ** 2).sum(axis=1))
             if dist.max() > tol:
                 idx = None
-        if idx is None:
-            if tree is None:
-                tree = cKDTree(g.centroids)
-            dist, idx = tree.query(mapped)
+        if idx is None:  # the nearest centroid within tol of each image; a KD-tree only if one has none
+            if keys is None:
+                key = _keys(g.centroids, _KEY_DIRECTION)
+                by_key = np.argsort(key, kind="stable")
+                keys = np.ascontiguousarray(key[by_key])
+            idx, dist = _nearest_within(np.ascontiguousarray(mapped), g.centroids, keys, by_key, _KEY_DIRECTION, tol)
+            if idx.min() < 0:
+                if tree is None:
+                    tree = cKDTree(g.centroids)
+                dist, idx = tree.query(mapped)
         problem = None
         worst = int(np.argmax(dist))
         if dist[worst] > tol:
             problem = (f"panel {worst} (centroid {np.round(g.centroids[worst], 6).tolist()} m) maps to a point "
                        f"{dist[worst]:.3g} m from the nearest panel centroid")
         else:
-            image = c0 + (corners - c0) @ Q.T  # (n, 3, 3)
-            vdist = _vertex_miss(np.ascontiguousarray(image.reshape(n, 9)), g.tri, idx)
+            vdist = _vertex_miss(g.tri, np.ascontiguousarray(Q, dtype=np.float64), np.asarray(c0, dtype=np.float64),
+                                 np.ascontiguousarray(idx, dtype=np.int64))
             worst = int(np.argmax(vdist))
             if vdist[worst] > tol:
                 problem = (f"panel {worst} maps onto the centroid of panel {idx[worst]} but its vertices miss that "
@@ -356,10 +434,10 @@ class SymmetryReduction:
         return np.abs(self.characters.imag).max(axis=1) > _EXACT
 
     def memory_bytes(self) -> int:
-        """Bytes of the folded matrices (the peak of the solve, besides O(N) arrays and one row block)."""
+        """Bytes of the folded matrices (the peak of the solve, besides O(N) arrays: each thread's rows)."""
         n = self.perms.shape[1]
         folded = sum((16 if c else 8) * s * s for s, c in zip(self.problem_sizes, self.is_complex))
-        return int(folded + 2 * 8 * _BLOCK_ROWS * n)
+        return int(folded + 3 * 8 * n * numba.get_num_threads())
 
     def describe(self) -> str:
         sizes = ", ".join(f"{s}{' (complex)' if c else ''}" for s, c in zip(self.problem_sizes, self.is_complex))
@@ -400,10 +478,13 @@ def symmetry_reduction(geometry: PanelGeometry, group: SymmetryGroup | None = No
     if len(sub) < len(elements):
         log.info("symmetry group of order %d is not abelian; using an abelian subgroup of order %d",
                  len(elements), len(sub))
-    elements = elements[sub]
-    perms = perms[sub]
-    used = SymmetryGroup(elements, center)  # re-validated: a group, identity first
-    table = _multiplication_table(used.elements)
+    if group is not None and len(sub) == len(elements) and len(group.axial_axes) == 0:
+        used = group  # abelian as given: the same elements, table and name
+    else:
+        elements = elements[sub]
+        perms = perms[sub]
+        used = SymmetryGroup(elements, center)  # re-validated: a group, identity first
+        table = _multiplication_table(used.elements)
     m = used.order
     n = geometry.n_panels
     # orbits and stabilisers
@@ -458,192 +539,339 @@ def _check_point(point) -> np.ndarray:
     return p
 
 
-@njit(**NJIT_PARALLEL)
-def _fold_rows(block, gather, inv_stab, chi_r, chi_i, row_dest, col_dest, offset, size, is_cplx, out_r, out_i,
-               n_free, seg_start):
-    """Fold assembled rows for every character in one pass over the block.
+@njit(**NJIT)
+def _fold_row(row, gather, inv_stab, chi_r, chi_i, col_dest, base, is_cplx, out_r, out_i, n_free, seg_start):
+    """Fold one assembled row (representative t against all N panels) for every character.
 
-    ``out_c[row_dest[c, t], col_dest[c, s]] = 1/|H_s| sum_g chi_c(g) block[t, gather[s, g]]``
-    for each character c, with block (b, N) the rows of representatives
-    against all panels, gather (R, |G|) the columns of the orbit of each
-    representative, inv_stab (R,) the 1/|H_s|, ``chi_r + i chi_i`` (n_chi, |G|)
-    the characters. Each output matrix c is stored flat (row-major,
-    ``size[c]`` columns) from ``offset[c]`` in out_r, its imaginary part
-    (complex characters only, ``is_cplx[c]``) at the same offset in out_i;
-    -1 in row_dest / col_dest means "not an unknown of c". The |G| entries
-    of an orbit are loaded once for all characters; with the panels ordered
-    orbit-element by orbit-element (see :func:`solve_potentials_symmetric`)
-    ``gather[s, g]`` grows with s, so each of the |G| streams of loads is
-    sequential. Fast path: the first ``n_free`` representatives have free
-    orbits and are unknowns of every character at columns 0 .. n_free - 1,
-    and their images under element e are the contiguous columns
-    ``seg_start[e] + s``; their entries are folded by stride-1 (vectorised)
-    passes over the row. Each iteration writes only its own output rows.
+    ``out_c[t', col_dest[c, s]] = 1/|H_s| sum_g chi_c(g) row[gather[s, g]]``
+    for each character c whose problem has t as an unknown, written from
+    ``base[c]`` (the flat offset of that output row, -1 when t is not an
+    unknown of c) in out_r and, for a complex character (``is_cplx[c]``), at
+    the same offset in out_i. gather (R, |G|) the columns of the orbit of
+    each representative, inv_stab (R,) the 1/|H_s|, ``chi_r + i chi_i``
+    (n_chi, |G|) the characters; -1 in col_dest means "not an unknown of c".
+    The |G| entries of an orbit are loaded once for all characters. Fast
+    path: the first ``n_free`` representatives have free orbits and are
+    unknowns of every character at columns 0 .. n_free - 1, and their images
+    under element e are the contiguous columns ``seg_start[e] + s`` (see
+    :func:`solve_potentials_symmetric`); their entries are folded by stride-1
+    (vectorised) passes over the row, in tiles that stay in the L1 cache.
     """
-    nb = block.shape[0]
     nr = gather.shape[0]
     m = gather.shape[1]
-    nchar = row_dest.shape[0]
-    for t in prange(nb):
-        v = np.empty(m)
-        base = np.empty(nchar, dtype=np.int64)
+    nchar = chi_r.shape[0]
+    v = np.empty(m)
+    for s0 in range(0, n_free, _FOLD_TILE):
+        s1 = min(s0 + _FOLD_TILE, n_free)
         for c in range(nchar):
-            d = row_dest[c, t]
-            base[c] = offset[c] + d * size[c] if d >= 0 else -1
-        for s0 in range(0, n_free, _FOLD_TILE):  # tiles of the output row: its updates stay in L1
-            s1 = min(s0 + _FOLD_TILE, n_free)
-            for c in range(nchar):
-                if base[c] < 0:
-                    continue
-                b0 = base[c]
-                cr = chi_r[c, 0]
+            if base[c] < 0:
+                continue
+            b0 = base[c]
+            cr = chi_r[c, 0]
+            for s in range(s0, s1):
+                out_r[b0 + s] = cr * row[s]
+            for e in range(1, m):
+                cr = chi_r[c, e]
+                g0 = seg_start[e]
                 for s in range(s0, s1):
-                    out_r[b0 + s] = cr * block[t, s]
+                    out_r[b0 + s] += cr * row[g0 + s]
+            if is_cplx[c]:
+                ci = chi_i[c, 0]
+                for s in range(s0, s1):
+                    out_i[b0 + s] = ci * row[s]
                 for e in range(1, m):
-                    cr = chi_r[c, e]
+                    ci = chi_i[c, e]
                     g0 = seg_start[e]
                     for s in range(s0, s1):
-                        out_r[b0 + s] += cr * block[t, g0 + s]
-                if is_cplx[c]:
-                    ci = chi_i[c, 0]
-                    for s in range(s0, s1):
-                        out_i[b0 + s] = ci * block[t, s]
-                    for e in range(1, m):
-                        ci = chi_i[c, e]
-                        g0 = seg_start[e]
-                        for s in range(s0, s1):
-                            out_i[b0 + s] += ci * block[t, g0 + s]
-        for s in range(n_free, nr):
-            h = inv_stab[s]
+                        out_i[b0 + s] += ci * row[g0 + s]
+    for s in range(n_free, nr):
+        h = inv_stab[s]
+        for e in range(m):
+            v[e] = row[gather[s, e]] * h
+        for c in range(nchar):
+            k = col_dest[c, s]
+            if base[c] < 0 or k < 0:
+                continue
+            ar = 0.0
             for e in range(m):
-                v[e] = block[t, gather[s, e]] * h
-            for c in range(nchar):
-                k = col_dest[c, s]
-                if base[c] < 0 or k < 0:
-                    continue
-                ar = 0.0
+                ar += chi_r[c, e] * v[e]
+            out_r[base[c] + k] = ar
+            if is_cplx[c]:
+                ai = 0.0
                 for e in range(m):
-                    ar += chi_r[c, e] * v[e]
-                out_r[base[c] + k] = ar
-                if is_cplx[c]:
-                    ai = 0.0
-                    for e in range(m):
-                        ai += chi_i[c, e] * v[e]
-                    out_i[base[c] + k] = ai
+                    ai += chi_i[c, e] * v[e]
+                out_i[base[c] + k] = ai
+
+
+@njit(**NJIT_PARALLEL)
+def _assemble_folded(row0, row1, table, tri, normals, centroids, areas, edges, neumann_t, near2, gather, inv_stab,
+                     chi_r, chi_i, col_dest, offset, size, is_cplx, n_free, seg_start, out_r, out_i, out_rhs):
+    """Rows row0 .. row1 - 1 (representatives) assembled and folded for every character at once.
+
+    Each row of ``1/2 I - D`` and of ``-S @ neumann`` is computed by the dense
+    solve's row kernel :func:`bem.operators._direct_row` into scratch of its
+    own (N floats, in the L2 cache), and folded right away by
+    :func:`_fold_row` into the flat folded matrices out_r / out_i (character
+    c's ``size[c] x size[c]`` matrix from ``offset[c]``, row-major); the
+    right-hand side of row r goes to ``out_rhs[r]``. No block of full rows is
+    stored, so the rows are read from cache, not from memory. Each iteration
+    writes only its own output rows.
+    """
+    n = tri.shape[0]
+    nchar = chi_r.shape[0]
+    for r in prange(row0, row1):
+        row = np.empty(n)
+        single = np.empty(n)
+        exact = np.empty(n, dtype=np.bool_)
+        _direct_row(r, table, tri, normals, centroids, areas, edges, neumann_t, near2, row, single, exact,
+                    out_rhs[r])
+        base = np.empty(nchar, dtype=np.int64)
+        for c in range(nchar):
+            d = col_dest[c, r]
+            base[c] = offset[c] + d * size[c] if d >= 0 else -1
+        _fold_row(row, gather, inv_stab, chi_r, chi_i, col_dest, base, is_cplx, out_r, out_i, n_free, seg_start)
 
 
 @njit(**NJIT_PARALLEL_SUM)
-def _complex_product(ar, ai, xt, out):
-    """``out = [Ar Xr - Ai Xi | Ai Xr + Ar Xi]`` for xt = [Xr | Xi].T (2k, n), one pass over Ar and Ai.
+def _folded_products(folded_r, folded_i, offset, size, is_cplx, pair_char, pair_cols, live, xt, out):
+    """``out[j] = A_c xt[j]`` for every live column j of the folded problems listed, in one parallel pass.
 
-    ar, ai (n, n) the real and imaginary parts of a folded complex matrix;
-    out (n, 2k). Memory-bound: each matrix row is read once for all columns.
+    Column j belongs to problem c; A_c is the ``size[c] x size[c]`` folded matrix
+    stored flat (row-major) from ``offset[c]`` in folded_r (and, for a complex
+    problem, ``is_cplx[c]``, its imaginary part at the same offset in folded_i).
+    A real column is ``xt[j, :n]``; a complex one is stacked ``[Re; Im]`` in
+    ``xt[j, :2 n]`` and so is its product. The columns of a problem are taken in
+    pairs (``pair_cols[p]`` of problem ``pair_char[p]``, -1 for none), so each
+    matrix row is read once per pair (all columns of the usual rank-2
+    projectors); each iteration does two rows of every problem listed (they
+    share the loads of the columns). ``live`` (J,) bool: only those columns
+    are computed (the other rows of out are left as they are). Memory-bound:
+    one pass over the matrices of the problems with a live column.
     """
-    n = ar.shape[0]
-    kk = xt.shape[0] // 2
-    for i in prange(n):
-        for c in range(kk):
-            s_rr = 0.0
-            s_ii = 0.0
-            s_ir = 0.0
-            s_ri = 0.0
-            for j in range(n):
-                a = ar[i, j]
-                b = ai[i, j]
-                xr = xt[c, j]
-                xi = xt[kk + c, j]
-                s_rr += a * xr
-                s_ii += b * xi
-                s_ir += b * xr
-                s_ri += a * xi
-            out[i, c] = s_rr - s_ii
-            out[i, kk + c] = s_ir + s_ri
+    n_max = 0
+    for p in range(pair_char.shape[0]):
+        n_max = max(n_max, size[pair_char[p]])
+    for it in prange((n_max + 1) // 2):
+        for p in range(pair_char.shape[0]):
+            c = pair_char[p]
+            n = size[c]
+            i = 2 * it
+            if i >= n:
+                continue
+            i2 = min(i + 1, n - 1)
+            j0 = pair_cols[p, 0]
+            j1 = pair_cols[p, 1]
+            l0 = live[j0]
+            l1 = j1 >= 0 and live[j1]
+            if not (l0 or l1):
+                continue
+            xa = xt[j0 if l0 else j1]  # the columns read (a dead one is replaced by the live one)
+            xb = xt[j1 if l1 else j0]
+            ra = folded_r[offset[c] + i * n:offset[c] + (i + 1) * n]
+            rb = folded_r[offset[c] + i2 * n:offset[c] + (i2 + 1) * n]
+            if is_cplx[c]:
+                ia = folded_i[offset[c] + i * n:offset[c] + (i + 1) * n]
+                ib = folded_i[offset[c] + i2 * n:offset[c] + (i2 + 1) * n]
+                xar = xa[:n]
+                xai = xa[n:2 * n]
+                xbr = xb[:n]
+                xbi = xb[n:2 * n]
+                # rows i and i2, real and imaginary parts, columns a (j0) and b (j1)
+                ra_ar = 0.0
+                ra_ai = 0.0
+                ra_br = 0.0
+                ra_bi = 0.0
+                rb_ar = 0.0
+                rb_ai = 0.0
+                rb_br = 0.0
+                rb_bi = 0.0
+                for k in range(n):
+                    p_r = ra[k]
+                    p_i = ia[k]
+                    q_r = rb[k]
+                    q_i = ib[k]
+                    u_r = xar[k]
+                    u_i = xai[k]
+                    v_r = xbr[k]
+                    v_i = xbi[k]
+                    ra_ar += p_r * u_r - p_i * u_i
+                    ra_ai += p_i * u_r + p_r * u_i
+                    ra_br += p_r * v_r - p_i * v_i
+                    ra_bi += p_i * v_r + p_r * v_i
+                    rb_ar += q_r * u_r - q_i * u_i
+                    rb_ai += q_i * u_r + q_r * u_i
+                    rb_br += q_r * v_r - q_i * v_i
+                    rb_bi += q_i * v_r + q_r * v_i
+                if l0:
+                    out[j0, i] = ra_ar
+                    out[j0, n + i] = ra_ai
+                    out[j0, i2] = rb_ar
+                    out[j0, n + i2] = rb_ai
+                if l1:
+                    out[j1, i] = ra_br
+                    out[j1, n + i] = ra_bi
+                    out[j1, i2] = rb_br
+                    out[j1, n + i2] = rb_bi
+            else:
+                s_a = 0.0
+                s_b = 0.0
+                t_a = 0.0
+                t_b = 0.0
+                for k in range(n):
+                    p_r = ra[k]
+                    q_r = rb[k]
+                    u = xa[k]
+                    v = xb[k]
+                    s_a += p_r * u
+                    s_b += p_r * v
+                    t_a += q_r * u
+                    t_b += q_r * v
+                if l0:
+                    out[j0, i] = s_a
+                    out[j0, i2] = t_a
+                if l1:
+                    out[j1, i] = s_b
+                    out[j1, i2] = t_b
 
 
-@njit(**NJIT_PARALLEL_SUM)
-def _complex_product2(ar, ai, xt, out):
-    """:func:`_complex_product` for two complex columns, xt = [Xr | Xi].T (4, n), out (n, 4).
-
-    Both columns in one loop over j (eight independent sums): each matrix row is
-    loaded once from cache instead of once per column (measured 20 % faster at
-    3504 unknowns, the C4 problem of 14k panels).
-    """
-    n = ar.shape[0]
-    for i in prange(n):
-        rr0 = 0.0
-        ii0 = 0.0
-        ir0 = 0.0
-        ri0 = 0.0
-        rr1 = 0.0
-        ii1 = 0.0
-        ir1 = 0.0
-        ri1 = 0.0
-        for j in range(n):
-            a = ar[i, j]
-            b = ai[i, j]
-            x0 = xt[0, j]
-            x1 = xt[1, j]
-            y0 = xt[2, j]
-            y1 = xt[3, j]
-            rr0 += a * x0
-            ii0 += b * y0
-            ir0 += b * x0
-            ri0 += a * y0
-            rr1 += a * x1
-            ii1 += b * y1
-            ir1 += b * x1
-            ri1 += a * y1
-        out[i, 0] = rr0 - ii0
-        out[i, 1] = rr1 - ii1
-        out[i, 2] = ir0 + ri0
-        out[i, 3] = ir1 + ri1
-
-
-@njit(**NJIT_PARALLEL_SUM)
-def _real_product2(a, xt, out):
-    """``out = a @ xt.T`` for two columns: a (n, n), xt (2, n), out (n, 2); one pass over a.
-
-    Two rows per iteration share the loads of xt (four independent sums). The real
-    folded problems have rank(P_chi) <= 2 right-hand sides; padding them to the six
-    columns of :func:`bem.operators.matmat6` triples the multiply-adds per matrix entry.
-    """
+@njit(**NJIT)
+def _dot(a, b):
+    """``a . b`` by four interleaved partial sums (a fixed order: the sums pipeline without reassociation)."""
     n = a.shape[0]
-    m = a.shape[1]
-    for ib in prange((n + 1) // 2):
-        i = 2 * ib
-        k = min(i + 1, n - 1)
-        s0 = 0.0
-        s1 = 0.0
-        t0 = 0.0
-        t1 = 0.0
-        for j in range(m):
-            p = a[i, j]
-            q = a[k, j]
-            x0 = xt[0, j]
-            x1 = xt[1, j]
-            s0 += p * x0
-            s1 += p * x1
-            t0 += q * x0
-            t1 += q * x1
-        out[i, 0] = s0
-        out[i, 1] = s1
-        out[k, 0] = t0
-        out[k, 1] = t1
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    k = 0
+    while k + 4 <= n:
+        s0 += a[k] * b[k]
+        s1 += a[k + 1] * b[k + 1]
+        s2 += a[k + 2] * b[k + 2]
+        s3 += a[k + 3] * b[k + 3]
+        k += 4
+    while k < n:
+        s0 += a[k] * b[k]
+        k += 1
+    return (s0 + s1) + (s2 + s3)
 
 
-def _real_product(a: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``a @ v`` for a real folded matrix and v (n, k): :func:`_real_product2` for k <= 2, else matmat6."""
-    k = v.shape[1]
-    if k > 2:
-        import bem.operators as ops
+@njit(**NJIT)
+def _arnoldi_step(basis, m, live, w, hess, cs, sn, g, tol):
+    """Step m of GMRES for every live column j: orthogonalise ``w[j]``, rotate, test, extend the basis.
 
-        product = getattr(ops, "matmat6", None)
-        return product(a, v) if product is not None and k <= 6 else a @ v
-    xt = np.zeros((2, v.shape[0]))
-    xt[:k] = v.T
-    out = np.empty((a.shape[0], 2))
-    _real_product2(a, xt, out)
-    return out[:, :k]
+    basis (restart + 1, J, L) the Krylov vectors, w (J, L) the products of
+    ``basis[m]``; for each live column the new vector is orthogonalised
+    against ``basis[0 .. m, j]`` by classical Gram-Schmidt twice (CGS2), its
+    Hessenberg column rotated by the previous Givens rotations ``(cs, sn)[:m, j]``
+    and a new one that zeroes its last entry, applied to the residual vector g
+    (restart + 1, J) too. A column stops (``live[j] = False``) once
+    ``|g[m + 1, j]| <= tol[j]`` (the GMRES residual estimate) or at a
+    breakdown; else ``basis[m + 1, j]`` is the normalised vector.
+    """
+    nj = w.shape[0]
+    length = w.shape[1]
+    col = np.empty(2 * (m + 2))  # the Hessenberg column, then the projections of a sweep
+    for j in range(nj):
+        if not live[j]:
+            continue
+        wj = w[j]
+        for i in range(m + 2):
+            col[i] = 0.0
+        for sweep in range(2):
+            for i in range(m + 1):
+                col[i + m + 2] = _dot(basis[i, j], wj)  # classical: every projection from the same w
+            for i in range(m + 1):
+                h = col[i + m + 2]
+                col[i] += h
+                v = basis[i, j]
+                for k in range(length):
+                    wj[k] -= h * v[k]
+        wnorm = math.sqrt(_dot(wj, wj))
+        col[m + 1] = wnorm
+        for i in range(m):
+            t = cs[i, j] * col[i] + sn[i, j] * col[i + 1]
+            col[i + 1] = -sn[i, j] * col[i] + cs[i, j] * col[i + 1]
+            col[i] = t
+        rr = math.hypot(col[m], col[m + 1])
+        cs[m, j] = col[m] / rr
+        sn[m, j] = col[m + 1] / rr
+        col[m] = rr
+        col[m + 1] = 0.0
+        for i in range(m + 2):
+            hess[i, m, j] = col[i]
+        g[m + 1, j] = -sn[m, j] * g[m, j]
+        g[m, j] = cs[m, j] * g[m, j]
+        if abs(g[m + 1, j]) <= tol[j] or wnorm == 0.0:
+            live[j] = False
+        else:
+            nxt = basis[m + 1, j]
+            for k in range(length):
+                nxt[k] = wj[k] / wnorm
+
+
+def _lockstep_gmres(product, rhs: np.ndarray, rtol: float = SUB_RTOL, restart: int = 60,
+                    max_products: int = 300) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Restarted GMRES (Saad & Schultz 1986) on each row of ``rhs``, all in lockstep: one product per step.
+
+    rhs (J, L): J right-hand sides (rows; those of a shorter problem padded with
+    zeros). Every column has its own Krylov space, Givens rotations and
+    stopping test (``|b - A x| / |b| <= rtol`` by GMRES's own residual
+    estimate, checked explicitly only at a restart), as in
+    :func:`bem.matrix_free.block_gmres` with ``verify=False``, but one call
+    ``product(x, live)`` (x (J, L), live (J,) bool; returns (J, L), rows not
+    live ignored) serves the live columns of *all* problems: one parallel pass
+    over every folded matrix per step instead of one per problem. The
+    orthogonalisation and rotations of a step are one compiled call
+    (:func:`_arnoldi_step`).
+    Returns (x (J, L), products per column (J,), residual per column (J,)).
+    """
+    nj, length = rhs.shape
+    x = np.zeros((nj, length))
+    bnorm = np.linalg.norm(rhs, axis=1)
+    bnorm[bnorm == 0.0] = 1.0
+    tol = 0.5 * rtol * bnorm
+    products = np.zeros(nj, dtype=np.int64)
+    residual = np.full(nj, np.inf)
+    r = rhs.copy()
+    todo = np.ones(nj, dtype=bool)
+    first = True
+    basis = np.empty((restart + 1, nj, length))
+    hess = np.zeros((restart + 1, restart, nj))
+    cs = np.zeros((restart, nj))
+    sn = np.zeros((restart, nj))
+    g = np.zeros((restart + 1, nj))
+    while True:
+        if not todo.any():
+            return x, products, residual
+        if not first:
+            r[todo] = rhs[todo] - product(x, todo)[todo]
+            products[todo] += 1
+        first = False
+        beta = np.linalg.norm(r, axis=1)
+        residual[todo] = (beta / bnorm)[todo]
+        todo &= (residual > rtol) & (products < max_products)
+        if not todo.any():
+            return x, products, residual
+        live = todo.copy()
+        basis[0] = r / np.where(live, beta, 1.0)[:, None]
+        g[:] = 0.0
+        g[0] = np.where(live, beta, 0.0)
+        steps = np.zeros(nj, dtype=np.int64)
+        for m in range(restart):
+            w = product(basis[m], live)
+            products[live] += 1
+            steps[live] = m + 1
+            _arnoldi_step(basis, m, live, w, hess, cs, sn, g, np.where(products >= max_products, np.inf, tol))
+            if not live.any():
+                break
+        for j in np.flatnonzero(todo):
+            k = steps[j]
+            y = scipy.linalg.solve_triangular(hess[:k, :k, j], g[:k, j], check_finite=False)
+            x[j] += y @ basis[:k, j]
+        estimate = np.abs(g[steps, np.arange(nj)]) / bnorm
+        converged = todo & (estimate <= rtol)
+        residual[converged] = estimate[converged]
+        todo &= ~converged  # as verify=False: GMRES's estimate is trusted, no product to check it
 
 
 def _range_basis(projector: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -681,49 +909,86 @@ def _zeros(count: int) -> np.ndarray:
     return np.frombuffer(buffer, dtype=np.float64)
 
 
-def _solve_folded(ar: np.ndarray, ai: np.ndarray | None, rhs: np.ndarray, sub_solver: str
-                  ) -> tuple[np.ndarray, int]:
-    """Solve one folded problem ``(ar + i ai) x = rhs`` (``ai`` None: real); returns (x, GMRES products).
-
-    GMRES products: :func:`bem.operators.matmat6` (one pass over the matrix)
-    for a real problem, :func:`_complex_product` (one pass over both parts)
-    for a complex one, whose real and imaginary parts GMRES sees stacked.
-    """
-    if sub_solver not in ("gmres", "lu"):
-        raise ValueError(f"sub_solver must be 'gmres' or 'lu', got {sub_solver!r}.")
-    n = ar.shape[0]
-    if sub_solver == "gmres":
-        from bem.matrix_free import block_gmres
-
-        if ai is not None:
-            def matvec(v):  # (Ar + i Ai)(vr + i vi), real and imaginary parts stacked
-                k = v.shape[1]
-                if k <= 2:  # the usual case (rank(P_chi) = 2): both columns in one pass, padded
-                    xt = np.zeros((4, n))
-                    xt[:k] = v[:n].T
-                    xt[2:2 + k] = v[n:].T
-                    out = np.empty((n, 4))
-                    _complex_product2(ar, ai, xt, out)
-                    return np.vstack([out[:, :k], out[:, 2:2 + k]])
-                xt = np.empty((2 * k, n))
-                xt[:k] = v[:n].T
-                xt[k:] = v[n:].T
-                out = np.empty((n, 2 * k))
-                _complex_product(ar, ai, xt, out)
-                return np.vstack([out[:, :k], out[:, k:]])
-
-            y, products, residual = block_gmres(matvec, np.vstack([rhs.real, rhs.imag]), rtol=SUB_RTOL,
-                                                restart=60, max_products=300, verify=False)
-            x = y[:n] + 1j * y[n:]
-        else:
-            x, products, residual = block_gmres(lambda v: _real_product(ar, v), np.ascontiguousarray(rhs),
-                                                rtol=SUB_RTOL, restart=60, max_products=300, verify=False)
-        if residual <= 10.0 * SUB_RTOL:
-            return x, products
-        log.info("folded GMRES stalled at residual %.2e; solving by LU", residual)
+def _lu_folded(ar: np.ndarray, ai: np.ndarray | None, rhs: np.ndarray) -> np.ndarray:
+    """Solve one folded problem ``(ar + i ai) x = rhs`` (``ai`` None: real) by dense LU."""
     matrix = ar if ai is None else ar + 1j * ai
     lu = scipy.linalg.lu_factor(matrix, check_finite=False)
-    return scipy.linalg.lu_solve(lu, rhs, check_finite=False), 0
+    return scipy.linalg.lu_solve(lu, rhs, check_finite=False)
+
+
+def _cache_groups(matrix_bytes: list[int], budget: int) -> list[list[int]]:
+    """Consecutive problems grouped so that each group's matrices take at most ``budget`` bytes (>= 1 each)."""
+    groups: list[list[int]] = []
+    used = budget + 1
+    for c, nbytes in enumerate(matrix_bytes):
+        if used + nbytes > budget:
+            groups.append([])
+            used = 0
+        groups[-1].append(c)
+        used += nbytes
+    return groups
+
+
+def _solve_all_folded(folded_r: np.ndarray, folded_i: np.ndarray, offset: np.ndarray, sizes: np.ndarray,
+                      is_cplx: np.ndarray, rhs: list[np.ndarray]) -> tuple[list[np.ndarray | None], int]:
+    """Every folded problem ``A_c x = rhs[c]`` (rhs[c] (n_c, r_c), complex for a complex c) by lockstep GMRES.
+
+    The problems are taken in groups whose matrices fit in ``_CACHE_BYTES``
+    (:func:`_cache_groups`); the columns of a group are iterated together by
+    :func:`_lockstep_gmres` with the one-pass product :func:`_folded_products`
+    (complex columns stacked as real and imaginary parts), each to
+    ``SUB_RTOL``: one product per step for the group, and its matrices are
+    read from the cache after the first step. Returns the solutions (None for
+    a problem whose GMRES stalled: the caller solves it by LU) and the GMRES
+    products summed over the problems (a problem counts the steps in which one
+    of its columns was live).
+    """
+    solutions: list[np.ndarray | None] = [None] * len(rhs)
+    total = 0
+    matrix_bytes = [(16 if is_cplx[c] else 8) * int(sizes[c]) ** 2 for c in range(len(rhs))]
+    for group in _cache_groups(matrix_bytes, _CACHE_BYTES):
+        owner = []  # (problem, column) of each GMRES column
+        pairs = []
+        for c in group:
+            js = list(range(len(owner), len(owner) + rhs[c].shape[1]))
+            owner += [(c, q) for q in range(rhs[c].shape[1])]
+            pairs += [(c, js[q], js[q + 1] if q + 1 < len(js) else -1) for q in range(0, len(js), 2)]
+        for c in group:
+            if rhs[c].shape[1] == 0:
+                solutions[c] = np.zeros(rhs[c].shape, dtype=rhs[c].dtype)
+        if not owner:
+            continue
+        length = max((2 if is_cplx[c] else 1) * int(sizes[c]) for c, _ in owner)
+        stacked = np.zeros((len(owner), length))
+        for j, (c, q) in enumerate(owner):
+            n = int(sizes[c])
+            stacked[j, :n] = rhs[c][:, q].real
+            if is_cplx[c]:
+                stacked[j, n:2 * n] = rhs[c][:, q].imag
+        pair_char = np.array([p[0] for p in pairs], dtype=np.int64)
+        pair_cols = np.array([p[1:] for p in pairs], dtype=np.int64).reshape(-1, 2)
+
+        def product(x, live, pair_char=pair_char, pair_cols=pair_cols):
+            out = np.zeros_like(x)  # the padding of a shorter problem's columns stays 0
+            _folded_products(folded_r, folded_i, offset, sizes, is_cplx, pair_char, pair_cols, live, x, out)
+            return out
+
+        x, products, residual = _lockstep_gmres(product, stacked, rtol=SUB_RTOL)
+        for c in group:
+            js = [j for j, (cc, _) in enumerate(owner) if cc == c]
+            if not js:
+                continue
+            total += int(products[js].max())
+            worst = float(residual[js].max())
+            if not worst <= 10.0 * SUB_RTOL:
+                log.info("folded GMRES stalled at residual %.2e; solving by LU", worst)
+                continue
+            n = int(sizes[c])
+            f = x[js, :n].T
+            if is_cplx[c]:
+                f = f + 1j * x[js, n:2 * n].T
+            solutions[c] = f
+    return solutions, total
 
 
 def _permuted_geometry(geometry: PanelGeometry, order: np.ndarray) -> PanelGeometry:
@@ -735,54 +1000,13 @@ def _permuted_geometry(geometry: PanelGeometry, order: np.ndarray) -> PanelGeome
     values = {}
     for f in fields(PanelGeometry):
         a = getattr(geometry, f.name)
-        values[f.name] = np.ascontiguousarray(a[:, order] if f.name == "table" else a[order])
+        values[f.name] = np.ascontiguousarray(np.take(a, order, axis=1 if f.name == "table" else 0))
     return PanelGeometry(**values)
 
 
-def _row_assembler(geometry: PanelGeometry, neumann: np.ndarray, rule: QuadratureRule):
-    """``f(row0, out_matrix, out_rhs)``: rows row0 .. row0 + m of ``1/2 I - D`` and of ``-S @ neumann``.
-
-    Uses the fused row kernel of :mod:`bem.operators` (the one ``assemble_direct``
-    runs, so the folded rows are exactly the full solve's rows), binding its
-    arguments by name from the geometry; if its signature is not one this
-    adapter knows, falls back to the public ``double_layer_operator`` and
-    ``single_layer_operator`` (the same integrals, to round-off).
-    """
-    import inspect
-
-    import bem.operators as ops
-
-    kernel = getattr(ops, "_direct_rows", None)
-    q = np.ascontiguousarray(neumann, dtype=np.float64)
-    fixed = {"neumann": q, "neumann_t": np.ascontiguousarray(q.T), "near2": rule.near2}
-    names = None
-    if kernel is not None:
-        try:
-            names = list(inspect.signature(getattr(kernel, "py_func", kernel)).parameters)
-        except (TypeError, ValueError):
-            names = None
-    if names and names[0] == "row0" and names[-2:] == ["out_matrix", "out_rhs"] and all(
-            n in fixed or hasattr(geometry, n) for n in names[1:-2]):
-        args = [fixed[n] if n in fixed else getattr(geometry, n) for n in names[1:-2]]
-
-        def rows(row0, out_matrix, out_rhs):
-            kernel(row0, *args, out_matrix, out_rhs)
-
-        return rows
-
-    def rows_public(row0, out_matrix, out_rhs):
-        idx = np.arange(row0, row0 + out_matrix.shape[0])
-        out_matrix[:] = double_layer_operator(geometry, geometry.centroids[idx], idx)
-        out_matrix *= -1.0
-        out_matrix[np.arange(idx.size), idx] += 0.5
-        out_rhs[:] = -(single_layer_operator(geometry, geometry.centroids[idx], idx, rule=rule) @ q)
-
-    return rows_public
-
-
 #: Wall-clock seconds of the stages of the last :func:`solve_potentials_symmetric` call (a profile, not API):
-#: "geometry", "plan" (symmetry_reduction), "order", "reordered_geometry", "setup", "assembly" (row
-#: kernel and fold; "fold" the fold alone), "solve" (the folded problems), "expand".
+#: "geometry", "plan" (symmetry_reduction), "order", "reordered_geometry", "setup", "assembly" (rows
+#: assembled and folded together), "solve" (the folded problems), "expand".
 PROFILE: dict = {}
 _stage_clock = [0.0]
 
@@ -824,6 +1048,8 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     _stage(None)
     PROFILE.clear()
     p = _check_point(point)
+    if sub_solver not in ("gmres", "lu"):
+        raise ValueError(f"sub_solver must be 'gmres' or 'lu', got {sub_solver!r}.")
     geometry = PanelGeometry.from_mesh(vertices, faces)
     t0 = time.perf_counter()
     _stage('geometry')
@@ -833,7 +1059,7 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
                          f"{geometry.n_panels}; plan it with symmetry_reduction on this mesh.")
     center = red.group.center
     _stage('plan')
-    # representatives with a free orbit first (the fast path of _fold_rows); local copies in that order
+    # representatives with a free orbit first (the fast path of _fold_row); local copies in that order
     rep_perm = np.argsort(red.stabiliser_size > 1, kind="stable")
     reps = red.representatives[rep_perm]
     orbits = red.orbits[rep_perm]
@@ -865,7 +1091,6 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     reordered = _permuted_geometry(geometry, order)
     q_center = neumann_data(reordered.centroids, reordered.normals, center)
     _stage('reordered_geometry')
-    rows_kernel = _row_assembler(reordered, q_center, rule)
     # column layout of each character's problem: allowed representatives, in order
     col_index = [np.flatnonzero(a) for a in allowed]
     row_pos = []
@@ -879,33 +1104,29 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     offset = np.zeros(n_chi, dtype=np.int64)
     offset[1:] = np.cumsum(sizes * sizes)[:-1]
     folded_r = _zeros(int(np.sum(sizes * sizes)))  # every folded matrix, flat, row-major
+    # imaginary parts at the same offsets as the real parts (allocated only if a character is complex)
+    out_i_view = _zeros(folded_r.size if complex_chi.any() else 1)
     gather = np.ascontiguousarray(where[orbits])  # (R, |G|) columns of each orbit in the reordered rows
     inv_stab = 1.0 / stab_size.astype(np.float64)
     chi_r = np.ascontiguousarray(red.characters.real)
     chi_i = np.ascontiguousarray(red.characters.imag)
     col_dest = np.ascontiguousarray(np.stack(row_pos)) if n_chi else np.zeros((0, n_rep), dtype=np.int64)
     rhs_rep = np.empty((n_rep, 6))
-    block_rows = min(_BLOCK_ROWS, n_rep)
-    block = _zeros(block_rows * geometry.n_panels)[: block_rows * geometry.n_panels].reshape(
-        block_rows, geometry.n_panels)  # 4 KiB pages, as the folded matrices
+    g = reordered
+    qt = np.ascontiguousarray(q_center.T)
+    near2 = rule.near2
     starts = range(0, n_rep, _BLOCK_ROWS)
     if progress:
         from tqdm.auto import tqdm
 
         starts = tqdm(starts, desc=f"BEM assembly ({red.group.name})", unit="block",
                       total=math.ceil(n_rep / _BLOCK_ROWS))
-    # imaginary parts at the same offsets as the real parts (allocated only if a character is complex)
-    out_i_view = _zeros(folded_r.size if complex_chi.any() else 1)
     _stage('setup')
     for r0 in starts:
-        r1 = min(r0 + _BLOCK_ROWS, n_rep)
-        rows_kernel(r0, block[: r1 - r0], rhs_rep[r0:r1])
-        t_fold = time.perf_counter()
-        _fold_rows(block[: r1 - r0], gather, inv_stab, chi_r, chi_i, np.ascontiguousarray(col_dest[:, r0:r1]),
-                   col_dest, offset, sizes, complex_chi, folded_r, out_i_view, n_free, seg_start)
-        PROFILE["fold"] = PROFILE.get("fold", 0.0) + time.perf_counter() - t_fold
+        _assemble_folded(r0, min(r0 + _BLOCK_ROWS, n_rep), g.table, g.tri, g.normals, g.centroids, g.areas,
+                         g.edges, qt, near2, gather, inv_stab, chi_r, chi_i, col_dest, offset, sizes, complex_chi,
+                         n_free, seg_start, folded_r, out_i_view, rhs_rep)
     _stage('assembly')
-    del block
 
     def check_finite(name, arrays):
         if not all(math.isfinite(float(np.sum(a))) for a in arrays):  # a NaN or inf entry spoils the sum
@@ -919,22 +1140,23 @@ def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: Sy
     # the folded matrices are checked only if a solution is not finite (a NaN entry makes it NaN)
     t1 = time.perf_counter()
     phi_rep = np.zeros((n_rep, 6))
-    iterations = 0
+    # P.T = u @ v: only rank(P) columns are solved (a real character has a real projector)
+    bases = [_range_basis(red.projectors[c] if complex_chi[c] else red.projectors[c].real) for c in range(n_chi)]
+    rhs_c = [np.ascontiguousarray(rhs_rep[col_index[c]] @ bases[c][0]) for c in range(n_chi)]
+    if sub_solver == "gmres":
+        solutions, iterations = _solve_all_folded(folded_r, out_i_view, offset, sizes, complex_chi, rhs_c)
+    else:
+        solutions, iterations = [None] * n_chi, 0
     for c in range(n_chi):
-        cols = col_index[c]
         s = int(sizes[c])
         span = slice(int(offset[c]), int(offset[c]) + s * s)
         ar = folded_r[span].reshape(s, s)
         ai = out_i_view[span].reshape(s, s) if complex_chi[c] else None
-        # P.T = u @ v: only rank(P) columns are solved (a real character has a real projector)
-        u, v = _range_basis(red.projectors[c].real if ai is None else red.projectors[c])
-        b = np.ascontiguousarray(rhs_rep[cols] @ u)
-        f, products = _solve_folded(ar, ai, b, sub_solver)
+        f = solutions[c] if solutions[c] is not None else _lu_folded(ar, ai, rhs_c[c])
         if not np.all(np.isfinite(f)):
             check_finite("BEM matrix", [ar] if ai is None else [ar, ai])
-        iterations += products
-        f = f @ v
-        phi_rep[cols] += 2.0 * f.real if red.conjugate_pair[c] else f.real
+        f = f @ bases[c][1]
+        phi_rep[col_index[c]] += 2.0 * f.real if red.conjugate_pair[c] else f.real
     del folded_r, out_i_view
     # expand to every panel: phi[perm_g(r)] = Ad_g phi[r]
     _stage('solve')

@@ -132,17 +132,37 @@ def test_characters_and_abelian_subgroup():
     np.testing.assert_allclose(chi @ chi.conj().T / 6, np.eye(6), atol=1e-12)
 
 
-def test_complex_product_and_range_basis(rng):
-    """The one-pass complex product equals numpy's; P.T = U V with rank(P) columns."""
-    from bem.symmetric import _complex_product, _range_basis
+def test_folded_products_and_range_basis(rng):
+    """The one-pass product of all folded problems equals numpy's; P.T = U V with rank(P) columns."""
+    from bem.symmetric import _folded_products, _range_basis
 
-    n, k = 37, 3
-    a = rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))
-    x = rng.normal(size=(n, k)) + 1j * rng.normal(size=(n, k))
-    xt = np.ascontiguousarray(np.vstack([x.real.T, x.imag.T]))
-    out = np.empty((n, 2 * k))
-    _complex_product(np.ascontiguousarray(a.real), np.ascontiguousarray(a.imag), xt, out)
-    np.testing.assert_allclose(out[:, :k] + 1j * out[:, k:], a @ x, rtol=1e-12, atol=1e-12)
+    sizes = np.array([37, 23, 30], dtype=np.int64)
+    is_cplx = np.array([False, True, False])
+    offset = np.array([0, 37 * 37, 37 * 37 + 23 * 23], dtype=np.int64)
+    mats = [rng.normal(size=(n, n)) + (1j * rng.normal(size=(n, n)) if c else 0.0) for n, c in zip(sizes, is_cplx)]
+    folded_r = np.concatenate([a.real.ravel() for a in mats])
+    folded_i = np.concatenate([np.imag(a).ravel() for a in mats])
+    owner = [0, 0, 0, 1, 1, 2]  # three columns of problem 0 (a pair and a single), two of 1, one of 2
+    pair_char = np.array([0, 0, 1, 2], dtype=np.int64)
+    pair_cols = np.array([[0, 1], [2, -1], [3, 4], [5, -1]], dtype=np.int64)
+    length = 2 * 23
+    xs = [rng.normal(size=sizes[c]) + (1j * rng.normal(size=sizes[c]) if is_cplx[c] else 0.0) for c in owner]
+    xt = np.zeros((len(owner), length))
+    for j, (c, x) in enumerate(zip(owner, xs)):
+        n = sizes[c]
+        xt[j, :n] = x.real
+        if is_cplx[c]:
+            xt[j, n:2 * n] = x.imag
+    for live in (np.ones(6, dtype=bool), np.array([False, True, True, True, False, False])):
+        out = np.full_like(xt, np.nan)
+        _folded_products(folded_r, folded_i, offset, sizes, is_cplx, pair_char, pair_cols, live, xt, out)
+        for j, (c, x) in enumerate(zip(owner, xs)):
+            n = sizes[c]
+            if not live[j]:
+                assert np.isnan(out[j]).all()  # not written
+                continue
+            got = out[j, :n] + (1j * out[j, n:2 * n] if is_cplx[c] else 0.0)
+            np.testing.assert_allclose(got, mats[c] @ x, rtol=1e-12, atol=1e-12)
     h = gen.screw_shell(k=3, panels=300)
     red = symmetry_reduction(PanelGeometry.from_mesh(h.vertices, h.faces), SymmetryGroup.rotation([1.0, 0, 0], 3))
     for c, proj in enumerate(red.projectors):
@@ -164,3 +184,34 @@ def test_panel_permutations_match_nearest_centroids(kind, spec):
         mapped = c0 + (c - c0) @ Q.T
         nearest = np.argmin(((mapped[:, None, :] - c[None, :, :]) ** 2).sum(axis=2), axis=1)
         np.testing.assert_array_equal(perms[e], nearest)
+
+
+def test_lockstep_gmres_matches_separate_solves(rng):
+    """GMRES in lockstep over problems of different sizes: the solutions, and as many products per column
+    as GMRES on each problem alone (the zero padding of the shorter problem changes nothing)."""
+    from bem.matrix_free import block_gmres
+    from bem.symmetric import _lockstep_gmres
+
+    sizes = [40, 25]
+    mats = [np.eye(n) + 0.3 * rng.normal(size=(n, n)) / np.sqrt(n) for n in sizes]
+    rhs = [rng.normal(size=(n, 2)) for n in sizes]
+    owner = [(0, 0), (0, 1), (1, 0), (1, 1)]
+    stacked = np.zeros((4, max(sizes)))
+    for j, (c, q) in enumerate(owner):
+        stacked[j, : sizes[c]] = rhs[c][:, q]
+
+    def product(x, live):
+        out = np.zeros_like(x)
+        for j, (c, _) in enumerate(owner):
+            if live[j]:
+                out[j, : sizes[c]] = mats[c] @ x[j, : sizes[c]]
+        return out
+
+    x, products, residual = _lockstep_gmres(product, stacked, rtol=1e-11)
+    assert residual.max() <= 1e-11
+    for j, (c, q) in enumerate(owner):
+        np.testing.assert_allclose(x[j, : sizes[c]], np.linalg.solve(mats[c], rhs[c][:, q]), rtol=1e-9, atol=1e-10)
+        assert np.all(x[j, sizes[c]:] == 0.0)
+        _, alone, _ = block_gmres(lambda v, a=mats[c]: a @ v, rhs[c][:, q:q + 1], rtol=1e-11, restart=60,
+                                  max_products=300, verify=False)
+        assert products[j] == alone
