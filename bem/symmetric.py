@@ -563,27 +563,32 @@ def _fold_row(row, gather, inv_stab, chi_r, chi_i, col_dest, base, is_cplx, out_
     v = np.empty(m)
     for s0 in range(0, n_free, _FOLD_TILE):
         s1 = min(s0 + _FOLD_TILE, n_free)
+        t = s1 - s0
         for c in range(nchar):
             if base[c] < 0:
                 continue
-            b0 = base[c]
+            # slices, so that the loops index from 0 (no negative-index handling: they vectorise)
+            dst = out_r[base[c] + s0:base[c] + s1]
+            src = row[s0:s1]
             cr = chi_r[c, 0]
-            for s in range(s0, s1):
-                out_r[b0 + s] = cr * row[s]
+            for s in range(t):
+                dst[s] = cr * src[s]
             for e in range(1, m):
                 cr = chi_r[c, e]
-                g0 = seg_start[e]
-                for s in range(s0, s1):
-                    out_r[b0 + s] += cr * row[g0 + s]
+                src = row[seg_start[e] + s0:seg_start[e] + s1]
+                for s in range(t):
+                    dst[s] += cr * src[s]
             if is_cplx[c]:
+                dst = out_i[base[c] + s0:base[c] + s1]
+                src = row[s0:s1]
                 ci = chi_i[c, 0]
-                for s in range(s0, s1):
-                    out_i[b0 + s] = ci * row[s]
+                for s in range(t):
+                    dst[s] = ci * src[s]
                 for e in range(1, m):
                     ci = chi_i[c, e]
-                    g0 = seg_start[e]
-                    for s in range(s0, s1):
-                        out_i[b0 + s] += ci * row[g0 + s]
+                    src = row[seg_start[e] + s0:seg_start[e] + s1]
+                    for s in range(t):
+                        dst[s] += ci * src[s]
     for s in range(n_free, nr):
         h = inv_stab[s]
         for e in range(m):
