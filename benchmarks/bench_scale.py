@@ -3,13 +3,15 @@
 Every case runs in its own child process (this script with ``--child``), so
 its peak memory (VmHWM of /proc/self/status: numpy, numba and Fortran
 allocations alike) and its time are its own; the full and symmetric
-solves are timed best of 3 (the machine is shared). The child first solves a tiny
+solves are timed best of ``--repeat`` (default 5: the machine is shared, and one
+busy moment in a 0.07 s symmetric solve shows as 30 %). The child first solves a tiny
 mesh so that numba compilation (cached on disk) is not timed.
 
     python benchmarks/bench_scale.py                 # symmetric 5k/14k, matrix-free 20k, FMM 20k/50k/100k
     python benchmarks/bench_scale.py --quick         # ~2k panels only (CI smoke run, < 1 min)
     python benchmarks/bench_scale.py --huge          # also a 250k-panel FMM run
     python benchmarks/bench_scale.py --only sym      # one group: sym | mf | fmm
+    python benchmarks/bench_scale.py --repeat 3      # best of 3 for the full and symmetric solves
 
 Errors: "err M" / "err J" are the largest relative errors of the diagonal
 added-mass terms against Lamb's exact ellipsoid (kirchhoff.lamb), in percent;
@@ -125,8 +127,14 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="~2k panels only (CI smoke run)")
     parser.add_argument("--huge", action="store_true", help="also a 250k-panel FMM run")
     parser.add_argument("--only", choices=("sym", "mf", "fmm"), help="run one group of cases")
+    parser.add_argument("--repeat", type=int, default=None,
+                        help="full and symmetric solves timed best of this many (default 5; 1 with --quick)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.repeat is None:
+        args.repeat = 1 if args.quick else 5
+    if args.repeat < 1:
+        parser.error(f"--repeat must be a count >= 1, got {args.repeat}")
     if args.child:
         print(json.dumps(child(json.loads(args.child))))
         return 0
@@ -146,13 +154,14 @@ def main(argv=None) -> int:
                 if kind == "screw3" and n > 5000:
                     continue
                 ref_file = os.path.join(tmp, f"{kind}_{n}.npy")
-                full = run_child({"hull": kind, "panels": n, "method": "full", "save": ref_file, "repeat": 3})
+                full = run_child({"hull": kind, "panels": n, "method": "full", "save": ref_file,
+                                  "repeat": args.repeat})
                 print(_row(f"{kind} full (dense auto)", full), flush=True)
                 for k2, group, label in cases:
                     if k2 != kind:
                         continue
                     r = run_child({"hull": kind, "panels": n, "method": "symmetric", "group": group,
-                                   "compare": ref_file, "repeat": 3})
+                                   "compare": ref_file, "repeat": args.repeat})
                     print(_row(f"{kind} {label}", r, full.get("time_s")), flush=True)
     if args.only in (None, "mf"):
         for n in ([2000] if args.quick else [20000]):
