@@ -215,3 +215,18 @@ def test_lockstep_gmres_matches_separate_solves(rng):
         _, alone, _ = block_gmres(lambda v, a=mats[c]: a @ v, rhs[c][:, q:q + 1], rtol=1e-11, restart=60,
                                   max_products=300, verify=False)
         assert products[j] == alone
+
+
+def test_stalled_folded_gmres_falls_back_to_lu(monkeypatch, caplog):
+    """A folded problem whose GMRES cannot reach SUB_RTOL is solved by LU: the same potentials."""
+    import logging
+
+    import bem.symmetric as sym
+
+    h = gen.screw_shell(k=3, panels=300)
+    ref = solve_potentials_symmetric(h.vertices, h.faces, group=declared_symmetry("c3:x"), sub_solver="lu")
+    monkeypatch.setattr(sym, "SUB_RTOL", 1e-300)  # unreachable: every problem stalls at max_products
+    with caplog.at_level(logging.INFO, logger="bem.symmetric"):
+        got = solve_potentials_symmetric(h.vertices, h.faces, group=declared_symmetry("c3:x"))
+    assert "solving by LU" in caplog.text
+    assert relative(got.potentials, ref.potentials) < 1e-12
