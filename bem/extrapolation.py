@@ -270,7 +270,7 @@ def extrapolated_added_mass_of_mesh(hull: Hull, crease_angle_deg: float = DEFAUL
     ----------
     hull : a closed outward :class:`hulls.Hull` (``hulls.load_hull(path)``) of at least
         ``MIN_COARSE_PANELS`` panels, vertices on the body's surface, m.
-    crease_angle_deg : the sharp-edge threshold, degrees (default 45).
+    crease_angle_deg : the sharp-edge threshold, degrees (default 60).
     **added_mass_kwargs : as in :func:`extrapolated_added_mass`.
 
     Returns

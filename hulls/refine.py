@@ -21,7 +21,7 @@ corner's two edges e1, e2, exact for any triangulation inscribed in a sphere
 and second-order accurate on a smooth surface.
 
 Sharp edges stay sharp. An edge whose two facets meet at more than
-``crease_angle_deg`` (default 30 degrees) is a crease: its midpoint is not
+``crease_angle_deg`` (default 60 degrees) is a crease: its midpoint is not
 moved, and the normals at its end vertices are averaged separately on each
 side (per face corner, over the facets reachable around the vertex without
 crossing a crease), so a flat face next to a rim stays flat. A cube refines to
@@ -43,8 +43,11 @@ from .mesh import Hull, MeshError, validate_hull
 
 __all__ = ["CoarseMeshWarning", "DEFAULT_CREASE_ANGLE_DEG", "corner_normals", "refine_smooth", "subdivide"]
 
-#: Facets meeting at a larger angle (degrees) are taken as a sharp edge of the body.
-DEFAULT_CREASE_ANGLE_DEG = 45.0
+#: Facets meeting at a larger angle (degrees) are taken as a sharp edge of the body. A
+#: coarse mesh of a smooth body turns by up to 50-60 degrees at tips and rims (the 1256-panel
+#: (1, 1, 0.3) ellipsoid: 56), which 45 would wrongly keep sharp (mesh-only extrapolation off
+#: by 2.7 % there, 0.73 % with 60); fins, chines and transoms turn by 90 or more.
+DEFAULT_CREASE_ANGLE_DEG = 60.0
 #: A midpoint never moves further than this fraction of its edge's length (a quarter
 #: circle's sagitta is 0.21 of its chord): a guard against folding on a mesh far too
 #: coarse for its curvature.
@@ -93,7 +96,7 @@ def _check_crease_angle(crease_angle_deg) -> float:
     if not 0.0 < angle < 180.0:
         raise MeshError(
             f"crease_angle_deg must lie strictly between 0 and 180 degrees (facets turning by more are a "
-            f"sharp edge; 30 is a good default), got {crease_angle_deg!r}."
+            f"sharp edge; 60 is the default), got {crease_angle_deg!r}."
         )
     return angle
 

@@ -75,7 +75,7 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "both panel counts and the per-term error estimate")
     p.add_argument("--crease-angle", type=float, default=None, metavar="DEG",
                    help="with --extrapolate on a mesh file: facets meeting at more than DEG degrees are a sharp "
-                        "edge of the body, left sharp by the refinement (default 45)")
+                        "edge of the body, left sharp by the refinement (default 60)")
     p.set_defaults(func=run)
     return p
 

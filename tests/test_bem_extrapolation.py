@@ -192,7 +192,7 @@ def test_cli_extrapolate_a_mesh_file_over_its_smooth_refinement(tmp_path, capsys
     assert code == 0
     n_c = coarse.n_panels
     assert f"Richardson-extrapolated from {4 * n_c} and {n_c} panels" in out
-    assert "refined onto its smooth surface (crease angle 45 deg)" in out
+    assert "refined onto its smooth surface (crease angle 60 deg)" in out
     data = json.loads(out_json.read_text())
     assert data["extrapolated"]["nested"] is True and data["panels"] == 4 * n_c
     exact = np.diag(lamb_ellipsoid(axes, RHO).matrix)
