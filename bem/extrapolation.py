@@ -64,13 +64,18 @@ body                   panels   raw         extrapolated, smooth refinement
 =====================  =======  ==========  =============================
 sphere                 5000     -0.134 %    < 0.001 %
 sphere                 14008    -0.046 %    < 0.001 %
-ellipsoid (3, 1, 0.5)  5008     -0.961 %    -0.091 % (J2)
-ellipsoid (3, 1, 0.5)  14000    -0.348 %    -0.010 % (J2)
+spheroid (2, 1, 1)     1200     -1.322 %    -0.021 %
+ellipsoid (3, 1, 0.5)  5008     -0.961 %    -0.031 %
+ellipsoid (3, 1, 0.5)  14000    -0.348 %    -0.0033 %
+ellipsoid (1, 1, 0.3)  5016     -0.700 %    -0.024 %
+ellipsoid (10, 1, 1)   5000     -0.612 %    +0.140 %
 =====================  =======  ==========  =============================
 
-(the exact projection of `refine_ellipsoid` gives -0.005 % at 5008: the
-reconstructed midpoints there are off by up to 5 mm at the (3, 1, 0.5) tips,
-whose radius of curvature, 0.083 m, is about one panel).
+(the exact projection of `refine_ellipsoid` gives 0.005 % at 5008: the
+reconstructed midpoints are least accurate at the (3, 1, 0.5) tips, whose
+radius of curvature, 0.083 m, is about one panel). On meshes too coarse for
+their curvature (`hulls.refine.CoarseMeshWarning`) it is not reliable: 0.4 %
+off on a 240-panel spheroid, 1.1 % on a 1248-panel (3, 1, 0.5).
 
 Depends on: numpy, hulls (Hull, refine), kirchhoff (SpatialInertia), bem.solver.
 """

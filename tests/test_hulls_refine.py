@@ -10,15 +10,19 @@ from hulls.refine import corner_normals, refine_smooth
 from hulls.symmetry import detect_symmetry
 
 
-def test_sphere_refines_onto_the_sphere():
-    coarse = hulls.sphere(1.0, 500)
-    fine = refine_smooth(coarse)
-    assert fine.n_panels == 4 * coarse.n_panels
-    np.testing.assert_array_equal(fine.vertices[: coarse.n_vertices], coarse.vertices)
-    # Max's normals are exact on a sphere; the Hermite midpoint misses the arc by L^4 / (128 R^3)
-    longest = coarse.edge_lengths.max()
-    radius = np.linalg.norm(fine.vertices, axis=1)
-    assert np.abs(radius - 1.0).max() < 1.5 * longest**4 / 128.0
+def test_sphere_refines_onto_the_sphere_to_fourth_order():
+    errors = []
+    for n in (500, 2000, 8000):
+        coarse = hulls.sphere(1.0, n)
+        fine = refine_smooth(coarse)
+        assert fine.n_panels == 4 * coarse.n_panels
+        np.testing.assert_array_equal(fine.vertices[: coarse.n_vertices], coarse.vertices)
+        errors.append(np.abs(np.linalg.norm(fine.vertices, axis=1) - 1.0).max())
+        # flat midpoints would be inside by the sagitta L^2 / 8: the reconstruction misses it by ~1 %
+        assert errors[-1] < 0.02 * coarse.edge_lengths.max() ** 2 / 8.0
+    # the normals are third-order accurate, so the midpoints are fourth-order: 16x per halving of h
+    # (measured 15.2 and 16.8)
+    assert errors[0] / errors[1] > 12.0 and errors[1] / errors[2] > 12.0
 
 
 def test_ellipsoid_midpoints_land_near_the_surface_and_symmetry_is_kept():
