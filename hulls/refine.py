@@ -133,8 +133,9 @@ def corner_normals(vertices, faces, crease_angle_deg: float = DEFAULT_CREASE_ANG
 
     Max's (1999) weights, summed per smoothing group: the corners around a
     vertex that are connected through edges which are not creases (facets
-    turning by less than ``crease_angle_deg``). On a smooth mesh every corner
-    of a vertex gets the same normal.
+    turning by less than ``crease_angle_deg``); away from creases and sharp
+    points refined by a cubic height fit over the vertex's 2-ring. On a smooth
+    mesh every corner of a vertex gets the same normal.
     """
     return _corner_normals(vertices, faces, _check_crease_angle(crease_angle_deg))[0]
 
@@ -142,9 +143,11 @@ def corner_normals(vertices, faces, crease_angle_deg: float = DEFAULT_CREASE_ANG
 def _corner_normals(vertices, faces, angle: float) -> tuple[np.ndarray, np.ndarray]:
     """:func:`corner_normals` and, per corner, whether it is a sharp point (m, 3) bool.
 
-    A corner is sharp where its facet's normal is more than ``angle`` (degrees) from the
-    corner normal: the tip of a cone, where the facets around a vertex turn gradually (no
-    crease between neighbours) but the vertex has no tangent plane.
+    Max's normals per smoothing group, then, at vertices with one group and a smooth 2-ring,
+    the cubic-fit normal of :func:`_cubic_fit_normals`. A corner is sharp where its facet's
+    normal is more than ``angle`` (degrees) from Max's corner normal: the tip of a cone, where
+    the facets around a vertex turn gradually (no crease between neighbours) but the vertex
+    has no tangent plane.
     """
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
@@ -179,10 +182,8 @@ def _corner_normals(vertices, faces, angle: float) -> tuple[np.ndarray, np.ndarr
     # Where a vertex and its whole 2-ring are smooth, refine Max's normal by a cubic fit.
     n_vertices = len(V)
     corner_vertex = F.reshape(-1)
-    first_group = np.full(n_vertices, -1, dtype=np.int64)
-    first_group[corner_vertex[::-1]] = group[::-1]
-    several = np.zeros(n_vertices, dtype=bool)
-    several[corner_vertex[group != first_group[corner_vertex]]] = True
+    vertex_of_group = np.unique(np.stack([corner_vertex, group]), axis=1)[0]
+    several = np.bincount(vertex_of_group, minlength=n_vertices) > 1  # a crease passes the vertex
     several[corner_vertex[sharp.reshape(-1)]] = True
     vertex_normal = np.zeros((n_vertices, 3))
     vertex_normal[corner_vertex] = normals.reshape(-1, 3)
