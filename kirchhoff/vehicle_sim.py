@@ -78,6 +78,8 @@ class VehicleRun:
         ``sqrt(a^T J_c a / m)`` of the rigid tensor, or of the fluid tensor (m = tr(M) / 3) for a
         massless body (0 for a point mass). What the joints look like, for drawing the run; runs
         made before these existed have them empty.
+    point : (3,) the hull reference point O (``Vehicle.point``), m, hull coordinates: the poses place
+        O, so a point x in hull coordinates is at ``R (x - O) + b`` (zeros for runs made before it existed)
     """
 
     times: np.ndarray
@@ -104,6 +106,7 @@ class VehicleRun:
     body_centers: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     body_masses: np.ndarray = field(default_factory=lambda: np.zeros(0))
     body_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    point: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def energy_balance_error(self) -> float:
         """``max |T(t) - T(0) - W_motor(t) - W_ext(t)|`` in J."""
@@ -128,7 +131,7 @@ class VehicleRun:
             "dt": np.array(self.dt), "status": np.array(self.status), "message": np.array(self.message),
             "body_names": np.array(self.body_names, dtype=str), "body_kinds": np.array(self.body_kinds, dtype=str),
             "body_axes": self.body_axes, "body_points": self.body_points, "body_centers": self.body_centers,
-            "body_masses": self.body_masses, "body_radii": self.body_radii,
+            "body_masses": self.body_masses, "body_radii": self.body_radii, "point": self.point,
         }
 
 
@@ -382,5 +385,5 @@ def _body_geometry(v: Vehicle) -> dict:
     return {
         "body_names": tuple(b.name for b in v.bodies), "body_kinds": tuple(kinds), "body_axes": vectors(axes),
         "body_points": vectors(points), "body_centers": vectors(centers), "body_masses": np.array(masses, dtype=float),
-        "body_radii": np.array(radii, dtype=float),
+        "body_radii": np.array(radii, dtype=float), "point": np.array(v.point, dtype=float),
     }

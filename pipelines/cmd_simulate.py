@@ -42,8 +42,10 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--integrator", choices=("rk4", "dop853"),
                    help="override [simulation].integrator: rk4 = fixed-step Lie-group RK4, dop853 = adaptive reference")
     p.add_argument("--rrd", type=Path, metavar="RUN.rrd",
-                   help="write a rerun recording of the run: the hull moving in inertial axes, its path and axes, and "
-                        "the time series (open it with `rerun RUN.rrd`)")
+                   help="write a rerun recording of the run: the hull moving in inertial axes, its path and axes, "
+                        "every internal body turning or sliding with its joint (drawn with its own mesh when its "
+                        "fluid tensor came from a mesh or generator), and the time series (open it with "
+                        "`rerun RUN.rrd`)")
     p.set_defaults(func=run)
     return p
 
@@ -149,6 +151,18 @@ def _check_memory(scenario) -> None:
             f"{free / 1e9:.3g} GB of free memory. Raise [simulation].output_every or --dt, or shorten --duration.")
 
 
+def _mesh_arrays(scenario, result) -> dict:
+    """The meshes the scenario's BEM tensors came from, for the NPZ (`kbem view` draws them):
+    ``hull_vertices``/``hull_faces`` (m, hull coordinates) and the ``body_mesh_*`` arrays
+    (`pipelines.viz_rerun.body_mesh_arrays`). A few thousand triangles each, so they are always kept."""
+    from pipelines.viz_rerun import body_mesh_arrays
+
+    out = body_mesh_arrays(result.body_names, scenario.body_meshes)
+    if scenario.hull_mesh is not None:
+        out["hull_vertices"], out["hull_faces"] = scenario.hull_mesh
+    return out
+
+
 def run(args) -> int:
     import dataclasses
 
@@ -178,7 +192,7 @@ def run(args) -> int:
     result = run_scenario(scenario)
     print(summary_table(scenario, result))
     if npz is not None:
-        save_npz_atomic(npz, **result.as_arrays())
+        save_npz_atomic(npz, **result.as_arrays(), **_mesh_arrays(scenario, result))
         print(f"wrote {npz}")
     if png is not None:
         write_atomic(png, plot_run(result, scenario.name))
@@ -186,6 +200,6 @@ def run(args) -> int:
     if args.rrd is not None:
         from pipelines.viz_rerun import record_simulation
 
-        record_simulation(result, args.rrd)
+        record_simulation(result, args.rrd, scenario.hull_mesh, body_meshes=scenario.body_meshes)
         print(f"wrote {args.rrd}")
     return 0 if result.status == "completed" else 1

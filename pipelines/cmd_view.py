@@ -21,7 +21,8 @@ RESULT is either
   * a simulation: the NPZ written by `kbem simulate ... --out run.npz`. The recording shows the hull
     moving (if the file holds the mesh), its path and axes, every internal body moving with its joint
     in the hull (world/vehicle/bodies/NAME: a rotor as a disc, a propeller shell as a ring, turning by
-    the joint angle about the joint axis; a sliding mass as a box at its joint position), and time
+    the joint angle about the joint axis; a sliding mass as a box at its joint position; a body whose
+    fluid tensor the scenario computed from a mesh or generator as that mesh), and time
     series of omega, v, energy, impulse, joint angles/positions, rates and actuator torques; the PNG
     shows the path (x-y, x-z) and the time series. Files written before runs stored their bodies'
     joints still load: their joints are then time series only.

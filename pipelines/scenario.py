@@ -36,6 +36,10 @@ Tensors (a ``rigid`` or ``fluid`` table), exactly one of:
 
 plus ``point`` (m, the point the numbers are about; default [0, 0, 0]) and,
 for the BEM, ``rho`` (kg/m^3, default 1025).
+The mesh of a ``generator`` or ``mesh`` fluid table is kept
+(``Scenario.body_meshes``, ``Scenario.hull_mesh``), so that a run draws the
+body with its own surface. It is in the coordinates ``point`` is given in:
+hull coordinates, body at q = 0.
 
 Every error names the field and the line: ``scenario.toml line 14: field
 bodies[1].joint: unknown joint type 'hinge' ...``.
@@ -168,6 +172,7 @@ class _Reader:
         self.lines = key_lines(text)
         self.base_dir = base_dir
         self.inputs: list[Path] = []  # files the scenario reads (meshes, stored tensors)
+        self.meshes: dict[str, tuple] = {}  # table path -> (vertices, faces) of a tensor computed by the BEM
 
     def line(self, path: str) -> str:
         p = path
@@ -350,6 +355,8 @@ def _tensor_from_bem(r: _Reader, d, path, form, point, label) -> SpatialInertia:
         raise
     except ValueError as exc:
         raise r.error(f"{path}.{form}", f"{exc}") from None
+    # the mesh's coordinates are the ones `point` is given in: hull coordinates, body at q = 0
+    r.meshes[path] = (np.asarray(hull.vertices, dtype=float), np.asarray(hull.faces, dtype=np.int64))
     return SpatialInertia(result.tensor.matrix, result.tensor.point, rho, label)
 
 
@@ -363,6 +370,11 @@ class Scenario:
 
     ``g0`` (4x4), ``Omega0`` (6,), ``q0`` and ``qdot0`` (n,) in the order of
     ``vehicle.joint_names``; ``npz`` and ``plot`` are output paths or None.
+    ``body_meshes`` {body name: (vertices (n, 3) m, faces (m, 3) int)}: the mesh of every internal
+    body whose fluid tensor came from a ``mesh`` or ``generator`` through the BEM, in hull
+    coordinates with the body at q = 0 (the coordinates its tensor's ``point`` and its joint are
+    given in, so it turns about the joint axis exactly as the tensor does); ``hull_mesh`` the same
+    for ``[hull.fluid]``, or None.
     """
 
     name: str
@@ -383,6 +395,8 @@ class Scenario:
     source: str
     #: Files the scenario was read from: the scenario file, meshes and stored tensors (outputs must not overwrite them).
     inputs: tuple = ()
+    body_meshes: dict = dataclasses.field(default_factory=dict)
+    hull_mesh: tuple | None = None
 
 
 _TOP = {"vehicle", "hull", "bodies", "actuators", "initial", "simulation", "output"}
@@ -481,8 +495,11 @@ def parse_scenario(text: str, source: str = "<scenario>", base_dir=".") -> Scena
     r.no_unknown(out, "output", {"npz", "plot"})
     npz = Path(base_dir) / r.string(out, "output", "npz") if "npz" in out else None
     plot = Path(base_dir) / r.string(out, "output", "plot") if "plot" in out else None
+    body_meshes = {b.name: r.meshes[f"bodies[{i}].fluid"] for i, b in enumerate(bodies)
+                   if f"bodies[{i}].fluid" in r.meshes}
     return Scenario(name, vehicle, actuators, g0, Omega0, q0, qdot0, integrator, float(duration), float(dt),
-                    int(output_every), float(rtol), float(atol), npz, plot, source, tuple(r.inputs))
+                    int(output_every), float(rtol), float(atol), npz, plot, source, tuple(r.inputs),
+                    body_meshes, r.meshes.get("hull.fluid"))
 
 
 def _joint_values(r: _Reader, ini, key, vehicle) -> np.ndarray:

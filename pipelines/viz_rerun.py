@@ -23,8 +23,10 @@ Two recordings, each written atomically to an ``.rrd`` file (open it with ``reru
 
 * `record_simulation` (a motion, timeline ``time`` in s, inertial frame, m):
 
-  - ``world/vehicle``: Transform3D (hull -> inertial pose) per output time;
-    ``world/vehicle/hull`` the hull mesh (if given), ``world/vehicle/axes`` the body axes;
+  - ``world/vehicle``: Transform3D (hull coordinates -> inertial) per output time: rotation R and
+    translation ``b - R O`` of the pose (R, b) of the reference point O, so that everything below,
+    in hull coordinates, sits where the vehicle puts it; ``world/vehicle/hull`` the hull mesh (if
+    given), ``world/vehicle/axes`` the body axes at O;
   - ``world/vehicle/bodies/<name>`` for every internal body (children of the hull, so they move
     with it; hull coordinates): a static Transform3D to the joint point (revolute) or to the body's
     centre at q = 0 (prismatic, locked); ``.../<name>/joint`` the joint motion per output time, a
@@ -65,6 +67,7 @@ __all__ = [
     "SolvedHull",
     "SimulationData",
     "BodyDrawing",
+    "body_mesh_arrays",
     "record_added_mass",
     "record_simulation",
     "flow_recording_bytes",
@@ -222,8 +225,53 @@ def _bodies_of(get) -> tuple:
     if not (len(kinds) == len(axes) == len(points) == len(centers) == len(masses) == len(radii) == k):
         raise VizError(f"The body_* arrays of this run disagree in length ({k} body names); the file is damaged. "
                        "Write it again with `kbem simulate ... --out run.npz`.")
-    return tuple(BodyDrawing(n, kind, a, p, c, m, r)
-                 for n, kind, a, p, c, m, r in zip(names, kinds, axes, points, centers, masses, radii))
+    meshes = _unpack_body_meshes(get, k)
+    return tuple(BodyDrawing(n, kind, a, p, c, m, r, *mesh)
+                 for n, kind, a, p, c, m, r, mesh in zip(names, kinds, axes, points, centers, masses, radii, meshes))
+
+
+def body_mesh_arrays(body_names, body_meshes) -> dict:
+    """The bodies' own meshes as NPZ arrays (read back by `SimulationData.from_arrays`).
+
+    body_names: every body of the run, in its order (``body_names``); body_meshes: {name: Hull or
+    (vertices, faces)} at q = 0 in hull coordinates, m. Returns ``body_mesh_vertices`` (V, 3) m and
+    ``body_mesh_faces`` (F, 3), the meshes one after the other (faces index their own body's
+    vertices), and ``body_mesh_counts`` (k, 2): the vertex and face count of each body (0, 0 for a
+    body drawn as a generic shape). {} when no body has a mesh.
+    """
+    names = [str(n) for n in body_names]
+    unknown = sorted(set(body_meshes or ()) - set(names))
+    if unknown:
+        raise VizError(f"Meshes given for {', '.join(unknown)}, which the run has no body of; its bodies are "
+                       f"{', '.join(names) or 'none'}.")
+    if not body_meshes:
+        return {}
+    verts, faces, counts = [np.zeros((0, 3))], [np.zeros((0, 3), dtype=np.int64)], []
+    for name in names:
+        if name in body_meshes:
+            v, f = _mesh_of(body_meshes[name])
+            verts.append(v)
+            faces.append(np.asarray(f, dtype=np.int64))
+            counts.append((len(v), len(f)))
+        else:
+            counts.append((0, 0))
+    return {"body_mesh_vertices": np.concatenate(verts), "body_mesh_faces": np.concatenate(faces),
+            "body_mesh_counts": np.array(counts, dtype=np.int64).reshape(-1, 2)}
+
+
+def _unpack_body_meshes(get, k) -> list:
+    """[(vertices, faces) or (None, None)] per body from the ``body_mesh_*`` arrays; all None if absent."""
+    counts = get("body_mesh_counts")
+    if counts is None:
+        return [(None, None)] * k
+    counts = np.asarray(counts, dtype=np.int64).reshape(-1, 2)
+    verts, faces = get("body_mesh_vertices"), get("body_mesh_faces")
+    if verts is None or faces is None or len(counts) != k or counts.sum(axis=0).tolist() != [len(verts), len(faces)]:
+        raise VizError(f"The body_mesh_* arrays of this run do not match its {k} bodies; the file is damaged. "
+                       "Write it again with `kbem simulate ... --out run.npz`.")
+    starts = np.cumsum(counts, axis=0) - counts
+    return [(None, None) if nv == 0 else (verts[v0:v0 + nv], faces[f0:f0 + nf])
+            for (nv, nf), (v0, f0) in zip(counts, starts)]
 
 
 @dataclass(frozen=True)
@@ -234,7 +282,9 @@ class SimulationData:
     in body axes; energy (n,) J; impulse (n, 6) inertial impulse or None; joint_names, q, qdot,
     torques ((n, k) each) for internal actuators or None; com (n, 3) m or None;
     vertices/faces of the hull or None; bodies: the internal bodies to draw (`BodyDrawing`, each
-    movable one with its column of q named after it), () to draw none.
+    movable one with its column of q named after it), () to draw none; point (3,) the point O whose
+    position the poses give, m, hull coordinates (the vehicle's reference point; default the origin):
+    the hull mesh and the bodies, in hull coordinates, are drawn at ``R (x - O) + b``.
     """
 
     times: np.ndarray
@@ -250,8 +300,14 @@ class SimulationData:
     vertices: np.ndarray | None = None
     faces: np.ndarray | None = None
     bodies: tuple = ()
+    point: np.ndarray | None = None
 
     def __post_init__(self):
+        o = np.zeros(3) if self.point is None else np.asarray(self.point, dtype=float).reshape(-1)
+        if o.shape != (3,) or not np.all(np.isfinite(o)):
+            raise VizError(f"Expected the reference point O to be 3 finite numbers (m, hull coordinates), got "
+                           f"{self.point!r}.")
+        object.__setattr__(self, "point", o)
         t = np.asarray(self.times, dtype=float).reshape(-1)
         n = t.size
         if n < 1 or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
@@ -342,12 +398,12 @@ class SimulationData:
         faces = next((a[k] for k in ("hull_faces", "faces") if k in a), None)
         get = (lambda k: a[k] if k in a else None)
         return cls(a["times"], a["poses"], a[vel], a["energy"], impulse, names, get("q"), get("qdot"),
-                   get("torques"), get("com"), verts, faces, _bodies_of(get))
+                   get("torques"), get("com"), verts, faces, _bodies_of(get), get("point"))
 
 
 _SIM_ATTRS = ("times", "poses", "velocities", "Omega", "energy", "inertial_impulse", "impulse", "joint_names",
               "q", "qdot", "torques", "com", "body_names", "body_kinds", "body_axes", "body_points", "body_centers",
-              "body_masses", "body_radii")
+              "body_masses", "body_radii", "point")
 
 
 def _mesh_of(hull):
@@ -684,14 +740,16 @@ def simulation_recording_bytes(sim: SimulationData) -> bytes:
     t = rr.TimeColumn("time", duration=sim.times)
     R = sim.poses[:, :3, :3]
     b = sim.poses[:, :3, 3]
-    rec.send_columns("world/vehicle", indexes=[t], columns=rr.Transform3D.columns(translation=b, mat3x3=R))
+    # the poses place O; the hull frame's origin (hull coordinates 0) is at b - R O
+    rec.send_columns("world/vehicle", indexes=[t],
+                     columns=rr.Transform3D.columns(translation=b - R @ sim.point, mat3x3=R))
     size = float(np.ptp(sim.vertices, axis=0).max()) if sim.vertices is not None else \
         max(float(np.ptp(b, axis=0).max()) * 0.1, 1.0)
     if sim.vertices is not None:
         rec.log("world/vehicle/hull", rr.Mesh3D(vertex_positions=sim.vertices,
                                                 triangle_indices=np.asarray(sim.faces, dtype=np.uint32),
                                                 albedo_factor=[180, 180, 200, 255]), static=True)
-    rec.log("world/vehicle/axes", rr.Arrows3D(origins=np.zeros((3, 3)), vectors=0.6 * size * np.eye(3),
+    rec.log("world/vehicle/axes", rr.Arrows3D(origins=np.tile(sim.point, (3, 1)), vectors=0.6 * size * np.eye(3),
                                               colors=[[230, 40, 40], [40, 200, 40], [40, 80, 230]],
                                               labels=["x", "y", "z"]), static=True)
     rec.log("world/trajectory", rr.LineStrips3D([b], radii=0.01 * size), static=True)

@@ -95,6 +95,7 @@ def test_small_scenario_parses_every_tensor_form_and_initial_state():
     G = v.mass_matrix(np.zeros(2))
     assert np.isclose(G[6, 6], 0.5) and np.isclose(G[7, 7], 2.0)
     assert np.isclose(G[3, 3], 4.0 + 1.0 + 2.0 + 1.0)  # masses + fluid M_xx
+    assert s.body_meshes == {} and s.hull_mesh is None  # numbers only: nothing to draw but the generic shapes
 
 
 @pytest.mark.parametrize("old, new, field, message", [
@@ -215,6 +216,9 @@ def test_fluid_tensor_from_a_generated_hull_through_the_bem(tmp_path):
     added = G[3, 3] - (4.0 + 1.0 + 2.0)
     exact = 1000.0 * 4 / 3 * np.pi * 0.2**3 / 2
     assert added == pytest.approx(exact, rel=0.03)
+    v, f = s.hull_mesh  # the generated mesh is kept for drawing, centred where the generator put it
+    assert v.shape[1] == 3 and f.shape[1] == 3 and f.max() == len(v) - 1
+    assert np.linalg.norm(v, axis=1) == pytest.approx(0.2, rel=0.05) and s.body_meshes == {}
     bad = text.replace('generator = "sphere"', 'generator = "cube"')
     with pytest.raises(ScenarioError, match=rf"bem.toml line {_line_of(bad, 'generator =')}: field hull.fluid.generator: .*cube"):
         parse_scenario(bad, "bem.toml")

@@ -416,3 +416,139 @@ def test_body_names_are_escaped_into_entity_paths(tmp_path):
     np.testing.assert_array_equal([v[0] for v in joint["joint_q"]], q)
     np.testing.assert_allclose([v[0]["axis"] for v in joint["Transform3D:rotation_axis_angle"]], [[1, 0, 0]] * 5)
     assert r"/series/joints/roll\ rotor/q" in rows
+
+
+# ----------------------------------------------------------------------------- scenario bodies drawn with their meshes
+
+MESH_SCENARIO = """\
+[vehicle]
+name = "two screw shells"
+point = [0.1, 0.0, 0.05]              # O off the origin: the poses place O, the meshes are in hull coordinates
+
+[hull.rigid]
+mass = 30.0
+inertia = [2.0, 5.0, 5.0]
+[hull.fluid]
+generator = "sphere"
+panels = 300
+[hull.fluid.params]
+radius = 0.4
+
+[[bodies]]
+name = "shell"                        # generated: as generated, on the x axis through the origin
+joint = "revolute"
+axis = [1.0, 0.0, 0.0]
+[bodies.fluid]
+generator = "screw_shell"
+panels = 300
+[bodies.fluid.params]
+length = 1.0
+radius = 0.2
+lobe_amplitude = 0.08
+
+[[bodies]]
+name = "side_shell"                   # a mesh file off O and off the origin, turning about its own axis
+joint = "revolute"
+axis = [0.0, 0.0, 1.0]
+point = CENTRE
+[bodies.fluid]
+mesh = "side.ply"
+
+[[bodies]]
+name = "rotor"                        # numbers only: the generic disc
+joint = "revolute"
+axis = [0.0, 1.0, 0.0]
+[bodies.rigid]
+mass = 2.0
+inertia = [0.1, 0.2, 0.1]
+
+[[actuators]]
+type = "constant"
+joint = "shell"
+level = 0.05
+
+[[actuators]]
+type = "constant"
+joint = "side_shell"
+level = -0.05
+
+[[actuators]]
+type = "constant"
+joint = "rotor"
+level = 0.2
+
+[initial]
+rotation = [0.1, -0.2, 0.3]
+position = [1.0, 2.0, -0.5]
+omega = [0.2, 0.1, -0.1]
+velocity = [0.3, 0.0, 0.1]
+
+[simulation]
+duration = 0.5
+dt = 0.01
+"""
+
+
+def test_scenario_bodies_from_the_bem_are_drawn_with_their_meshes_where_the_vehicle_puts_them(tmp_path):
+    import hulls
+    from pipelines.scenario import load_scenario
+
+    shell = hulls.generate("screw_shell", panels=300, length=0.6, radius=0.15, lobe_amplitude=0.05)
+    x_to_z = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])  # the shell's axis x onto z
+    moved = shell.vertices @ x_to_z.T + [0.2, 0.45, -0.1]
+    trimesh.Trimesh(moved, shell.faces, process=False).export(tmp_path / "side.ply")
+    side = hulls.load_hull(tmp_path / "side.ply")
+    centre = side.vertices.mean(axis=0)
+    path = tmp_path / "s.toml"
+    path.write_text(MESH_SCENARIO.replace("CENTRE", repr(centre.tolist())))
+    s = load_scenario(path)
+    # the scenario keeps the meshes of the BEM tensors, in the file's (= hull) coordinates
+    assert sorted(s.body_meshes) == ["shell", "side_shell"] and s.hull_mesh is not None
+    np.testing.assert_array_equal(s.body_meshes["side_shell"][0], side.vertices)
+    np.testing.assert_array_equal(s.body_meshes["side_shell"][1], side.faces)
+
+    npz, rrd = tmp_path / "run.npz", tmp_path / "run.rrd"
+    assert main(["simulate", str(path), "--out", str(npz), "--rrd", str(rrd)]) == 0
+    with np.load(npz) as f:
+        arrays = {k: f[k] for k in f.files}
+    run_q, names, centres = arrays["q"], list(arrays["joint_names"]), arrays["body_centers"]
+    np.testing.assert_array_equal(arrays["point"], [0.1, 0.0, 0.05])
+    O = s.vehicle.point
+    assert main(["view", str(npz), "--rrd", str(tmp_path / "view.rrd")]) == 0
+    for rows in (read_rrd(rrd), read_rrd(tmp_path / "view.rrd")):  # `kbem view` of the NPZ draws the same
+        tf = rows["/world/vehicle"]
+        T = np.array([v[0] for v in tf["Transform3D:translation"]])
+        R = np.array([v[0] for v in tf["Transform3D:mat3x3"]]).reshape(-1, 3, 3).transpose(0, 2, 1)
+        assert len(T) == len(arrays["times"])
+        hull = np.array(rows["/world/vehicle/hull"]["Mesh3D:vertex_positions"][0])
+        assert hull.shape == s.hull_mesh[0].shape
+        for name in ("shell", "side_shell"):
+            k, j = names.index(name), s.vehicle.joint_names.index(name)
+            vertices = s.body_meshes[name][0]
+            entity = f"/world/vehicle/bodies/{name}"
+            mesh = np.array(rows[f"{entity}/joint/mesh"]["Mesh3D:vertex_positions"][0])
+            assert mesh.shape == vertices.shape and f"{entity}/joint/shape" not in rows
+            origin = np.array(rows[entity]["Transform3D:translation"][0][0])
+            rot = rows[f"{entity}/joint"]["Transform3D:rotation_axis_angle"]
+            axis, angle = np.array(rot[0][0]["axis"]), np.array([v[0]["angle"] for v in rot])
+            # the body's centre as the vehicle defines it (the joint point of a massless shell) is the
+            # mesh centroid, in float64 hull coordinates
+            np.testing.assert_allclose(vertices.mean(axis=0), centres[k], atol=1e-9)
+            for i in (0, len(T) // 2, len(T) - 1):
+                in_hull = origin + mesh @ _rotation(axis, angle[i]).T  # the composed logged transforms
+                drawn = in_hull @ R[i].T + T[i]
+                Rj, bj = s.vehicle.joint_transform(j, run_q[i, j])  # the vehicle's kinematics, float64
+                g = arrays["poses"][i]
+                exact = (O + (vertices - O) @ Rj.T + bj - O) @ g[:3, :3].T + g[:3, 3]
+                np.testing.assert_allclose(drawn, exact, atol=2e-6)  # rerun stores float32
+                if i == 0:
+                    np.testing.assert_allclose(in_hull.mean(axis=0), centres[k], atol=1e-6)
+            assert np.ptp(run_q[:, j]) > 0.05  # it turns
+        assert "/world/vehicle/bodies/rotor/joint/shape" in rows  # numbers only: the generic disc
+        assert "/world/vehicle/bodies/rotor/joint/mesh" not in rows
+    # an NPZ without the meshes (written before they were stored) draws the generic shapes
+    old = save_npz_atomic(tmp_path / "old.npz", **{k: v for k, v in arrays.items()
+                                                   if not k.startswith(("body_mesh_", "hull_", "point"))})
+    assert main(["view", str(old), "--rrd", str(tmp_path / "old.rrd")]) == 0
+    rows = read_rrd(tmp_path / "old.rrd")
+    assert "/world/vehicle/bodies/shell/joint/shape" in rows and "/world/vehicle/bodies/shell/joint/mesh" not in rows
