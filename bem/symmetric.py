@@ -540,6 +540,23 @@ def _check_point(point) -> np.ndarray:
 
 
 @njit(**NJIT)
+def _fold_tile(dst, row, chi, seg_start, s0, t):
+    """``dst[s] = sum_e chi[e] row[seg_start[e] + s0 + s]`` for s < t: one character, one tile of free orbits.
+
+    Slices, so that the loops index from 0 (no negative-index handling: they vectorise).
+    """
+    src = row[s0:s0 + t]
+    c = chi[0]
+    for s in range(t):
+        dst[s] = c * src[s]
+    for e in range(1, chi.shape[0]):
+        c = chi[e]
+        src = row[seg_start[e] + s0:seg_start[e] + s0 + t]
+        for s in range(t):
+            dst[s] += c * src[s]
+
+
+@njit(**NJIT)
 def _fold_row(row, gather, inv_stab, chi_r, chi_i, col_dest, base, is_cplx, out_r, out_i, n_free, seg_start):
     """Fold one assembled row (representative t against all N panels) for every character.
 
@@ -567,28 +584,9 @@ def _fold_row(row, gather, inv_stab, chi_r, chi_i, col_dest, base, is_cplx, out_
         for c in range(nchar):
             if base[c] < 0:
                 continue
-            # slices, so that the loops index from 0 (no negative-index handling: they vectorise)
-            dst = out_r[base[c] + s0:base[c] + s1]
-            src = row[s0:s1]
-            cr = chi_r[c, 0]
-            for s in range(t):
-                dst[s] = cr * src[s]
-            for e in range(1, m):
-                cr = chi_r[c, e]
-                src = row[seg_start[e] + s0:seg_start[e] + s1]
-                for s in range(t):
-                    dst[s] += cr * src[s]
+            _fold_tile(out_r[base[c] + s0:base[c] + s1], row, chi_r[c], seg_start, s0, t)
             if is_cplx[c]:
-                dst = out_i[base[c] + s0:base[c] + s1]
-                src = row[s0:s1]
-                ci = chi_i[c, 0]
-                for s in range(t):
-                    dst[s] = ci * src[s]
-                for e in range(1, m):
-                    ci = chi_i[c, e]
-                    src = row[seg_start[e] + s0:seg_start[e] + s1]
-                    for s in range(t):
-                        dst[s] += ci * src[s]
+                _fold_tile(out_i[base[c] + s0:base[c] + s1], row, chi_i[c], seg_start, s0, t)
     for s in range(n_free, nr):
         h = inv_stab[s]
         for e in range(m):
