@@ -7,10 +7,12 @@ counter-clockwise seen from the fluid, so normals point out of the body.
 
 from .generators import GENERATORS, capsule, ellipsoid, generate, myring, screw_shell, sphere, spheroid
 from .mesh import Hull, MeshError, MeshQuality, MeshRepairWarning, load_hull, validate_hull
+from .refine import CoarseMeshWarning, refine_smooth
 
 __all__ = [
     "GENERATORS",
     "capsule",
+    "CoarseMeshWarning",
     "ellipsoid",
     "generate",
     "Hull",
@@ -19,6 +21,7 @@ __all__ = [
     "MeshQuality",
     "MeshRepairWarning",
     "myring",
+    "refine_smooth",
     "screw_shell",
     "sphere",
     "spheroid",
