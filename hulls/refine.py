@@ -140,8 +140,9 @@ def corner_normals(vertices, faces, crease_angle_deg: float = DEFAULT_CREASE_ANG
     return _corner_normals(vertices, faces, _check_crease_angle(crease_angle_deg))[0]
 
 
-def _corner_normals(vertices, faces, angle: float) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`corner_normals` and, per corner, whether it is a sharp point (m, 3) bool.
+def _corner_normals(vertices, faces, angle: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`corner_normals`, per corner whether it is a sharp point (m, 3) bool, and per face
+    edge k -> k+1 the cosine of the angle its two facets turn by (m, 3).
 
     Max's normals per smoothing group, then, at vertices with one group and a smooth 2-ring,
     the cubic-fit normal of :func:`_cubic_fit_normals`. A corner is sharp where its facet's
@@ -162,7 +163,8 @@ def _corner_normals(vertices, faces, angle: float) -> tuple[np.ndarray, np.ndarr
     m = len(F)
     f_idx = np.repeat(np.arange(m), 3).reshape(m, 3)
     k_idx = np.tile(np.arange(3), (m, 1))
-    smooth = np.einsum("fi,fki->fk", face_n, face_n[other_face]) > np.cos(np.radians(angle))
+    cos_turn = np.einsum("fi,fki->fk", face_n, face_n[other_face])
+    smooth = cos_turn > np.cos(np.radians(angle))
     # Edge (f, k): k -> k+1 is edge (g, l): l -> l+1 reversed, so vertex k of f is vertex l+1 of g,
     # and vertex k+1 of f is vertex l of g. Join those corners where the edge is smooth.
     g, l, f, k = other_face[smooth], other_slot[smooth], f_idx[smooth], k_idx[smooth]
@@ -191,7 +193,7 @@ def _corner_normals(vertices, faces, angle: float) -> tuple[np.ndarray, np.ndarr
     use = ok[corner_vertex]
     flat = normals.reshape(-1, 3)
     flat[use] = fitted[corner_vertex[use]]
-    return flat.reshape(m, 3, 3), sharp
+    return flat.reshape(m, 3, 3), sharp, cos_turn
 
 
 #: A cubic fit of the surface height needs its 9 coefficients well determined: at least this
@@ -281,9 +283,9 @@ def refine_smooth(hull: Hull, levels: int = 1, crease_angle_deg: float = DEFAULT
     vertices = np.array(hull.vertices, dtype=np.float64)
     faces = np.array(hull.faces, dtype=np.int64)
     for _ in range(int(levels)):
-        normals, sharp = _corner_normals(vertices, faces, float(crease_angle_deg))
+        normals, sharp, cos_turn_at = _corner_normals(vertices, faces, float(crease_angle_deg))
         n_old = len(vertices)
-        new_vertices, new_faces, ends, slot_edge = subdivide(vertices, faces)
+        new_vertices, new_faces, _, slot_edge = subdivide(vertices, faces)
         # Each edge is seen from two faces; across a smooth edge both give the same normals.
         # Take the ends' corner normals from the first face that holds the edge.
         flat = slot_edge.reshape(-1)
@@ -291,10 +293,7 @@ def refine_smooth(hull: Hull, levels: int = 1, crease_angle_deg: float = DEFAULT
         f, k = first // 3, first % 3
         a, b = vertices[faces[f, k]], vertices[faces[f, (k + 1) % 3]]
         na, nb = normals[f, k], normals[f, (k + 1) % 3]
-        other_face, _ = _edge_pairs(faces)
-        face_n = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-        face_n /= np.linalg.norm(face_n, axis=1)[:, None]
-        cos_turn = np.einsum("ei,ei->e", face_n[f], face_n[other_face[f, k]])
+        cos_turn = cos_turn_at[f, k]
         crease = cos_turn <= np.cos(np.radians(crease_angle_deg))
         coarse = ~crease & (cos_turn < np.cos(np.radians(COARSE_TURN_DEG)))
         if coarse.mean() > COARSE_EDGE_FRACTION:
