@@ -90,12 +90,12 @@ def _errors(body: str, diag_seed_order: np.ndarray) -> tuple[float, float]:
     return float(err_m.max() * 100), float(err_j.max() * 100)
 
 
-def _kbem(vertices, faces, auto: bool, group=None) -> tuple[np.ndarray, str]:
+def _kbem(vertices, faces, auto: bool) -> tuple[np.ndarray, str]:
     from bem.method import solve_potentials_auto
     from bem.solver import solve_potentials, tensor_from_potentials
 
     if auto:
-        sol, _ = solve_potentials_auto(vertices, faces, group=group)
+        sol, _ = solve_potentials_auto(vertices, faces)
     else:
         sol = solve_potentials(vertices, faces)
     jj = tensor_from_potentials(sol.potentials, sol.neumann, sol.areas, RHO)
@@ -103,19 +103,12 @@ def _kbem(vertices, faces, auto: bool, group=None) -> tuple[np.ndarray, str]:
 
 
 def _kbem_extrapolated(vertices, faces) -> tuple[np.ndarray, str]:
-    """The given mesh and its smooth refinement (4x the panels, from the mesh alone), both "auto", Richardson."""
-    from bem.extrapolation import richardson
+    """What ``kbem added-mass MESH --extrapolate`` does: the mesh and its smooth refinement, Richardson."""
+    from bem.extrapolation import extrapolated_added_mass_of_mesh
     from hulls.mesh import validate_hull
-    from hulls.refine import refine_smooth
 
-    from hulls.symmetry import detect_symmetry
-
-    coarse = validate_hull(vertices, faces, name="mesh")
-    fine = refine_smooth(coarse)
-    group = detect_symmetry(coarse.vertices, coarse.faces)  # the refinement keeps it (as in bem.extrapolation)
-    d_fine, method = _kbem(fine.vertices, fine.faces, auto=True, group=group)
-    d_coarse, _ = _kbem(coarse.vertices, coarse.faces, auto=True, group=group)
-    return richardson(d_fine, d_coarse, fine.n_panels, coarse.n_panels), f"x4, {method}"
+    result = extrapolated_added_mass_of_mesh(validate_hull(vertices, faces, name="mesh"), rho=RHO)
+    return np.diag(result.matrix), f"x4, {result.fine.method}"
 
 
 def _capytaine(vertices, faces, method: str = "direct") -> tuple[np.ndarray, str]:
