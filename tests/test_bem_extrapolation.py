@@ -198,7 +198,7 @@ def test_cli_extrapolate_a_mesh_file_over_its_smooth_refinement(tmp_path, capsys
     exact = np.diag(lamb_ellipsoid(axes, RHO).matrix)
     extrapolated = np.abs(np.diag(np.array(data["matrix"]))[1:] / exact[1:] - 1)
     fine = np.abs(np.diag(np.array(data["extrapolated"]["fine_matrix"]))[1:] / exact[1:] - 1)
-    # from the mesh alone: 0.01-0.06 % off Lamb where the fine mesh (4 x 1200 panels) is 0.12-0.37 % off
+    # from the mesh alone: at most 0.021 % off Lamb where the fine mesh (4 x 1200 panels) is 0.13-0.35 % off
     assert extrapolated.max() < 1e-3 and np.all(extrapolated < 0.2 * fine)
     # the NPZ holds the fine solve on its own (refined) mesh
     saved = np.load(out_npz)
