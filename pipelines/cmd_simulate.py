@@ -122,11 +122,11 @@ def plot_run(result, title: str = "") -> bytes:
 
 def _refuse_overwriting_inputs(outputs, inputs) -> None:
     """An output path that is the scenario file or a file it reads (mesh, stored tensor) would destroy it."""
-    import os
+    from pipelines.io import same_file
 
     for out in outputs:
         for src in inputs:
-            if out.resolve() == Path(src).resolve() or (out.exists() and os.path.samefile(out, src)):
+            if same_file(out, src):
                 raise ValueError(f"Cannot write {out}: it is an input of this run ({src}), which would be lost. "
                                  "Give the output another file name.")
 

@@ -31,9 +31,7 @@ import argparse
 import csv
 import io
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -352,21 +350,15 @@ def sweep_png(rows: list[StoredResult], terms, param: str) -> bytes:
 
 # ------------------------------------------------------------------ writing
 def _write_netcdf_atomic(ds, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".nc", dir=path.parent if str(path.parent) else ".")
-    os.close(fd)
-    try:
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    from pipelines.io import write_via_temp
+
+    write_via_temp(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4"), ".nc")
 
 
 def check_outputs(store_path, *paths) -> list[Path]:
     """Refuse output paths that cannot be written, that repeat, or that would overwrite the store (or its
     -wal/-shm/-journal files) -- before anything is read or written. ``None`` entries are skipped."""
-    from pipelines.io import OutputError, check_output_paths
+    from pipelines.io import OutputError, check_output_paths, same_file
 
     try:
         checked = check_output_paths(*paths)
@@ -376,10 +368,7 @@ def check_outputs(store_path, *paths) -> list[Path]:
     guarded = [store] + [store.with_name(store.name + suffix) for suffix in ("-wal", "-shm", "-journal")]
     for path in checked:
         for g in guarded:
-            same = path.resolve() == g.resolve()
-            if not same and path.exists() and g.exists():
-                same = os.path.samefile(path, g)
-            if same:
+            if same_file(path, g):
                 raise ExportError(f"cannot write {path}: it is {'the results store' if g == store else 'part of the results store'} "
                                   f"{store}, which would be lost. Give another output file name.")
     return checked

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_atomic", "write_json_atomic", "save_npz_atomic", "check_output_path", "check_output_paths",
-           "OutputError"]
+__all__ = ["write_atomic", "write_json_atomic", "save_npz_atomic", "write_via_temp", "same_file",
+           "check_output_path", "check_output_paths", "OutputError"]
 
 
 class OutputError(ValueError):
@@ -55,22 +55,39 @@ def _check_target(path: Path) -> Path:
     return path
 
 
-def write_atomic(path, data: bytes | str) -> Path:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
-    path = _check_target(path)
-    payload = data.encode() if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+def write_via_temp(path, write, suffix: str = ".tmp") -> Path:
+    """Call ``write(tmp)`` with the name of a new temporary file in ``path``'s folder, then ``os.replace``
+    it onto ``path``. On any failure the temporary file is removed and ``path`` is left as it was."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(payload)
-            f.flush()
-            os.fsync(f.fileno())
+        write(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return path
+
+
+def same_file(a, b) -> bool:
+    """True if ``a`` and ``b`` name one file: the same resolved path, or (both existing) one file through a link."""
+    a, b = Path(a), Path(b)
+    return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
+
+
+def write_atomic(path, data: bytes | str) -> Path:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
+    payload = data.encode() if isinstance(data, str) else data
+
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            f.write(payload)
+            f.flush()
+            os.fsync(f.fileno())
+
+    return write_via_temp(_check_target(path), write)
 
 
 def write_json_atomic(path, obj) -> Path:
@@ -80,17 +97,7 @@ def write_json_atomic(path, obj) -> Path:
 
 def save_npz_atomic(path, **arrays) -> Path:
     """``numpy.savez_compressed`` into a temporary file, then ``os.replace``."""
-    path = _check_target(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent or ".")
-    os.close(fd)
-    try:
-        np.savez_compressed(tmp, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_via_temp(_check_target(path), lambda tmp: np.savez_compressed(tmp, **arrays), ".npz")
 
 
 def _json_default(x):
