@@ -65,8 +65,8 @@ from scipy.spatial import cKDTree
 from bem._numba_config import NJIT_PARALLEL
 from bem.kernels import FOUR_PI, STRANG_FIX_3, single_layer, single_layer_exact, solid_angle
 from bem.operators import DEFAULT_RULE, BemNumericalError, PanelGeometry, QuadratureRule
-from bem.solver import GmresNotConvergedError, PotentialSolution, neumann_data
-from bem.symmetric import potential_solution
+from bem.solver import GmresNotConvergedError, PotentialSolution, _arnoldi_columns, _krylov_update, neumann_data
+from bem.symmetric import _check_point, potential_solution
 
 __all__ = [
     "MatrixFreeOperator",
@@ -560,34 +560,12 @@ def block_gmres(matvec, rhs: np.ndarray, precondition=None, rtol: float = MATRIX
             g[0] = beta[cols]
             steps = np.zeros(nc, dtype=np.int64)
             live = np.ones(nc, dtype=bool)
+            tol = 0.5 * rtol * bnorm[cols]
             for m in range(restart):
                 act = np.flatnonzero(live)
                 w = matvec(prec(basis[m][:, act]))
                 products += 1
-                vb = basis[: m + 1][:, :, act]
-                h = np.einsum("inc,nc->ic", vb, w)
-                w -= np.einsum("inc,ic->nc", vb, h)
-                h2 = np.einsum("inc,nc->ic", vb, w)  # second Gram-Schmidt pass (CGS2)
-                w -= np.einsum("inc,ic->nc", vb, h2)
-                h += h2
-                wnorm = np.linalg.norm(w, axis=0)
-                for a, c in enumerate(act):
-                    col = np.concatenate([h[:, a], [wnorm[a]]])
-                    for i in range(m):
-                        t = cs[i, c] * col[i] + sn[i, c] * col[i + 1]
-                        col[i + 1] = -sn[i, c] * col[i] + cs[i, c] * col[i + 1]
-                        col[i] = t
-                    rr = math.hypot(col[m], col[m + 1])
-                    cs[m, c], sn[m, c] = col[m] / rr, col[m + 1] / rr
-                    col[m], col[m + 1] = rr, 0.0
-                    hess[: m + 2, m, c] = col
-                    g[m + 1, c] = -sn[m, c] * g[m, c]
-                    g[m, c] = cs[m, c] * g[m, c]
-                    steps[c] = m + 1
-                    if abs(g[m + 1, c]) <= 0.5 * rtol * bnorm[cols[c]] or wnorm[a] == 0.0:
-                        live[c] = False
-                    else:
-                        basis[m + 1][:, c] = w[:, a] / wnorm[a]
+                _arnoldi_columns(basis, m, act, w, hess, cs, sn, g, steps, live, tol)
                 if bar is not None:
                     bar.update(1)
                     bar.set_postfix(residual=f"{float(np.max(np.abs(g[m + 1]) / bnorm[cols])):.1e}")
@@ -597,12 +575,7 @@ def block_gmres(matvec, rhs: np.ndarray, precondition=None, rtol: float = MATRIX
                 est = np.abs(g[steps, np.arange(nc)]) / bnorm[cols]
                 others = np.delete(rel, cols)
                 estimated = float(max(est.max(), others.max() if others.size else 0.0))
-            update = np.zeros((n, nc))
-            for c in range(nc):
-                s = steps[c]
-                y = scipy.linalg.solve_triangular(hess[:s, :s, c], g[:s, c])
-                update[:, c] = basis[:s, :, c].T @ y
-            x[:, cols] += prec(update)
+            x[:, cols] += prec(_krylov_update(basis, hess, g, steps))
     finally:
         if bar is not None:
             bar.close()
@@ -612,13 +585,6 @@ def block_gmres(matvec, rhs: np.ndarray, precondition=None, rtol: float = MATRIX
 # ----------------------------------------------------------------------------
 # the solve
 # ----------------------------------------------------------------------------
-def _check_point(point) -> np.ndarray:
-    p = None if isinstance(point, str) else np.asarray(point, dtype=np.float64)
-    if p is None or p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise ValueError(f"Expected `point` as three finite body coordinates in m, got {point!r}.")
-    return p
-
-
 def solve_potentials_matrix_free(vertices, faces, point=(0.0, 0.0, 0.0), backend: str = "auto",
                                  progress: bool = False, rule: QuadratureRule = DEFAULT_RULE,
                                  rtol: float | None = None, far: str | None = None, near: float | None = None,

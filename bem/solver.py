@@ -141,6 +141,58 @@ class PotentialSolution:
         return self.geometry.areas
 
 
+def _arnoldi_columns(basis: np.ndarray, m: int, act: np.ndarray, w: np.ndarray, hess: np.ndarray,
+                     cs: np.ndarray, sn: np.ndarray, g: np.ndarray, steps: np.ndarray, live: np.ndarray,
+                     tol: np.ndarray) -> None:
+    """Step m of GMRES for the live columns ``act``, in place: orthogonalise, rotate, test, extend the basis.
+
+    basis (restart + 1, n, nc) the Krylov vectors, w (n, len(act)) the products
+    of ``basis[m][:, act]``. The new vectors are orthogonalised against
+    ``basis[: m + 1]`` by classical Gram-Schmidt twice (CGS2, vectorised over
+    columns); each Hessenberg column is rotated by the previous Givens
+    rotations ``(cs, sn)[:m]`` and a new one that zeroes its last entry,
+    applied to the residual vector g (restart + 1, nc) too. Column c stops
+    (``live[c] = False``) once ``|g[m + 1, c]| <= tol[c]`` (the GMRES residual
+    estimate) or at a breakdown; else ``basis[m + 1][:, c]`` is the normalised vector.
+    Shared by :func:`_gmres_columns` and :func:`bem.matrix_free.block_gmres`.
+    """
+    vb = basis[: m + 1][:, :, act]
+    h = np.einsum("inc,nc->ic", vb, w)
+    w -= np.einsum("inc,ic->nc", vb, h)
+    h2 = np.einsum("inc,nc->ic", vb, w)  # second Gram-Schmidt pass (CGS2)
+    w -= np.einsum("inc,ic->nc", vb, h2)
+    h += h2
+    wnorm = np.linalg.norm(w, axis=0)
+    for a, c in enumerate(act):
+        col = np.append(h[:, a], wnorm[a])
+        for i in range(m):  # apply the previous rotations
+            t = cs[i, c] * col[i] + sn[i, c] * col[i + 1]
+            col[i + 1] = -sn[i, c] * col[i] + cs[i, c] * col[i + 1]
+            col[i] = t
+        rr = math.hypot(col[m], col[m + 1])
+        cs[m, c] = col[m] / rr
+        sn[m, c] = col[m + 1] / rr
+        col[m] = rr
+        col[m + 1] = 0.0
+        hess[: m + 2, m, c] = col
+        g[m + 1, c] = -sn[m, c] * g[m, c]
+        g[m, c] = cs[m, c] * g[m, c]
+        steps[c] = m + 1
+        if abs(g[m + 1, c]) <= tol[c] or wnorm[a] == 0.0:
+            live[c] = False
+        else:
+            basis[m + 1][:, c] = w[:, a] / wnorm[a]
+
+
+def _krylov_update(basis: np.ndarray, hess: np.ndarray, g: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """``V_s y`` per column, with ``H_s y = g_s`` (upper triangular) over its ``s = steps[c]`` steps; (n, nc)."""
+    update = np.zeros((basis.shape[1], steps.size))
+    for c, s in enumerate(steps):
+        y = scipy.linalg.solve_triangular(hess[:s, :s, c], g[:s, c])
+        update[:, c] = basis[:s, :, c].T @ y
+    return update
+
+
 def _gmres_columns(matrix: np.ndarray, rhs: np.ndarray, rtol: float, restart: int,
                    max_cycles: int) -> tuple[np.ndarray, int, float]:
     """Restarted GMRES (Saad & Schultz 1986) on each column of ``rhs``, sharing the products.
@@ -172,42 +224,15 @@ def _gmres_columns(matrix: np.ndarray, rhs: np.ndarray, rtol: float, restart: in
         g[0] = beta[cols]
         steps = np.zeros(nc, dtype=np.int64)
         active = np.ones(nc, dtype=bool)
+        tol = rtol * bnorm[cols]
         for m in range(restart):
             act = np.flatnonzero(active)
             w = matmat6(matrix, basis[m][:, act])
             products += 1
-            # classical Gram-Schmidt, twice (CGS2), vectorised over columns
-            h = np.einsum("inc,nc->ic", basis[: m + 1][:, :, act], w)
-            w -= np.einsum("inc,ic->nc", basis[: m + 1][:, :, act], h)
-            h2 = np.einsum("inc,nc->ic", basis[: m + 1][:, :, act], w)
-            w -= np.einsum("inc,ic->nc", basis[: m + 1][:, :, act], h2)
-            h += h2
-            hnext = np.linalg.norm(w, axis=0)
-            for a, c in enumerate(act):
-                col = np.append(h[:, a], hnext[a])
-                for i in range(m):  # apply the previous rotations
-                    t = cs[i, c] * col[i] + sn[i, c] * col[i + 1]
-                    col[i + 1] = -sn[i, c] * col[i] + cs[i, c] * col[i + 1]
-                    col[i] = t
-                rr = math.hypot(col[m], col[m + 1])
-                cs[m, c] = col[m] / rr
-                sn[m, c] = col[m + 1] / rr
-                col[m] = rr
-                col[m + 1] = 0.0
-                hess[: m + 2, m, c] = col
-                g[m + 1, c] = -sn[m, c] * g[m, c]
-                g[m, c] = cs[m, c] * g[m, c]
-                steps[c] = m + 1
-                if abs(g[m + 1, c]) <= rtol * bnorm[cols[c]] or hnext[a] == 0.0:
-                    active[c] = False
-                else:
-                    basis[m + 1][:, c] = w[:, a] / hnext[a]
+            _arnoldi_columns(basis, m, act, w, hess, cs, sn, g, steps, active, tol)
             if not active.any():
                 break
-        for c in range(nc):  # x += V_m y_m with H_m y_m = g_m (upper triangular)
-            s = steps[c]
-            y = scipy.linalg.solve_triangular(hess[:s, :s, c], g[:s, c])
-            x[:, cols[c]] += basis[:s, :, c].T @ y
+        x[:, cols] += _krylov_update(basis, hess, g, steps)
     residual = float(np.max(np.linalg.norm(rhs - matmat6(matrix, x), axis=0) / bnorm))
     return x, products, residual
 

@@ -523,13 +523,9 @@ def symmetry_reduction(geometry: PanelGeometry, group: SymmetryGroup | None = No
 # the solve
 # ----------------------------------------------------------------------------
 def potential_solution(vertices, faces, **values) -> PotentialSolution:
-    """A :class:`bem.solver.PotentialSolution` from its values, with the mesh as given if the type carries it."""
-    names = {f.name for f in fields(PotentialSolution)}
-    if "vertices" in names:
-        values["vertices"] = np.array(vertices, dtype=np.float64)
-    if "faces" in names:
-        values["faces"] = np.array(faces, dtype=np.int64)
-    return PotentialSolution(**values)
+    """A :class:`bem.solver.PotentialSolution` from its values, with (copies of) the mesh as given."""
+    return PotentialSolution(vertices=np.array(vertices, dtype=np.float64), faces=np.array(faces, dtype=np.int64),
+                             **values)
 
 
 def _check_point(point) -> np.ndarray:
