@@ -68,6 +68,7 @@ import numpy as np
 from numba import njit, prange
 
 from bem._numba_config import NJIT, NJIT_PARALLEL
+from bem.kernels import FOUR_PI, _vertex_offsets
 
 __all__ = [
     "FieldError",
@@ -81,8 +82,6 @@ __all__ = [
     "NEAR_RADII",
     "MID_RADII",
 ]
-
-FOUR_PI = 4.0 * math.pi
 
 #: Panels nearer than this many panel radii are integrated exactly.
 NEAR_RADII = 6.0
@@ -127,18 +126,7 @@ def _exact_panel(x, y, z, tri, normals, j, out):
     ny = normals[j, 1]
     nz = normals[j, 2]
     # vectors from x to the vertices, and distances
-    ax = tri[j, 0] - x
-    ay = tri[j, 1] - y
-    az = tri[j, 2] - z
-    bx = tri[j, 3] - x
-    by = tri[j, 4] - y
-    bz = tri[j, 5] - z
-    cx = tri[j, 6] - x
-    cy = tri[j, 7] - y
-    cz = tri[j, 8] - z
-    ra = math.sqrt(ax * ax + ay * ay + az * az)
-    rb = math.sqrt(bx * bx + by * by + bz * bz)
-    rc = math.sqrt(cx * cx + cy * cy + cz * cz)
+    ax, ay, az, bx, by, bz, cx, cy, cz, ra, rb, rc = _vertex_offsets(x, y, z, tri, j)
     h = -(ax * nx + ay * ny + az * nz)
     # twice the area times h is the triple product (v1 - v0) x (v2 - v0) . (x - v0)
     ex1 = bx - ax
@@ -353,6 +341,8 @@ class _Panels:
             raise FieldError(f"{bad.size} degenerate (zero-area) panels, e.g. face {bad[0]}; "
                              "repair the mesh with hulls.validate_hull.")
         self.n = f.shape[0]
+        self.faces = f
+        self.n_vertices = v.shape[0]
         self.tri = np.ascontiguousarray(t.reshape(-1, 9))
         self.areas = 0.5 * two_area
         self.normals = np.ascontiguousarray(cross / two_area[:, None])
@@ -408,7 +398,11 @@ def neumann_data(vertices, faces, point=(0.0, 0.0, 0.0)) -> np.ndarray:
     with r = centroid - point (m) and n the unit outward normal (out of the body). The
     first three are in m (per rad/s), the last three dimensionless (per m/s).
     """
-    panels = _Panels(vertices, faces)
+    return _neumann_data(_Panels(vertices, faces), point)
+
+
+def _neumann_data(panels, point):
+    """`neumann_data` of already laid-out panels."""
     o = np.asarray(point, dtype=np.float64)
     if o.shape != (3,) or not np.all(np.isfinite(o)):
         raise FieldError(f"Expected `point` to be three finite coordinates in m, got {point!r}.")
@@ -546,13 +540,16 @@ def surface_velocity(vertices, faces, phi, dphidn) -> np.ndarray:
     first-order in the panel size on a curved hull. phi, dphidn (N,) or (N, k);
     returns (N, 3) or (N, k, 3).
     """
-    panels = _Panels(vertices, faces)
-    v, f = _as_mesh(vertices, faces)
+    return _surface_velocity(_Panels(vertices, faces), phi, dphidn)
+
+
+def _surface_velocity(panels, phi, dphidn):
+    """`surface_velocity` of already laid-out panels."""
     phi_a, single_phi = _as_panel_data(phi, panels.n, "phi")
     sig_a, single_sig = _as_panel_data(dphidn, panels.n, "dphidn")
     if phi_a.shape[1] != sig_a.shape[1]:
         raise FieldError(f"`phi` has {phi_a.shape[1]} columns but `dphidn` has {sig_a.shape[1]}.")
-    nb = _edge_neighbours(f, v.shape[0])
+    nb = _edge_neighbours(panels.faces, panels.n_vertices)
     n = panels.normals
     t = panels.tri.reshape(-1, 3, 3)
     e1 = t[:, 1] - t[:, 0]
@@ -586,9 +583,9 @@ def surface_pressure(vertices, faces, potentials, Omega, *, point=(0.0, 0.0, 0.0
     w = np.asarray(Omega, dtype=np.float64)
     if not (np.isfinite(rho) and rho > 0):
         raise FieldError(f"`rho` must be a positive density in kg/m^3, got {rho}.")
-    nd = neumann_data(vertices, faces, point)
-    grad = surface_velocity(vertices, faces, phi, nd @ w)
     panels = _Panels(vertices, faces)
+    nd = _neumann_data(panels, point)
+    grad = _surface_velocity(panels, phi, nd @ w)
     r = panels.centroids - np.asarray(point, dtype=np.float64)
     body = w[3:] + np.cross(w[:3], r)
     return rho * (np.einsum("ij,ij->i", body, grad) - 0.5 * np.einsum("ij,ij->i", grad, grad))

@@ -114,15 +114,11 @@ def _atan2(num, den):
 
 
 @njit(**NJIT)
-def solid_angle(x, y, z, tri, normals, areas, j):
-    """Signed solid angle (sr) of panel j seen from (x, y, z).
+def _vertex_offsets(x, y, z, tri, j):
+    """The vectors from (x, y, z) to the vertices of panel j and their lengths, m.
 
-    Van Oosterom & Strackee (1983) eq. (8). The numerator
-    ``R0.(R1 x R2)`` is computed as ``2 A n.(v0 - x)`` (identical in exact
-    arithmetic, ``R0.(R1 x R2) = R0.((R1 - R0) x (R2 - R0))``), which keeps its
-    relative accuracy for distant targets. Positive when x is on the body side
-    of the panel (``(v0 - x).n > 0``). Not for a target inside the triangle
-    itself (the principal value there is 0; callers handle the self panel).
+    Returns ``(ax, ay, az, bx, by, bz, cx, cy, cz, ra, rb, rc)``: ``a = v0 - x``,
+    ``b = v1 - x``, ``c = v2 - x`` and ``ra = |a|``, ``rb = |b|``, ``rc = |c|``.
     """
     ax = tri[j, 0] - x
     ay = tri[j, 1] - y
@@ -136,6 +132,21 @@ def solid_angle(x, y, z, tri, normals, areas, j):
     ra = math.sqrt(ax * ax + ay * ay + az * az)
     rb = math.sqrt(bx * bx + by * by + bz * bz)
     rc = math.sqrt(cx * cx + cy * cy + cz * cz)
+    return ax, ay, az, bx, by, bz, cx, cy, cz, ra, rb, rc
+
+
+@njit(**NJIT)
+def solid_angle(x, y, z, tri, normals, areas, j):
+    """Signed solid angle (sr) of panel j seen from (x, y, z).
+
+    Van Oosterom & Strackee (1983) eq. (8). The numerator
+    ``R0.(R1 x R2)`` is computed as ``2 A n.(v0 - x)`` (identical in exact
+    arithmetic, ``R0.(R1 x R2) = R0.((R1 - R0) x (R2 - R0))``), which keeps its
+    relative accuracy for distant targets. Positive when x is on the body side
+    of the panel (``(v0 - x).n > 0``). Not for a target inside the triangle
+    itself (the principal value there is 0; callers handle the self panel).
+    """
+    ax, ay, az, bx, by, bz, cx, cy, cz, ra, rb, rc = _vertex_offsets(x, y, z, tri, j)
     num = 2.0 * areas[j] * (ax * normals[j, 0] + ay * normals[j, 1] + az * normals[j, 2])
     den = (ra * rb * rc
            + (ax * bx + ay * by + az * bz) * rc
@@ -165,18 +176,7 @@ def panel_integrals(x, y, z, tri, normals, areas, edges, j, is_self):
     vertex k to vertex k+1.
     Returns ``(Omega, integral G dS)`` with G = 1/(4 pi |x - y|).
     """
-    ax = tri[j, 0] - x
-    ay = tri[j, 1] - y
-    az = tri[j, 2] - z
-    bx = tri[j, 3] - x
-    by = tri[j, 4] - y
-    bz = tri[j, 5] - z
-    cx = tri[j, 6] - x
-    cy = tri[j, 7] - y
-    cz = tri[j, 8] - z
-    ra = math.sqrt(ax * ax + ay * ay + az * az)
-    rb = math.sqrt(bx * bx + by * by + bz * bz)
-    rc = math.sqrt(cx * cx + cy * cy + cz * cz)
+    ax, ay, az, bx, by, bz, cx, cy, cz, ra, rb, rc = _vertex_offsets(x, y, z, tri, j)
     an = ax * normals[j, 0] + ay * normals[j, 1] + az * normals[j, 2]  # = -h
     if is_self:
         omega = 0.0

@@ -33,6 +33,18 @@ def triangle_rule(v0, v1, v2, order: int):
     return pts, wu * ww * u * area2
 
 
+def split_triangle(v0, v1, v2, levels: int):
+    """The triangle split ``4**levels`` times at its edge midpoints: a list of vertex triples."""
+    tris = [(np.asarray(v0, float), np.asarray(v1, float), np.asarray(v2, float))]
+    for _ in range(levels):
+        new = []
+        for a, b, c in tris:
+            ab, bc, ca = 0.5 * (a + b), 0.5 * (b + c), 0.5 * (c + a)
+            new += [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
+        tris = new
+    return tris
+
+
 def unit_normal(v0, v1, v2):
     c = np.cross(np.asarray(v1) - v0, np.asarray(v2) - v0)
     return c / np.linalg.norm(c)
@@ -46,14 +58,7 @@ def single_layer(x, v0, v1, v2, order: int = 40) -> float:
 
 def single_layer_refined(x, v0, v1, v2, order: int = 16, levels: int = 4) -> float:
     """As :func:`single_layer`, on the triangle split ``4**levels`` times (for close targets)."""
-    tris = [(np.asarray(v0, float), np.asarray(v1, float), np.asarray(v2, float))]
-    for _ in range(levels):
-        new = []
-        for a, b, c in tris:
-            ab, bc, ca = 0.5 * (a + b), 0.5 * (b + c), 0.5 * (c + a)
-            new += [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
-        tris = new
-    return sum(single_layer(x, a, b, c, order) for a, b, c in tris)
+    return sum(single_layer(x, a, b, c, order) for a, b, c in split_triangle(v0, v1, v2, levels))
 
 
 def single_layer_self(x, v0, v1, v2, order: int = 64) -> float:
@@ -94,26 +99,12 @@ def solid_angle(x, v0, v1, v2, order: int = 40) -> float:
 
 def solid_angle_refined(x, v0, v1, v2, order: int = 16, levels: int = 4) -> float:
     """As :func:`solid_angle` on the triangle split ``4**levels`` times."""
-    tris = [(np.asarray(v0, float), np.asarray(v1, float), np.asarray(v2, float))]
-    for _ in range(levels):
-        new = []
-        for a, b, c in tris:
-            ab, bc, ca = 0.5 * (a + b), 0.5 * (b + c), 0.5 * (c + a)
-            new += [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
-        tris = new
-    return sum(solid_angle(x, a, b, c, order) for a, b, c in tris)
+    return sum(solid_angle(x, a, b, c, order) for a, b, c in split_triangle(v0, v1, v2, levels))
 
 
 def refined_rule(v0, v1, v2, order: int, levels: int):
     """:func:`triangle_rule` on the triangle split ``4**levels`` times, as one point set."""
-    tris = [(np.asarray(v0, float), np.asarray(v1, float), np.asarray(v2, float))]
-    for _ in range(levels):
-        new = []
-        for a, b, c in tris:
-            ab, bc, ca = 0.5 * (a + b), 0.5 * (b + c), 0.5 * (c + a)
-            new += [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
-        tris = new
-    rules = [triangle_rule(a, b, c, order) for a, b, c in tris]
+    rules = [triangle_rule(a, b, c, order) for a, b, c in split_triangle(v0, v1, v2, levels)]
     return np.vstack([r[0] for r in rules]), np.concatenate([r[1] for r in rules])
 
 
