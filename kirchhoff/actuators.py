@@ -89,6 +89,12 @@ def _nonnegative(x, name: str) -> float:
     return v
 
 
+def _check_fields(obj, *names, check=_finite) -> None:
+    """Replace each named field of the frozen dataclass ``obj`` by its checked float."""
+    for k in names:
+        object.__setattr__(obj, k, check(getattr(obj, k), k))
+
+
 class Actuator(abc.ABC):
     """Base: ``joint`` (str) and ``value(t, state)`` in N m or N."""
 
@@ -110,7 +116,7 @@ class Constant(Actuator):
     level: float
 
     def __post_init__(self):
-        object.__setattr__(self, "level", _finite(self.level, "level"))
+        _check_fields(self, "level")
 
     def value(self, t, state):
         return self.level
@@ -126,8 +132,7 @@ class Step(Actuator):
     before: float = 0.0
 
     def __post_init__(self):
-        for k in ("level", "time", "before"):
-            object.__setattr__(self, k, _finite(getattr(self, k), k))
+        _check_fields(self, "level", "time", "before")
 
     def value(self, t, state):
         return self.level if t >= self.time else self.before
@@ -146,9 +151,8 @@ class Pulse(Actuator):
     duration: float = 1.0
 
     def __post_init__(self):
-        object.__setattr__(self, "level", _finite(self.level, "level"))
-        object.__setattr__(self, "start", _finite(self.start, "start"))
-        object.__setattr__(self, "duration", _nonnegative(self.duration, "duration"))
+        _check_fields(self, "level", "start")
+        _check_fields(self, "duration", check=_nonnegative)
 
     def value(self, t, state):
         return self.level if self.start <= t < self.start + self.duration else 0.0
@@ -218,8 +222,7 @@ class Sine(Actuator):
     offset: float = 0.0
 
     def __post_init__(self):
-        for k in ("amplitude", "frequency", "phase", "offset"):
-            object.__setattr__(self, k, _finite(getattr(self, k), k))
+        _check_fields(self, "amplitude", "frequency", "phase", "offset")
 
     def value(self, t, state):
         return self.offset + self.amplitude * np.sin(2.0 * np.pi * self.frequency * t + self.phase)
@@ -302,10 +305,8 @@ class JointPD(Actuator):
     qdot_ref: float = 0.0
 
     def __post_init__(self):
-        object.__setattr__(self, "kp", _nonnegative(self.kp, "kp"))
-        object.__setattr__(self, "kd", _nonnegative(self.kd, "kd"))
-        object.__setattr__(self, "q_ref", _finite(self.q_ref, "q_ref"))
-        object.__setattr__(self, "qdot_ref", _finite(self.qdot_ref, "qdot_ref"))
+        _check_fields(self, "kp", "kd", check=_nonnegative)
+        _check_fields(self, "q_ref", "qdot_ref")
 
     def value(self, t, state):
         return self.kp * (self.q_ref - state.q_of(self.joint)) + self.kd * (self.qdot_ref - state.qdot_of(self.joint))

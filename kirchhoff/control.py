@@ -39,6 +39,7 @@ import numpy as np
 from kirchhoff.dynamics import KirchhoffBody
 from kirchhoff.forces import ForceModel, NumbaTerms
 from kirchhoff.inertia import SpatialInertia
+from kirchhoff.integrators import _check_Omega
 from kirchhoff.se3 import ad_star, hat
 
 __all__ = [
@@ -57,15 +58,6 @@ def _tensor(body) -> np.ndarray:
     if isinstance(body, SpatialInertia):
         return KirchhoffBody(body).matrix       # checks positive definiteness
     raise ValueError(f"Expected a KirchhoffBody or a SpatialInertia (total tensor), got {type(body).__name__}.")
-
-
-def _vec6(x, name) -> np.ndarray:
-    a = np.array(x, dtype=float)
-    if a.shape != (6,):
-        raise ValueError(f"Expected `{name}` to have shape (6,) ordered (omega, v), got {a.shape}.")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"`{name}` holds NaN or inf: {a!r}.")
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,7 +95,7 @@ def linearize(body, Omega0) -> Linearization:
     ``body`` is a KirchhoffBody or the total SpatialInertia. See the module docstring.
     """
     JJ = _tensor(body)
-    Omega0 = _vec6(Omega0, "Omega0")
+    Omega0 = _check_Omega(Omega0)
     P0 = JJ @ Omega0
     K0 = -np.block([[hat(P0[:3]), hat(P0[3:])], [hat(P0[3:]), np.zeros((3, 3))]])   # eq. 5.6
     K = K0 + ad_star(Omega0) @ JJ                                                      # eq. 5.7
@@ -173,7 +165,7 @@ class VelocityController(ForceModel):
 
     def command(self, Omega_measured) -> np.ndarray:
         """Control wrench (moment about O N m, force N), body axes, for a measured/estimated Omega."""
-        return self._bias + self.L @ (_vec6(Omega_measured, "Omega_measured") - self.Omega0)
+        return self._bias + self.L @ (_check_Omega(Omega_measured, "Omega_measured") - self.Omega0)
 
     def wrench(self, t, g, Omega):
         return self.command(Omega)

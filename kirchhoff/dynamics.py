@@ -35,7 +35,7 @@ import scipy.linalg
 
 from kirchhoff.forces import ForceSum, NumbaTerms
 from kirchhoff.inertia import NotPositiveError, SpatialInertia
-from kirchhoff.se3 import ad_star
+from kirchhoff.se3 import _vector6 as _vec6, ad_star
 
 __all__ = [
     "KirchhoffBody",
@@ -43,13 +43,6 @@ __all__ = [
     "casimirs",
     "inertial_impulse",
 ]
-
-
-def _vec6(x, name) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
-    if a.shape != (6,):
-        raise ValueError(f"Expected `{name}` to have shape (6,) ordered (omega, v), got {a.shape}.")
-    return a
 
 
 def _pose(g) -> np.ndarray:

@@ -138,12 +138,13 @@ def _check_body(body):
         )
 
 
-def _check_Omega(Omega0) -> np.ndarray:
+def _check_Omega(Omega0, name: str = "Omega0") -> np.ndarray:
+    """A finite 6-vector (omega, v), copied."""
     a = np.array(Omega0, dtype=float)
     if a.shape != (6,):
-        raise ValueError(f"Expected `Omega0` to have shape (6,) ordered (omega, v), got {a.shape}.")
+        raise ValueError(f"Expected `{name}` to have shape (6,) ordered (omega, v), got {a.shape}.")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"`Omega0` holds NaN or inf: {a!r}.")
+        raise ValueError(f"`{name}` holds NaN or inf: {a!r}.")
     return a
 
 

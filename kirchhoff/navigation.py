@@ -34,7 +34,7 @@ from kirchhoff.control import VelocityController
 from kirchhoff.dynamics import KirchhoffBody
 from kirchhoff.forces import STANDARD_GRAVITY
 from kirchhoff.integrators import Trajectory, _finish, _grid, _check_Omega, _check_pose, rkmk4_step
-from kirchhoff.se3 import so3_exp
+from kirchhoff.se3 import pose, so3_exp
 
 __all__ = [
     "ImuModel",
@@ -175,9 +175,7 @@ def _rotation0(R0) -> np.ndarray:
     R = np.asarray(R0, dtype=float)
     if R.shape != (3, 3):
         raise ValueError(f"Expected the initial rotation `R0` as a (3, 3) matrix, got shape {R.shape}.")
-    g = np.eye(4)
-    g[:3, :3] = R
-    return _check_pose(g)[:3, :3]
+    return pose(R)[:3, :3]  # validates R (orthogonal, det +1)
 
 
 def _nav_rhs(Q, v, w, f, gravity, up):

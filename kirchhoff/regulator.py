@@ -35,16 +35,9 @@ import numpy as np
 
 from kirchhoff.forces import ForceModel, ForceSum
 from kirchhoff.inertia import NotPositiveError, SpatialInertia
-from kirchhoff.se3 import ad_star
+from kirchhoff.se3 import _vector6 as _vec6, ad_star
 
 __all__ = ["fluid_wrench", "KirchhoffRegulator"]
-
-
-def _vec6(x, name) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
-    if a.shape != (6,):
-        raise ValueError(f"Expected `{name}` to have shape (6,) ordered (omega, v), got {a.shape}.")
-    return a
 
 
 def fluid_wrench(fluid: SpatialInertia, Omega, Omega_dot) -> np.ndarray:

@@ -77,7 +77,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from kirchhoff.inertia import NotPositiveError, SpatialInertia
-from kirchhoff.se3 import hat
+from kirchhoff.se3 import ad, hat
 
 __all__ = [
     "VehicleError",
@@ -104,16 +104,6 @@ def _vec3(x, name: str) -> np.ndarray:
     return a
 
 
-def _ad(s: np.ndarray) -> np.ndarray:
-    """ad_s of eq. 2.2, ``[[w x, 0], [u x, w x]]`` (local copy without input checks, for speed)."""
-    W, U = hat(s[:3]), hat(s[3:])
-    out = np.zeros((6, 6))
-    out[:3, :3] = W
-    out[3:, :3] = U
-    out[3:, 3:] = W
-    return out
-
-
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b for 3-vectors (faster than np.cross for single vectors)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
@@ -132,6 +122,16 @@ def _Ad(R: np.ndarray, b: np.ndarray) -> np.ndarray:
     out[3:, :3] = hat(b) @ R
     out[3:, 3:] = R
     return out
+
+
+def _add_body(G: np.ndarray, k: int, I: np.ndarray, s: np.ndarray) -> None:
+    """Add joint k's body, tensor I (hull frame, about O) on screw s, to G: I on the hull block,
+    I s in row/column 6 + k and s^T I s on the diagonal."""
+    Is = I @ s
+    G[:6, :6] += I
+    G[:6, 6 + k] = Is
+    G[6 + k, :6] = Is
+    G[6 + k, 6 + k] = s @ Is
 
 
 @dataclass(frozen=True)
@@ -341,7 +341,7 @@ class Vehicle:
                 moment = moment + m * c
                 continue
             s = body.joint.screw(O)
-            ads = _ad(s)
+            ads = ad(s)
             deriv = ads.T @ moving + moving @ ads
             scale = max(np.abs(moving).max(), 1e-300)
             parts.append(_Part(len(parts), s, ads, moving, frozen, bool(np.abs(deriv).max() > 1e-12 * scale),
@@ -423,12 +423,7 @@ class Vehicle:
         G = np.zeros((6 + n, 6 + n))
         G[:6, :6] = self._base
         for k, part in enumerate(self._parts):
-            I = self.body_tensor(k, q[k])
-            Is = I @ part.screw
-            G[:6, :6] += I
-            G[:6, 6 + k] = Is
-            G[6 + k, :6] = Is
-            G[6 + k, 6 + k] = part.screw @ Is
+            _add_body(G, k, self.body_tensor(k, q[k]), part.screw)
         return G
 
     def mass_matrix_derivative(self, q) -> np.ndarray:
@@ -477,11 +472,7 @@ class Vehicle:
         for k, part in enumerate(self._parts):
             if part.varying:
                 I = self.body_tensor(k, q[k])
-                Is = I @ part.screw
-                G[:6, :6] += I
-                G[:6, 6 + k] = Is
-                G[6 + k, :6] = Is
-                G[6 + k, 6 + k] = part.screw @ Is
+                _add_body(G, k, I, part.screw)
                 V = Omega + part.screw * qdot[k]          # body twist, hull frame
                 Im = I - part.frozen
                 dIV = -(part.ad_screw.T @ (Im @ V) + Im @ (part.ad_screw @ V))
