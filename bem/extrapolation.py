@@ -82,6 +82,7 @@ Depends on: numpy, hulls (Hull, refine), kirchhoff (SpatialInertia), bem.solver.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -104,7 +105,7 @@ MIN_COARSE_PANELS = 200
 MIN_ACTUAL_RATIO = 1.5
 
 
-class ExtrapolationError(ValueError):
+class ExtrapolationError(KbemError, ValueError):
     """Bad arguments to :func:`extrapolated_added_mass` (the message says the fix)."""
 
 

@@ -46,6 +46,7 @@ With phi_j and sigma_j = (dphi/dn)_j constant on the flat triangle T_j,
         K = (r1 x r2) (|r1| + |r2|) / (|r1| |r2| (|r1| |r2| + r1.r2)) / (4 pi).
 
 Here h = n.(x - v0) is the height of x above the panel plane, and for edge k
+from kirchhoff.errors import KbemError
 from v_k to v_k+1 (length s_k, outward in-plane normal m_k = t_k x n),
 ``t_k = (v_k - x).m_k`` and ``L_k = ln((R_k + R_k+1 + s_k) / (R_k + R_k+1 - s_k))``
 with R_k = |x - v_k|.
@@ -106,7 +107,7 @@ RADON_7 = np.array([
 RADON_7_WEIGHTS = np.array([9.0 / 40.0] + [(155.0 + _S15) / 1200.0] * 3 + [(155.0 - _S15) / 1200.0] * 3)
 
 
-class FieldError(ValueError):
+class FieldError(KbemError, ValueError):
     """Bad input to a field evaluation, or a field point where the flow is not defined."""
 
 

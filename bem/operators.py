@@ -33,6 +33,7 @@ columns Q, so S is never stored and the memory is one N x N float64 matrix.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import math
 import mmap
 from dataclasses import dataclass
@@ -65,7 +66,7 @@ __all__ = [
 ]
 
 
-class BemNumericalError(RuntimeError):
+class BemNumericalError(KbemError, RuntimeError):
     """A kernel produced NaN or inf: the mesh has a problem the checks missed."""
 
 

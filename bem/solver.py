@@ -25,6 +25,7 @@ rotated tensor to round-off as well.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import logging
 import math
 import time
@@ -79,7 +80,7 @@ _METHODS = ("auto", "direct", "gmres")
 log = logging.getLogger(__name__)
 
 
-class GmresNotConvergedError(RuntimeError):
+class GmresNotConvergedError(KbemError, RuntimeError):
     """GMRES did not reach its tolerance: the mesh is probably not a closed, consistently oriented surface."""
 
 
@@ -531,7 +532,7 @@ def _solve_by_method(vertices, faces, p, method, progress, group, detect):
 SYMMETRY_RESIDUAL_MAX = 1e-2
 
 
-class SymmetryMismatchError(ValueError):
+class SymmetryMismatchError(KbemError, ValueError):
     """A symmetry group was imposed on a hull that does not have it."""
 
 

@@ -61,6 +61,7 @@ otherwise.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import logging
 import math
 import time
@@ -112,7 +113,7 @@ _CACHE_BYTES = 32 << 20
 _EXACT = 1e-7
 
 
-class MeshNotInvariantError(ValueError):
+class MeshNotInvariantError(KbemError, ValueError):
     """The mesh does not map onto itself panel by panel under a map of the symmetry group."""
 
 

@@ -16,6 +16,7 @@ records each repair in ``Hull.warnings`` and as a `MeshRepairWarning`.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import logging
 import os
 import tempfile
@@ -52,7 +53,7 @@ VOLUME_TOLERANCE = 1e-10
 EXPORT_FORMATS = ("stl", "obj", "ply", "off", "glb")
 
 
-class MeshError(ValueError):
+class MeshError(KbemError, ValueError):
     """A hull mesh or mesh file that cannot be used; the message says how to fix it."""
 
 

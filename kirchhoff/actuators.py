@@ -15,6 +15,7 @@ discontinuity.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import abc
 
 from dataclasses import dataclass, field
@@ -39,7 +40,7 @@ __all__ = [
 ]
 
 
-class ActuatorError(ValueError):
+class ActuatorError(KbemError, ValueError):
     """An actuator that cannot be built or does not fit the vehicle."""
 
 

@@ -8,6 +8,7 @@ it came from a fluid, the density rho (kg/m^3) it was computed with.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,7 +30,7 @@ SNAME_NAMES = tuple(tuple(f"{r}_{c}dot" for c in MARINE_LABELS) for r in _SNAME_
 _TO_MARINE = np.array([3, 4, 5, 0, 1, 2])
 
 
-class NotPositiveError(ValueError):
+class NotPositiveError(KbemError, ValueError):
     """A tensor that should be a kinetic energy is not symmetric positive (semi-)definite."""
 
 

@@ -49,6 +49,7 @@ Kirchhoff regulator, ...) selects a Python loop with the same scheme, some
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import math
 from dataclasses import dataclass
 
@@ -69,7 +70,7 @@ LIE_POISSON_TOL = 1e-14
 _LIE_POISSON_MAX_ITER = 100
 
 
-class IntegrationError(ValueError):
+class IntegrationError(KbemError, ValueError):
     """An integration that cannot be run or did not finish (bad step, blow-up, no convergence)."""
 
 

@@ -34,6 +34,7 @@ interval), to about 1e-13 relative accuracy.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import numpy as np
 from scipy import integrate, special
 
@@ -42,7 +43,7 @@ from kirchhoff.inertia import SpatialInertia
 __all__ = ["lamb_ellipsoid", "ellipsoid_integrals", "spheroid_k_factors", "EllipsoidAxesError"]
 
 
-class EllipsoidAxesError(ValueError):
+class EllipsoidAxesError(KbemError, ValueError):
     """Semi-axes of an ellipsoid that are not three positive finite lengths."""
 
 

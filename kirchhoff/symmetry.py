@@ -35,6 +35,7 @@ group is combined with mirrors or other rotations.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -63,7 +64,7 @@ _SAME_ELEMENT_ATOL = 1e-8
 _AXIS_NAMES = ("x", "y", "z")
 
 
-class SymmetryError(ValueError):
+class SymmetryError(KbemError, ValueError):
     """A symmetry specification or a symmetry operation is invalid."""
 
 

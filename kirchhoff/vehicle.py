@@ -72,6 +72,7 @@ W = 0 the inertial impulse ``Ad_{g^-1}^T P_O`` is conserved.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,7 +94,7 @@ __all__ = [
 JOINT_KINDS = ("revolute", "prismatic", "locked")
 
 
-class VehicleError(ValueError):
+class VehicleError(KbemError, ValueError):
     """A vehicle description that cannot make a valid mechanical system."""
 
 

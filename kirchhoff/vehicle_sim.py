@@ -24,6 +24,7 @@ Two integrators:
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import time as _time
 from dataclasses import dataclass, field
 
@@ -40,7 +41,7 @@ __all__ = ["SimulationError", "VehicleRun", "simulate", "METHODS"]
 METHODS = ("rk4", "dop853")
 
 
-class SimulationError(ValueError):
+class SimulationError(KbemError, ValueError):
     """Bad simulation settings (duration, step, initial state, actuators)."""
 
 

@@ -29,6 +29,7 @@ computes the rest.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import argparse
 import importlib
 import logging
@@ -60,7 +61,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 
-class BatchError(ValueError):
+class BatchError(KbemError, ValueError):
     """A batch cannot run as asked (bad arguments, no scheduler, lost scheduler)."""
 
 

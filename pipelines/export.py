@@ -27,6 +27,7 @@ Formats (all written atomically, temp file + ``os.replace``):
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import argparse
 import csv
 import io
@@ -67,7 +68,7 @@ _SCALAR_COLUMNS = ("panels", "method", "iterations", "asymmetry", "min_eigenvalu
                    "time_assembly_s", "time_solve_s", "time_total_s", "code_version", "finished_at")
 
 
-class ExportError(ValueError):
+class ExportError(KbemError, ValueError):
     """A results export cannot be made as asked."""
 
 

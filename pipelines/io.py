@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import json
 import os
 import tempfile
@@ -13,7 +14,7 @@ __all__ = ["write_atomic", "write_json_atomic", "save_npz_atomic", "write_via_te
            "check_output_path", "check_output_paths", "OutputError"]
 
 
-class OutputError(ValueError):
+class OutputError(KbemError, ValueError):
     """An output file cannot be written where the user asked."""
 
 

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import io
 
 import numpy as np
@@ -33,7 +34,7 @@ _AXES = ("p", "q", "r", "u", "v", "w")
 TERM_NAMES = [[f"JJ[{_AXES[i]},{_AXES[j]}]" for j in range(6)] for i in range(6)]
 
 
-class PlotError(ValueError):
+class PlotError(KbemError, ValueError):
     """Data that cannot be plotted; the message says why."""
 
 

@@ -47,6 +47,7 @@ bodies[1].joint: unknown joint type 'hinge' ...``.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import dataclasses
 import json
 import re
@@ -66,7 +67,7 @@ __all__ = ["ScenarioError", "Scenario", "load_scenario", "parse_scenario", "run_
            "EXAMPLES", "UNDERWATER_SCREW_TOML", "example_scenario"]
 
 
-class ScenarioError(ValueError):
+class ScenarioError(KbemError, ValueError):
     """A scenario file that cannot be read; the message names the file, line and field."""
 
 

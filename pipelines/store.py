@@ -21,6 +21,7 @@ run renews its leases (:meth:`ResultsStore.renew`).
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import json
 import math
 import os
@@ -97,7 +98,7 @@ _COLUMNS = (
 )
 
 
-class StoreError(ValueError):
+class StoreError(KbemError, ValueError):
     """The results store cannot be opened, read or written as asked."""
 
 

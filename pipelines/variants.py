@@ -38,6 +38,7 @@ once.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import glob as _glob
 import hashlib
 import inspect
@@ -73,7 +74,7 @@ _MESHES_KEYS = ("glob", "files")
 _MODES = ("grid", "zip")
 
 
-class VariantsError(ValueError):
+class VariantsError(KbemError, ValueError):
     """A variants file (or a variant built in code) is not valid.
 
     Attributes:

@@ -49,6 +49,7 @@ The viewer is started only on request (``spawn=True``) and only if a display is 
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import dataclasses
 import logging
 import os
@@ -86,7 +87,7 @@ _MODE_UNITS = ("m^2 per rad/s",) * 3 + ("m per m/s",) * 3
 APPLICATION_ID = "kirchhoff-bem"
 
 
-class VizError(ValueError):
+class VizError(KbemError, ValueError):
     """Input that cannot be visualised; the message says why and what to do."""
 
 
