@@ -46,7 +46,6 @@ With phi_j and sigma_j = (dphi/dn)_j constant on the flat triangle T_j,
         K = (r1 x r2) (|r1| + |r2|) / (|r1| |r2| (|r1| |r2| + r1.r2)) / (4 pi).
 
 Here h = n.(x - v0) is the height of x above the panel plane, and for edge k
-from kirchhoff.errors import KbemError
 from v_k to v_k+1 (length s_k, outward in-plane normal m_k = t_k x n),
 ``t_k = (v_k - x).m_k`` and ``L_k = ln((R_k + R_k+1 + s_k) / (R_k + R_k+1 - s_k))``
 with R_k = |x - v_k|.
@@ -70,6 +69,7 @@ from numba import njit, prange
 
 from bem._numba_config import NJIT, NJIT_PARALLEL
 from bem.kernels import FOUR_PI, _vertex_offsets
+from kirchhoff.errors import KbemError
 
 __all__ = [
     "FieldError",
