@@ -62,6 +62,7 @@ body velocity (or m^2/s for a combined motion), velocities in m/s.
 
 from __future__ import annotations
 
+from kirchhoff.errors import KbemError
 import math
 
 import numpy as np
