@@ -20,12 +20,24 @@ from kirchhoff.forces import (
     LinearDamping, QuadraticDamping, ForceSum,
 )
 from kirchhoff.dynamics import KirchhoffBody
-from kirchhoff.integrators import Trajectory, IntegrationError, simulate
+from kirchhoff.integrators import Trajectory, IntegrationError
+from kirchhoff.vehicle import Vehicle, InternalBody, Joint, VehicleError, axisymmetric_tensor, underwater_screw
+from kirchhoff.vehicle_sim import VehicleRun, SimulationError
+from kirchhoff.actuators import (
+    Actuator, ActuatorError, Constant, Step, Pulse, PulseTrain, Sine, Table, RollRegulator, JointPD,
+    RotorRateControl, rotor_rate_control,
+)
+from kirchhoff.run import simulate, ModelTypeError
+from kirchhoff.errors import KbemError
 
 __all__ += [
     "BodyWrench", "InertialWrench", "TimeInertialWrench", "TimeBodyWrench", "GravityBuoyancy",
     "LinearDamping", "QuadraticDamping", "ForceSum",
-    "KirchhoffBody", "Trajectory", "IntegrationError", "simulate",
+    "KirchhoffBody", "Trajectory", "IntegrationError", "simulate", "ModelTypeError", "KbemError",
+    "Vehicle", "InternalBody", "Joint", "VehicleError", "axisymmetric_tensor", "underwater_screw",
+    "VehicleRun", "SimulationError",
+    "Actuator", "ActuatorError", "Constant", "Step", "Pulse", "PulseTrain", "Sine", "Table", "RollRegulator",
+    "JointPD", "RotorRateControl", "rotor_rate_control",
 ]
 from kirchhoff.regulator import KirchhoffRegulator, fluid_wrench
 from kirchhoff.control import (

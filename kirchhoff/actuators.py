@@ -18,7 +18,7 @@ from __future__ import annotations
 from kirchhoff.errors import KbemError
 import abc
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -104,6 +104,10 @@ class Actuator(abc.ABC):
     @abc.abstractmethod
     def value(self, t: float, state: VehicleState) -> float:
         """Implemented by every subclass."""
+
+    def bound_to(self, vehicle) -> "Actuator":
+        """This actuator with whatever it takes from the vehicle it drives filled in (default: itself)."""
+        return self
 
     def breakpoints(self, t_end: float) -> tuple[float, ...]:
         return ()
@@ -262,7 +266,9 @@ class RollRegulator(Actuator):
 
     A rotor on the roll axis is driven with ``value = gain * (omega . axis -
     rate_setpoint)``: proportional to the hull's roll rate (rad/s) about
-    ``axis`` (hull axes; default x). The motor's reaction ``-value`` acts on
+    ``axis`` (hull axes). Without an ``axis`` the regulator takes the axis of
+    the rotor's own joint when the simulation starts (a roll rotor on the
+    vehicle axis regulates the roll about that axis). The motor's reaction ``-value`` acts on
     the hull, so a positive ``gain`` (N m s/rad) drives the roll rate to the
     set point with time constant ``J_hull_roll / gain``: it "prevents the hull
     from rolling" by spinning the rotor up as counter-inertia. It regulates
@@ -272,7 +278,7 @@ class RollRegulator(Actuator):
 
     joint: str
     gain: float
-    axis: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
+    axis: np.ndarray | None = None
     rate_setpoint: float = 0.0
 
     def __post_init__(self):
@@ -280,13 +286,27 @@ class RollRegulator(Actuator):
         if g <= 0:
             raise ActuatorError(f"`gain` of the roll regulator must be > 0 N m s/rad, got {g}.")
         object.__setattr__(self, "gain", g)
+        object.__setattr__(self, "rate_setpoint", _finite(self.rate_setpoint, "rate_setpoint"))
+        if self.axis is None:
+            return
         a = np.asarray(self.axis, dtype=float)
         if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
             raise ActuatorError(f"`axis` must be a non-zero 3-vector in hull axes, got {self.axis!r}.")
         object.__setattr__(self, "axis", a / np.linalg.norm(a))
-        object.__setattr__(self, "rate_setpoint", _finite(self.rate_setpoint, "rate_setpoint"))
+
+    def bound_to(self, vehicle) -> "RollRegulator":
+        if self.axis is not None:
+            return self
+        body = next((b for b in vehicle.bodies if b.name == self.joint), None)
+        if body is None:
+            raise ActuatorError(f"The roll regulator drives {self.joint!r}, which is not a body of the vehicle "
+                                f"(it has {', '.join(b.name for b in vehicle.bodies) or 'none'}).")
+        return replace(self, axis=body.joint.axis)
 
     def value(self, t, state):
+        if self.axis is None:
+            raise ActuatorError("The roll regulator has no axis yet: give `axis`, or run it through "
+                                "kirchhoff.simulate, which takes the axis of the rotor's joint.")
         return self.gain * (float(state.Omega[:3] @ self.axis) - self.rate_setpoint)
 
 

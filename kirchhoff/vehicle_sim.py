@@ -153,7 +153,7 @@ class _System:
     def __init__(self, vehicle: Vehicle, actuators, forces):
         self.vehicle = vehicle
         self.n = vehicle.n_joints
-        self.actuators = tuple(actuators)
+        self.actuators = tuple(a.bound_to(vehicle) for a in actuators)
         self.forces = tuple(forces)
         self.index = [vehicle.index(a.joint) for a in self.actuators]
 
