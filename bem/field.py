@@ -70,7 +70,6 @@ from numba import njit, prange
 
 from bem._numba_config import NJIT, NJIT_PARALLEL
 from bem.kernels import FOUR_PI, _vertex_offsets
-from kirchhoff.errors import KbemError
 
 __all__ = [
     "FieldError",
