@@ -24,7 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="log what is being done")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     cmd_added_mass.add_subparser(sub)
-    for module_name in ("pipelines.cmd_simulate", "pipelines.cmd_view", "pipelines.batch"):
+    for module_name in ("pipelines.cmd_simulate", "pipelines.cmd_view", "pipelines.batch", "pipelines.cmd_export"):
         _add_optional_commands(sub, module_name)
     return parser
 

@@ -76,6 +76,16 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--crease-angle", type=float, default=None, metavar="DEG",
                    help="with --extrapolate on a mesh file: facets meeting at more than DEG degrees are a sharp "
                         "edge of the body, left sharp by the refinement (default 60)")
+    p.add_argument("--export", metavar="TARGET", default=None,
+                   help="also write the tensor for a simulator, as `kbem export --to TARGET` (gazebo, gazebo-plugin, "
+                        "uuv-simulator, mss, pvs, modelica, wamit, capytaine-netcdf; see `kbem export --help`)")
+    p.add_argument("--export-out", type=Path, default=None, metavar="FILE",
+                   help="file for --export (default: the --json name, else the hull's name, with the target's suffix)")
+    p.add_argument("--export-point", default=None, metavar="origin|centroid|as-computed|X,Y,Z",
+                   help="reference point of the --export file (default: the target's)")
+    from pipelines.cmd_export import add_export_arguments
+
+    add_export_arguments(p, prefix="export-")
     p.set_defaults(func=run)
     return p
 
@@ -246,6 +256,7 @@ def run(args) -> int:
         raise ValueError("--crease-angle applies to --extrapolate on a mesh file (it steers the refinement of "
                          "the mesh); drop it, or add --extrapolate.")
     hull = hull_from_args(args)
+    export_out = _export_path(args, hull)
     symmetry = _symmetry_from_arg(args.symmetry, hull)
     extrapolated = None
     if args.extrapolate:
@@ -267,4 +278,27 @@ def run(args) -> int:
 
         record_added_mass(result, hull, args.rrd, motion=motion)
         print(f"wrote {args.rrd}")
+    if args.export is not None:
+        from pipelines.cmd_export import write_export
+        from pipelines.simulators import source_from_result_json
+
+        source = source_from_result_json(added_mass_json(result, hull, extrapolated=extrapolated),
+                                         f"kbem added-mass ({hull.name})")
+        print()
+        write_export(source, args.export, export_out, args.export_point, args.export_frame, args.export_length,
+                     args.export_link_name, sys.stdout)
     return 0
+
+
+def _export_path(args, hull) -> Path | None:
+    """The checked output file of --export (before any solve), or None without --export."""
+    if args.export is None:
+        return None
+    from pipelines.io import check_output_paths
+    from pipelines.simulators import TARGETS, SimulatorExportError
+
+    if args.export not in TARGETS:
+        raise SimulatorExportError(f"--export {args.export!r}: unknown target; choose one of {', '.join(TARGETS)}.")
+    out = args.export_out or (args.json or Path(hull.name)).with_suffix(TARGETS[args.export].suffix)
+    check_output_paths(args.json, args.npz, args.rrd, out)
+    return out

@@ -1,0 +1,108 @@
+"""``kbem export RESULT --to TARGET``: one fluid tensor in the file of the simulator you run."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["add_export_arguments", "add_subparser", "run", "write_export"]
+
+HELP = """Write a fluid added-mass tensor the way a simulator reads it: its order, signs, axes and point.
+
+RESULT is the --json of `kbem added-mass`, a results store of `kbem batch` (with --variant), its
+`kbem results --format json` export, or a scenario .toml (its [hull.fluid]).
+
+targets (axes; reference point, default):
+  gazebo            <fluid_added_mass> of a link's <inertial> (SDFormat 1.10+, gz-sim 7.3+, DART);
+                    FLU; link origin (default: the mesh origin)
+  gazebo-plugin     gz-sim Hydrodynamics system block, all 36 <xDotU>..<nDotR> (SNAME, = -tensor);
+                    FLU; link origin (default: the mesh origin). Never together with `gazebo`.
+  uuv-simulator     <hydrodynamic_model><added_mass> of UUV Simulator and DAVE (36 numbers, row-major);
+                    FRD; centre of gravity (default: the volume centroid; give --point CoG)
+  mss               Fossen's MSS: MA as Matlab text (.m) or a .mat file (by the --out suffix); FRD; CO
+                    (default: the volume centroid, CO = CB as in MSS's remus100)
+  pvs               PythonVehicleSimulator: MA as a numpy literal; FRD; CO (default: centroid)
+  modelica          a Modelica record of the 36 SNAME parameters X_udot..N_rdot; FRD; CO (centroid)
+  wamit             WAMIT .1 (PER = -1 and 0 lines, Abar = A / (rho L^k)); FLU; body origin (origin)
+  capytaine-netcdf  Capytaine's dataset layout, added_mass(omega=inf, influenced_dof, radiating_dof);
+                    FLU; rotation_center (default: the point the tensor was computed about)
+
+FLU = x forward, y left, z up; FRD = x forward, y right, z down (A_FRD = T A_FLU T, T =
+diag(1,-1,-1,1,-1,-1)). The tensor is moved to the point by eq. 2.17 and rotated by Ad (eq. 2.18);
+every file says so, with the source, panels, rho and the error estimate when the input has one.
+"""
+
+
+def add_export_arguments(p: argparse.ArgumentParser, prefix: str = "") -> None:
+    """The options shared by `kbem export` and `kbem added-mass --export` (``prefix`` e.g. "export-")."""
+    p.add_argument(f"--{prefix}frame", default="FLU", metavar="XYZ",
+                   help="where the mesh's x, y, z axes point: three letters from F/B (forward/back), L/R "
+                        "(left/right), U/D (up/down); default FLU (x forward, y left, z up; kbem's generated "
+                        "hulls have x forward), e.g. FRD or RFU")
+    p.add_argument(f"--{prefix}length", type=float, default=1.0, metavar="L",
+                   help="wamit: the length scale ULEN in m of Abar = A / (rho L^k) (default 1 m); the .1 file "
+                        "cannot hold it, so the command prints it")
+    p.add_argument(f"--{prefix}link-name", default="base_link", metavar="NAME",
+                   help="gazebo-plugin: the <link_name> the Hydrodynamics system acts on (default base_link)")
+
+
+def add_subparser(subparsers) -> argparse.ArgumentParser:
+    from pipelines.simulators import TARGETS
+
+    p = subparsers.add_parser("export", help="write a tensor for Gazebo, UUV Simulator/DAVE, MSS, PythonVehicleSimulator, "
+                                             "Modelica, WAMIT or Capytaine", description=HELP,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("result", type=Path, help="kbem added-mass --json file, results store (.sqlite), its JSON export, "
+                                             "or scenario (.toml)")
+    p.add_argument("--to", required=True, choices=tuple(TARGETS), metavar="TARGET",
+                   help="simulator format: " + ", ".join(TARGETS))
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="write to FILE (atomically; mss: .m text or .mat by the suffix); default: print the text")
+    p.add_argument("--point", default=None, metavar="origin|centroid|as-computed|X,Y,Z",
+                   help="reference point of the exported tensor in the mesh's coordinates (m); default: the "
+                        "target's (see above)")
+    p.add_argument("--variant", default=None, metavar="NAME", help="the row of a results store to export (its variant id or key)")
+    add_export_arguments(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def write_export(source, target: str, out, point, frame: str, length: float, link_name: str, stream) -> None:
+    """Prepare, write (or print) and report one export; the report goes to ``stream``."""
+    from pipelines import simulators
+    from pipelines.simulators import format_point
+
+    prep = simulators.prepare(source, target, point, frame)
+    scale = max(1.0, float(np.abs(prep.point_mesh).max()))
+    text = simulators.export(prep, out, length=length, link_name=link_name)
+    notes = [f"target      {target}: axes {prep.target.axes}, point = {prep.target.point_name}",
+             (f"point       {prep.point_how}: {format_point(prep.point_mesh, scale)} m in the mesh's "
+              f"coordinates; mesh axes taken as {prep.frame}"),
+             f"rho         {prep.rho:g} kg/m^3"]
+    if target == "wamit":
+        notes.append(f"ULEN        L = {length:g} m (Abar = A / (rho L^k), k = 3, 4, 5); give L and rho to the reader")
+    if target == "gazebo":
+        notes.append("note        do not also set added mass in the Hydrodynamics plugin for this link")
+    if text is not None:
+        sys.stdout.write(text)
+    else:
+        notes.append(f"wrote       {out}")
+    print("\n".join(notes), file=stream)
+
+
+def run(args) -> int:
+    from pipelines.io import check_output_path
+    from pipelines.simulators import load_source
+
+    if args.out is not None:
+        check_output_path(args.out)
+        if args.out.resolve() == args.result.resolve():
+            raise ValueError(f"--out {args.out} is the input file; give another output file name.")
+    source = load_source(args.result, args.variant)
+    # with the text on stdout, the report goes to stderr so that `kbem export ... > file` holds only the snippet
+    stream = sys.stdout if args.out is not None else sys.stderr
+    write_export(source, args.to, args.out, args.point, args.frame, args.length, args.link_name, stream)
+    return 0
