@@ -20,8 +20,9 @@ targets (axes; reference point, default):
                     FLU; link origin (default: the mesh origin)
   gazebo-plugin     gz-sim Hydrodynamics system block, all 36 <xDotU>..<nDotR> (SNAME, = -tensor);
                     FLU; link origin (default: the mesh origin). Never together with `gazebo`.
-  uuv-simulator     <hydrodynamic_model><added_mass> of UUV Simulator and DAVE (36 numbers, row-major);
-                    FRD; centre of gravity (default: the volume centroid; give --point CoG)
+  uuv-simulator     <hydrodynamic_model><added_mass> of UUV Simulator and DAVE on ROS 1 (36 numbers,
+                    row-major); FRD; centre of gravity (default: the volume centroid; give --point
+                    CoG, and keep the link origin there). DAVE on ROS 2 uses gz-sim: gazebo(-plugin)
   mss               Fossen's MSS: MA as Matlab text (.m) or a .mat file (by the --out suffix); FRD; CO
                     (default: the volume centroid, CO = CB as in MSS's remus100)
   pvs               PythonVehicleSimulator: MA as a numpy literal; FRD; CO (default: centroid)

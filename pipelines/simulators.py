@@ -22,8 +22,8 @@ gazebo-plugin      FLU     link origin (origin)  the ``gz::sim::systems::Hydrody
                                                  all 36 ``<xDotU> .. <nDotR>`` = SNAME
                                                  derivatives = minus the tensor
 uuv-simulator      FRD     CoG (centroid)        ``<hydrodynamic_model>`` ``<added_mass>`` (UUV
-                                                 Simulator, DAVE): 36 numbers, row-major, the
-                                                 tensor itself, marine order u v w p q r
+                                                 Simulator, DAVE on ROS 1): 36 numbers,
+                                                 row-major, the tensor itself, marine order
 mss                FRD     CO (centroid)         ``MA`` for Fossen's MSS: ``.m`` text or ``.mat``
 pvs                FRD     CO (centroid)         ``MA`` as a numpy literal (PythonVehicleSimulator)
 modelica           FRD     CO (centroid)         a record of the 36 SNAME parameters ``X_udot``..
@@ -47,7 +47,10 @@ Point. ``point`` is ``"origin"`` (the mesh's origin), ``"centroid"`` (the volume
 centre of buoyancy), ``"as-computed"`` (the point the tensor was computed about) or three
 coordinates in m in the mesh's coordinates. The tensor is moved there by eq. 2.17 before it is
 rotated. UUV Simulator applies the added-mass force at the link's centre of gravity
-(``AddRelativeForce``), so give ``point`` = your CoG when it is not the centroid.
+(``AddRelativeForce``) with the velocities Gazebo reports for the link frame: keep the link origin at
+the CoG (as its vehicle descriptions do) and give ``point`` = that CoG when it is not the centroid.
+DAVE on ROS 2 (gz-sim) uses gz-sim's Hydrodynamics system: the ``gazebo-plugin`` target (or, better,
+``gazebo``), FLU, about the link origin.
 
 Orders and signs. Internal order is the thesis's (omega, v) = (p, q, r, u, v, w) with
 ``JJ = [[J, D], [D^T, M]]``; every target here uses the marine order (u, v, w, p, q, r) =
