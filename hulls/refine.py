@@ -34,6 +34,12 @@ crossing a crease), so a flat face next to a rim stays flat. A cube refines to
 the same cube; a faceted body meshed too coarsely for its curvature is
 treated as having edges wherever its facets turn by more than the angle.
 
+:func:`refine_flat` is the other refinement: every triangle split in four at
+its edge midpoints, nothing moved, so the polyhedron is exactly the user's
+(volume, area, every surface integral of a linear field unchanged); only the
+panels get smaller. It is what an error estimate of the flat geometry needs
+(:mod:`bem.convergence`).
+
 Depends on: numpy, scipy.sparse, hulls.mesh.
 """
 
@@ -47,7 +53,7 @@ import scipy.sparse.csgraph
 
 from .mesh import Hull, MeshError, validate_hull
 
-__all__ = ["CoarseMeshWarning", "DEFAULT_CREASE_ANGLE_DEG", "corner_normals", "refine_smooth", "subdivide"]
+__all__ = ["CoarseMeshWarning", "DEFAULT_CREASE_ANGLE_DEG", "corner_normals", "refine_flat", "refine_smooth", "subdivide"]
 
 #: Facets meeting at a larger angle (degrees) are taken as a sharp edge of the body. A
 #: coarse mesh of a smooth body turns by up to 50-60 degrees at tips and rims (the 1256-panel
@@ -92,6 +98,26 @@ def subdivide(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     ])
     midpoints = 0.5 * (vertices[unique[:, 0]] + vertices[unique[:, 1]])
     return np.vstack([vertices, midpoints]), new_faces.astype(np.int64), unique, np.ascontiguousarray(inverse.T)
+
+
+def refine_flat(hull: Hull, levels: int = 1) -> Hull:
+    """``hull`` with every panel split in four at its edge midpoints, ``levels`` times; geometry unchanged.
+
+    Every new vertex is the midpoint of an edge of a flat facet, so the refined surface is the
+    same polyhedron point for point: the same volume, area, centroid and symmetry, 4^levels
+    times the panels (each of a quarter of its parent's area). Returns a validated Hull named
+    ``<name>_flat<levels>``.
+    """
+    if not isinstance(hull, Hull):
+        raise MeshError(f"refine_flat expects a hulls.Hull (load_hull or a generator), got {type(hull).__name__}.")
+    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 0:
+        raise MeshError(f"refine_flat: 'levels' must be a non-negative integer, got {levels!r}.")
+    if levels == 0:
+        return hull
+    vertices, faces = np.array(hull.vertices, dtype=np.float64), np.array(hull.faces, dtype=np.int64)
+    for _ in range(int(levels)):
+        vertices, faces, _, _ = subdivide(vertices, faces)
+    return validate_hull(vertices, faces, name=f"{hull.name}_flat{int(levels)}")
 
 
 def _check_crease_angle(crease_angle_deg) -> float:

@@ -1,0 +1,312 @@
+"""An error estimate on the added-mass tensor, from solves on nested refinements of the mesh.
+
+The constant-panel BEM on a fixed surface converges, term by term, like
+
+    A(N) = A* + C N^(-p) + ...,
+
+with p = 1 (error ~ h^2) on a smooth body and p < 1 where the flow is singular:
+a sharp edge of exterior angle 3 pi / 2 (a box) or 2 pi (a plate's rim) makes
+the potential gradient blow up like r^(-1/3) or r^(-1/2) and the error fall like
+N^(-1/2) or slower (measured on a box-and-plate ROV: 10173, 8474, 7557, 7249 kg
+in heave over four 4x subdivisions). So the order is measured, not assumed.
+Three solves on nested flat refinements of one mesh (N, 4 N, 16 N panels,
+:func:`hulls.refine.refine_flat`: the polyhedron is exactly the user's) give,
+per entry, the differences d1 = A1 - A0 and d2 = A2 - A1. Where they have one
+sign and shrink, the observed order is p = log(|d1| / |d2|) / log 4 and the
+error of the finest solve is
+
+    e2 = Fs |d2| / (|d1| / |d2| - 1)
+
+(Richardson with the measured order, never above the smooth-body order 1; Fs = 2,
+between the safety factors of Roache's grid-convergence index, 1.25 for
+three-grid studies whose observed order matches the formal one and 3 for
+two-grid studies: with 1.25 the surge term of a 320-panel (2, 1, 1) spheroid on
+its smooth surface slipped out of the bracket, measured 0.144 % against 0.114 %). Where they change sign or do
+not shrink, the levels are not in their asymptotic range: the estimate is then
+Fs max(|d1|, |d2|) and says so. With only two affordable levels the order is
+not measurable; the estimate assumes p = 1/2 (the sharp-edge rate, pessimistic
+by 3x on a smooth body) and says so.
+
+The reported tensor is the finest solve's (not an extrapolation), because that
+is what the estimate bounds: on bodies with exact values the estimate is then
+pessimistic by about Fs where the levels are asymptotic. The Richardson value
+with the measured order is kept as ``extrapolated``.
+
+Geometry (``geometry=``): "flat" solves the polyhedron exactly as given (the
+facets of a CAD box are real); "smooth" refines onto the smooth surface the
+vertices sample (:func:`hulls.refine.refine_smooth`, creases kept), so each
+level is a better approximation of a round hull and the estimate covers the
+reconstruction's convergence as well (the levels differ in geometry too).
+
+Depends on: numpy, hulls (fit_panels, refine_flat, refine_smooth), kirchhoff, bem.solver.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hulls.adapt import FittedMesh, fit_panels
+from hulls.mesh import Hull
+from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, refine_flat, refine_smooth
+from kirchhoff.errors import KbemError
+from kirchhoff.inertia import SpatialInertia
+
+from bem.solver import AddedMassResult, added_mass
+
+__all__ = ["ConvergedAddedMass", "ConvergenceError", "Level", "converged_added_mass", "estimate_from_levels",
+           "relative_to_blocks", "DEFAULT_TOL", "DEFAULT_MAX_PANELS", "SAFETY_FACTOR", "ASSUMED_ORDER"]
+
+#: Relative tolerance of the default run (1 %: the accuracy a vehicle model needs of its
+#: added mass, reached by a fitted mesh of about a thousand panels on the bodies of the benchmark).
+DEFAULT_TOL = 0.01
+#: Largest level solved by default: a dense 20k-panel matrix is 3.2 GB.
+DEFAULT_MAX_PANELS = 20000
+#: Safety factor on the Richardson error of the finest level (see the module docstring).
+SAFETY_FACTOR = 2.0
+#: The order (in 1/N) assumed when only two levels are affordable: the sharp-edge rate.
+ASSUMED_ORDER = 0.5
+#: Orders above this are not trusted (the smooth-body rate; faster is a cancellation): clipped.
+MAX_ORDER = 1.0
+#: Panel ratio between levels (each level splits every panel in four).
+LEVEL_RATIO = 4
+GEOMETRIES = ("flat", "smooth")
+
+
+class ConvergenceError(KbemError, ValueError):
+    """Bad arguments to :func:`converged_added_mass` (the message says the fix)."""
+
+
+@dataclass(frozen=True)
+class Level:
+    """One solve of the ladder: its mesh, result and wall time (s)."""
+
+    hull: Hull = field(repr=False)
+    result: AddedMassResult = field(repr=False)
+    panels: int
+    time_s: float
+
+
+def relative_to_blocks(matrix: np.ndarray, error: np.ndarray, rho: float) -> np.ndarray:
+    """(6,) error of each diagonal term over that term (dimensionless), small terms judged by their block.
+
+    A term below 0.1 % of its block's reference (zero by symmetry up to the discretisation,
+    the sphere's J) is scaled by that reference instead: the largest diagonal term of its block,
+    and for the J block at least ``M_max L^2`` with ``L^3 = M_max / rho``.
+    """
+    diag = np.abs(np.diag(matrix))
+    m_max = diag[3:].max()
+    rho = rho if rho else 1000.0
+    j_ref = max(diag[:3].max(), m_max * (m_max / rho) ** (2.0 / 3.0))
+    block = np.array([j_ref] * 3 + [m_max] * 3)
+    scale = np.where(diag > 1e-3 * block, diag, block)
+    scale = np.where(scale > 0.0, scale, 1.0)
+    return np.diag(error) / scale
+
+
+def estimate_from_levels(matrices, ratio: float = LEVEL_RATIO):
+    """Error estimate of the last of two or three tensors on nested levels (panel ratio ``ratio``).
+
+    Returns ``(error, order, asymptotic, extrapolated)``: the (6, 6) estimate of ``|A_last -
+    A*|`` (units of the matrices), the (6, 6) observed order in 1/N (NaN where not measurable),
+    a (6, 6) bool that the entry's levels are in their asymptotic range (shrinking differences
+    of one sign), and the (6, 6) Richardson value with the measured order (the last tensor where
+    the order is not measured).
+    """
+    a = [np.asarray(m, dtype=float) for m in matrices]
+    if len(a) not in (2, 3):
+        raise ConvergenceError(f"estimate_from_levels needs two or three tensors, got {len(a)}.")
+    scale = max(float(np.abs(m).max()) for m in a)
+    tiny = 1e-13 * scale
+    if len(a) == 2:
+        d = a[1] - a[0]
+        factor = ratio ** ASSUMED_ORDER - 1.0
+        error = SAFETY_FACTOR * np.abs(d) / factor
+        return error, np.full(d.shape, np.nan), np.zeros(d.shape, dtype=bool), a[1] + d / factor
+    d1, d2 = a[1] - a[0], a[2] - a[1]
+    contracting = (d1 * d2 > 0.0) & (np.abs(d2) < np.abs(d1))
+    q = np.where(contracting, np.abs(d1) / np.where(np.abs(d2) > 0, np.abs(d2), 1.0), np.nan)
+    order = np.log(q) / math.log(ratio)
+    q_used = np.minimum(q, ratio ** MAX_ORDER)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        asymptotic_error = SAFETY_FACTOR * np.abs(d2) / (q_used - 1.0)
+    fallback = SAFETY_FACTOR * np.maximum(np.abs(d1), np.abs(d2))
+    error = np.where(contracting, asymptotic_error, fallback)
+    settled = (np.abs(d1) <= tiny) & (np.abs(d2) <= tiny)  # zero by symmetry, or converged to round-off
+    error = np.where(settled, np.maximum(np.abs(d1), np.abs(d2)), error)
+    asymptotic = contracting | settled
+    extrapolated = np.where(contracting, a[2] + d2 / np.where(contracting, q_used - 1.0, 1.0), a[2])
+    return error, np.where(contracting, order, np.nan), asymptotic, extrapolated
+
+
+@dataclass(frozen=True)
+class ConvergedAddedMass:
+    """The added-mass tensor of the finest level solved, with an error estimate from the ladder.
+
+    Attributes
+    ----------
+    tensor : SpatialInertia of the finest level (seed order (omega, v), about ``point``; J kg m^2,
+        D kg m, M kg).
+    error_estimate : (6, 6) estimated ``|tensor - exact|`` per entry, units of the tensor
+        (NaN where only one level was solved).
+    relative_error : (6,) estimate of each diagonal term relative to it (small terms judged by
+        their block, :func:`relative_to_blocks`).
+    order : (6, 6) observed convergence order in 1/N (NaN where not measured).
+    asymptotic : (6, 6) bool, the entry's levels were in their asymptotic range.
+    extrapolated : (6, 6) Richardson value with the measured order (information; not bounded
+        by the estimate).
+    levels : the solves, coarse to fine.
+    geometry : "flat" (the polyhedron as given) or "smooth" (the reconstructed surface).
+    fitted : what :func:`hulls.adapt.fit_panels` did (None without fitting).
+    tol : the relative tolerance asked for (None: no target), reached : whether the largest
+        relative estimate is below it, stop_reason : why the ladder stopped, in words.
+    """
+
+    tensor: SpatialInertia
+    error_estimate: np.ndarray
+    relative_error: np.ndarray
+    order: np.ndarray
+    asymptotic: np.ndarray
+    extrapolated: np.ndarray
+    levels: tuple
+    geometry: str
+    fitted: FittedMesh | None
+    tol: float | None
+    reached: bool
+    stop_reason: str
+
+    @property
+    def matrix(self) -> np.ndarray:
+        return self.tensor.matrix
+
+    @property
+    def finest(self) -> Level:
+        return self.levels[-1]
+
+    @property
+    def significant(self) -> np.ndarray:
+        """(6,) bool: the diagonal term is above 0.1 % of its block (not zero by symmetry)."""
+        diag = np.abs(np.diag(self.matrix))
+        rho = self.tensor.rho if self.tensor.rho else 1000.0
+        m_max = diag[3:].max()
+        j_ref = max(diag[:3].max(), m_max * (m_max / rho) ** (2.0 / 3.0))
+        return diag > 1e-3 * np.array([j_ref] * 3 + [m_max] * 3)
+
+    @property
+    def max_relative_error(self) -> float:
+        return float(np.max(np.abs(self.relative_error)))
+
+    def summary(self) -> str:
+        """One line: the estimate, the orders, the levels and whether the tolerance was met."""
+        panels = " -> ".join(str(lv.panels) for lv in self.levels)
+        if len(self.levels) < 2:
+            return f"no error estimate: one level solved ({panels} panels); {self.stop_reason}"
+        diag_order = np.diag(self.order)
+        orders = "orders " + ", ".join("-" if not np.isfinite(p) else f"{p:.2f}" for p in diag_order)
+        if len(self.levels) == 2:
+            orders = f"order not measured (two levels), {ASSUMED_ORDER:g} assumed"
+        state = "" if np.all(np.diag(self.asymptotic)[self.significant]) or len(self.levels) == 2 else \
+            "; NOT all terms in their asymptotic range"
+        target = "" if self.tol is None else \
+            f"; tolerance {100 * self.tol:g} % {'reached' if self.reached else 'NOT reached'}"
+        return (f"estimated error <= {100 * self.max_relative_error:.3g} % (worst diagonal term), {self.geometry} "
+                f"geometry, levels {panels} panels, {orders}{state}{target} ({self.stop_reason})")
+
+
+def _dense_bytes(n: int) -> int:
+    return 8 * n * n
+
+
+def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: str = "flat",
+                         max_panels: int = DEFAULT_MAX_PANELS, fit: bool = True, min_levels: int = 3,
+                         crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG, **added_mass_kwargs) -> ConvergedAddedMass:
+    """Added-mass tensor with an error estimate from nested refinements, refined until ``tol``.
+
+    Parameters
+    ----------
+    hull : closed outward :class:`hulls.Hull`, m.
+    tol : relative tolerance on every diagonal term (0.01 = 1 %), or None to solve
+        ``min_levels`` levels and stop.
+    geometry : "flat" (refine_flat: the polyhedron exactly as given) or "smooth" (refine_smooth:
+        the smooth surface the vertices sample, creases sharper than ``crease_angle_deg`` kept).
+    max_panels : no level larger than this (the dense matrix of N panels takes 8 N^2 bytes).
+    fit : split panels first (:func:`hulls.adapt.fit_panels`, flat, the geometry unchanged), with
+        a budget that leaves room for ``min_levels`` levels under ``max_panels``.
+    min_levels : levels to solve before the tolerance is checked (3 measures the order, 2
+        assumes it).
+    **added_mass_kwargs : passed to :func:`bem.added_mass` for every level (rho kg/m^3, point m,
+        method, symmetry (default "auto", detected once on the first level), progress).
+    """
+    if not isinstance(hull, Hull):
+        raise ConvergenceError(f"converged_added_mass expects a hulls.Hull, got {type(hull).__name__}.")
+    if geometry not in GEOMETRIES:
+        raise ConvergenceError(f"geometry must be one of {', '.join(map(repr, GEOMETRIES))}, got {geometry!r}: "
+                               "'flat' is the mesh exactly as given, 'smooth' the surface its vertices sample.")
+    if tol is not None and not (isinstance(tol, (int, float)) and math.isfinite(tol) and 0.0 < tol < 1.0):
+        raise ConvergenceError(f"tol must be a relative tolerance between 0 and 1 (0.01 = 1 %) or None, got {tol!r}.")
+    if min_levels not in (1, 2, 3):
+        raise ConvergenceError(f"min_levels must be 1, 2 or 3, got {min_levels!r}.")
+    if isinstance(max_panels, bool) or not isinstance(max_panels, (int, np.integer)) or max_panels < hull.n_panels:
+        raise ConvergenceError(f"max_panels must be an integer of at least the mesh's {hull.n_panels} panels, "
+                               f"got {max_panels!r}.")
+    kwargs = {"symmetry": "auto", **added_mass_kwargs}
+    fitted = None
+    base = hull
+    if fit:
+        budget = max(hull.n_panels, int(max_panels) // LEVEL_RATIO ** (max(min_levels, 1) - 1))
+        fitted = fit_panels(hull, budget, crease_angle_deg=crease_angle_deg)
+        base = fitted.hull
+    if isinstance(kwargs["symmetry"], str) and kwargs["symmetry"] == "auto":
+        # every level is a nested refinement of the first and keeps its symmetry
+        from hulls.symmetry import detect_symmetry
+
+        kwargs["symmetry"] = detect_symmetry(base.vertices, base.faces)
+
+    def refine(h: Hull) -> Hull:
+        return refine_flat(h) if geometry == "flat" else refine_smooth(h, crease_angle_deg=crease_angle_deg)
+
+    levels: list[Level] = []
+    current = base
+    stop = ""
+    while True:
+        t0 = time.perf_counter()
+        result = added_mass(current, **kwargs)
+        levels.append(Level(current, result, current.n_panels, time.perf_counter() - t0))
+        estimate = _estimate(levels)
+        if len(levels) >= max(min_levels, 2) and tol is not None and estimate is not None \
+                and float(np.max(np.abs(relative_to_blocks(levels[-1].result.matrix, estimate[0],
+                                                           levels[-1].result.rho)))) <= tol:
+            stop = f"tolerance {100 * tol:g} % reached"
+            break
+        if tol is None and len(levels) >= min_levels:
+            stop = f"{len(levels)} levels solved (no tolerance)"
+            break
+        nxt = current.n_panels * LEVEL_RATIO
+        if nxt > max_panels:
+            stop = f"panel budget: the next level would have {nxt} panels, above max_panels {int(max_panels)}"
+            break
+        current = refine(current)
+    finest = levels[-1].result
+    rho = finest.rho
+    if len(levels) >= 2:
+        error, order, asymptotic, extrapolated = _estimate(levels)
+    else:
+        error = np.full((6, 6), np.nan)
+        order = np.full((6, 6), np.nan)
+        asymptotic = np.zeros((6, 6), dtype=bool)
+        extrapolated = finest.matrix.copy()
+    relative = relative_to_blocks(finest.matrix, error, rho) if len(levels) >= 2 else np.full(6, np.nan)
+    reached = tol is not None and len(levels) >= 2 and bool(np.all(np.abs(relative) <= tol))
+    return ConvergedAddedMass(tensor=finest.tensor, error_estimate=error, relative_error=relative, order=order,
+                              asymptotic=asymptotic, extrapolated=0.5 * (extrapolated + extrapolated.T),
+                              levels=tuple(levels), geometry=geometry, fitted=fitted, tol=tol, reached=reached,
+                              stop_reason=stop)
+
+
+def _estimate(levels):
+    if len(levels) < 2:
+        return None
+    return estimate_from_levels([lv.result.matrix for lv in levels[-3:]])

@@ -1,0 +1,406 @@
+"""Panels fitted to the geometry: flat splitting of a closed mesh, the polyhedron unchanged.
+
+A CAD export or a collision mesh has panels sized for drawing, not for a panel
+method: long thin triangles along a hull, faces a metre long next to a plate a
+few centimetres thick, big facets against a sharp edge where the flow is
+singular. :func:`fit_panels` splits those panels by conforming longest-edge
+bisection (Rivara): a marked face is cut from the midpoint of its longest
+edge to the opposite vertex, and every face that shares a cut edge is cut too
+(its own longest edge first, so the cuts never degrade the angles below half
+the smallest angle of the input). Every new vertex is the midpoint of an edge
+of a flat facet: the volume, the area and the surface are exactly the user's.
+
+A face is split while its longest edge L is larger than the smallest of
+
+* ``max_aspect`` times the height ``2 A / L`` of the input facet it lies on (a
+  long thin facet is cut into pieces no longer than a few of its widths; the
+  pieces at a sharp corner of the facet keep its small angle, which splitting
+  cannot remove, but become short),
+* the local thickness of the body (the distance from the face's centroid,
+  along the inward normal, to the opposite side: a plate or a fin) times
+  ``thickness_fraction``,
+* the gap to another part of the surface (the same along the outward normal),
+* ``edge_grading`` times the distance to the nearest sharp edge (facets meeting
+  at more than ``crease_angle_deg``), but not below ``edge_size``: panels graded
+  towards edges, where the potential flow has its singularity,
+* the size (square root of the area) of an edge-neighbour times
+  ``neighbour_ratio``, in size rather than length (no big panel beside much
+  smaller ones; a needle beside a small face is not "big"),
+
+until ``max_panels`` is reached; what was left unresolved is reported, and a
+part thinner than its panels gives a :class:`ThinPartWarning` with the measured
+thickness and panel size (a plate's potential jump is not resolved until
+panels are smaller than its thickness: a 1e-4 m disk meshed at 0.05 m panels
+is off by +49 % in M33).
+
+Depends on: numpy, numba (the ray casting, ``cache=True``, no fastmath), hulls.mesh, hulls.refine.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .mesh import Hull, MeshError, validate_hull
+from .refine import DEFAULT_CREASE_ANGLE_DEG
+
+__all__ = ["FittedMesh", "ThinPartWarning", "fit_panels", "local_thickness", "sharp_edges", "bisect_faces"]
+
+#: A face longer than this many times its height is split (an equilateral triangle: 1.15).
+DEFAULT_MAX_ASPECT = 4.0
+#: Panels at most this many times the local plate thickness.
+DEFAULT_THICKNESS_FRACTION = 1.0
+#: Panels at most this many times the distance to the nearest sharp edge (above ``edge_size``).
+DEFAULT_EDGE_GRADING = 1.0
+#: A face longer than this many times an edge-neighbour is split.
+DEFAULT_NEIGHBOUR_RATIO = 2.0
+#: Default panel budget of the fitted mesh: at most this many panels, or 4x the input if more.
+DEFAULT_MAX_PANELS = 1500
+#: A part is "thin" where its thickness is below this fraction of the body's length scale.
+THIN_FRACTION = 0.05
+#: Most bisection passes (each at most doubles the panels of the marked region).
+MAX_PASSES = 40
+
+
+class ThinPartWarning(UserWarning):
+    """A part of the body is thinner than its panels: the result is not resolved there."""
+
+
+@dataclass(frozen=True)
+class FittedMesh:
+    """The mesh after :func:`fit_panels` and what was done to it.
+
+    Attributes
+    ----------
+    hull : the split mesh (the same polyhedron: volume and area equal to the input's).
+    panels_before, panels_after : panel counts.
+    reasons : number of panels split (counted per pass) for each rule: "aspect", "thickness",
+        "gap", "edge", "neighbour".
+    min_thickness : smallest local thickness measured across the body, m (inf if not measured).
+    thin_panel_size : longest edge of the panels on the thinnest part after fitting, m (0 if
+        no thin part).
+    resolved : False if ``max_panels`` stopped the splitting before every rule was met.
+    message : one sentence for reports.
+    """
+
+    hull: Hull
+    panels_before: int
+    panels_after: int
+    reasons: dict
+    min_thickness: float
+    thin_panel_size: float
+    resolved: bool
+    message: str
+
+
+def _edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique sorted edges (E, 2) and, per face, the edge index of its edge k -> k+1 (m, 3)."""
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    unique, inverse = np.unique(e, axis=0, return_inverse=True)
+    return unique, np.ascontiguousarray(inverse.reshape(3, -1).T)
+
+
+def _edge_lengths(vertices, faces):
+    tri = vertices[faces]
+    return np.linalg.norm(np.roll(tri, -1, axis=1) - tri, axis=2)  # (m, 3): edge k -> k+1
+
+
+def bisect_faces(vertices: np.ndarray, faces: np.ndarray, marked: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split the ``marked`` faces across their longest edge, conformingly; geometry unchanged.
+
+    Closure (Rivara's longest-edge propagation): a face with a cut edge gets its longest edge
+    cut too, until nothing changes; a face's longest edge is unique (equal lengths, within
+    1e-9, are ordered by edge index). Then a face with one cut edge (its longest) is bisected
+    from its midpoint to the opposite vertex, one with two is bisected and the half holding
+    the second cut is bisected again (three triangles), one with three is split into four.
+    Orientation is kept.
+
+    Returns the new vertices (the old ones first, then one midpoint per cut edge), the new
+    faces and, per new face, the index of the face it came from.
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces, dtype=np.int64)
+    marked = np.asarray(marked, dtype=bool)
+    edges, face_edge = _edges(F)
+    length = _edge_lengths(V, F)
+    key = np.round(length / length.max(), 9) * (len(edges) + 1) + face_edge / (len(edges) + 1.0)
+    k_long = np.argmax(key, axis=1)  # (m,) slot of the longest edge
+    rows = np.arange(len(F))
+    long_edge = face_edge[rows, k_long]
+    cut = np.zeros(len(edges), dtype=bool)
+    cut[long_edge[marked]] = True
+    while True:
+        touched = cut[face_edge].any(axis=1)
+        add = long_edge[touched & ~cut[long_edge]]
+        if len(add) == 0:
+            break
+        cut[add] = True
+    mid_index = np.full(len(edges), -1, dtype=np.int64)
+    mid_index[cut] = len(V) + np.arange(int(cut.sum()))
+    new_v = np.vstack([V, 0.5 * (V[edges[cut, 0]] + V[edges[cut, 1]])])
+    # rotate every face so that its longest edge is 0 -> 1: (a, b, c)
+    a, b, c = (F[rows, (k_long + s) % 3] for s in range(3))
+    m01, m12, m20 = (mid_index[face_edge[rows, (k_long + s) % 3]] for s in range(3))
+    c01, c12, c20 = m01 >= 0, m12 >= 0, m20 >= 0
+    out, parent = [F[~c01]], [rows[~c01]]
+
+    def add(sel, *tris):
+        for t in tris:
+            out.append(np.stack([x[sel] for x in t], axis=1))
+            parent.append(rows[sel])
+
+    add(c01 & ~c12 & ~c20, (a, m01, c), (m01, b, c))
+    add(c01 & c12 & ~c20, (a, m01, c), (m01, b, m12), (m01, m12, c))
+    add(c01 & ~c12 & c20, (a, m01, m20), (m20, m01, c), (m01, b, c))
+    add(c01 & c12 & c20, (a, m01, m20), (m01, b, m12), (m20, m12, c), (m01, m12, m20))
+    return new_v, np.concatenate(out).astype(np.int64), np.concatenate(parent)
+
+
+def sharp_edges(vertices, faces, crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG) -> np.ndarray:
+    """End points (k, 2, 3) in m of the edges whose two facets turn by more than ``crease_angle_deg``."""
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces, dtype=np.int64)
+    edges, face_edge = _edges(F)
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    flat = face_edge.reshape(-1)
+    order = np.argsort(flat, kind="stable")
+    pairs = np.repeat(np.arange(len(F)), 3)[order].reshape(-1, 2)  # a closed mesh: two faces per edge
+    if len(pairs) != len(edges):
+        raise MeshError("sharp_edges needs a closed mesh (every edge in two faces); validate it first.")
+    cos_turn = np.einsum("ei,ei->e", n[pairs[:, 0]], n[pairs[:, 1]])
+    sharp = cos_turn < np.cos(np.radians(float(crease_angle_deg)))
+    return V[edges[sharp]]
+
+
+def _distance_to_segments(points: np.ndarray, segments: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    """Distance (m) from each point (P, 3) to the nearest segment (k, 2, 3); inf without segments."""
+    out = np.full(len(points), np.inf)
+    if len(segments) == 0:
+        return out
+    a, d = segments[:, 0], segments[:, 1] - segments[:, 0]
+    dd = np.maximum(np.einsum("ki,ki->k", d, d), 1e-300)
+    for s in range(0, len(points), chunk):
+        p = points[s:s + chunk, None, :] - a[None]
+        t = np.clip(np.einsum("pki,ki->pk", p, d) / dd, 0.0, 1.0)
+        r = p - t[..., None] * d[None]
+        out[s:s + chunk] = np.sqrt(np.einsum("pki,pki->pk", r, r).min(axis=1))
+    return out
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def _ray_hits_kernel(origins, directions, skip, v0, e1, e2, eps, out, out_index):  # pragma: no cover - compiled
+    # Moller & Trumbore (1997), "Fast, minimum storage ray/triangle intersection", one ray per thread
+    for p in numba.prange(origins.shape[0]):
+        best = np.inf
+        best_t = -1
+        ox, oy, oz = origins[p, 0], origins[p, 1], origins[p, 2]
+        dx, dy, dz = directions[p, 0], directions[p, 1], directions[p, 2]
+        for t in range(v0.shape[0]):
+            if t == skip[p]:
+                continue
+            ax, ay, az = e1[t, 0], e1[t, 1], e1[t, 2]
+            bx, by, bz = e2[t, 0], e2[t, 1], e2[t, 2]
+            px, py, pz = dy * bz - dz * by, dz * bx - dx * bz, dx * by - dy * bx
+            det = ax * px + ay * py + az * pz
+            if abs(det) < 1e-300:
+                continue
+            inv = 1.0 / det
+            tx, ty, tz = ox - v0[t, 0], oy - v0[t, 1], oz - v0[t, 2]
+            u = (tx * px + ty * py + tz * pz) * inv
+            if u < 0.0 or u > 1.0:
+                continue
+            qx, qy, qz = ty * az - tz * ay, tz * ax - tx * az, tx * ay - ty * ax
+            v = (dx * qx + dy * qy + dz * qz) * inv
+            if v < 0.0 or u + v > 1.0:
+                continue
+            dist = (bx * qx + by * qy + bz * qz) * inv
+            if dist > eps and dist < best:
+                best = dist
+                best_t = t
+        out[p] = best
+        out_index[p] = best_t
+
+
+def _ray_hits(origins, directions, skip, tri) -> tuple[np.ndarray, np.ndarray]:
+    """Distance along each unit ray to the first triangle hit (inf if none) and that triangle (-1).
+
+    origins, directions (P, 3); skip (P,) the triangle each ray starts on (not counted);
+    tri (T, 3, 3). Hits closer than 1e-9 of the triangles' extent are ignored.
+    """
+    tri = np.ascontiguousarray(tri, dtype=np.float64)
+    v0 = np.ascontiguousarray(tri[:, 0])
+    e1 = np.ascontiguousarray(tri[:, 1] - tri[:, 0])
+    e2 = np.ascontiguousarray(tri[:, 2] - tri[:, 0])
+    eps = 1e-9 * float(np.ptp(tri.reshape(-1, 3), axis=0).max())
+    out = np.empty(len(origins))
+    index = np.empty(len(origins), dtype=np.int64)
+    _ray_hits_kernel(np.ascontiguousarray(origins, dtype=np.float64), np.ascontiguousarray(directions, dtype=np.float64),
+                     np.ascontiguousarray(skip, dtype=np.int64), v0, e1, e2, eps, out, index)
+    return out, index
+
+
+def local_thickness(hull: Hull, points=None, normals=None, faces_of_points=None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Thickness across the body and gap to the rest of the surface, per face (or per point), m.
+
+    From each face centroid (or ``points`` (P, 3) on face ``faces_of_points`` with outward unit
+    ``normals``) a ray along the inward normal to the first other facet gives the local
+    thickness (a plate: its thickness; a hull: its diameter), one along the outward normal the
+    gap to another part (inf where the ray escapes). Also returned: whether the facet hit
+    inside faces the start one (normals within 25 degrees of opposite: the two walls of a
+    plate or fin, not the far side of a rounded rim). Brute force over the facets: O(P m).
+    """
+    V, F = np.asarray(hull.vertices), np.asarray(hull.faces)
+    tri = V[F]
+    n_face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n_face /= np.linalg.norm(n_face, axis=1)[:, None]
+    if points is None:
+        points, normals, faces_of_points = tri.mean(axis=1), n_face, np.arange(len(F))
+    points = np.asarray(points, dtype=np.float64)
+    normals = np.asarray(normals, dtype=np.float64)
+    skip = np.asarray(faces_of_points, dtype=np.int64)
+    thick, hit = _ray_hits(points, -normals, skip, tri)
+    gap, _ = _ray_hits(points, normals, skip, tri)
+    walls = (hit >= 0) & (np.einsum("pi,pi->p", normals, n_face[np.maximum(hit, 0)]) < -np.cos(np.radians(25.0)))
+    return thick, gap, walls
+
+
+def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float = DEFAULT_MAX_ASPECT,
+               thickness_fraction: float = DEFAULT_THICKNESS_FRACTION, edge_grading: float = DEFAULT_EDGE_GRADING,
+               edge_size: float | None = None, neighbour_ratio: float = DEFAULT_NEIGHBOUR_RATIO,
+               crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG, warn: bool = True) -> FittedMesh:
+    """Split the panels of ``hull`` that are too large for the geometry; the polyhedron stays exactly the same.
+
+    Parameters
+    ----------
+    hull : a closed, outward :class:`hulls.Hull`, vertices in m.
+    max_panels : panel budget (default: the larger of ``DEFAULT_MAX_PANELS`` and 4x the input;
+        never below the input's count).
+    max_aspect : split a face whose longest edge exceeds this many times its height.
+    thickness_fraction : split a face longer than this times the local thickness (and gap).
+    edge_grading, edge_size : split a face longer than ``max(edge_size, edge_grading * d)``,
+        d the distance (m) from its centroid to the nearest sharp edge. ``edge_size`` defaults
+        to 1/16 of the body's length scale (bounding-box diagonal); None with no sharp edges.
+    neighbour_ratio : split a face larger (square root of the area) than this many times an
+        edge-neighbour.
+    crease_angle_deg : facets meeting at more than this (degrees) make a sharp edge.
+    warn : emit a :class:`ThinPartWarning` for parts left thinner than their panels.
+
+    Returns
+    -------
+    FittedMesh (the split hull, counts, the thinnest part and the panel size there).
+    """
+    if not isinstance(hull, Hull):
+        raise MeshError(f"fit_panels expects a hulls.Hull (load_hull or a generator), got {type(hull).__name__}.")
+    n0 = hull.n_panels
+    budget = max(DEFAULT_MAX_PANELS, 4 * n0) if max_panels is None else int(max_panels)
+    if budget < n0:
+        raise MeshError(f"fit_panels: max_panels {budget} is below the mesh's {n0} panels; pass at least {n0}.")
+    for name, value, low in (("max_aspect", max_aspect, 1.0), ("thickness_fraction", thickness_fraction, 0.0),
+                             ("edge_grading", edge_grading, 0.0), ("neighbour_ratio", neighbour_ratio, 1.0)):
+        if not (np.isfinite(value) and value > low):
+            raise MeshError(f"fit_panels: {name} must be a finite number > {low:g}, got {value!r}.")
+    V = np.array(hull.vertices, dtype=np.float64)
+    F = np.array(hull.faces, dtype=np.int64)
+    L = hull.length_scale
+    segments = sharp_edges(V, F, crease_angle_deg)
+    h_edge = L / 16.0 if edge_size is None else float(edge_size)
+    if not (np.isfinite(h_edge) and h_edge > 0.0):
+        raise MeshError(f"fit_panels: edge_size must be a positive length in m, got {edge_size!r}.")
+    # thickness and gap are measured once on the input facets (the surface does not change);
+    # children inherit the smallest value measured on their ancestor face at 4 points
+    tri = V[F]
+    n_raw = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n = n_raw / np.linalg.norm(n_raw, axis=1)[:, None]
+    bary = np.array([[1 / 3, 1 / 3, 1 / 3], [2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]])
+    pts = np.einsum("sk,fki->fsi", bary, tri).reshape(-1, 3)
+    thick, gap, walls = local_thickness(hull, pts, np.repeat(n, 4, axis=0), np.repeat(np.arange(n0), 4))
+    # thickness counts between facing walls (a plate, a fin); across a rounded body the chord
+    # near its rim is short but the curvature, not a thickness, sets the panel size there
+    thick = np.where(walls, thick, np.inf)
+    feature = np.minimum(thick, gap).reshape(n0, 4).min(axis=1)
+    thickness = thick.reshape(n0, 4).min(axis=1)
+    length0 = _edge_lengths(V, F).max(axis=1)
+    height0 = 2.0 * 0.5 * np.linalg.norm(n_raw, axis=1) / length0
+    origin = np.arange(n0)
+    reasons = {"aspect": 0, "thickness": 0, "gap": 0, "edge": 0, "neighbour": 0}
+    resolved = True
+    for _ in range(MAX_PASSES):
+        length = _edge_lengths(V, F)
+        longest = length.max(axis=1)
+        tri = V[F]
+        height = height0[origin]
+        d_edge = _distance_to_segments(tri.mean(axis=1), segments)
+        edges, face_edge = _edges(F)
+        # the smallest size (sqrt of the area) among the edge neighbours
+        size = np.sqrt(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1))
+        flat = face_edge.reshape(-1)
+        small = np.full(len(edges), np.inf)
+        np.minimum.at(small, flat, np.repeat(size, 3))
+        neighbour_min = small[face_edge].min(axis=1)
+        rules = {
+            "aspect": longest > max_aspect * height,
+            "thickness": longest > thickness_fraction * thickness[origin],
+            "gap": longest > thickness_fraction * feature[origin],
+            "edge": longest > np.maximum(h_edge, edge_grading * d_edge),
+            "neighbour": size > neighbour_ratio * neighbour_min * (1.0 + 1e-9),
+        }
+        marked = np.zeros(len(F), dtype=bool)
+        for key, rule in rules.items():
+            reasons[key] += int(rule.sum())
+            marked |= rule
+        if not marked.any():
+            break
+        new_v, new_f, parent = bisect_faces(V, F, marked)
+        if len(new_f) > budget:
+            # split only the worst faces, as many as the budget allows
+            resolved = False
+            badness = longest / np.minimum.reduce([
+                np.where(rules["aspect"], max_aspect * height, np.inf),
+                np.where(rules["thickness"] | rules["gap"], thickness_fraction * feature[origin], np.inf),
+                np.where(rules["edge"], np.maximum(h_edge, edge_grading * d_edge), np.inf),
+                np.where(rules["neighbour"], neighbour_ratio * neighbour_min * longest / size, np.inf)])
+            # by thresholds on the (rounded) badness, so faces a symmetry maps to each other are
+            # split together and a symmetric mesh stays symmetric
+            level = np.round(np.where(marked, badness, 0.0), 6)
+            thresholds = np.unique(level[marked])[::-1]
+            k = 0
+            lo, hi = 0, len(thresholds)  # the largest prefix of thresholds that fits the budget
+            while lo < hi:
+                mid = (lo + hi + 1) // 2
+                v_try, f_try, p_try = bisect_faces(V, F, level >= thresholds[mid - 1])
+                if len(f_try) <= budget:
+                    lo, k = mid, mid
+                    new_v, new_f, parent = v_try, f_try, p_try
+                else:
+                    hi = mid - 1
+            if k > 0:
+                V, F, origin = new_v, new_f, origin[parent]
+            break
+        V, F, origin = new_v, new_f, origin[parent]
+    else:
+        resolved = False
+    fitted = validate_hull(V, F, name=hull.name if len(F) == n0 else f"{hull.name}_fitted")
+    min_thickness = float(thickness.min()) if np.isfinite(thickness).any() else float("inf")
+    thin = thickness < THIN_FRACTION * L
+    longest = _edge_lengths(V, F).max(axis=1)
+    on_thin = thin[origin]
+    thin_size = float(longest[on_thin].max()) if on_thin.any() else 0.0
+    t_thin = float(thickness[thin].min()) if thin.any() else min_thickness
+    message = f"panels fitted to the geometry: {n0} -> {len(F)} (flat splits, the polyhedron unchanged)"
+    if not resolved:
+        message += f"; panel budget {budget} reached before every rule was met"
+    if on_thin.any() and thin_size > thickness_fraction * t_thin:
+        text = (f"{hull.name!r}: a part of the body is {t_thin:.3g} m thick but its panels are up to "
+                f"{thin_size:.3g} m long (the panel budget {budget} stops the splitting); panel methods resolve a "
+                "plate or fin only once its panels are smaller than its thickness, so the tensor can be off by "
+                "tens of percent there. Raise the panel budget or model the part as thicker.")
+        message += f"; thin part {t_thin:.3g} m thick with panels up to {thin_size:.3g} m (not resolved)"
+        if warn:
+            warnings.warn(text, ThinPartWarning, stacklevel=2)
+    return FittedMesh(hull=fitted, panels_before=n0, panels_after=len(F), reasons=reasons,
+                      min_thickness=min_thickness, thin_panel_size=thin_size, resolved=resolved, message=message)

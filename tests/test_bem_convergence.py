@@ -1,0 +1,75 @@
+"""The error estimate from nested flat or smooth refinements (bem.convergence)."""
+
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+
+import bem
+import hulls
+from bem.convergence import ConvergenceError, converged_added_mass, estimate_from_levels
+from hulls import validate_hull
+from hulls.refine import refine_flat
+from kirchhoff.lamb import lamb_ellipsoid
+
+
+def _cube():
+    m = trimesh.creation.box((1.0, 1.0, 1.0))
+    return validate_hull(m.vertices, m.faces, name="cube")
+
+
+def test_observed_order_is_one_on_a_smooth_body_and_lower_on_a_cube():
+    sphere = converged_added_mass(hulls.sphere(1.0, 320), tol=None, geometry="smooth", max_panels=6000)
+    m_order = np.diag(sphere.order)[3:]
+    assert np.all(np.abs(m_order - 1.0) < 0.1), m_order  # measured 0.99
+    cube = converged_added_mass(_cube(), tol=None, max_panels=3072)
+    orders = np.diag(cube.order)
+    # a cube's edges and corners: measured 0.37 (J) and 0.57 (M) over 192, 768, 3072 panels
+    assert np.all(orders[3:] < 0.75) and np.all(orders[:3] < 0.6), orders
+    assert cube.fitted is not None and cube.levels[0].panels == cube.fitted.panels_after
+
+
+def test_estimate_brackets_the_error_of_a_spheroid_against_lamb():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", hulls.CoarseMeshWarning)
+        result = converged_added_mass(hulls.spheroid(2.0, 1.0, 320), tol=None, geometry="smooth", max_panels=6000)
+    exact = np.diag(lamb_ellipsoid((2.0, 1.0, 1.0), rho=result.tensor.rho).matrix)
+    true = np.abs(np.diag(result.matrix) - exact)
+    estimate = np.diag(result.error_estimate)
+    terms = result.significant
+    assert terms.sum() == 5  # J1 of a body of revolution about x is zero
+    # measured: true errors 0.14-0.39 %, the estimate 1.5-2.6 times larger
+    assert np.all(true[terms] <= estimate[terms]), (true, estimate)
+    assert np.all(estimate[terms] <= 5.0 * true[terms]), (true, estimate)
+    assert "smooth geometry, levels 320 -> 1280 -> 5120 panels" in result.summary()
+
+
+def test_estimate_brackets_the_error_of_a_cube_against_a_finer_ladder():
+    result = converged_added_mass(_cube(), tol=None, max_panels=768)
+    finer = bem.added_mass(refine_flat(result.finest.hull), symmetry="auto")
+    # reference: Richardson with the order measured one level up (48 -> 192 -> 768 -> 3072 panels)
+    _, _, _, reference = estimate_from_levels([lv.result.matrix for lv in result.levels[1:]] + [finer.matrix])
+    true = np.abs(np.diag(result.matrix) - np.diag(reference))
+    estimate = np.diag(result.error_estimate)
+    assert np.all(true <= estimate) and np.all(estimate <= 5.0 * true), (true, estimate)
+
+
+def test_tolerance_stops_the_ladder_and_says_so():
+    result = converged_added_mass(hulls.sphere(1.0, 320), tol=0.5, geometry="smooth", max_panels=6000)
+    assert result.reached and "tolerance 50 % reached" in result.summary()
+    capped = converged_added_mass(_cube(), tol=1e-6, max_panels=768)
+    assert not capped.reached and "above max_panels 768" in capped.stop_reason
+    assert "tolerance 0.0001 % NOT reached" in capped.summary()
+
+
+def test_bad_arguments_name_the_fix():
+    sphere = hulls.sphere(1.0, 200)
+    with pytest.raises(ConvergenceError, match="geometry must be one of 'flat', 'smooth'"):
+        converged_added_mass(sphere, geometry="round")
+    with pytest.raises(ConvergenceError, match="tol must be a relative tolerance between 0 and 1"):
+        converged_added_mass(sphere, tol=1.0)
+    with pytest.raises(ConvergenceError, match="max_panels must be an integer of at least the mesh's"):
+        converged_added_mass(sphere, max_panels=10)
+    with pytest.raises(ConvergenceError, match="needs two or three tensors"):
+        estimate_from_levels([np.eye(6)])
