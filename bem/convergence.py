@@ -49,16 +49,25 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bem.solver import AddedMassResult, added_mass
 from hulls.adapt import FittedMesh, fit_panels
 from hulls.mesh import Hull
 from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, refine_flat, refine_smooth
 from kirchhoff.errors import KbemError
 from kirchhoff.inertia import SpatialInertia
 
-from bem.solver import AddedMassResult, added_mass
-
-__all__ = ["ConvergedAddedMass", "ConvergenceError", "Level", "converged_added_mass", "estimate_from_levels",
-           "relative_to_blocks", "DEFAULT_TOL", "DEFAULT_MAX_PANELS", "SAFETY_FACTOR", "ASSUMED_ORDER"]
+__all__ = [
+    "ASSUMED_ORDER",
+    "DEFAULT_MAX_PANELS",
+    "DEFAULT_TOL",
+    "SAFETY_FACTOR",
+    "ConvergedAddedMass",
+    "ConvergenceError",
+    "Level",
+    "converged_added_mass",
+    "estimate_from_levels",
+    "relative_to_blocks",
+]
 
 #: Relative tolerance of the default run (1 %: the accuracy a vehicle model needs of its
 #: added mass, reached by a fitted mesh of about a thousand panels on the bodies of the benchmark).

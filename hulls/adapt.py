@@ -47,7 +47,7 @@ import numpy as np
 from .mesh import Hull, MeshError, validate_hull
 from .refine import DEFAULT_CREASE_ANGLE_DEG
 
-__all__ = ["FittedMesh", "ThinPartWarning", "fit_panels", "local_thickness", "sharp_edges", "bisect_faces"]
+__all__ = ["FittedMesh", "ThinPartWarning", "bisect_faces", "fit_panels", "local_thickness", "sharp_edges"]
 
 #: A face longer than this many times its height is split (an equilateral triangle: 1.15).
 DEFAULT_MAX_ASPECT = 4.0

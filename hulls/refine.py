@@ -53,7 +53,7 @@ import scipy.sparse.csgraph
 
 from .mesh import Hull, MeshError, validate_hull
 
-__all__ = ["CoarseMeshWarning", "DEFAULT_CREASE_ANGLE_DEG", "corner_normals", "refine_flat", "refine_smooth", "subdivide"]
+__all__ = ["DEFAULT_CREASE_ANGLE_DEG", "CoarseMeshWarning", "corner_normals", "refine_flat", "refine_smooth", "subdivide"]
 
 #: Facets meeting at a larger angle (degrees) are taken as a sharp edge of the body. A
 #: coarse mesh of a smooth body turns by up to 50-60 degrees at tips and rims (the 1256-panel
