@@ -57,3 +57,10 @@ __all__ += [
     "ImuModel", "ImuSamples", "NavigationResult", "ClosedLoopResult", "imu_from_trajectory", "navigate",
     "simulate_with_navigation",
 ]
+from kirchhoff.varying import PlaneDistanceTable, TableRangeError, VaryingBody, simulate_varying
+from kirchhoff.references import sphere_plane, two_spheres, two_spheres_tensor
+
+__all__ += [
+    "PlaneDistanceTable", "TableRangeError", "VaryingBody", "simulate_varying",
+    "sphere_plane", "two_spheres", "two_spheres_tensor",
+]
