@@ -701,6 +701,21 @@ EXAMPLES = {"underwater-screw": UNDERWATER_SCREW_TOML}
 
 
 def example_scenario(name: str) -> Scenario:
+    """The built-in scenario ``name`` (a key of `EXAMPLES`).
+
+    The underwater screw's propeller tensor is the thesis' numbers (section 6.3), not a BEM result, so
+    it has no mesh of its own; for drawing it gets a generated three-lobed screw shell (3 m long, 0.75 m
+    mean radius, 180 degree twist: large enough to enclose the three rotors, whose uniform-disc radius
+    is 0.63 m) as its ``body_meshes`` entry. The mesh is only drawn; the dynamics use the numbers.
+    """
     if name not in EXAMPLES:
         raise ScenarioError(f"Unknown example {name!r}; the built-in examples are {', '.join(EXAMPLES)}.")
-    return parse_scenario(EXAMPLES[name], source=f"<example {name}>")
+    scenario = parse_scenario(EXAMPLES[name], source=f"<example {name}>")
+    if name == "underwater-screw":
+        from hulls import generate
+
+        shell = generate("screw_shell", k=3, twist_deg=180.0, length=3.0, radius=0.75, lobe_amplitude=0.2,
+                         panels=1200)
+        mesh = (np.asarray(shell.vertices, dtype=float), np.asarray(shell.faces, dtype=np.int64))
+        scenario = dataclasses.replace(scenario, body_meshes={**scenario.body_meshes, "propeller": mesh})
+    return scenario

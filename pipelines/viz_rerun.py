@@ -77,6 +77,12 @@ __all__ = [
     "spawn_viewer",
     "display_available",
     "MODE_NAMES",
+    "NOISE_FRACTION",
+    "SeriesGroup",
+    "attitude_angles",
+    "informative",
+    "motion_title",
+    "series_groups",
 ]
 
 log = logging.getLogger(__name__)
@@ -84,6 +90,8 @@ log = logging.getLogger(__name__)
 #: The six modes in the thesis order Omega = (omega, v).
 MODE_NAMES = ("omega_x", "omega_y", "omega_z", "v_x", "v_y", "v_z")
 _MODE_UNITS = ("m^2 per rad/s",) * 3 + ("m per m/s",) * 3
+_MODE_SHORT = ("ω_x", "ω_y", "ω_z", "v_x", "v_y", "v_z")
+_MODE_SHORT_UNITS = ("m²/(rad/s)",) * 3 + ("m/(m/s)",) * 3
 APPLICATION_ID = "kirchhoff-bem"
 
 
@@ -285,7 +293,8 @@ class SimulationData:
     vertices/faces of the hull or None; bodies: the internal bodies to draw (`BodyDrawing`, each
     movable one with its column of q named after it), () to draw none; point (3,) the point O whose
     position the poses give, m, hull coordinates (the vehicle's reference point; default the origin):
-    the hull mesh and the bodies, in hull coordinates, are drawn at ``R (x - O) + b``.
+    the hull mesh and the bodies, in hull coordinates, are drawn at ``R (x - O) + b``;
+    motor_work, external_work (n,) J, the work of the motors and of external forces since t = 0, or None.
     """
 
     times: np.ndarray
@@ -302,6 +311,8 @@ class SimulationData:
     faces: np.ndarray | None = None
     bodies: tuple = ()
     point: np.ndarray | None = None
+    motor_work: np.ndarray | None = None
+    external_work: np.ndarray | None = None
 
     def __post_init__(self):
         o = np.zeros(3) if self.point is None else np.asarray(self.point, dtype=float).reshape(-1)
@@ -314,7 +325,7 @@ class SimulationData:
         if n < 1 or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
             raise VizError("The simulation times must be a non-empty, finite, non-decreasing array (s).")
         for name, shape in (("poses", (n, 4, 4)), ("velocities", (n, 6)), ("energy", (n,)),
-                            ("impulse", (n, 6)), ("com", (n, 3))):
+                            ("impulse", (n, 6)), ("com", (n, 3)), ("motor_work", (n,)), ("external_work", (n,))):
             a = getattr(self, name)
             if a is None:
                 continue
@@ -399,12 +410,13 @@ class SimulationData:
         faces = next((a[k] for k in ("hull_faces", "faces") if k in a), None)
         get = (lambda k: a[k] if k in a else None)
         return cls(a["times"], a["poses"], a[vel], a["energy"], impulse, names, get("q"), get("qdot"),
-                   get("torques"), get("com"), verts, faces, _bodies_of(get), get("point"))
+                   get("torques"), get("com"), verts, faces, _bodies_of(get), get("point"), get("motor_work"),
+                   get("external_work"))
 
 
 _SIM_ATTRS = ("times", "poses", "velocities", "Omega", "energy", "inertial_impulse", "impulse", "joint_names",
               "q", "qdot", "torques", "com", "body_names", "body_kinds", "body_axes", "body_points", "body_centers",
-              "body_masses", "body_radii", "point")
+              "body_masses", "body_radii", "point", "motor_work", "external_work")
 
 
 def _mesh_of(hull):
@@ -419,36 +431,125 @@ def _mesh_of(hull):
 
 # ----------------------------------------------------------------------------- helpers
 
+#: Names of the six components of Omega = (omega, v), body axes, and their units.
+_MOTION_WORDS = (("roll", "rad/s"), ("pitch", "rad/s"), ("yaw", "rad/s"),
+                 ("surge", "m/s"), ("sway", "m/s"), ("heave", "m/s"))
 
-def _colors(values, cmap="coolwarm", symmetric=True):
-    """(m,) values -> (m, 3) uint8 colours and the (lo, hi) range of the colour scale."""
+
+def motion_title(motion) -> str:
+    """A motion Omega = (wx, wy, wz rad/s, vx, vy, vz m/s) in words: ``surge 1 m/s + yaw 0.2 rad/s``."""
+    w = _motion(motion)
+    return " + ".join(f"{word} {x:.4g} {unit}" for x, (word, unit) in zip(w, _MOTION_WORDS) if x != 0.0)
+
+
+def _color_scale(values, cmap="coolwarm", scale="symmetric"):
+    """The colour scale of ``values``: (lo, hi, to_rgba, norm); to_rgba maps values to (m, 4) floats.
+
+    scale "symmetric": -max|v| .. max|v| (a sign-symmetric quantity such as a unit potential);
+    "diverging": min .. max with 0 at the colormap's centre, each side stretched on its own, so a
+    suction of -90 Pa is as blue as a stagnation of +500 Pa is red (falls back to "linear" when
+    the values do not change sign); "linear": min .. max. norm maps values to 0 .. 1 along the colormap.
+    """
     import matplotlib
+    from matplotlib.colors import Normalize, TwoSlopeNorm
 
     vals = np.asarray(values, dtype=float)
-    if symmetric:
-        hi = float(np.abs(vals).max()) or 1.0
+    lo, hi = (float(vals.min()), float(vals.max())) if vals.size else (0.0, 1.0)
+    if scale == "symmetric":
+        hi = max(abs(lo), abs(hi)) or 1.0
         lo = -hi
+        norm = Normalize(lo, hi)
+    elif scale == "diverging" and lo < 0.0 < hi:
+        norm = TwoSlopeNorm(0.0, lo, hi)
     else:
-        lo, hi = float(vals.min()), float(vals.max())
         if hi <= lo:
             hi = lo + 1.0
-    rgba = matplotlib.colormaps[cmap]((vals - lo) / (hi - lo))
-    return np.round(rgba[:, :3] * 255).astype(np.uint8), (lo, hi)
+        norm = Normalize(lo, hi)
+    colormap = matplotlib.colormaps[cmap]
+    return lo, hi, (lambda x: colormap(norm(np.asarray(x, dtype=float)))), norm
+
+
+def _colors(values, cmap="coolwarm", scale="symmetric"):
+    """(m,) values -> (m, 3) uint8 colours and the (lo, hi) range of the colour scale (`_color_scale`)."""
+    lo, hi, to_rgba, _ = _color_scale(values, cmap, scale)
+    return _rgb8(to_rgba(values)), (lo, hi)
+
+
+def _rgb8(rgba):
+    return np.round(np.asarray(rgba)[..., :3] * 255).astype(np.uint8)
+
+
+def _vertex_normals(vertices, faces, crease_deg=None):
+    """Unit normals for smooth shading (pointing into the fluid for a counter-clockwise mesh).
+
+    crease_deg None: (n, 3), one per vertex, the area-weighted mean of its faces' normals.
+    Otherwise (N, 3, 3), one per face corner: the vertex normal, or the face's own normal where
+    they differ by more than ``crease_deg`` (an edge drawn sharp, e.g. the rim of a box).
+    """
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # |cross| = 2 area
+    normals = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(normals, f[:, k], cross)
+    normals /= np.maximum(np.linalg.norm(normals, axis=1), 1e-300)[:, None]
+    if crease_deg is None:
+        return normals
+    face_n = cross / np.maximum(np.linalg.norm(cross, axis=1), 1e-300)[:, None]
+    corner = normals[f]
+    sharp = np.einsum("nkj,nj->nk", corner, face_n) < np.cos(np.radians(crease_deg))
+    corner[sharp] = np.broadcast_to(face_n[:, None, :], corner.shape)[sharp]
+    return corner
+
+
+def _shaded_mesh(rr, vertices, faces, rgba):
+    """Mesh3D of a hull or body in one colour ``rgba`` (alpha < 255: see-through), with vertex normals."""
+    v = np.asarray(vertices, dtype=float)
+    return rr.Mesh3D(vertex_positions=v, triangle_indices=np.asarray(faces, dtype=np.uint32),
+                     vertex_normals=_vertex_normals(v, faces), albedo_factor=list(rgba))
 
 
 def _face_colored_mesh(rr, vertices, faces, face_values, **color_args):
-    """Mesh3D with one colour per face: each face gets its own three vertices (3 N in all)."""
+    """Mesh3D with one colour per face (each face gets its own three vertices, 3 N in all), smooth
+    vertex normals (sharp across edges over 40 degrees), and the (lo, hi) of its colour scale."""
     tri = vertices[faces].reshape(-1, 3)
-    normals = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-    normals /= np.linalg.norm(normals, axis=1)[:, None]
     colors, rng = _colors(face_values, **color_args)
     mesh = rr.Mesh3D(
         vertex_positions=tri,
         triangle_indices=np.arange(tri.shape[0], dtype=np.uint32).reshape(-1, 3),
-        vertex_normals=np.repeat(normals, 3, axis=0),
+        vertex_normals=_vertex_normals(vertices, faces, crease_deg=40.0).reshape(-1, 3),
         vertex_colors=np.repeat(colors, 3, axis=0),
     )
     return mesh, rng
+
+
+def _log_color_bar(rr, rec, entity, base, up, side, length, scale, unit, title):
+    """A colour bar in the 3-D scene: a strip from ``base`` along ``up`` (unit vector) of ``length`` m
+    and width 0.12 length along ``side``, for the colour ``scale`` (lo, hi, to_rgba, norm) of
+    `_color_scale`, each height at its colour (so a diverging scale has 0 at its middle), with
+    labelled ticks (lo, 0 if inside, hi) and a title above. ``entity`` gets the strip,
+    ``entity/ticks`` the labels."""
+    lo, hi, to_rgba, norm = scale
+    n = 48
+    s = np.linspace(0.0, 1.0, n + 1)
+    values = np.asarray(norm.inverse(s), dtype=float)
+    width = 0.12 * length
+    left = base + np.outer(s * length, up)
+    right = left + width * side
+    verts = np.concatenate([left, right])
+    i = np.arange(n)
+    faces = np.concatenate([np.stack([i, i + n + 1, i + 1], axis=1), np.stack([i + 1, i + n + 1, i + n + 2], axis=1)])
+    colors = _rgb8(to_rgba(np.concatenate([values, values])))
+    normal = np.cross(up, side)
+    rec.log(entity, rr.Mesh3D(vertex_positions=verts, triangle_indices=faces.astype(np.uint32),
+                              vertex_normals=np.tile(normal, (len(verts), 1)), vertex_colors=colors), static=True)
+    ticks = [(lo, f"{lo:.4g} {unit}"), (hi, f"{hi:.4g} {unit}")]
+    if lo < 0.0 < hi:
+        ticks.append((0.0, f"0 {unit}"))
+    pos = [base + float(norm(v)) * length * up + 1.6 * width * side for v, _ in ticks]
+    pos.append(base + 1.12 * length * up)
+    rec.log(f"{entity}/ticks", rr.Points3D(pos, radii=0.15 * width, colors=[[230, 230, 230]],
+                                           labels=[t for _, t in ticks] + [title], show_labels=True), static=True)
 
 
 def _new_recording(rr):
@@ -549,105 +650,177 @@ def streamlines(vertices, faces, potentials, motion, seeds, *, steps=200, length
     return [np.array(line) for line in lines]
 
 
-def _upstream_seeds(vertices, v, e2, n_lines):
-    """Seeds upstream of the hull: a grid on the plane 1.5 hull sizes AHEAD of the body along v (the
-    fluid comes from there relative to the body), spanning 1.2 hull sizes along e2 and e1 x e2."""
+def _upstream_seeds(vertices, v, e2, n_lines, margin=1.25, ahead=0.5):
+    """Seeds on a disc upstream of the hull, perpendicular to v, that the fluid (relative to the body)
+    carries onto it: ``ahead`` hull sizes in front of the hull's foremost point along v, on rings
+    (about 1, 2, 3 ... parts of ``n_lines``) out to ``margin`` times the hull's half-extent along
+    e2 and along e3 = e1 x e2 (an ellipse for a non-round section), so that the outer lines pass
+    just outside the hull and the inner ones wrap around it."""
     size = float(np.ptp(vertices, axis=0).max())
     centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     e1 = v / np.linalg.norm(v)
     e3 = np.cross(e1, e2)
-    half = 0.6 * size
-    rows = max(1, int(round(np.sqrt(n_lines))))
-    cols = max(1, n_lines // rows)
-    a = np.linspace(-half, half, cols)
-    b = np.linspace(-half, half, rows) if rows > 1 else np.zeros(1)
-    A, B = np.meshgrid(a, b)
-    return centre + 1.5 * size * e1 + A.ravel()[:, None] * e2 + B.ravel()[:, None] * e3
+    rel = vertices - centre
+    a2, a3 = margin * np.abs(rel @ e2).max(), margin * np.abs(rel @ e3).max()
+    front = float((rel @ e1).max())
+    n = max(int(n_lines), 1)
+    rings = max(1, round(np.sqrt(n / 3.0)))  # ring k of k parts: 9 seeds on 2 rings (3 + 6), 36 on 3 (6 + 12 + 18)
+    weights = np.arange(1, rings + 1, dtype=float)
+    counts = np.maximum(1, np.round(n * weights / weights.sum()).astype(int))
+    counts[-1] += n - counts.sum()
+    pts = []
+    for k, c in enumerate(counts):
+        if c <= 0:
+            continue
+        r = (k + 1) / rings
+        t = 2.0 * np.pi * (np.arange(c) + 0.5 * (k % 2)) / c
+        pts.append(np.stack([r * a2 * np.cos(t), r * a3 * np.sin(t)], axis=1))
+    ab = np.concatenate(pts)[:n]
+    return centre + (front + ahead * size) * e1 + ab[:, :1] * e2 + ab[:, 1:] * e3
+
+
+def _segments(lines, values):
+    """Split polylines into 2-point strips so each segment can have its own colour: (strips, segment
+    values), the value of a segment the mean of its end values."""
+    strips, vals = [], []
+    for line, val in zip(lines, values):
+        if len(line) < 2:
+            continue
+        strips.extend(np.stack([line[:-1], line[1:]], axis=1))
+        vals.append(0.5 * (val[:-1] + val[1:]))
+    return strips, (np.concatenate(vals) if vals else np.zeros(0))
 
 
 # ----------------------------------------------------------------------------- recordings
 
 
-def flow_recording_bytes(solved: SolvedHull, motion=None, *, grid=24, n_streamlines=36, steps=160) -> bytes:
-    """The flow recording of a solved hull (entities in the module docstring) as .rrd bytes.
+def flow_recording_bytes(solved: SolvedHull, motion=None, *, grid=32, n_streamlines=36, steps=160) -> bytes:
+    """The flow recording of a solved hull (entities in the module docstring) as .rrd bytes, with its layout.
 
     motion: Omega = (wx, wy, wz rad/s, vx, vy, vz m/s) for the pressure, velocity field and
-    streamlines; default a unit surge (0, 0, 0, 1, 0, 0). grid: arrows per side of the plane grid;
-    n_streamlines: number of seeds; steps: RK4 steps per streamline.
+    streamlines; default a unit surge (0, 0, 0, 1, 0, 0). grid: points per side of the plane grid
+    that the velocity arrows are picked from (those near the hull); n_streamlines: number of seeds;
+    steps: RK4 steps per streamline.
     """
+    import matplotlib
     import rerun as rr
+    import rerun.blueprint as rrb
+    from scipy.spatial import cKDTree
 
     from bem.field import FlowField, motion_potential, neumann_data, surface_pressure
 
     w = _motion(motion)
+    title = motion_title(w)
     v, f = solved.vertices, solved.faces
     rec = _new_recording(rr)
     stream = rec.binary_stream()
     rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     size = float(np.ptp(v, axis=0).max())
-    extent = np.ptp(v, axis=0)
-    ranges = []
+    centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    ranges, phi_views = [], []
     for i, (name, unit) in enumerate(zip(MODE_NAMES, _MODE_UNITS)):
         mesh, (lo, hi) = _face_colored_mesh(rr, v, f, solved.potentials[:, i])
         entity = f"hull/phi/{name}"
-        offset = np.array([(i % 3) * 1.4 * extent[0], 0.0, -(i // 3) * 1.4 * extent[2] - 1.4 * extent[2]]) \
-            if extent[0] > 0 else np.zeros(3)
-        rec.log(entity, rr.Transform3D(translation=offset), static=True)
         rec.log(entity, mesh, static=True)
         pmin, pmax = float(solved.potentials[:, i].min()), float(solved.potentials[:, i].max())
         text = f"phi_{name}: {pmin:.4g} .. {pmax:.4g} {unit}; colour scale {lo:.4g} .. {hi:.4g} (coolwarm)"
         rec.log(f"{entity}/range", rr.TextDocument(text), static=True)
         ranges.append(text)
+        phi_views.append(rrb.Spatial3DView(
+            origin=f"/{entity}", contents=[f"/{entity}"], name=f"φ {_MODE_SHORT[i]} ±{hi:.2g} {_MODE_SHORT_UNITS[i]}",
+            line_grid=rrb.LineGrid3D(visible=False),
+            eye_controls=rrb.EyeControls3D(position=centre + size * np.array([0.3, -0.55, 0.3]), look_target=centre)))
 
     nd = neumann_data(v, f, solved.point)
     pressure = surface_pressure(v, f, solved.potentials, w, point=solved.point, rho=solved.rho)
-    mesh, (lo, hi) = _face_colored_mesh(rr, v, f, pressure)
+    p_scale = _color_scale(pressure, "coolwarm", "diverging")
+    p_lo, p_hi = p_scale[:2]
+    mesh, _ = _face_colored_mesh(rr, v, f, pressure, scale="diverging")
     rec.log("motion/pressure", mesh, static=True)
-    p_text = (f"p - p_inf for the steady motion Omega = {w.tolist()} (rad/s, m/s), rho = {solved.rho:g} kg/m^3: "
-              f"{pressure.min():.4g} .. {pressure.max():.4g} Pa; colour scale {lo:.4g} .. {hi:.4g} Pa (coolwarm)")
+    p_text = (f"p - p_inf for the steady motion {title} (Omega = {w.tolist()}, rad/s, m/s), rho = {solved.rho:g} "
+              f"kg/m^3: {pressure.min():.4g} .. {pressure.max():.4g} Pa; colour scale {p_lo:.4g} (blue) .. 0 (white) "
+              f".. {p_hi:.4g} Pa (red), each side stretched on its own (coolwarm)")
     rec.log("motion/pressure/range", rr.TextDocument(p_text), static=True)
 
-    # velocity field on a plane through the hull centre
     flow = FlowField(v, f, motion_potential(solved.potentials, w), nd @ w)
     unit = FlowField(v, f, np.ones(len(f)), np.zeros(len(f)))
-    centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
     e1, e2 = _plane_axes(v, w[3:])
-    s = np.linspace(-1.0, 1.0, grid) * size
+    e3 = np.cross(e1, e2)
+    half_up = float(np.abs((v - centre) @ e3).max())
+    # the legend: a colour bar of the pressure beside the hull, upright (e3), facing the default eye
+    bar = 0.3 * size
+    bar_base = centre + (1.25 * half_up + 0.1 * size) * e3
+    _log_color_bar(rr, rec, "motion/pressure/legend", bar_base - 0.3 * size * e1, e3, e1, bar, p_scale,
+                   "Pa", "p - p_inf on the hull")
+
+    # disturbance velocity grad phi (the fluid's own velocity) near the hull, on the plane (e1, e2)
+    s = np.linspace(-0.75, 0.75, grid) * size
     S1, S2 = np.meshgrid(s, s)
     pts = centre + S1.ravel()[:, None] * e1 + S2.ravel()[:, None] * e2
     radius = float(flow.panel_radius.max())
-    from scipy.spatial import cKDTree
-
-    keep = cKDTree(flow.centroids).query(pts)[0] > 2.0 * radius
+    dist = cKDTree(flow.centroids).query(pts)[0]
+    keep = (dist > 2.0 * radius) & (dist < max(0.25 * size, 4.0 * radius))
     keep[keep] = ~_inside(unit, pts[keep])
     pts = pts[keep]
     vel = flow.velocity(pts) if len(pts) else np.zeros((0, 3))
-    vmax = float(np.linalg.norm(vel, axis=1).max()) if len(vel) else 0.0
-    spacing = s[1] - s[0]
-    scale = 0.9 * spacing / vmax if vmax > 0 else 1.0
     speed = np.linalg.norm(vel, axis=1)
-    colors, _ = _colors(speed, cmap="viridis", symmetric=False) if len(vel) else (np.zeros((0, 3), np.uint8), None)
-    rec.log("motion/velocity", rr.Arrows3D(origins=pts, vectors=vel * scale, colors=colors), static=True)
+    vmax = float(speed.max()) if len(vel) else 0.0
+    spacing = s[1] - s[0]
+    scale = 2.5 * spacing / vmax if vmax > 0 else 1.0
+    # magma from its 35 % point up: the slowest arrows stay visible on the viewer's dark background
+    colors = _rgb8(matplotlib.colormaps["magma"](0.35 + 0.65 * speed / vmax)) if vmax > 0 else \
+        np.full((len(pts), 3), 200, np.uint8)
+    rec.log("motion/velocity", rr.Arrows3D(origins=pts, vectors=vel * scale, colors=colors,
+                                           radii=0.12 * spacing), static=True)
     rec.log("motion/velocity/scale", rr.TextDocument(
-        f"fluid velocity grad phi (absolute, body axes) at {len(pts)} points of the plane through {centre.tolist()} "
-        f"spanned by {e1.round(6).tolist()} and {e2.round(6).tolist()}; arrows are velocity x {scale:.4g} s "
-        f"(max |u| = {vmax:.4g} m/s)"), static=True)
+        f"fluid velocity grad phi (absolute: the disturbance of the fluid at rest, body axes) at {len(pts)} points "
+        f"near the hull on the plane through {centre.tolist()} spanned by {e1.round(6).tolist()} and "
+        f"{e2.round(6).tolist()}; arrows are velocity x {scale:.4g} s (max |u| = {vmax:.4g} m/s), coloured by "
+        f"|u| 0 .. {vmax:.4g} m/s (magma, dark to light)"), static=True)
 
+    stream_text = ""
     if np.linalg.norm(w[3:]) > 0:
         seeds = _upstream_seeds(v, w[3:], e2, n_streamlines)
-        lines = streamlines(v, f, solved.potentials, w, seeds, steps=steps, point=solved.point)
-        rec.log("motion/streamlines", rr.LineStrips3D(lines, radii=0.003 * size), static=True)
-        rec.log("motion/seeds", rr.Points3D(seeds, radii=0.01 * size), static=True)
-    info = ["# kirchhoff-bem flow", f"rho = {solved.rho:g} kg/m^3, point O = {solved.point.tolist()} m, "
-            f"{len(f)} panels", f"motion Omega = {w.tolist()} (omega rad/s, v m/s)", "", *ranges, p_text]
+        # long enough to pass the hull and end half a hull size behind it
+        reach = float(np.ptp((v - centre) @ e1)) + 1.0 * size
+        lines = streamlines(v, f, solved.potentials, w, seeds, steps=steps, point=solved.point, length=reach)
+        o = solved.point
+        speeds = [np.linalg.norm(flow.velocity(line) - (w[3:] + np.cross(w[:3], line - o)), axis=1) for line in lines]
+        strips, seg_speed = _segments(lines, speeds)
+        s_scale = _color_scale(seg_speed if len(seg_speed) else np.zeros(1), "viridis", "linear")
+        s_lo, s_hi, s_rgba = s_scale[:3]
+        rec.log("motion/streamlines", rr.LineStrips3D(strips, radii=0.0025 * size, colors=_rgb8(s_rgba(seg_speed))),
+                static=True)
+        rec.log("motion/seeds", rr.Points3D(seeds, radii=0.006 * size, colors=[[200, 200, 200]]), static=True)
+        _log_color_bar(rr, rec, "motion/streamlines/legend", bar_base + 0.1 * size * e1, e3, e1, bar, s_scale,
+                       "m/s", "flow speed relative to the body")
+        stream_text = (f"streamlines of the flow relative to the body from {len(seeds)} seeds on a disc upstream, "
+                       f"coloured by speed {s_lo:.4g} .. {s_hi:.4g} m/s (viridis)")
+    info = ["# kirchhoff-bem flow", f"**{title}**", f"rho = {solved.rho:g} kg/m^3, point O = {solved.point.tolist()} m, "
+            f"{len(f)} panels", f"motion Omega = {w.tolist()} (omega rad/s, v m/s)", "", p_text, stream_text, *ranges]
     if solved.matrix is not None:
         info += ["", "fluid tensor JJ_f (seed order omega, v; kg m^2, kg m, kg):", "```",
                  np.array2string(solved.matrix, precision=6, max_line_width=200), "```"]
     rec.log("info", rr.TextDocument("\n\n".join(info), media_type=rr.MediaType.MARKDOWN), static=True)
+
+    eye = centre + size * (-0.3 * e1 - 1.0 * e2 + 0.5 * e3)
+    main = rrb.Spatial3DView(
+        origin="/motion", name=f"{title}: p - p_inf {pressure.min():.3g} .. {pressure.max():.3g} Pa, "
+                               f"streamlines by speed", line_grid=rrb.LineGrid3D(visible=False),
+        eye_controls=rrb.EyeControls3D(position=eye, look_target=centre, eye_up=e3))
+    blueprint = rrb.Blueprint(
+        rrb.Vertical(rrb.Horizontal(main, rrb.TextDocumentView(origin="/info", name="flow: numbers"),
+                                    column_shares=[4, 1]),
+                     rrb.Horizontal(*phi_views, name="unit potentials phi_i"), row_shares=[3, 1]),
+        rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed"), auto_views=False)
+    rec.send_blueprint(blueprint)
     return stream.read()
 
 
 _BODY_COLORS = ((240, 140, 30), (60, 170, 230), (120, 200, 80), (220, 80, 160), (160, 120, 230), (230, 210, 60))
+_HULL_RGBA = (170, 180, 200, 60)  # see-through, so the internal bodies show
+_BODY_MESH_ALPHA = 50
 
 
 def _wrap_angle(q):
@@ -676,8 +849,9 @@ def _disc(rr, centre, axis, radius, color, sectors=16):
                      vertex_normals=np.tile(axis, (len(tri), 1)), vertex_colors=np.repeat(colors, 3, axis=0)), rim
 
 
-def _log_body(rr, rec, t, sim: SimulationData, body: BodyDrawing, color, size):
-    """``world/vehicle/bodies/<name>``: the joint frame, the joint motion per time and the drawing."""
+def _log_body(rr, rec, t, sim: SimulationData, body: BodyDrawing, color, size, label_at):
+    """``world/vehicle/bodies/<name>``: the joint frame, the joint motion per time, the drawing, and
+    ``.../label``: the body's name at ``label_at`` (hull coordinates) with a leader line to it."""
     entity = f"world/vehicle/bodies/{rr.escape_entity_path_part(body.name)}"
     origin = body.origin
     rec.log(entity, rr.Transform3D(translation=origin), static=True)
@@ -693,32 +867,34 @@ def _log_body(rr, rec, t, sim: SimulationData, body: BodyDrawing, color, size):
         rec.send_columns(f"{entity}/joint", indexes=[t], columns=[*motion, *rr.AnyValues.columns(joint_q=q)])
     shape = f"{entity}/joint/shape"
     label = f"{body.name} ({body.kind})"
+    rec.log(f"{entity}/label", rr.Points3D([label_at - origin], radii=width, colors=[color], labels=[label],
+                                           show_labels=True), static=True)
+    rec.log(f"{entity}/label/leader", rr.LineStrips3D([[offset, label_at - origin]], radii=0.5 * width,
+                                                      colors=[color]), static=True)
     if body.vertices is not None:
-        rec.log(f"{entity}/joint/mesh", rr.Mesh3D(vertex_positions=body.vertices - origin,
-                                                  triangle_indices=np.asarray(body.faces, dtype=np.uint32),
-                                                  albedo_factor=[*color, 255]), static=True)
+        rec.log(f"{entity}/joint/mesh", _shaded_mesh(rr, body.vertices - origin, body.faces,
+                                                     (*color, _BODY_MESH_ALPHA)), static=True)
     elif body.kind == "revolute":
         radius = np.sqrt(2.0) * body.radius if body.radius > 0 else 0.15 * size
         if body.mass > 0:  # a rotor: the uniform disc of the same axial inertia
             disc, rim = _disc(rr, offset, body.axis, radius, color)
             rec.log(shape, disc, static=True)
-            rec.log(f"{shape}/rim", rr.LineStrips3D([rim, [offset, rim[0]]], radii=width, colors=[[30, 30, 30]],
-                                                    labels=[label, ""]), static=True)
+            rec.log(f"{shape}/rim", rr.LineStrips3D([rim, [offset, rim[0]]], radii=width, colors=[[30, 30, 30]]),
+                    static=True)
         else:  # a massless propeller shell: a ring with three spokes
             e1, e2 = _perpendicular_frame(body.axis)
             angles = np.linspace(0.0, 2.0 * np.pi, 65)
             ring = offset + radius * (np.cos(angles)[:, None] * e1 + np.sin(angles)[:, None] * e2)
             spokes = [[offset, offset + radius * (np.cos(a) * e1 + np.sin(a) * e2)]
                       for a in (0.0, 2.0 * np.pi / 3.0, 4.0 * np.pi / 3.0)]
-            rec.log(shape, rr.LineStrips3D([ring, *spokes], radii=2.0 * width, colors=[color],
-                                           labels=[label, "", "", ""]), static=True)
+            rec.log(shape, rr.LineStrips3D([ring, *spokes], radii=2.0 * width, colors=[color]), static=True)
     elif body.kind == "prismatic":
         half = max(body.radius, 0.04 * size)
-        rec.log(shape, rr.Boxes3D(centers=[offset], half_sizes=[[half] * 3], colors=[color], labels=[label],
-                                  fill_mode="solid"), static=True)
+        rec.log(shape, rr.Boxes3D(centers=[offset], half_sizes=[[half] * 3], colors=[color], fill_mode="solid"),
+                static=True)
     else:
         half = max(body.radius, 0.04 * size)
-        rec.log(shape, rr.Ellipsoids3D(centers=[offset], half_sizes=[[half] * 3], colors=[color], labels=[label],
+        rec.log(shape, rr.Ellipsoids3D(centers=[offset], half_sizes=[[half] * 3], colors=[color],
                                        fill_mode="solid"), static=True)
     if body.kind == "revolute":
         reach = 1.3 * (np.sqrt(2.0) * body.radius if body.radius > 0 else 0.15 * size)
@@ -731,9 +907,113 @@ def _log_body(rr, rec, t, sim: SimulationData, body: BodyDrawing, color, size):
                                                   radii=width, colors=[[90, 90, 90]]), static=True)
 
 
-def simulation_recording_bytes(sim: SimulationData) -> bytes:
-    """The motion recording of a simulation (entities in the module docstring) as .rrd bytes."""
+def attitude_angles(poses) -> np.ndarray:
+    """(n, 3) roll phi, pitch theta, yaw psi (rad) of the rotations R of ``poses`` (n, 4, 4), the ZYX Euler
+    angles R = Rz(psi) Ry(theta) Rx(phi); roll and yaw unwrapped over time (continuous, not wrapped to pi)."""
+    R = np.asarray(poses, dtype=float)[:, :3, :3]
+    roll = np.unwrap(np.arctan2(R[:, 2, 1], R[:, 2, 2]))
+    pitch = -np.arcsin(np.clip(R[:, 2, 0], -1.0, 1.0))
+    yaw = np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
+    return np.stack([roll, pitch, yaw], axis=1)
+
+
+#: A series is left out of the plots when its largest magnitude is below this fraction of its group's scale
+#: (rounding noise such as v_y ~ 1e-17 m/s beside v_x ~ 1e-2 m/s); it is still in the recording.
+NOISE_FRACTION = 1e-9
+
+
+@dataclass(frozen=True)
+class SeriesGroup:
+    """Time series that share one quantity and one unit: one plot.
+
+    title: the plot's title (with the unit); unit; series: ((entity path, values (n,), label), ...),
+    every series of the group; shown: the entity paths worth plotting (see `informative`).
+    """
+
+    title: str
+    unit: str
+    series: tuple
+    shown: tuple
+
+
+def informative(series, scale=0.0, fraction=NOISE_FRACTION) -> tuple:
+    """The entries of ``series`` ((entity, values, label), ...) whose largest |value| exceeds ``fraction``
+    times the group's scale (the largest |value| in the group, or ``scale`` if larger): rounding noise,
+    or a component that is identically zero, carries no information."""
+    peaks = [float(np.max(np.abs(y))) if len(y) else 0.0 for _, y, _ in series]
+    ref = max([scale, *peaks])
+    if ref <= 0.0:
+        return ()
+    return tuple(e for (e, _, _), peak in zip(series, peaks) if peak > fraction * ref)
+
+
+def series_groups(sim: SimulationData) -> list:
+    """The time series of a run grouped by quantity, one unit each (the plots of the recording and PNGs):
+    velocity of O (m/s), angular rate (rad/s), attitude (rad), joint angles (rad) / positions (m),
+    joint rates (rad/s, m/s), motor torques (N m) / forces (N), energy and work (J), impulse drift (log10)."""
+    size = float(np.ptp(sim.vertices, axis=0).max()) if sim.vertices is not None else 1.0
+    omega, vel = sim.velocities[:, :3], sim.velocities[:, 3:]
+    groups = []
+
+    def group(title, unit, series, scale=0.0):
+        series = tuple(series)
+        if series:
+            groups.append(SeriesGroup(title, unit, series, informative(series, scale)))
+
+    group("velocity of O, hull axes (m/s)", "m/s",
+          [(f"series/v/{a}", vel[:, k], f"v_{a}") for k, a in enumerate("xyz")],
+          scale=float(np.abs(omega).max()) * size)
+    group("angular rate of the hull, hull axes (rad/s)", "rad/s",
+          [(f"series/omega/{a}", omega[:, k], f"omega_{a}") for k, a in enumerate("xyz")],
+          scale=float(np.abs(vel).max()) / size)
+    att = attitude_angles(sim.poses)
+    group("attitude, ZYX Euler angles (rad)", "rad",
+          [(f"series/attitude/{n}", att[:, k], n) for k, n in enumerate(("roll", "pitch", "yaw"))], scale=np.pi)
+    kinds = {b.name: b.kind for b in sim.bodies}
+    by_unit = {"revolute": ("rad", "rad/s", "N m", "angle", "rotor rate", "motor torque"),
+               "prismatic": ("m", "m/s", "N", "position", "slider speed", "motor force"),
+               None: ("rad or m", "rad/s or m/s", "N m or N", "coordinate", "rate", "torque or force")}
+    for kind, (u_q, u_qd, u_tau, w_q, w_qd, w_tau) in by_unit.items():
+        if kind is None:  # a joint no body describes (files written before the bodies were stored)
+            joints = [j for j in range(sim.n_joints) if sim.joint_label(j) not in kinds]
+        else:
+            joints = [j for j in range(sim.n_joints) if kinds.get(sim.joint_label(j)) == kind]
+        if not joints:
+            continue
+        for what, arr, unit, word in (("q", sim.q, u_q, w_q), ("qdot", sim.qdot, u_qd, w_qd),
+                                      ("torque", sim.torques, u_tau, w_tau)):
+            if arr is not None:
+                group(f"joint {word} ({unit})", unit,
+                      [(f"series/joints/{_path_part(sim.joint_label(j))}/{what}", arr[:, j],
+                        f"{sim.joint_label(j)} {what}") for j in joints])
+    energy = [("series/energy", sim.energy, "kinetic energy T")]
+    if sim.motor_work is not None:
+        energy.append(("series/motor_work", sim.motor_work, "motor work W"))
+    if sim.external_work is not None and np.any(sim.external_work):
+        energy.append(("series/external_work", sim.external_work, "external work"))
+    groups.append(SeriesGroup("energy T and work W (J)", "J", tuple(energy),
+                              tuple(e for e, _, _ in energy)))
+    if sim.impulse is not None:
+        drift = []
+        for name, cols, unit in (("L", slice(0, 3), "kg m^2/s"), ("P", slice(3, 6), "kg m/s")):
+            d = np.linalg.norm(sim.impulse[:, cols] - sim.impulse[0, cols], axis=1)
+            drift.append((f"series/impulse_drift/{name}", d, f"|{name}(t) - {name}(0)| ({unit})"))
+        groups.append(SeriesGroup("log10 impulse drift (kg m^2/s, kg m/s)", "log10", tuple(drift),
+                                  tuple(e for e, d, _ in drift if np.any(d > 0))))
+    return groups
+
+
+def _path_part(name):
     import rerun as rr
+
+    return rr.escape_entity_path_part(name)
+
+
+def simulation_recording_bytes(sim: SimulationData) -> bytes:
+    """The motion recording of a simulation (entities in the module docstring) as .rrd bytes, with its layout:
+    a 3-D view following the vehicle beside one plot per quantity (`series_groups`, informative series only)."""
+    import rerun as rr
+    import rerun.blueprint as rrb
 
     rec = _new_recording(rr)
     stream = rec.binary_stream()
@@ -744,41 +1024,64 @@ def simulation_recording_bytes(sim: SimulationData) -> bytes:
     # the poses place O; the hull frame's origin (hull coordinates 0) is at b - R O
     rec.send_columns("world/vehicle", indexes=[t],
                      columns=rr.Transform3D.columns(translation=b - R @ sim.point, mat3x3=R))
-    size = float(np.ptp(sim.vertices, axis=0).max()) if sim.vertices is not None else \
-        max(float(np.ptp(b, axis=0).max()) * 0.1, 1.0)
+    meshes = [m for m in [sim.vertices, *(body.vertices for body in sim.bodies)] if m is not None]
+    if meshes:
+        allv = np.concatenate(meshes)
+        lo, hi = allv.min(axis=0), allv.max(axis=0)
+        size = float((hi - lo).max())
+    else:
+        size = max(float(np.ptp(b, axis=0).max()) * 0.1, 1.0)
+        lo, hi = sim.point - 0.5 * size, sim.point + 0.5 * size
     if sim.vertices is not None:
-        rec.log("world/vehicle/hull", rr.Mesh3D(vertex_positions=sim.vertices,
-                                                triangle_indices=np.asarray(sim.faces, dtype=np.uint32),
-                                                albedo_factor=[180, 180, 200, 255]), static=True)
+        rec.log("world/vehicle/hull", _shaded_mesh(rr, sim.vertices, sim.faces, _HULL_RGBA), static=True)
     rec.log("world/vehicle/axes", rr.Arrows3D(origins=np.tile(sim.point, (3, 1)), vectors=0.6 * size * np.eye(3),
                                               colors=[[230, 40, 40], [40, 200, 40], [40, 80, 230]],
                                               labels=["x", "y", "z"]), static=True)
-    rec.log("world/trajectory", rr.LineStrips3D([b], radii=0.01 * size), static=True)
+    rec.log("world/trajectory", rr.LineStrips3D([b], radii=0.004 * size, colors=[[120, 170, 255]]), static=True)
+    # labels above the hull, one row each, spread along x, so that bodies at one point do not share a label
+    k_all = max(len(sim.bodies), 1)
     for k, body in enumerate(sim.bodies):
-        _log_body(rr, rec, t, sim, body, _BODY_COLORS[k % len(_BODY_COLORS)], size)
+        x = lo[0] + (hi[0] - lo[0]) * (k + 0.5) / k_all
+        label_at = np.array([x, 0.5 * (lo[1] + hi[1]), hi[2] + (0.25 + 0.12 * k) * size])
+        _log_body(rr, rec, t, sim, body, _BODY_COLORS[k % len(_BODY_COLORS)], size, label_at)
     if sim.com is not None:
         rec.log("world/com", rr.LineStrips3D([sim.com], radii=0.006 * size, colors=[[240, 160, 20]]), static=True)
 
-    def series(entity, values, label):
-        rec.log(entity, rr.SeriesLines(names=label), static=True)
-        rec.send_columns(entity, indexes=[t], columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
-
-    for k, axis in enumerate("xyz"):
-        series(f"series/omega/{axis}", sim.velocities[:, k], f"omega_{axis} (rad/s)")
-        series(f"series/v/{axis}", sim.velocities[:, 3 + k], f"v_{axis} (m/s)")
-    series("series/energy", sim.energy, "kinetic energy T (J)")
+    groups = series_groups(sim)
+    views = []
+    for g in groups:
+        for k, (entity, values, label) in enumerate(g.series):
+            y = np.asarray(values, dtype=float)
+            index = t
+            if g.unit == "log10":  # drift: zero at t = 0 and wherever it is exact; log10 where positive
+                keep = y > 0
+                y = np.log10(y[keep])
+                index = rr.TimeColumn("time", duration=sim.times[keep])
+            rec.log(entity, rr.SeriesLines(names=label, colors=[_SERIES_COLORS[k % len(_SERIES_COLORS)]]), static=True)
+            if len(y):
+                rec.send_columns(entity, indexes=[index], columns=rr.Scalars.columns(scalars=y))
+        if g.shown:
+            views.append(rrb.TimeSeriesView(origin="/series", contents=[f"/{e}" for e in g.shown], name=g.title,
+                                            plot_legend=rrb.PlotLegend("LeftTop")))
     if sim.impulse is not None:
         for k, name in enumerate(("Lx", "Ly", "Lz", "Px", "Py", "Pz")):
             unit = "kg m^2/s" if k < 3 else "kg m/s"
-            series(f"series/impulse/{name}", sim.impulse[:, k], f"inertial impulse {name} ({unit})")
-    for j in range(sim.n_joints):
-        label = sim.joint_label(j)
-        part = rr.escape_entity_path_part(label)
-        for what, arr, unit in (("q", sim.q, "rad or m"), ("qdot", sim.qdot, "rad/s or m/s"),
-                                ("torque", sim.torques, "N m or N")):
-            if arr is not None:
-                series(f"series/joints/{part}/{what}", arr[:, j], f"{label} {what} ({unit})")
+            rec.log(f"series/impulse/{name}", rr.SeriesLines(names=f"inertial impulse {name} ({unit})"), static=True)
+            rec.send_columns(f"series/impulse/{name}", indexes=[t],
+                             columns=rr.Scalars.columns(scalars=sim.impulse[:, k]))
+    eye = b[0] + size * np.array([0.9, -1.7, 0.9])
+    world = rrb.Spatial3DView(origin="/world", name="vehicle (inertial frame; hull see-through)",
+                              eye_controls=rrb.EyeControls3D(position=eye, look_target=b[0],
+                                                             tracking_entity="/world/vehicle"))
+    plots = rrb.Grid(*views, grid_columns=2) if len(views) > 3 else rrb.Vertical(*views)
+    rec.send_blueprint(rrb.Blueprint(
+        rrb.Horizontal(world, plots, column_shares=[1, 1]),
+        rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline="time"), auto_views=False))
     return stream.read()
+
+
+_SERIES_COLORS = ((230, 90, 60), (60, 170, 230), (120, 200, 80), (220, 80, 200), (240, 190, 40), (160, 160, 160))
 
 
 def record_added_mass(result, hull, path, motion=None, *, spawn=False, **options) -> Path:

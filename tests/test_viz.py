@@ -44,6 +44,31 @@ def read_rrd(path):
     return rows
 
 
+def read_blueprint(path):
+    """The layout stored in a .rrd: {"views": [{class, name, origin, contents, ...}], "panels": {name: state}}."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    stores = reader.blueprints()
+    assert len(stores) == 1, "the recording carries no blueprint (layout)"
+    parts = {}
+    for chunk in reader.stream(store=stores[0]):
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if ":" in name:
+                value = [v for v in batch.column(name).to_pylist() if v is not None][-1]
+                parts.setdefault(chunk.entity_path, {})[name.split(":", 1)[1]] = value
+    views = {}
+    for entity, fields in parts.items():
+        bits = entity.strip("/").split("/")
+        if bits[0] == "view":
+            views.setdefault(bits[1], {}).update(fields)
+    panels = {e.strip("/"): f["state"][0] for e, f in parts.items() if e.strip("/").endswith("_panel")}
+    return {"views": [{"class": v["class_identifier"][0], "name": v["display_name"][0],
+                       "origin": v["space_origin"][0], "contents": list(v.get("query", [])), **v}
+                      for v in views.values()], "panels": panels}
+
+
 def text_of(rows, entity):
     (value,) = [v for v in rows[entity]["TextDocument:text"] if v is not None]
     return value[0]
@@ -107,25 +132,65 @@ def test_flow_recording_entities_counts_and_values(sphere_solution, tmp_path):
     p_lo, p_hi = (float(x) for x in re.search(r"kg/m\^3: (\S+) \.\. (\S+) Pa", p_text).groups())
     # (320 panels, h = 0.3 a: no centroid sits exactly at the nose, and the surface gradient is O(h))
     assert p_hi == pytest.approx(500.0, rel=0.12) and p_lo == pytest.approx(-625.0, rel=0.12)
-    # velocity arrows: outside the sphere, and parallel to the exact dipole flow with one scale
+    # the legend: a colour bar in the 3-D view whose ticks give the range in Pa; 0 Pa sits where the
+    # diverging scale turns from blue to red, each side stretched on its own (-625 is not +-500)
+    ticks = rows["/motion/pressure/legend/ticks"]["Points3D:labels"][0]
+    assert f"{p_lo:.4g} Pa" in ticks and f"{p_hi:.4g} Pa" in ticks and "0 Pa" in ticks
+    (colors,) = [c for c in rows["/motion/pressure"]["Mesh3D:vertex_colors"] if c is not None]
+    pressure_rgb = rgb(colors)[::3]
+    assert pressure_rgb[:, 2].max() > 200 and pressure_rgb[:, 0].max() > 200  # full blue and full red both used
+    # every mesh is shaded: unit vertex normals, one per vertex, pointing out of the sphere
+    meshes = [e for e, r in rows.items() if "Mesh3D:vertex_positions" in r and "legend" not in e
+              and e.startswith(("/hull", "/motion/pressure"))]
+    assert len(meshes) == 7
+    for entity in meshes:
+        (pos,) = [p for p in rows[entity]["Mesh3D:vertex_positions"] if p is not None]
+        (nrm,) = [n for n in rows[entity]["Mesh3D:vertex_normals"] if n is not None]
+        pos, nrm = np.array(pos), np.array(nrm)
+        assert nrm.shape == pos.shape and np.allclose(np.linalg.norm(nrm, axis=1), 1.0, atol=1e-5)
+        # smooth normals: the sphere's own radial direction to within the facet angle (h = 0.3 a)
+        assert np.min(np.sum(nrm * pos / np.linalg.norm(pos, axis=1)[:, None], axis=1)) > 0.95, entity
+    # velocity arrows of the disturbance grad phi: near the sphere, outside it, and parallel to the
+    # exact dipole flow with one scale
     arrows = rows["/motion/velocity"]
     origins = np.array(arrows["Arrows3D:origins"][0])
     vectors = np.array(arrows["Arrows3D:vectors"][0])
-    assert 40 < len(origins) < 100 and np.linalg.norm(origins, axis=1).min() > 1.0
-    r = np.linalg.norm(origins, axis=1)[:, None]
+    r = np.linalg.norm(origins, axis=1)
+    assert len(origins) > 15 and r.min() > 1.0 and r.max() < 2.0  # near the hull: within half its size
+    r = r[:, None]
     exact = -0.5 * (motion[3:] / r ** 3 - 3.0 * (origins @ motion[3:])[:, None] * origins / r ** 5)
     scale = np.sum(vectors * exact) / np.sum(exact * exact)
     assert scale > 0
     assert np.abs(vectors / scale - exact).max() < 0.05 * np.abs(exact).max()
-    # streamlines of the relative flow: one per seed, start at the seed, never inside, carried downstream
-    strips = rows["/motion/streamlines"]["LineStrips3D:strips"][0]
+    # the longest arrow is as long as 2.5 grid steps: visible, not a dot
+    assert np.linalg.norm(vectors, axis=1).max() > 0.5
+    # streamlines of the relative flow from seeds on a disc upstream (perpendicular to v, radius a
+    # little over the hull's): they pass the body outside it, within one hull radius of its surface,
+    # and are coloured by speed (faster at the equator, U (1 + 1/2) = 1.5 m/s, than far away)
     seeds = np.array(rows["/motion/seeds"]["Points3D:positions"][0])
-    assert len(strips) == len(seeds) == 9
-    for strip, seed in zip(strips, seeds):
-        s = np.array(strip)
-        assert np.allclose(s[0], seed, atol=1e-6)
-        assert len(s) > 10 and np.linalg.norm(s, axis=1).min() > 1.0
-        assert s[-1, 0] < s[0, 0] - 1.0  # relative to a body moving along +x the fluid streams towards -x
+    assert len(seeds) == 9
+    assert np.ptp(seeds[:, 0]) < 1e-6 and seeds[0, 0] > 1.0  # a plane ahead of the sphere (it moves along +x)
+    rho_seed = np.linalg.norm(seeds[:, 1:], axis=1)
+    assert rho_seed.max() == pytest.approx(1.25, rel=0.05) and rho_seed.min() < 0.7
+    strips = [np.array(s) for s in rows["/motion/streamlines"]["LineStrips3D:strips"][0]]
+    pts = np.concatenate(strips)
+    dist = np.linalg.norm(pts, axis=1) - 1.0
+    assert dist.min() > 0.0 and dist.min() < 0.5  # the inner ring's lines wrap close around the sphere
+    starts = np.array([s[0] for s in strips])
+    for seed in seeds:  # every line starts at its seed ...
+        assert np.min(np.linalg.norm(starts - seed, axis=1)) < 1e-6
+    near = [s for s in strips if np.linalg.norm(s, axis=1).min() < 1.3]
+    assert len(near) > 10  # ... and many of their segments pass close to the sphere
+    assert pts[:, 0].min() < -1.0  # carried past the body: relative to it the fluid streams towards -x
+    (seg_colors,) = [c for c in rows["/motion/streamlines"]["LineStrips3D:colors"] if c is not None]
+    assert len(seg_colors) == len(strips) and len({int(c) for c in seg_colors}) > 5
+    # the layout: one large view of the motion, the six potentials, panels out of the way
+    layout = read_blueprint(path)
+    by_origin = {v["origin"]: v for v in layout["views"]}
+    assert by_origin["/motion"]["class"] == "3D" and by_origin["/motion"]["name"].startswith("surge 1 m/s")
+    for name in MODE_NAMES:
+        assert by_origin[f"/hull/phi/{name}"]["class"] == "3D"
+    assert layout["panels"]["blueprint_panel"] == layout["panels"]["selection_panel"] == 2  # collapsed
     assert "fluid tensor" in text_of(rows, "/info")
 
 
@@ -552,3 +617,54 @@ def test_scenario_bodies_from_the_bem_are_drawn_with_their_meshes_where_the_vehi
     assert main(["view", str(old), "--rrd", str(tmp_path / "old.rrd")]) == 0
     rows = read_rrd(tmp_path / "old.rrd")
     assert "/world/vehicle/bodies/shell/joint/shape" in rows and "/world/vehicle/bodies/shell/joint/mesh" not in rows
+
+
+# ----------------------------------------------------------------------------- layout of a simulation recording
+
+
+def test_simulation_layout_plots_one_unit_each_and_only_informative_series(tmp_path):
+    """A run whose v_y is rounding noise (1e-17 m/s beside v_x = 0.1 m/s), whose attitude never changes
+    and whose slider motor is idle: those are recorded but not plotted; each plot has one unit."""
+    from pipelines.viz_rerun import BodyDrawing, SimulationData
+
+    n = 60
+    t = np.linspace(0.0, 6.0, n)
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, 0, 3] = 0.1 * t
+    vel = np.zeros((n, 6))
+    vel[:, 3], vel[:, 4], vel[:, 0] = 0.1, 1e-17 * np.sin(t), 0.3 * np.sin(t)
+    q = np.stack([2.0 * t, 0.01 * t], axis=1)
+    qdot = np.stack([np.full(n, 2.0), np.full(n, 0.01)], axis=1)
+    torques = np.stack([np.ones(n), np.zeros(n)], axis=1)
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.5)
+    bodies = (BodyDrawing("rotor", "revolute", (1, 0, 0), (0, 0, 0), (0, 0, 0), 1.0, 0.2),
+              BodyDrawing("slider", "prismatic", (0, 1, 0), (0, 0, 0), (0, 0, 0), 1.0, 0.0))
+    sim = SimulationData(t, poses, vel, 0.5 * t, np.zeros((n, 6)), ("rotor", "slider"), q, qdot, torques,
+                         vertices=mesh.vertices, faces=mesh.faces, bodies=bodies, motor_work=0.5 * t)
+    path = record_simulation(sim, tmp_path / "layout.rrd")
+    layout = read_blueprint(path)
+    plotted = {v["name"]: sorted(v["contents"]) for v in layout["views"] if v["class"] == "TimeSeries"}
+    assert plotted == {
+        "velocity of O, hull axes (m/s)": ["/series/v/x"],
+        "angular rate of the hull, hull axes (rad/s)": ["/series/omega/x"],
+        "joint angle (rad)": ["/series/joints/rotor/q"],
+        "joint rotor rate (rad/s)": ["/series/joints/rotor/qdot"],
+        "joint motor torque (N m)": ["/series/joints/rotor/torque"],
+        "joint position (m)": ["/series/joints/slider/q"],
+        "joint slider speed (m/s)": ["/series/joints/slider/qdot"],
+        "energy T and work W (J)": ["/series/energy", "/series/motor_work"],
+    }
+    rows = read_rrd(path)
+    for entity in ("/series/v/y", "/series/attitude/roll", "/series/joints/slider/torque", "/series/impulse/Px"):
+        assert entity in rows  # recorded all the same
+    # the 3-D view follows the vehicle; the hull is shaded (vertex normals) and see-through
+    (world,) = [v for v in layout["views"] if v["class"] == "3D"]
+    assert world["origin"] == "/world" and world["tracking_entity"] == ["/world/vehicle"]
+    hull = rows["/world/vehicle/hull"]
+    pos, nrm = np.array(hull["Mesh3D:vertex_positions"][0]), np.array(hull["Mesh3D:vertex_normals"][0])
+    assert nrm.shape == pos.shape and np.min(np.sum(nrm * pos, axis=1) / 0.5) > 0.97  # outward, smooth
+    assert 0 < int(hull["Mesh3D:albedo_factor"][0][0]) & 255 < 255
+    # each body labelled once, at its own place (two bodies at one point do not share a label)
+    labels = {e: np.array(rows[e]["Points3D:positions"][0][0]) for e in rows if e.endswith("/label")}
+    assert sorted(labels) == ["/world/vehicle/bodies/rotor/label", "/world/vehicle/bodies/slider/label"]
+    assert np.linalg.norm(np.subtract(*labels.values())) > 0.1
