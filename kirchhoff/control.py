@@ -36,6 +36,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from kirchhoff.errors import InputError
+
 from kirchhoff.dynamics import KirchhoffBody
 from kirchhoff.forces import ForceModel, NumbaTerms
 from kirchhoff.inertia import SpatialInertia
@@ -57,7 +59,7 @@ def _tensor(body) -> np.ndarray:
         return body.matrix
     if isinstance(body, SpatialInertia):
         return KirchhoffBody(body).matrix       # checks positive definiteness
-    raise ValueError(f"Expected a KirchhoffBody or a SpatialInertia (total tensor), got {type(body).__name__}.")
+    raise InputError(f"Expected a KirchhoffBody or a SpatialInertia (total tensor), got {type(body).__name__}.")
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,11 +110,11 @@ def _poles_matrix(P) -> np.ndarray:
     if P.shape == (6,):
         P = np.diag(P)
     if P.shape != (6, 6):
-        raise ValueError(
+        raise InputError(
             f"Expected the closed-loop matrix P as (6, 6), or its diagonal (6,) of poles in 1/s, got {P.shape}."
         )
     if np.iscomplexobj(P):
-        raise ValueError("P must be real; give complex pole pairs as a real 2x2 block [[a, b], [-b, a]].")
+        raise InputError("P must be real; give complex pole pairs as a real 2x2 block [[a, b], [-b, a]].")
     return P.astype(float)
 
 
@@ -123,7 +125,7 @@ def pole_placement(lin: Linearization, P) -> np.ndarray:
     Returns L (6x6; N m s, N s, ...), the wrench being ``L dOmega``.
     """
     if not isinstance(lin, Linearization):
-        raise ValueError(f"Expected a Linearization from linearize(), got {type(lin).__name__}.")
+        raise InputError(f"Expected a Linearization from linearize(), got {type(lin).__name__}.")
     return lin.K + lin.JJ @ _poles_matrix(P)
 
 
@@ -211,7 +213,7 @@ def steady_motions(body, speed: float = 1.0, tol: float = 1e-6) -> tuple:
     """
     JJ = _tensor(body)
     if not np.isfinite(speed) or speed <= 0:
-        raise ValueError(f"`speed` must be a positive number of m/s, got {speed!r}.")
+        raise InputError(f"`speed` must be a positive number of m/s, got {speed!r}.")
     masses, axes = np.linalg.eigh(JJ[3:, 3:])
     out = []
     for m, e in zip(masses, axes.T):

@@ -31,6 +31,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from kirchhoff.errors import InputError
 import scipy.linalg
 
 from kirchhoff.forces import ForceSum, NumbaTerms
@@ -48,7 +50,7 @@ __all__ = [
 def _pose(g) -> np.ndarray:
     g = np.asarray(g, dtype=float)
     if g.shape != (4, 4):
-        raise ValueError(f"Expected the pose `g` to be a 4x4 matrix [[R, b], [0, 1]], got shape {g.shape}.")
+        raise InputError(f"Expected the pose `g` to be a 4x4 matrix [[R, b], [0, 1]], got shape {g.shape}.")
     return g
 
 
@@ -74,7 +76,7 @@ class KirchhoffBody:
 
     def __post_init__(self):
         if not isinstance(self.inertia, SpatialInertia):
-            raise ValueError(
+            raise InputError(
                 f"KirchhoffBody.inertia must be a SpatialInertia (body + fluid), got {type(self.inertia).__name__}; "
                 "wrap a 6x6 matrix as SpatialInertia(matrix, point)."
             )
@@ -171,7 +173,7 @@ def casimirs(momenta) -> np.ndarray:
     """(|p|^2, p . pi) of momenta (6,) or (n, 6) ordered (pi, p); shape (2,) or (n, 2)."""
     P = np.asarray(momenta, dtype=float)
     if P.shape[-1] != 6:
-        raise ValueError(f"Expected momenta of shape (6,) or (n, 6) ordered (pi, p), got {P.shape}.")
+        raise InputError(f"Expected momenta of shape (6,) or (n, 6) ordered (pi, p), got {P.shape}.")
     pi, p = P[..., :3], P[..., 3:]
     return np.stack([np.sum(p * p, axis=-1), np.sum(p * pi, axis=-1)], axis=-1)
 

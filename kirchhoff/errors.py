@@ -12,8 +12,12 @@ the built-in class that says its kind (``ValueError`` for bad input,
 
 from __future__ import annotations
 
-__all__ = ["KbemError"]
+__all__ = ["KbemError", "InputError"]
 
 
 class KbemError(Exception):
     """Base of every error raised for a user of kirchhoff-bem: the message says what is wrong and the fix."""
+
+
+class InputError(KbemError, ValueError):
+    """An argument, option or value that is not valid, where no more specific error of the project applies."""

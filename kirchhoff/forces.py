@@ -26,6 +26,8 @@ from typing import Callable
 
 import numpy as np
 
+from kirchhoff.errors import InputError
+
 __all__ = [
     "STANDARD_GRAVITY",
     "NumbaTerms",
@@ -48,9 +50,9 @@ STANDARD_GRAVITY = 9.80665
 def _array(x, shape, name, unit) -> np.ndarray:
     a = np.array(x, dtype=float)
     if a.shape != shape:
-        raise ValueError(f"Expected `{name}` ({unit}) to have shape {shape}, got {a.shape}.")
+        raise InputError(f"Expected `{name}` ({unit}) to have shape {shape}, got {a.shape}.")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"`{name}` ({unit}) holds NaN or inf: {a!r}.")
+        raise InputError(f"`{name}` ({unit}) holds NaN or inf: {a!r}.")
     a.setflags(write=False)
     return a
 
@@ -59,9 +61,9 @@ def _check_state(g, Omega):
     g = np.asarray(g, dtype=float)
     Omega = np.asarray(Omega, dtype=float)
     if g.shape != (4, 4):
-        raise ValueError(f"Expected the pose `g` to be a 4x4 matrix [[R, b], [0, 1]], got shape {g.shape}.")
+        raise InputError(f"Expected the pose `g` to be a 4x4 matrix [[R, b], [0, 1]], got shape {g.shape}.")
     if Omega.shape != (6,):
-        raise ValueError(f"Expected `Omega` to have shape (6,) ordered (omega, v), got {Omega.shape}.")
+        raise InputError(f"Expected `Omega` to have shape (6,) ordered (omega, v), got {Omega.shape}.")
     return g, Omega
 
 
@@ -84,7 +86,7 @@ class NumbaTerms:
         for name, shape in (("body_wrench", (6,)), ("linear", (6, 6)), ("quadratic", (6, 6))):
             a = np.ascontiguousarray(getattr(self, name), dtype=float)
             if a.shape != shape:
-                raise ValueError(f"NumbaTerms.{name} must have shape {shape}, got {a.shape}.")
+                raise InputError(f"NumbaTerms.{name} must have shape {shape}, got {a.shape}.")
             object.__setattr__(self, name, a)
         rows = np.ascontiguousarray(self.rows, dtype=float).reshape(-1, 9)
         object.__setattr__(self, "rows", rows)
@@ -195,7 +197,7 @@ class TimeInertialWrench(ForceModel):
 
     def __post_init__(self):
         if not callable(self.function):
-            raise ValueError(f"TimeInertialWrench needs a callable function(t) -> (force, couple), got {self.function!r}.")
+            raise InputError(f"TimeInertialWrench needs a callable function(t) -> (force, couple), got {self.function!r}.")
         object.__setattr__(self, "point", _array(self.point, (3,), "point", "m, body coordinates"))
 
     def wrench(self, t, g, Omega):
@@ -214,7 +216,7 @@ class TimeBodyWrench(ForceModel):
 
     def __post_init__(self):
         if not callable(self.function):
-            raise ValueError(f"TimeBodyWrench needs a callable function(t) -> (6,), got {self.function!r}.")
+            raise InputError(f"TimeBodyWrench needs a callable function(t) -> (6,), got {self.function!r}.")
 
     def wrench(self, t, g, Omega):
         _check_state(g, Omega)
@@ -258,7 +260,7 @@ class GravityBuoyancy(ForceModel):
         for name, unit in (("mass", "kg"), ("volume", "m^3"), ("rho", "kg/m^3"), ("gravity", "m/s^2")):
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:
-                raise ValueError(f"GravityBuoyancy.{name} must be a finite non-negative number of {unit}, got {v!r}.")
+                raise InputError(f"GravityBuoyancy.{name} must be a finite non-negative number of {unit}, got {v!r}.")
             object.__setattr__(self, name, float(v))
         object.__setattr__(self, "center_of_gravity",
                            _array(self.center_of_gravity, (3,), "center_of_gravity", "m, body coordinates"))
@@ -267,7 +269,7 @@ class GravityBuoyancy(ForceModel):
         up = _array(self.up, (3,), "up", "unit vector, inertial axes")
         n = np.linalg.norm(up)
         if abs(n - 1.0) > 1e-9:
-            raise ValueError(f"`up` must be a unit vector in inertial axes, got norm {n:.6g}; pass up / |up|.")
+            raise InputError(f"`up` must be a unit vector in inertial axes, got norm {n:.6g}; pass up / |up|.")
         object.__setattr__(self, "up", up)
 
     @property
@@ -285,7 +287,7 @@ class GravityBuoyancy(ForceModel):
         ``m g up . (b + R r_G) - rho V g up . (b + R r_B)``, zero at the inertial origin."""
         g = np.asarray(g, dtype=float)
         if g.shape != (4, 4):
-            raise ValueError(f"Expected the pose `g` to be a 4x4 matrix [[R, b], [0, 1]], got shape {g.shape}.")
+            raise InputError(f"Expected the pose `g` to be a 4x4 matrix [[R, b], [0, 1]], got shape {g.shape}.")
         R, b = g[:3, :3], g[:3, 3]
         return float(self.weight * self.up @ (b + R @ self.center_of_gravity)
                      - self.buoyancy * self.up @ (b + R @ self.center_of_buoyancy))
@@ -350,7 +352,7 @@ class ForceSum(ForceModel):
         models = tuple(self.models)
         for m in models:
             if not callable(getattr(m, "wrench", None)):
-                raise ValueError(f"Every force model needs a method wrench(t, g, Omega); {m!r} has none.")
+                raise InputError(f"Every force model needs a method wrench(t, g, Omega); {m!r} has none.")
         object.__setattr__(self, "models", models)
 
     def wrench(self, t, g, Omega):

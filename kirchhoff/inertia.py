@@ -8,7 +8,7 @@ it came from a fluid, the density rho (kg/m^3) it was computed with.
 
 from __future__ import annotations
 
-from kirchhoff.errors import KbemError
+from kirchhoff.errors import InputError, KbemError
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,7 +37,7 @@ class NotPositiveError(KbemError, ValueError):
 def _point(p) -> np.ndarray:
     a = np.asarray(p, dtype=float)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"Expected a reference point of shape (3,) with finite coordinates in m, got {p!r}.")
+        raise InputError(f"Expected a reference point of shape (3,) with finite coordinates in m, got {p!r}.")
     return a
 
 
@@ -65,9 +65,9 @@ class SpatialInertia:
     def __post_init__(self):
         m = np.array(self.matrix, dtype=float)
         if m.shape != (6, 6):
-            raise ValueError(f"Expected a (6, 6) spatial inertia matrix, got shape {m.shape}.")
+            raise InputError(f"Expected a (6, 6) spatial inertia matrix, got shape {m.shape}.")
         if not np.all(np.isfinite(m)):
-            raise ValueError("The spatial inertia matrix holds NaN or inf.")
+            raise InputError("The spatial inertia matrix holds NaN or inf.")
         m.setflags(write=False)
         p = _point(self.point)
         p.setflags(write=False)
@@ -97,7 +97,7 @@ class SpatialInertia:
         J, D, M = (np.asarray(x, dtype=float) for x in (J, D, M))
         for name, x in (("J", J), ("D", D), ("M", M)):
             if x.shape != (3, 3):
-                raise ValueError(f"Expected block {name} to have shape (3, 3), got {x.shape}.")
+                raise InputError(f"Expected block {name} to have shape (3, 3), got {x.shape}.")
         return cls(np.block([[J, D], [D.T, M]]), point, rho, label)
 
     @classmethod
@@ -112,13 +112,13 @@ class SpatialInertia:
         (section 4.4).
         """
         if not np.isfinite(mass) or mass < 0:
-            raise ValueError(f"mass must be a finite non-negative number of kg, got {mass!r}.")
+            raise InputError(f"mass must be a finite non-negative number of kg, got {mass!r}.")
         c = _point(center_of_mass)
         I = np.zeros((3, 3)) if inertia_at_com is None else np.asarray(inertia_at_com, dtype=float)
         if I.shape == (3,):
             I = np.diag(I)
         if I.shape != (3, 3):
-            raise ValueError(f"inertia_at_com must be (3, 3) or its diagonal (3,), got {I.shape}.")
+            raise InputError(f"inertia_at_com must be (3, 3) or its diagonal (3,), got {I.shape}.")
         at_com = cls.from_blocks(I, np.zeros((3, 3)), mass * np.eye(3), point=c, label=label)
         return at_com.about(point)
 
@@ -155,14 +155,14 @@ class SpatialInertia:
         o = other.about(self.point)
         rho = self.rho if self.rho is not None else o.rho
         if self.rho is not None and o.rho is not None and not np.isclose(self.rho, o.rho):
-            raise ValueError(f"Cannot add fluid tensors computed with different rho ({self.rho} and {o.rho} kg/m^3).")
+            raise InputError(f"Cannot add fluid tensors computed with different rho ({self.rho} and {o.rho} kg/m^3).")
         label = "+".join(x for x in (self.label, o.label) if x)
         return SpatialInertia(self.matrix + o.matrix, self.point, rho, label)
 
     def scaled_density(self, rho: float) -> "SpatialInertia":
         """A fluid tensor for another density (it is linear in rho)."""
         if self.rho is None:
-            raise ValueError("This tensor carries no rho; only a fluid tensor can be rescaled in density.")
+            raise InputError("This tensor carries no rho; only a fluid tensor can be rescaled in density.")
         return SpatialInertia(self.matrix * (rho / self.rho), self.point, rho, self.label)
 
     # -- views ----------------------------------------------------------

@@ -49,7 +49,7 @@ Kirchhoff regulator, ...) selects a Python loop with the same scheme, some
 
 from __future__ import annotations
 
-from kirchhoff.errors import KbemError
+from kirchhoff.errors import InputError, KbemError
 import math
 from dataclasses import dataclass
 
@@ -133,7 +133,7 @@ class Trajectory:
 
 def _check_body(body):
     if not isinstance(body, KirchhoffBody):
-        raise ValueError(
+        raise InputError(
             f"Expected a KirchhoffBody (total tensor + forces), got {type(body).__name__}; "
             "build one with KirchhoffBody(SpatialInertia(...), forces)."
         )
@@ -143,9 +143,9 @@ def _check_Omega(Omega0, name: str = "Omega0") -> np.ndarray:
     """A finite 6-vector (omega, v), copied."""
     a = np.array(Omega0, dtype=float)
     if a.shape != (6,):
-        raise ValueError(f"Expected `{name}` to have shape (6,) ordered (omega, v), got {a.shape}.")
+        raise InputError(f"Expected `{name}` to have shape (6,) ordered (omega, v), got {a.shape}.")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"`{name}` holds NaN or inf: {a!r}.")
+        raise InputError(f"`{name}` holds NaN or inf: {a!r}.")
     return a
 
 
@@ -154,9 +154,9 @@ def _check_pose(g0) -> np.ndarray:
         return np.eye(4)
     g = np.array(g0, dtype=float)
     if g.shape != (4, 4):
-        raise ValueError(f"Expected the initial pose `g0` to be a 4x4 matrix [[R, b], [0, 1]], got shape {g.shape}.")
+        raise InputError(f"Expected the initial pose `g0` to be a 4x4 matrix [[R, b], [0, 1]], got shape {g.shape}.")
     if not np.allclose(g[3], [0.0, 0.0, 0.0, 1.0]):
-        raise ValueError(f"The last row of the pose `g0` must be [0, 0, 0, 1], got {g[3]}.")
+        raise InputError(f"The last row of the pose `g0` must be [0, 0, 0, 1], got {g[3]}.")
     return pose(g[:3, :3], g[:3, 3])  # validates R (orthogonal, det +1)
 
 
@@ -164,13 +164,13 @@ def _grid(t_span, dt, save_every):
     try:
         t0, t1 = (float(x) for x in t_span)
     except (TypeError, ValueError):
-        raise ValueError(f"Expected `t_span` = (t0, t1) in s, got {t_span!r}.") from None
+        raise InputError(f"Expected `t_span` = (t0, t1) in s, got {t_span!r}.") from None
     if not (np.isfinite(t0) and np.isfinite(t1)) or t1 <= t0:
-        raise ValueError(f"Expected `t_span` = (t0, t1) with t1 > t0 (s), got {t_span!r}.")
+        raise InputError(f"Expected `t_span` = (t0, t1) with t1 > t0 (s), got {t_span!r}.")
     if not np.isfinite(dt) or dt <= 0:
         raise IntegrationError(f"The step `dt` must be a positive number of s, got {dt!r}.")
     if int(save_every) != save_every or save_every < 1:
-        raise ValueError(f"`save_every` must be a positive integer (steps between saved samples), got {save_every!r}.")
+        raise InputError(f"`save_every` must be a positive integer (steps between saved samples), got {save_every!r}.")
     save_every = int(save_every)
     n_steps = max(1, math.ceil((t1 - t0) / dt - 1e-9))
     h = (t1 - t0) / n_steps
@@ -299,7 +299,7 @@ def simulate(body: KirchhoffBody, Omega0, g0=None, *, t_span, dt: float, method:
     """
     _check_body(body)
     if method not in METHODS:
-        raise ValueError(f"Unknown integration method {method!r}; expected one of {', '.join(METHODS)}.")
+        raise InputError(f"Unknown integration method {method!r}; expected one of {', '.join(METHODS)}.")
     Omega0 = _check_Omega(Omega0)
     g0 = _check_pose(g0)
     t0, t1, n_steps, h, save_every, times = _grid(t_span, dt, save_every)

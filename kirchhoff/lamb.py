@@ -34,7 +34,7 @@ interval), to about 1e-13 relative accuracy.
 
 from __future__ import annotations
 
-from kirchhoff.errors import KbemError
+from kirchhoff.errors import InputError, KbemError
 import numpy as np
 from scipy import integrate, special
 
@@ -64,7 +64,7 @@ def _axes(axes) -> np.ndarray:
 def _rho(rho) -> float:
     r = float(rho)
     if not np.isfinite(r) or r <= 0:
-        raise ValueError(f"rho must be a positive finite density in kg/m^3 (sea water 1025), got {rho!r}.")
+        raise InputError(f"rho must be a positive finite density in kg/m^3 (sea water 1025), got {rho!r}.")
     return r
 
 

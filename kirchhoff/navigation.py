@@ -30,6 +30,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from kirchhoff.errors import InputError
+
 from kirchhoff.control import VelocityController
 from kirchhoff.dynamics import KirchhoffBody
 from kirchhoff.forces import STANDARD_GRAVITY
@@ -50,7 +52,7 @@ __all__ = [
 def _vec3(x, name, unit) -> np.ndarray:
     a = np.array(x, dtype=float)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"Expected `{name}` ({unit}) as 3 finite numbers, got {x!r}.")
+        raise InputError(f"Expected `{name}` ({unit}) as 3 finite numbers, got {x!r}.")
     a.setflags(write=False)
     return a
 
@@ -78,12 +80,12 @@ class ImuModel:
         object.__setattr__(self, "accel_bias", _vec3(self.accel_bias, "accel_bias", "m/s^2, body axes"))
         up = _vec3(self.up, "up", "unit vector, inertial axes")
         if abs(np.linalg.norm(up) - 1.0) > 1e-9:
-            raise ValueError(f"`up` must be a unit vector in inertial axes, got norm {np.linalg.norm(up):.6g}.")
+            raise InputError(f"`up` must be a unit vector in inertial axes, got norm {np.linalg.norm(up):.6g}.")
         object.__setattr__(self, "up", up)
         for name, unit in (("gyro_noise", "rad/s"), ("accel_noise", "m/s^2"), ("gravity", "m/s^2")):
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:
-                raise ValueError(f"ImuModel.{name} must be a finite non-negative number of {unit}, got {v!r}.")
+                raise InputError(f"ImuModel.{name} must be a finite non-negative number of {unit}, got {v!r}.")
             object.__setattr__(self, name, float(v))
 
     @property
@@ -99,7 +101,7 @@ class ImuModel:
         accel = f + self.accel_bias
         if self.noisy:
             if rng is None:
-                raise ValueError("A noisy ImuModel needs a random generator: pass rng=numpy.random.default_rng(seed).")
+                raise InputError("A noisy ImuModel needs a random generator: pass rng=numpy.random.default_rng(seed).")
             gyro = gyro + self.gyro_noise * rng.standard_normal(3)
             accel = accel + self.accel_noise * rng.standard_normal(3)
         return gyro, accel
@@ -119,16 +121,16 @@ class ImuSamples:
         for name in ("gyro", "accel"):
             a = np.asarray(getattr(self, name), dtype=float)
             if t.ndim != 1 or a.shape != (n, 3):
-                raise ValueError(f"ImuSamples.{name} must have shape (n, 3) matching times (n,), "
+                raise InputError(f"ImuSamples.{name} must have shape (n, 3) matching times (n,), "
                                  f"got {a.shape} for times {t.shape}.")
         if n < 3 or n % 2 == 0:
-            raise ValueError(
+            raise InputError(
                 f"Inertial navigation needs an odd number >= 3 of equally spaced IMU samples (two per "
                 f"navigation step), got {n}; drop the last sample or sample at half the navigation step."
             )
         dt = np.diff(t)
         if np.any(dt <= 0) or np.abs(dt - dt[0]).max() > 1e-9 * max(1.0, abs(t[-1])):
-            raise ValueError("IMU sample times must be increasing and equally spaced.")
+            raise InputError("IMU sample times must be increasing and equally spaced.")
         for name, a in (("times", t), ("gyro", self.gyro), ("accel", self.accel)):
             a = np.ascontiguousarray(a, dtype=float)
             a.setflags(write=False)
@@ -160,7 +162,7 @@ def imu_from_trajectory(body: KirchhoffBody, trajectory: Trajectory, imu: ImuMod
     For navigation at step h, simulate with output every h/2 (``save_every``).
     """
     if not isinstance(trajectory, Trajectory):
-        raise ValueError(f"Expected a Trajectory from simulate(), got {type(trajectory).__name__}.")
+        raise InputError(f"Expected a Trajectory from simulate(), got {type(trajectory).__name__}.")
     gyro = np.empty((len(trajectory.times), 3))
     accel = np.empty_like(gyro)
     for k, (t, g, Om) in enumerate(zip(trajectory.times, trajectory.poses, trajectory.velocities)):
@@ -174,7 +176,7 @@ def _rotation0(R0) -> np.ndarray:
         return np.eye(3)
     R = np.asarray(R0, dtype=float)
     if R.shape != (3, 3):
-        raise ValueError(f"Expected the initial rotation `R0` as a (3, 3) matrix, got shape {R.shape}.")
+        raise InputError(f"Expected the initial rotation `R0` as a (3, 3) matrix, got shape {R.shape}.")
     return pose(R)[:3, :3]  # validates R (orthogonal, det +1)
 
 
@@ -224,7 +226,7 @@ def navigate(samples: ImuSamples, R0=None, v0=(0.0, 0.0, 0.0), b0=(0.0, 0.0, 0.0
     sample intervals (see the module docstring).
     """
     if not isinstance(samples, ImuSamples):
-        raise ValueError(f"Expected ImuSamples, got {type(samples).__name__}.")
+        raise InputError(f"Expected ImuSamples, got {type(samples).__name__}.")
     Q = _rotation0(R0)
     v = _vec3(v0, "v0", "m/s, body axes").copy()
     b = _vec3(b0, "b0", "m, inertial axes").copy()
@@ -273,14 +275,14 @@ def simulate_with_navigation(body: KirchhoffBody, controller: VelocityController
     navigator's initial estimate (default: the true initial state).
     """
     if not isinstance(body, KirchhoffBody):
-        raise ValueError(f"Expected a KirchhoffBody, got {type(body).__name__}.")
+        raise InputError(f"Expected a KirchhoffBody, got {type(body).__name__}.")
     if not isinstance(controller, VelocityController):
-        raise ValueError(f"Expected a VelocityController, got {type(controller).__name__}.")
+        raise InputError(f"Expected a VelocityController, got {type(controller).__name__}.")
     Om = _check_Omega(Omega0)
     g = _check_pose(g0)
     t0, _, n_steps, h, _, times = _grid(t_span, dt, 1)
     if imu.noisy and rng is None:
-        raise ValueError("A noisy ImuModel needs a random generator: pass rng=numpy.random.default_rng(seed).")
+        raise InputError("A noisy ImuModel needs a random generator: pass rng=numpy.random.default_rng(seed).")
     if nav_initial is None:
         Q, v_hat, b_hat = g[:3, :3].copy(), Om[3:].copy(), g[:3, 3].copy()
     else:
@@ -308,7 +310,7 @@ def simulate_with_navigation(body: KirchhoffBody, controller: VelocityController
         Q, v_hat, b_hat = _nav_step(Q, v_hat, b_hat, h, (s0, s1, s2), imu)
         Om_hat = np.concatenate([s2[0], v_hat])
         if not (np.all(np.isfinite(Om)) and np.all(np.isfinite(Om_hat))):
-            raise ValueError(f"The closed loop blew up at t = {t:.6g} s; reduce dt or soften the poles.")
+            raise InputError(f"The closed loop blew up at t = {t:.6g} s; reduce dt or soften the poles.")
     traj = _finish(body, times, poses, vels, "rk4", h, 2 * n_steps, False,
                    f"closed loop with inertial navigation: {n_steps} control steps of {h:.6g} s, "
                    "two RKMK4 half steps each.")

@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from kirchhoff.errors import InputError
+
 from kirchhoff.forces import ForceModel, ForceSum
 from kirchhoff.inertia import NotPositiveError, SpatialInertia
 from kirchhoff.se3 import _vector6 as _vec6, ad_star
@@ -48,7 +50,7 @@ def fluid_wrench(fluid: SpatialInertia, Omega, Omega_dot) -> np.ndarray:
     in N m, force in N), body axes.
     """
     if not isinstance(fluid, SpatialInertia):
-        raise ValueError(f"`fluid` must be a SpatialInertia (the added-mass tensor), got {type(fluid).__name__}.")
+        raise InputError(f"`fluid` must be a SpatialInertia (the added-mass tensor), got {type(fluid).__name__}.")
     Omega = _vec6(Omega, "Omega")
     Omega_dot = _vec6(Omega_dot, "Omega_dot")
     JJf = fluid.matrix
@@ -82,7 +84,7 @@ class KirchhoffRegulator(ForceModel):
     def __post_init__(self):
         for name in ("body", "fluid"):
             if not isinstance(getattr(self, name), SpatialInertia):
-                raise ValueError(f"KirchhoffRegulator.{name} must be a SpatialInertia, got "
+                raise InputError(f"KirchhoffRegulator.{name} must be a SpatialInertia, got "
                                  f"{type(getattr(self, name)).__name__}.")
         try:
             self.body.check_positive(definite=True)

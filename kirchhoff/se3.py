@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from kirchhoff.errors import InputError
+
 __all__ = [
     "hat",
     "vee",
@@ -37,25 +39,25 @@ __all__ = [
 def _vector3(x, name: str) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.shape != (3,):
-        raise ValueError(f"Expected `{name}` to have shape (3,), got {a.shape}.")
+        raise InputError(f"Expected `{name}` to have shape (3,), got {a.shape}.")
     return a
 
 
 def _vector6(x, name: str) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.shape != (6,):
-        raise ValueError(f"Expected `{name}` to have shape (6,) ordered (omega, v), got {a.shape}.")
+        raise InputError(f"Expected `{name}` to have shape (6,) ordered (omega, v), got {a.shape}.")
     return a
 
 
 def _rotation(R, name: str = "R", proper: bool = True) -> np.ndarray:
     a = np.asarray(R, dtype=float)
     if a.shape != (3, 3):
-        raise ValueError(f"Expected `{name}` to have shape (3, 3), got {a.shape}.")
+        raise InputError(f"Expected `{name}` to have shape (3, 3), got {a.shape}.")
     if not np.allclose(a @ a.T, np.eye(3), atol=1e-9):
-        raise ValueError(f"`{name}` is not orthogonal: |R R^T - I| = {np.abs(a @ a.T - np.eye(3)).max():.3g}.")
+        raise InputError(f"`{name}` is not orthogonal: |R R^T - I| = {np.abs(a @ a.T - np.eye(3)).max():.3g}.")
     if proper and np.linalg.det(a) < 0:
-        raise ValueError(f"`{name}` is a reflection (det = -1); a pose needs det R = +1.")
+        raise InputError(f"`{name}` is a reflection (det = -1); a pose needs det R = +1.")
     return a
 
 
@@ -69,7 +71,7 @@ def vee(W) -> np.ndarray:
     """Inverse of :func:`hat`: the vector of a 3x3 skew matrix (its skew part)."""
     W = np.asarray(W, dtype=float)
     if W.shape != (3, 3):
-        raise ValueError(f"Expected a (3, 3) matrix, got {W.shape}.")
+        raise InputError(f"Expected a (3, 3) matrix, got {W.shape}.")
     return 0.5 * np.array([W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1]])
 
 
@@ -185,7 +187,7 @@ def se3_log(g) -> np.ndarray:
     """Twist (omega, v) with ``se3_exp(twist) == g``, rotation angle in [0, pi]."""
     g = np.asarray(g, dtype=float)
     if g.shape != (4, 4):
-        raise ValueError(f"Expected a 4x4 pose, got {g.shape}.")
+        raise InputError(f"Expected a 4x4 pose, got {g.shape}.")
     w = so3_log(g[:3, :3])
     v = np.linalg.solve(_left_jacobian(w), g[:3, 3])
     return np.concatenate([w, v])

@@ -363,11 +363,14 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
     if task_hook is not None and (not isinstance(task_hook, str) or task_hook.count(":") != 1
                                   or not all(task_hook.split(":"))):
         raise BatchError(f"task_hook must be 'module:function', got {task_hook!r}.")
+    inputs = []
     if isinstance(variants, (str, os.PathLike)):
+        inputs.append(variants)
         variants = load_variants(variants)
     variants = list(variants)
     if not all(isinstance(v, Variant) for v in variants):
         raise BatchError("variants must be a variants TOML path or a list of pipelines.variants.Variant.")
+    _refuse_store_on_inputs(store_path, inputs + [v.mesh_path for v in variants if v.mesh_path is not None])
     check_store(store_path)  # before the meshes are built: a wrong store path fails at once, untouched
     if scheduler is not None:
         check_scheduler(scheduler)  # before the store is opened: a wrong address leaves nothing behind
@@ -389,6 +392,17 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
             d, f, s = _compute(todo, store, run, store_path, opts, len(build_failures))
             done, failed, skipped = done + d, failed + f, skipped + s
     return BatchSummary(len(variants), done, failed, skipped, duplicates, time.perf_counter() - t0, str(store_path))
+
+
+def _refuse_store_on_inputs(store_path, inputs) -> None:
+    """The store (or one of its -wal/-shm/-journal files) must not be the variants file or a mesh it reads."""
+    from pipelines.io import same_file, sqlite_family
+
+    for part in sqlite_family(store_path):
+        for src in inputs:
+            if same_file(part, src):
+                raise BatchError(f"the store {store_path} would overwrite {src}, an input of this batch; give the "
+                                 "store another file name (--store RESULTS.sqlite).")
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from kirchhoff.errors import InputError
+
 __all__ = ["add_subparser", "parse_point", "parse_params", "hull_from_args", "add_hull_arguments"]
 
 log = logging.getLogger(__name__)
@@ -100,7 +102,7 @@ def parse_point(text: str) -> np.ndarray | str:
     except ValueError:
         values = []
     if len(values) != 3 or not np.all(np.isfinite(values)):
-        raise ValueError(f"--point must be 'centroid' or three finite numbers in m like 0,0,0.1; got {text!r}.")
+        raise InputError(f"--point must be 'centroid' or three finite numbers in m like 0,0,0.1; got {text!r}.")
     return np.array(values)
 
 
@@ -111,7 +113,7 @@ def parse_motion(text: str) -> np.ndarray:
     except ValueError:
         values = np.zeros(0)
     if values.shape != (6,) or not np.all(np.isfinite(values)):
-        raise ValueError(f"--motion must be six finite numbers p,q,r,u,v,w (rad/s, m/s) like 0,0,0,1,0,0; got {text!r}.")
+        raise InputError(f"--motion must be six finite numbers p,q,r,u,v,w (rad/s, m/s) like 0,0,0,1,0,0; got {text!r}.")
     return values
 
 
@@ -131,7 +133,7 @@ def parse_params(items: list[str]) -> dict:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key.strip() or not value.strip():
-            raise ValueError(f"--param must look like KEY=VALUE (e.g. diameter=0.19); got {item!r}.")
+            raise InputError(f"--param must look like KEY=VALUE (e.g. diameter=0.19); got {item!r}.")
         out[key.strip()] = _number_or_list(value.strip())
     return out
 
@@ -141,19 +143,19 @@ def hull_from_args(args):
     import hulls
 
     if args.mesh is not None and args.hull is not None:
-        raise ValueError("Give either a mesh file or --hull NAME, not both.")
+        raise InputError("Give either a mesh file or --hull NAME, not both.")
     if args.mesh is None and args.hull is None:
-        raise ValueError("No hull given: pass a mesh file (e.g. hull.stl) or --hull NAME (e.g. --hull ellipsoid --axes 3,1,0.5).")
+        raise InputError("No hull given: pass a mesh file (e.g. hull.stl) or --hull NAME (e.g. --hull ellipsoid --axes 3,1,0.5).")
     if args.scale is not None and args.mesh is None:
-        raise ValueError("--scale applies to a mesh file; a generated hull takes its sizes in m.")
+        raise InputError("--scale applies to a mesh file; a generated hull takes its sizes in m.")
     generator_only = [name for name in ("axes", "radius", "panels") if getattr(args, name) is not None] + (["param"] if args.param else [])
     if args.mesh is not None:
         if generator_only:
-            raise ValueError(f"--{generator_only[0]} only applies to a generated hull (--hull NAME), not to a mesh file.")
+            raise InputError(f"--{generator_only[0]} only applies to a generated hull (--hull NAME), not to a mesh file.")
         hull = hulls.load_hull(args.mesh)
         if args.scale is not None:
             if not (np.isfinite(args.scale) and args.scale > 0):
-                raise ValueError(f"--scale must be a positive factor (0.001 for millimetres), got {args.scale}.")
+                raise InputError(f"--scale must be a positive factor (0.001 for millimetres), got {args.scale}.")
             hull = hull.scaled(args.scale)
         elif hull.length_scale > LARGEST_PLAUSIBLE_HULL_M:
             warnings.warn(
@@ -169,7 +171,7 @@ def generator_params(args) -> dict:
     if args.axes is not None:
         axes = _number_or_list(args.axes)
         if not isinstance(axes, tuple) or len(axes) != 3:
-            raise ValueError(f"--axes must be three semi-axes in m like 3,1,0.5; got {args.axes!r}.")
+            raise InputError(f"--axes must be three semi-axes in m like 3,1,0.5; got {args.axes!r}.")
         params["axes"] = tuple(float(a) for a in axes)
     if args.radius is not None:
         params["radius"] = args.radius
@@ -247,13 +249,13 @@ def run(args) -> int:
     from pipelines.io import check_output_paths, save_npz_atomic, write_json_atomic
     from pipelines.report import added_mass_report, added_mass_json
 
-    check_output_paths(args.json, args.npz, args.rrd)
+    check_output_paths(args.json, args.npz, args.rrd, inputs=[args.mesh])
     if not (np.isfinite(args.rho) and args.rho > 0):
-        raise ValueError(f"--rho must be a positive density in kg/m^3 (sea water 1025, fresh water 1000); got {args.rho}.")
+        raise InputError(f"--rho must be a positive density in kg/m^3 (sea water 1025, fresh water 1000); got {args.rho}.")
     point = parse_point(args.point)
     motion = parse_motion(args.motion)
     if args.crease_angle is not None and not (args.extrapolate and args.mesh is not None):
-        raise ValueError("--crease-angle applies to --extrapolate on a mesh file (it steers the refinement of "
+        raise InputError("--crease-angle applies to --extrapolate on a mesh file (it steers the refinement of "
                          "the mesh); drop it, or add --extrapolate.")
     hull = hull_from_args(args)
     export_out = _export_path(args, hull)

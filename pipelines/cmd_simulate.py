@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from kirchhoff.errors import InputError
+
 __all__ = ["add_subparser", "run", "summary_table", "plot_run"]
 
 log = logging.getLogger(__name__)
@@ -120,17 +122,6 @@ def plot_run(result, title: str = "") -> bytes:
     return buf.getvalue()
 
 
-def _refuse_overwriting_inputs(outputs, inputs) -> None:
-    """An output path that is the scenario file or a file it reads (mesh, stored tensor) would destroy it."""
-    from pipelines.io import same_file
-
-    for out in outputs:
-        for src in inputs:
-            if same_file(out, src):
-                raise ValueError(f"Cannot write {out}: it is an input of this run ({src}), which would be lost. "
-                                 "Give the output another file name.")
-
-
 #: Bytes one stored sample of a run costs while it runs and in its result: the pose (4x4) and the state
 #: (twist, joint positions and rates) as Python-held arrays, then the same as result arrays with the
 #: quantities derived from them (energy, work, impulse, centre of mass, torques). A generous estimate.
@@ -145,7 +136,7 @@ def _check_memory(scenario) -> None:
     need = samples * (_BYTES_PER_SAMPLE + _BYTES_PER_SAMPLE_PER_JOINT * scenario.vehicle.n_joints)
     free = psutil.virtual_memory().available
     if need > 0.5 * free:
-        raise ValueError(
+        raise InputError(
             f"The run would store {samples:.3g} samples (duration {scenario.duration:g} s / (dt {scenario.dt:g} s "
             f"x output_every {scenario.output_every})), about {need / 1e9:.3g} GB, more than half of the "
             f"{free / 1e9:.3g} GB of free memory. Raise [simulation].output_every or --dt, or shorten --duration.")
@@ -170,23 +161,22 @@ def run(args) -> int:
     from pipelines.scenario import example_scenario, load_scenario, run_scenario
 
     if args.scenario is not None and args.example is not None:
-        raise ValueError("Give either a scenario file or --example NAME, not both.")
+        raise InputError("Give either a scenario file or --example NAME, not both.")
     if args.scenario is None and args.example is None:
-        raise ValueError("No scenario given: pass SCENARIO.toml or --example underwater-screw.")
+        raise InputError("No scenario given: pass SCENARIO.toml or --example underwater-screw.")
     scenario = example_scenario(args.example) if args.example else load_scenario(args.scenario)
     changes = {}
     for opt, key in (("duration", "duration"), ("dt", "dt"), ("integrator", "integrator")):
         value = getattr(args, opt)
         if value is not None:
             if opt in ("duration", "dt") and not (np.isfinite(value) and value > 0):
-                raise ValueError(f"--{opt} must be a positive number of seconds, got {value}.")
+                raise InputError(f"--{opt} must be a positive number of seconds, got {value}.")
             changes[key] = value
     if changes:
         scenario = dataclasses.replace(scenario, **changes)
     npz = args.out if args.out is not None else scenario.npz
     png = args.plot if args.plot is not None else scenario.plot
-    outputs = check_output_paths(npz, png, args.rrd)  # fail before a long run, not after it
-    _refuse_overwriting_inputs(outputs, scenario.inputs)
+    check_output_paths(npz, png, args.rrd, inputs=scenario.inputs)  # fail before a long run, not after it
     _check_memory(scenario)
     log.info("simulating %s for %g s", scenario.name, scenario.duration)
     result = run_scenario(scenario)

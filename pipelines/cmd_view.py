@@ -107,7 +107,7 @@ def run(args) -> int:
         rrd = args.result.with_suffix(".rrd")
     from pipelines.io import check_output_paths
 
-    check_output_paths(rrd, args.png)
+    check_output_paths(rrd, args.png, inputs=[args.result])
     if rrd is not None:
         if kind == "hull":
             record_added_mass(data, None, rrd, motion)

@@ -1,17 +1,27 @@
-"""Writing results: atomically, so that a failed or killed run leaves nothing half-written."""
+"""Writing results: atomically, so that a failed or killed run leaves nothing half-written.
+
+Every command checks its outputs with :func:`check_output_paths` before it does any work: each
+output folder exists and is writable, no output is given twice, and no output is one of the
+command's inputs (a mesh, a result file, a scenario and the files it reads, a results store and
+its -wal/-shm/-journal files), which writing would destroy. Files are written to a temporary file
+in the target's folder and moved onto the target with ``os.replace``; a new file gets the usual
+mode 0666 minus the umask (0644 with the common umask 022), a replaced file keeps its mode.
+"""
 
 from __future__ import annotations
 
-from kirchhoff.errors import KbemError
 import json
 import os
+import stat
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from kirchhoff.errors import KbemError
+
 __all__ = ["write_atomic", "write_json_atomic", "save_npz_atomic", "write_via_temp", "same_file",
-           "check_output_path", "check_output_paths", "OutputError"]
+           "check_output_path", "check_output_paths", "sqlite_family", "OutputError"]
 
 
 class OutputError(KbemError, ValueError):
@@ -36,14 +46,29 @@ def check_output_path(path) -> Path:
     return path
 
 
-def check_output_paths(*paths) -> list[Path]:
-    """:func:`check_output_path` for each given path (None skipped), and no path given twice."""
+def check_output_paths(*paths, inputs=()) -> list[Path]:
+    """:func:`check_output_path` for each given path (None skipped), no path given twice, and none of them
+    one of ``inputs`` (the files the command reads; None skipped), which writing it would destroy.
+
+    Raises :class:`OutputError` naming the output and the fix. Returns the checked output paths.
+    """
     checked = [check_output_path(p) for p in paths if p is not None]
     resolved = [p.resolve() for p in checked]
     for i, p in enumerate(resolved):
         if p in resolved[:i]:
             raise OutputError(f"The same output file {checked[i]} is given for two outputs; give each its own file.")
+    for out in checked:
+        for src in inputs:
+            if src is not None and same_file(out, src):
+                raise OutputError(f"Cannot write {out}: it is an input of this run ({src}), which would be "
+                                  "lost. Give the output another file name.")
     return checked
+
+
+def sqlite_family(path) -> list[Path]:
+    """A SQLite database file and the files SQLite keeps beside it (-wal, -shm, -journal): all inputs."""
+    path = Path(path)
+    return [path] + [path.with_name(path.name + suffix) for suffix in ("-wal", "-shm", "-journal")]
 
 
 def _check_target(path: Path) -> Path:
@@ -64,12 +89,35 @@ def write_via_temp(path, write, suffix: str = ".tmp") -> Path:
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, _file_mode(path))  # mkstemp makes 0600; a result file is as readable as any other
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return path
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where Linux tells it (else set and restored at once)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _file_mode(path: Path) -> int:
+    """The mode of the file written at ``path``: the existing file's, or 0666 minus the umask for a new one."""
+    try:
+        return stat.S_IMODE(os.stat(path).st_mode)
+    except OSError:
+        return 0o666 & ~_umask()
 
 
 def same_file(a, b) -> bool:

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kirchhoff.errors import InputError
 from kirchhoff.actuators import Pulse, PulseTrain, RollRegulator
 from kirchhoff.inertia import SpatialInertia
 from kirchhoff.vehicle import InternalBody, Joint, Vehicle, underwater_screw
@@ -283,12 +284,12 @@ def _check_arguments(args) -> None:
 
     if not args.out.is_dir():
         what = "is a file, not a folder" if args.out.exists() else "does not exist"
-        raise ValueError(f"--out {args.out} {what}; give an existing folder for the PNGs (create it first).")
+        raise InputError(f"--out {args.out} {what}; give an existing folder for the PNGs (create it first).")
     for name in OUTPUTS:
         check_output_path(args.out / name)
     if args.no_bem:
         if args.panels is not None:
-            raise ValueError(f"--panels {args.panels} sets the BEM screw shell of part 4, which --no-bem skips; "
+            raise InputError(f"--panels {args.panels} sets the BEM screw shell of part 4, which --no-bem skips; "
                              "give one of them, not both.")
         return
     if args.panels is None:
@@ -298,7 +299,7 @@ def _check_arguments(args) -> None:
     try:  # the generator's own check (at least 40 panels), on the mesh part 4 will solve
         hulls.generate("screw_shell", k=3, twist_deg=180.0, panels=args.panels)
     except MeshError as exc:
-        raise ValueError(f"--panels {args.panels}: {exc}") from None
+        raise InputError(f"--panels {args.panels}: {exc}") from None
 
 
 def main(argv=None) -> int:
