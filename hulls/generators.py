@@ -371,30 +371,52 @@ class _FoldedPanels(RuntimeError):
     """Internal: the relaxed ring mesh has a panel facing inward."""
 
 
+#: Fewest panels around the fullest ring of a generated ellipsoid: a ring of n flat panels encloses
+#: sin(2 pi / n) n / (2 pi) of the section's area (8: 90 %, 4: 64 %). A slender body asked for few
+#: panels (a spheroid 20 x 0.1 with 3000) would get 4, a square section.
+MIN_RING_PANELS = 8
+
+
 def _ellipsoid_mesh(a: float, b: float, c: float, panels: int, name: str) -> Hull:
     axes = np.array([a, b, c])
-    for k in _ring_axes((a, b, c)):
-        # mesh in a cyclically permuted frame whose x is the ring axis (a
-        # cyclic permutation has det +1, so the faces stay outward), then map
-        # the vertices back; the mirror planes map onto mirror planes
-        perm = [k, (k + 1) % 3, (k + 2) % 3]
-        try:
-            local_vertices, faces = _ellipsoid_mesh_along_x(*axes[perm], panels, name)
-        except _FoldedPanels:
-            continue
-        vertices = np.empty_like(local_vertices)
-        vertices[:, perm] = local_vertices
-        return validate_hull(vertices, faces, name=name)
-    raise RuntimeError(
+    # The relaxed ring mesh along each candidate axis first. On a very flat or slender body (an oblate
+    # (1, 1, 0.05), a spheroid 20 x 0.1) the relaxation is unstable along every axis: near the sharp
+    # rim or tip, asymmetric displacements grow ~2.5x per step from round-off until panels fold
+    # (measured on (1, 1, 0.05): 1e-17 m at the start, 1e-6 m after 35 steps, folded after 105),
+    # and it does not even out the edges (longest/shortest 1.78 before, 1.84 after). The
+    # unrelaxed ring mesh is outward and exactly mirror-symmetric: it is used then.
+    for relax in (True, False):
+        for k in _ring_axes((a, b, c)):
+            # mesh in a cyclically permuted frame whose x is the ring axis (a
+            # cyclic permutation has det +1, so the faces stay outward), then map
+            # the vertices back; the mirror planes map onto mirror planes
+            perm = [k, (k + 1) % 3, (k + 2) % 3]
+            try:
+                local_vertices, faces, ring_max = _ellipsoid_mesh_along_x(*axes[perm], panels, name, relax)
+            except _FoldedPanels:
+                continue
+            if ring_max < MIN_RING_PANELS:
+                needed = math.ceil(panels * (MIN_RING_PANELS / ring_max) ** 2 / 100) * 100
+                raise MeshError(
+                    f"{name}: {panels} panels put only {ring_max} panels around the fullest section of this "
+                    f"slender body (its mesh would miss {100 * (1 - math.sin(2 * math.pi / ring_max) * ring_max / (2 * math.pi)):.0f} % "
+                    f"of the section's area); ask for at least {needed} panels (--panels {needed}), which give "
+                    f"{MIN_RING_PANELS} or more around it.")
+            vertices = np.empty_like(local_vertices)
+            vertices[:, perm] = local_vertices
+            return validate_hull(vertices, faces, name=name)
+    raise RuntimeError(  # the unrelaxed ring mesh folded: a bug of the layout
         f"{name}: mesh generation produced folded panels along every candidate ring axis; "
         "this is a bug, please report it with the axes and panel count"
     )
 
 
-def _ellipsoid_mesh_along_x(a: float, b: float, c: float, panels: int, name: str) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices and faces of the relaxed ring mesh of the ellipsoid (a, b, c), rings along x.
+def _ellipsoid_mesh_along_x(a: float, b: float, c: float, panels: int, name: str,
+                            relax: bool = True) -> tuple[np.ndarray, np.ndarray, int]:
+    """Vertices, faces and the largest ring count of the ring mesh of the ellipsoid (a, b, c), rings along
+    x, relaxed (`_relax`) if ``relax``.
 
-    Raises `_FoldedPanels` if the relaxation folded a panel.
+    Raises `_FoldedPanels` if a panel is folded.
     """
     axes = np.array([a, b, c])
     radius = _ellipse_perimeter(b, c) / (2.0 * np.pi)
@@ -417,9 +439,10 @@ def _ellipsoid_mesh_along_x(a: float, b: float, c: float, panels: int, name: str
     vertices, faces = _ring_mesh(x_j, counts, ring_points, symmetric=True)
     fixed = np.zeros(len(vertices), dtype=bool)
     fixed[[0, -1]] = True
-    vertices = _relax(vertices, faces, project, normal, fixed)
+    if relax:
+        vertices = _relax(vertices, faces, project, normal, fixed)
     _check_outward(vertices, faces, normal, name, _FoldedPanels)
-    return vertices, faces
+    return vertices, faces, int(counts.max())
 
 
 def ellipsoid(axes=(3.0, 1.0, 0.5), panels: int = 4000) -> Hull:
