@@ -195,6 +195,9 @@ def _prepare(variants: list[Variant]):
 
 
 # ------------------------------------------------------------------ cluster
+#: How often the driver looks for a finished task, and for workers that left the cluster, s.
+_RESULT_POLL_S, _WORKER_CHECK_S = 0.05, 1.0
+
 #: How long :func:`check_scheduler` waits for a scheduler to answer, s.
 SCHEDULER_TIMEOUT_S = 5.0
 
@@ -324,7 +327,7 @@ class _Heartbeat(threading.Thread):
 
 def run_batch(variants, store_path, workers: int | None = None, scheduler: str | None = None,
               progress: bool = True, lease_s: float = 300.0, poll_s: float = 0.5, max_worker_deaths: int = 2,
-              task_hook: str | None = None, stream=None) -> BatchSummary:
+              task_hook: str | None = None, stream=None, worker_timeout_s: float = 120.0) -> BatchSummary:
     """Compute every variant not yet done in the store, on Dask.
 
     Args:
@@ -344,6 +347,8 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
             before each solve (fault injection, instrumentation); the module must
             be importable on the workers.
         stream: where the progress bar goes (default stderr).
+        worker_timeout_s: stop (BatchError, results so far kept) when variants are left and no worker
+            has been available for this long, s: none joined, or every worker died and none replaced it.
 
     Returns:
         :class:`BatchSummary`. Raises :class:`BatchError`, ``VariantsError`` or
@@ -358,6 +363,10 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
         raise BatchError(f"lease must be a positive, finite number of seconds (default 300), got {lease_s!r}.")
     if isinstance(poll_s, bool) or not isinstance(poll_s, (int, float)) or not (0 < poll_s < math.inf):
         raise BatchError(f"poll_s must be a positive, finite number of seconds, got {poll_s!r}.")
+    if isinstance(worker_timeout_s, bool) or not isinstance(worker_timeout_s, (int, float)) or not (
+            0 < worker_timeout_s < math.inf):
+        raise BatchError(f"worker timeout must be a positive, finite number of seconds (default 120), got "
+                         f"{worker_timeout_s!r}.")
     if isinstance(max_worker_deaths, bool) or not isinstance(max_worker_deaths, int) or max_worker_deaths < 1:
         raise BatchError(f"max_worker_deaths must be an integer >= 1, got {max_worker_deaths!r}.")
     if task_hook is not None and (not isinstance(task_hook, str) or task_hook.count(":") != 1
@@ -388,7 +397,8 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
         todo = deque(j for j in jobs if status.get(j.key) != "done")
         skipped = len(jobs) - len(todo)
         if todo:
-            opts = _Options(workers, scheduler, progress, lease_s, poll_s, max_worker_deaths, task_hook, stream)
+            opts = _Options(workers, scheduler, progress, lease_s, poll_s, max_worker_deaths, task_hook, stream,
+                            float(worker_timeout_s))
             d, f, s = _compute(todo, store, run, store_path, opts, len(build_failures))
             done, failed, skipped = done + d, failed + f, skipped + s
     return BatchSummary(len(variants), done, failed, skipped, duplicates, time.perf_counter() - t0, str(store_path))
@@ -506,18 +516,71 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
             ac.add(future)
         show()
 
+    def worker_died(job, addr):
+        """The worker running ``job`` died: try it again, or its result is a KilledWorker failure (None)."""
+        deaths[job.key] = deaths.get(job.key, 0) + 1
+        if deaths[job.key] < max_worker_deaths:
+            log.warning("%s: worker %s died while computing it; trying again", job.variant.id, addr)
+            todo.appendleft(job)
+            return None
+        return {"status": "failed", "worker": addr, "error": (
+            f"KilledWorker: the worker process died {deaths[job.key]} times while computing this "
+            f"variant (last worker {addr}); it likely exhausts memory or crashes the interpreter.")}
+
+    def next_result():
+        """The next (future, job, addr, result) of a finished task, or None if a task's worker left the cluster.
+
+        A task whose worker died can wait in the scheduler forever (a scheduler with allowed-failures > 0
+        keeps it in the no-worker state, pinned to the dead worker, even after a new worker joins): it is
+        cancelled, charged one worker death and submitted again to a live worker by `fill`.
+        """
+        checked = 0.0
+        while not ac.has_ready():
+            if time.monotonic() - checked >= _WORKER_CHECK_S:
+                checked = time.monotonic()
+                alive = set(client.nthreads())
+                lost = [f for f, (_, addr) in inflight.items() if addr not in alive and f.status == "pending"]
+                if lost:
+                    for f in lost:
+                        job, addr = inflight.pop(f)
+                        f.cancel()
+                        result = worker_died(job, addr)
+                        if result is not None:
+                            return f, job, addr, result
+                    return None
+            time.sleep(_RESULT_POLL_S)
+        future = next(ac)
+        if future not in inflight:  # a task given up above, finished or erred after all
+            return None
+        job, addr = inflight.pop(future)
+        if future.status == "finished":
+            return future, job, addr, future.result()
+        if future.status == "error":
+            exc = future.exception()
+            if type(exc).__name__ == "KilledWorker":
+                result = worker_died(job, addr)
+                if result is None:
+                    future.release()
+                    return None
+                return future, job, addr, result
+            return future, job, addr, {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "worker": addr}
+        raise BatchError(f"the Dask task of {job.variant.id} was {future.status} (lost the scheduler?); "
+                         "results received so far are stored, rerun to finish.")
+
     no_workers_since = None
     try:
         fill()
         while inflight or todo or waiting:
             if not inflight:
-                if todo and not waiting:  # no worker yet (starting, or restarting after a death)
+                if todo and not waiting:  # no worker (starting, restarting after a death, or all gone)
                     no_workers_since = no_workers_since or time.monotonic()
                     if time.monotonic() - no_workers_since > worker_timeout_s:
                         raise BatchError(
-                            f"no Dask worker joined the scheduler within {worker_timeout_s:g} s; "
-                            "start workers (dask worker ADDRESS) or leave --scheduler out for a local cluster. "
-                            "Results received so far are stored."
+                            f"no Dask worker was available for {worker_timeout_s:g} s ({len(todo)} variants "
+                            "left; a worker that died is not replaced by a scheduler started with `dask "
+                            "scheduler`): start workers (dask worker ADDRESS) and rerun, or leave --scheduler "
+                            "out for a local cluster. Results received so far are stored; a rerun computes "
+                            "only the rest."
                         )
                     time.sleep(min(poll_s, 0.2))
                 else:
@@ -527,29 +590,11 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
                 fill()
                 continue
             no_workers_since = None
-            future = next(ac)
-            job, addr = inflight.pop(future)
-            if future.status == "finished":
-                result = future.result()
-            elif future.status == "error":
-                exc = future.exception()
-                if type(exc).__name__ == "KilledWorker":
-                    deaths[job.key] = deaths.get(job.key, 0) + 1
-                    if deaths[job.key] < max_worker_deaths:
-                        log.warning("%s: worker %s died while computing it; trying again", job.variant.id, addr)
-                        todo.appendleft(job)
-                        future.release()
-                        fill()
-                        continue
-                    result = {"status": "failed", "error": (
-                        f"KilledWorker: the worker process died {deaths[job.key]} times while computing this "
-                        f"variant (last worker {addr}); it likely exhausts memory or crashes the interpreter."),
-                        "worker": addr}
-                else:
-                    result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "worker": addr}
-            else:
-                raise BatchError(f"the Dask task of {job.variant.id} was {future.status} (lost the scheduler?); "
-                                 "results received so far are stored, rerun to finish.")
+            got = next_result()
+            if got is None:
+                fill()
+                continue
+            future, job, addr, result = got
             future.release()
             try:
                 written = store.record(job.key, job.variant, result, run)
@@ -607,6 +652,9 @@ def batch_subparser(subparsers) -> argparse.ArgumentParser:
                    help="claim lease in s: another run takes over a variant whose claim is older (default 300)")
     p.add_argument("--max-worker-deaths", type=int, default=2,
                    help="a variant that killed this many worker processes is stored as failed (default 2)")
+    p.add_argument("--worker-timeout", type=float, default=120.0, metavar="S",
+                   help="stop, keeping every result so far, when variants are left and no Dask worker has been "
+                        "available for S seconds (none joined, or all died; default 120)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_batch)
     return p
@@ -626,7 +674,8 @@ def cmd_batch(args) -> int:
                          f"stored as failed), got {args.max_worker_deaths}.")
     store = args.store if args.store is not None else args.variants.with_suffix(".sqlite")
     summary = run_batch(args.variants, store, workers=args.workers, scheduler=args.scheduler,
-                        progress=not args.no_progress, lease_s=args.lease, max_worker_deaths=args.max_worker_deaths)
+                        progress=not args.no_progress, lease_s=args.lease, max_worker_deaths=args.max_worker_deaths,
+                        worker_timeout_s=args.worker_timeout)
     print(summary.text())
     return 1 if summary.failed else 0
 
