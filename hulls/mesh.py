@@ -580,8 +580,12 @@ def load_hull(path, name: str | None = None) -> Hull:
         )
     if file_type == "stl":
         _check_stl(path)
+    from .preflight import check_mesh_file, loadable_source
+
+    check_mesh_file(path, file_type)  # size and header, before the loader reads the whole file
     try:
-        scene = trimesh.load_scene(str(path), file_type=file_type, process=False)
+        scene = trimesh.load_scene(loadable_source(path, file_type), file_type=file_type, process=False,
+                                   resolver=trimesh.resolvers.FilePathResolver(str(path)))
     except Exception as exc:  # trimesh raises many types for broken files
         raise MeshError(
             f"cannot read hull file '{path}' as {file_type.upper()}: {type(exc).__name__}: {exc}. "

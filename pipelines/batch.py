@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipelines.store import ResultsStore, RunIdentity, StoreError, check_store, code_version
+from pipelines.store import ResultsStore, RunIdentity, StoreError, StoreIOError, check_store, code_version
 from pipelines.variants import Variant, load_variants, unloadable_key, variant_key
 
 __all__ = [
@@ -598,7 +598,9 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
             future.release()
             try:
                 written = store.record(job.key, job.variant, result, run)
-            except StoreError as exc:
+            except StoreIOError:
+                raise  # a full disk, a damaged store: stop, with every result committed before kept
+            except StoreError as exc:  # a result the store refuses (a non-finite tensor): stored as a failure
                 written = store.record(job.key, job.variant, {"status": "failed", "error": f"StoreError: {exc}",
                                                               "worker": result.get("worker")}, run)
                 result = {"status": "failed"}
@@ -618,6 +620,8 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
             future.cancel()
         try:
             store.release(run)
+        except StoreIOError as exc:  # the claims left expire with the lease, or with this process
+            log.info("could not release this run's claims: %s", exc)
         finally:
             client.close()
             if cluster is not None:

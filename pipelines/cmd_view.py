@@ -76,12 +76,17 @@ def load_result(path: Path):
         if f.read(4) != b"PK\x03\x04":  # an NPZ is a zip archive
             raise VizError(f"{path} is not an NPZ file (an NPZ is a zip archive of arrays); give the NPZ written by "
                            "`kbem added-mass --npz` or `kbem simulate --out`.")
+    unreadable = (zipfile.BadZipFile, ValueError, OSError, EOFError)
+    try:
+        headers = _npz_headers(path)
+    except unreadable as exc:
+        raise _unreadable(path, exc) from None
+    _check_npz_shapes(path, headers)  # before any array is read: a crafted file cannot blow up
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise VizError(f"{path} is not a readable NPZ file ({exc}); give the NPZ written by `kbem added-mass --npz` "
-                       "or `kbem simulate --out`.") from None
+    except unreadable as exc:
+        raise _unreadable(path, exc) from None
     if "potentials" in arrays and "faces" in arrays:
         return "hull", SolvedHull.from_arrays(arrays)
     if "times" in arrays and "poses" in arrays:
@@ -89,6 +94,70 @@ def load_result(path: Path):
     raise VizError(f"{path} is neither a solved hull (needs vertices, faces, potentials) nor a simulation "
                    f"(needs times, poses, velocities, energy); it holds {', '.join(sorted(arrays)) or 'nothing'}. "
                    "Write one with `kbem added-mass --npz` or `kbem simulate --out`.")
+
+
+def _unreadable(path: Path, exc: Exception) -> VizError:
+    return VizError(f"{path} is not a readable NPZ file ({exc}); give the NPZ written by `kbem added-mass --npz` "
+                    "or `kbem simulate --out`.")
+
+
+def _npz_headers(path: Path) -> dict:
+    """name -> (shape, dtype) of every array of an NPZ, from the .npy headers only (no array is read)."""
+    out = {}
+    with zipfile.ZipFile(path) as z:
+        for info in z.infolist():
+            if not info.filename.endswith(".npy"):
+                continue
+            with z.open(info) as f:
+                version = np.lib.format.read_magic(f)
+                read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+                shape, _, dtype = read(f)
+            out[info.filename[:-4]] = (tuple(int(n) for n in shape), dtype)
+    return out
+
+
+def _check_npz_shapes(path: Path, headers: dict) -> None:
+    """Refuse an NPZ whose arrays are larger than its kind of result holds, or than half the free memory.
+
+    A solved hull of m panels (``faces`` (m, 3), m <= hulls.preflight.MAX_FILE_PANELS) holds arrays of at
+    most 6 m values (``potentials`` (m, 6)), and at most 3 m + 3 vertices; a simulation of T samples
+    (``times`` (T,)) holds per-sample arrays of at most 64 values a sample, meshes of at most
+    MAX_FILE_PANELS triangles and small per-body arrays.
+    """
+    import psutil
+
+    from hulls.preflight import MAX_FILE_PANELS
+
+    def size(name):
+        shape = headers[name][0]
+        return int(np.prod(shape, dtype=np.float64)) if shape else 1
+
+    def refuse(name, limit, why):
+        shape, dtype = headers[name]
+        raise VizError(f"{path} is not a valid result file: array {name!r} has shape {shape} "
+                       f"({size(name) * dtype.itemsize / 1e9:.3g} GB), more than the {limit:,} values {why}. "
+                       "Give the NPZ written by `kbem added-mass --npz` or `kbem simulate --out`.")
+
+    if "faces" in headers and "potentials" in headers:
+        m = headers["faces"][0][0] if len(headers["faces"][0]) == 2 else 0
+        if headers["faces"][0] != (m, 3) or not 0 < m <= MAX_FILE_PANELS:
+            refuse("faces", 3 * MAX_FILE_PANELS, f"of at most {MAX_FILE_PANELS:,} triangles (m, 3)")
+        for name in headers:
+            limit = 3 * (3 * m + 3) if name == "vertices" else 6 * m + 64
+            if size(name) > limit:
+                refuse(name, limit, f"a solved hull of {m:,} panels holds")
+    elif "times" in headers:
+        t = size("times")
+        for name, (shape, _) in headers.items():
+            mesh = "vertices" in name or "faces" in name or "mesh" in name
+            limit = 9 * MAX_FILE_PANELS if mesh else (64 * (t + 1) if shape and shape[0] == t else 4096)
+            if size(name) > limit:
+                refuse(name, limit, f"a simulation of {t:,} samples holds")
+    total = sum(size(name) * dtype.itemsize for name, (_, dtype) in headers.items())
+    free = psutil.virtual_memory().available
+    if total > 0.5 * free:
+        raise VizError(f"{path} holds {total / 1e9:.3g} GB of arrays, more than half of the {free / 1e9:.3g} GB "
+                       "of free memory; view it on a machine with more memory, or write a shorter run.")
 
 
 def run(args) -> int:

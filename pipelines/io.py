@@ -21,7 +21,7 @@ import numpy as np
 from kirchhoff.errors import KbemError
 
 __all__ = ["write_atomic", "write_json_atomic", "save_npz_atomic", "write_via_temp", "same_file",
-           "check_output_path", "check_output_paths", "sqlite_family", "OutputError"]
+           "check_output_path", "check_output_paths", "sqlite_family", "file_mode", "OutputError"]
 
 
 class OutputError(KbemError, ValueError):
@@ -89,7 +89,7 @@ def write_via_temp(path, write, suffix: str = ".tmp") -> Path:
     os.close(fd)
     try:
         write(tmp)
-        os.chmod(tmp, _file_mode(path))  # mkstemp makes 0600; a result file is as readable as any other
+        os.chmod(tmp, file_mode(path))  # mkstemp makes 0600; a result file is as readable as any other
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -112,7 +112,7 @@ def _umask() -> int:
     return mask
 
 
-def _file_mode(path: Path) -> int:
+def file_mode(path) -> int:
     """The mode of the file written at ``path``: the existing file's, or 0666 minus the umask for a new one."""
     try:
         return stat.S_IMODE(os.stat(path).st_mode)

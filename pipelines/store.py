@@ -43,6 +43,7 @@ __all__ = [
     "RunIdentity",
     "SchemaMismatchError",
     "StoreError",
+    "StoreIOError",
     "StoredResult",
     "check_store",
     "code_version",
@@ -104,6 +105,57 @@ class StoreError(KbemError, ValueError):
 
 class SchemaMismatchError(StoreError):
     """The store was written by a schema version this code does not read or write."""
+
+
+class StoreIOError(StoreError):
+    """SQLite could not read or write the store: the disk is full, the file is damaged or locked."""
+
+
+def _sqlite_error(path, exc: sqlite3.Error, creating: bool = False) -> StoreIOError:
+    """The StoreIOError that says what ``exc`` means for the store at ``path`` and what to do."""
+    text = str(exc)
+    low = text.lower()
+    if "full" in low:  # SQLITE_FULL: "database or disk is full"
+        if creating:
+            return StoreIOError(f"cannot create store {path}: the disk is full ({text}); nothing was created. "
+                                "Free some space or give a store on another disk.")
+        return StoreIOError(f"the disk holding store {path} is full ({text}). Every result committed before is "
+                            "kept and the store is consistent; free some space and rerun, which computes only "
+                            "what is missing.")
+    if "malformed" in low or "not a database" in low or "corrupt" in low:
+        return StoreIOError(f"store {path} is damaged ({text}). Recover what it holds with `sqlite3 {path} "
+                            f".recover | sqlite3 recovered.sqlite` and use recovered.sqlite, or start a new store.")
+    if "locked" in low or "busy" in low:
+        return StoreIOError(f"store {path} is locked by another process ({text}); wait for it to finish, or give "
+                            "another store.")
+    if "readonly" in low or "read-only" in low:
+        return StoreIOError(f"cannot write store {path} ({text}): make the file and its folder writable, or give "
+                            "another store.")
+    return StoreIOError(f"store {path}: SQLite failed ({type(exc).__name__}: {text}). Check the disk and the file, "
+                        "or give another store.")
+
+
+def _sql_errors(method):
+    """Report every SQLite failure of a store method as a StoreIOError (disk full, damaged file, lock)."""
+    import functools
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except sqlite3.Error as exc:
+            raise _sqlite_error(self.path, exc) from None
+
+    return wrapper
+
+
+def _rollback(db) -> None:
+    """Roll back the open transaction, if SQLite has not already done so (it does on a full disk)."""
+    try:
+        if db.in_transaction:
+            db.execute("ROLLBACK")
+    except sqlite3.Error:
+        pass  # the connection is unusable; the caller reports the first error
 
 
 def code_version() -> str:
@@ -255,6 +307,55 @@ def check_store(path) -> None:
                                       f"{SCHEMA_VERSION}; export it with that version or start a new store.")
 
 
+def _create_store(path: Path) -> None:
+    """Create a new, empty store at ``path``: built in a temporary file of its folder and linked into place.
+
+    A failure (a full disk) leaves nothing behind, not even a 0-byte store; two runs creating one store at
+    the same moment both use the one that was linked first. A 0-byte file at ``path`` is replaced.
+    """
+    import fcntl
+    import tempfile
+
+    from pipelines.io import file_mode
+
+    parent = path.parent if str(path.parent) else Path(".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".new", dir=parent)
+    except OSError as exc:
+        raise StoreIOError(f"cannot create store {path}: {(exc.strerror or str(exc)).lower()}; nothing was "
+                           "created. Free some space or give a store in another folder.") from None
+    os.close(fd)
+    try:
+        db = sqlite3.connect(tmp, isolation_level=None)
+        try:
+            db.executescript(_DDL)
+            db.execute("INSERT INTO meta (name, value) VALUES ('schema_version', ?), ('created_at', ?), ('created_by', ?)",
+                       (str(SCHEMA_VERSION), _now_iso(), f"kirchhoff-bem {code_version()}"))
+            db.execute("PRAGMA journal_mode = WAL")  # kept in the file: every connection uses WAL
+        finally:
+            db.close()
+        os.chmod(tmp, file_mode(path))
+        lock = os.open(parent, os.O_RDONLY)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # one creator at a time in this folder
+            if path.exists() and path.stat().st_size > 0:
+                return  # another run created it meanwhile
+            if path.exists():
+                os.unlink(path)
+            os.link(tmp, path)
+        finally:
+            os.close(lock)
+    except sqlite3.Error as exc:
+        raise _sqlite_error(path, exc, creating=True) from None
+    except OSError as exc:
+        raise StoreIOError(f"cannot create store {path}: {(exc.strerror or str(exc)).lower()}; nothing was "
+                           "created. Free some space or give a store in another folder.") from None
+    finally:
+        for leftover in (tmp, tmp + "-journal", tmp + "-wal", tmp + "-shm"):
+            if os.path.exists(leftover):
+                os.unlink(leftover)
+
+
 class ResultsStore:
     """A SQLite results store (see the module docstring).
 
@@ -283,13 +384,19 @@ class ResultsStore:
             raise StoreError(f"store {self.path} not found. Run `kbem batch` first or check the path.")
         if mode == "w":
             _check_writable(self.path)
+            if not self.path.exists() or self.path.stat().st_size == 0:
+                _create_store(self.path)
         try:
             self._db = sqlite3.connect(str(self.path), timeout=busy_timeout_s, isolation_level=None)
             self._db.execute(f"PRAGMA busy_timeout = {int(busy_timeout_s * 1000)}")
-            self._init_schema()
+            self._check_schema()
+            if mode == "w":
+                self._db.execute("PRAGMA synchronous = NORMAL")
         except sqlite3.DatabaseError as exc:
             if hasattr(self, "_db"):
                 self._db.close()
+            if "malformed" in str(exc).lower():
+                raise _sqlite_error(self.path, exc) from None
             raise StoreError(f"store {self.path} is not a readable SQLite results store ({exc}). "
                              "Give the path of a store written by `kbem batch`, or a new file name.") from None
         except BaseException:
@@ -298,39 +405,26 @@ class ResultsStore:
             raise
 
     # ------------------------------------------------------------- schema
-    def _init_schema(self) -> None:
-        # An existing file is checked before anything is written to it: another program's SQLite database or
-        # a store of another schema is refused untouched (no tables, index or journal mode added).
+    def _check_schema(self) -> None:
+        """Refuse, before anything is written to it, a file that is not a kbem store of a version this code
+        reads (mode "r") or writes (mode "w"): another program's SQLite database is left untouched (no
+        tables, index or journal mode added)."""
         db = self._db
         tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        if tables or self.mode == "r":
-            self._check_version(tables)
-        if self.mode == "w":
-            db.execute("PRAGMA journal_mode = WAL")
-            db.execute("PRAGMA synchronous = NORMAL")
-            db.execute("BEGIN IMMEDIATE")
-            try:
-                for statement in _DDL.strip().split(";"):
-                    if statement.strip():
-                        db.execute(statement)
-                db.execute(
-                    "INSERT OR IGNORE INTO meta (name, value) VALUES ('schema_version', ?), ('created_at', ?), ('created_by', ?)",
-                    (str(SCHEMA_VERSION), _now_iso(), f"kirchhoff-bem {code_version()}"),
-                )
-                db.execute("COMMIT")
-            except BaseException:
-                db.execute("ROLLBACK")
-                raise
-            self._check_version({"meta"})  # a run that created the store at the same moment agrees
-
-    def _check_version(self, tables) -> None:
-        row = None
-        if "meta" in tables:
-            row = self._db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
-        if row is None:
+        meta = dict(db.execute("SELECT name, value FROM meta").fetchall()) if "meta" in tables else {}
+        if "schema_version" not in meta:
             raise StoreError(f"store {self.path} has no schema version: it was not written by `kbem batch`. "
                              "Give another file name for a new store.")
-        version = int(row[0])
+        if "results" not in tables or not str(meta.get("created_by", "")).startswith("kirchhoff-bem"):
+            raise StoreError(f"store {self.path} was not written by `kbem batch`: it is the SQLite database of "
+                             f"another program (tables {', '.join(sorted(tables))}), left untouched. Give "
+                             "another file name for a new store.")
+        try:
+            version = int(meta["schema_version"])
+        except (TypeError, ValueError):
+            raise StoreError(f"store {self.path} has schema_version {meta['schema_version']!r}, not a schema "
+                             "number: it was not written by `kbem batch` or was edited. Give another file name "
+                             "for a new store.") from None
         self.schema_version = version
         allowed = (SCHEMA_VERSION,) if self.mode == "w" else READABLE_SCHEMAS
         if version not in allowed:
@@ -342,6 +436,7 @@ class ResultsStore:
             error.version = version
             raise error
 
+    @_sql_errors
     def meta(self) -> dict[str, str]:
         """The meta table: schema_version, created_at, created_by."""
         return dict(self._db.execute("SELECT name, value FROM meta").fetchall())
@@ -352,6 +447,7 @@ class ResultsStore:
             return True
         return host == socket.gethostname() and pid is not None and not _pid_alive(int(pid))
 
+    @_sql_errors
     def claim(self, key: str, variant: Variant, run: RunIdentity) -> str:
         """Claim ``key`` for ``run``; returns ``"claimed"``, ``"done"`` (nothing to do) or ``"busy"``.
 
@@ -389,10 +485,11 @@ class ResultsStore:
                 outcome = "claimed"
             db.execute("COMMIT")
         except BaseException:
-            db.execute("ROLLBACK")
+            _rollback(db)
             raise
         return outcome
 
+    @_sql_errors
     def renew(self, run: RunIdentity) -> int:
         """Extend the leases of all of ``run``'s running claims by ``lease_s``; returns how many."""
         self._require_write()
@@ -402,6 +499,7 @@ class ResultsStore:
         )
         return cur.rowcount
 
+    @_sql_errors
     def release(self, run: RunIdentity) -> int:
         """Give up ``run``'s claims that got no result (an interrupted run); returns how many.
 
@@ -420,11 +518,12 @@ class ResultsStore:
             n += db.execute("DELETE FROM results WHERE run_id = ? AND status = 'running'", (run.run_id,)).rowcount
             db.execute("COMMIT")
         except BaseException:
-            db.execute("ROLLBACK")
+            _rollback(db)
             raise
         return n
 
     # ------------------------------------------------------------- results
+    @_sql_errors
     def record(self, key: str, variant: Variant, result: dict, run: RunIdentity | None = None) -> bool:
         """Store one result in its own transaction; returns False if the key was already done.
 
@@ -501,10 +600,11 @@ class ResultsStore:
                 )
             db.execute("COMMIT")
         except BaseException:
-            db.execute("ROLLBACK")
+            _rollback(db)
             raise
         return True
 
+    @_sql_errors
     def drop_superseded_failures(self, key: str, variant: Variant) -> int:
         """Delete failed rows of the same variant (source, params, solver) under another key; returns how many.
 
@@ -520,6 +620,7 @@ class ResultsStore:
         return cur.rowcount
 
     # ------------------------------------------------------------- reading
+    @_sql_errors
     def statuses(self, keys=None) -> dict[str, str]:
         """Status of every row (or of the given keys that have a row): key -> status."""
         if keys is None:
@@ -533,17 +634,20 @@ class ResultsStore:
             ).fetchall())
         return out
 
+    @_sql_errors
     def counts(self) -> dict[str, int]:
         """Number of rows per status (every status present, zero if none)."""
         out = {"done": 0, "failed": 0, "running": 0}
         out.update(dict(self._db.execute("SELECT status, COUNT(*) FROM results GROUP BY status").fetchall()))
         return out
 
+    @_sql_errors
     def get(self, key: str) -> StoredResult | None:
         """The row of ``key``, or None."""
         row = self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM results WHERE key = ?", (key,)).fetchone()
         return None if row is None else self._to_result(row)
 
+    @_sql_errors
     def results(self, status: str | None = None) -> list[StoredResult]:
         """All rows (or those with ``status``), ordered by variant id then key."""
         sql = f"SELECT {', '.join(_COLUMNS)} FROM results"

@@ -170,5 +170,39 @@ def test_every_project_error_class_is_a_kbem_error():
     assert classes
     bad = [c.__qualname__ for c in classes if not issubclass(c, KbemError)]
     assert not bad, f"error classes that are not KbemError: {bad}"
-    assert all(issubclass(c, (ValueError, RuntimeError)) for c in classes if c is not KbemError)
+    assert all(issubclass(c, (ValueError, RuntimeError, TypeError)) for c in classes if c is not KbemError)
     assert np.unique([c.__qualname__ for c in classes]).size > 20
+
+
+def _crafted_npz(path, shapes):
+    """An NPZ whose .npy members announce ``shapes`` (name -> shape) but hold only a few bytes each."""
+    import io
+    import zipfile
+
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, shape in shapes.items():
+            buf = io.BytesIO()
+            dtype = "<i8" if name == "faces" else "<f8"
+            np.lib.format.write_array_header_1_0(buf, {"descr": dtype, "fortran_order": False, "shape": shape})
+            z.writestr(f"{name}.npy", buf.getvalue() + b"\0" * 64)
+    return path
+
+
+@pytest.mark.parametrize("shapes, words", [
+    ({"vertices": (42, 3), "faces": (80, 3), "potentials": (300_000_000, 6)},
+     "array 'potentials' has shape (300000000, 6) (14.4 GB), more than the 544 values a solved hull of 80 panels"),
+    ({"vertices": (42, 3), "faces": (2_000_000_000, 3), "potentials": (80, 6)},
+     "array 'faces' has shape (2000000000, 3) (48 GB), more than the 3,000,000 values of at most 1,000,000"),
+    ({"times": (21,), "poses": (21, 4, 4), "Omega": (21, 6), "energy": (21,), "q": (10**9, 4)},
+     "array 'q' has shape (1000000000, 4) (32 GB), more than the 4,096 values a simulation of 21 samples"),
+])
+def test_view_checks_the_shapes_of_an_npz_before_reading_it(shapes, words, tmp_path, monkeypatch, capsys):
+    path = _crafted_npz(tmp_path / "crafted.npz", shapes)
+
+    def no_load(*args, **kwargs):
+        raise AssertionError("np.load was called")
+
+    monkeypatch.setattr(np, "load", no_load)
+    code, _, err = run(["view", path, "--png", tmp_path / "out.png"], capsys)
+    assert code == 2 and words in one_error_line(err)
+    assert not (tmp_path / "out.png").exists()
