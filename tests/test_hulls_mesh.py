@@ -296,7 +296,7 @@ def test_load_unreadable_files(tmp_path, rng):
         load_hull(text_obj)
     broken_ply = tmp_path / "broken.ply"
     broken_ply.write_bytes(rng.integers(0, 256, size=500, dtype=np.uint8).tobytes())
-    with pytest.raises(MeshError, match=r"cannot read hull file '.*broken.ply' as PLY: ValueError"):
+    with pytest.raises(MeshError, match=r"hull file '.*broken.ply' is not a PLY file: it does not start with the line 'ply'"):
         load_hull(broken_ply)
     unknown = tmp_path / "hull.step"
     unknown.write_text("ISO-10303-21;")
