@@ -29,7 +29,7 @@ import time as _time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import DOP853
 
 from kirchhoff.actuators import Actuator, VehicleState
 from kirchhoff.se3 import hat, se3_exp
@@ -64,8 +64,9 @@ class VehicleRun:
     com : (N, 3) centre of mass of the rigid masses, inertial coordinates, m
     joint_names : names of the joints
     method, dt : integrator and its (fixed or first) step, s
-    status : "completed" or "diverged"
-    message : what happened, in words
+    status : "completed", "diverged" (the state became NaN/inf; the last finite state is the last
+        sample) or "interrupted" (Ctrl-C; the state reached then is the last sample)
+    message : what happened, in words, with the time reached
     wall_time : s of computer time spent integrating
     body_names, body_kinds : every internal body of the vehicle (movable and locked, in the
         vehicle's order) and its joint type ("revolute", "prismatic", "locked"); a movable body's
@@ -220,7 +221,7 @@ def _check(vehicle, actuators, duration, dt, method, g0, Omega0, q0, qdot0, outp
 
 def simulate(vehicle: Vehicle, actuators=(), duration: float = 10.0, dt: float = 0.01, method: str = "rk4",
              g0=None, Omega0=None, q0=None, qdot0=None, forces=(), output_every: int = 1,
-             rtol: float = 1e-10, atol: float = 1e-12) -> VehicleRun:
+             rtol: float = 1e-10, atol: float = 1e-12, progress=None) -> VehicleRun:
     """Integrate the vehicle from t = 0 to ``duration`` (s).
 
     Parameters
@@ -236,20 +237,39 @@ def simulate(vehicle: Vehicle, actuators=(), duration: float = 10.0, dt: float =
         (moment N m, force N)), e.g. kirchhoff.forces models. Empty: sealed vehicle.
     output_every : keep every this many RK4 steps.
     rtol, atol : DOP853 tolerances.
+    progress : None, or a callable ``progress(t)`` called with the simulated time reached (s), a few
+        hundred times over the run (a progress bar).
+
+    A KeyboardInterrupt (Ctrl-C) stops the integration and returns what was computed, with status
+    "interrupted", as a NaN/inf state stops it with status "diverged".
     """
     g0, Omega0, q0, qdot0 = _check(vehicle, actuators, duration, dt, method, g0, Omega0, q0, qdot0, output_every)
     system = _System(vehicle, actuators, forces)
     x0 = np.concatenate([Omega0, q0, qdot0, [0.0, 0.0]])
     start = _time.perf_counter()
+    with np.errstate(over="ignore", invalid="ignore"):  # a state running to inf/NaN is detected and reported
+        return _integrate(system, g0, x0, duration, dt, method, output_every, rtol, atol, progress, start)
+
+
+def _integrate(system, g0, x0, duration, dt, method, output_every, rtol, atol, progress, start):
     if method == "rk4":
-        times, poses, xs, status, message = _rk4(system, g0, x0, duration, dt, int(output_every))
+        times, poses, xs, status, message = _rk4(system, g0, x0, duration, dt, int(output_every), progress)
     else:
-        times, poses, xs, status, message = _dop853(system, g0, x0, duration, dt * int(output_every), rtol, atol)
+        times, poses, xs, status, message = _dop853(system, g0, x0, duration, dt * int(output_every), rtol, atol,
+                                                    progress)
     wall = _time.perf_counter() - start
     return _result(system, times, poses, xs, method, dt, status, message, wall)
 
 
-def _rk4(system: _System, g0, x0, duration, dt, every):
+#: How many times over a run `simulate` calls its ``progress`` callback.
+_PROGRESS_CALLS = 500
+
+
+def _interrupted(t: float) -> str:
+    return f"Interrupted (Ctrl-C) at t = {t:.6g} s; the run up to then is kept."
+
+
+def _rk4(system: _System, g0, x0, duration, dt, every, progress=None):
     n_steps = int(round(duration / dt))
     if abs(n_steps * dt - duration) > 1e-9 * duration:
         raise SimulationError(f"duration {duration} s is not a whole number of steps dt = {dt} s; "
@@ -258,8 +278,23 @@ def _rk4(system: _System, g0, x0, duration, dt, every):
     times, poses, xs = [0.0], [g.copy()], [x.copy()]
     status, message = "completed", f"RK4 (Munthe-Kaas) on SE(3), {n_steps} steps of {dt:g} s"
     h = dt
+    report = max(1, n_steps // _PROGRESS_CALLS)
+    try:
+        status, message = _rk4_steps(system, g, x, n_steps, h, every, report, progress, times, poses, xs,
+                                     status, message)
+    except KeyboardInterrupt:
+        status, message = "interrupted", _interrupted(times[-1])
+    return np.array(times), np.array(poses), np.array(xs), status, message
+
+
+def _rk4_steps(system, g, x, n_steps, h, every, report, progress, times, poses, xs, status, message):
+    """The RK4 steps of `_rk4`, appending the kept samples to ``times``, ``poses`` and ``xs``; on a
+    NaN/inf state the last finite one is kept too."""
+    dt = h
     for i in range(n_steps):
         t = i * h
+        if progress is not None and i % report == 0:
+            progress(t)
         f1 = system.rates(t, g, x)
         k1 = x[:6]
         u2 = 0.5 * h * k1
@@ -276,21 +311,26 @@ def _rk4(system: _System, g0, x0, duration, dt, every):
         # boundary (pulse edges on the step grid) is then integrated without error.
         f4 = system.rates(np.nextafter((i + 1) * h, -np.inf), g @ se3_exp(u4), x4)
         k4 = _dexpinv(u4, x4[:6])
-        g = g @ se3_exp(h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4))
-        x = x + h / 6.0 * (f1 + 2 * f2 + 2 * f3 + f4)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(g))):
+        g_new = g @ se3_exp(h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4))
+        x_new = x + h / 6.0 * (f1 + 2 * f2 + 2 * f3 + f4)
+        if not (np.all(np.isfinite(x_new)) and np.all(np.isfinite(g_new))):
+            if times[-1] < t:  # keep the last finite state, whatever output_every
+                times.append(t)
+                poses.append(g.copy())
+                xs.append(x.copy())
             status = "diverged"
             message = (f"The state became NaN/inf at t = {t + h:.6g} s; the step dt = {dt:g} s is probably too long "
                        "for the fastest motion (a stiff PD gain, a fast rotor): reduce dt.")
             break
+        g, x = g_new, x_new
         if (i + 1) % every == 0 or i + 1 == n_steps:
             times.append((i + 1) * h)
             poses.append(g.copy())
             xs.append(x.copy())
-    return np.array(times), np.array(poses), np.array(xs), status, message
+    return status, message
 
 
-def _dop853(system: _System, g0, x0, duration, out_dt, rtol, atol):
+def _dop853(system: _System, g0, x0, duration, out_dt, rtol, atol, progress=None):
     def f(t, y):
         g = np.eye(4)
         g[:3, :3] = y[:9].reshape(3, 3)
@@ -311,21 +351,44 @@ def _dop853(system: _System, g0, x0, duration, out_dt, rtol, atol):
     times, ys = [0.0], [y.copy()]
     status, message = "completed", f"DOP853 rtol={rtol:g} atol={atol:g}, {len(edges) - 1} segment(s) split at actuator breakpoints"
     nfev = 0
+    calls = [0]
+
+    def f_reporting(t, y):
+        calls[0] += 1
+        if progress is not None and calls[0] % 50 == 0:
+            progress(t)
+        return f(t, y)
+
     for a, b in zip(edges[:-1], edges[1:]):
         if b - a <= 0:
             continue
-        inside = t_out[(t_out > a + 1e-12) & (t_out < b - 1e-12)]
-        sol = solve_ivp(f, (a, b), y, method="DOP853", rtol=rtol, atol=atol, t_eval=np.append(inside, b))
-        nfev += sol.nfev
-        if sol.status != 0:
-            status = "diverged"
-            message = f"DOP853 stopped at t = {sol.t[-1] if sol.t.size else a:.6g} s: {sol.message}"
+        t_eval = np.append(t_out[(t_out > a + 1e-12) & (t_out < b - 1e-12)], b)
+        # scipy's DOP853 stepped as solve_ivp steps it (same steps, same dense output at t_eval), so
+        # that the samples reached before a Ctrl-C are kept
+        solver = DOP853(f_reporting, a, y, b, rtol=rtol, atol=atol)
+        done = 0
+        try:
+            while solver.status == "running":
+                solver.step()
+                if solver.status == "failed":
+                    break
+                upto = np.searchsorted(t_eval, solver.t, side="right")
+                if upto > done:
+                    values = solver.dense_output()(t_eval[done:upto])
+                    for t, value in zip(t_eval[done:upto], values.T):
+                        y = value.copy()  # the state at b when this is the segment's last step
+                        if np.any(np.isclose(t, t_out, rtol=0, atol=1e-9)):
+                            times.append(float(t))
+                            ys.append(y)
+                    done = upto
+        except KeyboardInterrupt:
+            status, message = "interrupted", _interrupted(times[-1])
             break
-        y = sol.y[:, -1].copy()
-        for k, t in enumerate(sol.t):
-            if np.any(np.isclose(t, t_out, rtol=0, atol=1e-9)):
-                times.append(float(t))
-                ys.append(sol.y[:, k].copy())
+        nfev += solver.nfev
+        if solver.status == "failed":
+            status = "diverged"
+            message = f"DOP853 stopped at t = {solver.t:.6g} s: the step size became too small"
+            break
     message += f", {nfev} function evaluations"
     ys = np.array(ys)
     poses = np.zeros((len(ys), 4, 4))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import io
 import logging
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,8 +23,10 @@ equations for the joints, the fluid entering through the 6x6 tensors of the scen
 SCENARIO is a TOML file (see examples/underwater_screw.toml and pipelines/scenario.py for every
 field); --example underwater-screw runs the built-in vehicle of section 6.3 instead. A table of the
 run (distance, speed, invariants: the inertial impulse and the energy-work balance) is printed; the
-time series go to --out (NPZ) and a figure to --plot (PNG). Outputs are written atomically. The exit
-code is 0 when the run completed, 1 when it diverged, 2 on a bad scenario.
+time series go to --out (NPZ) and a figure to --plot (PNG). Outputs are written atomically. A run
+longer than a few seconds shows a progress bar with its estimated time left; Ctrl-C stops it and keeps
+what was computed (written like a finished run). The exit code is 0 when the run completed, 1 when it
+diverged (the run up to the last finite state is written), 130 when interrupted, 2 on a bad scenario.
 """
 
 
@@ -60,7 +63,8 @@ def summary_table(scenario, result) -> str:
         ("scenario", scenario.name),
         ("integrator", f"{result.method}, dt = {result.dt:g} s"),
         ("status", f"{result.status}: {result.message}"),
-        ("simulated time", f"{sim_time:.6g} s"),
+        ("simulated time", f"{sim_time:.6g} s" + ("" if result.status == "completed"
+                                                   else f" of {scenario.duration:.6g} s ({result.status})")),
         ("wall time", f"{result.wall_time:.3g} s ({sim_time / max(result.wall_time, 1e-12):.3g} simulated s per wall s)"),
         ("centre of mass moved", f"[{d[0]:.6g}, {d[1]:.6g}, {d[2]:.6g}] m, |d| = {np.linalg.norm(d):.6g} m"),
         ("final speed of O", f"{np.linalg.norm(result.Omega[-1, 3:]):.6g} m/s"),
@@ -158,7 +162,7 @@ def run(args) -> int:
     import dataclasses
 
     from pipelines.io import check_output_paths, save_npz_atomic, write_atomic
-    from pipelines.scenario import example_scenario, load_scenario, run_scenario
+    from pipelines.scenario import example_scenario, load_scenario
 
     if args.scenario is not None and args.example is not None:
         raise InputError("Give either a scenario file or --example NAME, not both.")
@@ -179,7 +183,7 @@ def run(args) -> int:
     check_output_paths(npz, png, args.rrd, inputs=scenario.inputs)  # fail before a long run, not after it
     _check_memory(scenario)
     log.info("simulating %s for %g s", scenario.name, scenario.duration)
-    result = run_scenario(scenario)
+    result = _run_with_progress(scenario)
     print(summary_table(scenario, result))
     if npz is not None:
         save_npz_atomic(npz, **result.as_arrays(), **_mesh_arrays(scenario, result))
@@ -192,4 +196,23 @@ def run(args) -> int:
 
         record_simulation(result, args.rrd, scenario.hull_mesh, body_meshes=scenario.body_meshes)
         print(f"wrote {args.rrd}")
+    if result.status == "interrupted":
+        print(f"kbem: interrupted at t = {result.times[-1]:.6g} s of {scenario.duration:.6g} s; the run up to "
+              "then is written", file=sys.stderr)
+        return 130
     return 0 if result.status == "completed" else 1
+
+
+def _run_with_progress(scenario):
+    """`run_scenario` with a progress bar on stderr in simulated seconds, shown once the run has taken 2 s:
+    its rate and time left are the estimate of a long run's length."""
+    from tqdm import tqdm
+
+    from pipelines.scenario import run_scenario
+
+    with tqdm(total=float(scenario.duration), desc="simulating", unit="s", delay=2.0, file=sys.stderr,
+              bar_format="{desc}: {percentage:3.0f}% |{bar}| t = {n:.4g} of {total:.4g} s "
+                         "[{elapsed} elapsed, {remaining} left]", dynamic_ncols=True) as bar:
+        result = run_scenario(scenario, progress=lambda t: bar.update(t - bar.n))
+        bar.update(float(result.times[-1]) - bar.n)
+    return result

@@ -300,6 +300,7 @@ def _tensor(r: _Reader, d: dict, path: str, fluid: bool) -> SpatialInertia:
         mass = r.number(d, path, "mass", nonnegative=True)
         com = r.array(d, path, "center_of_mass", [(3,)], default=(0.0, 0.0, 0.0))
         inertia = r.array(d, path, "inertia", [(3,), (3, 3)], default=(0.0, 0.0, 0.0))
+        _check_real_body(r, f"{path}.inertia", inertia)
         t = SpatialInertia.rigid_body(mass, com, inertia, point=point, label=label)
     elif form == "matrix":
         t = SpatialInertia(r.array(d, path, "matrix", [(6, 6)]), point, None, label)
@@ -321,6 +322,24 @@ def _tensor(r: _Reader, d: dict, path: str, fluid: bool) -> SpatialInertia:
     return t
 
 
+def _check_real_body(r: _Reader, path: str, inertia: np.ndarray) -> None:
+    """The inertia of a real body at its centre of mass: symmetric, and its principal moments obey the
+    triangle inequality, I_1 <= I_2 + I_3 (I_1 = integral of (y^2 + z^2) dm <= I_2 + I_3 = integral of
+    (x^2 + y^2 + 2 z^2) dm, and likewise for the others); equality is a flat body."""
+    I = np.diag(inertia) if inertia.shape == (3,) else inertia
+    scale = max(float(np.abs(I).max()), np.finfo(float).tiny)
+    if np.abs(I - I.T).max() > 1e-12 * scale:
+        raise r.error(path, f"the inertia tensor must be symmetric, got {I.tolist()}.")
+    moments = np.linalg.eigvalsh(I)
+    if moments[0] < -1e-12 * scale:
+        raise r.error(path, f"principal moments {moments.tolist()} kg m^2: one is negative, impossible for a body.")
+    if moments[2] > moments[0] + moments[1] + 1e-9 * scale:
+        raise r.error(path, f"principal moments {[float(f'{m:.6g}') for m in moments]} kg m^2 are impossible for a "
+                            f"real body: the largest, {moments[2]:.6g}, exceeds the sum of the other two, "
+                            f"{moments[0] + moments[1]:.6g} (I_1 <= I_2 + I_3 for every body). Check the values "
+                            "and that they are about the centre of mass.")
+
+
 def _tensor_from_json(r: _Reader, d, path, label) -> SpatialInertia:
     p = r.path(d, path, "json")
     try:
@@ -330,9 +349,13 @@ def _tensor_from_json(r: _Reader, d, path, label) -> SpatialInertia:
     missing = [k for k in ("matrix", "point", "rho") if k not in data] if isinstance(data, dict) else ["matrix"]
     if missing or data.get("order", "seed") != "seed":
         raise r.error(f"{path}.json", f"{p} is not a `kbem added-mass --json` result (missing {', '.join(missing) or 'seed order'}).")
+    rho = data["rho"]
+    if isinstance(rho, bool) or not isinstance(rho, (int, float)) or not (np.isfinite(rho) and rho > 0):
+        raise r.error(f"{path}.json", f"{p}: rho must be a positive density in kg/m^3, got {rho!r}; recompute "
+                                      "the tensor with `kbem added-mass --rho 1025 --json ...`.")
     try:
         return SpatialInertia(np.array(data["matrix"], dtype=float), np.array(data["point"], dtype=float),
-                              data["rho"], label)
+                              rho, label)
     except (TypeError, ValueError) as exc:
         raise r.error(f"{path}.json", f"{p}: {exc}") from None
 
@@ -566,6 +589,10 @@ def _actuator(r: _Reader, a: dict, path: str, vehicle: Vehicle):
         v = a[f.name]
         if isinstance(v, str):
             raise r.error(f"{path}.{f.name}", f"expected a number, true/false or a list of numbers, got the string {v!r}.")
+        flags = v if isinstance(v, list) else [v]
+        if "bool" not in str(f.type) and any(isinstance(x, bool) for x in flags):
+            raise r.error(f"{path}.{f.name}", f"expected a number, got {str(v).lower()} (true/false is not a number; "
+                                              "write 1.0 or 0.0).")
         kwargs[f.name] = v
     try:
         return cls(joint=joint, **kwargs)
@@ -590,10 +617,12 @@ def load_scenario(path) -> Scenario:
     return dataclasses.replace(scenario, inputs=(p, *scenario.inputs))
 
 
-def run_scenario(s: Scenario) -> VehicleRun:
-    """Integrate a scenario."""
+def run_scenario(s: Scenario, progress=None) -> VehicleRun:
+    """Integrate a scenario; ``progress(t)`` is called with the simulated time reached, s (see
+    `kirchhoff.vehicle_sim.simulate`; Ctrl-C returns the run so far, status "interrupted")."""
     return simulate(s.vehicle, s.actuators, duration=s.duration, dt=s.dt, method=s.integrator, g0=s.g0,
-                    Omega0=s.Omega0, q0=s.q0, qdot0=s.qdot0, output_every=s.output_every, rtol=s.rtol, atol=s.atol)
+                    Omega0=s.Omega0, q0=s.q0, qdot0=s.qdot0, output_every=s.output_every, rtol=s.rtol, atol=s.atol,
+                    progress=progress)
 
 
 # ---------------------------------------------------------------------------
