@@ -289,8 +289,12 @@ def check_scheduler(address, timeout_s: float | None = None) -> None:
 
 
 def _local_cluster(workers: int, allowed_failures: int):
+    """A local Dask cluster on 127.0.0.1 whose scheduler and workers talk TLS with a temporary self-signed
+    certificate held in memory by this process (``Security.temporary()``): another local user can reach the
+    ports but cannot connect, so cannot run code as the user of the batch."""
     import dask
     from distributed import LocalCluster
+    from distributed.security import Security
 
     # One Dask thread per worker (dask sets OMP/MKL/OPENBLAS_NUM_THREADS=1 in the workers); each task
     # gives its numba row loops an equal share of the cores (solve_task). NUMBA_NUM_THREADS is not put
@@ -302,7 +306,7 @@ def _local_cluster(workers: int, allowed_failures: int):
     }):
         return LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-            dashboard_address=None, silence_logs=logging.ERROR,
+            dashboard_address=None, silence_logs=logging.ERROR, security=Security.temporary(),
             # No dashboard; the scheduler's small HTTP endpoint (health, metrics) on a free localhost port.
             scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
         )
@@ -456,7 +460,7 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
         cluster = _local_cluster(workers or 2, allowed_failures=0)
         threads_per_task = max(1, (os.cpu_count() or 1) // (workers or 2))  # local workers share the cores
         try:
-            client = Client(cluster, set_as_default=False)
+            client = Client(cluster, set_as_default=False, security=cluster.security)
         except BaseException:
             cluster.close()
             raise

@@ -124,8 +124,7 @@ def _check_npz_shapes(path: Path, headers: dict) -> None:
     (``times`` (T,)) holds per-sample arrays of at most 64 values a sample, meshes of at most
     MAX_FILE_PANELS triangles and small per-body arrays.
     """
-    import psutil
-
+    from bem.method import available_memory_bytes
     from hulls.preflight import MAX_FILE_PANELS
 
     def size(name):
@@ -154,8 +153,8 @@ def _check_npz_shapes(path: Path, headers: dict) -> None:
             if size(name) > limit:
                 refuse(name, limit, f"a simulation of {t:,} samples holds")
     total = sum(size(name) * dtype.itemsize for name, (_, dtype) in headers.items())
-    free = psutil.virtual_memory().available
-    if total > 0.5 * free:
+    free = available_memory_bytes()
+    if free is not None and total > 0.5 * free:
         raise VizError(f"{path} holds {total / 1e9:.3g} GB of arrays, more than half of the {free / 1e9:.3g} GB "
                        "of free memory; view it on a machine with more memory, or write a shorter run.")
 
