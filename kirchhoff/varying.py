@@ -53,6 +53,7 @@ import numpy as np
 import scipy.interpolate
 
 from kirchhoff.dynamics import casimirs, inertial_impulse
+from kirchhoff.errors import InputError
 from kirchhoff.forces import ForceSum
 from kirchhoff.inertia import NotPositiveError, SpatialInertia
 from kirchhoff.integrators import (
@@ -96,7 +97,7 @@ class TensorField(abc.ABC):
 def _unit(v, name) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) == 0:
-        raise ValueError(f"Expected `{name}` to be a nonzero vector of shape (3,), got {v!r}.")
+        raise InputError(f"Expected `{name}` to be a nonzero vector of shape (3,), got {v!r}.")
     return a / np.linalg.norm(a)
 
 
@@ -143,11 +144,11 @@ class PlaneDistanceTable(TensorField):
         d = np.array(self.distances, dtype=float)
         m = np.array(self.matrices, dtype=float)
         if d.ndim != 1 or d.shape[0] < 4:
-            raise ValueError(f"A tensor table needs at least 4 distances (a cubic spline), got shape {d.shape}.")
+            raise InputError(f"A tensor table needs at least 4 distances (a cubic spline), got shape {d.shape}.")
         if not np.all(np.isfinite(d)) or np.any(np.diff(d) <= 0):
-            raise ValueError(f"The table's distances must be finite and strictly increasing (m), got {d.tolist()}.")
+            raise InputError(f"The table's distances must be finite and strictly increasing (m), got {d.tolist()}.")
         if m.shape != (d.shape[0], 6, 6) or not np.all(np.isfinite(m)):
-            raise ValueError(f"Expected finite matrices of shape ({d.shape[0]}, 6, 6) (one per distance), got {m.shape}.")
+            raise InputError(f"Expected finite matrices of shape ({d.shape[0]}, 6, 6) (one per distance), got {m.shape}.")
         for i in range(d.shape[0]):
             try:
                 SpatialInertia(0.5 * (m[i] + m[i].T)).check_positive(rtol=1e-9)
@@ -155,11 +156,11 @@ class PlaneDistanceTable(TensorField):
                 raise NotPositiveError(f"The tensor at distance {d[i]:g} m is not a kinetic energy: {exc}") from None
         R = np.eye(3) if self.orientation is None else np.array(self.orientation, dtype=float)
         if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
-            raise ValueError(f"`orientation` must be a rotation matrix (3, 3), got {self.orientation!r}.")
+            raise InputError(f"`orientation` must be a rotation matrix (3, 3), got {self.orientation!r}.")
         n = _unit(self.normal, "normal")
         p = np.array(self.point, dtype=float)
         if p.shape != (3,):
-            raise ValueError(f"Expected `point` of shape (3,) in m, got {self.point!r}.")
+            raise InputError(f"Expected `point` of shape (3,) in m, got {self.point!r}.")
         sym = 0.5 * (m + np.transpose(m, (0, 2, 1)))
         spline = scipy.interpolate.CubicSpline(d, sym, axis=0, bc_type="not-a-knot")
         for name, value in (("distances", d), ("matrices", sym), ("normal", n), ("orientation", R), ("point", p)):
@@ -223,10 +224,10 @@ class VaryingBody:
 
     def __post_init__(self):
         if not isinstance(self.rigid, SpatialInertia):
-            raise ValueError(f"VaryingBody.rigid must be a SpatialInertia (the body's own mass), got "
+            raise InputError(f"VaryingBody.rigid must be a SpatialInertia (the body's own mass), got "
                              f"{type(self.rigid).__name__}.")
         if not isinstance(self.fluid, TensorField):
-            raise ValueError(f"VaryingBody.fluid must be a TensorField (e.g. a PlaneDistanceTable), got "
+            raise InputError(f"VaryingBody.fluid must be a TensorField (e.g. a PlaneDistanceTable), got "
                              f"{type(self.fluid).__name__}.")
         forces = tuple(self.forces) if not hasattr(self.forces, "wrench") else (self.forces,)
         object.__setattr__(self, "forces", forces)
@@ -293,7 +294,7 @@ def simulate_varying(body: VaryingBody, Omega0, g0=None, *, t_span, dt: float, s
     its table and :class:`IntegrationError` when the state becomes non-finite.
     """
     if not isinstance(body, VaryingBody):
-        raise ValueError(f"Expected a VaryingBody (rigid tensor + tensor field), got {type(body).__name__}.")
+        raise InputError(f"Expected a VaryingBody (rigid tensor + tensor field), got {type(body).__name__}.")
     Omega = _check_Omega(Omega0)
     g = _check_pose(g0)
     t0, _, n_steps, h, save_every, times = _grid(t_span, dt, save_every)

@@ -95,13 +95,10 @@ def write_export(source, target: str, out, point, frame: str, length: float, lin
 
 
 def run(args) -> int:
-    from pipelines.io import check_output_path
+    from pipelines.io import check_output_paths
     from pipelines.simulators import load_source
 
-    if args.out is not None:
-        check_output_path(args.out)
-        if args.out.resolve() == args.result.resolve():
-            raise ValueError(f"--out {args.out} is the input file; give another output file name.")
+    check_output_paths(args.out, inputs=[args.result])
     source = load_source(args.result, args.variant)
     # with the text on stdout, the report goes to stderr so that `kbem export ... > file` holds only the snippet
     stream = sys.stdout if args.out is not None else sys.stderr

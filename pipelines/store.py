@@ -21,7 +21,6 @@ run renews its leases (:meth:`ResultsStore.renew`).
 
 from __future__ import annotations
 
-from kirchhoff.errors import KbemError
 import json
 import math
 import os
@@ -35,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kirchhoff.errors import KbemError
 from pipelines.variants import SCHEMA_VERSION, Variant
 
 __all__ = [
@@ -372,9 +372,9 @@ class ResultsStore:
 
     def __init__(self, path, mode: str = "w", lease_s: float = 300.0, busy_timeout_s: float = 60.0):
         if mode not in ("r", "w"):
-            raise ValueError(f"mode must be 'r' or 'w', got {mode!r}.")
+            raise StoreError(f"mode must be 'r' or 'w', got {mode!r}.")
         if not (lease_s > 0):
-            raise ValueError(f"lease_s must be a positive number of seconds, got {lease_s!r}.")
+            raise StoreError(f"lease_s must be a positive number of seconds, got {lease_s!r}.")
         self.path = Path(path)
         self.mode = mode
         self.lease_s = float(lease_s)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from kirchhoff.errors import InputError
 from kirchhoff.inertia import MARINE_LABELS, SEED_LABELS, SpatialInertia
 
 __all__ = ["tensor_table", "UNITS_NOTE"]
@@ -22,7 +23,7 @@ def tensor_table(tensor: SpatialInertia, order: str = "seed", digits: int = 6) -
     elif order == "marine":
         m, labels = tensor.marine(), MARINE_LABELS
     else:
-        raise ValueError(f"order must be 'seed' or 'marine', got {order!r}.")
+        raise InputError(f"order must be 'seed' or 'marine', got {order!r}.")
     scale = np.abs(m).max() or 1.0
     cells = [[_cell(x, scale, digits) for x in row] for row in m]
     width = max(len(c) for row in cells for c in row)

@@ -451,7 +451,7 @@ def test_cli_export_bad_inputs_write_nothing(tmp_path, rng, capsys):
     assert "volume centroid; pass the point as --point" in capsys.readouterr().err
     assert not (tmp_path / "m.m").exists()
     assert main(["export", str(p), "--to", "gazebo", "--out", str(p)]) == 2
-    assert "is the input file" in capsys.readouterr().err
+    assert "it is an input of this run" in capsys.readouterr().err
 
 
 def test_added_mass_export_option(tmp_path, capsys):
