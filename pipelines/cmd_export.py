@@ -30,6 +30,9 @@ targets (axes; reference point, default):
   wamit             WAMIT .1 (PER = -1 and 0 lines, Abar = A / (rho L^k)); FLU; body origin (origin)
   capytaine-netcdf  Capytaine's dataset layout, added_mass(omega=inf, influenced_dof, radiating_dof);
                     FLU; rotation_center (default: the point the tensor was computed about)
+  fmu               an FMI 2.0 co-simulation FMU (pythonfmu) of the whole vehicle, RESULT = a scenario
+                    with [hull.rigid] and [hull.fluid]: inputs X Y Z (N) K M N (N m), outputs
+                    u v w p q r, x y z, phi theta psi; FRD; O (default: the scenario's point)
 
 FLU = x forward, y left, z up; FRD = x forward, y right, z down (A_FRD = T A_FLU T, T =
 diag(1,-1,-1,1,-1,-1)). The tensor is moved to the point by eq. 2.17 and rotated by Ad (eq. 2.18);

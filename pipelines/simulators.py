@@ -33,6 +33,9 @@ wamit              FLU     body origin (origin)  WAMIT ``.1``: ``PER = -1`` (zer
 capytaine-netcdf   FLU     as computed           Capytaine's dataset layout:
                                                  ``added_mass(omega, influenced_dof,
                                                  radiating_dof)`` at ``omega = inf``
+fmu                FRD     O (as computed)       an FMI 2.0 co-simulation FMU (pythonfmu) of the
+                                                 whole vehicle (a scenario's [hull.rigid] + fluid)
+                                                 running Kirchhoff's equations
 =================  ======  ====================  =================================================
 
 Axes. kbem's body axes are the mesh's coordinates; the generated hulls have x forward (nose at
@@ -78,6 +81,7 @@ from kirchhoff.se3 import Ad, Ad_orthogonal
 
 __all__ = [
     "CAPYTAINE_DOFS",
+    "FMU_MAX_DT",
     "FRD_FROM_FLU",
     "GAZEBO_TAGS",
     "PLUGIN_TAGS",
@@ -86,9 +90,11 @@ __all__ = [
     "SimulatorExportError",
     "Source",
     "Target",
+    "build_fmu",
     "capytaine_dataset",
     "export",
     "fluid_added_mass_from_sdf",
+    "fmu_slave_source",
     "format_point",
     "gazebo_plugin_snippet",
     "gazebo_snippet",
@@ -146,7 +152,8 @@ class Source:
 
     ``tensor`` is in the input's own axes (the mesh's coordinates), about its own point, seed order.
     ``error_estimate`` (6, 6) or None: per-entry error estimate of ``tensor`` (same order, axes,
-    point and units). ``volume_centroid`` (3,) m or None. The other fields describe the solve.
+    point and units). ``volume_centroid`` (3,) m or None. ``rigid``: the vehicle's own rigid-body
+    tensor (same axes) when the input is a scenario, else None. The other fields describe the solve.
     """
 
     tensor: SpatialInertia
@@ -159,6 +166,7 @@ class Source:
     error_estimate: np.ndarray | None = None
     error_kind: str = ""
     raw_asymmetry: float | None = None
+    rigid: SpatialInertia | None = None
 
 
 def _matrix(value, what: str, origin: str) -> np.ndarray:
@@ -243,7 +251,8 @@ def _from_scenario(path: Path) -> Source:
         centroid = np.asarray(trimesh.Trimesh(*s.hull_mesh, process=False).center_mass, dtype=float)
     if t.rho is None:
         raise SimulatorExportError(f"{path}: [hull.fluid] has no rho; add rho = 1025.0 (kg/m^3) to it.")
-    return Source(t, f"{path} [hull.fluid]", s.name, None, None, None, centroid)
+    rigid = None if s.vehicle.bodies else s.vehicle.hull_rigid
+    return Source(t, f"{path} [hull.fluid]", s.name, None, None, None, centroid, rigid=rigid)
 
 
 def load_source(path, variant: str | None = None) -> Source:
@@ -328,6 +337,7 @@ TARGETS = {
     "modelica": Target("modelica", "FRD", "CO (body-fixed origin of Fossen's equations)", "centroid", ".mo"),
     "wamit": Target("wamit", "FLU", "origin of the body coordinate system", "origin", ".1"),
     "capytaine-netcdf": Target("capytaine-netcdf", "FLU", "rotation_center", "as-computed", ".nc", binary=True),
+    "fmu": Target("fmu", "FRD", "body point O of Kirchhoff's equations", "as-computed", ".fmu", binary=True),
 }
 
 _AXES_TEXT = {"FLU": "x forward, y left (port), z up", "FRD": "x forward, y right (starboard), z down"}
@@ -349,6 +359,7 @@ class Prepared:
     frame: str
     source: Source
     error_estimate: np.ndarray | None
+    rotation: np.ndarray
 
     @property
     def marine(self) -> np.ndarray:
@@ -406,7 +417,7 @@ def prepare(source: Source, target: str, point=None, frame: str = "FLU") -> Prep
         A_shift = np.abs(Ad(np.eye(3), p - source.tensor.point))
         A_rot = np.abs(Ad_orthogonal(Q))
         est = A_rot @ (A_shift.T @ source.error_estimate @ A_shift) @ A_rot.T
-    return Prepared(tgt, t, p, how, str(frame).strip().upper(), source, est)
+    return Prepared(tgt, t, p, how, str(frame).strip().upper(), source, est, Q)
 
 
 # ------------------------------------------------------------------ text helpers
@@ -703,6 +714,128 @@ def read_wamit_1(text: str, rho: float, length: float = 1.0) -> dict[float, np.n
     return out
 
 
+# ------------------------------------------------------------------ FMU (pythonfmu)
+#: The largest internal RK4 step of the FMU, s; a co-simulation step is cut into equal steps no longer.
+FMU_MAX_DT = 0.005
+#: The slave's class (and module) name is this plus a hash of its tensor: pythonfmu imports the module by name,
+#: so two FMUs loaded into one Python process must not share it.
+_FMU_CLASS = "KbemVehicle"
+_FMU_INPUTS = (("X", "N", "surge force"), ("Y", "N", "sway force"), ("Z", "N", "heave force"),
+               ("K", "N.m", "roll moment about O"), ("M", "N.m", "pitch moment about O"),
+               ("N", "N.m", "yaw moment about O"))
+_FMU_OUTPUTS = (("u", "m/s", "surge velocity of O"), ("v", "m/s", "sway velocity of O"),
+                ("w", "m/s", "heave velocity of O"), ("p", "rad/s", "roll rate"), ("q", "rad/s", "pitch rate"),
+                ("r", "rad/s", "yaw rate"), ("x", "m", "position of O, inertial x"),
+                ("y", "m", "position of O, inertial y"), ("z", "m", "position of O, inertial z"),
+                ("phi", "rad", "roll (zyx Euler angles)"), ("theta", "rad", "pitch (zyx Euler angles)"),
+                ("psi", "rad", "yaw (zyx Euler angles)"))
+
+_FMU_TEMPLATE = '''"""FMI 2.0 co-simulation slave written by `kbem export --to fmu` (pythonfmu).
+
+A rigid vehicle in an unbounded ideal fluid: Kirchhoff's equations d/dt(JJ Omega) + ad*_Omega (JJ Omega) = W
+(eq. 2.23), JJ = rigid body + fluid added mass, integrated by kirchhoff's RK4 (Munthe-Kaas) in steps of at most
+{max_dt} s. Inputs: body-axes force X Y Z (N) and moment K M N about O (N m). Outputs: body velocities u v w (m/s)
+of O and p q r (rad/s), the position x y z (m) of O and the zyx Euler angles phi theta psi (rad) in the
+inertial frame that coincides with the body axes at t = 0 (the vehicle starts at rest there).
+Runs in a Python with kirchhoff-bem and pythonfmu installed.
+
+{provenance}
+"""
+
+import math
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+#: Total tensor (rigid body + fluid), thesis order (p q r u v w), FRD body axes, about O; kg, kg m, kg m^2.
+JJ = np.array({matrix})
+MAX_DT = {max_dt!r}
+INPUTS = {inputs!r}
+OUTPUTS = {outputs!r}
+
+
+class {cls}(Fmi2Slave):
+    author = "kbem export"
+    description = "Rigid vehicle in an unbounded ideal fluid (Kirchhoff's equations), FRD body axes"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        from kirchhoff.inertia import SpatialInertia
+
+        self._inertia = SpatialInertia(JJ, label="rigid body + fluid")
+        self._g = np.eye(4)
+        self._Omega = np.zeros(6)
+        for name, unit, text in INPUTS:
+            setattr(self, name, 0.0)
+            self.register_variable(Real(name, causality=Fmi2Causality.input, description=f"{{text}} [{{unit}}]"))
+        for name, unit, text in OUTPUTS:
+            setattr(self, name, 0.0)
+            self.register_variable(Real(name, causality=Fmi2Causality.output, description=f"{{text}} [{{unit}}]"))
+
+    def do_step(self, current_time, step_size):
+        from kirchhoff.dynamics import KirchhoffBody
+        from kirchhoff.forces import BodyWrench
+        from kirchhoff.integrators import simulate
+
+        wrench = np.array([self.K, self.M, self.N, self.X, self.Y, self.Z], dtype=float)
+        body = KirchhoffBody(self._inertia, (BodyWrench(wrench),))
+        n = max(1, math.ceil(step_size / MAX_DT - 1e-9))
+        run = simulate(body, self._Omega, self._g, t_span=(0.0, step_size), dt=step_size / n)
+        self._g, self._Omega = run.poses[-1], run.velocities[-1]
+        R, b = self._g[:3, :3], self._g[:3, 3]
+        self.p, self.q, self.r, self.u, self.v, self.w = (float(x) for x in self._Omega)
+        self.x, self.y, self.z = (float(x) for x in b)
+        self.phi = math.atan2(R[2, 1], R[2, 2])
+        self.theta = -math.asin(max(-1.0, min(1.0, R[2, 0])))
+        self.psi = math.atan2(R[1, 0], R[0, 0])
+        return True
+'''
+
+
+def fmu_slave_source(prep: Prepared) -> str:
+    """The pythonfmu slave script of the vehicle: rigid body + fluid, FRD axes, about the target point."""
+    if prep.source.rigid is None:
+        raise SimulatorExportError(
+            f"{prep.source.origin}: the FMU is a whole vehicle and needs its rigid body: give a scenario .toml "
+            "with [hull.rigid] (mass, center_of_mass, inertia) and [hull.fluid] (e.g. json = \"hull.json\"), "
+            "without internal [[bodies]].")
+    rigid = prep.source.rigid.about(prep.point_mesh).rotated(prep.rotation)
+    total = SpatialInertia(rigid.matrix + prep.tensor.matrix, prep.tensor.point, prep.rho, "rigid body + fluid")
+    total.check_positive(definite=True)
+    matrix = "[\n" + "\n".join(_matrix_rows(total.matrix, "    [", ", ", "],")) + "\n]"
+    provenance = "\n".join(provenance_lines(prep) + [
+        f"rigid body: {prep.source.rigid.label or 'hull.rigid'}, mass {float(rigid.M[0, 0]):g} kg"])
+    return _FMU_TEMPLATE.format(max_dt=FMU_MAX_DT, provenance=provenance, matrix=matrix, cls=_fmu_class(matrix),
+                                inputs=_FMU_INPUTS, outputs=_FMU_OUTPUTS)
+
+
+def _fmu_class(matrix_text: str) -> str:
+    import hashlib
+
+    return f"{_FMU_CLASS}_{hashlib.sha256(matrix_text.encode()).hexdigest()[:12]}"
+
+
+def build_fmu(prep: Prepared, out) -> Path:
+    """Build the FMI 2.0 co-simulation FMU of :func:`fmu_slave_source` with pythonfmu, atomically to ``out``."""
+    import shutil
+    import tempfile
+
+    from pipelines.io import write_via_temp
+
+    try:
+        from pythonfmu.builder import FmuBuilder
+    except ImportError:
+        raise SimulatorExportError("--to fmu needs pythonfmu: pip install pythonfmu (or the 'fmu' extra: "
+                                   "pip install -e \".[fmu]\").") from None
+    source = fmu_slave_source(prep)
+    name = re.search(rf"^class ({_FMU_CLASS}_[0-9a-f]+)\(", source, re.MULTILINE).group(1)
+    with tempfile.TemporaryDirectory(prefix="kbem-fmu-") as tmp:
+        script = Path(tmp) / f"{name}.py"
+        script.write_text(source)
+        built = Path(FmuBuilder.build_FMU(script, dest=tmp))
+        return write_via_temp(out, lambda t: shutil.copyfile(built, t), ".fmu")
+
+
 # ------------------------------------------------------------------ one call
 def render(prep: Prepared, suffix: str | None = None, length: float = 1.0, link_name: str = "base_link"):
     """The file content for ``prep.target``: text (str), a dict of ``.mat`` variables, or an xarray Dataset."""
@@ -721,6 +854,8 @@ def render(prep: Prepared, suffix: str | None = None, length: float = 1.0, link_
         return modelica_record(prep)
     if name == "wamit":
         return wamit_1(prep, length)
+    if name == "fmu":
+        return fmu_slave_source(prep)
     return capytaine_dataset(prep)
 
 
@@ -732,6 +867,9 @@ def export(prep: Prepared, out=None, length: float = 1.0, link_name: str = "base
     suffix = None if out is None else Path(out).suffix
     if out is None and prep.target.binary:
         raise SimulatorExportError(f"--to {prep.target.name} writes a binary file: give --out FILE{prep.target.suffix}.")
+    if prep.target.name == "fmu":
+        build_fmu(prep, check_output_path(out))
+        return None
     content = render(prep, suffix, length, link_name)
     if out is None:
         return content

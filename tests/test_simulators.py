@@ -41,7 +41,9 @@ def _random_fluid(rng, point=(0.0, 0.0, 0.0)) -> SpatialInertia:
 
 
 def _source(t: SpatialInertia, centroid=(0.31, -0.07, 0.12), error=None) -> sim.Source:
-    return sim.Source(t, "test tensor", "test hull", 1234, "direct", "none", np.array(centroid), error, "test estimate")
+    rigid = SpatialInertia.rigid_body(100.0, (0.02, 0.0, 0.01), (6.0, 20.0, 21.0))
+    return sim.Source(t, "test tensor", "test hull", 1234, "direct", "none", np.array(centroid), error,
+                      "test estimate", rigid=rigid)
 
 
 def _seed_from_file(target: str, content, prep) -> np.ndarray:
@@ -69,6 +71,12 @@ def _seed_from_file(target: str, content, prep) -> np.ndarray:
         assert set(blocks) == {-1.0, 0.0}
         np.testing.assert_array_equal(blocks[-1.0], blocks[0.0])  # no free surface: zero = infinite frequency
         return sim.marine_to_seed(blocks[0.0])
+    if target == "fmu":
+        pytest.importorskip("pythonfmu")
+        namespace = {}
+        exec(content, namespace)  # noqa: S102 - the FMU's slave script, as pythonfmu loads it
+        rigid = prep.source.rigid.about(prep.point_mesh).rotated(prep.rotation)
+        return namespace["JJ"] - rigid.matrix
     if target == "capytaine-netcdf":
         A = content["added_mass"].sel(omega=np.inf).transpose("influenced_dof", "radiating_dof")
         assert list(A["influenced_dof"].values) == list(sim.CAPYTAINE_DOFS)
@@ -489,3 +497,77 @@ def test_inputs_store_json_and_scenario(tmp_path, rng):
     np.testing.assert_array_equal(s.tensor.matrix, t.matrix)
     prep = sim.prepare(s, "gazebo", point="as-computed")
     np.testing.assert_array_equal(sim.fluid_added_mass_from_sdf(sim.gazebo_snippet(prep)), prep.marine)
+
+
+# ------------------------------------------------------------------ FMU
+_VEHICLE_TOML = """[vehicle]
+name = "fmu test vehicle"
+point = [0.0, 0.0, 0.0]
+[hull.rigid]
+mass = 100.0
+center_of_mass = {com}
+inertia = [5.0, 20.0, 21.0]
+[hull.fluid]
+J = [[10.0, 0.0, 0.0], [0.0, 80.0, 0.0], [0.0, 0.0, 70.0]]
+D = {D}
+M = [[20.0, 0.0, 0.0], [0.0, 150.0, 0.0], [0.0, 0.0, 160.0]]
+rho = 1025.0
+[simulation]
+duration = 1.0
+dt = 0.1
+"""
+
+
+def _run_fmu(path, stop, inputs):
+    fmpy = pytest.importorskip("fmpy")
+    names = ("X", "Y", "Z", "K", "M", "N")
+    rows = np.array([(0.0, *inputs), (stop, *inputs)], dtype=[("time", float)] + [(n, float) for n in names])
+    out = ("u", "v", "w", "p", "q", "r", "x", "y", "z", "phi", "theta", "psi")
+    result = fmpy.simulate_fmu(str(path), stop_time=stop, step_size=0.01, input=rows, output=list(out))
+    return {name: np.asarray(result[name]) for name in out}, np.asarray(result["time"])
+
+
+def test_fmu_in_fmpy_is_kirchhoff(tmp_path):
+    """The FMU (pythonfmu) run by FMPy: a constant body force and moment give kbem's own Kirchhoff motion, FRD."""
+    pytest.importorskip("pythonfmu")
+    from kirchhoff.forces import BodyWrench
+    from kirchhoff.integrators import simulate
+
+    scenario = tmp_path / "v.toml"
+    scenario.write_text(_VEHICLE_TOML.format(com="[0.05, 0.0, 0.02]", D="[[0.0, 0.0, 0.0], [0.0, 0.0, 5.0], [0.0, -4.0, 0.0]]"))
+    fmu = tmp_path / "v.fmu"
+    assert main(["export", str(scenario), "--to", "fmu", "--out", str(fmu)]) == 0
+    forces = (10.0, 2.0, -3.0, 0.5, -0.2, 1.0)  # X Y Z (N), K M N (N m), FRD body axes
+    out, times = _run_fmu(fmu, 2.0, forces)
+    source = sim.load_source(scenario)
+    prep = sim.prepare(source, "fmu")
+    total = source.rigid.rotated(prep.rotation) + prep.tensor
+    W = np.array([forces[3], forces[4], forces[5], forces[0], forces[1], forces[2]])
+    run = simulate(KirchhoffBody(total, (BodyWrench(W),)), np.zeros(6), np.eye(4), t_span=(0.0, 2.0),
+                   dt=sim.FMU_MAX_DT)
+    assert times[-1] == pytest.approx(2.0)
+    Om = run.velocities[-1]
+    got = np.array([out[n][-1] for n in ("p", "q", "r", "u", "v", "w")])
+    np.testing.assert_allclose(got, Om, rtol=0, atol=1e-9 * np.abs(Om).max())
+    np.testing.assert_allclose([out[n][-1] for n in ("x", "y", "z")], run.poses[-1][:3, 3], rtol=0, atol=1e-9)
+    R = run.poses[-1][:3, :3]
+    assert out["psi"][-1] == pytest.approx(np.arctan2(R[1, 0], R[0, 0]), abs=1e-9)
+
+
+def test_fmu_surge_under_a_constant_force(tmp_path):
+    """No coupling (D = 0, centre of mass at O): u(t) = X t / (m + M11) exactly, nothing else moves."""
+    pytest.importorskip("pythonfmu")
+    scenario = tmp_path / "v.toml"
+    scenario.write_text(_VEHICLE_TOML.format(com="[0.0, 0.0, 0.0]", D="[[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]"))
+    fmu = tmp_path / "v.fmu"
+    assert main(["export", str(scenario), "--to", "fmu", "--out", str(fmu)]) == 0
+    out, times = _run_fmu(fmu, 1.0, (12.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    np.testing.assert_allclose(out["u"], 12.0 * times / 120.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out["x"], 6.0 * times**2 / 120.0, rtol=0, atol=1e-12)
+    assert np.abs(out["v"]).max() == 0.0 and np.abs(out["psi"]).max() == 0.0
+
+
+def test_fmu_needs_a_rigid_body(tmp_path, rng, capsys):
+    p, _ = _json_file(tmp_path, rng)
+    assert main(["export", str(p), "--to", "fmu", "--out", str(tmp_path / "x.fmu")]) == 2
+    assert "needs its rigid body" in capsys.readouterr().err and not (tmp_path / "x.fmu").exists()
