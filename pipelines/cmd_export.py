@@ -90,6 +90,9 @@ def write_export(source, target: str, out, point, frame: str, length: float, lin
         notes.append(f"ULEN        L = {length:g} m (Abar = A / (rho L^k), k = 3, 4, 5); give L and rho to the reader")
     if target == "gazebo":
         notes.append("note        do not also set added mass in the Hydrodynamics plugin for this link")
+    negative = simulators.negative_note(prep)
+    if negative:
+        notes.append(negative.replace("warning: ", "warning     ", 1))
     if text is not None:
         sys.stdout.write(text)
     else:

@@ -104,6 +104,7 @@ __all__ = [
     "modelica_record",
     "mss_m",
     "mss_mat",
+    "negative_note",
     "parse_frame",
     "prepare",
     "provenance_lines",
@@ -186,7 +187,8 @@ def _error_estimate(data: dict, origin: str) -> tuple[np.ndarray | None, str]:
         kind = str(est.get("model") or est.get("kind") or "error estimate")
         est = est.get("matrix", est.get("tensor"))
     else:
-        kind = "error estimate"
+        summary = data.get("error_summary")
+        kind = f"error estimate ({summary})" if isinstance(summary, str) and summary else "error estimate"
     if est is None and isinstance(data.get("extrapolated"), dict):
         est = data["extrapolated"].get("error_estimate")
         kind = "Richardson error estimate |fine - extrapolated|"
@@ -450,11 +452,15 @@ def provenance_lines(prep: Prepared) -> list[str]:
     if solve:
         lines.append("solve: " + ", ".join(solve))
     lines.append(f"rho = {prep.rho:g} kg/m^3 (the tensor is linear in rho)")
+    moved = (f"moved there from {format_point(s.tensor.point, scale)} m by eq. 2.17 (D_A = D_O - (r_A x) M)"
+             if np.any(prep.point_mesh != s.tensor.point) else "the point the tensor was computed about")
     lines.append(f"point: {tgt.point_name} = {prep.point_how}, {format_point(prep.point_mesh, scale)} m in the mesh's "
-                 f"coordinates, {format_point(t.point, scale)} m in the exported axes; moved there from "
-                 f"{format_point(s.tensor.point, scale)} m by eq. 2.17 (D_A = D_O - (r_A x) M)")
+                 f"coordinates, {format_point(t.point, scale)} m in the exported axes; {moved}")
     lines.append(f"axes: {tgt.axes} ({_AXES_TEXT[tgt.axes]}); the mesh's axes were taken as {prep.frame}"
                  + (" (A_FRD = T A_FLU T, T = diag(1,-1,-1,1,-1,-1))" if tgt.axes == "FRD" else ""))
+    note = negative_note(prep)
+    if note:
+        lines.append(note)
     if prep.error_estimate is not None:
         diag = np.diag(prep.marine)
         est = np.diag(prep.error_estimate[np.ix_(_TO_MARINE, _TO_MARINE)])
@@ -464,6 +470,21 @@ def provenance_lines(prep: Prepared) -> list[str]:
     else:
         lines.append("error estimate: none in the input (run `kbem added-mass --extrapolate` for one)")
     return lines
+
+
+def negative_note(prep: Prepared) -> str:
+    """A warning line if the exported tensor is not positive semi-definite (a kinetic energy must be >= 0), else "".
+
+    Discretisation or extrapolation error can push a term that is exactly zero (the roll inertia of a body of
+    revolution) slightly negative; it is exported as computed, and said so.
+    """
+    lam = np.linalg.eigvalsh(prep.marine)
+    scale = np.abs(prep.marine).max() or 1.0
+    if lam[0] >= -1e-12 * scale:
+        return ""
+    return (f"warning: the tensor is not positive semi-definite: smallest eigenvalue {lam[0]:.3g} (largest entry "
+            f"{scale:.3g}), written as computed; a kinetic energy is >= 0, so this is discretisation or "
+            "extrapolation error on a term that is ~0 (e.g. the roll inertia of a body of revolution)")
 
 
 def _xml_comment(lines: list[str]) -> str:

@@ -412,7 +412,8 @@ def _json_file(tmp_path, rng, **extra):
 
 
 def test_cli_export_writes_each_target(tmp_path, rng, capsys):
-    p, _ = _json_file(tmp_path, rng, error_estimate=(0.001 * np.abs(_random_fluid(rng).matrix)).tolist())
+    p, _ = _json_file(tmp_path, rng, error_estimate=(0.001 * np.abs(_random_fluid(rng).matrix)).tolist(),
+                      error_summary="3 levels, 0.1 % reached")
     for target, name in (("gazebo", "a.sdf"), ("uuv-simulator", "a.xacro"), ("mss", "a.mat"), ("mss", "a.m"),
                          ("wamit", "a.1"), ("capytaine-netcdf", "a.nc"), ("modelica", "a.mo"), ("pvs", "a.py"),
                          ("gazebo-plugin", "p.sdf")):
@@ -421,7 +422,7 @@ def test_cli_export_writes_each_target(tmp_path, rng, capsys):
         assert f"wrote       {tmp_path / name}" in out and "rho         1025 kg/m^3" in out
         if target == "wamit":
             assert "L = 3 m" in out
-    assert "error estimate of the diagonal" in (tmp_path / "a.sdf").read_text()
+    assert "error estimate (3 levels, 0.1 % reached) of the diagonal" in (tmp_path / "a.sdf").read_text()
     assert "point: centre of gravity (CoG) of the link = the volume centroid" in (tmp_path / "a.xacro").read_text()
     # text on stdout, the report on stderr
     assert main(["export", str(p), "--to", "gazebo", "--point", "0,0,1"]) == 0
@@ -571,3 +572,14 @@ def test_fmu_needs_a_rigid_body(tmp_path, rng, capsys):
     p, _ = _json_file(tmp_path, rng)
     assert main(["export", str(p), "--to", "fmu", "--out", str(tmp_path / "x.fmu")]) == 2
     assert "needs its rigid body" in capsys.readouterr().err and not (tmp_path / "x.fmu").exists()
+
+
+def test_a_slightly_negative_term_is_written_and_said(rng):
+    """Extrapolation can leave the roll inertia of a body of revolution at -4e-6 kg m^2: exported as computed,
+    with a warning in the file; a positive tensor gets none."""
+    A = np.diag([-4e-6, 2.9, 2.9, 1.5, 29.9, 29.9])
+    prep = sim.prepare(_source(SpatialInertia(A, (0, 0, 0), 1025.0)), "gazebo", point="origin")
+    text = sim.gazebo_snippet(prep)
+    assert "not positive semi-definite: smallest eigenvalue -4e-06" in text
+    assert float(re.search(r"<pp>([^<]+)</pp>", text).group(1)) == -4e-6
+    assert sim.negative_note(sim.prepare(_source(_random_fluid(rng)), "gazebo")) == ""
