@@ -260,7 +260,19 @@ def _from_scenario(path: Path) -> Source:
 def load_source(path, variant: str | None = None) -> Source:
     """The tensor of a ``kbem added-mass --json`` file, a results store (``.sqlite``/``.db``; pick a row with
     ``variant``) or a scenario (``.toml``: its ``[hull.fluid]``)."""
-    path = Path(path)
+    try:
+        return _load_source(Path(path), variant)
+    except KbemError as exc:
+        if str(path) in str(exc):
+            raise
+        raise SimulatorExportError(f"{path}: cannot take a tensor from it: {exc}") from None
+    except (KeyError, TypeError, ValueError) as exc:  # a field missing or of the wrong kind in a hand-made file
+        what = f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
+        raise SimulatorExportError(f"{path}: cannot take a tensor from it ({what}); give the --json of `kbem "
+                                   "added-mass`, a results store or a scenario .toml.") from None
+
+
+def _load_source(path: Path, variant: str | None) -> Source:
     if not path.is_file():
         raise SimulatorExportError(f"{path}: no such file; give the --json of `kbem added-mass`, a results "
                                    "store or a scenario .toml.")

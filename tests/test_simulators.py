@@ -583,3 +583,15 @@ def test_a_slightly_negative_term_is_written_and_said(rng):
     assert "not positive semi-definite: smallest eigenvalue -4e-06" in text
     assert float(re.search(r"<pp>([^<]+)</pp>", text).group(1)) == -4e-6
     assert sim.negative_note(sim.prepare(_source(_random_fluid(rng)), "gazebo")) == ""
+
+
+def test_cli_export_hand_made_json_errors(tmp_path, capsys):
+    """Fields of the wrong kind or missing in a hand-made file: a clear error and exit 2, not a traceback."""
+    for data, message in (({"matrix": np.eye(6).tolist(), "rho": 1025.0, "point": [0, 0]}, "cannot take a tensor"),
+                          ({"matrix": np.eye(5).tolist(), "rho": 1025.0}, "not a finite 6x6"),
+                          ({"matrix": np.eye(6).tolist()}, "no positive 'rho'"),
+                          ({"results": [{"status": "done", "variant_id": "a"}]}, "'tensor' is not a finite 6x6")):
+        p = tmp_path / "h.json"
+        p.write_text(json.dumps(data))
+        assert main(["export", str(p), "--to", "gazebo"]) == 2
+        assert message in capsys.readouterr().err
