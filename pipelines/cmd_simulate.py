@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import io
 import logging
 import sys
 from pathlib import Path
@@ -88,42 +87,10 @@ def _kind(scenario, name) -> str:
 
 
 def plot_run(result, title: str = "") -> bytes:
-    """PNG bytes of a 2x2 figure of the run (matplotlib, Agg backend)."""
-    import matplotlib
+    """PNG bytes of the run: the path, then one plot per quantity and unit (`pipelines.plots.simulation_png`)."""
+    from pipelines.plots import simulation_png
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(2, 2, figsize=(11, 8))
-    c = result.com
-    ax[0, 0].plot(c[:, 0], c[:, 1], label="y(x)")
-    ax[0, 0].plot(c[:, 0], c[:, 2], label="z(x)")
-    ax[0, 0].set_xlabel("x (m, inertial)")
-    ax[0, 0].set_ylabel("y, z (m)")
-    ax[0, 0].set_title("centre-of-mass path")
-    ax[0, 0].legend()
-    ax[0, 0].axis("equal")
-    for k, name in enumerate(result.joint_names):
-        ax[0, 1].plot(result.times, result.qdot[:, k], label=name)
-        ax[1, 0].plot(result.times, result.torques[:, k], label=name)
-    ax[0, 1].set_xlabel("t (s)")
-    ax[0, 1].set_ylabel("joint rate (rad/s or m/s)")
-    ax[0, 1].legend(fontsize=8)
-    ax[1, 0].set_xlabel("t (s)")
-    ax[1, 0].set_ylabel("motor torque (N m) / force (N)")
-    ax[1, 0].legend(fontsize=8)
-    ax[1, 1].plot(result.times, result.energy, label="kinetic energy T")
-    ax[1, 1].plot(result.times, result.energy[0] + result.motor_work + result.external_work, "--",
-                  label="T(0) + motor work")
-    ax[1, 1].set_xlabel("t (s)")
-    ax[1, 1].set_ylabel("J")
-    ax[1, 1].legend()
-    fig.suptitle(title)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    return simulation_png(result, title)
 
 
 #: Bytes one stored sample of a run costs while it runs and in its result: the pose (4x4) and the state

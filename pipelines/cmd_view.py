@@ -162,7 +162,7 @@ def _check_npz_shapes(path: Path, headers: dict) -> None:
 def run(args) -> int:
     from bem.field import surface_pressure
     from pipelines import plots
-    from pipelines.viz_rerun import _require_display, spawn_viewer
+    from pipelines.viz_rerun import _require_display, motion_title, spawn_viewer
 
     motion = parse_motion(args.motion)
     kind, data = load_result(args.result)
@@ -185,8 +185,9 @@ def run(args) -> int:
     if args.png is not None:
         if kind == "hull":
             p = surface_pressure(data.vertices, data.faces, data.potentials, motion, point=data.point, rho=data.rho)
-            plots.plot_hull_values(data.vertices, data.faces, p, args.png, label="p - p_inf (Pa)",
-                                   title=f"surface pressure, Omega = {motion.tolist()}, rho = {data.rho:g} kg/m^3")
+            plots.plot_hull_values(data.vertices, data.faces, p, args.png, label="p - p_inf (Pa)", scale="diverging",
+                                   title=f"surface pressure p - p_inf, {motion_title(motion)}, rho = {data.rho:g} "
+                                         f"kg/m^3: {p.min():.4g} .. {p.max():.4g} Pa")
         else:
             plots.plot_simulation(data, args.png)
         print(f"wrote {args.png}")

@@ -53,6 +53,8 @@ __all__ = [
     "results_table",
     "check_outputs",
     "short_reason",
+    "param_unit",
+    "swept_params",
     "sweep_plot",
     "sweep_png",
     "term_index",
@@ -114,6 +116,49 @@ def _param_names(rows) -> list[str]:
             if k not in names:
                 names.append(k)
     return names
+
+
+def param_unit(name: str) -> str:
+    """The unit of a generator parameter, from the generators' conventions (hulls.generators): angles end
+    in ``_deg`` (deg); ``panels``, the lobe count ``k``, Myring's exponent ``n`` and the relative
+    ``lobe_amplitude`` have none (""); every other parameter is a length in m (``axes`` a list of them)."""
+    if name.endswith("_deg"):
+        return "deg"
+    if name in ("panels", "k", "n", "lobe_amplitude"):
+        return ""
+    return "m"
+
+
+def _param_label(name: str) -> str:
+    unit = param_unit(name)
+    return f"{name} ({unit})" if unit else name
+
+
+def swept_params(rows) -> tuple[list[str], dict]:
+    """(names of the generator parameters whose values differ between ``rows``, {name: value} of those that do not).
+
+    Rows without parameters (mesh-file variants) take no part: a parameter is swept when the generated
+    variants do not all have the same value of it (a variant without it counts as a different value)."""
+    swept, fixed = [], {}
+    rows = [r for r in rows if r.params]
+    for name in _param_names(rows):
+        values = {json.dumps(r.params.get(name)) for r in rows}
+        if len(values) > 1:
+            swept.append(name)
+        else:
+            fixed[name] = rows[0].params.get(name)
+    return swept, fixed
+
+
+def _short(x) -> str:
+    """A parameter value for a table cell: numbers to 6 significant digits, lists as [a, b, c]."""
+    if x is None:
+        return ""
+    if isinstance(x, bool) or not isinstance(x, (int, float, list, tuple)):
+        return str(x)
+    if isinstance(x, (list, tuple)):
+        return "[" + ", ".join(_short(v) for v in x) + "]"
+    return f"{x:.6g}"
 
 
 def _fmt(x) -> str:
@@ -250,7 +295,9 @@ def short_reason(error: str | None, width: int = REASON_WIDTH) -> str:
 
 
 def results_table(rows: list[StoredResult], meta: dict | None = None, store_name: str = "", full: bool = False) -> str:
-    """Aligned text for people: one line per variant, then failures with their messages."""
+    """Aligned text for people: one line per variant, with a column for every swept generator parameter
+    (one whose value differs between variants, headed with its unit; the fixed ones are listed below
+    the table), then failures with their messages."""
     from pipelines.tables import UNITS_NOTE, tensor_table
 
     counts = {s: sum(r.status == s for r in rows) for s in ("done", "failed", "running")}
@@ -259,23 +306,29 @@ def results_table(rows: list[StoredResult], meta: dict | None = None, store_name
         f"{counts['done']} done, {counts['failed']} failed, {counts['running']} running",
         f"Fluid added mass about `point` (m, body axes), thesis order (omega, v) = p q r u v w; {UNITS_NOTE}",
     ]
-    header = ["variant", "status", "panels", "rho kg/m^3", "point m", "M11 kg", "M22 kg", "M33 kg",
-              "J11 kg m^2", "J22 kg m^2", "J33 kg m^2", "max|D| kg m", "asymmetry", "reason"]
+    swept, fixed = swept_params(rows) if len(rows) > 1 else ([], {})
+    header = ["variant", "status", *(_param_label(p) for p in swept), "panels", "rho kg/m^3", "point m", "M11 kg",
+              "M22 kg", "M33 kg", "J11 kg m^2", "J22 kg m^2", "J33 kg m^2", "max|D| kg m", "asymmetry", "reason"]
     body = []
     for r in rows:
+        params = [_short(r.params.get(p)) for p in swept]
         if r.tensor is None:
             reason = short_reason(r.error) if r.status == "failed" else ""
-            body.append([r.variant_id, r.status, "" if r.panels is None else str(r.panels)] + [""] * 10 + [reason])
+            body.append([r.variant_id, r.status, *params, "" if r.panels is None else str(r.panels)] + [""] * 10
+                        + [reason])
             continue
         t = r.tensor
         scale = max(1.0, float(np.abs(r.point).max()))  # round-off of a centroid on a symmetry plane shows as 0
         point = "(" + ", ".join(f"{0.0 if abs(x) < 1e-12 * scale else x:.4g}" for x in r.point) + ")"
-        body.append([r.variant_id, r.status, str(r.panels), f"{r.rho:g}", point]
+        body.append([r.variant_id, r.status, *params, str(r.panels), f"{r.rho:g}", point]
                     + [f"{t[k, k]:.6g}" for k in (3, 4, 5, 0, 1, 2)]
                     + [f"{np.abs(t[:3, 3:]).max():.3g}", f"{r.asymmetry:.2g}", ""])
     widths = [max(len(x) for x in col) for col in zip(header, *body)]
     lines.append("  ".join(h.ljust(w) for h, w in zip(header, widths)).rstrip())
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in body]
+    if fixed:
+        lines.append("Same in every variant: " + ", ".join(
+            f"{k} = {_short(v)}" + (f" {param_unit(k)}" if param_unit(k) else "") for k, v in fixed.items()))
     failures = [r for r in rows if r.status == "failed"]
     if failures:
         lines.append("")
@@ -324,19 +377,22 @@ def sweep_png(rows: list[StoredResult], terms, param: str) -> bytes:
               and len({json.dumps(r.params.get(p)) for r in with_param}) > 1]
     groups: dict[str, list[StoredResult]] = {}
     for r in with_param:
-        label = ", ".join(f"{p}={_fmt(r.params.get(p))}" for p in others)
+        label = ", ".join(_short(r.params.get(p)) for p in others)
         groups.setdefault(label, []).append(r)
-    fig, axes = plt.subplots(len(terms), 1, figsize=(6.4, 2.6 * len(terms) + 0.8), sharex=True, squeeze=False)
+    # legends go to the right of the axes, never over the data
+    fig, axes = plt.subplots(len(terms), 1, figsize=(8.4 if others else 6.4, 2.6 * len(terms) + 0.8), sharex=True,
+                             squeeze=False)
     for ax, term, (i, j, sign) in zip(axes[:, 0], terms, idx):
         for label, members in groups.items():
             members = sorted(members, key=lambda r: r.params[param])
             ax.plot([r.params[param] for r in members], [sign * r.tensor[i, j] for r in members], "o-",
                     label=label or None)
-        ax.set_ylabel(f"{term} [{_term_unit(term)}]")
+        ax.set_ylabel(f"{term} ({_term_unit(term)})")
         ax.grid(True, alpha=0.3)
-        if others:
-            ax.legend(fontsize="small")
-    axes[-1, 0].set_xlabel(param)
+    if others:
+        axes[0, 0].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0,
+                          title=", ".join(_param_label(p) for p in others), title_fontsize="small")
+    axes[-1, 0].set_xlabel(_param_label(param))
     r0 = with_param[0]
     fig.suptitle(f"added mass vs {param}; rho {r0.rho:g} kg/m^3, point {r0.solver.get('point')}, seed order",
                  fontsize="medium")

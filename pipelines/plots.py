@@ -3,9 +3,11 @@
 * `plot_convergence`: each added-mass term against the panel count, and its error on log-log
   axes (against exact values if given, else against the finest mesh), with the fitted order.
 * `plot_trajectory`: the path of the body origin in the x-y and x-z planes (inertial, m).
-* `plot_time_series`: omega (rad/s), v (m/s), energy (J), inertial impulse and, for internal
-  actuators, the joint torques (N m or N) against time (s).
-* `plot_simulation`: the two above in one figure.
+* `plot_time_series`: the run's time series against time (s), one plot per quantity and unit
+  (`pipelines.viz_rerun.series_groups`): velocity of O (m/s), angular rate (rad/s), attitude
+  (rad), joint angles (rad) / positions (m), rates, motor torques (N m) / forces (N), energy
+  against motor work (J), impulse drift (log axis); series that are rounding noise left out.
+* `plot_simulation` / `simulation_png`: the two above in one figure.
 * `plot_hull_values`: a hull coloured by a per-panel value (potential, pressure), one 3-D view.
 """
 
@@ -24,6 +26,7 @@ __all__ = [
     "plot_trajectory",
     "plot_time_series",
     "plot_simulation",
+    "simulation_png",
     "plot_hull_values",
     "convergence_orders",
     "TERM_NAMES",
@@ -174,54 +177,87 @@ def plot_trajectory(sim, path) -> "Path":
 
 
 def _series_panels(sim):
-    panels = [("omega (rad/s)", [(sim.velocities[:, k], f"omega_{a}") for k, a in enumerate("xyz")]),
-              ("v (m/s)", [(sim.velocities[:, 3 + k], f"v_{a}") for k, a in enumerate("xyz")]),
-              ("energy (J)", [(sim.energy, "T")])]
-    if sim.impulse is not None:
-        panels.append(("inertial impulse (kg m^2/s, kg m/s)",
-                       [(sim.impulse[:, k], n) for k, n in enumerate(("Lx", "Ly", "Lz", "Px", "Py", "Pz"))]))
-    if sim.torques is not None:
-        panels.append(("motor torque (N m or N)", [(sim.torques[:, j], sim.joint_label(j)) for j in range(sim.torques.shape[1])]))
+    """[(title, unit, [(values, label), ...])]: the quantity groups of `viz_rerun.series_groups` (one unit each),
+    with only their informative series; the impulse drift as raw values for a log axis."""
+    from pipelines.viz_rerun import series_groups
+
+    panels = []
+    for g in series_groups(sim):
+        shown = [(y, label) for e, y, label in g.series if e in g.shown]
+        if shown:
+            panels.append((g.title, g.unit, shown))
     return panels
 
 
 def _draw_series(axes, sim, panels):
-    for ax, (ylabel, curves) in zip(axes, panels):
+    for ax, (title, unit, curves) in zip(axes, panels):
         for y, label in curves:
-            ax.plot(sim.times, y, lw=1.2, label=label)
-        ax.set_ylabel(ylabel, fontsize=8)
+            if unit == "log10":  # drift: zero at t = 0 (and where exact); drawn where positive
+                keep = y > 0
+                ax.semilogy(sim.times[keep], y[keep], lw=1.0, label=label)
+            else:
+                ax.plot(sim.times, y, lw=1.2, label=label)
+        ax.set_title(title.replace("log10 ", ""), fontsize=9)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="upper right", ncol=min(len(curves), 3))
-    axes[-1].set_xlabel("time (s)")
+        ax.legend(fontsize=7, loc="best", ncol=min(len(curves), 2), framealpha=0.6)
+        ax.tick_params(labelsize=7)
+        ax.set_xlabel("time (s)", fontsize=8)
+
+
+def _series_grid(fig, sim, panels, top_rows=0, columns=2):
+    """Axes for ``panels`` on a grid of ``columns`` below ``top_rows`` rows left for other plots."""
+    rows = -(-len(panels) // columns)
+    grid = fig.add_gridspec(top_rows + rows, columns, height_ratios=[1.6] * top_rows + [1.0] * rows)
+    axes = [fig.add_subplot(grid[top_rows + k // columns, k % columns]) for k in range(len(panels))]
+    for ax in axes[1:]:
+        ax.sharex(axes[0])
+    _draw_series(axes, sim, panels)
+    return grid
 
 
 def plot_time_series(sim, path) -> "Path":
-    """Write a PNG of omega, v, energy, impulse and (if any) actuator torques against time."""
+    """Write a PNG of the run's time series, one plot per quantity and unit (velocity of O, angular rate,
+    attitude, joint angles/positions, rates, motor torques/forces, energy against motor work, impulse
+    drift on a log axis), only the series that carry information."""
     sim = _sim(sim)
     panels = _series_panels(sim)
-    fig = _figure(figsize=(9, 2.2 * len(panels)))
-    axes = fig.subplots(len(panels), 1, sharex=True)
-    _draw_series(np.atleast_1d(axes), sim, panels)
+    fig = _figure(figsize=(11, 2.4 * (-(-len(panels) // 2)) + 0.5))
+    _series_grid(fig, sim, panels)
+    fig.tight_layout()
     return _save(fig, path)
 
 
-def plot_simulation(sim, path) -> "Path":
-    """Write one PNG with the path (x-y, x-z) on top and the time series below."""
+def simulation_png(sim, title="") -> bytes:
+    """The PNG bytes of `plot_simulation`: the path (x-y, x-z) on top, the time series below, ``title`` above."""
     sim = _sim(sim)
     panels = _series_panels(sim)
-    fig = _figure(figsize=(10, 4.0 + 2.0 * len(panels)))
-    grid = fig.add_gridspec(1 + len(panels), 2, height_ratios=[2.0] + [1.0] * len(panels))
+    rows = -(-len(panels) // 2)
+    fig = _figure(figsize=(11, 4.0 + 2.4 * rows))
+    grid = _series_grid(fig, sim, panels, top_rows=1)
     _draw_trajectory([fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])], sim)
-    first = fig.add_subplot(grid[1, :])
-    axes = [first] + [fig.add_subplot(grid[1 + k, :], sharex=first) for k in range(1, len(panels))]
-    _draw_series(axes, sim, panels)
-    return _save(fig, path)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    return buf.getvalue()
 
 
-def plot_hull_values(vertices, faces, values, path, *, label="value", cmap="coolwarm", title=None) -> "Path":
-    """Write a PNG of the hull with each panel coloured by ``values`` (N,), colour bar labelled ``label``."""
+def plot_simulation(sim, path, title="") -> "Path":
+    """Write one PNG with the path (x-y, x-z) on top and the time series below (`plot_time_series`)."""
+    return write_atomic(path, simulation_png(sim, title))
+
+
+def plot_hull_values(vertices, faces, values, path, *, label="value", cmap="coolwarm", title=None,
+                     scale="symmetric") -> "Path":
+    """Write a PNG of the hull with each panel coloured by ``values`` (N,), colour bar labelled ``label``.
+
+    scale "symmetric": -max|v| .. max|v| (a unit potential); "diverging": min .. max with 0 at the
+    colormap's centre and each side stretched on its own (a pressure whose suction is much smaller
+    than its stagnation value still shows); "linear": min .. max.
+    """
     from matplotlib import colormaps
-    from matplotlib.colors import Normalize
+    from matplotlib.colors import Normalize, TwoSlopeNorm
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     v = np.asarray(vertices, dtype=float)
@@ -229,22 +265,36 @@ def plot_hull_values(vertices, faces, values, path, *, label="value", cmap="cool
     vals = np.asarray(values, dtype=float).reshape(-1)
     if vals.shape[0] != f.shape[0] or not np.all(np.isfinite(vals)):
         raise PlotError(f"Expected {f.shape[0]} finite values, one per panel, got shape {vals.shape}.")
-    hi = float(np.abs(vals).max()) or 1.0
-    norm = Normalize(-hi, hi)
+    if scale not in ("symmetric", "diverging", "linear"):
+        raise PlotError(f"scale must be symmetric, diverging or linear, got {scale!r}.")
+    lo, hi = float(vals.min()), float(vals.max())
+    if scale == "diverging" and lo < 0.0 < hi:
+        norm = TwoSlopeNorm(0.0, lo, hi)
+    elif scale == "linear" or scale == "diverging":
+        norm = Normalize(lo, hi if hi > lo else lo + 1.0)
+    else:
+        top = max(abs(lo), abs(hi)) or 1.0
+        norm = Normalize(-top, top)
     fig = _figure(figsize=(7, 5.5))
     ax = fig.add_subplot(projection="3d")
     coll = Poly3DCollection(v[f], facecolors=colormaps[cmap](norm(vals)), edgecolor="none")
     ax.add_collection3d(coll)
+    # the hull's own box, drawn to scale (thin dimensions kept at a tenth of the longest for legibility)
     lo_b, hi_b = v.min(axis=0), v.max(axis=0)
-    mid, half = (lo_b + hi_b) / 2, (hi_b - lo_b).max() / 2
-    ax.set_xlim(mid[0] - half, mid[0] + half)
-    ax.set_ylim(mid[1] - half, mid[1] + half)
-    ax.set_zlim(mid[2] - half, mid[2] + half)
+    mid, half = (lo_b + hi_b) / 2, np.maximum((hi_b - lo_b) / 2, 0.1 * (hi_b - lo_b).max() / 2)
+    ax.set_xlim(mid[0] - half[0], mid[0] + half[0])
+    ax.set_ylim(mid[1] - half[1], mid[1] + half[1])
+    ax.set_zlim(mid[2] - half[2], mid[2] + half[2])
+    ax.set_box_aspect(tuple(half))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     from matplotlib.cm import ScalarMappable
 
-    fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, shrink=0.7, label=label)
+    bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, shrink=0.7, pad=0.12, label=label)
+    if isinstance(norm, TwoSlopeNorm):  # ticks on both sides of 0, each side at its own spacing
+        bar.set_ticks([lo, lo / 2.0, 0.0, hi / 2.0, hi])
+    ax.view_init(elev=22, azim=-58)
+    ax.locator_params(nbins=4)
     ax.set_title(title or f"{label}: {vals.min():.4g} .. {vals.max():.4g}")
     return _save(fig, path)

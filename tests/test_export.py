@@ -279,3 +279,21 @@ def test_results_outputs_are_checked_before_anything_is_written(store_path, tmp_
                  "--param", "diameter"]) == 2
     assert capsys.readouterr().out == ""
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.sqlite"]
+
+
+def test_table_shows_the_swept_parameters_with_units(store_path):
+    from pipelines.export import param_unit, swept_params
+
+    path, rows = store_path
+    swept, fixed = swept_params(rows)
+    assert swept == ["axes", "diameter", "theta_deg"] and fixed == {"panels": 300}
+    assert (param_unit("diameter"), param_unit("theta_deg"), param_unit("panels"), param_unit("k")) == ("m", "deg", "", "")
+    text = export_results(path, "table")
+    header = next(x for x in text.splitlines() if x.startswith("variant "))
+    assert "axes (m)" in header and "diameter (m)" in header and "theta_deg (deg)" in header
+    assert "Same in every variant: panels = 300" in text
+    for r in rows:
+        if r.status == "done":
+            line = next(x for x in text.splitlines() if x.startswith(r.variant_id + " "))
+            cells = line.split()
+            assert f"{r.params['diameter']:.6g}" in cells and str(r.params["theta_deg"]) in cells

@@ -260,6 +260,24 @@ def test_hull_png(sphere_solution, tmp_path):
     v, f, result, _ = sphere_solution
     data = plots.plot_hull_values(v, f, result.potentials[:, 3], tmp_path / "phi.png", label="phi_u (m per m/s)").read_bytes()
     assert data.startswith(PNG_MAGIC) and len(data) > 10_000
+    with pytest.raises(plots.PlotError, match="scale must be symmetric, diverging or linear"):
+        plots.plot_hull_values(v, f, result.potentials[:, 3], tmp_path / "x.png", scale="log")
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_run_plots_have_one_unit_each_with_joints_and_attitude(bodies_run):
+    """The PNG panels: one unit per plot (no 'rad/s or m/s'), joint positions and attitude included."""
+    _, run = bodies_run
+    panels = plots._series_panels(plots._sim(run))
+    units = [unit for _, unit, _ in panels]
+    titles = [title for title, _, _ in panels]
+    assert all(" or " not in t for t in titles), titles
+    assert {"m/s", "rad/s", "rad", "m", "N m", "N", "J"} <= set(units)
+    by_title = {t: [label for _, label in curves] for t, _, curves in panels}
+    assert by_title["joint angle (rad)"] == ["spin q", "wheel q"]
+    assert by_title["joint position (m)"] == ["slider q"]
+    assert by_title["joint motor force (N)"] == ["slider torque"]
+    assert "attitude, ZYX Euler angles (rad)" in by_title
 
 
 def _solved_npz(sphere_solution, path):
@@ -668,3 +686,17 @@ def test_simulation_layout_plots_one_unit_each_and_only_informative_series(tmp_p
     labels = {e: np.array(rows[e]["Points3D:positions"][0][0]) for e in rows if e.endswith("/label")}
     assert sorted(labels) == ["/world/vehicle/bodies/rotor/label", "/world/vehicle/bodies/slider/label"]
     assert np.linalg.norm(np.subtract(*labels.values())) > 0.1
+
+
+def test_attitude_angles_are_the_zyx_euler_angles_unwrapped():
+    from pipelines.viz_rerun import attitude_angles
+
+    def rot(axis, a):
+        return _rotation(np.eye(3)[axis], a)
+
+    roll = np.linspace(0.0, 9.0, 40)  # past 2 pi: unwrapped, not folded back
+    poses = np.tile(np.eye(4), (40, 1, 1))
+    poses[:, :3, :3] = [rot(2, 0.3) @ rot(1, -0.2) @ rot(0, r) for r in roll]
+    att = attitude_angles(poses)
+    np.testing.assert_allclose(att[:, 0], roll, atol=1e-12)
+    np.testing.assert_allclose(att[:, 1:], np.tile([-0.2, 0.3], (40, 1)), atol=1e-12)
