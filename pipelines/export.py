@@ -327,7 +327,7 @@ def results_table(rows: list[StoredResult], meta: dict | None = None, store_name
     lines.append("  ".join(h.ljust(w) for h, w in zip(header, widths)).rstrip())
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in body]
     if fixed:
-        lines.append("Same in every variant: " + ", ".join(
+        lines.append("Same in every variant (generator parameters): " + ", ".join(
             f"{k} = {_short(v)}" + (f" {param_unit(k)}" if param_unit(k) else "") for k, v in fixed.items()))
     failures = [r for r in rows if r.status == "failed"]
     if failures:

@@ -1,32 +1,42 @@
 """Rerun recordings (.rrd) of a solved hull's flow and of a simulated motion.
 
-Two recordings, each written atomically to an ``.rrd`` file (open it with ``rerun FILE``):
+Two recordings, each written atomically to an ``.rrd`` file (open it with ``rerun FILE``), each
+with its layout (a rerun blueprint: the views below, the side panels collapsed), and every mesh
+with unit vertex normals (smooth shading):
 
 * `record_added_mass` (the flow of a solved hull, all static, body frame, m):
 
   - ``hull/phi/<mode>`` for mode in omega_x, omega_y, omega_z, v_x, v_y, v_z: the hull mesh
     coloured by the unit potential phi_i (m^2 per rad/s, m per m/s), each face one colour
-    (vertices duplicated per face: 3 N vertices), diverging colormap symmetric about 0; the six
-    hulls are laid out side by side by a Transform3D on each entity; ``hull/phi/<mode>/range``
-    is a text with the value range and the units.
+    (vertices duplicated per face: 3 N vertices), diverging colormap symmetric about 0;
+    ``hull/phi/<mode>/range`` is a text with the value range and the units. Layout: a row of six
+    small 3-D views, each titled with its mode, range and unit.
   - ``motion/pressure``: the hull coloured by ``p - p_inf`` (Pa) of the steady motion Omega
-    (`bem.field.surface_pressure`), ``motion/pressure/range`` the range in Pa;
-  - ``motion/velocity``: Arrows3D of the fluid velocity grad phi (m/s, absolute: relative to the
-    fluid at rest at infinity) on a grid in the plane through the hull centre spanned by the
-    direction of v and the hull's longest perpendicular axis; points inside the hull left out;
-    the arrows are scaled (factor in ``motion/velocity/scale``).
-  - ``motion/streamlines``: LineStrips3D of the flow relative to the body,
-    ``grad phi - (v + omega x r)``, integrated by RK4 with a fixed number of steps from seeds on
-    a plane upstream of the body, stopped when a line comes within one panel radius of the hull or
-    leaves the box. Only for a motion with a translation (v != 0).
-  - ``info``: a markdown text with the tensor, rho, point and motion.
+    (`bem.field.surface_pressure`) on a diverging scale with 0 at its centre and each side
+    stretched on its own (min .. 0 .. max); ``motion/pressure/range`` the range in Pa, and
+    ``motion/pressure/legend`` (``/ticks``) a colour bar in the scene with labelled ticks in Pa;
+  - ``motion/velocity``: Arrows3D of the fluid velocity grad phi (m/s, absolute: the disturbance
+    of the fluid at rest at infinity) at the points of a grid in the plane through the hull
+    centre spanned by the direction of v and the hull's longest perpendicular axis that lie near
+    the hull (outside it, within a quarter hull size or 4 panel radii of a panel centroid);
+    scaled so the fastest is 2.5 grid steps long (factor in ``motion/velocity/scale``).
+  - ``motion/streamlines``: the flow relative to the body, ``grad phi - (v + omega x r)``,
+    integrated by RK4 from the seeds ``motion/seeds`` on a disc (an ellipse for a non-round
+    section) upstream of the hull, perpendicular to v, 1.25 times the hull's half-extents, so that
+    the lines pass around and close to the body; a line stops within one panel radius of the hull
+    or half a hull size behind it. Logged as 2-point LineStrips3D segments, each coloured by the
+    relative speed (viridis), with its colour bar ``motion/streamlines/legend``. Only for a motion
+    with a translation (v != 0).
+  - ``info``: a markdown text with the tensor, rho, point, motion and the colour ranges.
+    Layout: one large 3-D view of ``motion`` titled with the motion in words (``surge 1 m/s``)
+    and the pressure range, beside ``info``, above the row of potentials.
 
 * `record_simulation` (a motion, timeline ``time`` in s, inertial frame, m):
 
   - ``world/vehicle``: Transform3D (hull coordinates -> inertial) per output time: rotation R and
     translation ``b - R O`` of the pose (R, b) of the reference point O, so that everything below,
     in hull coordinates, sits where the vehicle puts it; ``world/vehicle/hull`` the hull mesh (if
-    given), ``world/vehicle/axes`` the body axes at O;
+    given; see-through, so the bodies inside show), ``world/vehicle/axes`` the body axes at O;
   - ``world/vehicle/bodies/<name>`` for every internal body (children of the hull, so they move
     with it; hull coordinates): a static Transform3D to the joint point (revolute) or to the body's
     centre at q = 0 (prismatic, locked); ``.../<name>/joint`` the joint motion per output time, a
@@ -36,13 +46,20 @@ Two recordings, each written atomically to an ``.rrd`` file (open it with ``reru
     what turns or slides: a rotor as a disc of alternating sectors with its rim and a marked spoke
     (radius sqrt(2) x its radius of gyration: the uniform disc of the same inertia), a massless
     propeller shell as a ring with three spokes, a sliding mass as a box, a locked body as a sphere
-    (or ``.../<name>/joint/mesh``, the body's own mesh, when given); ``.../<name>/axis`` the joint
-    axis (revolute) and ``.../<name>/rail`` the range of travel (prismatic), both fixed in the hull
-    (``<name>`` is the body's name escaped as an entity path part);
+    (or ``.../<name>/joint/mesh``, the body's own mesh, see-through, when given); ``.../<name>/axis``
+    the joint axis (revolute) and ``.../<name>/rail`` the range of travel (prismatic), both fixed
+    in the hull; ``.../<name>/label`` the body's name, placed above the hull in a place of its own
+    (bodies at one point do not share a label) with a leader line (``<name>`` is the body's name
+    escaped as an entity path part);
   - ``world/trajectory``: the path of the body origin O, ``world/com`` the centre of mass (if known);
-  - ``series/omega/{x,y,z}`` (rad/s), ``series/v/{x,y,z}`` (m/s), ``series/energy`` (J),
-    ``series/impulse/{Lx,Ly,Lz,Px,Py,Pz}`` (kg m^2/s, kg m/s, inertial), and for a vehicle with
-    internal actuators ``series/joints/<name>/{q,qdot,torque}`` (rad or m, rad/s or m/s, N m or N).
+  - the series of `series_groups`: ``series/v/{x,y,z}`` (m/s), ``series/omega/{x,y,z}`` (rad/s),
+    ``series/attitude/{roll,pitch,yaw}`` (rad), for a vehicle with internal actuators
+    ``series/joints/<name>/{q,qdot,torque}`` (rad/m, rad/s/m/s, N m/N by joint kind),
+    ``series/energy`` and ``series/motor_work`` (J, and ``series/external_work`` if nonzero),
+    ``series/impulse_drift/{L,P}`` (log10 of |I(t) - I(0)| in kg m^2/s, kg m/s, where positive);
+    and ``series/impulse/{Lx,Ly,Lz,Px,Py,Pz}`` (kg m^2/s, kg m/s, inertial).
+    Layout: a 3-D view of ``world`` tracking the vehicle, beside one plot per group (one unit
+    each) holding only its informative series (`informative`); the others are recorded, not shown.
 
 The viewer is started only on request (``spawn=True``) and only if a display is available.
 """
@@ -729,7 +746,7 @@ def flow_recording_bytes(solved: SolvedHull, motion=None, *, grid=32, n_streamli
         phi_views.append(rrb.Spatial3DView(
             origin=f"/{entity}", contents=[f"/{entity}"], name=f"φ {_MODE_SHORT[i]} ±{hi:.2g} {_MODE_SHORT_UNITS[i]}",
             line_grid=rrb.LineGrid3D(visible=False),
-            eye_controls=rrb.EyeControls3D(position=centre + size * np.array([0.3, -0.55, 0.3]), look_target=centre)))
+            eye_controls=rrb.EyeControls3D(position=centre + size * np.array([0.4, -0.75, 0.4]), look_target=centre)))
 
     nd = neumann_data(v, f, solved.point)
     pressure = surface_pressure(v, f, solved.potentials, w, point=solved.point, rho=solved.rho)
@@ -803,11 +820,11 @@ def flow_recording_bytes(solved: SolvedHull, motion=None, *, grid=32, n_streamli
                  np.array2string(solved.matrix, precision=6, max_line_width=200), "```"]
     rec.log("info", rr.TextDocument("\n\n".join(info), media_type=rr.MediaType.MARKDOWN), static=True)
 
-    eye = centre + size * (-0.3 * e1 - 1.0 * e2 + 0.5 * e3)
+    eye = centre + size * (-0.3 * e1 - 1.1 * e2 + 0.55 * e3)
     main = rrb.Spatial3DView(
         origin="/motion", name=f"{title}: p - p_inf {pressure.min():.3g} .. {pressure.max():.3g} Pa, "
                                f"streamlines by speed", line_grid=rrb.LineGrid3D(visible=False),
-        eye_controls=rrb.EyeControls3D(position=eye, look_target=centre, eye_up=e3))
+        eye_controls=rrb.EyeControls3D(position=eye, look_target=centre + 0.08 * size * e3, eye_up=e3))
     blueprint = rrb.Blueprint(
         rrb.Vertical(rrb.Horizontal(main, rrb.TextDocumentView(origin="/info", name="flow: numbers"),
                                     column_shares=[4, 1]),
@@ -1045,7 +1062,7 @@ def simulation_recording_bytes(sim: SimulationData) -> bytes:
         label_at = np.array([x, 0.5 * (lo[1] + hi[1]), hi[2] + (0.25 + 0.12 * k) * size])
         _log_body(rr, rec, t, sim, body, _BODY_COLORS[k % len(_BODY_COLORS)], size, label_at)
     if sim.com is not None:
-        rec.log("world/com", rr.LineStrips3D([sim.com], radii=0.006 * size, colors=[[240, 160, 20]]), static=True)
+        rec.log("world/com", rr.LineStrips3D([sim.com], radii=0.003 * size, colors=[[240, 160, 20]]), static=True)
 
     groups = series_groups(sim)
     views = []

@@ -291,7 +291,7 @@ def test_table_shows_the_swept_parameters_with_units(store_path):
     text = export_results(path, "table")
     header = next(x for x in text.splitlines() if x.startswith("variant "))
     assert "axes (m)" in header and "diameter (m)" in header and "theta_deg (deg)" in header
-    assert "Same in every variant: panels = 300" in text
+    assert "Same in every variant (generator parameters): panels = 300" in text
     for r in rows:
         if r.status == "done":
             line = next(x for x in text.splitlines() if x.startswith(r.variant_id + " "))
