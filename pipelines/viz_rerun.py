@@ -889,8 +889,9 @@ def _log_body(rr, rec, t, sim: SimulationData, body: BodyDrawing, color, size, l
     rec.log(f"{entity}/label/leader", rr.LineStrips3D([[offset, label_at - origin]], radii=0.5 * width,
                                                       colors=[color]), static=True)
     if body.vertices is not None:
+        pale = tuple(int(c + (255 - c) * 0.45) for c in color)  # see-through and light, so what it holds shows
         rec.log(f"{entity}/joint/mesh", _shaded_mesh(rr, body.vertices - origin, body.faces,
-                                                     (*color, _BODY_MESH_ALPHA)), static=True)
+                                                     (*pale, _BODY_MESH_ALPHA)), static=True)
     elif body.kind == "revolute":
         radius = np.sqrt(2.0) * body.radius if body.radius > 0 else 0.15 * size
         if body.mass > 0:  # a rotor: the uniform disc of the same axial inertia
@@ -1094,7 +1095,10 @@ def simulation_recording_bytes(sim: SimulationData) -> bytes:
     rec.send_blueprint(rrb.Blueprint(
         rrb.Horizontal(world, plots, column_shares=[1, 1]),
         rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline="time"), auto_views=False))
+        # the whole run plays in about 15 s, and again
+        rrb.TimePanel(state="collapsed", timeline="time", loop_mode="all",
+                      playback_speed=max(1.0, float(sim.times[-1] - sim.times[0]) / 15.0)),
+        auto_views=False))
     return stream.read()
 
 

@@ -444,6 +444,9 @@ def test_body_meshes_and_npz_files_old_and_new(bodies_run, tmp_path, capsys):
     box = trimesh.creation.box(extents=(0.05, 0.3, 0.3))
     rows = read_rrd(record_simulation(run, tmp_path / "mesh.rrd", body_meshes={"spin": (box.vertices, box.faces)}))
     mesh = np.array(rows["/world/vehicle/bodies/spin/joint/mesh"]["Mesh3D:vertex_positions"][0])
+    normals = np.array(rows["/world/vehicle/bodies/spin/joint/mesh"]["Mesh3D:vertex_normals"][0])
+    centre = mesh.mean(axis=0)
+    assert normals.shape == mesh.shape and np.all(np.sum(normals * (mesh - centre), axis=1) > 0)  # out of the box
     np.testing.assert_allclose(mesh, box.vertices - run.body_points[0], atol=1e-6)
     assert "/world/vehicle/bodies/spin/joint/shape" not in rows
     with pytest.raises(VizError, match="no body of"):
@@ -700,3 +703,20 @@ def test_attitude_angles_are_the_zyx_euler_angles_unwrapped():
     att = attitude_angles(poses)
     np.testing.assert_allclose(att[:, 0], roll, atol=1e-12)
     np.testing.assert_allclose(att[:, 1:], np.tile([-0.2, 0.3], (40, 1)), atol=1e-12)
+
+
+def test_the_built_in_underwater_screw_is_drawn_with_a_shell_around_its_rotors():
+    """`kbem simulate --example underwater-screw` has numbers, not meshes, for its tensors; its propeller
+    is drawn as a screw shell large enough to hold the three rotors (uniform discs of their inertia)."""
+    from pipelines.scenario import example_scenario
+
+    s = example_scenario("underwater-screw")
+    vertices, faces = s.body_meshes["propeller"]
+    assert faces.shape[1] == 3 and len(faces) > 500
+    radial = np.linalg.norm(vertices[:, 1:], axis=1)
+    for body in s.vehicle.bodies:
+        if body.name.endswith("_rotor"):
+            J = body.rigid.matrix[:3, :3]
+            disc = np.sqrt(2.0 * (body.joint.axis @ J @ body.joint.axis) / body.rigid.matrix[3, 3])
+            assert disc < radial.max(), body.name
+    np.testing.assert_allclose(s.vehicle.bodies[0].fluid.matrix[3, 3], 10.0)  # the dynamics keep the thesis' numbers
