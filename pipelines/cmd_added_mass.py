@@ -302,5 +302,5 @@ def _export_path(args, hull) -> Path | None:
     if args.export not in TARGETS:
         raise SimulatorExportError(f"--export {args.export!r}: unknown target; choose one of {', '.join(TARGETS)}.")
     out = args.export_out or (args.json or Path(hull.name)).with_suffix(TARGETS[args.export].suffix)
-    check_output_paths(args.json, args.npz, args.rrd, out)
+    check_output_paths(args.json, args.npz, args.rrd, out, inputs=[args.mesh])
     return out

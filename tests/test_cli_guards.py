@@ -47,6 +47,13 @@ def test_added_mass_refuses_to_overwrite_its_mesh(option, sphere_obj, capsys):
     assert "fluid added-mass tensor" not in out  # refused before the solve
 
 
+def test_added_mass_export_refuses_to_overwrite_its_mesh(sphere_obj, capsys):
+    before = sphere_obj.read_bytes()
+    code, _, err = run(["added-mass", sphere_obj, "--export", "gazebo", "--export-out", sphere_obj], capsys)
+    assert code == 2 and f"it is an input of this run ({sphere_obj})" in one_error_line(err)
+    assert sphere_obj.read_bytes() == before
+
+
 def test_added_mass_refuses_the_mesh_through_a_link(sphere_obj, tmp_path, capsys):
     link = tmp_path / "alias.json"
     os.symlink(sphere_obj, link)
