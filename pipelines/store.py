@@ -337,12 +337,20 @@ def _create_store(path: Path) -> None:
         os.chmod(tmp, file_mode(path))
         lock = os.open(parent, os.O_RDONLY)
         try:
-            fcntl.flock(lock, fcntl.LOCK_EX)  # one creator at a time in this folder
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX)  # one creator at a time in this folder
+            except OSError:  # a file system without locks (some network ones): os.link alone stays atomic
+                pass
             if path.exists() and path.stat().st_size > 0:
                 return  # another run created it meanwhile
             if path.exists():
                 os.unlink(path)
-            os.link(tmp, path)
+            try:
+                os.link(tmp, path)  # fails if another run linked its store first: that one is used
+            except FileExistsError:
+                return
+            except OSError:  # no hard links on this file system
+                os.rename(tmp, path)
         finally:
             os.close(lock)
     except sqlite3.Error as exc:
