@@ -486,8 +486,16 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
         bar.set_postfix(done=done, failed=failed + already_failed, remaining=len(todo) + len(waiting) + len(inflight),
                         refresh=False)
 
+    def live_workers() -> dict:
+        """Worker address -> threads, as the scheduler knows them."""
+        try:
+            return client.nthreads()
+        except OSError as exc:  # CommClosedError too: the scheduler is gone
+            raise BatchError(f"lost the connection to the Dask scheduler ({exc}); results received so far are "
+                             "stored, rerun to finish.") from None
+
     def free_workers():
-        threads = client.nthreads()
+        threads = live_workers()
         used: dict[str, int] = {}
         for _, addr in inflight.values():
             used[addr] = used.get(addr, 0) + 1
@@ -542,7 +550,7 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
         while not ac.has_ready():
             if time.monotonic() - checked >= _WORKER_CHECK_S:
                 checked = time.monotonic()
-                alive = set(client.nthreads())
+                alive = set(live_workers())
                 lost = [f for f, (_, addr) in inflight.items() if addr not in alive and f.status == "pending"]
                 if lost:
                     for f in lost:

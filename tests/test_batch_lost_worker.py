@@ -46,6 +46,14 @@ def cluster(tmp_path, monkeypatch):
                 MARK.write_text(str(os.getpid()))
                 os.kill(os.getpid(), signal.SIGKILL)
     """))
+    (hooks / "kbem_kill_scheduler.py").write_text(textwrap.dedent(f"""
+        import os, signal, time, pathlib
+        PID = pathlib.Path({str(tmp_path / "scheduler.pid")!r})
+        def hook(variant_id):
+            if variant_id == "s1":
+                os.kill(int(PID.read_text()), signal.SIGKILL)
+                time.sleep(30)
+    """))
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(hooks), str(REPO), os.environ.get("PYTHONPATH", "")]))
     monkeypatch.syspath_prepend(str(hooks))
     procs = []
@@ -57,7 +65,9 @@ def cluster(tmp_path, monkeypatch):
         return proc
 
     scheduler_file = tmp_path / "scheduler.json"
-    start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file", str(scheduler_file))
+    scheduler = start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
+                      str(scheduler_file))
+    (tmp_path / "scheduler.pid").write_text(str(scheduler.pid))
     deadline = time.monotonic() + 60
     while not scheduler_file.exists() or not scheduler_file.read_text().strip():
         assert time.monotonic() < deadline, "dask scheduler did not start"
@@ -122,3 +132,15 @@ def test_the_only_worker_dies_and_none_joins_the_batch_stops_keeping_what_was_do
     start_worker(nanny=False)  # a rerun with a worker computes only the rest
     summary = _batch(_spheroids(3), store, scheduler=address, progress=False, worker_timeout_s=60.0)
     assert (summary.done, summary.skipped, summary.failed) == (2, 1, 0)
+
+
+def test_a_dead_scheduler_stops_the_batch_with_what_was_done_kept(cluster, tmp_path):
+    address, start_worker, _ = cluster
+    start_worker(nanny=False)
+    store = tmp_path / "s.sqlite"
+    with pytest.raises(BatchError, match=r"(lost the connection to the Dask scheduler|lost the scheduler).*"
+                                         r"results received so far are stored, rerun to finish"):
+        _batch(_spheroids(3), store, scheduler=address, progress=False, task_hook="kbem_kill_scheduler:hook",
+               worker_timeout_s=60.0)
+    rows = _rows(store)
+    assert rows["s0"].status == "done" and "s1" not in rows and "s2" not in rows
