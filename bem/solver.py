@@ -476,6 +476,8 @@ def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0
     sol, reason = _solve_by_method(vertices, faces, p, method, progress, group, detect=symmetry is not None)
     result = added_mass_from_solution(sol, float(rho))
     result = replace(result, method_reason=reason)
+    if isinstance(symmetry, str) and symmetry == "auto":
+        return symmetrised_auto(result, group)
     return symmetrised(result, group) if group is not None else result
 
 
@@ -493,9 +495,9 @@ def _symmetry_group(symmetry, vertices, faces):
             from hulls.symmetry import declared_symmetry
 
             return declared_symmetry(symmetry)
-        from hulls.symmetry import detect_symmetry
+        from hulls.symmetry import detect_symmetry_auto
 
-        return detect_symmetry(vertices, faces)
+        return detect_symmetry_auto(vertices, faces)[0]
     if not hasattr(symmetry, "project"):
         raise ValueError(f"symmetry must be None, 'auto', 'none', a declaration like 'xy,xz' or a "
                          f"kirchhoff.symmetry.SymmetryGroup; got {type(symmetry).__name__}.")
@@ -557,6 +559,39 @@ def symmetrised(result: AddedMassResult, group) -> AddedMassResult:
     tensor = SpatialInertia(projected.matrix, raw_tensor.point, raw_tensor.rho, "fluid (BEM, symmetrised)")
     return replace(result, tensor=tensor, symmetry=group.description, projection_residual=residual,
                    min_eigenvalue=float(tensor.eigenvalues()[0]))
+
+
+def symmetrised_auto(result: AddedMassResult, group) -> AddedMassResult:
+    """`symmetrised` for ``symmetry="auto"``: the largest group the tensor follows; never raises.
+
+    The detected ``group`` (of the mesh's vertices) is tried first, then its subgroups,
+    largest first (:func:`hulls.symmetry.subgroups`), and finally none: a triangulation less
+    symmetric than its vertices (quads split along one diagonal) leaves the BEM tensor
+    further than ``SYMMETRY_RESIDUAL_MAX`` from the structure of the full group. The
+    ``symmetry`` text of the result says which group was used and why.
+    """
+    from hulls.symmetry import subgroups
+
+    if group is None or group.order == 1:
+        return symmetrised(result, group) if group is not None else result
+    try:
+        return symmetrised(result, group)
+    except SymmetryMismatchError:
+        raw = result.tensor
+        first_residual = float(np.linalg.norm(raw.matrix - group.project(raw, via_center=True).matrix)
+                               / (np.linalg.norm(raw.matrix) or 1.0))
+    for candidate in subgroups(group):
+        try:
+            out = symmetrised(result, candidate)
+        except SymmetryMismatchError:
+            continue
+        return replace(out, symmetry=f"{candidate.description} [the mesh's vertices have {group.name}, but the "
+                                     f"tensor is {first_residual:.3g} from its structure (more than "
+                                     f"{SYMMETRY_RESIDUAL_MAX:g}: the triangulation is less symmetric); "
+                                     f"{candidate.name} is the largest subgroup it follows]")
+    return replace(result, symmetry=f"none [the mesh's vertices have {group.name}, but the tensor is "
+                                    f"{first_residual:.3g} from its structure and no subgroup's is within "
+                                    f"{SYMMETRY_RESIDUAL_MAX:g}]")
 
 
 def added_mass_from_solution(solution: PotentialSolution, rho: float) -> AddedMassResult:

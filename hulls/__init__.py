@@ -1,12 +1,13 @@
-"""Hull geometry: loading and validating meshes, generators, symmetry detection.
+"""Hull geometry: loading (hulls.formats, hulls.units), validating and repairing meshes (hulls.repair),
+vehicles of several parts (hulls.assembly), generators, symmetry detection.
 
-Depends on: numpy, trimesh, kirchhoff (for symmetry groups).
+Depends on: numpy, scipy, trimesh (pycollada for COLLADA), manifold3d (boolean union), kirchhoff.
 Public geometry is ``vertices (n, 3) float64`` in m and ``faces (m, 3) int64``,
 counter-clockwise seen from the fluid, so normals point out of the body.
 """
 
 from .generators import GENERATORS, capsule, ellipsoid, generate, myring, screw_shell, sphere, spheroid
-from .mesh import Hull, MeshError, MeshQuality, MeshRepairWarning, load_hull, validate_hull
+from .mesh import Hull, HullPart, MeshError, MeshQuality, MeshRepairWarning, load_hull, validate_hull
 from .refine import CoarseMeshWarning, refine_smooth
 
 __all__ = [
@@ -16,6 +17,7 @@ __all__ = [
     "ellipsoid",
     "generate",
     "Hull",
+    "HullPart",
     "load_hull",
     "MeshError",
     "MeshQuality",

@@ -7,11 +7,18 @@ Conventions (shared by the whole project):
   counter-clockwise seen from the fluid, so that its normal
   ``(v1 - v0) x (v2 - v0)`` points out of the body, into the fluid.
 
-`validate_hull` checks a raw triangle soup in a fixed order and either raises
-a `MeshError` that names the problem and the fix, or returns a `Hull`. It only
-repairs what is unambiguous (duplicate vertices are merged, unreferenced
-vertices dropped, a surface that is consistently wound inwards is flipped) and
-records each repair in ``Hull.warnings`` and as a `MeshRepairWarning`.
+A hull is one rigid body made of one or several disjoint closed parts
+(``Hull.parts``: a name and a face range each, faces sorted by part); the BEM
+solves the union of their surfaces as one system.
+
+`validate_hull` checks a raw triangle soup and either returns a `Hull` or raises
+one `MeshError` that lists every problem found (what, how many, where, the fix).
+It always makes the changes that are unambiguous (duplicate vertices merged,
+unreferenced vertices dropped, each inside-out part flipped, crossing or
+touching parts joined by a boolean union, a part inside another dropped) and,
+with ``repair=True``, the safe repairs of `hulls.repair`; each is recorded in
+``Hull.warnings`` and emitted as a `MeshRepairWarning`. `load_hull` reads a file
+(`hulls.formats`), in metres (`hulls.units`), then validates it.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ import logging
 import os
 import tempfile
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -32,6 +39,7 @@ from scipy.spatial import cKDTree
 
 __all__ = [
     "Hull",
+    "HullPart",
     "MeshError",
     "MeshQuality",
     "MeshRepairWarning",
@@ -85,9 +93,23 @@ def _readonly(array: np.ndarray) -> np.ndarray:
     return array
 
 
+@dataclass(frozen=True)
+class HullPart:
+    """One closed part of a hull: its name and its faces ``hull.faces[start:stop]``."""
+
+    name: str
+    start: int
+    stop: int
+
+    @property
+    def faces(self) -> slice:
+        """The slice of ``Hull.faces`` (and of every per-panel array) that is this part."""
+        return slice(self.start, self.stop)
+
+
 @dataclass(frozen=True, eq=False, repr=False)
 class Hull:
-    """A closed, oriented, watertight triangle mesh of one body.
+    """A closed, oriented, watertight triangle mesh of one rigid body (one or several closed parts).
 
     Build it with `validate_hull`, `load_hull` or a generator of
     `hulls.generators`; the constructor itself only checks array shapes and
@@ -99,12 +121,18 @@ class Hull:
             the fluid, normals out of the body (read-only).
         name: a label for tables and files.
         warnings: the repairs applied while validating, one sentence each.
+        part_offsets: ``(k + 1,) int64``: the faces of part i are
+            ``faces[part_offsets[i]:part_offsets[i + 1]]``; default one part of all faces.
+            Parts are disjoint closed surfaces that move together (see `hulls.assembly`).
+        part_names: the k part names (default: the hull's name).
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     name: str = "hull"
     warnings: tuple[str, ...] = field(default=())
+    part_offsets: np.ndarray | None = None
+    part_names: tuple[str, ...] | None = None
 
     def __post_init__(self):
         vertices = np.asarray(self.vertices, dtype=np.float64)
@@ -122,12 +150,50 @@ class Hull:
         object.__setattr__(self, "vertices", _readonly(vertices))
         object.__setattr__(self, "faces", _readonly(faces.astype(np.int64)))
         object.__setattr__(self, "warnings", tuple(str(w) for w in self.warnings))
+        offsets = (np.array([0, len(faces)]) if self.part_offsets is None
+                   else np.asarray(self.part_offsets).astype(np.int64).reshape(-1))
+        if offsets.size < 2 or offsets[0] != 0 or offsets[-1] != len(faces) or np.any(np.diff(offsets) <= 0):
+            raise MeshError(f"Hull part_offsets must rise from 0 to the face count {len(faces)}, got "
+                            f"{offsets.tolist()}.")
+        names = (self.name,) if self.part_names is None and offsets.size == 2 else self.part_names
+        if names is None:
+            names = tuple(f"part {i + 1}" for i in range(offsets.size - 1))
+        if len(names) != offsets.size - 1:
+            raise MeshError(f"Hull part_names must name each of the {offsets.size - 1} parts, got {len(names)}.")
+        object.__setattr__(self, "part_offsets", _readonly(offsets))
+        object.__setattr__(self, "part_names", tuple(str(n) for n in names))
 
     def __repr__(self) -> str:
         return (
             f"Hull(name={self.name!r}, n_vertices={self.n_vertices}, n_panels={self.n_panels}, "
-            f"length_scale={self.length_scale:.6g} m, repairs={len(self.warnings)})"
+            f"length_scale={self.length_scale:.6g} m, parts={self.n_parts}, repairs={len(self.warnings)})"
         )
+
+    # ------------------------------------------------------------------ parts
+    @property
+    def n_parts(self) -> int:
+        """Number of separate closed parts (1 for a single body)."""
+        return int(self.part_offsets.size - 1)
+
+    @property
+    def parts(self) -> tuple[HullPart, ...]:
+        """The closed parts, in face order (see `HullPart`)."""
+        o = self.part_offsets
+        return tuple(HullPart(n, int(o[i]), int(o[i + 1])) for i, n in enumerate(self.part_names))
+
+    @property
+    def face_part(self) -> np.ndarray:
+        """``(m,) int64`` part index of every face."""
+        return np.repeat(np.arange(self.n_parts), np.diff(self.part_offsets))
+
+    def part(self, index: int) -> Hull:
+        """Part ``index`` as a hull of its own (its vertices only), named after the part."""
+        p = self.parts[index]
+        used, local = np.unique(self.faces[p.faces], return_inverse=True)
+        return Hull(self.vertices[used], local.reshape(-1, 3), p.name)
+
+    def _like(self, vertices) -> Hull:
+        return Hull(vertices, self.faces, self.name, self.warnings, self.part_offsets, self.part_names)
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -233,7 +299,7 @@ class Hull:
             raise MeshError(
                 f"translation offset must be 3 finite numbers (m), got {np.asarray(offset).tolist()!r}."
             )
-        return Hull(self.vertices + offset, self.faces, self.name, self.warnings)
+        return self._like(self.vertices + offset)
 
     def rotated(self, R, about=(0.0, 0.0, 0.0)) -> Hull:
         """A new hull rotated by the proper rotation matrix ``R`` (3, 3) about point ``about`` (m).
@@ -251,8 +317,7 @@ class Hull:
                 f"{np.linalg.det(R):.6g} and |R^T R - I| = {np.abs(R.T @ R - np.eye(3)).max():.3g}. "
                 "Pass a proper rotation (e.g. scipy.spatial.transform.Rotation.as_matrix())."
             )
-        vertices = (self.vertices - about) @ R.T + about
-        return Hull(vertices, self.faces, self.name, self.warnings)
+        return self._like((self.vertices - about) @ R.T + about)
 
     def scaled(self, s) -> Hull:
         """A new hull scaled about the origin by ``s``: a positive number or 3 positive per-axis factors."""
@@ -262,7 +327,7 @@ class Hull:
                 f"scale must be a positive number or 3 positive numbers, got {s.tolist()!r}. "
                 "A zero or negative factor would flatten or turn the hull inside out."
             )
-        return Hull(self.vertices * s, self.faces, self.name, self.warnings)
+        return self._like(self.vertices * s)
 
     # -------------------------------------------------------------------- output
     def to_trimesh(self):
@@ -311,20 +376,6 @@ class Hull:
 
 
 # ---------------------------------------------------------------------- checks
-def _edge_table(faces: np.ndarray):
-    """Directed edges of all faces, their undirected keys, and unique keys with counts.
-
-    Returns ``directed (3m, 2)``, ``keys (e, 2)`` (sorted vertex pairs),
-    ``inverse (3m,)`` (row of ``keys`` of each directed edge) and ``counts (e,)``.
-    """
-    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    lo, hi = directed.min(axis=1), directed.max(axis=1)
-    n = int(faces.max()) + 1
-    codes, inverse, counts = np.unique(lo * n + hi, return_inverse=True, return_counts=True)
-    keys = np.stack([codes // n, codes % n], axis=1)
-    return directed, keys, inverse.ravel(), counts
-
-
 def _components(n_nodes: int, a: np.ndarray, b: np.ndarray) -> tuple[int, np.ndarray]:
     graph = scipy.sparse.coo_matrix((np.ones(a.size), (a, b)), shape=(n_nodes, n_nodes))
     return scipy.sparse.csgraph.connected_components(graph, directed=False)
@@ -348,37 +399,10 @@ def _merge_duplicates(vertices: np.ndarray, tolerance: float) -> tuple[np.ndarra
     return vertices[order], new_index[labels]
 
 
-def validate_hull(vertices, faces, name: str = "hull") -> Hull:
-    """Check a triangle mesh and return it as a `Hull`, or raise `MeshError`.
-
-    Args:
-        vertices: ``(n, 3)`` vertex positions, m.
-        faces: ``(m, 3)`` integer vertex indices, counter-clockwise seen from
-            the fluid (or consistently clockwise: then it is flipped).
-        name: label used in messages and on the returned hull.
-
-    Checks, in this order (the first failure raises):
-
-    1. shapes, then an empty mesh (no vertices or no faces);
-    2. NaN or infinite coordinates;
-    3. face indices out of range;
-    4. degenerate faces: a repeated vertex index, or an area below
-       ``AREA_TOLERANCE * L**2`` (L the bounding-box diagonal);
-    5. duplicate vertices (closer than ``MERGE_TOLERANCE * L``): merged,
-       with a warning; a face that collapses by the merge is degenerate;
-    6. unreferenced vertices: dropped, with a warning;
-    7. non-manifold edges (shared by more than two faces), then open edges
-       (used by one face only): not watertight;
-    8. several disconnected bodies (faces connected through shared edges);
-    9. inconsistent orientation: an edge traversed twice in the same direction;
-    10. zero enclosed volume (below ``VOLUME_TOLERANCE * L**3``);
-    11. negative volume (consistently inward): all faces flipped, with a warning.
-
-    Repairs are recorded in ``Hull.warnings`` and emitted as `MeshRepairWarning`.
-    """
+def _check_arrays(vertices, faces, label: str) -> tuple[np.ndarray, np.ndarray]:
+    """Shapes, emptiness, NaN/inf and index range: without these nothing else can be checked."""
     vertices = np.asarray(vertices)
     faces = np.asarray(faces)
-    label = f"mesh '{name}'"
     if vertices.ndim != 2 or vertices.shape[1] != 3 or not (
         np.issubdtype(vertices.dtype, np.floating) or np.issubdtype(vertices.dtype, np.integer)
     ):
@@ -395,15 +419,11 @@ def validate_hull(vertices, faces, name: str = "hull") -> Hull:
         )
     vertices = vertices.astype(np.float64)
     faces = faces.astype(np.int64)
-    repairs: list[str] = []
-
-    # 1. empty
     if len(vertices) == 0 or len(faces) == 0:
         raise MeshError(
             f"{label} is empty: {_plural(len(vertices), 'vertex', 'vertices')} and {_plural(len(faces), 'face')}. "
             "Pass a closed triangle surface with at least 4 faces."
         )
-    # 2. NaN / inf
     bad = ~np.isfinite(vertices)
     if bad.any():
         rows = np.flatnonzero(bad.any(axis=1))
@@ -414,7 +434,6 @@ def validate_hull(vertices, faces, name: str = "hull") -> Hull:
             f"with inf (first at vertex {rows[0]}). Re-export the mesh from your CAD tool; "
             "NaN/inf usually come from a failed transform or a broken file."
         )
-    # 3. indices
     out = (faces < 0) | (faces >= len(vertices))
     if out.any():
         rows = np.flatnonzero(out.any(axis=1))
@@ -423,106 +442,168 @@ def validate_hull(vertices, faces, name: str = "hull") -> Hull:
             f"outside 0..{len(vertices) - 1} (first: face {rows[0]} = {faces[rows[0]].tolist()}). "
             "Indices are 0-based; check the file or subtract 1 from 1-based indices."
         )
-    # 4. degenerate faces
+    return vertices, faces
+
+
+def _part_names(part: np.ndarray, n_parts: int, labels: np.ndarray, label_names, name: str) -> tuple[str, ...]:
+    """A name per part: the file piece(s) its faces came from, numbered when a piece has several parts."""
+    if n_parts == 1 and not label_names:
+        return (name,)
+    if not label_names:
+        return tuple(f"part {i + 1}" for i in range(n_parts))
+    base = []
+    for i in range(n_parts):
+        pieces = np.unique(labels[part == i])
+        base.append("+".join(label_names[j] for j in pieces[:3]) + ("+..." if len(pieces) > 3 else ""))
+    out = []
+    for i, b in enumerate(base):
+        same = [j for j, c in enumerate(base) if c == b]
+        out.append(b if len(same) == 1 else f"{b}#{same.index(i) + 1}")
+    return tuple(out)
+
+
+def validate_hull(vertices, faces, name: str = "hull", repair: bool = False, face_labels=None,
+                  label_names=None) -> Hull:
+    """Check a triangle mesh of one rigid vehicle and return it as a `Hull`, or raise `MeshError`.
+
+    Args:
+        vertices: ``(n, 3)`` vertex positions, m.
+        faces: ``(m, 3)`` integer vertex indices, counter-clockwise seen from
+            the fluid (a part wound consistently clockwise is flipped).
+        name: label used in messages and on the returned hull.
+        repair: apply the safe repairs of `hulls.repair` (kbem ``--repair``); without it a
+            mesh that needs one is refused, with every problem listed.
+        face_labels: optional ``(m,)`` integer piece of each face (e.g. the file's scene
+            node), used to name the parts; ``label_names`` the names of those pieces.
+
+    Every problem is collected and reported in one `MeshError` (what, how many, where in m,
+    the fix, and whether ``repair=True`` fixes it). Shapes, emptiness, NaN/inf and indices
+    out of range are checked first and stop at once. Then:
+
+    - duplicate vertices (closer than ``MERGE_TOLERANCE * L``, L the bounding-box diagonal)
+      are merged and unreferenced vertices dropped (always; STL stores corners per triangle);
+    - repairable with ``repair=True``: degenerate faces (repeated vertex, or area below
+      ``AREA_TOLERANCE * L**2``), duplicated faces, inconsistent winding, open slivers and
+      small planar holes (see `hulls.repair`);
+    - never repaired: non-manifold edges, holes that cannot be capped safely, parts that
+      enclose no volume, and a self-intersecting part (triangles of one closed surface
+      crossing each other), with the reason and the tool to use;
+    - several closed parts form one rigid vehicle: each part is oriented outward on its
+      own, parts that cross or touch are joined by a boolean union, a part wholly inside
+      another is dropped (`hulls.assembly`); each of these is reported.
+
+    Repairs and changes are recorded in ``Hull.warnings`` and emitted as `MeshRepairWarning`.
+    The parts are ``Hull.parts`` (faces sorted by part).
+    """
+    from hulls import assembly
+    from hulls import repair as rp
+    from hulls.intersections import crossing_face_pairs
+
+    label = f"mesh '{name}'"
+    vertices, faces = _check_arrays(vertices, faces, label)
+    if face_labels is None:
+        labels = np.zeros(len(faces), dtype=np.int64)
+    else:
+        labels = np.asarray(face_labels, dtype=np.int64).reshape(-1)
+        if labels.shape != (len(faces),):
+            raise MeshError(f"{label}: face_labels must hold one integer per face ({len(faces)}), got {labels.shape}.")
+    report = rp.MeshReport(label)
     length_scale = float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0)))
-    repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
-    tri = vertices[faces]
-    areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    tiny = areas <= AREA_TOLERANCE * max(length_scale, np.finfo(float).tiny) ** 2
-    if repeated.any() or tiny.any():
-        rows = np.flatnonzero(repeated | tiny)
-        raise MeshError(
-            f"{label} has {_plural(rows.size, 'degenerate face')} ({int(repeated.sum())} with a repeated "
-            f"vertex index, {int((tiny & ~repeated).sum())} with zero area, i.e. below "
-            f"{AREA_TOLERANCE:g} x (bounding-box diagonal {length_scale:.6g} m)^2; first: face "
-            f"{rows[0]}). Remove them (e.g. trimesh: mesh.update_faces(mesh.nondegenerate_faces())) "
-            "or remesh the surface."
-        )
-    # 5. duplicate vertices
+    notes: list[str] = []
+
     merged, new_index = _merge_duplicates(vertices, MERGE_TOLERANCE * length_scale)
     if len(merged) < len(vertices):
-        faces = new_index[faces]
-        n_merged = len(vertices) - len(merged)
-        vertices = merged
-        repairs.append(
-            f"merged {n_merged} duplicate vertices (closer than {MERGE_TOLERANCE:g} x the bounding-box "
-            "diagonal; STL files store every triangle's corners separately, so this is normal for them)"
-        )
-        collapsed = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
-        if collapsed.any():
-            rows = np.flatnonzero(collapsed)
-            raise MeshError(
-                f"{label} has {_plural(rows.size, 'degenerate face')} that collapse when duplicate "
-                f"vertices are merged (an edge shorter than {MERGE_TOLERANCE:g} x the bounding-box "
-                f"diagonal; first: face {rows[0]}). Remove these sliver faces or remesh the surface."
-            )
-    # 6. unreferenced vertices
-    used = np.zeros(len(vertices), dtype=bool)
-    used[faces.ravel()] = True
-    if not used.all():
-        n_unused = int((~used).sum())
-        remap = np.cumsum(used) - 1
-        faces = remap[faces]
-        vertices = vertices[used]
-        repairs.append(f"dropped {_plural(n_unused, 'unreferenced vertex', 'unreferenced vertices')}")
-    # 7. manifold and watertight
-    directed, keys, inverse, counts = _edge_table(faces)
-    n_nonmanifold = int((counts > 2).sum())
-    if n_nonmanifold:
-        raise MeshError(
-            f"{label} is not manifold: {_plural(n_nonmanifold, 'edge')} shared by more than 2 faces "
-            f"(at most {int(counts.max())}). Each edge of a closed hull borders exactly 2 faces: remove "
-            "internal or duplicated faces and split bodies that touch along an edge."
-        )
-    open_edges = keys[counts == 1]
-    if open_edges.size:
-        loop_vertices, loop_index = np.unique(open_edges, return_inverse=True)
-        loop_index = loop_index.reshape(-1, 2)
-        n_loops, _ = _components(loop_vertices.size, loop_index[:, 0], loop_index[:, 1])
-        raise MeshError(
-            f"{label} is not watertight: {_plural(len(open_edges), 'open edge')} (boundary loops: "
-            f"{n_loops}). Close the holes in your CAD tool or re-export as a closed solid "
-            "(trimesh.repair.fill_holes can fill small ones)."
-        )
-    # 8. one body
-    face_of_edge = np.tile(np.arange(len(faces)), 3)
-    order = np.argsort(inverse, kind="stable")
-    first, second = face_of_edge[order[0::2]], face_of_edge[order[1::2]]
-    n_bodies, body = _components(len(faces), first, second)
-    if n_bodies > 1:
-        sizes = np.bincount(body)
-        raise MeshError(
-            f"{label} has {n_bodies} disconnected bodies ({', '.join(str(s) for s in sizes[:6])}"
-            f"{', ...' if n_bodies > 6 else ''} faces). The solver needs one closed body: "
-            "split it or pass one body (trimesh: mesh.split()), or join the parts into one solid."
-        )
-    # 9. consistent orientation: each undirected edge appears once in each direction
-    same_direction = directed[order[0::2]] == directed[order[1::2]]
-    n_same = int(same_direction.all(axis=1).sum())
-    if n_same:
-        raise MeshError(
-            f"{label} has inconsistent face orientation: {_plural(n_same, 'edge')} traversed twice in "
-            "the same direction (neighbouring faces wound oppositely). Fix the normals in your CAD "
-            "tool or with trimesh.repair.fix_normals(mesh) and re-export."
-        )
-    # 10./11. volume
-    hull = Hull(vertices, faces, name)
-    volume = hull.volume
-    if abs(volume) <= VOLUME_TOLERANCE * length_scale**3:
-        raise MeshError(
-            f"{label} encloses zero volume ({volume:.3g} m^3 for a bounding-box diagonal of "
-            f"{length_scale:.6g} m): the surface is flat or folds onto itself. Pass the closed "
-            "surface of a solid body."
-        )
-    if volume < 0:
-        faces = faces[:, ::-1]
-        repairs.append(
-            f"flipped all {len(faces)} faces: the surface was consistently wound inwards "
-            f"(volume {volume:.6g} m^3); normals now point out of the body"
-        )
-    for message in repairs:
+        notes.append(
+            f"merged {len(vertices) - len(merged)} duplicate vertices (closer than {MERGE_TOLERANCE:g} x the "
+            "bounding-box diagonal; normal for STL, which stores every triangle's corners separately)")
+        faces, vertices = new_index[faces], merged
+    area_tol = AREA_TOLERANCE * max(length_scale, np.finfo(float).tiny) ** 2
+    faces, labels = rp.remove_degenerate_faces(vertices, faces, labels, area_tol, report)
+    faces, labels = rp.remove_duplicate_faces(vertices, faces, labels, report)
+    if len(faces) == 0:
+        raise MeshError(report.message(repair) + "\nNo faces are left: the file holds no surface.")
+    if rp.check_manifold(vertices, faces, report):
+        faces, _ = rp.make_winding_consistent(faces, labels, report)
+        if not report.blocked:
+            closed, labels = rp.close_open_edges(vertices, faces, labels, report)
+            if closed is not faces:
+                # a closed sliver can join pieces wound against each other: agree again, quietly
+                closed, _ = rp.make_winding_consistent(closed, labels, report, quiet=True)
+            faces = closed
+
+    part = np.zeros(len(faces), dtype=np.int64)
+    n_parts = 1
+    crossings = np.zeros((0, 2), dtype=np.int64)
+    if not report.blocked:
+        n_parts, part = rp.face_components(faces)
+        # volume of each part, flipping an inside-out part, and parts enclosing nothing
+        tri = vertices[faces] - 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+        tet = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+        part_volume = np.bincount(part, weights=tet, minlength=n_parts)
+        part_size = np.array([np.linalg.norm(np.ptp(vertices[faces[part == i]].reshape(-1, 3), axis=0))
+                              for i in range(n_parts)])
+        flat = np.abs(part_volume) <= VOLUME_TOLERANCE * np.maximum(part_size, 1e-300) ** 3
+        names = _part_names(part, n_parts, labels, label_names, name)
+        if flat.any():
+            which = np.flatnonzero(flat)
+            report.problem(
+                f"{_plural(which.size, 'part')} enclosing zero volume ({', '.join(repr(names[i]) for i in which[:4])}"
+                f"{', ...' if which.size > 4 else ''}; e.g. {part_volume[which[0]]:.3g} m^3 for a size of "
+                f"{part_size[which[0]]:.4g} m): a flat or two-sided sheet, not the surface of a solid",
+                "cannot be repaired: give it a thickness in your CAD tool (a fin as a thin solid) or delete it", False)
+            report.blocked = True
+        inward = np.flatnonzero(part_volume < 0)
+        if inward.size and not report.blocked:
+            flip = np.isin(part, inward)
+            faces[flip] = faces[flip][:, ::-1]
+            what = ("all faces" if inward.size == n_parts == 1 else
+                    "the faces of part" + ("s " if inward.size > 1 else " ")
+                    + ", ".join(repr(names[i]) for i in inward))
+            notes.append(f"flipped {what}: the surface was consistently wound inwards "
+                         f"(volume {part_volume[inward].sum():.6g} m^3); normals now point out of the body")
+        if not report.blocked:
+            crossings = crossing_face_pairs(vertices, faces)
+            same = part[crossings[:, 0]] == part[crossings[:, 1]]
+            if same.any():
+                bad_parts = np.unique(part[crossings[same, 0]])
+                where = vertices[faces[crossings[same][0, 0]]].mean(axis=0)
+                report.problem(
+                    f"self-intersecting: {_plural(int(same.sum()), 'pair')} of faces of one closed surface cross "
+                    f"each other (in {_plural(bad_parts.size, 'part')}: "
+                    f"{', '.join(repr(names[i]) for i in bad_parts[:4])}; first near "
+                    f"({', '.join(f'{x:.4g}' for x in where)}) m), so the surface does not bound one solid and "
+                    "its volume and added mass are meaningless",
+                    f"cannot be repaired safely: remesh it as one closed solid (a boolean union of its pieces), "
+                    f"e.g. with {rp.REMESH_TOOLS}", False)
+                report.blocked = True
+            crossings = crossings[~same]
+
+    needs_repair = any(p.repairable for p in report.problems)
+    if report.blocked or (needs_repair and not repair):
+        raise MeshError(report.message(repair))
+
+    changes = list(report.changes) if repair else []
+    part_names = names
+    offsets = np.array([0, len(faces)], dtype=np.int64)
+    if n_parts > 1:
+        joined = assembly.join_parts(vertices, faces, part, names, crossings, length_scale)
+        vertices, faces, offsets, part_names = joined.vertices, joined.faces, joined.offsets, joined.names
+        notes.extend(joined.changes)
+    else:
+        # drop unreferenced vertices
+        used = np.zeros(len(vertices), dtype=bool)
+        used[faces.ravel()] = True
+        if not used.all():
+            remap = np.cumsum(used) - 1
+            faces, vertices = remap[faces], vertices[used]
+            notes.append(f"dropped {_plural(int((~used).sum()), 'unreferenced vertex', 'unreferenced vertices')}")
+    if len(part_names) > 1:
+        notes.append(f"solved as one rigid vehicle of {len(part_names)} separate closed parts: "
+                     + ", ".join(f"'{n}'" for n in part_names))
+    messages = changes + notes
+    for message in messages:
         warnings.warn(f"{label}: {message}", MeshRepairWarning, stacklevel=2)
-    return Hull(vertices, faces, name, tuple(repairs))
+    return Hull(vertices, faces, name, tuple(messages), part_offsets=offsets, part_names=part_names)
 
 
 # ------------------------------------------------------------------------ load
@@ -545,26 +626,10 @@ def _check_stl(path: Path) -> None:
     )
 
 
-def load_hull(path, name: str | None = None) -> Hull:
-    """Read a hull from a mesh file and validate it (see `validate_hull`).
-
-    Any format trimesh reads by suffix (STL ascii/binary, OBJ, PLY, OFF,
-    GLB/GLTF, ...). Units are taken as metres. The file is loaded with
-    ``process=False`` so trimesh merges and repairs nothing before our checks.
-
-    A file holding several mesh geometries (a scene, e.g. GLB or OBJ groups)
-    is concatenated, with the scene transforms applied, into one surface: parts
-    that together close one body (a hull exported in pieces) pass, separate
-    bodies are reported as "disconnected bodies".
-
-    Args:
-        path: file name.
-        name: hull name; default the file name without suffix.
-    """
+def _check_path(path: Path):
+    """The file exists, is a non-empty file, and has a suffix trimesh reads; returns the file type."""
     import trimesh
 
-    path = Path(path)
-    name = path.stem if name is None else name
     if not path.exists():
         raise MeshError(f"hull file not found: '{path}'. Check the path and the working directory.")
     if not path.is_file():
@@ -580,37 +645,78 @@ def load_hull(path, name: str | None = None) -> Hull:
         )
     if file_type == "stl":
         _check_stl(path)
-    from .preflight import check_mesh_file, loadable_source
+    from .preflight import check_mesh_file
 
     check_mesh_file(path, file_type)  # size and header, before the loader reads the whole file
+    return file_type
+
+
+def load_hull(path, name: str | None = None, *, units: str | None = None, scale=None,
+              repair: bool = False) -> Hull:
+    """Read a hull from a mesh file, in metres, and validate it (see `validate_hull`).
+
+    Any format trimesh reads by suffix: STL (ascii/binary), OBJ (quads and polygons are
+    triangulated), PLY, OFF, GLB/glTF, COLLADA .dae (through pycollada), ... Every
+    geometry instance of the file's scene is read with its node transform applied
+    (`hulls.formats`); the pieces are solved together as one rigid vehicle.
+
+    Units: the file's declared unit is applied (COLLADA ``<unit meter=...>``; glTF is
+    metres); a file without one (STL, OBJ, PLY, OFF) is read as metres. ``units``
+    (one of ``m, cm, mm, in, ft``) names the file's unit instead and overrides a
+    declaration; ``scale`` (a positive factor or 3 per-axis factors) multiplies after
+    that. Validation then sees metres, so every length in its messages is in m. A size
+    implausible for a vehicle (longest side under 5 cm or over 300 m) gives a
+    `hulls.units.UnitsWarning` naming the likely unit.
+
+    Args:
+        path: file name.
+        name: hull name; default the file name without suffix.
+        units: the length unit of the file's coordinates, or None (declared, else metres).
+        scale: extra factor applied after the unit (e.g. a model-scale file), or None.
+        repair: apply the safe repairs (see `validate_hull`).
+    """
+    from hulls.formats import read_mesh_file
+    from hulls.units import UnitsWarning, implausible_size_message, unit_factor
+
+    path = Path(path)
+    name = path.stem if name is None else name
+    file_type = _check_path(path)
     try:
-        scene = trimesh.load_scene(loadable_source(path, file_type), file_type=file_type, process=False,
-                                   resolver=trimesh.resolvers.FilePathResolver(str(path)))
+        soup = read_mesh_file(path, file_type)
     except Exception as exc:  # trimesh raises many types for broken files
         raise MeshError(
             f"cannot read hull file '{path}' as {file_type.upper()}: {type(exc).__name__}: {exc}. "
             "The file is corrupt or not a mesh; re-export it from your CAD tool."
         ) from exc
-    geometries = scene.dump()
-    meshes = [g for g in geometries if isinstance(g, trimesh.Trimesh) and len(g.faces) > 0]
-    if not meshes:
-        kinds = sorted({type(g).__name__ for g in geometries})
-        n_points = sum(len(g.vertices) for g in geometries if isinstance(g, trimesh.PointCloud))
-        if n_points:
-            found = f"a point cloud of {n_points} points and no faces"
-        elif kinds:
-            found = f"no triangle faces (only {', '.join(kinds)})"
-        else:
-            found = "no geometry"
+    if len(soup.faces) == 0:
+        found = soup.notes[0] if soup.notes else "no geometry"
         raise MeshError(
             f"hull file '{path}' is not a surface mesh: it contains {found}. "
             "Pass a closed triangulated surface (export the solid as a mesh, not points or curves)."
         )
-    vertex_blocks, face_blocks, offset = [], [], 0
-    for mesh in meshes:
-        vertex_blocks.append(np.asarray(mesh.vertices, dtype=np.float64))
-        face_blocks.append(np.asarray(mesh.faces, dtype=np.int64) + offset)
-        offset += len(mesh.vertices)
-    if len(meshes) > 1:
-        log.info("hull file %s holds %d mesh geometries; concatenated them", path, len(meshes))
-    return validate_hull(np.concatenate(vertex_blocks), np.concatenate(face_blocks), name=name)
+    vertices, factor, how = soup.vertices, soup.unit_factor, f"unit: {soup.unit_source}"
+    chosen = unit_factor(units)
+    if chosen is not None:
+        if soup.unit_source.startswith("COLLADA") and not np.isclose(chosen, soup.unit_factor):
+            warnings.warn(f"hull file '{path}' declares {soup.unit_source}; --units {units} overrides it",
+                          UnitsWarning, stacklevel=2)
+        vertices = vertices * (chosen / soup.unit_factor)
+        factor, how = chosen, f"--units {units}"
+    if scale is not None:
+        s = np.asarray(scale, dtype=np.float64)
+        if s.shape not in ((), (3,)) or not np.all(np.isfinite(s)) or np.any(s <= 0):
+            raise MeshError(f"scale must be a positive factor or 3 positive factors (0.001 for millimetres), "
+                            f"got {np.asarray(scale).tolist()!r}.")
+        vertices = vertices * s
+        factor, how = factor * float(np.max(s)), how + f", --scale {np.asarray(scale).tolist()}"
+    extent = float(np.ptp(vertices, axis=0).max()) if np.all(np.isfinite(vertices)) else float("nan")
+    hint = implausible_size_message(extent, factor, how)
+    if hint is not None:
+        warnings.warn(f"hull file '{path}': {hint}", UnitsWarning, stacklevel=2)
+    for note in soup.notes:
+        log.info("hull file %s: %s", path, note)
+    hull = validate_hull(vertices, soup.faces, name=name, repair=repair, face_labels=soup.face_piece,
+                         label_names=soup.piece_names if len(soup.piece_names) > 1 else None)
+    if soup.notes:
+        hull = replace(hull, warnings=tuple(soup.notes) + hull.warnings)
+    return hull

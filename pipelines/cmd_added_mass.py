@@ -5,23 +5,17 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
 
+from hulls.units import UnitsWarning  # re-exported: the warning kbem gives for an implausible size
 from kirchhoff.errors import InputError
 
-__all__ = ["add_subparser", "parse_point", "parse_params", "hull_from_args", "add_hull_arguments"]
+__all__ = ["add_subparser", "parse_point", "parse_params", "hull_from_args", "add_hull_arguments", "UnitsWarning"]
 
 log = logging.getLogger(__name__)
 
-#: Bounding-box diagonal (m) above which a mesh file is probably not in metres (the largest submarines are ~175 m).
-LARGEST_PLAUSIBLE_HULL_M = 1000.0
-
-
-class UnitsWarning(UserWarning):
-    """The mesh looks as if it is not in metres."""
 
 HELP = """Compute the 6x6 fluid added-mass tensor of a closed hull by the boundary-element method.
 
@@ -39,7 +33,13 @@ def add_hull_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--radius", type=float, metavar="R", help="radius in m (sphere, capsule)")
     p.add_argument("--panels", type=int, metavar="N", help="target number of triangular panels of a generated hull (default: the generator's)")
     p.add_argument("--scale", type=float, metavar="FACTOR",
-                   help="multiply the mesh file's coordinates by FACTOR to get metres (0.001 for a file in mm)")
+                   help="multiply the mesh file's coordinates by FACTOR (after --units) to get metres")
+    p.add_argument("--units", choices=("m", "cm", "mm", "in", "ft"),
+                   help="length unit of the mesh file's coordinates (default: the unit the file declares, e.g. "
+                        "COLLADA <unit>, else m); every length printed is in m")
+    p.add_argument("--repair", action="store_true",
+                   help="apply the safe mesh repairs (degenerate and duplicated faces removed, winding made "
+                        "consistent, slivers and small planar holes closed) and report what changed")
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="any other generator parameter, repeatable, lengths in m and angles in degrees, e.g. --param diameter=0.19")
 
@@ -146,22 +146,17 @@ def hull_from_args(args):
         raise InputError("Give either a mesh file or --hull NAME, not both.")
     if args.mesh is None and args.hull is None:
         raise InputError("No hull given: pass a mesh file (e.g. hull.stl) or --hull NAME (e.g. --hull ellipsoid --axes 3,1,0.5).")
-    if args.scale is not None and args.mesh is None:
-        raise InputError("--scale applies to a mesh file; a generated hull takes its sizes in m.")
+    for option in ("scale", "units"):
+        if getattr(args, option, None) is not None and args.mesh is None:
+            raise InputError(f"--{option} applies to a mesh file; a generated hull takes its sizes in m.")
     generator_only = [name for name in ("axes", "radius", "panels") if getattr(args, name) is not None] + (["param"] if args.param else [])
     if args.mesh is not None:
         if generator_only:
             raise InputError(f"--{generator_only[0]} only applies to a generated hull (--hull NAME), not to a mesh file.")
-        hull = hulls.load_hull(args.mesh)
-        if args.scale is not None:
-            if not (np.isfinite(args.scale) and args.scale > 0):
-                raise InputError(f"--scale must be a positive factor (0.001 for millimetres), got {args.scale}.")
-            hull = hull.scaled(args.scale)
-        elif hull.length_scale > LARGEST_PLAUSIBLE_HULL_M:
-            warnings.warn(
-                f"the hull {hull.name!r} is {hull.length_scale:.4g} m across: a mesh file in millimetres? "
-                "Coordinates are read as metres; pass --scale 0.001 for mm.", UnitsWarning, stacklevel=2)
-        return hull
+        if args.scale is not None and not (np.isfinite(args.scale) and args.scale > 0):
+            raise InputError(f"--scale must be a positive factor (0.001 for millimetres), got {args.scale}.")
+        return hulls.load_hull(args.mesh, units=getattr(args, "units", None), scale=args.scale,
+                               repair=getattr(args, "repair", False))
     return hulls.generate(args.hull, **generator_params(args))
 
 
@@ -233,14 +228,14 @@ def _nested_refinement(name: str, params: dict):
 
 
 def _symmetry_from_arg(spec: str, hull):
-    """The symmetry group to project with: detected ('auto'), declared, or None ('none')."""
+    """The symmetry group to project with: "auto" (detected by bem.added_mass), declared, or None ('none')."""
     spec = spec.strip().lower()
     if spec == "none":
         return None
-    from hulls.symmetry import declared_symmetry, detect_symmetry
+    from hulls.symmetry import declared_symmetry
 
     if spec == "auto":
-        return detect_symmetry(hull.vertices, hull.faces)
+        return "auto"  # bem.added_mass detects it, and falls back to a subgroup the tensor follows
     return declared_symmetry(spec, center=hull.volume_centroid)
 
 

@@ -55,7 +55,8 @@ def added_mass_report(result, hull, order: str = "seed", extrapolated=None) -> s
                   else "marine (u, v, w, p, q, r): [[M, D^T], [D, J]]")
     lines = [
         f"hull        {hull.name}: {hull.n_panels} panels, volume {hull.volume:.6g} m^3, "
-        f"centroid {_fmt_point(hull.volume_centroid, hull.length_scale)}",
+        f"centroid {_fmt_point(hull.volume_centroid, hull.length_scale)}"
+        + (f", {hull.n_parts} separate closed parts solved as one rigid body" if hull.n_parts > 1 else ""),
         *[f"repaired    {w}" for w in hull.warnings],
         f"fluid       rho = {result.rho:g} kg/m^3, unbounded, ideal",
         f"point       {_fmt_point(result.point)} (body axes)",
@@ -102,7 +103,7 @@ def added_mass_json(result, hull, extrapolated=None) -> dict:
         "projection_residual": result.projection_residual,
         "panels": int(result.panels),
         "hull": {"name": hull.name, "volume_m3": hull.volume, "volume_centroid_m": hull.volume_centroid.tolist(),
-                 "warnings": list(hull.warnings)},
+                 "parts": list(hull.part_names), "warnings": list(hull.warnings)},
         "diagnostics": {
             "method": result.method,
             "method_reason": result.method_reason,

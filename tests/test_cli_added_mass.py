@@ -87,12 +87,11 @@ def test_mesh_file_and_centroid_point(tmp_path, capsys, sphere_mesh):
 
 
 BAD_MESHES = {
-    "open": ("is not watertight", "Close the holes"),
-    "inconsistent": ("inconsistent face orientation", "fix_normals"),
-    "degenerate": ("degenerate face", "Remove"),
+    "open": ("not watertight: 1 small planar hole", "Run again with --repair"),
+    "inconsistent": ("inconsistent winding", "Run again with --repair"),
+    "degenerate": ("1 degenerate face", "Run again with --repair"),
     "nan": ("non-finite vertex coordinates", "Re-export"),
-    "two_bodies": ("2 disconnected bodies", "split it"),
-    "flat": ("zero volume", "closed"),
+    "flat": ("1 duplicated face", "cannot be capped safely"),
 }
 
 

@@ -47,7 +47,7 @@ def test_cube_properties_are_exact():
     np.testing.assert_allclose(outward, 0.5, atol=1e-14)
     assert hull.panel_size == pytest.approx(math.sqrt(0.5))
     assert hull.warnings == ()
-    assert repr(hull) == "Hull(name='cube', n_vertices=8, n_panels=12, length_scale=1.73205 m, repairs=0)"
+    assert repr(hull) == "Hull(name='cube', n_vertices=8, n_panels=12, length_scale=1.73205 m, parts=1, repairs=0)"
 
 
 def test_hull_arrays_are_read_only_copies():
@@ -137,12 +137,12 @@ def test_face_index_out_of_range():
 def test_degenerate_faces():
     v, f = icosphere(1)
     f[3] = [f[3, 0], f[3, 0], f[3, 2]]
-    with pytest.raises(MeshError, match=r"has 1 degenerate face \(1 with a repeated vertex index, 0 with zero area"):
+    with pytest.raises(MeshError, match=r"1 degenerate face \(1 with a repeated vertex, 0 of zero area"):
         validate_hull(v, f)
     v, f = cube()
     v = np.vstack([v, [0.5, 0.5, 1.0]])
     f = np.vstack([f, [[3, 8, 5]]])  # (0, 1, 1), (0.5, 0.5, 1), (1, 0, 1) are collinear
-    with pytest.raises(MeshError, match=r"has 1 degenerate face \(0 with a repeated vertex index, 1 with zero area"):
+    with pytest.raises(MeshError, match=r"1 degenerate face \(0 with a repeated vertex, 1 of zero area"):
         validate_hull(v, f)
 
 
@@ -169,12 +169,12 @@ def test_unreferenced_vertices_are_dropped():
 
 def test_not_watertight():
     v, f = icosphere(2)
-    with pytest.raises(MeshError, match=r"is not watertight: 3 open edges \(boundary loops: 1\)\. Close the holes"):
+    with pytest.raises(MeshError, match=r"not watertight: 1 small planar hole \(3 edges\) \[--repair fixes this\]"):
         validate_hull(v, f[1:])
     far_apart = np.flatnonzero(np.linalg.norm(validate_hull(v, f).centroids - validate_hull(v, f).centroids[0], axis=1) > 1.5)[0]
     keep = np.ones(len(f), bool)
     keep[[0, far_apart]] = False
-    with pytest.raises(MeshError, match=r"6 open edges \(boundary loops: 2\)"):
+    with pytest.raises(MeshError, match=r"2 small planar holes \(3, 3 edges\)"):
         validate_hull(v, f[keep])
 
 
@@ -182,40 +182,43 @@ def test_non_manifold_edge():
     v, f = cube()
     v = np.vstack([v, [[0.5, 0.5, 0.5]]])
     f = np.vstack([f, [[0, 1, 8]]])  # a fin inside, on the cube edge (0, 1)
-    with pytest.raises(MeshError, match="is not manifold: 1 edge shared by more than 2 faces"):
+    with pytest.raises(MeshError, match="not manifold: 1 edge shared by more than 2 faces"):
         validate_hull(v, f)
 
 
-def test_two_disconnected_spheres():
+def test_two_disconnected_spheres_are_two_parts_of_one_hull():
     v, f = icosphere(1)
     v2 = np.vstack([v, v + [3.0, 0.0, 0.0]])
     f2 = np.vstack([f, f + len(v)])
-    with pytest.raises(MeshError, match=r"has 2 disconnected bodies \(80, 80 faces\).*split it or pass one body"):
-        validate_hull(v2, f2, name="pair")
+    with pytest.warns(MeshRepairWarning, match="one rigid vehicle of 2 separate closed parts: 'part 1', 'part 2'"):
+        hull = validate_hull(v2, f2, name="pair")
+    assert hull.n_parts == 2 and hull.part_offsets.tolist() == [0, 80, 160]
+    assert hull.volume == pytest.approx(2 * validate_hull(v, f).volume, rel=1e-14)
 
 
 def test_inconsistent_orientation():
     v, f = icosphere(2)
     f[10] = f[10, ::-1]
-    with pytest.raises(MeshError, match=r"inconsistent face orientation: 3 edges traversed twice in the same direction.*trimesh\.repair\.fix_normals"):
+    with pytest.raises(MeshError, match=r"(?s)inconsistent winding: 3 edges traversed twice in the same direction.*"
+                                         r"Run again with --repair"):
         validate_hull(v, f)
 
 
 def test_inward_mesh_is_flipped_with_a_warning():
     v, f = icosphere(2)
-    with pytest.warns(MeshRepairWarning, match="flipped all 320 faces: the surface was consistently wound inwards"):
+    with pytest.warns(MeshRepairWarning, match="flipped all faces: the surface was consistently wound inwards"):
         hull = validate_hull(v, f[:, ::-1])
     assert hull.volume > 0
     assert hull.volume == pytest.approx(validate_hull(v, f).volume, rel=1e-14)
     assert np.all(np.einsum("ij,ij->i", hull.normals, hull.centroids) > 0)
-    assert "flipped all 320 faces" in hull.warnings[0]
+    assert "flipped all faces" in hull.warnings[0]
 
 
 def test_zero_volume_pillow():
     # two coincident triangles wound oppositely: closed, manifold, oriented, flat
     v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     f = np.array([[0, 1, 2], [0, 2, 1]])
-    with pytest.raises(MeshError, match=r"encloses zero volume \(0 m\^3 for a bounding-box diagonal of 1\.41421 m\)"):
+    with pytest.raises(MeshError, match=r"(?s)1 duplicated face.*1 hole that cannot be capped safely"):
         validate_hull(v, f)
 
 
@@ -316,15 +319,17 @@ def test_load_reports_defects_of_the_file(tmp_path):
     v, f = icosphere(2)
     path = tmp_path / "holed.ply"
     path.write_bytes(trimesh.Trimesh(v, f[1:], process=False).export(file_type="ply"))
-    with pytest.raises(MeshError, match=r"mesh 'holed' is not watertight: 3 open edges"):
+    with pytest.raises(MeshError, match=r"(?s)mesh 'holed' cannot be used as it is.*not watertight: 1 small planar hole"):
         load_hull(path)
 
 
-def test_load_scene_of_two_bodies_is_two_bodies(tmp_path):
+def test_load_scene_of_two_bodies_is_one_hull_of_two_parts(tmp_path):
     a = trimesh.creation.icosphere(subdivisions=1)
     b = trimesh.creation.icosphere(subdivisions=1)
     b.apply_translation([3.0, 0.0, 0.0])
     path = tmp_path / "pair.glb"
     trimesh.Scene([a, b]).export(path)
-    with pytest.raises(MeshError, match="has 2 disconnected bodies"):
-        load_hull(path)
+    with pytest.warns(MeshRepairWarning, match="2 separate closed parts"):
+        hull = load_hull(path)
+    assert hull.n_parts == 2
+    assert hull.volume == pytest.approx(2 * a.volume, rel=1e-6)

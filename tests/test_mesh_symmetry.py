@@ -219,3 +219,48 @@ def test_detected_group_of_an_ellipsoid_mesh_leaves_lambs_tensor_unchanged():
     bumped = exact.matrix.copy()
     bumped[0, 3] = bumped[3, 0] = 0.01 * exact.matrix.max()
     np.testing.assert_allclose(g.project(bumped), exact.matrix, atol=1e-12 * exact.matrix.max())
+
+
+# ---------------------------------------------------------------------------
+# symmetry "auto" never ends a run; a declared group the mesh lacks is refused
+# ---------------------------------------------------------------------------
+def test_auto_falls_back_to_the_subgroup_the_coarse_tensor_follows(capsys, tmp_path):
+    # A 3 x 1 x 0.5 box of 12 triangles: its vertices have D2h, but each face's diagonal breaks
+    # the mirrors (the triangulation is only D2: the three half turns map it onto itself), so the
+    # BEM tensor is 4 % from the D2h structure and exactly D2-structured (round-off).
+    import warnings
+
+    import bem
+    import hulls
+    from pipelines.cli import main
+
+    box = trimesh.creation.box(extents=(3.0, 1.0, 0.5))
+    hull = hulls.validate_hull(np.asarray(box.vertices), np.asarray(box.faces), name="box")
+    assert detect_symmetry(hull.vertices, hull.faces).name == "D2h"
+    result = bem.added_mass(hull, symmetry="auto")
+    assert result.symmetry.startswith("D2: ") and "the mesh's vertices have D2h" in result.symmetry
+    assert result.projection_residual < 1e-12
+    raw = bem.added_mass(hull)
+    np.testing.assert_allclose(result.matrix, raw.matrix, atol=1e-12 * np.abs(raw.matrix).max())
+    # declared D2h is the user's claim: refused, exit 2, nothing written
+    path = tmp_path / "box.ply"
+    path.write_bytes(box.export(file_type="ply"))
+    out = tmp_path / "box.json"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main(["added-mass", str(path), "--symmetry", "xy,xz,yz", "--json", str(out)]) == 2
+        assert "far from the structure" in capsys.readouterr().err and not out.exists()
+        assert main(["added-mass", str(path), "--json", str(out)]) == 0
+    assert "the mesh's vertices have D2h" in capsys.readouterr().out
+
+
+def test_subgroups_of_a_large_axial_group_are_few_and_largest_first():
+    from hulls.symmetry import subgroups
+
+    group = SymmetryGroup.combine(SymmetryGroup.axial([1, 0, 0]), SymmetryGroup.mirror([1, 0, 0]),
+                                  SymmetryGroup.mirror([0, 1, 0]))
+    subs = subgroups(group)
+    orders = [g.order for g in subs]
+    assert orders == sorted(orders, reverse=True) and max(orders) < group.order
+    names = {g.name for g in subs}
+    assert {"D2h", "C2v", "Cs", "C2", "Ci"} <= names

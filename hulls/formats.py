@@ -1,0 +1,121 @@
+"""Reading mesh files into one triangle soup with named pieces, in metres.
+
+Depends on: numpy, trimesh (pycollada for COLLADA .dae).
+
+`read_mesh_file` reads any format trimesh reads (STL, OBJ, PLY, OFF, GLB/glTF,
+COLLADA, ...) as a scene: every geometry instance of the scene graph is taken
+with its node transform applied (a node that mirrors its geometry, det < 0, has
+its faces re-wound so that they keep the orientation the author gave them),
+quads and polygons come triangulated by trimesh, and the unit the file declares
+(COLLADA ``<unit meter="...">``; glTF is metres by its specification) is applied.
+Nothing is merged or repaired here: that is `hulls.mesh.validate_hull`'s job.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["MeshSoup", "read_mesh_file"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class MeshSoup:
+    """Triangles read from a file, before validation.
+
+    Attributes:
+        vertices: ``(n, 3) float64`` positions in m (file unit and node transforms applied).
+        faces: ``(m, 3) int64`` vertex indices, as wound in the file.
+        face_piece: ``(m,) int64`` index into ``piece_names`` of the geometry each face came from.
+        piece_names: names of the scene's geometry instances (node names), in file order.
+        unit_factor: metres per file unit that was applied (1.0 when the file declares none).
+        unit_source: where that factor came from, e.g. "COLLADA <unit meter=0.001>" or "none declared".
+        notes: what was done while reading (mirrored nodes re-wound, pieces without faces skipped).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    face_piece: np.ndarray
+    piece_names: tuple[str, ...]
+    unit_factor: float
+    unit_source: str
+    notes: tuple[str, ...] = ()
+
+
+def _declared_unit(scene, file_type: str) -> tuple[float, str]:
+    """Metres per file unit, and where that came from."""
+    import trimesh
+
+    if file_type in ("glb", "gltf"):
+        return 1.0, "glTF (metres by specification)"
+    units = getattr(scene, "units", None)
+    if not units:
+        return 1.0, "none declared"
+    try:
+        factor = float(trimesh.units.unit_conversion(str(units), "meters"))
+    except Exception:  # an unknown unit name: say so, read as metres
+        log.warning("unknown unit %r declared by the file; reading metres", units)
+        return 1.0, f"unknown unit {units!r} declared (read as metres)"
+    if file_type == "dae":
+        return factor, f"COLLADA <unit meter={factor:g}>"
+    return factor, f"declared unit {units!r}"
+
+
+def read_mesh_file(path: Path, file_type: str) -> MeshSoup:
+    """All triangles of the scene in ``path`` (see the module docstring), in metres.
+
+    The file goes through `hulls.preflight.loadable_source` (text trimesh reads right).
+    Raises whatever trimesh raises for a broken file; `hulls.mesh.load_hull`
+    turns that into a `MeshError`. Returns an empty soup (no faces) for a file
+    without triangles, with ``notes`` saying what it holds instead.
+    """
+    import trimesh
+
+    from .preflight import loadable_source
+
+    scene = trimesh.load_scene(loadable_source(path, file_type), file_type=file_type, process=False,
+                               resolver=trimesh.resolvers.FilePathResolver(str(path)))
+    factor, source = _declared_unit(scene, file_type)
+    vertex_blocks, face_blocks, piece_blocks, names, notes, skipped = [], [], [], [], [], []
+    offset = 0
+    for node in scene.graph.nodes_geometry:
+        transform, geometry_name = scene.graph[node]
+        geometry = scene.geometry.get(geometry_name)
+        if not isinstance(geometry, trimesh.Trimesh) or len(geometry.faces) == 0:
+            skipped.append(type(geometry).__name__ if geometry is not None else "nothing")
+            if isinstance(geometry, trimesh.PointCloud):
+                notes.append(f"a point cloud of {len(geometry.vertices)} points and no faces")
+            continue
+        T = np.asarray(transform, dtype=np.float64)
+        vertices = np.asarray(geometry.vertices, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
+        faces = np.asarray(geometry.faces, dtype=np.int64)
+        if np.linalg.det(T[:3, :3]) < 0:
+            faces = faces[:, ::-1]
+            notes.append(f"node {node!r} mirrors its geometry (det < 0): its faces were re-wound to keep "
+                         "their orientation")
+        vertex_blocks.append(vertices)
+        face_blocks.append(faces + offset)
+        piece_blocks.append(np.full(len(faces), len(names), dtype=np.int64))
+        names.append(str(node))
+        offset += len(vertices)
+    if skipped and not notes:
+        notes.append(f"no triangle faces (only {', '.join(sorted(set(skipped)))})")
+    if not face_blocks:
+        return MeshSoup(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64),
+                        (), factor, source, tuple(notes))
+    if len(names) > 1:
+        log.info("mesh file %s holds %d geometry instances; read them all", path, len(names))
+    return MeshSoup(
+        vertices=np.concatenate(vertex_blocks) * factor,
+        faces=np.concatenate(face_blocks),
+        face_piece=np.concatenate(piece_blocks),
+        piece_names=tuple(names),
+        unit_factor=factor,
+        unit_source=source,
+        notes=tuple(notes),
+    )

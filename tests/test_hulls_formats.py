@@ -1,0 +1,136 @@
+"""Mesh files in: COLLADA with its <unit>, scenes with node transforms, --units and --scale (hulls.formats, hulls.units)."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+
+import hulls
+from hulls import MeshRepairWarning
+from hulls.units import UnitsWarning, implausible_size_message
+from pipelines.cli import main
+
+RHO = 1025.0
+
+
+def _dae(nodes, unit_meter: float) -> str:
+    """A COLLADA 1.4.1 document: ``nodes`` is a list of (vertices, faces, 4x4 matrix), one geometry each."""
+    geometries, scene = [], []
+    for k, (v, f, T) in enumerate(nodes):
+        floats = " ".join(f"{x:.17g}" for x in np.asarray(v, float).ravel())
+        prims = " ".join(str(i) for i in np.asarray(f, int).ravel())
+        geometries.append(f"""
+    <geometry id="g{k}" name="piece{k}"><mesh>
+      <source id="g{k}-pos"><float_array id="g{k}-arr" count="{v.size}">{floats}</float_array>
+        <technique_common><accessor source="#g{k}-arr" count="{len(v)}" stride="3">
+          <param name="X" type="float"/><param name="Y" type="float"/><param name="Z" type="float"/>
+        </accessor></technique_common></source>
+      <vertices id="g{k}-vtx"><input semantic="POSITION" source="#g{k}-pos"/></vertices>
+      <triangles count="{len(f)}"><input semantic="VERTEX" source="#g{k}-vtx" offset="0"/><p>{prims}</p></triangles>
+    </mesh></geometry>""")
+        matrix = " ".join(f"{x:.17g}" for x in np.asarray(T, float).ravel())
+        scene.append(f'<node id="n{k}" name="part{k}"><matrix>{matrix}</matrix>'
+                     f'<instance_geometry url="#g{k}"/></node>')
+    return f"""<?xml version="1.0" encoding="utf-8"?>
+<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">
+  <asset><unit name="unit" meter="{unit_meter}"/><up_axis>Z_UP</up_axis></asset>
+  <library_geometries>{''.join(geometries)}</library_geometries>
+  <library_visual_scenes><visual_scene id="scene">{''.join(scene)}</visual_scene></library_visual_scenes>
+  <scene><instance_visual_scene url="#scene"/></scene>
+</COLLADA>
+"""
+
+
+def _ico(subdivisions=2, radius=1.0):
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    return np.asarray(m.vertices), np.asarray(m.faces)
+
+
+def _quiet(fn, *args, **kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshRepairWarning)
+        return fn(*args, **kwargs)
+
+
+def test_collada_in_millimetres_is_read_in_metres(tmp_path):
+    v, f = _ico(2, radius=300.0)  # 300 mm
+    T = np.eye(4)
+    T[:3, 3] = [1000.0, 0.0, 0.0]  # node moved by 1 m (in file units)
+    path = tmp_path / "ball_mm.dae"
+    path.write_text(_dae([(v, f, T)], unit_meter=0.001))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnitsWarning)  # 0.6 m across: plausible, no unit warning
+        hull = _quiet(hulls.load_hull, path)
+    reference = _quiet(hulls.validate_hull, v * 1e-3, f)
+    # pycollada parses <float_array> as float32: coordinates good to ~1e-7 relative
+    assert hull.volume == pytest.approx(reference.volume, rel=1e-6)
+    np.testing.assert_allclose(hull.volume_centroid, [1.0, 0.0, 0.0], atol=1e-6)
+    # --units overrides the declaration (with a warning), --scale multiplies after it
+    with pytest.warns(UnitsWarning, match=r"declares COLLADA <unit meter=0.001>; --units cm overrides it"):
+        in_cm = _quiet(hulls.load_hull, path, units="cm", scale=0.5)
+    assert in_cm.volume == pytest.approx(reference.volume * 5.0**3, rel=1e-6)
+
+
+def test_collada_nodes_with_transforms_and_a_mirrored_node_are_parts(tmp_path):
+    v, f = _ico(1, radius=0.2)
+    R = trimesh.transformations.rotation_matrix(0.7, [0.0, 1.0, 0.0])
+    R[:3, 3] = [0.0, 0.0, 1.0]
+    M = np.diag([-1.0, 1.0, 1.0, 1.0])  # a mirrored instance (det < 0), as CAD exports a port/starboard pair
+    M[:3, 3] = [-1.0, 0.0, 0.0]
+    path = tmp_path / "frame.dae"
+    path.write_text(_dae([(v, f, np.eye(4)), (v, f, R), (v, f, M)], unit_meter=1.0))
+    hull = _quiet(hulls.load_hull, path)
+    single = _quiet(hulls.validate_hull, v, f)
+    assert hull.n_parts == 3
+    assert len(set(hull.part_names)) == 3  # named after the scene's instances
+    assert hull.volume == pytest.approx(3 * single.volume, rel=1e-6)
+    centres = sorted(hull.part(i).volume_centroid.round(9).tolist() for i in range(3))
+    np.testing.assert_allclose(centres, [[-1, 0, 0], [0, 0, 0], [0, 0, 1]], atol=1e-6)
+    assert not any("flipped" in w for w in hull.warnings)  # the mirrored node keeps its outward faces
+    assert any("mirrors its geometry" in w for w in hull.warnings)
+
+
+def test_glb_scene_with_node_transforms(tmp_path):
+    box = trimesh.creation.box(extents=[1.0, 0.5, 0.25])
+    ball = trimesh.creation.icosphere(subdivisions=2, radius=0.2)
+    scene = trimesh.Scene()
+    scene.add_geometry(box, node_name="hull")
+    T = trimesh.transformations.rotation_matrix(np.pi / 3, [0, 0, 1])
+    T[:3, 3] = [0.0, 2.0, 0.0]
+    scene.add_geometry(ball, node_name="float", transform=T)
+    path = tmp_path / "vehicle.glb"
+    scene.export(path)
+    hull = _quiet(hulls.load_hull, path)
+    assert hull.n_parts == 2 and set(hull.part_names) == {"hull", "float"}
+    assert hull.volume == pytest.approx(box.volume + ball.volume, rel=1e-6)  # GLB stores float32
+    k = hull.part_names.index("float")
+    np.testing.assert_allclose(hull.part(k).volume_centroid, [0.0, 2.0, 0.0], atol=1e-6)
+
+
+def test_implausible_size_names_the_likely_unit(tmp_path, capsys):
+    v, f = _ico(2, radius=1000.0)  # a 2 m sphere written in mm, read as metres
+    path = tmp_path / "big.ply"
+    path.write_bytes(trimesh.Trimesh(v, f, process=False).export(file_type="ply"))
+    with pytest.warns(UnitsWarning, match=r"2000 m across \(unit: none declared\), implausibly large.*"
+                                          r"probably in mm \(2 m across\); pass --units mm"):
+        _quiet(hulls.load_hull, path)
+    assert "probably in m " in implausible_size_message(0.002, 0.001, "--units mm") + " "
+    assert implausible_size_message(2.0, 1.0, "read as metres") is None
+    # via the CLI: the same hint, and --units mm then gives the 1 m-radius sphere, messages in m
+    with pytest.warns(UnitsWarning, match="pass --units mm"):
+        assert main(["added-mass", str(path), "--symmetry", "none"]) == 0
+    capsys.readouterr()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnitsWarning)
+        assert main(["added-mass", str(path), "--units", "mm", "--symmetry", "none"]) == 0
+    out = capsys.readouterr().out
+    volume = float(out.split("volume ")[1].split(" m^3")[0])
+    assert volume == pytest.approx(_quiet(hulls.validate_hull, v / 1000, f).volume, rel=1e-5)  # 6 digits printed
+
+
+def test_units_and_scale_refused_for_a_generated_hull(capsys):
+    assert main(["added-mass", "--hull", "sphere", "--units", "mm"]) == 2
+    assert "--units applies to a mesh file" in capsys.readouterr().err
