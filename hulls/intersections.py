@@ -34,32 +34,32 @@ _NJIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"con
 
 
 @njit(**_NJIT)
-def _segment_crosses(p, q, a, b, c) -> bool:
-    """Moeller-Trumbore: does the segment p -> q pass through the closed triangle (a, b, c)?
+def _segment_crosses(V, p, q, a, b, c) -> bool:
+    """Moeller-Trumbore: does the segment V[p] -> V[q] pass through the closed triangle V[a], V[b], V[c]?
 
     The segment parameter must lie in (eps, 1 - eps) (a segment that ends on the triangle only
     touches it); the hit may lie on the triangle's boundary (an edge of one triangle through an
     edge of the other is a crossing too: two mirror-image spheres meet that way). A segment
-    parallel to the triangle never crosses it.
+    parallel to the triangle never crosses it. Scalar arithmetic: no arrays allocated.
     """
-    e1 = b - a
-    e2 = c - a
-    d = q - p
-    h = np.cross(d, e2)
-    det = e1[0] * h[0] + e1[1] * h[1] + e1[2] * h[2]
-    scale = np.sqrt((e1 @ e1) * (e2 @ e2) * (d @ d))
-    if abs(det) <= 1e-12 * scale:
+    e1x, e1y, e1z = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1], V[b, 2] - V[a, 2]
+    e2x, e2y, e2z = V[c, 0] - V[a, 0], V[c, 1] - V[a, 1], V[c, 2] - V[a, 2]
+    dx, dy, dz = V[q, 0] - V[p, 0], V[q, 1] - V[p, 1], V[q, 2] - V[p, 2]
+    hx, hy, hz = dy * e2z - dz * e2y, dz * e2x - dx * e2z, dx * e2y - dy * e2x
+    det = e1x * hx + e1y * hy + e1z * hz
+    scale2 = (e1x * e1x + e1y * e1y + e1z * e1z) * (e2x * e2x + e2y * e2y + e2z * e2z) * (dx * dx + dy * dy + dz * dz)
+    if det * det <= 1e-24 * scale2:
         return False
     inv = 1.0 / det
-    s = p - a
-    u = (s @ h) * inv
+    sx, sy, sz = V[p, 0] - V[a, 0], V[p, 1] - V[a, 1], V[p, 2] - V[a, 2]
+    u = (sx * hx + sy * hy + sz * hz) * inv
     if u < -_EPS or u > 1.0 + _EPS:
         return False
-    qv = np.cross(s, e1)
-    v = (d @ qv) * inv
+    qx, qy, qz = sy * e1z - sz * e1y, sz * e1x - sx * e1z, sx * e1y - sy * e1x
+    v = (dx * qx + dy * qy + dz * qz) * inv
     if v < -_EPS or u + v > 1.0 + _EPS:
         return False
-    t = (e2 @ qv) * inv
+    t = (e2x * qx + e2y * qy + e2z * qz) * inv
     return _EPS < t < 1.0 - _EPS
 
 
@@ -90,17 +90,14 @@ def _sweep(V, F, lo, hi, order, axis, out) -> int:
             hit = False
             if shared == 0:
                 for e in range(3):
-                    if (_segment_crosses(V[F[i, e]], V[F[i, (e + 1) % 3]], V[F[j, 0]], V[F[j, 1]], V[F[j, 2]])
-                            or _segment_crosses(V[F[j, e]], V[F[j, (e + 1) % 3]], V[F[i, 0]], V[F[i, 1]],
-                                                V[F[i, 2]])):
+                    if (_segment_crosses(V, F[i, e], F[i, (e + 1) % 3], F[j, 0], F[j, 1], F[j, 2])
+                            or _segment_crosses(V, F[j, e], F[j, (e + 1) % 3], F[i, 0], F[i, 1], F[i, 2])):
                         hit = True
                         break
             elif shared == 1:
                 # they meet at the shared corner; a crossing reaches an edge opposite it
-                hit = (_segment_crosses(V[F[i, (si + 1) % 3]], V[F[i, (si + 2) % 3]], V[F[j, 0]], V[F[j, 1]],
-                                        V[F[j, 2]])
-                       or _segment_crosses(V[F[j, (sj + 1) % 3]], V[F[j, (sj + 2) % 3]], V[F[i, 0]], V[F[i, 1]],
-                                           V[F[i, 2]]))
+                hit = (_segment_crosses(V, F[i, (si + 1) % 3], F[i, (si + 2) % 3], F[j, 0], F[j, 1], F[j, 2])
+                       or _segment_crosses(V, F[j, (sj + 1) % 3], F[j, (sj + 2) % 3], F[i, 0], F[i, 1], F[i, 2]))
             if hit:
                 if count >= out.shape[0]:
                     return -1

@@ -238,3 +238,25 @@ def test_assembly_through_the_cli_symmetric_solver_npz_and_batch(tmp_path, capsy
     row = solve_task("pair", jobs[0].vertices, jobs[0].faces, 1025.0, (0.0, 0.0, 0.0), "direct")
     assert row["status"] == "done", row.get("error")
     np.testing.assert_allclose(row["tensor"], direct, rtol=0, atol=1e-8 * np.abs(direct).max())
+
+
+def test_assembly_extrapolates_and_records(tmp_path, capsys):
+    # --extrapolate refines each part onto its own smooth surface; the recording draws the union
+    pytest.importorskip("rerun")
+    v, f = _join(_ico(2, 0.5), _ico(1, 0.5, centre=(2.0, 0.0, 0.0)))  # 400 panels, 1600 when refined
+    path = tmp_path / "pair.obj"
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in v] + [f"f {i + 1} {j + 1} {k + 1}" for i, j, k in f]
+    path.write_text("\n".join(lines) + "\n")
+    out, rrd = tmp_path / "pair.json", tmp_path / "pair.rrd"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        code = main(["added-mass", str(path), "--extrapolate", "--json", str(out), "--rrd", str(rrd)])
+    assert code == 0, capsys.readouterr().err
+    data = json.loads(out.read_text())
+    assert data["extrapolated"]["panels_fine"] == 4 * len(f)
+    assert len(data["hull"]["parts"]) == 2
+    # side by side along x: M along the line of centres below twice one sphere's rho V / 2, across above
+    m = np.diag(np.array(data["matrix"]))[3:]
+    one = 1025.0 * (4 / 3) * np.pi * 0.5**3 / 2
+    assert m[0] < 2 * one < m[1]
+    assert rrd.exists() and rrd.stat().st_size > 0
