@@ -66,12 +66,25 @@ class _UnionFind:
         self.parent[self.find(i)] = self.find(j)
 
 
-def _manifold(vertices: np.ndarray, faces: np.ndarray):
+def _manifold(vertices: np.ndarray, faces: np.ndarray, name: str):
+    """The part as a manifold3d solid; a part manifold3d refuses is a `MeshError` naming it."""
     import manifold3d
 
-    return manifold3d.Manifold(manifold3d.Mesh64(
-        vert_properties=np.ascontiguousarray(vertices, dtype=np.float64),
-        tri_verts=np.ascontiguousarray(faces, dtype=np.uint64)))
+    from hulls.mesh import MeshError
+
+    try:
+        solid = manifold3d.Manifold(manifold3d.Mesh64(
+            vert_properties=np.ascontiguousarray(vertices, dtype=np.float64),
+            tri_verts=np.ascontiguousarray(faces, dtype=np.uint64)))
+    except Exception as exc:  # manifold3d raises its own ManifoldError
+        raise MeshError(f"part '{name}' touches or crosses another part, but manifold3d cannot build a solid "
+                        f"of it for the union ({type(exc).__name__}: {exc}): it is not a clean closed "
+                        "2-manifold (e.g. two shells sharing a vertex). Remesh it, e.g. with MeshLab "
+                        "(Filters > Cleaning and Repairing).") from exc
+    if solid.status() != manifold3d.Error.NoError:
+        raise MeshError(f"part '{name}' cannot be joined to the parts it touches: manifold3d reports "
+                        f"{solid.status()}. Remesh it, e.g. with MeshLab (Filters > Cleaning and Repairing).")
+    return solid
 
 
 def join_parts(vertices, faces, part, names, crossing_pairs, length_scale: float) -> JoinedParts:
@@ -97,6 +110,13 @@ def join_parts(vertices, faces, part, names, crossing_pairs, length_scale: float
     for a, b in np.sort(part[np.asarray(crossing_pairs, dtype=np.int64).reshape(-1, 2)], axis=1):
         crossing[(int(a), int(b))] = crossing.get((int(a), int(b)), 0) + 1
     uf = _UnionFind(k)
+    solids: dict[int, object] = {}
+
+    def solid(i: int):
+        if i not in solids:
+            solids[i] = _manifold(V, F[members[i]], names[i])
+        return solids[i]
+
     inside: dict[int, int] = {}
     touching = set()
     for i in range(k):
@@ -115,7 +135,7 @@ def join_parts(vertices, faces, part, names, crossing_pairs, length_scale: float
                         break
             if i in inside or j in inside:
                 continue
-            gap = _manifold(V, F[members[i]]).min_gap(_manifold(V, F[members[j]]), 10 * tol)
+            gap = solid(i).min_gap(solid(j), 10 * tol)
             if gap <= tol:
                 touching.add((i, j))
                 uf.join(i, j)
@@ -140,8 +160,7 @@ def join_parts(vertices, faces, part, names, crossing_pairs, length_scale: float
             n_v += len(used)
             out_names.append(names[i])
         else:
-            union = manifold3d.Manifold.batch_boolean([_manifold(V, F[members[i]]) for i in group],
-                                                      manifold3d.OpType.Add)
+            union = manifold3d.Manifold.batch_boolean([solid(i) for i in group], manifold3d.OpType.Add)
             # the union's new edges can leave needle triangles of almost zero area (a crossing close to
             # a vertex); collapsing edges that move the surface by under SIMPLIFY_TOLERANCE removes them
             mesh = union.simplify(SIMPLIFY_TOLERANCE * length_scale).to_mesh64()
