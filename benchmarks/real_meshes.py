@@ -6,11 +6,12 @@ is implausible), the file is run again with exactly those options, once. Every r
 is its own child process (so its peak memory, VmHWM of /proc/self/status, is its
 own) and writes JSON to a temporary folder; nothing is written next to the meshes.
 
-Columns: file; parts (closed parts solved as one body); panels; what happened
-(ok, repaired/joined, or refused with the first line of the reason); volume (m^3);
-the diagonals of M (kg) and J (kg m^2) in seed order about the origin of the file,
-rho = 1025 kg/m^3; wall time of the run (s, loading and validation included); peak
-memory (MB).
+Columns: file; parts (closed parts solved as one body, after unions); panels; volume
+(m^3); the diagonals of M (kg) and J (kg m^2) in seed order about the origin of the
+file, rho = 1025 kg/m^3; sym, the group the tensor was projected on (--symmetry auto);
+wall time of the run (s, start-up, loading and validation included); peak memory (MB);
+what happened (ok, with what was joined or flipped, or refused with the first problem
+kbem cannot repair).
 
     python benchmarks/real_meshes.py /work/shared/real-meshes   # the eleven published vehicles
     python benchmarks/real_meshes.py --quick                    # small generated defective meshes
@@ -107,8 +108,8 @@ def corpus(folder: Path) -> list[Path]:
 
 
 def table(files: list[Path]) -> None:
-    head = (f"{'file':30} {'parts':>5} {'panels':>6} {'volume':>9} {'M11':>9} {'M22':>9} {'M33':>9} "
-            f"{'J11':>9} {'J22':>9} {'J33':>9} {'time':>6} {'MB':>5}  what")
+    head = (f"{'file':28} {'parts':>5} {'panels':>6} {'volume':>9} {'M11':>9} {'M22':>9} {'M33':>9} "
+            f"{'J11':>9} {'J22':>9} {'J33':>9} {'sym':>5} {'time':>6} {'MB':>5}  what")
     print(head)
     print("-" * len(head))
     solved = 0
@@ -125,12 +126,13 @@ def table(files: list[Path]) -> None:
                 d = final["json"]
                 m = np.diag(np.array(d["matrix"]))
                 parts = len(d["hull"].get("parts", [d["hull"]["name"]]))
-                print(f"{path.name[:30]:30} {parts:5d} {d['panels']:6d} {d['hull']['volume_m3']:9.4g} "
+                group = d.get("symmetry", "none").split(":")[0].split(" ")[0]
+                print(f"{path.name[:28]:28} {parts:5d} {d['panels']:6d} {d['hull']['volume_m3']:9.4g} "
                       + " ".join(f"{x:9.4g}" for x in m[3:]) + " " + " ".join(f"{x:9.4g}" for x in m[:3])
-                      + f" {final['time']:6.1f} {final['peak_mb']:5.0f}  {what}")
+                      + f" {group[:5]:>5} {final['time']:6.1f} {final['peak_mb']:5.0f}  {what}")
             else:
-                print(f"{path.name[:30]:30} {'-':>5} {'-':>6} {'-':>9} " + " ".join(f"{'-':>9}" for _ in range(6))
-                      + f" {final['time']:6.1f} {final['peak_mb']:5.0f}  {what}")
+                print(f"{path.name[:28]:28} {'-':>5} {'-':>6} {'-':>9} " + " ".join(f"{'-':>9}" for _ in range(6))
+                      + f" {'-':>5} {final['time']:6.1f} {final['peak_mb']:5.0f}  {what}")
     print(f"\n{solved} of {len(files)} files give a tensor (as published or with the options kbem suggested); "
           "rho = 1025 kg/m^3, about the file's origin, seed order, M in kg and J in kg m^2")
 
