@@ -94,8 +94,10 @@ def _what(first: dict, final: dict) -> str:
     tags = []
     if final is not first:
         tags.append("with " + " ".join(final["options"]))
-    if any("joined parts" in n for n in notes):
-        tags.append("union")
+    for n in notes:
+        joined = re.search(r"into one part '([^']*)'", n)
+        if joined:
+            tags.append(f"union of {joined.group(1).count('+') + 1} parts")
     if any("dropped part" in n for n in notes):
         tags.append("dropped inner part")
     if any("flipped" in n for n in notes):
