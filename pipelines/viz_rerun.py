@@ -762,6 +762,8 @@ def flow_recording_bytes(solved: SolvedHull, motion=None, *, grid=32, n_streamli
     flow = FlowField(v, f, motion_potential(solved.potentials, w), nd @ w)
     unit = FlowField(v, f, np.ones(len(f)), np.zeros(len(f)))
     e1, e2 = _plane_axes(v, w[3:])
+    if np.cross(e1, e2)[2] < 0.0:  # e3 = e1 x e2 is the view's up: keep it on the side of +z
+        e2 = -e2
     e3 = np.cross(e1, e2)
     half_up = float(np.abs((v - centre) @ e3).max())
     # the legend: a colour bar of the pressure beside the hull, upright (e3), facing the default eye

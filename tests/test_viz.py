@@ -720,3 +720,12 @@ def test_the_built_in_underwater_screw_is_drawn_with_a_shell_around_its_rotors()
             disc = np.sqrt(2.0 * (body.joint.axis @ J @ body.joint.axis) / body.rigid.matrix[3, 3])
             assert disc < radial.max(), body.name
     np.testing.assert_allclose(s.vehicle.bodies[0].fluid.matrix[3, 3], 10.0)  # the dynamics keep the thesis' numbers
+
+
+def test_motion_title_names_the_motion_in_words():
+    from pipelines.viz_rerun import motion_title
+
+    assert motion_title(None) == "surge 1 m/s"
+    assert motion_title([0, 0, 0.2, 1, 0, -0.5]) == "yaw 0.2 rad/s + surge 1 m/s + heave -0.5 m/s"
+    with pytest.raises(VizError, match="not all zero"):
+        motion_title(np.zeros(6))
