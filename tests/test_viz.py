@@ -729,3 +729,26 @@ def test_motion_title_names_the_motion_in_words():
     assert motion_title([0, 0, 0.2, 1, 0, -0.5]) == "yaw 0.2 rad/s + surge 1 m/s + heave -0.5 m/s"
     with pytest.raises(VizError, match="not all zero"):
         motion_title(np.zeros(6))
+
+
+def test_bem_screw_vehicle_recording_plots_forward_speed_and_roll_rate(tmp_path):
+    """examples/bem_screw_vehicle.toml (coarser and shorter): the screw moves along its axis with no
+    external force, so the plots show v_x and the hull's roll rate omega_x, not the ~1e-17 noise of the
+    other components; the shell is drawn with its own mesh, shaded."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "examples" / "bem_screw_vehicle.toml").read_text()
+    assert "panels = 3000" in text and "duration = 30.0" in text
+    scenario = tmp_path / "screw.toml"
+    scenario.write_text(text.replace("panels = 3000", "panels = 400").replace("duration = 30.0", "duration = 3.0"))
+    rrd = tmp_path / "screw.rrd"
+    assert main(["simulate", str(scenario), "--rrd", str(rrd)]) == 0
+    plotted = {v["name"]: v["contents"] for v in read_blueprint(rrd)["views"] if v["class"] == "TimeSeries"}
+    assert plotted["velocity of O, hull axes (m/s)"] == ["/series/v/x"]
+    assert plotted["angular rate of the hull, hull axes (rad/s)"] == ["/series/omega/x"]
+    rows = read_rrd(rrd)
+    vx = np.array([r[0] for r in rows["/series/v/x"]["Scalars:scalars"] if r is not None])
+    vy = np.array([r[0] for r in rows["/series/v/y"]["Scalars:scalars"] if r is not None])
+    assert vx[-1] > 1e-3 and np.abs(vy).max() < 1e-9 * vx[-1]  # forward, and the rest is rounding
+    shell = rows["/world/vehicle/bodies/shell/joint/mesh"]
+    assert len(shell["Mesh3D:vertex_normals"][0]) == len(shell["Mesh3D:vertex_positions"][0])
