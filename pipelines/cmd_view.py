@@ -16,15 +16,19 @@ HELP = """Visualise a result file.
 
 RESULT is either
   * a solved hull: the NPZ written by `kbem added-mass ... --npz OUT.npz` (mesh, surface potentials,
-    tensor). The recording shows the six unit potentials on the hull, the surface pressure, the fluid
-    velocity on a plane and streamlines for the motion --motion; the PNG shows the pressure on the hull.
+    tensor). The recording shows the hull coloured by the surface pressure p - p_inf (Pa, with a colour
+    bar), streamlines of the flow relative to the body seeded on a disc upstream and coloured by speed,
+    disturbance-velocity arrows near the hull, all for the motion --motion, and the six unit potentials
+    in a row below; the PNG shows the pressure on the hull (0 Pa white, suction blue, stagnation red).
   * a simulation: the NPZ written by `kbem simulate ... --out run.npz`. The recording shows the hull
     moving (if the file holds the mesh), its path and axes, every internal body moving with its joint
     in the hull (world/vehicle/bodies/NAME: a rotor as a disc, a propeller shell as a ring, turning by
     the joint angle about the joint axis; a sliding mass as a box at its joint position; a body whose
-    fluid tensor the scenario computed from a mesh or generator as that mesh), and time
-    series of omega, v, energy, impulse, joint angles/positions, rates and actuator torques; the PNG
-    shows the path (x-y, x-z) and the time series. Files written before runs stored their bodies'
+    fluid tensor the scenario computed from a mesh or generator as that mesh, see-through), and one
+    plot per quantity and unit: v (m/s), omega (rad/s), attitude (rad), joint angles (rad) or
+    positions (m), rates, torques (N m) or forces (N), energy against motor work (J), impulse drift
+    (log10); series that are rounding noise are recorded but not plotted. The PNG shows the path
+    (x-y, x-z) and the same plots. Files written before runs stored their bodies'
     joints still load: their joints are then time series only.
 The kind is detected from the arrays in the file. Without --rrd (and unless only --png is asked
 for), the recording is written next to RESULT with the suffix .rrd.
