@@ -1,34 +1,65 @@
-"""The boundary-element solver: panels, numba kernels, operators, the six
-radiation problems and the added-mass tensor.
+"""The boundary-element solver: panels, numba kernels, operators, the six radiation problems
+and the added-mass tensor.
 
 Depends on: numpy, scipy, numba, hulls, kirchhoff.
 
-Layers: :mod:`bem.kernels` (panel integrals of the Laplace Green function,
-numba) -> :mod:`bem.operators` (geometry, assembly of the exterior direct
-formulation) -> :mod:`bem.solver` (the six Neumann problems, the tensor).
+One chain, each module one idea (nothing imports upwards):
+
+* :mod:`bem.kernels` -- panel integrals of the Laplace Green function (numba), over a
+  :class:`bem.panels.Panels` bundle;
+* :mod:`bem.operators` -- the operator interface and :class:`~bem.operators.DenseOperator`;
+  :mod:`bem.symmetric` (:class:`~bem.symmetric.FoldedOperator`, symmetry as a matrix type)
+  and :mod:`bem.matrix_free` (:class:`~bem.matrix_free.MatrixFreeOperator`, O(N) memory);
+* :mod:`bem.problem` -- the six Neumann problems, built once, and their solution;
+* :mod:`bem.krylov` -- :func:`~bem.krylov.block_gmres`, the one Krylov solver;
+* :mod:`bem.method` -- which solver for which mesh (thresholds in :mod:`bem.thresholds`);
+* :mod:`bem.solver` -- :func:`added_mass`, the front door, and its result.
+
+    >>> from bem import added_mass
+    >>> from hulls import generators
+    >>> print(added_mass(generators.sphere(1.0, 2000)))      # doctest: +SKIP
 """
 
-from bem.operators import BemNumericalError, PanelGeometry, QuadratureRule
+from bem.errors import (
+    BemInputError,
+    BemNumericalError,
+    GmresNotConvergedError,
+    InsufficientMemoryError,
+    OpenSurfaceError,
+    SymmetryMismatchError,
+)
+from bem.krylov import block_gmres
+from bem.operators import DenseOperator, Operator, QuadratureRule
+from bem.panels import PanelGeometry, Panels, neumann_data
+from bem.problem import PotentialSolution, RadiationProblem
 from bem.solver import (
     AddedMassResult,
-    GmresNotConvergedError,
-    PotentialSolution,
+    Diagnostics,
     added_mass,
     added_mass_from_solution,
-    neumann_data,
-    symmetrised,
     solve_potentials,
+    symmetrised,
 )
 
 __all__ = [
     "AddedMassResult",
+    "BemInputError",
     "BemNumericalError",
+    "DenseOperator",
+    "Diagnostics",
     "GmresNotConvergedError",
+    "InsufficientMemoryError",
+    "OpenSurfaceError",
+    "Operator",
     "PanelGeometry",
+    "Panels",
     "PotentialSolution",
     "QuadratureRule",
+    "RadiationProblem",
+    "SymmetryMismatchError",
     "added_mass",
     "added_mass_from_solution",
+    "block_gmres",
     "neumann_data",
     "solve_potentials",
     "symmetrised",

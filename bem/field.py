@@ -69,7 +69,7 @@ import numpy as np
 from numba import njit, prange
 
 from bem._numba_config import NJIT, NJIT_PARALLEL
-from bem.kernels import FOUR_PI, _vertex_offsets
+from bem.kernels import FOUR_PI, vertex_offsets
 
 __all__ = [
     "FieldError",
@@ -127,7 +127,7 @@ def _exact_panel(x, y, z, tri, normals, j, out):
     ny = normals[j, 1]
     nz = normals[j, 2]
     # vectors from x to the vertices, and distances
-    ax, ay, az, bx, by, bz, cx, cy, cz, ra, rb, rc = _vertex_offsets(x, y, z, tri, j)
+    ax, ay, az, bx, by, bz, cx, cy, cz, ra, rb, rc = vertex_offsets(x, y, z, tri, j)
     h = -(ax * nx + ay * ny + az * nz)
     # twice the area times h is the triple product (v1 - v0) x (v2 - v0) . (x - v0)
     ex1 = bx - ax

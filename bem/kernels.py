@@ -25,33 +25,30 @@ Two families of integrals, each exact or by quadrature:
   centroid rule) and, for far targets, the panel's multipole expansion to
   second order (as accurate as the 3-point rule, at one square root).
 
-Layout: every array is C-contiguous float64. ``tri`` is (N, 9): the three
-vertices of panel j are ``tri[j, 0:3], tri[j, 3:6], tri[j, 6:9]``;
-``normals`` (N, 3) unit normals; ``centroids`` (N, 3); ``radius2`` (N,) the
-squared largest centroid-to-vertex distance (m^2); ``areas`` (N,) m^2;
-``edges`` (N, 12) the outward in-plane unit normals of the three edges
-(edge k from vertex k to k+1) and their lengths (u0, u1, u2, s0, s1, s2);
-``moments`` (N, 6) the second-moment tensor of each panel about its centroid
-(Ixx, Iyy, Izz, Ixy, Ixz, Iyz) in m^4; ``qpoints`` (N, 9) the three
-Strang-Fix points of each panel.
+Layout: every kernel takes the panels as one :class:`bem.panels.Panels`
+bundle ``p`` of C-contiguous float64 arrays (``p.tri`` (N, 9) the three
+vertices of panel j in ``p.tri[j, 0:3], [3:6], [6:9]``, ``p.normals``,
+``p.centroids``, ``p.areas``, ``p.radius2``, ``p.edges``, ``p.moments``,
+``p.qpoints`` and the transposed ``p.table`` of the vectorised far-field pass;
+see that class for units), and a panel index j.
 
-``table`` (23, N) is the same data transposed for the vectorised far-field
-pass :func:`far_field_row` (one contiguous row per attribute, see
-:func:`panel_table`).
+The point functions take the target coordinates as three scalars, the bundle
+and a panel index; the row kernels (``*_matrix``) loop in parallel over
+targets (rows), each row written only by its own iteration, into an output the
+caller allocated. A row kernel takes ``self_index`` (M,) int64: the panel on
+which target i lies (its principal value is used), or -1 for a target off the
+surface. The sources are any bundle: the mesh's own panels, or another panel
+set such as the mirror image of the mesh in a wall (an image operator).
 
-The point functions take the target coordinates as three scalars and a panel
-index; the row kernels (``*_matrix``) loop in parallel over targets (rows),
-each row written only by its own iteration, into an output the caller
-allocated. A row kernel takes ``self_index`` (M,) int64: the panel on which
-target i lies (its principal value is used), or -1 for a target off the
-surface.
+Sign convention: ``Omega_j(x)`` here is positive when x sees the body side of
+the panel (x inside the body); :mod:`bem.field` uses the fluid-side sign
+``-Omega_j``, as its formulas read more naturally in the fluid.
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit, prange
 
 from bem._numba_config import NJIT, NJIT_PARALLEL
@@ -65,37 +62,17 @@ __all__ = [
     "single_layer_gauss3",
     "single_layer_quadrupole",
     "far_field_row",
-    "panel_table",
     "SERIES_LIMIT",
     "single_layer",
     "solid_angle_matrix",
     "single_layer_matrix",
-    "STRANG_FIX_3",
+    "vertex_offsets",
 ]
 
 FOUR_PI = 4.0 * math.pi
 
-#: Barycentric coordinates of the symmetric 3-point degree-2 rule (Strang & Fix
-#: 1973, table 4.1): each point has weight 1/3 of the area.
-STRANG_FIX_3 = np.array([[2.0 / 3.0, 1.0 / 6.0, 1.0 / 6.0],
-                         [1.0 / 6.0, 2.0 / 3.0, 1.0 / 6.0],
-                         [1.0 / 6.0, 1.0 / 6.0, 2.0 / 3.0]])
-
-
 #: |tan(Omega/2)| below which the arctangent is its series (see :func:`_atan2`).
 SERIES_LIMIT = 0.05
-
-
-def panel_table(tri, normals, centroids, areas, moments, radius2) -> np.ndarray:
-    """The (23, N) transposed panel table of :func:`far_field_row`.
-
-    Rows: vertices v0, v1, v2 (0-8), 2 A n (9-11), centroid (12-14), area (15),
-    second moments Ixx Iyy Izz Ixy Ixz Iyz (16-21), squared radius (22).
-    """
-    return np.ascontiguousarray(np.vstack([
-        np.asarray(tri).T, (2.0 * np.asarray(areas)[:, None] * np.asarray(normals)).T,
-        np.asarray(centroids).T, np.asarray(areas)[None, :], np.asarray(moments).T, np.asarray(radius2)[None, :],
-    ]), dtype=np.float64)
 
 
 @njit(**NJIT)
@@ -114,7 +91,7 @@ def _atan2(num, den):
 
 
 @njit(**NJIT)
-def _vertex_offsets(x, y, z, tri, j):
+def vertex_offsets(x, y, z, tri, j):
     """The vectors from (x, y, z) to the vertices of panel j and their lengths, m.
 
     Returns ``(ax, ay, az, bx, by, bz, cx, cy, cz, ra, rb, rc)``: ``a = v0 - x``,
@@ -136,7 +113,7 @@ def _vertex_offsets(x, y, z, tri, j):
 
 
 @njit(**NJIT)
-def solid_angle(x, y, z, tri, normals, areas, j):
+def solid_angle(x, y, z, p, j):
     """Signed solid angle (sr) of panel j seen from (x, y, z).
 
     Van Oosterom & Strackee (1983) eq. (8). The numerator
@@ -146,8 +123,8 @@ def solid_angle(x, y, z, tri, normals, areas, j):
     of the panel (``(v0 - x).n > 0``). Not for a target inside the triangle
     itself (the principal value there is 0; callers handle the self panel).
     """
-    ax, ay, az, bx, by, bz, cx, cy, cz, ra, rb, rc = _vertex_offsets(x, y, z, tri, j)
-    num = 2.0 * areas[j] * (ax * normals[j, 0] + ay * normals[j, 1] + az * normals[j, 2])
+    ax, ay, az, bx, by, bz, cx, cy, cz, ra, rb, rc = vertex_offsets(x, y, z, p.tri, j)
+    num = 2.0 * p.areas[j] * (ax * p.normals[j, 0] + ay * p.normals[j, 1] + az * p.normals[j, 2])
     den = (ra * rb * rc
            + (ax * bx + ay * by + az * bz) * rc
            + (ax * cx + ay * cy + az * cz) * rb
@@ -156,7 +133,7 @@ def solid_angle(x, y, z, tri, normals, areas, j):
 
 
 @njit(**NJIT)
-def panel_integrals(x, y, z, tri, normals, areas, edges, j, is_self):
+def panel_integrals(x, y, z, p, j, is_self):
     """Solid angle (sr) and single layer (m) of panel j at (x, y, z), both exact, together.
 
     The solid angle by Van Oosterom & Strackee (1983) eq. (8) (0 on the own
@@ -176,8 +153,9 @@ def panel_integrals(x, y, z, tri, normals, areas, edges, j, is_self):
     vertex k to vertex k+1.
     Returns ``(Omega, integral G dS)`` with G = 1/(4 pi |x - y|).
     """
-    ax, ay, az, bx, by, bz, cx, cy, cz, ra, rb, rc = _vertex_offsets(x, y, z, tri, j)
-    an = ax * normals[j, 0] + ay * normals[j, 1] + az * normals[j, 2]  # = -h
+    ax, ay, az, bx, by, bz, cx, cy, cz, ra, rb, rc = vertex_offsets(x, y, z, p.tri, j)
+    edges = p.edges
+    an = ax * p.normals[j, 0] + ay * p.normals[j, 1] + az * p.normals[j, 2]  # = -h
     if is_self:
         omega = 0.0
     else:
@@ -185,7 +163,7 @@ def panel_integrals(x, y, z, tri, normals, areas, edges, j, is_self):
                + (ax * bx + ay * by + az * bz) * rc
                + (ax * cx + ay * cy + az * cz) * rb
                + (bx * cx + by * cy + bz * cz) * ra)
-        omega = 2.0 * _atan2(2.0 * areas[j] * an, den)
+        omega = 2.0 * _atan2(2.0 * p.areas[j] * an, den)
     total = -an * omega
     t = ax * edges[j, 0] + ay * edges[j, 1] + az * edges[j, 2]
     g = ra + rb - edges[j, 9]
@@ -203,7 +181,7 @@ def panel_integrals(x, y, z, tri, normals, areas, edges, j, is_self):
 
 
 @njit(**NJIT)
-def single_layer_exact(x, y, z, tri, normals, j):
+def single_layer_exact(x, y, z, p, j):
     """``integral over panel j of 1/(4 pi |x - y|) dS_y`` in m, exact.
 
     Wilton et al. (1984) eq. (4): with d the signed height of x above the
@@ -219,20 +197,21 @@ def single_layer_exact(x, y, z, tri, normals, j):
     cancellation), and an edge whose line passes through x (R0 = 0) adds
     nothing (t ln(.) -> 0). Valid at the self point (x = centroid, d = 0).
     """
-    nx = normals[j, 0]
-    ny = normals[j, 1]
-    nz = normals[j, 2]
+    tri = p.tri
+    nx = p.normals[j, 0]
+    ny = p.normals[j, 1]
+    nz = p.normals[j, 2]
     d = (x - tri[j, 0]) * nx + (y - tri[j, 1]) * ny + (z - tri[j, 2]) * nz
     ad = abs(d)
     d2 = d * d
     sum_log = 0.0
     sum_atan = 0.0
     for e in range(3):
-        p = 3 * e
+        a = 3 * e
         q = 3 * ((e + 1) % 3)
-        px = tri[j, p] - x
-        py = tri[j, p + 1] - y
-        pz = tri[j, p + 2] - z
+        px = tri[j, a] - x
+        py = tri[j, a + 1] - y
+        pz = tri[j, a + 2] - z
         qx = tri[j, q] - x
         qy = tri[j, q + 1] - y
         qz = tri[j, q + 2] - z
@@ -263,28 +242,29 @@ def single_layer_exact(x, y, z, tri, normals, j):
 
 
 @njit(**NJIT)
-def single_layer_centroid(x, y, z, centroids, areas, j):
+def single_layer_centroid(x, y, z, p, j):
     """Centroid (1-point, degree-1) rule for the single layer of panel j, m."""
-    dx = centroids[j, 0] - x
-    dy = centroids[j, 1] - y
-    dz = centroids[j, 2] - z
-    return areas[j] / (FOUR_PI * math.sqrt(dx * dx + dy * dy + dz * dz))
+    dx = p.centroids[j, 0] - x
+    dy = p.centroids[j, 1] - y
+    dz = p.centroids[j, 2] - z
+    return p.areas[j] / (FOUR_PI * math.sqrt(dx * dx + dy * dy + dz * dz))
 
 
 @njit(**NJIT)
-def single_layer_gauss3(x, y, z, qpoints, areas, j):
+def single_layer_gauss3(x, y, z, p, j):
     """Strang-Fix 3-point (degree-2) rule for the single layer of panel j, m."""
+    qpoints = p.qpoints
     s = 0.0
     for k in range(3):
         dx = qpoints[j, 3 * k] - x
         dy = qpoints[j, 3 * k + 1] - y
         dz = qpoints[j, 3 * k + 2] - z
         s += 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-    return areas[j] * s / (3.0 * FOUR_PI)
+    return p.areas[j] * s / (3.0 * FOUR_PI)
 
 
 @njit(**NJIT)
-def single_layer_quadrupole(x, y, z, centroids, areas, moments, j):
+def single_layer_quadrupole(x, y, z, p, j):
     """Single layer of panel j by its multipole expansion to second order, m.
 
     Taylor expansion of 1/|x - y| about the centroid c (r = c - x, R = |r|,
@@ -294,9 +274,10 @@ def single_layer_quadrupole(x, y, z, centroids, areas, moments, j):
     ``moments[j] = (Ixx, Iyy, Izz, Ixy, Ixz, Iyz)`` in m^4. Same degree as the
     3-point rule (exact for quadratic variation) at the cost of one square root.
     """
-    dx = centroids[j, 0] - x
-    dy = centroids[j, 1] - y
-    dz = centroids[j, 2] - z
+    moments = p.moments
+    dx = p.centroids[j, 0] - x
+    dy = p.centroids[j, 1] - y
+    dz = p.centroids[j, 2] - z
     r2 = dx * dx + dy * dy + dz * dz
     inv_r = 1.0 / math.sqrt(r2)
     ixx = moments[j, 0]
@@ -305,11 +286,11 @@ def single_layer_quadrupole(x, y, z, centroids, areas, moments, j):
     rir = (ixx * dx * dx + iyy * dy * dy + izz * dz * dz
            + 2.0 * (moments[j, 3] * dx * dy + moments[j, 4] * dx * dz + moments[j, 5] * dy * dz))
     inv_r2 = inv_r * inv_r
-    return inv_r * (areas[j] + 0.5 * (3.0 * rir * inv_r2 - (ixx + iyy + izz)) * inv_r2) / FOUR_PI
+    return inv_r * (p.areas[j] + 0.5 * (3.0 * rir * inv_r2 - (ixx + iyy + izz)) * inv_r2) / FOUR_PI
 
 
 @njit(**NJIT)
-def single_layer(x, y, z, tri, normals, centroids, areas, radius2, moments, j, is_self, near2):
+def single_layer(x, y, z, p, j, is_self, near2):
     """Single layer of panel j at (x, y, z) by the rule its distance calls for, m.
 
     With ``r2 = |x - c_j|^2`` and ``radius2[j]`` the panel's squared radius:
@@ -317,17 +298,17 @@ def single_layer(x, y, z, tri, normals, centroids, areas, radius2, moments, j, i
     else the second-order multipole :func:`single_layer_quadrupole`.
     ``near2`` is a squared distance ratio (dimensionless).
     """
-    dx = centroids[j, 0] - x
-    dy = centroids[j, 1] - y
-    dz = centroids[j, 2] - z
+    dx = p.centroids[j, 0] - x
+    dy = p.centroids[j, 1] - y
+    dz = p.centroids[j, 2] - z
     r2 = dx * dx + dy * dy + dz * dz
-    if is_self or r2 < near2 * radius2[j]:
-        return single_layer_exact(x, y, z, tri, normals, j)
-    return single_layer_quadrupole(x, y, z, centroids, areas, moments, j)
+    if is_self or r2 < near2 * p.radius2[j]:
+        return single_layer_exact(x, y, z, p, j)
+    return single_layer_quadrupole(x, y, z, p, j)
 
 
 @njit(**NJIT)
-def far_field_row(x, y, z, table, near2, omega, single, exact):
+def far_field_row(x, y, z, p, near2, omega, single, exact):
     """Solid angles and single layers of all panels at one target, far-field formulas.
 
     For every panel j, without branches (so the loop vectorises):
@@ -341,6 +322,7 @@ def far_field_row(x, y, z, table, near2, omega, single, exact):
     :func:`panel_table`; omega, single (N,) float64 and exact (N,) bool are
     written, not read.
     """
+    table = p.table
     n = table.shape[1]
     for j in range(n):
         ax = table[0, j] - x
@@ -377,13 +359,13 @@ def far_field_row(x, y, z, table, near2, omega, single, exact):
 
 
 @njit(**NJIT_PARALLEL)
-def solid_angle_matrix(points, self_index, tri, normals, areas, out):
+def solid_angle_matrix(points, self_index, p, out):
     """``out[i, j] = Omega_j(points[i])`` (sr), with 0 on a target's own panel.
 
     points (M, 3), self_index (M,) int64 (-1 off the surface), out (M, N).
     """
     m = points.shape[0]
-    n = tri.shape[0]
+    n = p.tri.shape[0]
     for i in prange(m):
         x = points[i, 0]
         y = points[i, 1]
@@ -393,12 +375,11 @@ def solid_angle_matrix(points, self_index, tri, normals, areas, out):
             if j == s:
                 out[i, j] = 0.0
             else:
-                out[i, j] = solid_angle(x, y, z, tri, normals, areas, j)
+                out[i, j] = solid_angle(x, y, z, p, j)
 
 
 @njit(**NJIT_PARALLEL)
-def single_layer_matrix(points, self_index, tri, normals, centroids, areas, radius2, moments,
-                        near2, out):
+def single_layer_matrix(points, self_index, p, near2, out):
     """``out[i, j] = integral over panel j of G(points[i], y) dS_y`` (m).
 
     Rule per pair as in :func:`single_layer`; ``near2 = 0`` gives the multipole
@@ -406,12 +387,11 @@ def single_layer_matrix(points, self_index, tri, normals, centroids, areas, radi
     everywhere. points (M, 3), self_index (M,) int64, out (M, N).
     """
     m = points.shape[0]
-    n = tri.shape[0]
+    n = p.tri.shape[0]
     for i in prange(m):
         x = points[i, 0]
         y = points[i, 1]
         z = points[i, 2]
         s = self_index[i]
         for j in range(n):
-            out[i, j] = single_layer(x, y, z, tri, normals, centroids, areas, radius2, moments,
-                                     j, j == s, near2)
+            out[i, j] = single_layer(x, y, z, p, j, j == s, near2)

@@ -54,7 +54,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
@@ -63,17 +62,20 @@ from numba import njit, prange
 from scipy.spatial import cKDTree
 
 from bem._numba_config import NJIT_PARALLEL
-from bem.kernels import FOUR_PI, STRANG_FIX_3, single_layer, single_layer_exact, solid_angle
-from bem.operators import DEFAULT_RULE, BemNumericalError, PanelGeometry, QuadratureRule
-from bem.solver import GmresNotConvergedError, PotentialSolution, _arnoldi_columns, _krylov_update, neumann_data
-from bem.symmetric import _check_point, potential_solution
+from bem.errors import BemInputError, BemNumericalError, GmresNotConvergedError
+from bem.kernels import FOUR_PI, single_layer, single_layer_exact, solid_angle
+from bem.krylov import block_gmres
+from bem.operators import DEFAULT_RULE, Operator, QuadratureRule
+from bem.panels import Panels
+from bem.problem import PotentialSolution, RadiationProblem, check_potentials
+from bem.thresholds import FMM_MIN_PANELS
 
 __all__ = [
     "MatrixFreeOperator",
     "BlockJacobi",
     "FarField",
     "fmm_available",
-    "block_gmres",
+    "solve_matrix_free",
     "solve_potentials_matrix_free",
     "MATRIX_FREE_RTOL",
     "FMM_SOLVE_EPS",
@@ -96,7 +98,7 @@ FMM_SOLVE_RTOL = 1e-5
 FMM_SOLVE_FAR = "centroid"
 #: Krylov vectors kept before a restart.
 RESTART = 40
-#: Block products before GMRES gives up.
+#: Products a column may take before GMRES gives up.
 MAX_PRODUCTS = 400
 
 _BACKENDS = ("auto", "numba", "fmm")
@@ -116,8 +118,7 @@ def fmm_available() -> bool:
 # numba kernels
 # ----------------------------------------------------------------------------
 @njit(**NJIT_PARALLEL)
-def _near_field(indptr, indices, tri, normals, centroids, areas, radius2, moments, points, weights,
-                n_points, near2, q, out_a, out_corr, out_rhs):
+def _near_field(indptr, indices, panels, points, weights, n_points, near2, q, out_a, out_corr, out_rhs):
     """Exact near-field entries of ``1/2 I - D``, and their correction to the point-source far model.
 
     Row i (target c_i), entries p of the CSR pattern (source panel j = indices[p]):
@@ -129,10 +130,11 @@ def _near_field(indptr, indices, tri, normals, centroids, areas, radius2, moment
     the target itself is skipped (it is left out of the far sum too).
     """
     n = indptr.shape[0] - 1
+    normals = panels.normals
     for i in prange(n):
-        x = centroids[i, 0]
-        y = centroids[i, 1]
-        z = centroids[i, 2]
+        x = panels.centroids[i, 0]
+        y = panels.centroids[i, 1]
+        z = panels.centroids[i, 2]
         r0 = 0.0
         r1 = 0.0
         r2 = 0.0
@@ -143,10 +145,10 @@ def _near_field(indptr, indices, tri, normals, centroids, areas, radius2, moment
             j = indices[p]
             if j == i:
                 a = 0.5
-                s = single_layer_exact(x, y, z, tri, normals, j)
+                s = single_layer_exact(x, y, z, panels, j)
             else:
-                a = solid_angle(x, y, z, tri, normals, areas, j) / FOUR_PI
-                s = single_layer(x, y, z, tri, normals, centroids, areas, radius2, moments, j, False, near2)
+                a = solid_angle(x, y, z, panels, j) / FOUR_PI
+                s = single_layer(x, y, z, panels, j, False, near2)
             d_far = 0.0
             s_far = 0.0
             for k in range(n_points):
@@ -264,17 +266,17 @@ class FarField:
     and of the input, respectively).
     """
 
-    def __init__(self, geometry: PanelGeometry, far: str = "gauss3", backend: str = "numba",
+    def __init__(self, geometry: Panels, far: str = "gauss3", backend: str = "numba",
                  fmm_eps: float = FMM_EPS, fmm_split: bool = True):
         if far not in _FAR_RULES:
-            raise ValueError(f"Unknown far-field rule {far!r}; expected one of {', '.join(map(repr, _FAR_RULES))}.")
+            raise BemInputError(f"Unknown far-field rule {far!r}; expected one of {', '.join(map(repr, _FAR_RULES))}.")
         if backend not in ("numba", "fmm"):
-            raise ValueError(f"Unknown far-field backend {backend!r}; expected 'numba' or 'fmm'.")
+            raise BemInputError(f"Unknown far-field backend {backend!r}; expected 'numba' or 'fmm'.")
         if backend == "fmm" and not fmm_available():
-            raise ImportError("backend='fmm' needs fmm3dpy (pip install fmm3dpy, or the 'fast' extra); "
+            raise BemInputError("backend='fmm' needs fmm3dpy (pip install fmm3dpy, or the 'fast' extra); "
                               "use backend='numba' for the direct sum.")
         if not (math.isfinite(fmm_eps) and 1e-15 <= fmm_eps < 1e-2):
-            raise ValueError(f"fmm_eps must be a relative precision in [1e-15, 1e-2), got {fmm_eps!r}.")
+            raise BemInputError(f"fmm_eps must be a relative precision in [1e-15, 1e-2), got {fmm_eps!r}.")
         g = geometry
         n = g.n_panels
         self.n_panels = n
@@ -347,7 +349,7 @@ class FarField:
         t0 = time.perf_counter()
         v = np.asarray(values, dtype=np.float64)
         if v.ndim != 2 or v.shape[0] != self.n_panels or not 1 <= v.shape[1] <= 6:
-            raise ValueError(f"Expected panel values of shape ({self.n_panels}, k), 1 <= k <= 6, got {v.shape}.")
+            raise BemInputError(f"Expected panel values of shape ({self.n_panels}, k), 1 <= k <= 6, got {v.shape}.")
         k = v.shape[1]
         density = self._density(v)
         if self.backend == "fmm":
@@ -374,19 +376,33 @@ class FarField:
 # ----------------------------------------------------------------------------
 # the operator and its preconditioner
 # ----------------------------------------------------------------------------
-def _near_pattern(geometry: PanelGeometry, near: float) -> tuple[np.ndarray, np.ndarray]:
-    """CSR pattern (indptr, indices) of the pairs with ``|c_i - c_j| < near * rho_j``, self included, sorted."""
+def _near_pattern(geometry: Panels, near: float) -> tuple[np.ndarray, np.ndarray]:
+    """CSR pattern (indptr, indices) of the pairs with ``|c_i - c_j| < near * rho_j``, self included, sorted.
+
+    The radius is each source panel's own: the sources are binned by radius (a factor 2 per
+    bin) and each bin's pairs are found within its own largest radius, so a mesh whose panels
+    differ in size by orders of magnitude keeps O(N) candidate pairs (at most about 4x the
+    near pairs on a surface), not the O(N^2) of one radius from the largest panel for all.
+    """
     g = geometry
     n = g.n_panels
     rho = np.sqrt(g.radius2)
-    tree = cKDTree(g.centroids)
-    pairs = tree.sparse_distance_matrix(tree, near * float(rho.max()), output_type="ndarray")
-    i = pairs["i"].astype(np.int64)
-    j = pairs["j"].astype(np.int64)
-    d = pairs["v"]
-    del pairs
-    keep = (d * d < near * near * g.radius2[j]) | (i == j)
-    i, j = i[keep], j[keep]
+    targets = cKDTree(g.centroids)
+    level = np.floor(np.log2(rho / rho.max())).astype(np.int64)
+    rows, cols = [], []
+    for lv in np.unique(level):
+        src = np.flatnonzero(level == lv)
+        tree = cKDTree(g.centroids[src])
+        pairs = tree.sparse_distance_matrix(targets, near * float(rho[src].max()), output_type="ndarray")
+        j = src[pairs["i"]]
+        i = pairs["j"].astype(np.int64)
+        d = pairs["v"]
+        del pairs
+        keep = (d * d < near * near * g.radius2[j]) | (i == j)
+        rows.append(i[keep])
+        cols.append(j[keep])
+    i = np.concatenate(rows)
+    j = np.concatenate(cols)
     order = np.lexsort((j, i))
     i, j = i[order], j[order]
     indptr = np.zeros(n + 1, dtype=np.int64)
@@ -420,7 +436,7 @@ class BlockJacobi:
 
     def __init__(self, near_matrix: scipy.sparse.csr_matrix, centroids: np.ndarray, block_size: int = 256):
         if isinstance(block_size, bool) or not isinstance(block_size, (int, np.integer)) or block_size < 1:
-            raise ValueError(f"block_size must be a positive number of panels, got {block_size!r}.")
+            raise BemInputError(f"block_size must be a positive number of panels, got {block_size!r}.")
         self.blocks = _clusters(centroids, int(block_size))
         self.factors = []
         for idx in self.blocks:
@@ -434,25 +450,28 @@ class BlockJacobi:
         return out
 
 
-@dataclass
-class MatrixFreeOperator:
+class MatrixFreeOperator(Operator):
     """``x -> (1/2 I - D) x`` without the dense matrix: sparse near-field correction + far-field sums.
 
-    Build with :meth:`build`. ``matvec(x)`` takes (N, k) panel values (k <= 6).
-    ``rhs`` is ``-S q`` for the Neumann data ``q`` it was built with (N, 6).
-    ``near_matrix`` (CSR) is the exact near-field part of ``1/2 I - D``.
+    Build with :meth:`build`. ``matmat(X)`` takes (N, k) panel values (k <= 6 per far-field
+    call). ``rhs`` is ``-S q`` for the Neumann data ``q`` it was built with (N, 6).
+    ``near_matrix`` (CSR) is the exact near-field part of ``1/2 I - D``. No factorisation:
+    solve it by :func:`bem.krylov.block_gmres`.
     """
 
-    geometry: PanelGeometry
-    far_field: FarField
-    correction: scipy.sparse.csr_matrix
-    near_matrix: scipy.sparse.csr_matrix
-    rhs: np.ndarray
-    near: float
-    products: int = 0
+    def __init__(self, geometry: Panels, far_field: FarField, correction: scipy.sparse.csr_matrix,
+                 near_matrix: scipy.sparse.csr_matrix, rhs: np.ndarray, near: float):
+        self.geometry = geometry
+        self.far_field = far_field
+        self.correction = correction
+        self.near_matrix = near_matrix
+        self.rhs = rhs
+        self.near = near
+        self.products = 0
+        self.shape = (geometry.n_panels, geometry.n_panels)
 
     @classmethod
-    def build(cls, geometry: PanelGeometry, neumann: np.ndarray, backend: str = "numba", far: str = "gauss3",
+    def build(cls, geometry: Panels, neumann: np.ndarray, backend: str = "numba", far: str = "gauss3",
               rule: QuadratureRule = DEFAULT_RULE, near: float | None = None, fmm_eps: float = FMM_EPS
               ) -> "MatrixFreeOperator":
         """Assemble the near field (exact, CSR) and the right-hand side ``-S q`` (far sum + near correction).
@@ -465,19 +484,19 @@ class MatrixFreeOperator:
         n = g.n_panels
         q = np.ascontiguousarray(neumann, dtype=np.float64)
         if q.shape != (n, 6):
-            raise ValueError(f"Expected `neumann` of shape ({n}, 6), got {q.shape}.")
+            raise BemInputError(f"Expected `neumann` of shape ({n}, 6), got {q.shape}.")
         near = float(rule.near if near is None else near)
         if not (math.isfinite(near) and near >= rule.near):
-            raise ValueError(f"near must be a finite distance ratio >= rule.near = {rule.near:g} (panel radii), "
-                             f"got {near!r}.")
+            raise BemInputError(f"near must be a finite distance ratio >= rule.near = {rule.near:g} (panel radii), "
+                                f"got {near!r}.")
         far_field = FarField(g, far=far, backend=backend, fmm_eps=fmm_eps)
         indptr, indices = _near_pattern(g, near)
         nnz = indices.size
         a = np.empty(nnz)
         corr = np.empty(nnz)
         rhs_near = np.empty((n, 6))
-        _near_field(indptr, indices, g.tri, g.normals, g.centroids, g.areas, g.radius2, g.moments,
-                    far_field.points, far_field.weights, far_field.n_points, rule.near2, q, a, corr, rhs_near)
+        _near_field(indptr, indices, g, far_field.points, far_field.weights, far_field.n_points, rule.near2, q, a,
+                    corr, rhs_near)
         for name, arr in (("near-field matrix", a), ("near-field correction", corr), ("near right-hand side", rhs_near)):
             if not np.all(np.isfinite(arr)):
                 raise BemNumericalError(
@@ -490,9 +509,12 @@ class MatrixFreeOperator:
         rhs = rhs_near - far_field.single(q)
         return cls(g, far_field, correction, near_matrix, rhs, near)
 
-    def matvec(self, x: np.ndarray) -> np.ndarray:
+    def matmat(self, X: np.ndarray) -> np.ndarray:
         self.products += 1
-        return self.correction @ x - self.far_field.double(x)
+        X = np.asarray(X, dtype=np.float64)
+        if X.shape[1] <= 6:
+            return self.correction @ X - self.far_field.double(X)
+        return np.hstack([self.matmat(X[:, c:c + 6]) for c in range(0, X.shape[1], 6)])
 
     def memory_bytes(self) -> int:
         """Bytes held by the sparse matrices (the O(N) part that grows fastest)."""
@@ -500,105 +522,27 @@ class MatrixFreeOperator:
 
 
 # ----------------------------------------------------------------------------
-# GMRES on several right-hand sides
-# ----------------------------------------------------------------------------
-def block_gmres(matvec, rhs: np.ndarray, precondition=None, rtol: float = MATRIX_FREE_RTOL,
-                restart: int = RESTART, max_products: int = MAX_PRODUCTS, progress: bool = False,
-                verify: bool = True) -> tuple[np.ndarray, int, float]:
-    """Right-preconditioned restarted GMRES (Saad & Schultz 1986) on each column of ``rhs``.
-
-    Every column has its own Krylov space and Givens rotations, but one call
-    ``matvec(V)`` serves all unconverged columns (one FMM or direct sum per
-    iteration, not one per column). ``precondition(V)`` applies M^-1 (right
-    preconditioning: the residual GMRES minimises is the true residual).
-    Stops a column at ``|b - A x| / |b| <= rtol``; at each restart the
-    residual is recomputed explicitly. With ``verify=False`` the product that
-    recomputes it after the last cycle is skipped when every column met
-    ``rtol`` by GMRES's own (Givens) residual estimate, which is then returned
-    (saves one product: one FMM evaluation of ~6, measured the same solution).
-    Returns (x, products, residual).
-    """
-    n, k = rhs.shape
-    prec = precondition if precondition is not None else (lambda v: v)
-    x = np.zeros((n, k))
-    bnorm = np.linalg.norm(rhs, axis=0)
-    bnorm[bnorm == 0.0] = 1.0
-    products = 0
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(desc="GMRES", unit="product", total=None)
-    residual = np.inf
-    estimated = None
-    try:
-        while True:
-            if estimated is not None and not verify:
-                residual = estimated
-                break
-            if products:
-                r = rhs - matvec(x)
-                products += 1
-            else:
-                r = rhs.copy()
-            beta = np.linalg.norm(r, axis=0)
-            rel = beta / bnorm
-            residual = float(rel.max())
-            if bar is not None:
-                bar.update(1 if products else 0)
-                bar.set_postfix(residual=f"{residual:.1e}")
-            cols = np.flatnonzero(rel > rtol)
-            if cols.size == 0 or products >= max_products:
-                break
-            nc = cols.size
-            basis = np.zeros((restart + 1, n, nc))
-            basis[0] = r[:, cols] / beta[cols]
-            hess = np.zeros((restart + 1, restart, nc))
-            cs = np.zeros((restart, nc))
-            sn = np.zeros((restart, nc))
-            g = np.zeros((restart + 1, nc))
-            g[0] = beta[cols]
-            steps = np.zeros(nc, dtype=np.int64)
-            live = np.ones(nc, dtype=bool)
-            tol = 0.5 * rtol * bnorm[cols]
-            for m in range(restart):
-                act = np.flatnonzero(live)
-                w = matvec(prec(basis[m][:, act]))
-                products += 1
-                _arnoldi_columns(basis, m, act, w, hess, cs, sn, g, steps, live, tol)
-                if bar is not None:
-                    bar.update(1)
-                    bar.set_postfix(residual=f"{float(np.max(np.abs(g[m + 1]) / bnorm[cols])):.1e}")
-                if not live.any() or products >= max_products:
-                    break
-            if not live.any():
-                est = np.abs(g[steps, np.arange(nc)]) / bnorm[cols]
-                others = np.delete(rel, cols)
-                estimated = float(max(est.max(), others.max() if others.size else 0.0))
-            x[:, cols] += prec(_krylov_update(basis, hess, g, steps))
-    finally:
-        if bar is not None:
-            bar.close()
-    return x, products, residual
-
-
-# ----------------------------------------------------------------------------
 # the solve
 # ----------------------------------------------------------------------------
-def solve_potentials_matrix_free(vertices, faces, point=(0.0, 0.0, 0.0), backend: str = "auto",
-                                 progress: bool = False, rule: QuadratureRule = DEFAULT_RULE,
-                                 rtol: float | None = None, far: str | None = None, near: float | None = None,
-                                 fmm_eps: float | None = None, block_size: int = 256,
-                                 precondition: bool = False) -> PotentialSolution:
-    """The six radiation problems by GMRES with a matrix-free or FMM product, in O(N) memory.
+def _resolve_backend(backend: str, n: int) -> str:
+    if backend not in _BACKENDS:
+        raise BemInputError(f"Unknown backend {backend!r}; expected one of {', '.join(map(repr, _BACKENDS))}.")
+    if backend == "auto":
+        return "fmm" if (n >= FMM_MIN_PANELS and fmm_available()) else "numba"
+    return backend
 
-    Same inputs and output as :func:`bem.solver.solve_potentials` (vertices
-    (n, 3) m, faces (m, 3) outward, ``point`` O in m, ``progress`` tqdm bars,
-    ``rule`` the single-layer rule), plus:
+
+def solve_matrix_free(problem: RadiationProblem, backend: str = "auto", progress: bool = False,
+                      rule: QuadratureRule = DEFAULT_RULE, rtol: float | None = None, far: str | None = None,
+                      near: float | None = None, fmm_eps: float | None = None, block_size: int = 256,
+                      precondition: bool = False) -> PotentialSolution:
+    """The six radiation problems of ``problem`` by GMRES with a matrix-free or FMM product, in O(N) memory.
 
     backend : "numba" (parallel direct far-field sum, O(N^2) time), "fmm"
         (fmm3dpy, O(N log N)), or "auto" (fmm if fmm3dpy is installed and
-        N > 20000, else numba).
+        N >= ``bem.thresholds.FMM_MIN_PANELS``, else numba).
+    progress : a tqdm bar over the GMRES products.
+    rule : the single-layer rule of the near field.
     rtol : GMRES relative residual per column (default ``MATRIX_FREE_RTOL`` = 1e-7 with
         numba, ``FMM_SOLVE_RTOL`` = 1e-5 with fmm).
     far : far-field point model, "gauss3" (3 points per panel) or "centroid" (default
@@ -611,32 +555,46 @@ def solve_potentials_matrix_free(vertices, faces, point=(0.0, 0.0, 0.0), backend
         system it does not lower the iteration count, measured 10 -> 12 products on a
         5k-panel ellipsoid; the slow modes are global, not local).
 
-    Returns a :class:`bem.solver.PotentialSolution` with ``method`` "matrix-free"
-    or "fmm", ``iterations`` the block products and ``residual`` the largest
+    Returns a :class:`bem.problem.PotentialSolution` with ``method`` "matrix-free"
+    or "fmm", ``iterations`` the operator products and ``residual`` the largest
     relative residual (of the matrix-free operator) over the six columns.
-    Raises :class:`bem.solver.GmresNotConvergedError` if GMRES stalls.
+    Raises :class:`bem.errors.GmresNotConvergedError` if GMRES stalls.
     """
-    if backend not in _BACKENDS:
-        raise ValueError(f"Unknown backend {backend!r}; expected one of {', '.join(map(repr, _BACKENDS))}.")
-    p = _check_point(point)
-    geometry = PanelGeometry.from_mesh(vertices, faces)
+    geometry = problem.panels
     n = geometry.n_panels
-    if backend == "auto":
-        backend = "fmm" if (n > 20000 and fmm_available()) else "numba"
+    backend = _resolve_backend(backend, n)
     fmm = backend == "fmm"
     rtol = (FMM_SOLVE_RTOL if fmm else MATRIX_FREE_RTOL) if rtol is None else rtol
     far = (FMM_SOLVE_FAR if fmm else "gauss3") if far is None else far
     fmm_eps = (FMM_SOLVE_EPS if fmm else FMM_EPS) if fmm_eps is None else fmm_eps
     if not (math.isfinite(rtol) and 0.0 < rtol < 1.0):
-        raise ValueError(f"rtol must be a relative residual in (0, 1), got {rtol!r}.")
-    q = neumann_data(geometry.centroids, geometry.normals, p)
+        raise BemInputError(f"rtol must be a relative residual in (0, 1), got {rtol!r}.")
     t0 = time.perf_counter()
-    op = MatrixFreeOperator.build(geometry, q, backend=backend, far=far, rule=rule, near=near, fmm_eps=fmm_eps)
-    pre = BlockJacobi(op.near_matrix, geometry.centroids, block_size).apply if precondition else None
+    op = MatrixFreeOperator.build(geometry, problem.neumann, backend=backend, far=far, rule=rule, near=near,
+                                  fmm_eps=fmm_eps)
+    pre = BlockJacobi(op.near_matrix, geometry.centroids, block_size).apply if precondition else (lambda v: v)
     t1 = time.perf_counter()
     log.info("matrix-free operator: %d panels, %d near pairs (%.1f per row), far field %s/%s, %.1f s",
              n, op.near_matrix.nnz, op.near_matrix.nnz / n, backend, far, t1 - t0)
-    phi, products, residual = block_gmres(op.matvec, op.rhs, pre, rtol=rtol, progress=progress, verify=not fmm)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(desc="GMRES", unit="product", total=None)
+
+    def report(calls, estimates):
+        bar.update(calls - bar.n)
+        bar.set_postfix(residual=f"{float(np.max(estimates)):.1e}")
+
+    try:
+        krylov = block_gmres(lambda v, columns: op.matmat(pre(v)), op.rhs, rtol=rtol, restart=RESTART,
+                             maxiter=MAX_PRODUCTS, callback=report if bar is not None else None,
+                             inner_rtol=0.5 * rtol, verify=not fmm)
+    finally:
+        if bar is not None:
+            bar.close()
+    phi = pre(krylov.x)
+    products, residual = krylov.calls, float(krylov.residual.max())
     t2 = time.perf_counter()
     if not residual <= 10.0 * rtol:
         raise GmresNotConvergedError(
@@ -644,10 +602,19 @@ def solve_potentials_matrix_free(vertices, faces, point=(0.0, 0.0, 0.0), backend
             f"{products} products on {n} panels. The second-kind system converges fast on a closed, consistently "
             "oriented surface: check the mesh is watertight with outward normals, or use method='direct'."
         )
-    if not np.all(np.isfinite(phi)):
-        raise ValueError("The potentials hold NaN/inf: check the mesh is closed (mesh.is_watertight).")
-    return potential_solution(
-        vertices, faces, potentials=phi, neumann=q, geometry=geometry, point=p,
-        method="fmm" if backend == "fmm" else "matrix-free", iterations=int(products), residual=residual,
-        time_assembly_s=t1 - t0, time_solve_s=t2 - t1,
-    )
+    check_potentials(phi, "matrix-free BEM system")
+    return PotentialSolution.of(problem, phi, method="fmm" if fmm else "matrix-free", iterations=int(products),
+                                residual=residual, time_assembly_s=t1 - t0, time_solve_s=t2 - t1)
+
+
+def solve_potentials_matrix_free(vertices, faces, point=(0.0, 0.0, 0.0), backend: str = "auto",
+                                 progress: bool = False, rule: QuadratureRule = DEFAULT_RULE,
+                                 rtol: float | None = None, far: str | None = None, near: float | None = None,
+                                 fmm_eps: float | None = None, block_size: int = 256,
+                                 precondition: bool = False) -> PotentialSolution:
+    """:func:`solve_matrix_free` of the mesh (vertices (n, 3) m, faces (m, 3) outward) about ``point`` (m)."""
+    if backend not in _BACKENDS:  # before the mesh is laid out
+        _resolve_backend(backend, 0)
+    return solve_matrix_free(RadiationProblem.build(vertices, faces, point), backend=backend, progress=progress,
+                             rule=rule, rtol=rtol, far=far, near=near, fmm_eps=fmm_eps, block_size=block_size,
+                             precondition=precondition)

@@ -5,22 +5,25 @@ The candidates and what they need (N panels, float64):
 =============  ==========================================  ========================
 name           what                                        memory
 =============  ==========================================  ========================
-"symmetric"    dense LU per character (bem.symmetric)      about 8 N^2 / |G| bytes
-"direct"       dense LU (bem.solver)                       8 N^2 bytes
-"gmres"        dense matrix, GMRES (bem.solver)            8 N^2 bytes
+"symmetric"    folded matrices, GMRES (bem.symmetric)      about 8 N^2 / |G| bytes
+"direct"       dense LU (bem.dense)                        8 N^2 bytes
+"gmres"        dense matrix, GMRES (bem.dense)             8 N^2 bytes
 "matrix-free"  near field CSR + numba far-field sum        about 1.5 kB N
 "fmm"          near field CSR + fmm3dpy far field          about 1.5 kB N + FMM tree
 =============  ==========================================  ========================
 
 Rules of :func:`choose_method`, in order: a symmetry group of order >= 2 whose
 folded matrices fit -> "symmetric"; the dense matrix fits (with the margin) ->
-"direct" up to ``bem.solver.DIRECT_MAX_PANELS`` panels, "gmres" above; else
-"fmm" if fmm3dpy is installed and N >= ``FMM_MIN_PANELS`` (below it the
-direct numba sum is faster on this class of machine, see
-benchmarks/bench_scale.py), else "matrix-free". Free memory is
-``MemAvailable`` of /proc/meminfo unless given.
+"direct" up to ``DIRECT_MAX_PANELS`` panels, "gmres" above; else
+"fmm" if fmm3dpy is installed and N >= ``FMM_MIN_PANELS``, else "matrix-free".
+The thresholds are the one table of :mod:`bem.thresholds`. The memory a plan
+may use is ``MEMORY_MARGIN`` times the free memory (``MemAvailable`` of
+/proc/meminfo unless given), and at most ``max_memory`` bytes when the caller
+sets a budget for the process.
 
 ``python -m bem.method N [--order G] [--memory-gb X]`` prints the choice and why.
+
+Depends on: bem.dense, bem.symmetric, bem.matrix_free, bem.problem, bem.thresholds.
 """
 
 from __future__ import annotations
@@ -31,30 +34,27 @@ import math
 import sys
 from dataclasses import dataclass
 
-from bem.matrix_free import fmm_available as _fmm_available
-from bem.matrix_free import solve_potentials_matrix_free
-from bem.operators import DEFAULT_RULE, PanelGeometry, QuadratureRule
-from bem.solver import DIRECT_MAX_PANELS, PotentialSolution, solve_potentials
+import numpy as np
+
+from bem.dense import solve_dense
+from bem.errors import BemInputError, InsufficientMemoryError
+from bem.matrix_free import fmm_available as fmm_installed
+from bem.matrix_free import solve_matrix_free
+from bem.operators import DEFAULT_RULE, QuadratureRule
+from bem.problem import PotentialSolution, RadiationProblem
 from bem.symmetric import (
     INVARIANCE_RTOL,
     MeshNotInvariantError,
     SymmetryReduction,
-    solve_potentials_symmetric,
+    solve_symmetric,
     symmetry_reduction,
 )
+from bem.thresholds import DIRECT_MAX_PANELS, FMM_MIN_PANELS, MATRIX_FREE_BYTES_PER_PANEL, MEMORY_MARGIN
 
-__all__ = ["MethodChoice", "available_memory_bytes", "choose_method", "solve_potentials_auto",
-           "MEMORY_MARGIN", "FMM_MIN_PANELS", "MATRIX_FREE_BYTES_PER_PANEL"]
+__all__ = ["MethodChoice", "available_memory_bytes", "choose_method", "solve_auto", "solve_potentials_auto",
+           "MEMORY_MARGIN", "FMM_MIN_PANELS", "DIRECT_MAX_PANELS", "MATRIX_FREE_BYTES_PER_PANEL"]
 
 log = logging.getLogger(__name__)
-
-#: Fraction of the free memory a solve may plan to use.
-MEMORY_MARGIN = 0.6
-#: Below this many panels the numba direct sum beats fmm3dpy (benchmarks/bench_scale.py, 2 shared cores:
-#: at 20k panels numba 19 s, FMM 25 s; FMM 66 s at 50k, where the O(N^2) numba sum extrapolates to ~120 s).
-FMM_MIN_PANELS = 40000
-#: Memory of the matrix-free solver per panel: near-field CSR (~90 pairs x 2 x 12 bytes), GMRES basis (41 x 6 x 8), ...
-MATRIX_FREE_BYTES_PER_PANEL = 5000
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,8 @@ def _dense_bytes(n: int) -> int:
 
 
 def choose_method(n_panels: int, symmetry=None, available_memory: int | None = None,
-                  fmm_available: bool | None = None, margin: float = MEMORY_MARGIN) -> MethodChoice:
+                  fmm_available: bool | None = None, margin: float = MEMORY_MARGIN,
+                  max_memory: int | None = None) -> MethodChoice:
     """Pick the solver for ``n_panels`` panels.
 
     symmetry : None, a group order (int), a :class:`kirchhoff.symmetry.SymmetryGroup`
@@ -99,11 +100,18 @@ def choose_method(n_panels: int, symmetry=None, available_memory: int | None = N
     available_memory : free bytes (default: MemAvailable of /proc/meminfo).
     fmm_available : whether fmm3dpy may be used (default: whether it imports).
     margin : fraction of the free memory a plan may use.
+    max_memory : a budget in bytes the plan must stay within (e.g. the process's share of a
+        batch worker), on top of ``margin`` of the free memory; None: no budget.
+
+    Raises :class:`bem.errors.InsufficientMemoryError` if even the O(N) solver does not fit.
     """
-    if isinstance(n_panels, bool) or not isinstance(n_panels, int) or n_panels < 4:
-        raise ValueError(f"n_panels must be an integer >= 4, got {n_panels!r}.")
+    if isinstance(n_panels, bool) or not isinstance(n_panels, (int, np.integer)) or n_panels < 4:
+        raise BemInputError(f"n_panels must be an integer >= 4, got {n_panels!r}.")
     if not 0.0 < margin <= 1.0:
-        raise ValueError(f"margin must be a fraction in (0, 1], got {margin!r}.")
+        raise BemInputError(f"margin must be a fraction in (0, 1], got {margin!r}.")
+    if max_memory is not None and (isinstance(max_memory, bool) or not isinstance(max_memory, (int, np.integer))
+                                   or max_memory <= 0):
+        raise BemInputError(f"max_memory must be a positive number of bytes, got {max_memory!r}.")
     free = available_memory if available_memory is not None else available_memory_bytes()
     if free is None:
         free = 4 * 1024**3
@@ -111,8 +119,13 @@ def choose_method(n_panels: int, symmetry=None, available_memory: int | None = N
     else:
         free_text = f"{_gb(free)} free"
     budget = margin * free
-    fmm = _fmm_available() if fmm_available is None else bool(fmm_available)
-    n = n_panels
+    limit = free
+    if max_memory is not None:
+        free_text += f", budget max_memory {_gb(max_memory)}"
+        budget = min(budget, float(max_memory))
+        limit = min(limit, int(max_memory))
+    fmm = fmm_installed() if fmm_available is None else bool(fmm_available)
+    n = int(n_panels)
     order = 1
     sym_bytes = None
     if isinstance(symmetry, SymmetryReduction):
@@ -137,48 +150,60 @@ def choose_method(n_panels: int, symmetry=None, available_memory: int | None = N
                             f"({free_text}); GMRES on it beats an O(N^3) LU", dense)
     mf = MATRIX_FREE_BYTES_PER_PANEL * n
     why = f"the dense matrix needs {_gb(dense)} > {_gb(budget)} allowed ({free_text}): O(N) memory ({_gb(mf)})"
-    if mf > free:
-        raise MemoryError(f"{n} panels need about {_gb(mf)} even matrix-free, more than the {free_text}; "
-                          "coarsen the mesh or free memory.")
+    if mf > limit:
+        raise InsufficientMemoryError(f"{n} panels need about {_gb(mf)} even matrix-free, more than the {free_text}; "
+                                      "coarsen the mesh, free memory or raise the budget.")
     if fmm and n >= FMM_MIN_PANELS:
         return MethodChoice("fmm", why + f", far field by fmm3dpy ({n} >= {FMM_MIN_PANELS} panels)", mf)
     tail = "fmm3dpy not available: pip install fmm3dpy" if not fmm else f"{n} < {FMM_MIN_PANELS} panels"
     return MethodChoice("matrix-free", why + f", far field by the numba direct sum ({tail})", mf)
 
 
-def solve_potentials_auto(vertices, faces, point=(0.0, 0.0, 0.0), progress: bool = False,
-                          rule: QuadratureRule = DEFAULT_RULE, group=None, detect: bool = True,
-                          available_memory: int | None = None, rtol: float = INVARIANCE_RTOL
-                          ) -> tuple[PotentialSolution, MethodChoice]:
-    """Solve the six radiation problems with the method :func:`choose_method` picks.
+def solve_auto(problem: RadiationProblem, progress: bool = False, rule: QuadratureRule = DEFAULT_RULE,
+               group=None, detect: bool = True, available_memory: int | None = None,
+               rtol: float = INVARIANCE_RTOL, max_memory: int | None = None
+               ) -> tuple[PotentialSolution, MethodChoice]:
+    """Solve the six radiation problems of ``problem`` with the method :func:`choose_method` picks.
 
-    Same inputs as :func:`bem.solver.solve_potentials`, plus ``group`` (a
-    declared :class:`kirchhoff.symmetry.SymmetryGroup`; the mesh must be
-    invariant under it), ``detect`` (detect the symmetry when no group is
-    given) and ``available_memory`` (bytes). Returns the solution and the
-    choice (also logged at INFO).
+    ``group`` (a declared :class:`kirchhoff.symmetry.SymmetryGroup`): the symmetric solver is
+    planned on it, and if the panels do not follow it (:class:`MeshNotInvariantError`) the
+    mesh is solved without the reduction (the reason says so). ``detect``: detect the symmetry
+    when no group is given. ``available_memory``, ``max_memory``: bytes, see
+    :func:`choose_method`. Returns the solution and the choice (also logged at INFO).
     """
-    geometry = PanelGeometry.from_mesh(vertices, faces)
-    n = geometry.n_panels
+    n = problem.n_panels
     reduction = None
+    note = ""
     if group is not None or detect:
         try:
-            reduction = symmetry_reduction(geometry, group, vertices, faces, rtol)
-        except MeshNotInvariantError:
-            if group is not None:
+            reduction = symmetry_reduction(problem.panels, group, problem.vertices, problem.faces, rtol)
+        except MeshNotInvariantError as exc:
+            if group is None:
                 raise
+            note = f" (the panels do not follow the declared {group.name}, solved without it: {exc})"
         if reduction is not None and reduction.group.order < 2:
             reduction = None
-    choice = choose_method(n, symmetry=reduction, available_memory=available_memory)
+    choice = choose_method(n, symmetry=reduction, available_memory=available_memory, max_memory=max_memory)
+    if note:
+        choice = MethodChoice(choice.name, choice.reason + note, choice.memory_bytes)
     log.info("solver for %d panels: %s", n, choice)
     if choice.name == "symmetric":
-        sol = solve_potentials_symmetric(vertices, faces, point, progress=progress, rule=rule, reduction=reduction)
+        sol = solve_symmetric(problem, reduction=reduction, progress=progress, rule=rule)
     elif choice.name in ("direct", "gmres"):
-        sol = solve_potentials(vertices, faces, point, method=choice.name, progress=progress, rule=rule)
+        sol = solve_dense(problem, method=choice.name, progress=progress, rule=rule)
     else:
-        sol = solve_potentials_matrix_free(vertices, faces, point, backend="fmm" if choice.name == "fmm" else "numba",
-                                           progress=progress, rule=rule)
+        sol = solve_matrix_free(problem, backend="fmm" if choice.name == "fmm" else "numba", progress=progress,
+                                rule=rule)
     return sol, choice
+
+
+def solve_potentials_auto(vertices, faces, point=(0.0, 0.0, 0.0), progress: bool = False,
+                          rule: QuadratureRule = DEFAULT_RULE, group=None, detect: bool = True,
+                          available_memory: int | None = None, rtol: float = INVARIANCE_RTOL,
+                          max_memory: int | None = None) -> tuple[PotentialSolution, MethodChoice]:
+    """:func:`solve_auto` of the mesh (vertices (n, 3) m, faces (m, 3) outward) about ``point`` (m)."""
+    return solve_auto(RadiationProblem.build(vertices, faces, point), progress=progress, rule=rule, group=group,
+                      detect=detect, available_memory=available_memory, rtol=rtol, max_memory=max_memory)
 
 
 def main(argv=None) -> int:
@@ -196,7 +221,7 @@ def main(argv=None) -> int:
     try:
         choice = choose_method(args.panels, symmetry=args.order, available_memory=mem,
                                fmm_available=False if args.no_fmm else None)
-    except (ValueError, MemoryError) as exc:
+    except (BemInputError, InsufficientMemoryError) as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 2
     sys.stdout.write(f"{choice}\n")

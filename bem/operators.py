@@ -29,30 +29,53 @@ so it is well conditioned and GMRES converges in a few iterations.
 Assembly fuses the two operators: each parallel row computes its row of the
 matrix ``1/2 I - D`` and, on the fly, the row of ``-S @ Q`` for the Neumann
 columns Q, so S is never stored and the memory is one N x N float64 matrix.
+
+The operator interface
+----------------------
+Every operator of the package is an :class:`Operator`: ``shape``,
+``matmat(X)`` (X (n, k) -> A X) and ``matvec(x)``; where a factorisation
+exists, ``factor()`` then ``solve(B)``. :class:`DenseOperator` (this module,
+the N x N matrix of (*)), :class:`bem.symmetric.FoldedOperator` (the folded
+matrices of a symmetric mesh: symmetry as a matrix type, block diagonal after
+the group transform) and :class:`bem.matrix_free.MatrixFreeOperator` (sparse
+near field + far-field sums, O(N) memory). The solvers (dense LU,
+:func:`bem.krylov.block_gmres`) see only this interface.
+
+Another source panel set (image operators for walls and a seabed)
+-----------------------------------------------------------------
+The row kernel takes targets and sources separately, so the same kernels give
+the operator from any panel set to this mesh's collocation points: for the
+mirror image of the mesh in a plane, build the image panels with
+``Panels.from_mesh(mirrored_vertices, faces[:, ::-1])`` (reversed faces keep
+the image normals out of the image body) and call
+``assemble_direct(panels, image_neumann, sources=image_panels)``: it returns
+``(Omega_image_j(c_i) / (4 pi))`` (M x N_image, no 1/2 on any diagonal: no
+target lies on an image panel) and ``-S_image @ image_neumann``. An image of
+the same sign (rigid wall) then adds the first to the matrix with the
+permutation that maps a panel to its image, and the second to the right-hand
+side; see DESIGN.md for the signs. :func:`double_layer_operator` and
+:func:`single_layer_operator` give the separate D and S for any targets.
 """
 
 from __future__ import annotations
 
-from kirchhoff.errors import KbemError
 import math
 import mmap
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 from numba import njit, prange
 
 from bem._numba_config import NJIT, NJIT_PARALLEL, NJIT_PARALLEL_SUM
-from bem.kernels import (
-    FOUR_PI,
-    STRANG_FIX_3,
-    far_field_row,
-    panel_integrals,
-    panel_table,
-    single_layer_matrix,
-    solid_angle_matrix,
-)
+from bem.errors import BemInputError, BemNumericalError, InsufficientMemoryError, OpenSurfaceError
+from bem.kernels import FOUR_PI, far_field_row, panel_integrals, single_layer_matrix, solid_angle_matrix
+from bem.panels import PanelGeometry, Panels
 
 __all__ = [
+    "Operator",
+    "DenseOperator",
+    "Panels",
     "PanelGeometry",
     "QuadratureRule",
     "DEFAULT_RULE",
@@ -63,11 +86,10 @@ __all__ = [
     "double_layer_operator",
     "single_layer_operator",
     "BemNumericalError",
+    "allocate_matrix",
+    "check_finite",
+    "direct_row",
 ]
-
-
-class BemNumericalError(KbemError, RuntimeError):
-    """A kernel produced NaN or inf: the mesh has a problem the checks missed."""
 
 
 @dataclass(frozen=True)
@@ -86,7 +108,7 @@ class QuadratureRule:
 
     def __post_init__(self):
         if not (self.near >= 0.0):
-            raise ValueError(f"QuadratureRule.near must be a distance ratio >= 0, got {self.near!r}.")
+            raise BemInputError(f"QuadratureRule.near must be a distance ratio >= 0, got {self.near!r}.")
 
     @property
     def near2(self) -> float:
@@ -96,120 +118,8 @@ class QuadratureRule:
 DEFAULT_RULE = QuadratureRule()
 
 
-@dataclass(frozen=True)
-class PanelGeometry:
-    """Flat-triangle panels of a closed mesh, as flat float64 arrays for the kernels.
-
-    Attributes (N panels, lengths in m, body axes)
-    ----------
-    tri : (N, 9) vertices v0, v1, v2 of each panel, counter-clockwise seen from the fluid
-    normals : (N, 3) unit normals, out of the body into the fluid
-    centroids : (N, 3) collocation points
-    areas : (N,) m^2
-    radius2 : (N,) squared largest centroid-to-vertex distance, m^2
-    edges : (N, 12) outward in-plane unit normals of edges k -> k+1 (9) and their lengths (3), m
-    moments : (N, 6) second moments about the centroid (Ixx, Iyy, Izz, Ixy, Ixz, Iyz), m^4
-    qpoints : (N, 9) the three Strang-Fix quadrature points of each panel
-    table : (23, N) the same data transposed for the vectorised far-field pass
-    """
-
-    tri: np.ndarray
-    normals: np.ndarray
-    centroids: np.ndarray
-    areas: np.ndarray
-    radius2: np.ndarray
-    edges: np.ndarray
-    moments: np.ndarray
-    qpoints: np.ndarray
-    table: np.ndarray
-
-    @property
-    def n_panels(self) -> int:
-        return int(self.areas.shape[0])
-
-    @property
-    def size(self) -> float:
-        """Length scale of the mesh (bounding-box diagonal), m."""
-        t = self.tri  # coordinate k of the vertices: columns k, k + 3, k + 6 (faster than a (3N, 3) reduction)
-        return float(np.linalg.norm(np.array([t[:, k::3].max() - t[:, k::3].min() for k in range(3)])))
-
-    @classmethod
-    def from_mesh(cls, vertices, faces) -> "PanelGeometry":
-        """Validate a triangle mesh and lay it out for the kernels.
-
-        vertices (n, 3) float in m, faces (m, 3) integer indices into vertices,
-        counter-clockwise seen from outside (outward normals). The mesh is not
-        modified; problems raise ValueError naming the fix.
-        """
-        v = np.asarray(vertices, dtype=np.float64)
-        f = np.asarray(faces)
-        if v.ndim != 2 or v.shape[1] != 3:
-            raise ValueError(f"Expected `vertices` of shape (n, 3) in m, got {v.shape}.")
-        if f.ndim != 2 or f.shape[1] != 3:
-            raise ValueError(f"Expected `faces` of shape (m, 3) (triangles only; split quads first), got {f.shape}.")
-        if f.shape[0] < 4:
-            raise ValueError(f"A closed surface needs at least 4 triangles, got {f.shape[0]}.")
-        if not np.issubdtype(f.dtype, np.integer):
-            if not np.all(np.equal(np.mod(f, 1), 0)):
-                raise ValueError("`faces` must hold integer vertex indices.")
-        f = f.astype(np.int64)
-        if not np.all(np.isfinite(v)):
-            raise ValueError("`vertices` hold NaN or inf coordinates; fix the mesh file or the generator.")
-        if f.min() < 0 or f.max() >= v.shape[0]:
-            raise ValueError(
-                f"`faces` index vertices outside 0..{v.shape[0] - 1} (got {f.min()}..{f.max()}); "
-                "faces must be 0-based indices into `vertices`."
-            )
-        p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-        cross = np.cross(p1 - p0, p2 - p0)
-        twice_area = np.linalg.norm(cross, axis=1)
-        scale = float(np.linalg.norm(np.array([v[:, k].max() - v[:, k].min() for k in range(3)])))
-        bad = np.flatnonzero(twice_area <= 1e-12 * scale**2)
-        if bad.size:
-            raise ValueError(
-                f"{bad.size} degenerate (zero-area) panels, e.g. faces {bad[:5].tolist()}; remove them "
-                "(e.g. trimesh: mesh.update_faces(mesh.nondegenerate_faces()); mesh.merge_vertices())."
-            )
-        normals = cross / twice_area[:, None]
-        centroids = (p0 + p1 + p2) / 3.0
-        # per-vertex and per-edge columns by plain (N, 3) arithmetic: the same values, bit for bit, as
-        # (N, 3, 3) stacks with roll and einsum, at a third of the time (the fixed cost of every solve)
-        d0 = p0 - centroids
-        d1 = p1 - centroids
-        d2 = p2 - centroids
-        radius2 = np.maximum(np.maximum((d0 ** 2).sum(axis=1), (d1 ** 2).sum(axis=1)), (d2 ** 2).sum(axis=1))
-        n = p0.shape[0]
-        edges = np.empty((n, 12))
-        for k, (a, b) in enumerate(((p0, p1), (p1, p2), (p2, p0))):  # edge k: vertex k -> k+1
-            vec = b - a
-            length = np.sqrt((vec * vec).sum(axis=1))
-            edges[:, 3 * k:3 * k + 3] = np.cross(vec / length[:, None], normals)  # u = l x n
-            edges[:, 9 + k] = length
-        # integral (y - c)(y - c)^T dS = A/12 sum_k d_k d_k^T, d_k = v_k - c (the
-        # edge-midpoint rule, exact for quadratics; midpoints - c = -d_k / 2).
-        weight = 0.5 * twice_area / 12.0
-        moments = np.empty((n, 6))
-        for k, (a, b) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
-            moments[:, k] = weight * (d0[:, a] * d0[:, b] + d1[:, a] * d1[:, b] + d2[:, a] * d2[:, b])
-        qpoints = np.empty((n, 9))
-        for q in range(3):
-            qpoints[:, 3 * q:3 * q + 3] = STRANG_FIX_3[q, 0] * p0 + STRANG_FIX_3[q, 1] * p1 + STRANG_FIX_3[q, 2] * p2
-        tri = np.hstack([p0, p1, p2])
-        areas = 0.5 * twice_area
-        return cls(
-            tri=tri,
-            normals=np.ascontiguousarray(normals),
-            centroids=np.ascontiguousarray(centroids),
-            areas=np.ascontiguousarray(areas),
-            radius2=np.ascontiguousarray(radius2),
-            edges=np.ascontiguousarray(edges),
-            moments=np.ascontiguousarray(moments),
-            qpoints=np.ascontiguousarray(qpoints),
-            table=panel_table(tri, normals, centroids, areas, moments, radius2),
-        )
-
-
-def _check_finite(name: str, a: np.ndarray) -> None:
+def check_finite(name: str, a: np.ndarray) -> None:
+    """Raise :class:`BemNumericalError` naming the likely cause if ``a`` holds NaN or inf."""
     # The sum is NaN/inf iff an entry is (the entries are bounded, no overflow):
     # no N x N boolean temporary for the common, clean case.
     if np.isfinite(a.sum()):
@@ -225,33 +135,47 @@ def _check_finite(name: str, a: np.ndarray) -> None:
 
 
 @njit(**NJIT)
-def _direct_row(i, table, tri, normals, centroids, areas, edges, neumann_t, near2, row, single, exact, rhs):
-    """Row i of ``1/2 I - D`` into ``row`` (N,) and row i of ``-S @ neumann`` into ``rhs`` (6,), eq. (*).
+def potential_row(x, y, z, self_index, sources, near2, dlp, single, exact):
+    """The double and single layers of every source panel at the target (x, y, z), one row.
 
-    ``D[i, j] = -Omega_j(c_i) / (4 pi)`` (Van Oosterom & Strackee 1983, exact),
-    0 on the own panel. ``S[i, j]`` exact (Newman 1986, from the same solid
+    ``dlp[j] = Omega_j(x) / (4 pi) = -D[x, j]`` (Van Oosterom & Strackee 1983,
+    exact), 0 on the own panel ``self_index`` (-1: the target lies on no source
+    panel). ``single[j] = S[x, j]`` exact (Newman 1986, from the same solid
     angle) on the own panel and within ``sqrt(near2)`` panel radii, else by the
     second-order multipole expansion. A vectorised far-field pass
-    (:func:`bem.kernels.far_field_row`), exact integrals where it flags them,
-    then the six right-hand-side sums. ``single`` (N,) float64 and ``exact``
-    (N,) bool are the caller's scratch; neumann_t (6, N) the transposed Neumann
-    data. The one row kernel of the dense (:func:`_direct_rows`) and the
-    symmetry-reduced (:mod:`bem.symmetric`) assembly, so both see the same rows bit for bit.
+    (:func:`bem.kernels.far_field_row`), then the exact integrals where it flags
+    them. ``sources`` a :class:`bem.panels.Panels` bundle; dlp, single (N,)
+    float64 and exact (N,) bool the caller's scratch (written, not read).
     """
-    n = tri.shape[0]
-    x = centroids[i, 0]
-    y = centroids[i, 1]
-    z = centroids[i, 2]
-    far_field_row(x, y, z, table, near2, row, single, exact)
-    exact[i] = True
+    n = sources.tri.shape[0]
+    far_field_row(x, y, z, sources, near2, dlp, single, exact)
+    if self_index >= 0:
+        exact[self_index] = True
     for j in range(n):
         if exact[j]:
-            omega, s = panel_integrals(x, y, z, tri, normals, areas, edges, j, j == i)
-            row[j] = omega
+            omega, s = panel_integrals(x, y, z, sources, j, j == self_index)
+            dlp[j] = omega
             single[j] = s
     for j in range(n):
-        row[j] *= 1.0 / FOUR_PI
-    row[i] = 0.5
+        dlp[j] *= 1.0 / FOUR_PI
+
+
+@njit(**NJIT)
+def direct_row(i, targets, self_index, sources, neumann_t, near2, row, single, exact, rhs):
+    """Row i of ``1/2 I - D`` into ``row`` (N,) and row i of ``-S @ neumann`` into ``rhs`` (6,), eq. (*).
+
+    Target i is ``targets[i]`` (M, 3); ``self_index[i]`` its own source panel (which gets the
+    1/2 of (*)), or -1 (then the row is ``-D`` alone, e.g. against an image panel set).
+    :func:`potential_row`, then the six right-hand-side sums; neumann_t (6, N) the
+    transposed Neumann data of the sources, ``single`` and ``exact`` the caller's scratch.
+    The one row kernel of the dense (:func:`assemble_direct`) and the symmetry-reduced
+    (:mod:`bem.symmetric`) assembly, so both see the same rows bit for bit.
+    """
+    n = sources.tri.shape[0]
+    own = self_index[i]
+    potential_row(targets[i, 0], targets[i, 1], targets[i, 2], own, sources, near2, row, single, exact)
+    if own >= 0:
+        row[own] = 0.5
     a0 = 0.0
     a1 = 0.0
     a2 = 0.0
@@ -275,70 +199,80 @@ def _direct_row(i, table, tri, normals, centroids, areas, edges, neumann_t, near
 
 
 @njit(**NJIT_PARALLEL)
-def _direct_rows(row0, table, tri, normals, centroids, areas, edges, neumann_t, near2, out_matrix, out_rhs):
-    """Rows row0 .. row0 + len(out_matrix) of ``1/2 I - D`` and of ``-S @ neumann`` (:func:`_direct_row`).
+def _direct_rows(row0, targets, self_index, sources, neumann_t, near2, out_matrix, out_rhs):
+    """Rows row0 .. row0 + len(out_matrix) of ``1/2 I - D`` and of ``-S @ neumann`` (:func:`direct_row`).
 
     out_matrix (m, N), out_rhs (m, 6), neumann_t (6, N) the transposed Neumann data.
     """
     m = out_matrix.shape[0]
-    n = tri.shape[0]
+    n = sources.tri.shape[0]
     for ii in prange(m):
         single = np.empty(n)
         exact = np.empty(n, dtype=np.bool_)
-        _direct_row(row0 + ii, table, tri, normals, centroids, areas, edges, neumann_t, near2, out_matrix[ii],
-                    single, exact, out_rhs[ii])
+        direct_row(row0 + ii, targets, self_index, sources, neumann_t, near2, out_matrix[ii], single, exact,
+                   out_rhs[ii])
 
 
-def _allocate_matrix(n: int) -> np.ndarray:
-    """An uninitialised C-contiguous (n, n) float64 array in private anonymous memory.
+def allocate_matrix(n: int, m: int | None = None) -> np.ndarray:
+    """An uninitialised C-contiguous (n, m) float64 array (m = n by default) in private anonymous memory.
 
-    Same as ``np.empty((n, n))`` except that the pages are ordinary 4 KiB ones:
+    Same as ``np.empty((n, m))`` except that the pages are ordinary 4 KiB ones:
     numpy asks for transparent huge pages on large arrays, and on the virtual
     machines we measured, the first touch of gigabytes of fresh huge pages
     stalls for seconds (4.4 s for the 1.6 GB of 14,000 panels, against 0.5 s
     here). The memory is returned when the array is garbage-collected.
     """
-    nbytes = n * n * 8
+    m = n if m is None else m
+    nbytes = n * m * 8
     try:
         if nbytes < (64 << 20):
-            return np.empty((n, n))
+            return np.empty((n, m))
         buffer = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
     except (MemoryError, OSError) as exc:
-        raise MemoryError(
+        raise InsufficientMemoryError(
             f"The dense BEM matrix of {n} panels needs {nbytes / 1e9:.1f} GB, which could not be allocated "
             f"({exc}). Use a coarser mesh, a symmetric mesh with the symmetric solver, or the matrix-free "
             "solver (bem.matrix_free), whose memory grows linearly with the panel count."
         ) from None
-    return np.frombuffer(buffer, dtype=np.float64).reshape(n, n)
+    return np.frombuffer(buffer, dtype=np.float64).reshape(n, m)
 
 
-def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: QuadratureRule = DEFAULT_RULE,
-                    progress: bool = False, block_rows: int = 512, return_row_sums: bool = False):
+def assemble_direct(geometry: Panels, neumann: np.ndarray, rule: QuadratureRule = DEFAULT_RULE,
+                    progress: bool = False, block_rows: int = 512, return_row_sums: bool = False,
+                    sources: Panels | None = None):
     """The system of the exterior direct formulation (*): ``(1/2 I - D) phi = -S q``.
 
     Parameters
     ----------
-    geometry : the panels.
-    neumann : (N, 6) Neumann data dphi/dn at the centroids, one column per problem
+    geometry : the panels; their centroids are the collocation points (rows).
+    neumann : (N_s, 6) Neumann data dphi/dn at the source centroids, one column per problem
         (the six radiation problems; pad with zero columns for fewer).
     rule : single-layer quadrature selection (the double layer is exact).
     progress : show a tqdm bar over row blocks.
     block_rows : rows assembled per kernel call (only matters for the progress bar).
     return_row_sums : also return the row sums of the matrix (see :func:`check_closed_surface`).
+    sources : another panel set for the columns (default: ``geometry`` itself). Then no
+        target lies on a source panel, the matrix is ``-D_sources = Omega / (4 pi)`` without
+        the 1/2, and ``neumann`` is given on the sources (e.g. an image operator, see the
+        module docstring).
 
     Returns
     -------
-    matrix : (N, N) float64 ``1/2 I - D`` (dimensionless), rows sum to 1 on a closed mesh.
+    matrix : (N, N_s) float64 ``1/2 I - D`` (dimensionless), rows sum to 1 on a closed mesh.
     rhs : (N, 6) float64 ``-S @ neumann`` (units of the Neumann data times m).
     row_sums : (N,) only with ``return_row_sums``.
     """
     g = geometry
+    src = g if sources is None else sources
     q = np.ascontiguousarray(neumann, dtype=np.float64)
     n = g.n_panels
-    if q.shape != (n, 6):
-        raise ValueError(f"Expected `neumann` of shape ({n}, 6) (one column per radiation problem), got {q.shape}.")
+    ns = src.n_panels
+    if q.shape != (ns, 6):
+        raise BemInputError(f"Expected `neumann` of shape ({ns}, 6) (one column per radiation problem), "
+                            f"got {q.shape}.")
     qt = np.ascontiguousarray(q.T)
-    matrix = _allocate_matrix(n)
+    own = np.arange(n, dtype=np.int64) if sources is None else np.full(n, -1, dtype=np.int64)
+    matrix = allocate_matrix(n, ns)
     rhs = np.empty((n, 6))
     near2 = rule.near2
     starts = range(0, n, block_rows)
@@ -348,12 +282,11 @@ def assemble_direct(geometry: PanelGeometry, neumann: np.ndarray, rule: Quadratu
         starts = tqdm(starts, desc="BEM assembly", unit="block", total=math.ceil(n / block_rows))
     for r0 in starts:
         r1 = min(r0 + block_rows, n)
-        _direct_rows(r0, g.table, g.tri, g.normals, g.centroids, g.areas, g.edges, qt, near2,
-                     matrix[r0:r1], rhs[r0:r1])
+        _direct_rows(r0, g.centroids, own, src, qt, near2, matrix[r0:r1], rhs[r0:r1])
     row_sums = matrix.sum(axis=1)  # one pass; NaN/inf in a row shows in its sum
     if not np.all(np.isfinite(row_sums)):
-        _check_finite("BEM matrix", matrix)
-    _check_finite("BEM right-hand side", rhs)
+        check_finite("BEM matrix", matrix)
+    check_finite("BEM right-hand side", rhs)
     if return_row_sums:
         return matrix, rhs, row_sums
     return matrix, rhs
@@ -364,7 +297,7 @@ CLOSED_SURFACE_TOL = 1e-6
 
 
 def check_closed_surface(row_sums: np.ndarray, tol: float = CLOSED_SURFACE_TOL) -> float:
-    """Raise ValueError unless the mesh is a closed surface with outward normals; return the defect.
+    """Raise :class:`OpenSurfaceError` unless the mesh is a closed surface with outward normals; return the defect.
 
     On a closed, consistently outward polyhedron the solid angles of the other
     panels seen from a panel's centroid add up to exactly 2 pi, so every row
@@ -379,7 +312,7 @@ def check_closed_surface(row_sums: np.ndarray, tol: float = CLOSED_SURFACE_TOL) 
         what = ("its normals point into the body (faces wound clockwise seen from outside)" if inward else
                 f"it is not closed or not consistently oriented near {bad.size} panels, e.g. faces "
                 f"{bad[:5].tolist()}")
-        raise ValueError(
+        raise OpenSurfaceError(
             f"The mesh is not a closed surface with outward normals: {what}. The solid angles seen from a "
             f"panel must add up to 2 pi; here they are off by up to {4 * np.pi * worst:.3g} sr. "
             "Validate it with hulls.validate_hull (it orients and checks watertightness) or fix it in "
@@ -454,10 +387,10 @@ def matmat6(matrix: np.ndarray, x: np.ndarray) -> np.ndarray:
     matrix for all six radiation problems (x is padded to six columns).
     """
     if matrix.dtype != np.float64 or not matrix.flags.c_contiguous or matrix.ndim != 2:
-        raise ValueError("matmat6 needs a C-contiguous float64 matrix (the assembled BEM matrix).")
+        raise BemInputError("matmat6 needs a C-contiguous float64 matrix (the assembled BEM matrix).")
     x = np.asarray(x, dtype=np.float64)
     if x.ndim != 2 or x.shape[0] != matrix.shape[1] or x.shape[1] > 6:
-        raise ValueError(f"Expected x of shape ({matrix.shape[1]}, k <= 6), got {x.shape}.")
+        raise BemInputError(f"Expected x of shape ({matrix.shape[1]}, k <= 6), got {x.shape}.")
     xt = np.zeros((6, x.shape[0]))
     xt[: x.shape[1]] = x.T
     out = np.empty((matrix.shape[0], 6))
@@ -470,13 +403,13 @@ def _targets(geometry: PanelGeometry, points, self_index):
         return geometry.centroids, np.arange(geometry.n_panels, dtype=np.int64)
     p = np.ascontiguousarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or not np.all(np.isfinite(p)):
-        raise ValueError(f"Expected `points` of shape (M, 3) with finite coordinates in m, got {p.shape}.")
+        raise BemInputError(f"Expected `points` of shape (M, 3) with finite coordinates in m, got {p.shape}.")
     if self_index is None:
         s = np.full(p.shape[0], -1, dtype=np.int64)
     else:
         s = np.ascontiguousarray(self_index, dtype=np.int64)
         if s.shape != (p.shape[0],) or s.max(initial=-1) >= geometry.n_panels or s.min(initial=-1) < -1:
-            raise ValueError(f"`self_index` must be (M,) panel indices or -1, got shape {s.shape}.")
+            raise BemInputError(f"`self_index` must be (M,) panel indices or -1, got shape {s.shape}.")
     return p, s
 
 
@@ -492,9 +425,9 @@ def double_layer_operator(geometry: PanelGeometry, points=None, self_index=None)
     p, s = _targets(geometry, points, self_index)
     g = geometry
     out = np.empty((p.shape[0], g.n_panels))
-    solid_angle_matrix(p, s, g.tri, g.normals, g.areas, out)
+    solid_angle_matrix(p, s, g, out)
     out /= -FOUR_PI
-    _check_finite("double-layer matrix", out)
+    check_finite("double-layer matrix", out)
     return out
 
 
@@ -504,6 +437,78 @@ def single_layer_operator(geometry: PanelGeometry, points=None, self_index=None,
     p, s = _targets(geometry, points, self_index)
     g = geometry
     out = np.empty((p.shape[0], g.n_panels))
-    single_layer_matrix(p, s, g.tri, g.normals, g.centroids, g.areas, g.radius2, g.moments, rule.near2, out)
-    _check_finite("single-layer matrix", out)
+    single_layer_matrix(p, s, g, rule.near2, out)
+    check_finite("single-layer matrix", out)
     return out
+
+
+class Operator:
+    """A linear operator on panel values: ``shape`` (n, n), ``matmat(X)`` for X (n, k), ``matvec(x)``.
+
+    Subclasses implement :meth:`matmat`; those with a factorisation also ``factor()`` and
+    ``solve(B)``. ``matmat`` is what :func:`bem.krylov.block_gmres` calls (through
+    ``lambda V, columns: op.matmat(V)``).
+    """
+
+    shape: tuple[int, int]
+    #: True where :meth:`factor` / :meth:`solve` exist.
+    can_factor = False
+
+    def matmat(self, X: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        return self.matmat(np.asarray(x, dtype=np.float64)[:, None])[:, 0]
+
+    def factor(self) -> None:
+        raise NotImplementedError(f"{type(self).__name__} has no factorisation; solve it by bem.krylov.block_gmres.")
+
+    def solve(self, B: np.ndarray) -> np.ndarray:
+        raise NotImplementedError(f"{type(self).__name__} has no factorisation; solve it by bem.krylov.block_gmres.")
+
+
+class DenseOperator(Operator):
+    """The assembled N x N matrix ``1/2 I - D`` of (*), and the right-hand side ``-S q`` built with it.
+
+    :meth:`assemble` builds both from the panels and the Neumann data (one fused pass, S never
+    stored). ``matmat`` is the memory-bound one-pass product :func:`matmat6` (six columns per
+    pass); :meth:`factor` LU-factorises the matrix IN PLACE (no second N x N copy), after which
+    :meth:`solve` works and :meth:`matmat` does not.
+    """
+
+    can_factor = True
+
+    def __init__(self, matrix: np.ndarray, rhs: np.ndarray | None = None, row_sums: np.ndarray | None = None):
+        if matrix.dtype != np.float64 or matrix.ndim != 2 or not matrix.flags.c_contiguous:
+            raise BemInputError("DenseOperator needs a C-contiguous float64 (n, n) matrix.")
+        self.matrix = matrix
+        self.rhs = rhs
+        self.row_sums = row_sums
+        self.shape = matrix.shape
+        self._lu = None
+
+    @classmethod
+    def assemble(cls, panels: Panels, neumann: np.ndarray, rule: QuadratureRule = DEFAULT_RULE,
+                 progress: bool = False) -> "DenseOperator":
+        """Assemble ``1/2 I - D`` and ``-S neumann`` (:func:`assemble_direct`), with the row sums."""
+        matrix, rhs, row_sums = assemble_direct(panels, neumann, rule=rule, progress=progress, return_row_sums=True)
+        return cls(matrix, rhs, row_sums)
+
+    def matmat(self, X: np.ndarray) -> np.ndarray:
+        if self._lu is not None:
+            raise BemNumericalError("DenseOperator.matmat after factor(): the LU factors overwrote the matrix.")
+        X = np.asarray(X, dtype=np.float64)
+        if X.shape[1] <= 6:
+            return matmat6(self.matrix, X)
+        return np.hstack([matmat6(self.matrix, X[:, c:c + 6]) for c in range(0, X.shape[1], 6)])
+
+    def factor(self) -> None:
+        """LU-factorise in place. ``matrix.T`` is F-contiguous, a view of the C-ordered matrix, so
+        LAPACK factors it without a copy; :meth:`solve` then solves ``(A^T)^T x = b`` (trans=1)."""
+        if self._lu is None:
+            self._lu = scipy.linalg.lu_factor(self.matrix.T, overwrite_a=True, check_finite=False)
+
+    def solve(self, B: np.ndarray) -> np.ndarray:
+        if self._lu is None:
+            raise BemInputError("DenseOperator.solve needs factor() first.")
+        return scipy.linalg.lu_solve(self._lu, B, trans=1, check_finite=False)

@@ -41,7 +41,7 @@ from kirchhoff.errors import InputError
 from kirchhoff.dynamics import KirchhoffBody
 from kirchhoff.forces import ForceModel, NumbaTerms
 from kirchhoff.inertia import SpatialInertia
-from kirchhoff.integrators import _check_Omega
+from kirchhoff.integrators import check_Omega
 from kirchhoff.se3 import ad_star, hat
 
 __all__ = [
@@ -97,7 +97,7 @@ def linearize(body, Omega0) -> Linearization:
     ``body`` is a KirchhoffBody or the total SpatialInertia. See the module docstring.
     """
     JJ = _tensor(body)
-    Omega0 = _check_Omega(Omega0)
+    Omega0 = check_Omega(Omega0)
     P0 = JJ @ Omega0
     K0 = -np.block([[hat(P0[:3]), hat(P0[3:])], [hat(P0[3:]), np.zeros((3, 3))]])   # eq. 5.6
     K = K0 + ad_star(Omega0) @ JJ                                                      # eq. 5.7
@@ -167,7 +167,7 @@ class VelocityController(ForceModel):
 
     def command(self, Omega_measured) -> np.ndarray:
         """Control wrench (moment about O N m, force N), body axes, for a measured/estimated Omega."""
-        return self._bias + self.L @ (_check_Omega(Omega_measured, "Omega_measured") - self.Omega0)
+        return self._bias + self.L @ (check_Omega(Omega_measured, "Omega_measured") - self.Omega0)
 
     def wrench(self, t, g, Omega):
         return self.command(Omega)

@@ -139,7 +139,7 @@ def _check_body(body):
         )
 
 
-def _check_Omega(Omega0, name: str = "Omega0") -> np.ndarray:
+def check_Omega(Omega0, name: str = "Omega0") -> np.ndarray:
     """A finite 6-vector (omega, v), copied."""
     a = np.array(Omega0, dtype=float)
     if a.shape != (6,):
@@ -149,7 +149,7 @@ def _check_Omega(Omega0, name: str = "Omega0") -> np.ndarray:
     return a
 
 
-def _check_pose(g0) -> np.ndarray:
+def check_pose(g0) -> np.ndarray:
     if g0 is None:
         return np.eye(4)
     g = np.array(g0, dtype=float)
@@ -160,7 +160,7 @@ def _check_pose(g0) -> np.ndarray:
     return pose(g[:3, :3], g[:3, 3])  # validates R (orthogonal, det +1)
 
 
-def _grid(t_span, dt, save_every):
+def time_grid(t_span, dt, save_every):
     try:
         t0, t1 = (float(x) for x in t_span)
     except (TypeError, ValueError):
@@ -181,7 +181,7 @@ def _grid(t_span, dt, save_every):
     return t0, t1, n_steps, h, save_every, times
 
 
-def _finish(body, times, poses, velocities, method, h, steps, compiled, message):
+def finish_trajectory(body, times, poses, velocities, method, h, steps, compiled, message):
     JJ = body.matrix
     momenta = velocities @ JJ.T
     return Trajectory(
@@ -300,9 +300,9 @@ def simulate(body: KirchhoffBody, Omega0, g0=None, *, t_span, dt: float, method:
     _check_body(body)
     if method not in METHODS:
         raise InputError(f"Unknown integration method {method!r}; expected one of {', '.join(METHODS)}.")
-    Omega0 = _check_Omega(Omega0)
-    g0 = _check_pose(g0)
-    t0, t1, n_steps, h, save_every, times = _grid(t_span, dt, save_every)
+    Omega0 = check_Omega(Omega0)
+    g0 = check_pose(g0)
+    t0, t1, n_steps, h, save_every, times = time_grid(t_span, dt, save_every)
     if method == "scipy":
         return _simulate_scipy(body, Omega0, g0, t0, t1, times, h)
     terms = body.numba_terms()
@@ -323,7 +323,7 @@ def simulate(body: KirchhoffBody, Omega0, g0=None, *, t_span, dt: float, method:
                                                _LIE_POISSON_MAX_ITER, poses, states)
             velocities = states @ JJinv.T
         _raise_status(status, where, h, t0, method)
-        return _finish(body, times, poses, velocities, method, h, n_steps, True,
+        return finish_trajectory(body, times, poses, velocities, method, h, n_steps, True,
                        f"{method}: {n_steps} steps of {h:.6g} s in the compiled (numba) loop.")
     # Python loop: some force model is a Python function.
     g = g0.copy()
@@ -345,7 +345,7 @@ def simulate(body: KirchhoffBody, Omega0, g0=None, *, t_span, dt: float, method:
                 _raise_status(K.STATUS_NOT_FINITE, k, h, t0, method)
             poses[j], states[j] = g, Om
             j += 1
-    return _finish(body, times, poses, states, method, h, n_steps, False,
+    return finish_trajectory(body, times, poses, states, method, h, n_steps, False,
                    f"{method}: {n_steps} steps of {h:.6g} s in the Python loop "
                    "(a force model is a Python function and has no numba form).")
 
@@ -389,5 +389,5 @@ def _simulate_scipy(body, Omega0, g0, t0, t1, times, h):
     poses[:, :3, :3] = Y[:, :9].reshape(-1, 3, 3)
     poses[:, :3, 3] = Y[:, 9:12]
     poses[:, 3, 3] = 1.0
-    return _finish(body, times, poses, Y[:, 12:].copy(), "scipy", h, int(sol.nfev), False,
+    return finish_trajectory(body, times, poses, Y[:, 12:].copy(), "scipy", h, int(sol.nfev), False,
                    f"scipy: solve_ivp DOP853, rtol = atol = 1e-12, {sol.nfev} right-hand-side evaluations.")

@@ -35,7 +35,7 @@ from kirchhoff.errors import InputError
 from kirchhoff.control import VelocityController
 from kirchhoff.dynamics import KirchhoffBody
 from kirchhoff.forces import STANDARD_GRAVITY
-from kirchhoff.integrators import Trajectory, _finish, _grid, _check_Omega, _check_pose, rkmk4_step
+from kirchhoff.integrators import Trajectory, finish_trajectory, time_grid, check_Omega, check_pose, rkmk4_step
 from kirchhoff.se3 import pose, so3_exp
 
 __all__ = [
@@ -278,9 +278,9 @@ def simulate_with_navigation(body: KirchhoffBody, controller: VelocityController
         raise InputError(f"Expected a KirchhoffBody, got {type(body).__name__}.")
     if not isinstance(controller, VelocityController):
         raise InputError(f"Expected a VelocityController, got {type(controller).__name__}.")
-    Om = _check_Omega(Omega0)
-    g = _check_pose(g0)
-    t0, _, n_steps, h, _, times = _grid(t_span, dt, 1)
+    Om = check_Omega(Omega0)
+    g = check_pose(g0)
+    t0, _, n_steps, h, _, times = time_grid(t_span, dt, 1)
     if imu.noisy and rng is None:
         raise InputError("A noisy ImuModel needs a random generator: pass rng=numpy.random.default_rng(seed).")
     if nav_initial is None:
@@ -311,7 +311,7 @@ def simulate_with_navigation(body: KirchhoffBody, controller: VelocityController
         Om_hat = np.concatenate([s2[0], v_hat])
         if not (np.all(np.isfinite(Om)) and np.all(np.isfinite(Om_hat))):
             raise InputError(f"The closed loop blew up at t = {t:.6g} s; reduce dt or soften the poles.")
-    traj = _finish(body, times, poses, vels, "rk4", h, 2 * n_steps, False,
+    traj = finish_trajectory(body, times, poses, vels, "rk4", h, 2 * n_steps, False,
                    f"closed loop with inertial navigation: {n_steps} control steps of {h:.6g} s, "
                    "two RKMK4 half steps each.")
     nav = NavigationResult(times, Rs, est[:, 3:].copy(), bs, est.copy(), "success",

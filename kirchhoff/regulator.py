@@ -37,7 +37,7 @@ from kirchhoff.errors import InputError
 
 from kirchhoff.forces import ForceModel, ForceSum
 from kirchhoff.inertia import NotPositiveError, SpatialInertia
-from kirchhoff.se3 import _vector6 as _vec6, ad_star
+from kirchhoff.se3 import vector6 as _vec6, ad_star
 
 __all__ = ["fluid_wrench", "KirchhoffRegulator"]
 

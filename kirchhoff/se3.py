@@ -43,7 +43,7 @@ def _vector3(x, name: str) -> np.ndarray:
     return a
 
 
-def _vector6(x, name: str) -> np.ndarray:
+def vector6(x, name: str) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.shape != (6,):
         raise InputError(f"Expected `{name}` to have shape (6,) ordered (omega, v), got {a.shape}.")
@@ -77,7 +77,7 @@ def vee(W) -> np.ndarray:
 
 def ad(Omega) -> np.ndarray:
     """Adjoint of se(3) on itself, eq. 2.2: ``[[w x, 0], [u x, w x]]``."""
-    Omega = _vector6(Omega, "Omega")
+    Omega = vector6(Omega, "Omega")
     W, U = hat(Omega[:3]), hat(Omega[3:])
     out = np.zeros((6, 6))
     out[:3, :3] = W
@@ -88,7 +88,7 @@ def ad(Omega) -> np.ndarray:
 
 def ad_star(Omega) -> np.ndarray:
     """Coadjoint of the thesis (after eq. 2.2): ``[[w x, u x], [0, w x]] = -ad^T``."""
-    Omega = _vector6(Omega, "Omega")
+    Omega = vector6(Omega, "Omega")
     W, U = hat(Omega[:3]), hat(Omega[3:])
     out = np.zeros((6, 6))
     out[:3, :3] = W
@@ -126,7 +126,7 @@ def Ad_orthogonal(Q) -> np.ndarray:
 
 def twist_matrix(Omega) -> np.ndarray:
     """The 4x4 matrix ``[[w x, v], [0, 0]]`` of a twist (section 2.1)."""
-    Omega = _vector6(Omega, "Omega")
+    Omega = vector6(Omega, "Omega")
     out = np.zeros((4, 4))
     out[:3, :3] = hat(Omega[:3])
     out[:3, 3] = Omega[3:]
@@ -176,7 +176,7 @@ def _left_jacobian(w) -> np.ndarray:
 
 def se3_exp(Omega) -> np.ndarray:
     """Pose ``exp(twist_matrix(Omega))`` as a 4x4 matrix, Omega = (omega, v)."""
-    Omega = _vector6(Omega, "Omega")
+    Omega = vector6(Omega, "Omega")
     g = np.eye(4)
     g[:3, :3] = so3_exp(Omega[:3])
     g[:3, 3] = _left_jacobian(Omega[:3]) @ Omega[3:]

@@ -50,6 +50,10 @@ __all__ = [
     "GroupTooLargeError",
     "PointNotFixedError",
     "group_action",
+    "describe_map",
+    "multiplication_table",
+    "abelian_subgroup",
+    "characters",
     "AXIAL_REPRESENTATION_ORDER",
     "DEFAULT_MAX_ORDER",
 ]
@@ -152,6 +156,105 @@ def _rotation_axis_angle(R: np.ndarray) -> tuple[np.ndarray, float]:
 def group_action(Q) -> np.ndarray:
     """The 6x6 action of an orthogonal Q on twists, ``Ad_Q = diag(det(Q) Q, Q)`` (eq. 2.18)."""
     return Ad_orthogonal(Q)
+
+
+def describe_map(Q) -> str:
+    """'rotation by 120 deg about (1, 0, 0)', 'reflection in the plane with normal (0, 1, 0)', ...
+
+    The angle comes from the arctan2 axis-angle of the proper part (accurate near 0 and 180 deg).
+    """
+    Q = np.asarray(Q, dtype=float)
+    det = float(np.linalg.det(Q))
+    axis, angle_rad = _rotation_axis_angle(Q if det > 0 else -Q)
+    angle = float(np.degrees(angle_rad))
+    text = "(" + ", ".join(f"{a:.3g}" for a in axis + 0.0) + ")"
+    if det > 0:
+        return f"rotation by {angle:.4g} deg about {text}"
+    if abs(angle - 180.0) < 1e-6:
+        return f"reflection in the plane with normal {text}"
+    if angle < 1e-6:
+        return "inversion"
+    return f"rotoreflection by {180.0 - angle:.4g} deg about {text}"
+
+
+def multiplication_table(E: np.ndarray, atol: float = 1e-7) -> np.ndarray:
+    """``table[a, b]`` = index of ``E[a] @ E[b]`` in E, for the (m, 3, 3) elements of a finite group."""
+    E = np.asarray(E, dtype=float)
+    m = len(E)
+    tree = cKDTree(E.reshape(m, 9))
+    table = np.empty((m, m), dtype=np.int64)
+    for a in range(m):
+        d, idx = tree.query(np.einsum("ij,bjk->bik", E[a], E).reshape(m, 9))
+        if np.max(d) > atol:
+            raise SymmetryError("The symmetry group's elements are not closed under products; build it with "
+                                "kirchhoff.symmetry.SymmetryGroup.from_generators.")
+        table[a] = idx
+    return table
+
+
+def _table_closure(subset: set[int], table: np.ndarray) -> set[int]:
+    out = set(subset) | {0}
+    while True:
+        new = {int(table[a, b]) for a in out for b in out} - out
+        if not new:
+            return out
+        out |= new
+
+
+def _element_orders(table: np.ndarray) -> np.ndarray:
+    m = len(table)
+    orders = np.ones(m, dtype=np.int64)
+    for a in range(m):
+        p = a
+        while p != 0:
+            p = int(table[p, a])
+            orders[a] += 1
+    return orders
+
+
+def abelian_subgroup(table: np.ndarray) -> list[int]:
+    """Indices of a large abelian subgroup (identity, index 0, first), greedily: elements of high order first."""
+    m = len(table)
+    commutes = table == table.T
+    if commutes.all():
+        return list(range(m))
+    orders = _element_orders(table)
+    chosen = {0}
+    for a in sorted(range(1, m), key=lambda a: (-orders[a], a)):
+        if a in chosen or not all(commutes[a, b] for b in chosen):
+            continue
+        chosen = _table_closure(chosen | {a}, table)
+    return sorted(chosen)
+
+
+def characters(table: np.ndarray) -> np.ndarray:
+    """All characters of an abelian group, (m, m) complex: ``chi[c, g]``, exact roots of unity.
+
+    The characters are the joint eigenvectors of the left-regular
+    representation ``(L_h f)(g) = f(h g)``: a generic combination
+    ``sum_h w_h L_h`` has the m distinct eigenvalues ``sum_h w_h chi(h)``.
+    Each eigenvector is normalised to 1 at the identity and rounded to the
+    nearest m-th root of unity, then checked to be a homomorphism.
+    """
+    m = len(table)
+    weights = np.exp(1j * 2.399963229728653 * np.arange(m)) * (1.0 + np.arange(m) / m)  # golden-angle phases
+    L = np.zeros((m, m), dtype=complex)
+    rows = np.arange(m)
+    for h in range(m):
+        L[rows, table[h]] += weights[h]
+    _, vectors = np.linalg.eig(L)
+    chars = (vectors / vectors[0]).T
+    turns = np.round(np.angle(chars) * m / (2.0 * np.pi))
+    chars = np.exp(2j * np.pi * turns / m)
+    chars[np.abs(chars.imag) < 1e-14] = chars.real[np.abs(chars.imag) < 1e-14]
+    chars.imag[np.abs(chars.imag) < 1e-14] = 0.0
+    chars.real[np.abs(chars.real) < 1e-14] = 0.0
+    ok = np.abs(chars[:, table] - chars[:, :, None] * chars[:, None, :]).max() < 1e-9
+    distinct = len({tuple(np.round(c, 6)) for c in chars}) == m
+    if not (ok and distinct):
+        raise RuntimeError("Could not separate the characters of the symmetry group (this is a bug, please report "
+                           "it with the group).")
+    return chars
 
 
 def _close(generators: list[np.ndarray], max_order: int, atol: float = _SAME_ELEMENT_ATOL) -> np.ndarray:

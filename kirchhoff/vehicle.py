@@ -105,7 +105,7 @@ def _vec3(x, name: str) -> np.ndarray:
     return a
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b for 3-vectors (faster than np.cross for single vectors)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
@@ -253,7 +253,7 @@ class _Part:
     point: np.ndarray          # axis point relative to O
 
 
-def _mass_and_com(rigid: SpatialInertia | None, origin: np.ndarray) -> tuple[float, np.ndarray]:
+def mass_and_com(rigid: SpatialInertia | None, origin: np.ndarray) -> tuple[float, np.ndarray]:
     """Mass (kg) and centre of mass relative to O (m) of a rigid tensor: D = m (c x) about O (section 4.4)."""
     if rigid is None:
         return 0.0, np.zeros(3)
@@ -321,7 +321,7 @@ class Vehicle:
         base = checked(self.hull_rigid, "hull rigid tensor")
         if self.hull_fluid is not None:
             base = base + checked(self.hull_fluid, "hull fluid tensor")
-        m0, c0 = _mass_and_com(self.hull_rigid, O)
+        m0, c0 = mass_and_com(self.hull_rigid, O)
         masses, coms, parts, joint_names = [], [], [], []
         mass_sum, moment = m0, m0 * c0
         for body in self.bodies:
@@ -335,7 +335,7 @@ class Vehicle:
                     frozen = frozen + f
                 else:
                     moving = moving + f
-            m, c = _mass_and_com(body.rigid, O)
+            m, c = mass_and_com(body.rigid, O)
             if body.joint.kind == "locked":
                 base = base + moving + frozen
                 mass_sum += m
@@ -483,8 +483,8 @@ class Vehicle:
         w, u = Omega[:3], Omega[3:]
         pi, p = PO[:3], PO[3:]
         # ad*_Omega P = (w x pi + u x p, w x p), eq. 2.23
-        rhs[:3] -= _cross(w, pi) + _cross(u, p)
-        rhs[3:6] -= _cross(w, p)
+        rhs[:3] -= cross3(w, pi) + cross3(u, p)
+        rhs[3:6] -= cross3(w, p)
         if wrench is not None:
             rhs[:6] += wrench
         xidot = np.linalg.solve(G, rhs)

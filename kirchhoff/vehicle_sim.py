@@ -33,7 +33,7 @@ from scipy.integrate import DOP853
 
 from kirchhoff.actuators import Actuator, VehicleState
 from kirchhoff.se3 import hat, se3_exp
-from kirchhoff.vehicle import Vehicle, _cross, _mass_and_com
+from kirchhoff.vehicle import Vehicle, cross3, mass_and_com
 
 __all__ = ["SimulationError", "VehicleRun", "simulate", "METHODS"]
 
@@ -139,7 +139,7 @@ class VehicleRun:
 
 def _bracket(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """[a, b] = ad_a b in se(3): (wa x wb, wa x ub - wb x ua), section 2.1."""
-    return np.concatenate([_cross(a[:3], b[:3]), _cross(a[:3], b[3:]) - _cross(b[:3], a[3:])])
+    return np.concatenate([cross3(a[:3], b[:3]), cross3(a[:3], b[3:]) - cross3(b[:3], a[3:])])
 
 
 def _dexpinv(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -427,7 +427,7 @@ def _body_geometry(v: Vehicle) -> dict:
     kinds, axes, points, centers, masses, radii = [], [], [], [], [], []
     for body in v.bodies:
         a, p = body.joint.axis, body.joint.point
-        m, c = _mass_and_com(body.rigid, v.point)
+        m, c = mass_and_com(body.rigid, v.point)
         if m > 0:
             centre = v.point + c
             t = body.rigid.about(centre)

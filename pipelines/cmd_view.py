@@ -166,14 +166,14 @@ def _check_npz_shapes(path: Path, headers: dict) -> None:
 def run(args) -> int:
     from bem.field import surface_pressure
     from pipelines import plots
-    from pipelines.viz_rerun import _require_display, motion_title, spawn_viewer
+    from pipelines.viz_rerun import require_display, motion_title, spawn_viewer
 
     motion = parse_motion(args.motion)
     kind, data = load_result(args.result)
     if args.motion is not None and kind != "hull":
         raise VizError("--motion applies to a solved hull only; a simulation already has its motion.")
     if args.spawn:
-        _require_display()
+        require_display()
     rrd = args.rrd
     if rrd is None and (args.png is None or args.spawn):
         rrd = args.result.with_suffix(".rrd")

@@ -109,7 +109,7 @@ class SolverSettings:
     point: str | tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
-        from bem.solver import _METHODS
+        from bem.dense import DENSE_METHODS as _METHODS
 
         if self.method not in _METHODS:
             raise VariantsError(

@@ -1116,7 +1116,7 @@ def record_added_mass(result, hull, path, motion=None, *, spawn=False, **options
     """
     solved = result if isinstance(result, SolvedHull) else SolvedHull.from_result(result, hull)
     if spawn:
-        _require_display()
+        require_display()
     out = write_atomic(path, flow_recording_bytes(solved, motion, **options))
     if spawn:
         spawn_viewer(out)
@@ -1132,7 +1132,7 @@ def record_simulation(result, path, hull=None, *, body_meshes=None, spawn=False)
     """
     sim = SimulationData.from_result(result, hull, body_meshes)
     if spawn:
-        _require_display()
+        require_display()
     out = write_atomic(path, simulation_recording_bytes(sim))
     if spawn:
         spawn_viewer(out)
@@ -1146,7 +1146,7 @@ def display_available() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def _require_display():
+def require_display():
     if not display_available():
         raise VizError("Cannot start the rerun viewer: no display (DISPLAY/WAYLAND_DISPLAY unset). Leave out "
                        "--spawn and open the .rrd file later with `rerun FILE` on a machine with a screen.")
@@ -1154,6 +1154,6 @@ def _require_display():
 
 def spawn_viewer(path) -> subprocess.Popen:
     """Open ``path`` in the rerun viewer (a separate process; this call does not wait)."""
-    _require_display()
+    require_display()
     return subprocess.Popen([sys.executable, "-m", "rerun", str(path)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)

@@ -253,7 +253,7 @@ def test_hull_generators_against_lamb(make, axes):
     from hulls import generators
 
     hull = make(generators)
-    res = bem.added_mass(hull, rho=1.0, point="centroid")
+    res = bem.added_mass(hull, rho=1.0, point="centroid", symmetry=None)
     assert np.allclose(res.point, hull.volume_centroid) and np.abs(res.point).max() < 1e-12
     delta = 1.0 - hull.volume / (4.0 / 3.0 * np.pi * np.prod(axes))
     exact = np.diag(lamb_ellipsoid(axes, 1.0).matrix)
@@ -282,7 +282,7 @@ def test_result_from_a_solution_scales_with_rho():
     mesh = icosphere(2)
     sol = bem.solve_potentials(*mesh, point=(0.1, 0.2, 0.3))
     a = bem.added_mass_from_solution(sol, 1000.0)
-    b = bem.added_mass(mesh, rho=1025.0, point=(0.1, 0.2, 0.3))
+    b = bem.added_mass(mesh, rho=1025.0, point=(0.1, 0.2, 0.3), symmetry=None)
     assert np.allclose(a.matrix * 1.025, b.matrix, rtol=1e-12, atol=1e-12 * np.abs(b.matrix).max())
     assert np.allclose(a.tensor.scaled_density(1025.0).matrix, b.matrix, rtol=1e-12, atol=1e-12)
     with pytest.raises(ValueError, match="rho must be a positive finite density"):

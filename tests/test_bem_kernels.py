@@ -51,7 +51,7 @@ def test_single_layer_far_matches_gauss(rng, geom):
     # for the smooth integrand, so the closed form must agree to ~1e-13.
     for x in _random_points(rng, geom, [3.0, 7.0, 20.0], 5):
         ref = naive.single_layer(x, *TRI, order=30)
-        assert K.single_layer_exact(*x, geom.tri, geom.normals, 0) == pytest.approx(ref, rel=1e-12)
+        assert K.single_layer_exact(*x, geom, 0) == pytest.approx(ref, rel=1e-12)
 
 
 def test_single_layer_near_matches_refined_gauss(rng, geom):
@@ -59,7 +59,7 @@ def test_single_layer_near_matches_refined_gauss(rng, geom):
     # reference splits the panel into 4^4 pieces; its own error is ~1e-11 here.
     for x in _random_points(rng, geom, [0.3, 0.7, 1.5], 4):
         ref = naive.single_layer_refined(x, *TRI, order=16, levels=4)
-        assert K.single_layer_exact(*x, geom.tri, geom.normals, 0) == pytest.approx(ref, rel=1e-9)
+        assert K.single_layer_exact(*x, geom, 0) == pytest.approx(ref, rel=1e-9)
 
 
 def test_single_layer_in_plane_outside_panel(geom):
@@ -69,7 +69,7 @@ def test_single_layer_in_plane_outside_panel(geom):
     e = TRI[1] - TRI[0]
     for x in (TRI[0] - 0.5 * e, TRI[1] + 0.3 * e, c + 2.0 * (TRI[2] - c)):
         ref = naive.single_layer_refined(x, *TRI, order=16, levels=4)
-        assert K.single_layer_exact(*x, geom.tri, geom.normals, 0) == pytest.approx(ref, rel=1e-9)
+        assert K.single_layer_exact(*x, geom, 0) == pytest.approx(ref, rel=1e-9)
 
 
 def test_single_layer_self_value_matches_polar_quadrature(geom):
@@ -78,7 +78,7 @@ def test_single_layer_self_value_matches_polar_quadrature(geom):
     for bary in ([1 / 3, 1 / 3, 1 / 3], [0.2, 0.5, 0.3], [0.05, 0.05, 0.9]):
         x = np.asarray(bary) @ TRI
         ref = naive.single_layer_self(x, *TRI)
-        assert K.single_layer_exact(*x, geom.tri, geom.normals, 0) == pytest.approx(ref, rel=1e-12)
+        assert K.single_layer_exact(*x, geom, 0) == pytest.approx(ref, rel=1e-12)
 
 
 def test_single_layer_equilateral_self_value():
@@ -89,7 +89,7 @@ def test_single_layer_equilateral_self_value():
     tri = np.array([[0, 0, 0], [s, 0, 0], [s / 2, s * np.sqrt(3) / 2, 0]])
     g = _geometry_of(tri)
     exact = s * np.sqrt(3) * np.log(2 + np.sqrt(3)) / (4 * np.pi)
-    assert K.single_layer_exact(*g.centroids[0], g.tri, g.normals, 0) == pytest.approx(exact, rel=1e-14)
+    assert K.single_layer_exact(*g.centroids[0], g, 0) == pytest.approx(exact, rel=1e-14)
 
 
 def test_quadrature_rules_converge_at_their_order(geom):
@@ -107,9 +107,9 @@ def test_quadrature_rules_converge_at_their_order(geom):
     for r in ratios:
         x = c + r * rho * direction
         exact = naive.single_layer(x, *TRI, order=30)
-        errs["centroid"].append(abs(K.single_layer_centroid(*x, geom.centroids, geom.areas, 0) / exact - 1))
-        errs["gauss3"].append(abs(K.single_layer_gauss3(*x, geom.qpoints, geom.areas, 0) / exact - 1))
-        errs["quadrupole"].append(abs(K.single_layer_quadrupole(*x, geom.centroids, geom.areas, geom.moments, 0) / exact - 1))
+        errs["centroid"].append(abs(K.single_layer_centroid(*x, geom, 0) / exact - 1))
+        errs["gauss3"].append(abs(K.single_layer_gauss3(*x, geom, 0) / exact - 1))
+        errs["quadrupole"].append(abs(K.single_layer_quadrupole(*x, geom, 0) / exact - 1))
     for name, order in (("centroid", 2), ("gauss3", 3), ("quadrupole", 3)):
         slopes = -np.diff(np.log(errs[name])) / np.log(2.0)
         # observed: centroid 2.0, 2.0; 3-point 3.2, 3.1; multipole 2.8, 2.9 (pre-asymptotic, tending to 3)
@@ -129,7 +129,7 @@ def test_moments_are_second_moments(geom):
 def test_solid_angle_matches_quadrature_off_panel(rng, geom):
     for x in _random_points(rng, geom, [0.4, 1.0, 3.0, 15.0], 4):
         ref = naive.solid_angle_refined(x, *TRI, order=16, levels=4)
-        assert K.solid_angle(*x, geom.tri, geom.normals, geom.areas, 0) == pytest.approx(ref, rel=1e-9, abs=1e-13)
+        assert K.solid_angle(*x, geom, 0) == pytest.approx(ref, rel=1e-9, abs=1e-13)
 
 
 def test_solid_angle_sign_and_limits(geom):
@@ -137,10 +137,10 @@ def test_solid_angle_sign_and_limits(geom):
     # from just behind it to +2 pi; far along the axis it is A cos / r^2.
     c, n, A = geom.centroids[0], geom.normals[0], geom.areas[0]
     h = 1e-9
-    assert K.solid_angle(*(c + h * n), geom.tri, geom.normals, geom.areas, 0) == pytest.approx(-2 * np.pi, rel=1e-7)
-    assert K.solid_angle(*(c - h * n), geom.tri, geom.normals, geom.areas, 0) == pytest.approx(2 * np.pi, rel=1e-7)
+    assert K.solid_angle(*(c + h * n), geom, 0) == pytest.approx(-2 * np.pi, rel=1e-7)
+    assert K.solid_angle(*(c - h * n), geom, 0) == pytest.approx(2 * np.pi, rel=1e-7)
     far = 1e4
-    assert K.solid_angle(*(c - far * n), geom.tri, geom.normals, geom.areas, 0) == pytest.approx(A / far**2, rel=1e-7)
+    assert K.solid_angle(*(c - far * n), geom, 0) == pytest.approx(A / far**2, rel=1e-7)
 
 
 def _rough_sphere(rng, subdivisions=2, noise=0.08):
@@ -212,7 +212,7 @@ def test_bad_mesh_messages(vertices, faces, message):
 
 
 def test_kernel_nan_is_reported_with_cause(geom):
-    broken = PanelGeometry(**{**geom.__dict__, "tri": np.full_like(geom.tri, np.nan)})
+    broken = geom._replace(tri=np.full_like(geom.tri, np.nan))
     with pytest.raises(BemNumericalError, match="overlapping or degenerate panels"):
         double_layer_operator(broken)
     with pytest.raises(BemNumericalError, match="overlapping or degenerate panels"):
@@ -224,13 +224,13 @@ def test_fused_panel_integrals_match_wilton_and_quadrature(rng, geom):
     # independent Wilton et al. form and the quadrature references.
     points = _random_points(rng, geom, [0.3, 1.0, 4.0, 30.0], 3)
     for x in points:
-        omega, s = K.panel_integrals(*x, geom.tri, geom.normals, geom.areas, geom.edges, 0, False)
-        assert omega == pytest.approx(K.solid_angle(*x, geom.tri, geom.normals, geom.areas, 0), rel=1e-13, abs=1e-16)
-        assert s == pytest.approx(K.single_layer_exact(*x, geom.tri, geom.normals, 0), rel=1e-12)
+        omega, s = K.panel_integrals(*x, geom, 0, False)
+        assert omega == pytest.approx(K.solid_angle(*x, geom, 0), rel=1e-13, abs=1e-16)
+        assert s == pytest.approx(K.single_layer_exact(*x, geom, 0), rel=1e-12)
         assert s == pytest.approx(naive.single_layer_refined(x, *TRI, order=16, levels=4), rel=1e-9)
     for bary in ([1 / 3, 1 / 3, 1 / 3], [0.05, 0.05, 0.9]):
         x = np.asarray(bary) @ TRI
-        omega, s = K.panel_integrals(*x, geom.tri, geom.normals, geom.areas, geom.edges, 0, True)
+        omega, s = K.panel_integrals(*x, geom, 0, True)
         assert omega == 0.0
         assert s == pytest.approx(naive.single_layer_self(x, *TRI), rel=1e-12)
 
@@ -274,7 +274,7 @@ def test_assembly_is_identical_for_any_thread_count(rng):
 
 
 def test_matrix_too_large_names_the_fix():
-    from bem.operators import _allocate_matrix
+    from bem.operators import allocate_matrix as _allocate_matrix
 
     # 10^6 panels: an 8 TB dense matrix, refused by the kernel's overcommit heuristic.
     with pytest.raises(MemoryError, match="needs 8000.0 GB.*matrix-free"):

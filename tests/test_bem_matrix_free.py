@@ -8,10 +8,10 @@ from bem.matrix_free import (
     BlockJacobi,
     FarField,
     MatrixFreeOperator,
-    block_gmres,
     fmm_available,
     solve_potentials_matrix_free,
 )
+from bem.krylov import block_gmres
 from bem.method import MethodChoice, choose_method, main, solve_potentials_auto
 from bem.operators import PanelGeometry, assemble_direct
 from bem.solver import neumann_data, solve_potentials, tensor_from_potentials
@@ -59,7 +59,7 @@ def test_operator_close_to_dense_matrix(small, rng):
     matrix, rhs = assemble_direct(g, q)
     op = MatrixFreeOperator.build(g, q, backend="numba", far="gauss3")
     x = rng.normal(size=(g.n_panels, 6))
-    assert relative(op.matvec(x), matrix @ x) < 1e-3
+    assert relative(op.matmat(x), matrix @ x) < 1e-3
     assert relative(op.rhs, rhs) < 1e-4
     # the near-field part is the dense matrix on its pattern, exactly
     near = op.near_matrix.tocoo()
@@ -70,7 +70,8 @@ def test_block_gmres_solves_a_dense_system(rng):
     a = np.eye(300) * 0.5 + rng.normal(scale=0.2 / np.sqrt(300), size=(300, 300))
     b = rng.normal(size=(300, 3))
     b[:, 2] = 0.0
-    x, products, residual = block_gmres(lambda v: a @ v, b, rtol=1e-11, restart=15)
+    res = block_gmres(lambda v, cols: a @ v, b, rtol=1e-11, restart=15)
+    x, products, residual = res.x, res.calls, res.residual.max()
     np.testing.assert_allclose(a @ x, b, atol=1e-9 * np.abs(b).max())
     assert residual < 1e-10 and products > 15  # restarted at least once
 

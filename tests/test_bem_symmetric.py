@@ -8,15 +8,15 @@ from bem.operators import PanelGeometry
 from bem.solver import solve_potentials, tensor_from_potentials
 from bem.symmetric import (
     MeshNotInvariantError,
-    _abelian_subgroup,
-    _characters,
-    _multiplication_table,
     panel_permutations,
     solve_potentials_symmetric,
     symmetry_reduction,
 )
 from hulls.symmetry import declared_symmetry
 from kirchhoff.symmetry import SymmetryGroup
+from kirchhoff.symmetry import abelian_subgroup as _abelian_subgroup
+from kirchhoff.symmetry import characters as _characters
+from kirchhoff.symmetry import multiplication_table as _multiplication_table
 
 POINT = np.array([0.3, -0.2, 0.1])  # off every symmetry element: exercises the move of the rotation columns
 
@@ -189,31 +189,31 @@ def test_panel_permutations_match_nearest_centroids(kind, spec):
 def test_lockstep_gmres_matches_separate_solves(rng):
     """GMRES in lockstep over problems of different sizes: the solutions, and as many products per column
     as GMRES on each problem alone (the zero padding of the shorter problem changes nothing)."""
-    from bem.matrix_free import block_gmres
-    from bem.symmetric import _lockstep_gmres
+    from bem.krylov import block_gmres
 
     sizes = [40, 25]
     mats = [np.eye(n) + 0.3 * rng.normal(size=(n, n)) / np.sqrt(n) for n in sizes]
     rhs = [rng.normal(size=(n, 2)) for n in sizes]
     owner = [(0, 0), (0, 1), (1, 0), (1, 1)]
-    stacked = np.zeros((4, max(sizes)))
+    stacked = np.zeros((max(sizes), 4))
     for j, (c, q) in enumerate(owner):
-        stacked[j, : sizes[c]] = rhs[c][:, q]
+        stacked[: sizes[c], j] = rhs[c][:, q]
 
-    def product(x, live):
-        out = np.zeros_like(x)
-        for j, (c, _) in enumerate(owner):
-            if live[j]:
-                out[j, : sizes[c]] = mats[c] @ x[j, : sizes[c]]
+    def product(v, columns):
+        out = np.zeros_like(v)
+        for a, j in enumerate(columns):
+            c = owner[j][0]
+            out[: sizes[c], a:a + 1] = mats[c] @ v[: sizes[c], a:a + 1]
         return out
 
-    x, products, residual = _lockstep_gmres(product, stacked, rtol=1e-11)
+    res = block_gmres(product, stacked, rtol=1e-11, restart=60, maxiter=300, inner_rtol=0.5e-11, verify=False)
+    x, products, residual = res.x.T, res.products, res.residual
     assert residual.max() <= 1e-11
     for j, (c, q) in enumerate(owner):
         np.testing.assert_allclose(x[j, : sizes[c]], np.linalg.solve(mats[c], rhs[c][:, q]), rtol=1e-9, atol=1e-10)
         assert np.all(x[j, sizes[c]:] == 0.0)
-        _, alone, _ = block_gmres(lambda v, a=mats[c]: a @ v, rhs[c][:, q:q + 1], rtol=1e-11, restart=60,
-                                  max_products=300, verify=False)
+        alone = block_gmres(lambda v, cols, a=mats[c]: a @ v, rhs[c][:, q:q + 1], rtol=1e-11, restart=60,
+                            maxiter=300, inner_rtol=0.5e-11, verify=False).calls
         assert products[j] == alone
 
 

@@ -1,0 +1,33 @@
+"""The one table of size thresholds by which a solver is chosen (read by bem.method and bem.matrix_free).
+
+=============================  ========  ================================================
+name                           value     meaning
+=============================  ========  ================================================
+``DIRECT_MAX_PANELS``          1,500     dense LU up to this many panels, dense GMRES above
+``FMM_MIN_PANELS``             40,000    from here the far field goes to fmm3dpy (if
+                                         installed); below, the numba direct sum is faster
+``MEMORY_MARGIN``              0.6       fraction of the free memory a solve may plan on
+``MATRIX_FREE_BYTES_PER_PANEL`` 5,000    memory of the matrix-free solver per panel
+=============================  ========  ================================================
+
+``FMM_MIN_PANELS``: benchmarks/bench_scale.py measured, on 2 shared cores, numba 19 s
+against FMM 25 s at 20k panels and FMM 66 s at 50k, where the O(N^2) numba sum
+extrapolates to about 120 s; the crossing is near 40k. ``MATRIX_FREE_BYTES_PER_PANEL``:
+the near-field CSR (about 90 pairs x 2 x 12 bytes) and the GMRES basis (41 x 6 x 8 bytes),
+with room for the far-field arrays.
+
+Depends on: nothing.
+"""
+
+from __future__ import annotations
+
+__all__ = ["DIRECT_MAX_PANELS", "FMM_MIN_PANELS", "MEMORY_MARGIN", "MATRIX_FREE_BYTES_PER_PANEL"]
+
+#: ``method="auto"`` uses dense LU up to this many panels, dense GMRES above (if the matrix fits).
+DIRECT_MAX_PANELS = 1500
+#: From this many panels the matrix-free far field is summed by fmm3dpy (if installed).
+FMM_MIN_PANELS = 40000
+#: Fraction of the free memory a solve may plan to use.
+MEMORY_MARGIN = 0.6
+#: Memory of the matrix-free solver per panel, bytes.
+MATRIX_FREE_BYTES_PER_PANEL = 5000
