@@ -18,7 +18,7 @@ with ``verify`` its true residual ``|b - A x| / |b|`` is computed (one product)
 and it restarts if that is still above ``rtol``; without, GMRES's estimate is
 trusted (saves the product; use it where a product is expensive, e.g. FMM).
 
-Depends on: numpy, scipy, numba.
+Depends on: numpy, scipy, numba, bem.errors.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import scipy.linalg
 from numba import njit
 
 from bem._numba_config import NJIT
+from bem.errors import BemInputError
 
 __all__ = ["KrylovResult", "block_gmres"]
 
@@ -135,7 +136,7 @@ def _arnoldi_step(basis, m, live, w, hess, cs, sn, g, tol):
 def _check(name: str, value, low: float, high: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
             or not (math.isfinite(value) and low < value < high):
-        raise ValueError(f"{name} must be a number in ({low:g}, {high:g}), got {value!r}.")
+        raise BemInputError(f"{name} must be a number in ({low:g}, {high:g}), got {value!r}.")
     return float(value)
 
 
@@ -167,13 +168,13 @@ def block_gmres(matmat, B: np.ndarray, rtol: float = 1e-10, restart: int = 60, m
     """
     b = np.asarray(B, dtype=np.float64)
     if b.ndim != 2:
-        raise ValueError(f"Expected B of shape (n, k), got {b.shape}.")
+        raise BemInputError(f"Expected B of shape (n, k), got {b.shape}.")
     rtol = _check("rtol", rtol, 0.0, 1.0)
     inner = rtol if inner_rtol is None else _check("inner_rtol", inner_rtol, 0.0, 1.0)
     if isinstance(restart, bool) or not isinstance(restart, (int, np.integer)) or restart < 1:
-        raise ValueError(f"restart must be a positive number of Krylov vectors, got {restart!r}.")
+        raise BemInputError(f"restart must be a positive number of Krylov vectors, got {restart!r}.")
     if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or maxiter < 1:
-        raise ValueError(f"maxiter must be a positive number of products, got {maxiter!r}.")
+        raise BemInputError(f"maxiter must be a positive number of products, got {maxiter!r}.")
     n, nj = b.shape
     rhs = np.ascontiguousarray(b.T)  # (k, n): each column's vectors contiguous
     x = np.zeros((nj, n))
@@ -196,7 +197,7 @@ def block_gmres(matmat, B: np.ndarray, rtol: float = 1e-10, restart: int = 60, m
         cols = np.flatnonzero(mask)
         out = np.asarray(matmat(np.ascontiguousarray(v[cols].T), cols), dtype=np.float64)
         if out.shape != (n, cols.size):
-            raise ValueError(f"matmat returned shape {out.shape}, expected ({n}, {cols.size}).")
+            raise BemInputError(f"matmat returned shape {out.shape}, expected ({n}, {cols.size}).")
         calls += 1
         products[cols] += 1
         full = np.zeros((nj, n))

@@ -468,30 +468,6 @@ def _zeros(count: int) -> np.ndarray:
     """``count`` zero float64 in private anonymous memory of ordinary 4 KiB pages.
 
     Same as ``np.zeros(count)`` except for large arrays: numpy asks for
-    transparent huge pages, whose first touch was measured to stall for
-    seconds on these virtual machines (see ``bem.operators._allocate_matrix``);
-    anonymous mmap pages are zero-filled by the kernel. Measured for the 50 MB of
-    the C2v folded matrices at 5k panels (fresh processes, best of 3): huge pages
-    0.09-0.18 s per solve (the fold stalling 20-110 ms on the first touch), 4 KiB
-    pages 0.11-0.12 s; hence from 4 MiB on, not only above 64 MiB.
-    """
-    import mmap
-
-    if count * 8 < (4 << 20):  # numpy asks for huge pages from 4 MiB
-        return np.zeros(max(count, 1))
-    try:
-        buffer = mmap.mmap(-1, count * 8, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
-    except (MemoryError, OSError) as exc:
-        raise MemoryError(f"The folded BEM matrices need {count * 8 / 1e9:.2f} GB, which could not be allocated "
-                          f"({exc}); use a coarser mesh or the matrix-free solver (method='matrix-free').") from None
-    return np.frombuffer(buffer, dtype=np.float64)
-
-
-
-def _zeros(count: int) -> np.ndarray:
-    """``count`` zero float64 in private anonymous memory of ordinary 4 KiB pages.
-
-    Same as ``np.zeros(count)`` except for large arrays: numpy asks for
     transparent huge pages, whose first touch was measured to stall on these
     virtual machines (see :func:`bem.operators.allocate_matrix`); anonymous mmap
     pages are zero-filled by the kernel. From 4 MiB on (where numpy asks for huge

@@ -164,3 +164,40 @@ def test_fmm_one_call_per_column_equals_one_call(small, rng):
     joint = FarField(g, far="centroid", backend="fmm", fmm_eps=1e-10, fmm_split=False)
     assert relative(split.double(x), joint.double(x)) < 1e-9
     assert relative(split.single(x), joint.single(x)) < 1e-9
+
+
+def test_near_pattern_uses_each_source_panels_own_radius():
+    """A mesh whose panels differ in size by 8x: the CSR pattern is exactly the pairs |c_i - c_j| < near rho_j
+    (brute force), and its candidate search does not grow with the largest panel."""
+    from bem.matrix_free import _near_pattern
+
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=3)
+    v = np.array(m.vertices)
+    v[:, 0] = np.sinh(4.0 * v[:, 0]) / 4.0  # panels stretched along x by up to cosh(4) = 27 at the tips
+    g = PanelGeometry.from_mesh(v, np.array(m.faces))
+    rho = np.sqrt(g.radius2)
+    assert rho.max() > 5 * rho.min()  # three radius bins of the search
+    indptr, indices = _near_pattern(g, 6.0)
+    d2 = ((g.centroids[:, None, :] - g.centroids[None, :, :]) ** 2).sum(axis=2)
+    want = (d2 < 36.0 * g.radius2[None, :]) | np.eye(g.n_panels, dtype=bool)
+    got = np.zeros_like(want)
+    for i in range(g.n_panels):
+        got[i, indices[indptr[i]:indptr[i + 1]]] = True
+        assert np.all(np.diff(indices[indptr[i]:indptr[i + 1]]) > 0)  # sorted, no duplicates
+    np.testing.assert_array_equal(got, want)
+
+
+def test_max_memory_budget_is_honoured():
+    from bem.errors import InsufficientMemoryError
+
+    roomy = choose_method(20000, available_memory=64 * 10**9, fmm_available=False)
+    assert roomy.name == "gmres"
+    capped = choose_method(20000, available_memory=64 * 10**9, fmm_available=False, max_memory=10**9)
+    assert capped.name == "matrix-free" and "budget max_memory 1 GB" in capped.reason
+    assert capped.memory_bytes <= 10**9
+    with pytest.raises(InsufficientMemoryError, match="even matrix-free"):
+        choose_method(20000, available_memory=64 * 10**9, max_memory=10**7)
+    with pytest.raises(ValueError, match="max_memory must be a positive number of bytes"):
+        choose_method(20000, max_memory=-1)
