@@ -59,12 +59,12 @@ from kirchhoff.inertia import NotPositiveError, SpatialInertia
 from kirchhoff.integrators import (
     IntegrationError,
     Trajectory,
-    _check_Omega,
-    _check_pose,
-    _grid,
+    check_Omega,
+    check_pose,
+    time_grid,
     rkmk4_step,
 )
-from kirchhoff.se3 import _vector6, ad_star
+from kirchhoff.se3 import vector6, ad_star
 
 __all__ = [
     "PlaneDistanceTable",
@@ -241,21 +241,21 @@ class VaryingBody:
 
     def energy(self, g, Omega) -> float:
         """T = 1/2 Omega . JJ(g) Omega, J."""
-        Omega = _vector6(Omega, "Omega")
+        Omega = vector6(Omega, "Omega")
         return 0.5 * float(Omega @ self.total(g)[0] @ Omega)
 
     def configuration_force(self, g, Omega) -> np.ndarray:
         """f_k = 1/2 Omega^T d_k JJ Omega (moment about O N m, force N; body axes)."""
-        Omega = _vector6(Omega, "Omega")
+        Omega = vector6(Omega, "Omega")
         return 0.5 * np.einsum("i,kij,j->k", Omega, self.fluid.evaluate(g)[1], Omega)
 
     def acceleration(self, t: float, g, Omega, extra_wrench=None) -> np.ndarray:
         """dOmega/dt = JJ^-1 (W + f - ad*_Omega JJ Omega - (dJJ/dt) Omega) (module docstring)."""
-        Omega = _vector6(Omega, "Omega")
+        Omega = vector6(Omega, "Omega")
         JJ, dJJ = self.total(g)
         W = self._force_sum.wrench(t, np.asarray(g, dtype=float), Omega)
         if extra_wrench is not None:
-            W = W + _vector6(extra_wrench, "extra_wrench")
+            W = W + vector6(extra_wrench, "extra_wrench")
         dJJ_Omega = np.einsum("kij,j->ki", dJJ, Omega)       # row k: (d_k JJ) Omega
         f = 0.5 * dJJ_Omega @ Omega
         Jdot_Omega = Omega @ dJJ_Omega                        # sum_k Omega_k (d_k JJ) Omega
@@ -295,9 +295,9 @@ def simulate_varying(body: VaryingBody, Omega0, g0=None, *, t_span, dt: float, s
     """
     if not isinstance(body, VaryingBody):
         raise InputError(f"Expected a VaryingBody (rigid tensor + tensor field), got {type(body).__name__}.")
-    Omega = _check_Omega(Omega0)
-    g = _check_pose(g0)
-    t0, _, n_steps, h, save_every, times = _grid(t_span, dt, save_every)
+    Omega = check_Omega(Omega0)
+    g = check_pose(g0)
+    t0, _, n_steps, h, save_every, times = time_grid(t_span, dt, save_every)
     n_save = times.shape[0]
     poses = np.empty((n_save, 4, 4))
     velocities = np.empty((n_save, 6))

@@ -65,6 +65,23 @@ def _imports(name: str, path: Path) -> list[tuple[str, list[str], int]]:
 
 GRAPH = {name: _imports(name, path) for name, path in MODULES.items()}
 
+#: Known debts, to be removed by the modules' owners; the tests fail on any NEW cycle or private import,
+#: and on an entry here that no longer occurs (so the lists only shrink).
+KNOWN_CYCLES = {
+    ("hulls.mesh", "hulls.preflight"),  # mesh imports preflight inside load_hull (issue #12)
+    ("pipelines.cmd_added_mass", "pipelines.cmd_export", "pipelines.simulators"),  # inside functions (issue #15)
+}
+KNOWN_PRIVATE = {
+    ("pipelines.simulators", "pipelines.export", "_write_netcdf_atomic"),  # issue #15
+}
+
+
+def _canonical(cycle: list[str]) -> tuple[str, ...]:
+    """A cycle a -> b -> ... -> a as the tuple of its distinct modules, rotated to start at the smallest."""
+    ring = cycle[:-1]
+    k = ring.index(min(ring))
+    return tuple(ring[k:] + ring[:k])
+
 
 def test_the_walk_sees_every_package():
     for pkg in PACKAGES:
@@ -92,13 +109,19 @@ def test_no_import_cycles():
         if m not in state:
             visit(m)
     # a package's __init__ re-exports its modules: an edge into "bem" from "bem.x" would be a cycle too
-    assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
+    found = {_canonical(c) for c in cycles}
+    new = found - KNOWN_CYCLES
+    assert not new, "import cycles: " + "; ".join(" -> ".join(c + (c[0],)) for c in sorted(new))
+    assert KNOWN_CYCLES <= found, f"fixed, remove from KNOWN_CYCLES: {sorted(KNOWN_CYCLES - found)}"
 
 
 def test_no_private_names_imported_across_modules():
-    bad = [f"{m}:{line} takes {n!r} from {t}" for m, imports in GRAPH.items() for t, names, line in imports
-           for n in names if n.startswith("_") and t != m]
-    assert not bad, "private names imported across modules:\n" + "\n".join(bad)
+    found = {(m, t, n) for m, imports in GRAPH.items() for t, names, _ in imports
+             for n in names if n.startswith("_") and t != m}
+    new = found - KNOWN_PRIVATE
+    assert not new, "private names imported across modules:\n" + "\n".join(f"{m} takes {n!r} from {t}"
+                                                                          for m, t, n in sorted(new))
+    assert KNOWN_PRIVATE <= found, f"fixed, remove from KNOWN_PRIVATE: {sorted(KNOWN_PRIVATE - found)}"
 
 
 @pytest.mark.parametrize("package", PACKAGES)
