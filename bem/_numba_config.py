@@ -1,7 +1,12 @@
 """Every numba flag used by the BEM kernels, in one place.
 
-* ``cache=True``: compiled machine code is stored next to the sources, so only
-  the first run on a machine pays the compilation (several seconds).
+* ``cache=True``: compiled machine code is stored next to the sources
+  (``__pycache__``), so only the first run after an install pays the compilation
+  (benchmarks/bench_cold_start.py measures it). Where the package folder is not
+  writable (a system or read-only install) numba writes the cache to the user's
+  cache folder instead (``~/.cache/numba``, numba's UserWideCacheLocator), and
+  ``NUMBA_CACHE_DIR`` overrides both. Nothing is compiled at import: every kernel
+  is compiled on its first call, so a command compiles only the kernels it runs.
 * ``error_model="numpy"``: a division by zero gives inf/NaN instead of raising
   inside the kernel; the typed wrappers check every output for NaN/inf and
   raise an error that names the likely cause (degenerate or overlapping panels).

@@ -37,7 +37,7 @@ class GmresNotConvergedError(KbemError, RuntimeError):
     """GMRES did not reach its tolerance: the mesh is probably not a closed, consistently oriented surface."""
 
 
-class InsufficientMemoryError(KbemError, MemoryError):
+class InsufficientMemoryError(KbemError, RuntimeError, MemoryError):
     """The solve needs more memory than is free or allowed (``max_memory``)."""
 
 
