@@ -247,10 +247,10 @@ def test_assembly_extrapolates_and_records(tmp_path, capsys):
     path = tmp_path / "pair.obj"
     lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in v] + [f"f {i + 1} {j + 1} {k + 1}" for i, j, k in f]
     path.write_text("\n".join(lines) + "\n")
-    out, rrd = tmp_path / "pair.json", tmp_path / "pair.rrd"
+    out = tmp_path / "pair.json"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        code = main(["added-mass", str(path), "--extrapolate", "--json", str(out), "--rrd", str(rrd)])
+        code = main(["added-mass", str(path), "--extrapolate", "--json", str(out)])
     assert code == 0, capsys.readouterr().err
     data = json.loads(out.read_text())
     assert data["extrapolated"]["panels_fine"] == 4 * len(f)
@@ -259,4 +259,9 @@ def test_assembly_extrapolates_and_records(tmp_path, capsys):
     m = np.diag(np.array(data["matrix"]))[3:]
     one = 1025.0 * (4 / 3) * np.pi * 0.5**3 / 2
     assert m[0] < 2 * one < m[1]
+    # the flow recording of the two-part hull (a small flow grid keeps it quick)
+    from pipelines.viz_rerun import record_added_mass
+
+    hull = _quiet(hulls.load_hull, path)
+    rrd = record_added_mass(bem.added_mass(hull), hull, tmp_path / "pair.rrd", grid=8, n_streamlines=4, steps=50)
     assert rrd.exists() and rrd.stat().st_size > 0
