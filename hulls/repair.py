@@ -245,8 +245,11 @@ def make_winding_consistent(faces, labels, report: MeshReport, *, quiet: bool = 
         root = int(np.flatnonzero(comp == c)[0])
         nodes, pred = scipy.sparse.csgraph.breadth_first_order(graph, root, directed=False)
         seen[nodes] = True
-        for node in nodes[1:]:
-            flip[node] = flip[pred[node]] ^ (graph[pred[node], node] == 2.0)
+        child = nodes[1:]
+        parity = (np.asarray(graph[pred[child], child]).ravel() == 2.0).tolist()
+        # a parent precedes its children in breadth-first order: one pass sets every face
+        for node, parent, odd in zip(child.tolist(), pred[child].tolist(), parity):
+            flip[node] = flip[parent] ^ odd
     bad = same == (flip[fa] == flip[fb])
     if bad.any():
         report.problem(
