@@ -50,7 +50,7 @@ MAX_FILE_BYTES = MAX_FILE_PANELS * TEXT_BYTES_PER_PANEL
 #: Bytes read at the start, the middle and the end of a text file to look for NUL bytes.
 SAMPLE_BYTES = 65536
 
-_TEXT_FORMATS = {"obj", "off", "stl_ascii", "dae", "gltf", "xaml", "3dxml", "xyz", "dxf"}
+_TEXT_FORMATS = {"obj", "off", "stl_ascii", "dae", "gltf", "xaml", "xyz"}
 _FIX = "Re-export the mesh from your CAD tool"
 
 
@@ -187,7 +187,7 @@ def loadable_source(path, file_type: str | None = None):
     `ear_clip`); see the module docstring. Call `check_mesh_file` first."""
     path = Path(path)
     file_type = (file_type or path.suffix.lstrip(".")).lower()
-    if file_type not in _TEXT_FORMATS | {"stl", "ply"}:
+    if file_type not in ("obj", "off", "stl", "ply", "xyz"):  # XML and JSON formats declare their encoding
         return path
     with open(path, "rb") as f:
         head = f.read(SAMPLE_BYTES)
@@ -266,34 +266,39 @@ def ear_clip(points: np.ndarray) -> np.ndarray:
     return np.array(triangles, dtype=np.int64)
 
 
-def _convex(points: np.ndarray) -> bool:
-    """True if the planar polygon turns the same way at every corner (fan triangulation is then valid)."""
-    e = np.roll(points, -1, axis=0) - points
-    turns = np.cross(e, np.roll(e, -1, axis=0))
-    normal = turns.sum(axis=0)
-    return bool(np.all(turns @ normal > 0.0))
+def _convex(points: np.ndarray) -> np.ndarray:
+    """For polygons ``(k, n, 3)``: True where the polygon turns the same way at every corner (a fan
+    triangulation of it is then valid)."""
+    e = np.roll(points, -1, axis=1) - points
+    turns = np.cross(e, np.roll(e, -1, axis=1))
+    normal = turns.sum(axis=1, keepdims=True)
+    return np.all(np.sum(turns * normal, axis=2) > 0.0, axis=1)
 
 
 def _ear_clip_obj(text: str) -> tuple[str, bool]:
     """The OBJ text with each non-convex polygon face line replaced by its ear-clipped triangles."""
     lines = text.splitlines(keepends=True)
-    if not any(line.startswith("f ") and len(line.split()) > 4 for line in lines):
-        return text, False
     vertices: list[list[float]] = []
-    out, changed = [], False
-    for line in lines:
+    polygons: dict[int, list] = {}  # corner count -> [(line number, corner words, 0-based vertex indices)]
+    for number, line in enumerate(lines):
         words = line.split()
-        if words and words[0] == "v" and len(words) >= 4:
+        if not words:
+            continue
+        if words[0] == "v" and len(words) >= 4:
             vertices.append([float(x) for x in words[1:4]])
-        elif words and words[0] == "f" and len(words) > 4:
-            corners = words[1:]
-            index = [int(c.split("/")[0]) for c in corners]
-            index = [i - 1 if i > 0 else len(vertices) + i for i in index]
-            points = np.array([vertices[i] for i in index])
-            if not _convex(points):
-                for tri in ear_clip(points):
-                    out.append("f " + " ".join(corners[t] for t in tri) + "\n")
+        elif words[0] == "f" and len(words) > 4:
+            index = [int(c.split("/")[0]) for c in words[1:]]
+            index = [i - 1 if i > 0 else len(vertices) + i for i in index]  # negative: relative to the end
+            polygons.setdefault(len(index), []).append((number, words[1:], index))
+    if not polygons:
+        return text, False
+    xyz = np.array(vertices, dtype=np.float64)
+    changed = False
+    for group in polygons.values():
+        convex = _convex(xyz[np.array([index for _, _, index in group])])
+        for (number, corners, index), ok in zip(group, convex):
+            if not ok:
+                lines[number] = "".join("f " + " ".join(corners[t] for t in tri) + "\n"
+                                        for tri in ear_clip(xyz[index]))
                 changed = True
-                continue
-        out.append(line)
-    return "".join(out), changed
+    return "".join(lines), changed
