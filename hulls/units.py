@@ -61,7 +61,20 @@ def implausible_size_message(extent: float, factor: float, how: str) -> str | No
     0.2-20 m (most vehicles; CAD tools export mm by default); otherwise the unit that brings
     the size closest to a typical vehicle of 2 m.
     """
-    if not (math.isfinite(extent) and extent > 0) or SMALLEST_PLAUSIBLE_M <= extent <= LARGEST_PLAUSIBLE_M:
+    if not (math.isfinite(extent) and extent > 0):
+        return None
+    if _USUAL_M[1] < extent <= LARGEST_PLAUSIBLE_M and factor == 1.0 and "--" not in how:
+        # possible (a submarine) but larger than most vehicles, and no unit given: a file in mm or cm, read
+        # as metres, lands here (a 200 mm sphere: 200 m). A hint, naming the first common CAD unit that
+        # gives a plausible size.
+        for name in _PREFERENCE[:-1]:
+            size = extent * UNITS[name]
+            if SMALLEST_PLAUSIBLE_M <= size:
+                return (f"the mesh is {extent:.4g} m across ({how}), larger than most vehicles "
+                        f"({_USUAL_M[0]:g}-{_USUAL_M[1]:g} m): if its coordinates are in {name}, pass --units "
+                        f"{name} ({size:.4g} m across); pass --units m to say they are metres.")
+        return None
+    if SMALLEST_PLAUSIBLE_M <= extent <= LARGEST_PLAUSIBLE_M:
         return None
     raw = extent / factor  # in file units
     sizes = {name: raw * f for name, f in UNITS.items()}

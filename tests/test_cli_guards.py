@@ -213,3 +213,24 @@ def test_view_checks_the_shapes_of_an_npz_before_reading_it(shapes, words, tmp_p
     code, _, err = run(["view", path, "--png", tmp_path / "out.png"], capsys)
     assert code == 2 and words in one_error_line(err)
     assert not (tmp_path / "out.png").exists()
+
+
+def test_a_200_mm_sphere_written_in_mm_gets_a_unit_hint(tmp_path, capsys):
+    import re
+    import warnings
+
+    from hulls.units import UnitsWarning
+
+    path = tmp_path / "ball.stl"
+    trimesh.creation.icosphere(subdivisions=2, radius=100.0).export(path)  # 200 mm across, in mm
+    with pytest.warns(UnitsWarning, match=re.escape(
+            "the mesh is 200 m across (unit: none declared), larger than most vehicles (0.2-20 m): if its "
+            "coordinates are in mm, pass --units mm (0.2 m across)")):
+        assert run(["added-mass", path, "--symmetry", "none"], capsys)[0] == 0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code, out, _ = run(["added-mass", path, "--symmetry", "none", "--units", "mm"], capsys)
+    assert code == 0 and not [w for w in caught if issubclass(w.category, UnitsWarning)]
+    # read in mm: the 0.1 m sphere's M = rho V / 2 (320 flat panels: within 3 %), not 1e9 times it
+    m11 = float(out.split("\n  u ")[1].split()[3])
+    np.testing.assert_allclose(m11, 1025.0 * 4.0 / 3.0 * np.pi * 0.1**3 / 2.0, rtol=0.03)
