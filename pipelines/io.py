@@ -10,6 +10,7 @@ mode 0666 minus the umask (0644 with the common umask 022), a replaced file keep
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import stat
@@ -85,17 +86,38 @@ def write_via_temp(path, write, suffix: str = ".tmp") -> Path:
     """Call ``write(tmp)`` with the name of a new temporary file in ``path``'s folder, then ``os.replace``
     it onto ``path``. On any failure the temporary file is removed and ``path`` is left as it was."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    except OSError as exc:
+        raise _write_error(path, exc) from None
     os.close(fd)
     try:
         write(tmp)
         os.chmod(tmp, file_mode(path))  # mkstemp makes 0600; a result file is as readable as any other
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.errno in _DISK_ERRORS:
+            raise _write_error(path, exc) from None
         raise
     return path
+
+
+#: errno of a write that failed because of the disk, not of the program: full, over quota, read-only, denied.
+_DISK_ERRORS = {errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC), errno.EROFS, errno.EACCES, errno.EPERM,
+                errno.EFBIG}
+
+
+def _write_error(path: Path, exc: OSError) -> OutputError:
+    """The one-line error of a write to ``path`` the disk refused: what happened and the fix."""
+    if exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC), errno.EFBIG):
+        why, fix = "the disk is full (or over quota)", "Free some space or write to another disk"
+    elif exc.errno == errno.EROFS:
+        why, fix = "the file system is read-only", "Write to another folder"
+    else:
+        why, fix = "permission denied", "Choose a folder you can write to"
+    return OutputError(f"Cannot write {path}: {why}. {fix}; nothing was written ({path} is as it was).")
 
 
 def _umask() -> int:

@@ -234,3 +234,24 @@ def test_a_200_mm_sphere_written_in_mm_gets_a_unit_hint(tmp_path, capsys):
     # read in mm: the 0.1 m sphere's M = rho V / 2 (320 flat panels: within 3 %), not 1e9 times it
     m11 = float(out.split("\n  u ")[1].split()[3])
     np.testing.assert_allclose(m11, 1025.0 * 4.0 / 3.0 * np.pi * 0.1**3 / 2.0, rtol=0.03)
+
+
+def test_a_full_disk_while_writing_an_output_leaves_the_old_file_and_no_temporary(tmp_path, monkeypatch, capsys):
+    """The disk fills up in the middle of writing the NPZ: one error line naming the file, the old file as it
+    was, no temporary file left."""
+    out = tmp_path / "sol.npz"
+    out.write_bytes(b"the previous result")
+    real = np.savez_compressed
+
+    def full_disk(file, **arrays):
+        with open(file, "wb") as f:
+            f.write(b"PK\x03\x04 half an archive")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(np, "savez_compressed", full_disk)
+    code, _, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--npz", out], capsys)
+    monkeypatch.setattr(np, "savez_compressed", real)
+    line = one_error_line(err)
+    assert code == 2 and f"Cannot write {out}: the disk is full (or over quota). Free some space" in line
+    assert out.read_bytes() == b"the previous result"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sol.npz"]
