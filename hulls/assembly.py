@@ -70,7 +70,7 @@ def _manifold(vertices: np.ndarray, faces: np.ndarray, name: str):
     """The part as a manifold3d solid; a part manifold3d refuses is a `MeshError` naming it."""
     import manifold3d
 
-    from hulls.mesh import MeshError
+    from hulls.errors import MeshError
 
     try:
         solid = manifold3d.Manifold(manifold3d.Mesh64(

@@ -23,7 +23,6 @@ with ``repair=True``, the safe repairs of `hulls.repair`; each is recorded in
 
 from __future__ import annotations
 
-from kirchhoff.errors import KbemError
 import logging
 import os
 import tempfile
@@ -36,6 +35,8 @@ import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
 from scipy.spatial import cKDTree
+
+from .errors import MeshError, MeshRepairWarning
 
 __all__ = [
     "Hull",
@@ -59,14 +60,6 @@ VOLUME_TOLERANCE = 1e-10
 
 #: File formats `Hull.export` writes (by file suffix).
 EXPORT_FORMATS = ("stl", "obj", "ply", "off", "glb")
-
-
-class MeshError(KbemError, ValueError):
-    """A hull mesh or mesh file that cannot be used; the message says how to fix it."""
-
-
-class MeshRepairWarning(UserWarning):
-    """An unambiguous repair was applied to a mesh while validating it."""
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .mesh import MeshError
+from .errors import MeshError
 
 __all__ = ["MAX_FILE_BYTES", "MAX_FILE_PANELS", "check_mesh_file", "ear_clip", "loadable_source"]
 

@@ -26,7 +26,7 @@ import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
 
-from .mesh import MeshError
+from .errors import MeshError
 from .preflight import ear_clip
 
 __all__ = ["MeshProblem", "MeshReport", "HOLE_MAX_AREA_FRACTION", "HOLE_PLANARITY"]

@@ -68,8 +68,6 @@ GRAPH = {name: _imports(name, path) for name, path in MODULES.items()}
 #: Known debts, to be removed by the modules' owners; the tests fail on any NEW cycle or private import,
 #: and on an entry here that no longer occurs (so the lists only shrink).
 KNOWN_CYCLES = [
-    # hulls.mesh and the loading modules import each other inside functions (issue #12)
-    {"hulls.mesh", "hulls.preflight", "hulls.assembly", "hulls.formats", "hulls.repair"},
     # the export commands import each other inside functions (issue #15)
     {"pipelines.cmd_added_mass", "pipelines.cmd_export", "pipelines.simulators"},
 ]
