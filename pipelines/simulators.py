@@ -770,6 +770,7 @@ A rigid vehicle in an unbounded ideal fluid: Kirchhoff's equations d/dt(JJ Omega
 {max_dt} s. Inputs: body-axes force X Y Z (N) and moment K M N about O (N m). Outputs: body velocities u v w (m/s)
 of O and p q r (rad/s), the position x y z (m) of O and the zyx Euler angles phi theta psi (rad) in the
 inertial frame that coincides with the body axes at t = 0 (the vehicle starts at rest there).
+No gravity, buoyancy, damping or thrust inside: the importing simulation gives them as X .. N.
 Runs in a Python with kirchhoff-bem and pythonfmu installed.
 
 {provenance}

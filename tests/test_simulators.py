@@ -376,7 +376,7 @@ def test_mujoco_ellipsoid_virtual_mass_is_lamb_and_kbem():
     coef = model.geom_fluid[0]
     mass_mj, inertia_mj = 1025.0 * coef[6:9], 1025.0 * coef[9:12]  # geom_fluid holds them per unit density
     lamb = lamb_ellipsoid(axes, rho=1025.0)
-    # MuJoCo integrates Lamb's kappa integrals with its own fixed quadrature: measured 4e-7 relative
+    # MuJoCo integrates Lamb's kappa integrals with its own fixed quadrature: measured <= 7e-7 relative
     np.testing.assert_allclose(mass_mj, np.diag(lamb.M), rtol=1e-5)
     np.testing.assert_allclose(inertia_mj, np.diag(lamb.J), rtol=1e-5)
     # kbem's BEM, Richardson-extrapolated over nested 304/1216-panel meshes: measured within 0.21 % of MuJoCo
@@ -595,3 +595,26 @@ def test_cli_export_hand_made_json_errors(tmp_path, capsys):
         p.write_text(json.dumps(data))
         assert main(["export", str(p), "--to", "gazebo"]) == 2
         assert message in capsys.readouterr().err
+
+
+def test_store_row_export(tmp_path, rng, capsys):
+    """A results store: one done row exports without --variant; with several, --variant picks one by id."""
+    from pipelines.store import ResultsStore, RunIdentity
+    from pipelines.variants import SolverSettings, Variant
+
+    store = tmp_path / "s.sqlite"
+    tensors = [_random_fluid(rng, point=(0.1 * i, 0.0, 0.0)) for i in range(2)]
+    run = RunIdentity.new()
+    with ResultsStore(store) as s:
+        for i, t in enumerate(tensors):
+            v = Variant(id=f"v{i}", mesh_path=f"/hulls/v{i}.stl", solver=SolverSettings(rho=1025.0, point="centroid"))
+            s.record(f"k{i}", v, {"status": "done", "tensor": t.matrix.tolist(), "raw_matrix": t.matrix.tolist(),
+                                  "point": t.point.tolist(), "rho": 1025.0, "panels": 320, "asymmetry": 0.0,
+                                  "min_eigenvalue": 1.0, "method": "dense"}, run)
+    assert main(["export", str(store), "--to", "gazebo"]) == 2
+    assert "choose one with --variant NAME (one of: v0, v1)" in capsys.readouterr().err
+    out = tmp_path / "v1.sdf"
+    assert main(["export", str(store), "--variant", "v1", "--to", "gazebo", "--point", "as-computed", "--out", str(out)]) == 0
+    np.testing.assert_allclose(sim.fluid_added_mass_from_sdf(out.read_text()), tensors[1].marine(), rtol=1e-14)
+    assert main(["export", str(store), "--variant", "nope", "--to", "gazebo"]) == 2
+    assert "no done variant named 'nope'" in capsys.readouterr().err
