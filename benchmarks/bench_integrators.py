@@ -129,7 +129,8 @@ def main(argv=None) -> int:
         ("lie-poisson, gravity + damping", forced, "lie-poisson"),
     ):
         rate, wall = _best_rate(
-            lambda: simulate(body, OMEGA0, t_span=(0.0, T), dt=args.dt, method=method, save_every=1000), n)
+            lambda body=body, method=method: simulate(body, OMEGA0, t_span=(0.0, T), dt=args.dt, method=method,
+                                                    save_every=1000), n)
         print(f"{label:<36}{rate:>14,.0f}{wall:>10.3f}")
     slow = free.with_forces(TimeBodyWrench(lambda t: np.zeros(6)))
     m = max(1000, n // 100)

@@ -302,7 +302,6 @@ def detect_symmetry(vertices, faces, center=None, rtol: float = 1e-6, atol: floa
     lam, vec = np.linalg.eigh(S)
     s_tol = m.s_tol
     degenerate = [abs(lam[1] - lam[0]) <= s_tol, abs(lam[2] - lam[1]) <= s_tol]
-    isotropic = all(degenerate)
     # Directions closer than this angle (rad) are the same axis: a node error tol tilts an axis by ~tol/size.
     ang = max(1e-7, 10.0 * tol / length)
     unique_axis = None

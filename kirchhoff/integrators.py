@@ -366,7 +366,6 @@ def _raise_status(status, where, h, t0, method):
 
 
 def _simulate_scipy(body, Omega0, g0, t0, t1, times, h):
-    JJ = body.matrix
 
     def rhs(t, y):
         R = y[:9].reshape(3, 3)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from kirchhoff.errors import KbemError
 import io
+from pathlib import Path
 
 import numpy as np
 

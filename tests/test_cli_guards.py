@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 import trimesh
 
-from pipelines import cli
 from pipelines.cli import main
 from pipelines.io import write_atomic
 

@@ -169,7 +169,7 @@ def test_not_a_store_and_missing_store(tmp_path):
     with pytest.raises(StoreError, match="has no schema version"):
         ResultsStore(other, mode="r")
     with pytest.raises(StoreError, match="read-only"):
-        with ResultsStore(tmp_path / "s.sqlite") as s:
+        with ResultsStore(tmp_path / "s.sqlite"):
             pass
         ResultsStore(tmp_path / "s.sqlite", mode="r").claim("k", _variant(), RunIdentity.new())
 

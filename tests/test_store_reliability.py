@@ -15,7 +15,7 @@ import pytest
 import pipelines.store as store_module
 from pipelines.cli import main
 from pipelines.store import ResultsStore, RunIdentity, StoreError, StoreIOError, check_store
-from pipelines.variants import SolverSettings, Variant
+from pipelines.variants import Variant
 
 pytestmark = pytest.mark.filterwarnings("ignore::hulls.mesh.MeshRepairWarning")
 

@@ -232,7 +232,6 @@ def test_rotor_rate_control_holds_the_commanded_yaw_rate_with_internal_rotors_on
     assert run.impulse_drift() < 1e-12  # the moments are internal
     assert run.energy_balance_error() < 1e-8 * run.energy.max()
     # the yaw rotor carries the counter angular momentum: G row of yaw_rotor . xi = its joint momentum, zero
-    k = v.index("yaw_rotor")
     G = v.mass_matrix(run.q[-1])
     xi = np.concatenate([run.Omega[-1], run.qdot[-1]])
     assert abs(G[2] @ xi) < 1e-10  # total angular impulse about z stays zero
