@@ -105,7 +105,7 @@ def child_extrapolated(spec: dict) -> dict:
     from kirchhoff.lamb import lamb_ellipsoid
 
     v, f = _mesh("sphere", "ico", 1)
-    bem.added_mass((v, f), rho=RHO, method="gmres")  # load the kernels before timing
+    bem.added_mass((v, f), rho=RHO, method="gmres", symmetry=None)  # load the kernels before timing
     axes = tuple(spec["axes"])
     exact = np.diag(lamb_ellipsoid(axes, RHO).matrix)
     make = lambda n: generators.ellipsoid(axes, n)  # noqa: E731
@@ -144,21 +144,22 @@ def child(spec: dict) -> dict:
     if spec.get("cold"):
         v, f = _mesh("sphere", "ico", 1)
         t = time.perf_counter()
-        bem.added_mass((v, f), rho=RHO, method="gmres")  # compiles assembly and product kernels
+        bem.added_mass((v, f), rho=RHO, method="gmres", symmetry=None)  # compiles assembly and product kernels
         out["cold_first_call_s"] = time.perf_counter() - t
         t = time.perf_counter()
-        bem.added_mass((v, f), rho=RHO, method="gmres")
+        bem.added_mass((v, f), rho=RHO, method="gmres", symmetry=None)
         out["warm_same_call_s"] = time.perf_counter() - t
         return out
     v, f = _mesh("sphere", "ico", 1)
-    bem.added_mass((v, f), rho=RHO, method="gmres")  # load the kernels (numba cache) before timing
+    bem.added_mass((v, f), rho=RHO, method="gmres", symmetry=None)  # load the kernels (numba cache) before timing
     v, f = _mesh(spec["shape"], spec["mesher"], spec["panels"])
     base = _status_kb("VmRSS")
     t = time.perf_counter()
-    bem.added_mass((v, f), rho=RHO, method=spec.get("method", "auto"))
+    # the full solve (symmetry=None): these rows measure the plain panel method, not the symmetry reduction
+    bem.added_mass((v, f), rho=RHO, method=spec.get("method", "auto"), symmetry=None)
     first = time.perf_counter() - t
     t = time.perf_counter()
-    res = bem.added_mass((v, f), rho=RHO, method=spec.get("method", "auto"))
+    res = bem.added_mass((v, f), rho=RHO, method=spec.get("method", "auto"), symmetry=None)
     wall = time.perf_counter() - t
     exact, vol_exact = _exact(spec["shape"])
     diag = np.diag(res.matrix)

@@ -10,7 +10,8 @@ breaks the cold run down: the numba kernels compiled and the seconds each took
 kernels it calls that were not compiled yet).
 
     python benchmarks/bench_cold_start.py            # 2000 panels, 2 cold + 2 warm runs
-    python benchmarks/bench_cold_start.py --quick    # 300 panels, 1 cold + 1 warm run
+    python benchmarks/bench_cold_start.py --quick    # 300 panels, one warm run on the default cache
+                                                     # (the CI smoke run: no compilation)
 
 Wall times depend on the load of the machine (7 processes on 2 cores in our
 runs); compare cold against warm of the same run.
@@ -56,11 +57,13 @@ sys.exit(code)
 """
 
 
-def _run(panels: int, cache: str, root: Path) -> tuple[float, dict]:
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(root)}
+def _run(panels: int, cache: str | None, root: Path) -> tuple[float, dict]:
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    if cache is not None:
+        env["NUMBA_CACHE_DIR"] = cache
     t0 = time.perf_counter()
     done = subprocess.run([sys.executable, "-c", _CHILD, "added-mass", "--hull", "sphere", "--panels", str(panels)],
-                          env=env, capture_output=True, text=True, timeout=900)
+                          env=env, cwd=str(root), capture_output=True, text=True, timeout=1800)
     wall = time.perf_counter() - t0
     if done.returncode != 0:
         raise SystemExit(f"kbem added-mass failed:\n{done.stderr[-2000:]}")
@@ -70,16 +73,23 @@ def _run(panels: int, cache: str, root: Path) -> tuple[float, dict]:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="300 panels, one cold and one warm run")
+    parser.add_argument("--quick", action="store_true",
+                        help="300 panels, one warm run on the default numba cache (no cold run: a smoke test)")
     parser.add_argument("--panels", type=int, default=None, help="panels of the sphere (default 2000)")
     parser.add_argument("--repeat", type=int, default=None, help="cold/warm pairs (default 2, 1 with --quick)")
     parser.add_argument("--root", type=Path, default=ROOT,
                         help="checkout to run (default: this one), e.g. an older commit unpacked by git archive")
     args = parser.parse_args(argv)
     panels = args.panels or (300 if args.quick else 2000)
-    repeat = args.repeat or (1 if args.quick else 2)
+    repeat = args.repeat or 2
     rows = []
     breakdown = {}
+    if args.quick:
+        warm, recompiled = _run(panels, os.environ.get("NUMBA_CACHE_DIR"), args.root)
+        print(f"kbem added-mass --hull sphere --panels {panels} ({args.root}), quick: one run on the default cache")
+        print(f"{'run':>4} {'warm s':>8} {'kernels compiled':>17}")
+        print(f"{1:>4} {warm:8.2f} {len(recompiled):>17}")
+        return 0
     for _ in range(repeat):
         with tempfile.TemporaryDirectory(prefix="kbem-numba-") as cache:
             cold, compiled = _run(panels, cache, args.root)
