@@ -282,3 +282,20 @@ def test_matrix_too_large_names_the_fix():
     a = _allocate_matrix(3000)  # 72 MB: the mmap path, an ordinary writable C array
     a[:] = 1.0
     assert a.flags.c_contiguous and a.flags.writeable and a.sum() == 9e6
+
+
+def test_assembly_against_another_panel_set_is_the_image_operator(rng):
+    """assemble_direct(panels, q, sources=image): the rows at this mesh's centroids against the mirror image of
+    the mesh in the plane z = -1.5 are -D_image and -S_image q, no 1/2, and (a closed image seen from outside)
+    the matrix rows sum to 0."""
+    v, f = _rough_sphere(rng, subdivisions=2)
+    g = PanelGeometry.from_mesh(v, f)
+    mirrored = v * np.array([1.0, 1.0, -1.0]) - np.array([0.0, 0.0, 3.0])
+    image = PanelGeometry.from_mesh(mirrored, np.asarray(f)[:, ::-1])  # reversed faces: normals out of the image
+    q = rng.normal(size=(image.n_panels, 6))
+    matrix, rhs = assemble_direct(g, q, sources=image)
+    d = double_layer_operator(image, points=g.centroids)
+    s = single_layer_operator(image, points=g.centroids, rule=QuadratureRule())
+    np.testing.assert_allclose(matrix, -d, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(rhs, -s @ q, rtol=1e-10, atol=1e-12 * np.abs(rhs).max())
+    assert np.abs(matrix.sum(axis=1)).max() < 1e-12  # every centroid is outside the image body

@@ -230,3 +230,32 @@ def test_stalled_folded_gmres_falls_back_to_lu(monkeypatch, caplog):
         got = solve_potentials_symmetric(h.vertices, h.faces, group=declared_symmetry("c3:x"))
     assert "solving by LU" in caplog.text
     assert relative(got.potentials, ref.potentials) < 1e-12
+
+
+def test_folded_operator_is_a_block_diagonal_matrix(rng):
+    """FoldedOperator against the dense block-diagonal matrix it stands for (complex blocks as [[Ar, -Ai], [Ai, Ar]]):
+    matmat, the lockstep-GMRES solve and the LU solve."""
+    from bem.symmetric import FoldedOperator
+
+    sizes, cplx = [7, 5, 4], [False, True, False]
+    op = FoldedOperator.allocate(sizes, cplx)
+    dense = np.zeros(op.shape)
+    for c, (n, is_c) in enumerate(zip(sizes, cplx)):
+        a = 2.0 * np.eye(n) + 0.2 * rng.normal(size=(n, n)) + (0.2j * rng.normal(size=(n, n)) if is_c else 0.0)
+        span = slice(int(op.offset[c]), int(op.offset[c]) + n * n)
+        op.folded_r[span] = a.real.ravel()
+        if is_c:
+            op.folded_i[span] = a.imag.ravel()
+        seg = op.segments[c]
+        block = np.block([[a.real, -a.imag], [a.imag, a.real]]) if is_c else a
+        dense[seg, seg] = block
+    assert op.shape == (7 + 2 * 5 + 4,) * 2
+    X = rng.normal(size=(op.shape[0], 3))
+    np.testing.assert_allclose(op.matmat(X), dense @ X, rtol=1e-13, atol=1e-13)
+    B = dense @ X
+    B[op.segments[2], 1] = 0.0  # a column without block 2: that block is not solved for it
+    want = np.linalg.solve(dense, B)
+    np.testing.assert_allclose(op.solve(B), want, rtol=0, atol=1e-9)  # GMRES to SUB_RTOL = 1e-11
+    assert op.iterations > 0
+    op.factor()
+    np.testing.assert_allclose(op.solve(B), want, rtol=0, atol=1e-12)
