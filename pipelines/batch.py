@@ -56,6 +56,7 @@ __all__ = [
     "results_subparser",
     "run_batch",
     "solve_task",
+    "worker_memory_share",
 ]
 
 log = logging.getLogger(__name__)
@@ -112,7 +113,7 @@ def _use_numba_threads(threads: int | None) -> None:
 
 
 def solve_task(variant_id: str, vertices: np.ndarray, faces: np.ndarray, rho: float, point, method: str,
-               hook: str | None = None, numba_threads: int | None = None) -> dict:
+               hook: str | None = None, numba_threads: int | None = None, max_memory: int | None = None) -> dict:
     """Compute one variant on a worker; returns a plain dict of numbers and strings, never raises.
 
     ``vertices`` (n, 3) m and ``faces`` (m, 3) are the validated mesh the driver
@@ -120,7 +121,9 @@ def solve_task(variant_id: str, vertices: np.ndarray, faces: np.ndarray, rho: fl
     ``bem.added_mass``. ``hook``, if given, is ``"module:function"`` called
     with the variant id before the solve (fault injection in tests, or
     instrumentation). ``numba_threads``: threads for the numba loops of this task (the driver
-    gives each local worker cores / workers). See ``ResultsStore.record`` for the keys of the dict.
+    gives each local worker cores / workers). ``max_memory``: the memory budget of this solve, bytes (the
+    driver gives each local worker its share of the machine), honoured by ``method="auto"``. See
+    ``ResultsStore.record`` for the keys of the dict.
     """
     start = time.perf_counter()
     out: dict = {"code_version": code_version()}
@@ -139,7 +142,7 @@ def solve_task(variant_id: str, vertices: np.ndarray, faces: np.ndarray, rho: fl
         _use_numba_threads(numba_threads)
         # Symmetrised on the detected group, as `kbem added-mass` does; the raw tensor is stored beside it.
         result = added_mass(Hull(vertices, faces, name=variant_id), rho=rho, point=point, method=method,
-                            symmetry="auto")
+                            symmetry="auto", max_memory=max_memory)
         out.update(
             status="done",
             tensor=result.tensor.matrix.tolist(),
@@ -312,6 +315,15 @@ def _local_cluster(workers: int, allowed_failures: int):
         )
 
 
+def worker_memory_share(max_memory: int | None, workers: int) -> int | None:
+    """Bytes each of ``workers`` local workers may plan a solve in: an equal share of ``max_memory``, or of
+    the memory free now (None where that is unknown)."""
+    from bem.method import available_memory_bytes
+
+    total = max_memory if max_memory is not None else available_memory_bytes()
+    return None if total is None else max(1, int(total) // int(workers))
+
+
 class _Heartbeat(threading.Thread):
     """Renews the run's leases every lease/3 s, on its own store connection."""
 
@@ -331,7 +343,8 @@ class _Heartbeat(threading.Thread):
 
 def run_batch(variants, store_path, workers: int | None = None, scheduler: str | None = None,
               progress: bool = True, lease_s: float = 300.0, poll_s: float = 0.5, max_worker_deaths: int = 2,
-              task_hook: str | None = None, stream=None, worker_timeout_s: float = 120.0) -> BatchSummary:
+              task_hook: str | None = None, stream=None, worker_timeout_s: float = 120.0,
+              max_memory: int | None = None) -> BatchSummary:
     """Compute every variant not yet done in the store, on Dask.
 
     Args:
@@ -351,6 +364,10 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
             before each solve (fault injection, instrumentation); the module must
             be importable on the workers.
         stream: where the progress bar goes (default stderr).
+        max_memory: bytes. On the local cluster, the memory all its workers may use together (default:
+            the memory free when the batch starts); each solve plans within its worker's equal share, so
+            that workers starting together do not each plan on the whole. With ``scheduler``, the budget
+            of each solve (default: none beyond each solve's own free-memory rule).
         worker_timeout_s: stop (BatchError, results so far kept) when variants are left and no worker
             has been available for this long, s: none joined, or every worker died and none replaced it.
 
@@ -371,6 +388,9 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
             0 < worker_timeout_s < math.inf):
         raise BatchError(f"worker timeout must be a positive, finite number of seconds (default 120), got "
                          f"{worker_timeout_s!r}.")
+    if max_memory is not None and (isinstance(max_memory, bool) or not isinstance(max_memory, (int, np.integer))
+                                   or max_memory < 1):
+        raise BatchError(f"max_memory must be a positive number of bytes, got {max_memory!r}.")
     if isinstance(max_worker_deaths, bool) or not isinstance(max_worker_deaths, int) or max_worker_deaths < 1:
         raise BatchError(f"max_worker_deaths must be an integer >= 1, got {max_worker_deaths!r}.")
     if task_hook is not None and (not isinstance(task_hook, str) or task_hook.count(":") != 1
@@ -402,7 +422,7 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
         skipped = len(jobs) - len(todo)
         if todo:
             opts = _Options(workers, scheduler, progress, lease_s, poll_s, max_worker_deaths, task_hook, stream,
-                            float(worker_timeout_s))
+                            float(worker_timeout_s), max_memory)
             d, f, s = _compute(todo, store, run, store_path, opts, len(build_failures))
             done, failed, skipped = done + d, failed + f, skipped + s
     return BatchSummary(len(variants), done, failed, skipped, duplicates, time.perf_counter() - t0, str(store_path))
@@ -432,6 +452,7 @@ class _Options:
     task_hook: str | None
     stream: object
     worker_timeout_s: float = 120.0
+    max_memory: int | None = None
 
 
 def _compute(todo, store, run, store_path, opts: _Options, already_failed: int):
@@ -457,8 +478,9 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
 
     cluster = None
     if scheduler is None:
-        cluster = _local_cluster(workers or 2, allowed_failures=0)
         threads_per_task = max(1, (os.cpu_count() or 1) // (workers or 2))  # local workers share the cores
+        memory_per_task = worker_memory_share(opts.max_memory, workers or 2)  # ... and the memory
+        cluster = _local_cluster(workers or 2, allowed_failures=0)
         try:
             client = Client(cluster, set_as_default=False, security=cluster.security)
         except BaseException:
@@ -466,6 +488,7 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
             raise
     else:
         threads_per_task = None  # a remote worker uses its own cores
+        memory_per_task = opts.max_memory
         try:
             client = Client(scheduler, set_as_default=False, timeout="20s")
         except (OSError, TimeoutError) as exc:
@@ -520,7 +543,7 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
             addr = slots.pop(0)
             future = client.submit(
                 solve_task, job.variant.id, job.vertices, job.faces, job.variant.solver.rho,
-                job.variant.solver.point, job.variant.solver.method, task_hook, threads_per_task,
+                job.variant.solver.point, job.variant.solver.method, task_hook, threads_per_task, memory_per_task,
                 key=f"kbem-solve-{job.key[:24]}-{run.run_id[:8]}-{deaths.get(job.key, 0)}",
                 workers=[addr], allow_other_workers=True, pure=False,
             )
@@ -668,6 +691,11 @@ def batch_subparser(subparsers) -> argparse.ArgumentParser:
                    help="claim lease in s: another run takes over a variant whose claim is older (default 300)")
     p.add_argument("--max-worker-deaths", type=int, default=2,
                    help="a variant that killed this many worker processes is stored as failed (default 2)")
+    p.add_argument("--max-memory", metavar="SIZE",
+                   help="memory the batch may use, e.g. 16G (k, M, G, T: powers of 1000; KiB ... TiB: of 1024). "
+                        "Local cluster: all its workers together, each solve planning within its worker's "
+                        "equal share (default: the memory free at the start, shared). With --scheduler: the "
+                        "budget of each solve")
     p.add_argument("--worker-timeout", type=float, default=120.0, metavar="S",
                    help="stop, keeping every result so far, when variants are left and no Dask worker has been "
                         "available for S seconds (none joined, or all died; default 120)")
@@ -678,6 +706,8 @@ def batch_subparser(subparsers) -> argparse.ArgumentParser:
 
 def cmd_batch(args) -> int:
     """Run ``kbem batch``; prints the summary line; exit code 0 all done, 1 some failed."""
+    from pipelines.cmd_added_mass import parse_memory
+
     if args.workers is not None and args.scheduler is not None:
         raise BatchError("--workers sets the size of a local cluster and --scheduler uses a running one: give one "
                          "of them, not both (the workers of a running cluster are started with `dask worker`).")
@@ -691,7 +721,7 @@ def cmd_batch(args) -> int:
     store = args.store if args.store is not None else args.variants.with_suffix(".sqlite")
     summary = run_batch(args.variants, store, workers=args.workers, scheduler=args.scheduler,
                         progress=not args.no_progress, lease_s=args.lease, max_worker_deaths=args.max_worker_deaths,
-                        worker_timeout_s=args.worker_timeout)
+                        worker_timeout_s=args.worker_timeout, max_memory=parse_memory(args.max_memory))
     print(summary.text())
     return 1 if summary.failed else 0
 

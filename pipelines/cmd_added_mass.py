@@ -12,7 +12,8 @@ import numpy as np
 from hulls.units import UnitsWarning  # re-exported: the warning kbem gives for an implausible size
 from kirchhoff.errors import InputError
 
-__all__ = ["add_subparser", "parse_point", "parse_params", "hull_from_args", "add_hull_arguments", "UnitsWarning"]
+__all__ = ["add_subparser", "parse_point", "parse_params", "parse_memory", "hull_from_args", "add_hull_arguments",
+           "UnitsWarning"]
 
 log = logging.getLogger(__name__)
 
@@ -68,6 +69,10 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "pressure, velocity arrows and streamlines for --motion")
     p.add_argument("--motion", default="0,0,0,1,0,0", metavar="P,Q,R,U,V,W",
                    help="body motion Omega = (omega rad/s, v m/s) drawn in the --rrd recording (default surge at 1 m/s)")
+    p.add_argument("--max-memory", metavar="SIZE",
+                   help="memory budget of the solve, e.g. 4G, 512M, 2GiB (k, M, G, T: powers of 1000; KiB, MiB, "
+                        "GiB, TiB: of 1024; a plain number: bytes): --method auto picks a solver whose plan fits "
+                        "in it (default: 60 %% of the memory free when the solve starts)")
     p.add_argument("--progress", action="store_true", help="show progress bars for assembly and solve")
     p.add_argument("--extrapolate", action="store_true",
                    help="Richardson-extrapolate in 1/N (bem.extrapolation): a generated hull is solved also at "
@@ -104,6 +109,25 @@ def parse_point(text: str) -> np.ndarray | str:
     if len(values) != 3 or not np.all(np.isfinite(values)):
         raise InputError(f"--point must be 'centroid' or three finite numbers in m like 0,0,0.1; got {text!r}.")
     return np.array(values)
+
+
+_MEMORY_UNITS = {"": 1, "b": 1, "k": 10**3, "kb": 10**3, "m": 10**6, "mb": 10**6, "g": 10**9, "gb": 10**9,
+                 "t": 10**12, "tb": 10**12, "kib": 2**10, "mib": 2**20, "gib": 2**30, "tib": 2**40}
+
+
+def parse_memory(text: str | None, option: str = "--max-memory") -> int | None:
+    """A memory size like '4G', '512M', '2GiB' or '1e9' -> bytes (int); None -> None."""
+    import re
+
+    if text is None:
+        return None
+    match = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:e[0-9]+)?)\s*([a-z]*)\s*", str(text).lower())
+    factor = _MEMORY_UNITS.get(match.group(2)) if match else None
+    value = float(match.group(1)) * factor if factor is not None else float("nan")
+    if not (np.isfinite(value) and value >= 1):
+        raise InputError(f"{option} must be a memory size like 4G, 512M or 2GiB (k, M, G, T: powers of 1000; "
+                         f"KiB, MiB, GiB, TiB: of 1024); got {text!r}.")
+    return int(value)
 
 
 def parse_motion(text: str) -> np.ndarray:
@@ -191,7 +215,8 @@ def _extrapolate(args, hull, point, symmetry):
 
         crease = DEFAULT_CREASE_ANGLE_DEG if args.crease_angle is None else args.crease_angle
         return extrapolated_added_mass_of_mesh(hull, crease_angle_deg=crease, rho=args.rho, point=point,
-                                               method=args.method, progress=args.progress, symmetry=group)
+                                               method=args.method, progress=args.progress, symmetry=group,
+                                               max_memory=parse_memory(args.max_memory))
     params = generator_params(args)
     panels = params.pop("panels", None)
     if panels is None:
@@ -199,7 +224,7 @@ def _extrapolate(args, hull, point, symmetry):
     return extrapolated_added_mass(lambda n: hulls.generate(args.hull, panels=n, **params), int(panels),
                                    refine=_nested_refinement(args.hull, params),
                                    rho=args.rho, point=point, method=args.method, progress=args.progress,
-                                   symmetry=group)
+                                   symmetry=group, max_memory=parse_memory(args.max_memory))
 
 
 def _nested_refinement(name: str, params: dict):
@@ -249,6 +274,7 @@ def run(args) -> int:
         raise InputError(f"--rho must be a positive density in kg/m^3 (sea water 1025, fresh water 1000); got {args.rho}.")
     point = parse_point(args.point)
     motion = parse_motion(args.motion)
+    max_memory = parse_memory(args.max_memory)
     if args.crease_angle is not None and not (args.extrapolate and args.mesh is not None):
         raise InputError("--crease-angle applies to --extrapolate on a mesh file (it steers the refinement of "
                          "the mesh); drop it, or add --extrapolate.")
@@ -262,7 +288,7 @@ def run(args) -> int:
         result, hull = extrapolated.fine, extrapolated.fine_hull
     else:
         result = bem.added_mass(hull, rho=args.rho, point=point, method=args.method, progress=args.progress,
-                                symmetry=symmetry)
+                                symmetry=symmetry, max_memory=max_memory)
     print(added_mass_report(result, hull, order=args.order, extrapolated=extrapolated))
     if args.json is not None:
         write_json_atomic(args.json, added_mass_json(result, hull, extrapolated=extrapolated))
