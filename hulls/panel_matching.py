@@ -36,12 +36,19 @@ def _vertex_miss(tri: np.ndarray, Q: np.ndarray, center: np.ndarray, idx: np.nda
     """(N,) the largest distance from a vertex of the image of panel i to the nearest vertex of panel ``idx[i]``, m.
 
     tri (N, 9) the three vertices of each panel; the image of x is ``center + Q (x - center)``.
+    Nine (N,) distance columns, one per (image vertex, target vertex) pair: no (N, 3, 3, 3) temporary.
     """
-    v = tri.reshape(-1, 3, 3)
-    image = center + (v - center) @ Q.T
-    target = v[idx]
-    d2 = ((image[:, :, None, :] - target[:, None, :, :]) ** 2).sum(axis=3)  # (N, image vertex, target vertex)
-    return np.sqrt(d2.min(axis=2).max(axis=1))
+    target = tri[idx]
+    worst = np.zeros(tri.shape[0])
+    for a in range(3):
+        image = center + (tri[:, 3 * a:3 * a + 3] - center) @ Q.T
+        best = None
+        for b in range(3):
+            d = image - target[:, 3 * b:3 * b + 3]
+            d2 = np.einsum("ij,ij->i", d, d)
+            best = d2 if best is None else np.minimum(best, d2)
+        np.maximum(worst, best, out=worst)
+    return np.sqrt(worst)
 
 
 def panel_permutations(centroids: np.ndarray, tri: np.ndarray, group: SymmetryGroup,
@@ -53,7 +60,8 @@ def panel_permutations(centroids: np.ndarray, tri: np.ndarray, group: SymmetryGr
     bounding-box diagonal, m) of panel j's centroid and each of its three vertices within
     ``tol`` of a vertex of panel j; every element must be a bijection of the panels. With
     ``strict`` a failing element raises :class:`MeshNotInvariantError`; otherwise its row is -1.
-    A map that is the product of two maps already found is tried as their composition first.
+    A map that is the product of two maps already found is tried as their composition first (then
+    only its centroids are checked: composed vertex maps map vertices onto vertices).
     """
     if not isinstance(group, SymmetryGroup):
         raise TypeError(f"Expected a kirchhoff.symmetry.SymmetryGroup, got {type(group).__name__}; detect one with "
@@ -78,10 +86,12 @@ def panel_permutations(centroids: np.ndarray, tri: np.ndarray, group: SymmetryGr
         mapped = c0 + (c - c0) @ Q.T
         idx = next((perms[a][perms[b]] for a in done for b in done
                     if np.abs(group.elements[a] @ group.elements[b] - Q).max() < _SAME_ELEMENT), None)
+        composed = idx is not None
         if idx is not None:
             dist = np.sqrt(((mapped - c[idx]) ** 2).sum(axis=1))
             if dist.max() > tol:
                 idx = None
+                composed = False
         if idx is None:  # the nearest centroid of each image
             if tree is None:
                 tree = cKDTree(c)
@@ -92,6 +102,9 @@ def panel_permutations(centroids: np.ndarray, tri: np.ndarray, group: SymmetryGr
         if dist[worst] > tol:
             problem = (f"panel {worst} (centroid {np.round(c[worst], 6).tolist()} m) maps to a point "
                        f"{dist[worst]:.3g} m from the nearest panel centroid")
+        elif composed:  # two vertex-checked panel maps compose to one: only the centroids needed checking
+            if np.bincount(idx, minlength=n).max() != 1:
+                problem = "two panels map onto the same panel"
         else:
             vdist = _vertex_miss(tri, np.asarray(Q, dtype=np.float64), c0, idx)
             worst = int(np.argmax(vdist))
