@@ -46,7 +46,6 @@ acceleration ``dOmega/dt = JJ^-1 (W + f - ad*_Omega P - (dJJ/dt) Omega)``.
 from __future__ import annotations
 
 import abc
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -284,7 +283,8 @@ class VaryingTrajectory(Trajectory):
             object.__setattr__(self, name, a)
 
 
-def simulate_varying(body: VaryingBody, Omega0, g0=None, *, t_span, dt: float, save_every: int = 1) -> VaryingTrajectory:
+def simulate_varying(body: VaryingBody, Omega0, g0=None, *, t_span, dt: float, save_every: int = 1,
+                     progress=None) -> VaryingTrajectory:
     """Integrate the Euler-Poincare equations with a configuration-dependent tensor (module docstring).
 
     Parameters as :func:`kirchhoff.integrators.simulate`: ``Omega0`` (6,)
@@ -292,6 +292,9 @@ def simulate_varying(body: VaryingBody, Omega0, g0=None, *, t_span, dt: float, s
     ``t_span`` (t0, t1) s, ``dt`` s (the step used is (t1 - t0) / ceil((t1 - t0) / dt)).
     RKMK4 only (order 4); raises :class:`TableRangeError` when the body leaves
     its table and :class:`IntegrationError` when the state becomes non-finite.
+    ``progress(t)``, if given, is called with the simulated time reached (s) a
+    few hundred times; Ctrl-C (KeyboardInterrupt) stops the run and returns
+    the samples so far with status "interrupted".
     """
     if not isinstance(body, VaryingBody):
         raise InputError(f"Expected a VaryingBody (rigid tensor + tensor field), got {type(body).__name__}.")
@@ -304,17 +307,25 @@ def simulate_varying(body: VaryingBody, Omega0, g0=None, *, t_span, dt: float, s
     poses[0], velocities[0] = g, Omega
     body.total(g)  # the initial pose inside the table, or a TableRangeError now
     j = 1
-    for k in range(1, n_steps + 1):
-        try:
-            g, Omega = rkmk4_step(body, t0 + (k - 1) * h, g, Omega, h)
-        except TableRangeError as exc:
-            raise TableRangeError(f"At step {k} (t = {t0 + k * h:.6g} s): {exc}") from None
-        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(Omega))):
-            raise IntegrationError(f"rk4: the state became NaN or inf at step {k} (t = {t0 + k * h:.6g} s, "
-                                   f"dt = {h:.3g} s); reduce dt.")
-        if k % save_every == 0 or k == n_steps:
-            poses[j], velocities[j] = g, Omega
-            j += 1
+    report = max(1, n_steps // 500)
+    status = "success"
+    try:
+        for k in range(1, n_steps + 1):
+            if progress is not None and k % report == 0:
+                progress(t0 + k * h)
+            try:
+                g, Omega = rkmk4_step(body, t0 + (k - 1) * h, g, Omega, h)
+            except TableRangeError as exc:
+                raise TableRangeError(f"At step {k} (t = {t0 + k * h:.6g} s): {exc}") from None
+            if not (np.all(np.isfinite(g)) and np.all(np.isfinite(Omega))):
+                raise IntegrationError(f"rk4: the state became NaN or inf at step {k} (t = {t0 + k * h:.6g} s, "
+                                       f"dt = {h:.3g} s); reduce dt.")
+            if k % save_every == 0 or k == n_steps:
+                poses[j], velocities[j] = g, Omega
+                j += 1
+    except KeyboardInterrupt:
+        status = "interrupted"
+        times, poses, velocities = times[:j], poses[:j], velocities[:j]
     JJs = np.array([body.total(p)[0] for p in poses])
     momenta = np.einsum("nij,nj->ni", JJs, velocities)
     plane = body.fluid if isinstance(body.fluid, PlaneDistanceTable) else None
@@ -322,9 +333,10 @@ def simulate_varying(body: VaryingBody, Omega0, g0=None, *, t_span, dt: float, s
         times=times, poses=poses, velocities=velocities, momenta=momenta,
         energy=0.5 * np.einsum("ni,ni->n", velocities, momenta),
         casimirs=casimirs(momenta), inertial_impulse=inertial_impulse(poses, momenta),
-        method="rk4", dt=h, steps=n_steps, compiled=False, status="success",
+        method="rk4", dt=h, steps=n_steps, compiled=False, status=status,
         message=f"rk4 (RKMK4) with a configuration-dependent tensor: {n_steps} steps of {h:.6g} s "
-                f"({math.ceil(n_steps / max(save_every, 1))} saved).",
+                f"({len(times)} saved)" + (f"; interrupted (Ctrl-C) at t = {times[-1]:.6g} s, the run up to then "
+                                           "is kept." if status == "interrupted" else "."),
         distance=None if plane is None else np.array([plane.distance(p) for p in poses]),
         tilt=None if plane is None else np.array([plane.tilt(p) for p in poses]),
     )

@@ -93,6 +93,21 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     from pipelines.cmd_export import add_export_arguments
 
     add_export_arguments(p, prefix="export-")
+    p.add_argument("--boundary", action="append", default=[], metavar="NAME:AXIS=VALUE[:high|:low]",
+                   help="a plane beside the hull, by images (bem.boundaries), repeatable: seabed:z=-12, wall:y=3 "
+                        "(rigid, dphi/dn = 0), surface:z=0 (phi = 0, the high-frequency free surface; surface:z=0:low "
+                        "is the rigid lid); body axes, m. Two parallel planes: an image series truncated at "
+                        "--image-tol. The tensor then depends on the position")
+    p.add_argument("--sweep", metavar="NAME:AXIS=START..STOP:COUNT",
+                   help="the tensor against a plane's position, e.g. seabed:z=-0.6..-5:24 (24 positions, m); --json "
+                        "writes the table that `kbem simulate` takes ([hull.fluid] sweep = FILE)")
+    p.add_argument("--bodies", choices=("rigid", "separate"), default="rigid",
+                   help="a mesh of several closed parts: rigid = one body (default), separate = each part moves on its "
+                        "own: the 6N x 6N tensor with every coupling block (--point centroid: each part about its own "
+                        "volume centroid; X,Y,Z: all about that point)")
+    p.add_argument("--image-tol", type=float, default=1e-3, metavar="TOL",
+                   help="truncation of an image series (two parallel planes), relative to the unbounded tensor "
+                        "(default 1e-3)")
     p.set_defaults(func=run)
     return p
 
@@ -281,6 +296,10 @@ def run(args) -> int:
     hull = hull_from_args(args)
     export_out = _export_path(args, hull)
     symmetry = _symmetry_from_arg(args.symmetry, hull)
+    from pipelines.bounded import run_bounded, wants_bounded
+
+    if wants_bounded(args):
+        return run_bounded(args, hull, point, symmetry)
     extrapolated = None
     if args.extrapolate:
         extrapolated = _extrapolate(args, hull, point, symmetry)

@@ -72,6 +72,14 @@ def summary_table(scenario, result) -> str:
         ("max |T - T0 - W|", f"{result.energy_balance_error():.3g} J"),
         ("max |impulse drift|", f"{result.impulse_drift():.3g} (kg m^2/s, kg m/s; inertial frame)"),
     ]
+    table = getattr(scenario, "hull_fluid_table", None)
+    if table is not None:  # a plane: only the impulse along it and the angular impulse about its normal are kept
+        n = table.normal
+        along = result.impulse[:, 3:] - np.outer(result.impulse[:, 3:] @ n, n)
+        kept = max(float(np.abs(along - along[0]).max()), float(np.abs(result.impulse[:, :3] @ n - result.impulse[0, :3] @ n).max()))
+        rows[-1] = ("max |impulse drift|", f"{kept:.3g} along the plane and about its normal (the conserved parts; "
+                    f"the impulse across it changes by {np.abs(result.impulse[:, 3:] @ n - result.impulse[0, 3:] @ n).max():.3g} "
+                    "kg m/s: the fluid's force towards/away from the plane)")
     for k, name in enumerate(result.joint_names):
         unit = "rad" if scenario.vehicle.bodies and _kind(scenario, name) == "revolute" else "m"
         rows.append((f"joint {name}", f"q = {result.q[-1, k]:.6g} {unit}, qdot = {result.qdot[-1, k]:.6g} {unit}/s"))

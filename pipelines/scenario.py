@@ -32,7 +32,12 @@ Tensors (a ``rigid`` or ``fluid`` table), exactly one of:
 * ``generator`` (+ ``params`` table, ``panels``): a generated hull through the
   BEM (``bem.added_mass``), fluid tables only;
 * ``mesh``: a mesh file (path relative to the scenario) through the BEM;
-* ``json``: a stored result of ``kbem added-mass --json``.
+* ``json``: a stored result of ``kbem added-mass --json``;
+* ``sweep``: a tensor table over position (``kbem added-mass --sweep ... --json``), [hull.fluid]
+  only, with ``plane`` (m, optional): where the swept plane is along its axis (seabed at
+  z = plane; default its first swept position). The run then integrates Kirchhoff's
+  equations with the position-dependent tensor and the force of its gradient
+  (kirchhoff.varying), for a hull without internal bodies or actuators (rk4).
 
 plus ``point`` (m, the point the numbers are about; default [0, 0, 0]) and,
 for the BEM, ``rho`` (kg/m^3, default 1025).
@@ -174,6 +179,8 @@ class _Reader:
         self.base_dir = base_dir
         self.inputs: list[Path] = []  # files the scenario reads (meshes, stored tensors)
         self.meshes: dict[str, tuple] = {}  # table path -> (vertices, faces) of a tensor computed by the BEM
+        self.sweeps: dict[str, object] = {}  # table path -> kirchhoff.varying.PlaneDistanceTable (a `sweep`)
+        self.vehicle_point = np.zeros(3)  # [vehicle].point, m: where a sweep table is moved to
 
     def line(self, path: str) -> str:
         p = path
@@ -279,16 +286,17 @@ class _Reader:
 # Tensors
 
 _RIGID_KEYS = {"mass", "center_of_mass", "inertia", "matrix", "J", "D", "M", "point", "label"}
-_FLUID_KEYS = {"matrix", "J", "D", "M", "generator", "params", "panels", "mesh", "json", "point", "rho", "label"}
+_FLUID_KEYS = {"matrix", "J", "D", "M", "generator", "params", "panels", "mesh", "json", "sweep", "plane", "point",
+               "rho", "label"}
 
 
 def _tensor(r: _Reader, d: dict, path: str, fluid: bool) -> SpatialInertia:
     r.no_unknown(d, path, _FLUID_KEYS if fluid else _RIGID_KEYS)
-    forms = [f for f in (("mass",), ("matrix",), ("J", "D", "M"), ("generator",), ("mesh",), ("json",))
+    forms = [f for f in (("mass",), ("matrix",), ("J", "D", "M"), ("generator",), ("mesh",), ("json",), ("sweep",))
              if any(k in d for k in f)]
     if not fluid:
         forms = [f for f in forms if f[0] in ("mass", "matrix", "J")]
-    names = " | ".join(("matrix", "J/D/M", "generator", "mesh", "json") if fluid else ("mass", "matrix", "J/D/M"))
+    names = " | ".join(("matrix", "J/D/M", "generator", "mesh", "json", "sweep") if fluid else ("mass", "matrix", "J/D/M"))
     if len(forms) != 1:
         got = "none" if not forms else ", ".join("/".join(f) for f in forms)
         raise r.error(path, f"give exactly one way to set the tensor ({names}); got {got}.")
@@ -309,6 +317,8 @@ def _tensor(r: _Reader, d: dict, path: str, fluid: bool) -> SpatialInertia:
         t = SpatialInertia.from_blocks(J, D, M, point=point, label=label)
     elif form == "json":
         t = _tensor_from_json(r, d, path, label)
+    elif form == "sweep":
+        t = _tensor_from_sweep(r, d, path, label)
     else:
         t = _tensor_from_bem(r, d, path, form, point, label)
     if fluid and form in ("matrix", "J"):
@@ -358,6 +368,25 @@ def _tensor_from_json(r: _Reader, d, path, label) -> SpatialInertia:
                               rho, label)
     except (TypeError, ValueError) as exc:
         raise r.error(f"{path}.json", f"{p}: {exc}") from None
+
+
+def _tensor_from_sweep(r: _Reader, d, path, label) -> SpatialInertia:
+    """A tensor table over position: kept in ``r.tables``; the tensor returned is the farthest one (nominal)."""
+    from pipelines.bounded import sweep_table_from_json
+
+    if path != "hull.fluid":
+        raise r.error(f"{path}.sweep", "a tensor table over position is for [hull.fluid] only.")
+    if "point" in d:
+        raise r.error(f"{path}.point", "a sweep table carries its own point; the run moves it to [vehicle].point "
+                                       "(eq. 2.17). Drop `point` here.")
+    try:
+        table = sweep_table_from_json(r.path(d, path, "sweep"), r.number(d, path, "plane", default=None),
+                                      r.vehicle_point)
+    except ValueError as exc:
+        raise r.error(f"{path}.sweep", str(exc)) from None
+    r.sweeps[path] = table
+    return SpatialInertia(table.matrices[-1], table.point, table.rho,
+                          f"{label} (at {table.distances[-1]:g} m; the run uses the table)")
 
 
 def _tensor_from_bem(r: _Reader, d, path, form, point, label) -> SpatialInertia:
@@ -421,6 +450,8 @@ class Scenario:
     inputs: tuple = ()
     body_meshes: dict = dataclasses.field(default_factory=dict)
     hull_mesh: tuple | None = None
+    #: The hull's fluid tensor over position (a `sweep` table, kirchhoff.varying.PlaneDistanceTable), or None.
+    hull_fluid_table: object = None
 
 
 _TOP = {"vehicle", "hull", "bodies", "actuators", "initial", "simulation", "output"}
@@ -444,6 +475,7 @@ def parse_scenario(text: str, source: str = "<scenario>", base_dir=".") -> Scena
     r.no_unknown(veh, "vehicle", {"name", "point"})
     name = r.string(veh, "vehicle", "name", default=Path(source).stem)
     point = r.array(veh, "vehicle", "point", [(3,)], default=(0.0, 0.0, 0.0))
+    r.vehicle_point = point
 
     hull = r.table(data, "", "hull")
     r.no_unknown(hull, "hull", {"rigid", "fluid"})
@@ -521,9 +553,14 @@ def parse_scenario(text: str, source: str = "<scenario>", base_dir=".") -> Scena
     plot = Path(base_dir) / r.string(out, "output", "plot") if "plot" in out else None
     body_meshes = {b.name: r.meshes[f"bodies[{i}].fluid"] for i, b in enumerate(bodies)
                    if f"bodies[{i}].fluid" in r.meshes}
+    table = r.sweeps.get("hull.fluid")
+    if table is not None and (bodies or actuators or integrator != "rk4"):
+        what = "internal bodies" if bodies else "actuators" if actuators else f"integrator {integrator!r}"
+        raise r.error("hull.fluid.sweep", f"a tensor table over position runs a hull without internal bodies or "
+                                          f"actuators, with integrator 'rk4'; this scenario has {what}.")
     return Scenario(name, vehicle, actuators, g0, Omega0, q0, qdot0, integrator, float(duration), float(dt),
                     int(output_every), float(rtol), float(atol), npz, plot, source, tuple(r.inputs),
-                    body_meshes, r.meshes.get("hull.fluid"))
+                    body_meshes, r.meshes.get("hull.fluid"), table)
 
 
 def _joint_values(r: _Reader, ini, key, vehicle) -> np.ndarray:
@@ -620,6 +657,10 @@ def load_scenario(path) -> Scenario:
 def run_scenario(s: Scenario, progress=None) -> VehicleRun:
     """Integrate a scenario; ``progress(t)`` is called with the simulated time reached, s (see
     `kirchhoff.vehicle_sim.simulate`; Ctrl-C returns the run so far, status "interrupted")."""
+    if s.hull_fluid_table is not None:
+        from pipelines.bounded import run_varying
+
+        return run_varying(s, progress=progress)
     return simulate(s.vehicle, s.actuators, duration=s.duration, dt=s.dt, method=s.integrator, g0=s.g0,
                     Omega0=s.Omega0, q0=s.q0, qdot0=s.qdot0, output_every=s.output_every, rtol=s.rtol, atol=s.atol,
                     progress=progress)

@@ -1,0 +1,636 @@
+"""Plane boundaries by the method of images: the seabed, a wall, the free surface, a channel.
+
+Depends on: numpy, bem.operators (the panel operators), bem.solver (Neumann data, the tensor).
+
+A plane ``{x : n . x = d}`` with the fluid on the side n points to is either
+
+* rigid, ``dphi/dn = 0`` (the seabed, a wall, the free surface at low
+  frequency: a "rigid lid"): the Green function gets an image source of the
+  same sign, ``G_B(x, y) = G(x, y) + G(x, y*)``;
+* ``phi = 0`` (the free surface in the high-frequency limit that ship-motion
+  codes use for added mass): an image of the opposite sign, ``G(x, y) - G(x, y*)``,
+
+with ``y*`` the mirror image of y. Either way G_B satisfies the plane's
+condition, so Green's identity over the fluid (body surface, plane, sphere at
+infinity) keeps only the body surface, and the direct formulation of
+:mod:`bem.operators` becomes
+
+    (1/2 I - D - sum_k s_k D_k) phi = -(S + sum_k s_k S_k) dphi/dn,
+
+where ``D_k, S_k`` are the double and single layers of the body's own panels
+seen from the mapped collocation points ``T_k^-1 c_i`` (for an isometry T,
+``G(x, T y) = G(T^-1 x, y)``, and the normal derivative at y carries over), s_k
+the image's sign. The tensor is still ``-rho integral_body phi_i n_j dS``: the
+plane adds nothing to ``T = -rho/2 integral phi dphi/dn`` since dphi/dn = 0 or
+phi = 0 on it.
+
+Several planes: every composition of the planes' reflections is an image
+(the sign the product of the planes' signs). Two perpendicular planes (a wall
+meeting the seabed) give 3 images, exactly; two parallel planes (a channel,
+or the surface above a seabed) an infinite series of reflections and
+translations by twice the gap, truncated here when the estimated effect of
+the images left out falls below ``tol``. The estimate takes each omitted image
+at centre distance L as a doublet of the body's bounding sphere (radius R):
+``3 (R / L)^3`` of the unbounded tensor (the perpendicular image effect of a
+sphere, the larger of the two), summed over the omitted images (the tail of
+the series summed in closed form, ``3 R^3 / (H L_max^2)`` per direction for
+gap H). Other angles between planes have no image solution and are refused.
+
+A boundary breaks the invariance of the tensor under moving the body
+(translations along the normal change it); what is left: translations along
+the planes, and the hull's symmetries that map every plane onto itself.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from bem.errors import BemNumericalError
+from bem.operators import (
+    DEFAULT_RULE,
+    QuadratureRule,
+    assemble_direct,
+    check_closed_surface,
+)
+from bem.panels import Panels, neumann_data, volume_centroid
+from bem.problem import PotentialSolution, check_point
+from bem.solver import AddedMassResult, added_mass_from_solution
+from kirchhoff.errors import KbemError
+
+__all__ = [
+    "DEFAULT_IMAGE_TOL",
+    "PLANE_NAMES",
+    "Boundary",
+    "BoundaryError",
+    "BoundedAddedMass",
+    "Image",
+    "Plane",
+    "SweepResult",
+    "added_mass_bounded",
+    "boundary_for",
+    "image_panels",
+    "image_terms",
+    "mesh_of",
+    "parse_plane",
+    "parse_sweep",
+    "solve_potentials_bounded",
+    "sweep_bounded",
+]
+
+#: Names a plane can be given on the command line and the condition each one means.
+PLANE_NAMES = {
+    "seabed": "rigid",
+    "bottom": "rigid",
+    "wall": "rigid",
+    "surface": "zero",   # high frequency by default; "surface:z=0:low" is the rigid lid
+}
+#: Relative truncation error of an image series (estimate, of the unbounded tensor) by default.
+DEFAULT_IMAGE_TOL = 1e-3
+_MAX_IMAGES = 400
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+class BoundaryError(KbemError, ValueError):
+    """A plane boundary that cannot be used: bad syntax, a hull that crosses it, planes at a bad angle."""
+
+
+@dataclass(frozen=True)
+class Plane:
+    """A plane ``{x : normal . x = offset}`` (m, body axes) with the fluid on the side ``normal`` points to.
+
+    ``kind`` "rigid" (dphi/dn = 0) or "zero" (phi = 0); ``name`` what the user
+    called it ("seabed", "wall", "surface").
+    """
+
+    normal: np.ndarray
+    offset: float
+    kind: str
+    name: str = "plane"
+
+    def __post_init__(self):
+        n = np.array(self.normal, dtype=float)
+        if n.shape != (3,) or not np.all(np.isfinite(n)) or np.linalg.norm(n) == 0:
+            raise BoundaryError(f"A plane needs a nonzero normal of shape (3,), got {self.normal!r}.")
+        if self.kind not in ("rigid", "zero"):
+            raise BoundaryError(f"A plane is 'rigid' (dphi/dn = 0) or 'zero' (phi = 0), got {self.kind!r}.")
+        scale = np.linalg.norm(n)
+        n = n / scale
+        n.setflags(write=False)
+        object.__setattr__(self, "normal", n)
+        object.__setattr__(self, "offset", float(self.offset) / scale)
+
+    @property
+    def sign(self) -> float:
+        """+1 for a rigid plane (image of the same sign), -1 for phi = 0."""
+        return 1.0 if self.kind == "rigid" else -1.0
+
+    def distance(self, points) -> np.ndarray:
+        """Signed distance ``normal . x - offset`` (m), positive on the fluid side."""
+        return np.asarray(points, dtype=float) @ self.normal - self.offset
+
+    def reflection(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Q, t) of the mirror map x -> Q x + t."""
+        Q = np.eye(3) - 2.0 * np.outer(self.normal, self.normal)
+        return Q, 2.0 * self.offset * self.normal
+
+    def describe(self) -> str:
+        cond = "dphi/dn = 0" if self.kind == "rigid" else "phi = 0"
+        axis = int(np.argmax(np.abs(self.normal)))
+        if abs(abs(self.normal[axis]) - 1.0) < 1e-12:
+            where = f"{'xyz'[axis]} = {self.offset * self.normal[axis]:g} m"
+        else:
+            where = f"n . x = {self.offset:g} m, n = ({', '.join(f'{c:.4g}' for c in self.normal)})"
+        return f"{self.name} {where} ({cond}, fluid on the {'+' if self.normal[axis] > 0 else '-'}{'xyz'[axis]} side)"
+
+    def oriented_towards(self, points) -> Plane:
+        """The same plane with its normal pointing to the side where all ``points`` are.
+
+        Raises :class:`BoundaryError` if the points (a hull's vertices) lie on both sides or on it.
+        """
+        p = np.asarray(points, dtype=float)
+        d = self.distance(p)
+        size = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0))) or 1.0
+        touch = 1e-9 * size
+        if d.min() > touch:
+            return self
+        if d.max() < -touch:
+            return Plane(-self.normal, -self.offset, self.kind, self.name)
+        raise BoundaryError(
+            f"The hull crosses or touches the {self.name} plane {self.describe().split(' (')[0].split(' ', 1)[1]}: "
+            f"its vertices are at signed distances {d.min():.4g} .. {d.max():.4g} m from it. A body must lie "
+            "entirely in the fluid; move the plane (or the hull) so that it clears the hull."
+        )
+
+
+_SPEC = re.compile(r"^\s*([a-z]+)\s*:\s*([xyz])\s*=\s*([-+0-9.eE]+)\s*(?::\s*(high|low)\s*)?$")
+
+
+def parse_plane(spec: str) -> Plane:
+    """A plane from ``NAME:AXIS=VALUE[:high|:low]``, e.g. ``seabed:z=-12``, ``wall:y=3``, ``surface:z=0:low``.
+
+    NAME is seabed / bottom / wall (rigid) or surface (phi = 0 by default,
+    ``:high``; ``:low`` the rigid lid). AXIS=VALUE is the plane, m, body axes.
+    The fluid side is found from the hull later (:meth:`Plane.oriented_towards`).
+    """
+    if not isinstance(spec, str):
+        raise BoundaryError(f"A plane is given as text like 'seabed:z=-12', got {type(spec).__name__}.")
+    m = _SPEC.match(spec.lower())
+    if m is None:
+        raise BoundaryError(
+            f"Cannot read the boundary {spec!r}; write NAME:AXIS=VALUE, e.g. 'seabed:z=-12', 'wall:y=3', "
+            "'surface:z=0' (phi = 0, high frequency) or 'surface:z=0:low' (rigid lid); NAME one of "
+            f"{', '.join(PLANE_NAMES)}, AXIS x, y or z, VALUE in m."
+        )
+    name, axis, value, freq = m.groups()
+    if name not in PLANE_NAMES:
+        raise BoundaryError(f"Unknown boundary {name!r} in {spec!r}; expected one of {', '.join(PLANE_NAMES)}.")
+    try:
+        offset = float(value)
+    except ValueError:
+        raise BoundaryError(f"The plane position {value!r} in {spec!r} is not a number of m.") from None
+    if not math.isfinite(offset):
+        raise BoundaryError(f"The plane position in {spec!r} must be finite.")
+    if freq is not None and name != "surface":
+        raise BoundaryError(f"':{freq}' applies to the free surface only, not to a {name} ({spec!r}).")
+    kind = PLANE_NAMES[name] if freq != "low" else "rigid"
+    normal = np.zeros(3)
+    normal[_AXES[axis]] = 1.0
+    label = name if name != "surface" else ("surface (rigid lid, low frequency)" if kind == "rigid"
+                                            else "surface (phi = 0, high frequency)")
+    return Plane(normal, offset, kind, label)
+
+
+@dataclass(frozen=True)
+class Image:
+    """One image of the body: the isometry x -> Q x + t that places it, and its sign (+1 or -1)."""
+
+    Q: np.ndarray
+    t: np.ndarray
+    sign: float
+    word: str
+
+    def inverse_map(self, points) -> np.ndarray:
+        """T^-1 x = Q^T (x - t) for points (N, 3)."""
+        return (np.asarray(points, dtype=float) - self.t) @ self.Q
+
+
+@dataclass(frozen=True)
+class Boundary:
+    """Planes around a body and the images that satisfy them.
+
+    ``planes`` oriented with the fluid (and the body) on their positive side;
+    ``images`` the images kept; ``truncation_estimate`` the estimated relative
+    effect of the images left out (0 when the image set is finite);
+    ``center`` and ``radius`` the bounding sphere of the body the estimate used (m).
+    """
+
+    planes: tuple
+    images: tuple
+    truncation_estimate: float
+    center: np.ndarray
+    radius: float
+
+    def describe(self) -> str:
+        planes = "; ".join(p.describe() for p in self.planes)
+        series = (f"{len(self.images)} images (image series truncated: estimated error {self.truncation_estimate:.2g} "
+                  "of the unbounded tensor)" if self.truncation_estimate > 0 else
+                  f"{len(self.images)} image{'s' if len(self.images) != 1 else ''} (exact)")
+        return f"{planes}; {series}"
+
+    def distances(self) -> np.ndarray:
+        """Distance (m) of the body's centre from each plane."""
+        return np.array([float(p.distance(self.center)) for p in self.planes])
+
+    def as_dict(self) -> dict:
+        return {
+            "planes": [{"name": p.name, "kind": p.kind, "normal": p.normal.tolist(), "offset": p.offset,
+                        "condition": "dphi/dn = 0" if p.kind == "rigid" else "phi = 0"} for p in self.planes],
+            "images": len(self.images),
+            "truncation_estimate": self.truncation_estimate,
+            "center": self.center.tolist(),
+            "bounding_radius": self.radius,
+        }
+
+
+def boundary_for(planes, vertices, tol: float = DEFAULT_IMAGE_TOL) -> Boundary:
+    """The images of a body (``vertices`` (n, 3), m) between ``planes`` (one to three).
+
+    Each pair of planes must be parallel or perpendicular (else there is no
+    image solution). Images are the compositions of the planes' reflections,
+    generated by word length and kept in order of distance until the estimated
+    effect of the rest (module docstring) is below ``tol``.
+    """
+    planes = [parse_plane(p) if isinstance(p, str) else p for p in planes]
+    if not 1 <= len(planes) <= 3:
+        raise BoundaryError(f"Give one to three plane boundaries, got {len(planes)}.")
+    v = np.asarray(vertices, dtype=float)
+    planes = [p.oriented_towards(v) for p in planes]
+    for i in range(len(planes)):
+        for j in range(i + 1, len(planes)):
+            c = abs(float(planes[i].normal @ planes[j].normal))
+            if not (c < 1e-9 or c > 1 - 1e-12):
+                angle = math.degrees(math.acos(min(c, 1.0)))
+                raise BoundaryError(
+                    f"The {planes[i].name} and the {planes[j].name} meet at {angle:.4g} degrees: images solve "
+                    "only parallel or perpendicular planes. Give planes along the body axes (x=, y=, z=)."
+                )
+            if c > 1 - 1e-12 and abs(planes[i].normal @ planes[j].normal + 1) < 1e-9 \
+                    and abs(planes[i].offset + planes[j].offset) < 1e-12:
+                raise BoundaryError(f"The {planes[i].name} and the {planes[j].name} are the same plane.")
+            if c > 1 - 1e-12 and planes[i].normal @ planes[j].normal > 0:
+                raise BoundaryError(
+                    f"The {planes[i].name} and the {planes[j].name} are parallel with the body on the same side of "
+                    "both: the nearer one hides the farther; give only the nearer plane."
+                )
+    tol = float(tol)
+    if not (tol > 0):
+        raise BoundaryError(f"The image truncation tolerance must be > 0, got {tol!r}.")
+    center = 0.5 * (v.max(axis=0) + v.min(axis=0))
+    radius = float(np.linalg.norm(v - center, axis=1).max())
+    scale = radius or 1.0
+    gaps = [abs(planes[i].offset + planes[j].offset) for i in range(len(planes)) for j in range(i + 1, len(planes))
+            if abs(planes[i].normal @ planes[j].normal + 1.0) < 1e-9]
+    # generate images out to where one image is far below tol and the tail beyond (parallel planes:
+    # images on a line, two per gap in each direction, effect 3 (R/L)^3 each) sums to < tol / 10
+    reach = radius * (300.0 / tol) ** (1.0 / 3.0)
+    if gaps:
+        reach = max(reach, math.sqrt(60.0 * radius**3 / (min(gaps) * tol)))
+    reflections = [p.reflection() for p in planes]
+    def key(Q, t):   # a map up to round-off, for the dictionary of images found
+        return tuple(np.round(np.concatenate([Q.ravel(), t / scale]), 8) + 0.0)
+
+    seen = {key(np.eye(3), np.zeros(3))}
+    found = []  # (Q, t, sign, word); breadth first over words, no letter twice in a row (R R = 1)
+    frontier = [(np.eye(3), np.zeros(3), 1.0, "", -1)]
+    infinite = False
+    while frontier:
+        new = []
+        for Q, t, s, word, last in frontier:
+            for k, (Qk, tk) in enumerate(reflections):
+                if k == last:
+                    continue
+                Qn, tn = Qk @ Q, Qk @ t + tk          # the image reflected once more, in plane k
+                if key(Qn, tn) in seen:
+                    continue
+                seen.add(key(Qn, tn))
+                item = (Qn, tn, s * planes[k].sign, planes[k].name.split(" ")[0] + (f" o {word}" if word else ""), k)
+                found.append(item[:4])
+                if np.linalg.norm(Qn @ center + tn - center) <= reach:
+                    new.append(item)
+                else:
+                    infinite = True
+        if len(found) > 20 * _MAX_IMAGES:
+            raise BoundaryError(f"The image series of these planes needs more than {20 * _MAX_IMAGES} images to "
+                                f"reach a truncation error of {tol:g}; raise the tolerance or widen the gap.")
+        frontier = new
+    dist = np.array([np.linalg.norm(Q @ center + t - center) for Q, t, *_ in found])
+    order = np.argsort(dist, kind="stable")
+    effect = 3.0 * (radius / dist[order]) ** 3
+    # beyond the reach: per direction, images of density 1/gap: integral of 3 R^3 / L^3 dL / gap, doubled
+    tail = 6.0 * radius**3 / (min(gaps) * reach**2) if (infinite and gaps) else 0.0
+    remaining = np.concatenate([np.cumsum(effect[::-1])[::-1][1:], [0.0]]) + tail
+    keep = int(np.argmax(remaining < tol)) + 1 if np.any(remaining < tol) else len(found)
+    if keep > _MAX_IMAGES:
+        raise BoundaryError(
+            f"The image series needs {keep} images for a truncation error of {tol:g} (the planes are close to a "
+            f"body of radius {radius:.3g} m); raise the tolerance or widen the gap."
+        )
+    images = tuple(Image(found[i][0], found[i][1], found[i][2], found[i][3]) for i in order[:keep])
+    estimate = float(remaining[keep - 1]) if (infinite or keep < len(found)) else 0.0
+    return Boundary(tuple(planes), images, estimate, center, radius)
+
+
+def image_panels(vertices, faces, image: Image) -> Panels:
+    """The panels of the body's image T(body), outward, in the body's panel order (faces reversed by a reflection)."""
+    v = np.asarray(vertices, dtype=np.float64) @ image.Q.T + image.t
+    f = np.asarray(faces, dtype=np.int64)
+    return Panels.from_mesh(v, f[:, ::-1] if np.linalg.det(image.Q) < 0 else f)
+
+
+def image_terms(vertices, faces, geometry: Panels, boundary: Boundary, neumann: np.ndarray,
+                rule: QuadratureRule = DEFAULT_RULE, parts=None):
+    """(-sum_k s_k D_k (N, N), -sum_k s_k S_k q (N, k)): what the images add to the direct system.
+
+    Image k is the body's panels mapped by T_k (:func:`image_panels`), carrying the body's potential and
+    Neumann data panel for panel; ``assemble_direct(..., sources=image)`` gives its double layer
+    ``Omega_k / (4 pi) = -D_k`` at this mesh's collocation points and ``-S_k q`` (the same kernels and
+    rules as the hull's own rows). ``parts`` (several bodies): a list of (face slice, column slice),
+    each body's panels carrying its own six Neumann columns; default one body, six columns.
+    """
+    n = geometry.n_panels
+    q = np.ascontiguousarray(neumann, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    parts = [(slice(0, n), slice(0, q.shape[1]))] if parts is None else parts
+    matrix = np.zeros((n, n))
+    rhs = np.zeros((n, q.shape[1]))
+    for image in boundary.images:
+        for rows, cols in parts:
+            sources = image_panels(vertices, f[rows], image)
+            m, r = assemble_direct(geometry, np.ascontiguousarray(q[rows, cols]), rule=rule, sources=sources)
+            matrix[:, rows] += image.sign * m
+            rhs[:, cols] += image.sign * r
+    if not (np.isfinite(matrix.sum()) and np.isfinite(rhs.sum())):
+        raise BemNumericalError("The image operators hold NaN/inf: an image panel lies on the hull; check that "
+                                "the hull clears every plane.")
+    return matrix, rhs
+
+
+def mesh_of(hull_or_mesh):
+    """(vertices, faces, volume centroid or None) of a ``hulls.Hull`` or a (vertices, faces) pair."""
+    if hasattr(hull_or_mesh, "vertices") and hasattr(hull_or_mesh, "faces"):
+        return hull_or_mesh.vertices, hull_or_mesh.faces, getattr(hull_or_mesh, "volume_centroid", None)
+    if isinstance(hull_or_mesh, (tuple, list)) and len(hull_or_mesh) == 2:
+        return hull_or_mesh[0], hull_or_mesh[1], None
+    raise BoundaryError(f"Expected a hulls.Hull or a (vertices, faces) pair, got {type(hull_or_mesh).__name__}.")
+
+
+@dataclass(frozen=True, eq=False)
+class _UnboundedSystem:
+    """The direct system of the hull alone, assembled once and reused for every boundary (a sweep)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    geometry: Panels
+    point: np.ndarray
+    neumann: np.ndarray
+    matrix: np.ndarray
+    rhs: np.ndarray
+    time_s: float
+    rule: QuadratureRule
+
+    @classmethod
+    def assemble(cls, vertices, faces, point, rule: QuadratureRule = DEFAULT_RULE, progress: bool = False):
+        p = check_point(point)
+        geometry = Panels.from_mesh(vertices, faces)
+        q = neumann_data(geometry.centroids, geometry.normals, p)
+        t0 = time.perf_counter()
+        matrix, rhs, row_sums = assemble_direct(geometry, q, rule=rule, progress=progress, return_row_sums=True)
+        check_closed_surface(row_sums)
+        return cls(np.array(vertices, dtype=np.float64), np.array(faces, dtype=np.int64), geometry, p, q,
+                   matrix, rhs, time.perf_counter() - t0, rule)
+
+    def solve(self, boundary: Boundary) -> PotentialSolution:
+        """Dense LU of the system with the images of ``boundary`` added (module docstring)."""
+        t0 = time.perf_counter()
+        dm, dr = image_terms(self.vertices, self.faces, self.geometry, boundary, self.neumann, self.rule)
+        dm += self.matrix
+        dr += self.rhs
+        t1 = time.perf_counter()
+        lu = scipy.linalg.lu_factor(dm.T, overwrite_a=True, check_finite=False)
+        phi = scipy.linalg.lu_solve(lu, dr, trans=1, check_finite=False)
+        t2 = time.perf_counter()
+        if not np.all(np.isfinite(phi)):
+            raise BoundaryError("The potentials near the boundary hold NaN/inf: the system is singular; check that "
+                                "the hull clears every plane and the mesh is closed.")
+        return PotentialSolution(
+            potentials=phi, neumann=self.neumann, vertices=self.vertices, faces=self.faces, geometry=self.geometry,
+            point=self.point, method=f"direct+images ({len(boundary.images)})", iterations=0,
+            residual=float("nan"), time_assembly_s=self.time_s + (t1 - t0), time_solve_s=t2 - t1,
+        )
+
+
+def solve_potentials_bounded(vertices, faces, boundary: Boundary, point=(0.0, 0.0, 0.0),
+                             rule: QuadratureRule = DEFAULT_RULE, progress: bool = False) -> PotentialSolution:
+    """The six radiation problems of a hull beside the planes of ``boundary`` (dense LU).
+
+    Same data as :func:`bem.solver.solve_potentials` (vertices m, faces outward,
+    point O m, body axes); the potentials satisfy the planes' conditions through
+    the images (module docstring). ``method`` of the solution is "direct+images (k)".
+    """
+    return _UnboundedSystem.assemble(vertices, faces, point, rule, progress).solve(boundary)
+
+
+@dataclass(frozen=True)
+class BoundedAddedMass:
+    """The fluid tensor of a hull beside plane boundaries.
+
+    ``result`` the :class:`bem.solver.AddedMassResult` (tensor about its point,
+    seed order, with rho and diagnostics); ``boundary`` the planes and images;
+    ``invariance`` what the tensor is still invariant under, in words (a
+    boundary breaks the invariance under moving the body).
+    """
+
+    result: AddedMassResult
+    boundary: Boundary
+    invariance: str
+
+    @property
+    def tensor(self):
+        return self.result.tensor
+
+
+def _invariance(boundary: Boundary) -> str:
+    normals = [p.normal for p in boundary.planes]
+    rank = np.linalg.matrix_rank(np.array(normals), tol=1e-9)
+    along = {1: "translations along the plane", 2: "translations along the line the planes share",
+             3: "no translation"}[int(rank)]
+    return (f"position-dependent: moving the body towards or away from a plane changes the tensor; it is invariant "
+            f"only under {along} (a tensor table over position: --sweep)")
+
+
+def added_mass_bounded(hull_or_vertices_faces, boundary, rho: float = 1025.0, point=(0.0, 0.0, 0.0),
+                       tol: float = DEFAULT_IMAGE_TOL, progress: bool = False) -> BoundedAddedMass:
+    """The 6x6 fluid tensor of a hull in a fluid bounded by planes.
+
+    ``boundary`` a :class:`Boundary`, a plane spec ("seabed:z=-12"), a
+    :class:`Plane` or a list of them; ``tol`` the truncation of an image
+    series (two parallel planes); other parameters as :func:`bem.solver.added_mass`.
+    """
+    vertices, faces, centroid = mesh_of(hull_or_vertices_faces)
+    if isinstance(point, str):
+        if point != "centroid":
+            raise ValueError(f"point must be three coordinates in m or the string \"centroid\", got {point!r}.")
+        point = centroid if centroid is not None else volume_centroid(vertices, faces)
+    if not isinstance(boundary, Boundary):
+        items = [boundary] if isinstance(boundary, (str, Plane)) else list(boundary)
+        boundary = boundary_for(items, vertices, tol)
+    sol = solve_potentials_bounded(vertices, faces, boundary, point, progress=progress)
+    result = added_mass_from_solution(sol, float(rho), method_reason=f"dense LU with {len(boundary.images)} image(s) "
+                                                                     f"of the hull: {boundary.describe()}")
+    return BoundedAddedMass(result, boundary, _invariance(boundary))
+
+
+_SWEEP = re.compile(r"^\s*([a-z]+)\s*:\s*([xyz])\s*=\s*([-+0-9.eE]+?)\s*\.\.\s*([-+0-9.eE]+)\s*:\s*([0-9]+)\s*"
+                    r"(?::\s*(high|low)\s*)?$")
+
+
+def parse_sweep(spec: str) -> list:
+    """Planes for ``NAME:AXIS=START..STOP:COUNT[:high|:low]``, e.g. ``seabed:z=-0.6..-5:24`` (m, body axes).
+
+    COUNT >= 2 positions from START to STOP, evenly spaced; NAME and the
+    ``:high``/``:low`` suffix as in :func:`parse_plane`.
+    """
+    m = _SWEEP.match(spec.lower()) if isinstance(spec, str) else None
+    if m is None:
+        raise BoundaryError(
+            f"Cannot read the sweep {spec!r}; write NAME:AXIS=START..STOP:COUNT, e.g. 'seabed:z=-0.6..-5:24' "
+            "(24 seabed positions from z = -0.6 m to -5 m), optionally ending in :high or :low for the surface."
+        )
+    name, axis, start, stop, count, freq = m.groups()
+    try:
+        a, b, k = float(start), float(stop), int(count)
+    except ValueError:
+        raise BoundaryError(f"The sweep {spec!r} needs numbers START..STOP (m) and a whole COUNT.") from None
+    if not (math.isfinite(a) and math.isfinite(b)) or a == b:
+        raise BoundaryError(f"The sweep {spec!r} needs two different finite positions START..STOP (m).")
+    if k < 2:
+        raise BoundaryError(f"The sweep {spec!r} needs COUNT >= 2 positions (4 or more for `kbem simulate`).")
+    suffix = f":{freq}" if freq else ""
+    return [parse_plane(f"{name}:{axis}={float(x)!r}{suffix}") for x in np.linspace(a, b, k)]
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """The fluid tensor of a hull against the position of one plane (the others fixed).
+
+    Attributes
+    ----------
+    plane : the swept plane at its first position (name, kind, normal into the fluid, body axes).
+    offsets : (k,) the plane's positions, ``normal . x = offset`` (m).
+    distances : (k,) signed distance of the reference point O from the plane, m (positive in the fluid).
+    matrices : (k, 6, 6) the symmetric fluid tensor at each position, seed order, about ``point``, body axes.
+    asymmetry : (k,) relative asymmetry of each raw tensor (discretisation error).
+    images, truncation : (k,) images used and the estimated truncation error at each position.
+    fixed : the planes that stay where they are (descriptions).
+    point : (3,) O, m. rho : kg/m^3. panels : N.
+    time_base_s : the hull's own system, assembled once; time_per_position_s : (k,) images + LU, s.
+    """
+
+    plane: Plane
+    offsets: np.ndarray
+    distances: np.ndarray
+    matrices: np.ndarray
+    asymmetry: np.ndarray
+    images: np.ndarray
+    truncation: np.ndarray
+    fixed: tuple
+    point: np.ndarray
+    rho: float
+    panels: int
+    time_base_s: float
+    time_per_position_s: np.ndarray
+
+    def table(self, plane_offset: float | None = None, label: str = ""):
+        """A :class:`kirchhoff.varying.PlaneDistanceTable` of this sweep for ``kbem simulate``.
+
+        ``plane_offset`` places the plane in the inertial frame (the hull's axes at
+        the identity pose): ``normal . x = plane_offset``; default its first position.
+        """
+        from kirchhoff.varying import PlaneDistanceTable
+
+        order = np.argsort(self.distances)
+        off = float(self.offsets[0] if plane_offset is None else plane_offset)
+        return PlaneDistanceTable(self.distances[order], self.matrices[order], normal=self.plane.normal, offset=off,
+                                  point=self.point, rho=self.rho, label=label or f"{self.plane.name} sweep")
+
+    def as_dict(self) -> dict:
+        return {
+            "kind": "kbem added-mass --sweep",
+            "order": "seed (omega, v): rows/cols p q r u v w",
+            "plane": {"name": self.plane.name, "kind": self.plane.kind, "normal": self.plane.normal.tolist(),
+                      "condition": "dphi/dn = 0" if self.plane.kind == "rigid" else "phi = 0"},
+            "offsets": self.offsets.tolist(),
+            "distances": self.distances.tolist(),
+            "matrices": self.matrices.tolist(),
+            "asymmetry": self.asymmetry.tolist(),
+            "images": self.images.tolist(),
+            "truncation_estimate": self.truncation.tolist(),
+            "fixed_planes": list(self.fixed),
+            "point": self.point.tolist(),
+            "rho": self.rho,
+            "panels": self.panels,
+            "time_base_s": self.time_base_s,
+            "time_per_position_s": self.time_per_position_s.tolist(),
+        }
+
+
+def sweep_bounded(hull_or_vertices_faces, planes, rho: float = 1025.0, point=(0.0, 0.0, 0.0), fixed=(),
+                  tol: float = DEFAULT_IMAGE_TOL, progress: bool = False) -> SweepResult:
+    """The tensor for each position of a plane (``planes``: a sweep spec or a list of parallel Planes).
+
+    The hull's own system is assembled once; each position adds its images and
+    solves (dense LU). ``fixed`` planes (specs or Planes) stay at their place.
+    """
+    vertices, faces, centroid = mesh_of(hull_or_vertices_faces)
+    if isinstance(point, str):
+        if point != "centroid":
+            raise ValueError(f"point must be three coordinates in m or the string \"centroid\", got {point!r}.")
+        point = centroid if centroid is not None else volume_centroid(vertices, faces)
+    planes = parse_sweep(planes) if isinstance(planes, str) else list(planes)
+    if not planes:
+        raise BoundaryError("A sweep needs at least one plane position.")
+    fixed = [parse_plane(p) if isinstance(p, str) else p for p in fixed]
+    system = _UnboundedSystem.assemble(vertices, faces, point, progress=progress)
+    out = {k: [] for k in ("offsets", "distances", "matrices", "asymmetry", "images", "truncation", "time")}
+    first = None
+    for plane in planes:
+        t0 = time.perf_counter()
+        boundary = boundary_for([*fixed, plane], vertices, tol)
+        swept = boundary.planes[-1]
+        if first is None:
+            first = swept
+        elif abs(abs(float(first.normal @ swept.normal)) - 1.0) > 1e-12:
+            raise BoundaryError("The positions of a sweep must be parallel planes (one axis).")
+        if float(first.normal @ swept.normal) < 0:
+            raise BoundaryError(
+                f"The swept {plane.name} passes through the hull's side: at {swept.describe()} the body is on the "
+                "other side than at the first position; sweep on one side of the hull only."
+            )
+        result = added_mass_from_solution(system.solve(boundary), float(rho))
+        out["offsets"].append(swept.offset)
+        out["distances"].append(float(swept.distance(system.point)))
+        out["matrices"].append(result.matrix)
+        out["asymmetry"].append(result.asymmetry)
+        out["images"].append(len(boundary.images))
+        out["truncation"].append(boundary.truncation_estimate)
+        out["time"].append(time.perf_counter() - t0)
+    return SweepResult(first, np.array(out["offsets"]), np.array(out["distances"]), np.array(out["matrices"]),
+                       np.array(out["asymmetry"]), np.array(out["images"]), np.array(out["truncation"]),
+                       tuple(p.describe() for p in boundary.planes[:-1]), system.point, float(rho),
+                       system.geometry.n_panels, system.time_s, np.array(out["time"]))

@@ -1,0 +1,93 @@
+"""Plane boundaries and several bodies: what a boundary costs, the sweep's time per position, accuracy.
+
+    python benchmarks/bench_boundaries.py            # sphere 1184 / 4736 panels, ellipsoid 5008
+    python benchmarks/bench_boundaries.py --quick    # 1184 panels only (CI smoke run)
+
+Rows (warm: numba compiled first on a small mesh; best of --repeat):
+
+* "unbounded dense": bem.added_mass(method="direct") of the hull alone, the dense LU baseline;
+* "unbounded auto": the method auto picks (symmetric on these hulls);
+* "seabed": one rigid plane (1 image: the image doubles the kernel work of the dense assembly);
+* "seabed + surface": the channel of a seabed and the phi = 0 surface (an image series, --image-tol 1e-3);
+* "sweep / position": kbem added-mass --sweep: the hull's own system once, then images + LU per position;
+* "two bodies": bem.multibody, the sphere and a copy beside it (12 x 12, twice the panels).
+
+"err %" is the largest error of M_perp, M_par against the exact image solution
+(kirchhoff.references.sphere_plane) at h = 1.5 a for the sphere rows, in percent; it is
+the 1/N error of the panels, the same as the unbounded solve's (Richardson over a nested
+pair removes it: tests/test_boundaries.py, 0.009 %).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+RHO = 1025.0
+
+
+def best(fn, repeat):
+    times, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), out
+
+
+def main(argv=None) -> int:
+    import bem
+    import hulls
+    from bem.boundaries import added_mass_bounded, sweep_bounded
+    from bem.multibody import added_mass_bodies
+    from hulls.generators import refine_ellipsoid
+    from kirchhoff.references import sphere_plane
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="1184 panels only, one repeat")
+    parser.add_argument("--repeat", type=int, default=3, help="best of this many runs (default 3)")
+    args = parser.parse_args(argv)
+    repeat = 1 if args.quick else args.repeat
+
+    small = hulls.generate("sphere", radius=1.0, panels=80)
+    added_mass_bounded(small, "seabed:z=-1.5", rho=RHO)   # compile the kernels (cached on disk)
+    coarse = hulls.generate("sphere", radius=1.0, panels=300)
+    cases = [("sphere", refine_ellipsoid(coarse, (1.0, 1.0, 1.0)), 1.0)]
+    if not args.quick:
+        cases.append(("sphere", refine_ellipsoid(coarse, (1.0, 1.0, 1.0), levels=2), 1.0))
+        cases.append(("ellipsoid 3,1,0.5", hulls.generate("ellipsoid", axes=(3.0, 1.0, 0.5), panels=5000), 0.5))
+
+    print(f"{'hull':18} {'panels':>6}  {'case':22} {'images':>6} {'time s':>8} {'x dense':>8} {'err %':>7}")
+    for name, hull, half_height in cases:
+        n = hull.n_panels
+        h = 1.5 * half_height
+        t_dense, _ = best(lambda hull=hull: bem.added_mass(hull, rho=RHO, method="direct"), repeat)
+        t_auto, auto = best(lambda hull=hull: bem.added_mass(hull, rho=RHO, symmetry="auto"), repeat)
+        rows = [("unbounded dense", 0, t_dense, None), (f"unbounded auto ({auto.method})", 0, t_auto, None)]
+        t_sea, sea = best(lambda hull=hull, h=h: added_mass_bounded(hull, f"seabed:z={-h}", rho=RHO), repeat)
+        err = None
+        if name == "sphere":
+            ex = sphere_plane(1.0, h, "rigid", RHO)
+            M = sea.tensor.M
+            err = 100 * max(abs(M[2, 2] / ex.perpendicular - 1), abs(M[0, 0] / ex.parallel - 1))
+        rows.append(("seabed", len(sea.boundary.images), t_sea, err))
+        t_ch, ch = best(lambda hull=hull, h=h: added_mass_bounded(hull, [f"seabed:z={-h}", f"surface:z={2 * h}"], rho=RHO),
+                        repeat)
+        rows.append(("seabed + surface", len(ch.boundary.images), t_ch, None))
+        k = 4 if args.quick else 12
+        _, sw = best(lambda hull=hull, h=h, k=k: sweep_bounded(hull, f"seabed:z={-h}..{-4 * h}:{k}", rho=RHO), 1)
+        rows.append((f"sweep / position ({k})", 1, float(np.mean(sw.time_per_position_s)), None))
+        rows.append(("sweep, the hull once", 0, sw.time_base_s, None))
+        copy = (hull.vertices + np.array([0.0, 3.0 * half_height * 2, 0.0]), hull.faces)
+        t_two, _ = best(lambda hull=hull, copy=copy: added_mass_bodies([hull, copy], rho=RHO), repeat)
+        rows.append(("two bodies (12 x 12)", 0, t_two, None))
+        for case, images, t, e in rows:
+            print(f"{name:18} {n:6d}  {case:22} {images:6d} {t:8.3f} {t / t_dense:8.2f} "
+                  f"{'' if e is None else f'{e:7.3f}'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

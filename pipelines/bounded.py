@@ -1,0 +1,270 @@
+"""``kbem added-mass --boundary / --sweep / --bodies separate``: a hull beside planes, a table over
+position, several bodies moving independently (bem.boundaries, bem.multibody).
+
+The options are declared in :mod:`pipelines.cmd_added_mass`; this module checks
+their combinations, runs them and prints/writes the results.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kirchhoff.errors import KbemError
+from kirchhoff.inertia import SpatialInertia
+from pipelines.tables import UNITS_NOTE, tensor_table
+
+__all__ = ["OptionError", "kept_symmetry", "run_bounded", "sweep_table", "wants_bounded"]
+
+
+class OptionError(KbemError, ValueError):
+    """Options of ``kbem added-mass`` that do not go together."""
+
+
+def wants_bounded(args) -> bool:
+    """True if the command line asks for a boundary, a sweep or separate bodies."""
+    return bool(getattr(args, "boundary", None) or getattr(args, "sweep", None)
+                or getattr(args, "bodies", "rigid") == "separate")
+
+
+def _check(args) -> None:
+    what = ("--sweep" if args.sweep else "--boundary" if args.boundary else "--bodies separate")
+    refused = [("extrapolate", "--extrapolate"), ("rrd", "--rrd"), ("npz", "--npz"), ("export", "--export")]
+    for attr, flag in refused:
+        if getattr(args, attr, None):
+            raise OptionError(
+                f"{flag} does not combine with {what} yet (the flow, the recording and the extrapolation are those "
+                "of the unbounded single body); run without it."
+            )
+    if args.method not in ("auto", "direct"):
+        raise OptionError(f"{what} solves by dense LU (the images are added to the dense matrix); drop --method "
+                          f"{args.method} or give --method direct.")
+    if not (args.image_tol > 0 and np.isfinite(args.image_tol)):
+        raise OptionError(f"--image-tol must be a positive fraction (e.g. 1e-3), got {args.image_tol}.")
+    if args.sweep and args.bodies == "separate":
+        raise OptionError("--sweep tabulates one body's 6x6 tensor; it does not combine with --bodies separate.")
+
+
+def kept_symmetry(group, boundary):
+    """The subgroup of ``group`` that maps every plane of ``boundary`` onto itself (Q n = n), or None.
+
+    A plane parallel to a mirror plane of the hull breaks that mirror and keeps
+    the mirrors perpendicular to it and the rotations about its normal.
+    """
+    from kirchhoff.symmetry import SymmetryGroup
+
+    if group is None:
+        return None
+    normals = np.array([p.normal for p in boundary.planes])
+    keep = [k for k, Q in enumerate(group.elements) if np.allclose(normals @ Q.T, normals, atol=1e-9)]
+    axes = [a for a in group.axial_axes if np.allclose(np.abs(normals @ a), 1.0, atol=1e-9)]
+    if len(keep) < 2 and not axes:
+        return None
+    return SymmetryGroup(group.elements[keep], group.center, np.array(axes).reshape(-1, 3))
+
+
+def _boundary_lines(bounded) -> list[str]:
+    b = bounded.boundary
+    lines = [f"boundary    {p.describe()}" for p in b.planes]
+    lines.append(f"images      {len(b.images)}" + (f", image series truncated: estimated error {b.truncation_estimate:.2g} "
+                                                     "of the unbounded tensor" if b.truncation_estimate > 0 else " (exact)"))
+    lines.append(f"position    {bounded.invariance}")
+    return lines
+
+
+def _single(args, hull, point, symmetry) -> tuple[str, dict]:
+    from bem.boundaries import added_mass_bounded
+    from bem.solver import symmetrised
+    from pipelines.report import added_mass_json, added_mass_report
+
+    bounded = added_mass_bounded(hull, args.boundary, rho=args.rho, point=point, tol=args.image_tol,
+                                 progress=args.progress)
+    result = bounded.result
+    if isinstance(symmetry, str):  # "auto": the group detected on the hull
+        from hulls.symmetry import detect_symmetry_auto
+
+        symmetry = detect_symmetry_auto(hull.vertices, hull.faces)[0]
+    group = kept_symmetry(symmetry, bounded.boundary)
+    if group is not None:
+        result = symmetrised(result, group)
+    text = added_mass_report(result, hull, order=args.order)
+    text = text.replace("unbounded, ideal", "ideal, bounded by the plane(s) below")
+    head, _, tail = text.partition("\npoint ")
+    text = "\n".join([head, *_boundary_lines(bounded)]) + "\npoint " + tail
+    data = added_mass_json(result, hull)
+    data["boundary"] = {**bounded.boundary.as_dict(), "position_dependent": True, "invariance": bounded.invariance}
+    return text, data
+
+
+def sweep_table(sweep, order: str = "seed") -> str:
+    """The diagonal of the tensor against the plane's position, one row per position."""
+    labels = ("J1", "J2", "J3", "M1", "M2", "M3")
+    idx = range(6) if order == "seed" else (3, 4, 5, 0, 1, 2)
+    head = f"  {'plane m':>9} {'distance m':>10} " + " ".join(f"{labels[k]:>11}" for k in idx) + \
+        f" {'images':>6} {'time s':>7}"
+    rows = [head]
+    for i in range(len(sweep.offsets)):
+        d = np.diag(sweep.matrices[i])
+        plane_at = sweep.offsets[i] * float(sweep.plane.normal[np.argmax(np.abs(sweep.plane.normal))])
+        rows.append(f"  {plane_at:9.4g} {sweep.distances[i]:10.4g} " + " ".join(f"{d[k]:11.6g}" for k in idx)
+                    + f" {sweep.images[i]:6d} {sweep.time_per_position_s[i]:7.3f}")
+    return "\n".join(rows)
+
+
+def _sweep(args, hull, point) -> tuple[str, dict]:
+    from bem.boundaries import sweep_bounded
+
+    sweep = sweep_bounded(hull, args.sweep, rho=args.rho, point=point, fixed=args.boundary or (), tol=args.image_tol,
+                          progress=args.progress)
+    axis = int(np.argmax(np.abs(sweep.plane.normal)))
+    positions = sweep.offsets * sweep.plane.normal[axis]
+    lines = [
+        f"hull        {hull.name}: {hull.n_panels} panels, volume {hull.volume:.6g} m^3",
+        f"fluid       rho = {sweep.rho:g} kg/m^3, ideal",
+        f"swept       {sweep.plane.name} at {'xyz'[axis]} = {positions[0]:g} .. {positions[-1]:g} m, "
+        f"{len(positions)} positions ({'dphi/dn = 0' if sweep.plane.kind == 'rigid' else 'phi = 0'})",
+        *[f"fixed       {f}" for f in sweep.fixed],
+        f"point       ({', '.join(f'{x:.6g}' for x in sweep.point)}) m (body axes); distance = of this point from "
+        "the swept plane",
+        "",
+        f"diagonal of the fluid tensor against the plane's position, {UNITS_NOTE}",
+        sweep_table(sweep, args.order),
+        "",
+        f"time        the hull's system once {sweep.time_base_s:.3f} s, then {np.mean(sweep.time_per_position_s):.3f} s "
+        "per position (images + LU)",
+        "use         the JSON (--json) is a tensor table for `kbem simulate`: [hull.fluid] sweep = \"FILE.json\"",
+    ]
+    return "\n".join(lines), sweep.as_dict()
+
+
+def _separate(args, hull, point) -> tuple[str, dict]:
+    from bem.multibody import added_mass_bodies
+
+    n = int(getattr(hull, "n_parts", 1))
+    if n < 2:
+        raise OptionError(
+            f"--bodies separate needs a mesh of several closed parts (one body each); {hull.name!r} has one. "
+            "Give a file with several solids, or drop --bodies."
+        )
+    parts = [hull.part(i) for i in range(n)]
+    points = None if isinstance(point, str) else np.tile(np.asarray(point, dtype=float), (n, 1))
+    multi = added_mass_bodies(parts, rho=args.rho, points=points, names=[p.name for p in parts],
+                              boundary=args.boundary or None, tol=args.image_tol)
+    lines = [
+        f"hull        {hull.name}: {n} bodies moving independently ({', '.join(multi.names)}), "
+        f"{int(multi.panels.sum())} panels",
+        f"fluid       rho = {multi.rho:g} kg/m^3, ideal, " + ("unbounded" if multi.boundary is None else
+                                                             multi.boundary.describe()),
+        *[f"point       {name}: ({', '.join(f'{x:.6g}' for x in multi.points[b])}) m"
+          for b, name in enumerate(multi.names)],
+        f"order       per body {'seed (p, q, r, u, v, w)' if args.order == 'seed' else 'marine (u, v, w, p, q, r)'}; "
+        f"the full tensor is {6 * n} x {6 * n}, body by body",
+        "",
+    ]
+    for b in range(n):
+        for c in range(n):
+            what = "own tensor (the others at rest)" if b == c else "coupling"
+            lines += [f"block {multi.names[b]} | {multi.names[c]}: {what}; rows {multi.names[b]}'s (moment, force), "
+                      f"columns {multi.names[c]}'s motion, {UNITS_NOTE}",
+                      tensor_table(SpatialInertia(multi.block(b, c)), args.order), ""]
+    lines += [
+        "diagnostics",
+        f"  raw asymmetry       {multi.asymmetry:.2e} (relative)",
+        f"  smallest eigenvalue {multi.min_eigenvalue:.6g} (of the {6 * n} x {6 * n}; >= 0 expected)",
+        f"  time                assembly {multi.time_assembly_s:.3f} s, solve {multi.time_solve_s:.3f} s",
+    ]
+    return "\n".join(lines), multi.as_dict()
+
+
+def run_bounded(args, hull, point, symmetry) -> int:
+    """Run --boundary / --sweep / --bodies separate: print the report and write --json."""
+    from pipelines.io import write_json_atomic
+
+    _check(args)
+    if args.sweep:
+        text, data = _sweep(args, hull, point)
+    elif args.bodies == "separate":
+        text, data = _separate(args, hull, point)
+    else:
+        text, data = _single(args, hull, point, symmetry)
+    print(text)
+    if args.json is not None:
+        write_json_atomic(args.json, data)
+        print(f"\nwrote {args.json}")
+    return 0
+
+
+# ---------------------------------------------------------------------------
+# kbem simulate with a tensor table ([hull.fluid] sweep = "FILE.json")
+
+
+def sweep_table_from_json(path, plane_at=None, point=(0.0, 0.0, 0.0)):
+    """The :class:`kirchhoff.varying.PlaneDistanceTable` of a ``kbem added-mass --sweep --json`` file.
+
+    ``plane_at`` (m): where the swept plane is in the inertial frame, along its
+    axis (``seabed`` at z = plane_at); default its first swept position. The
+    tensors are moved to ``point`` (the vehicle's O, hull coordinates) by eq.
+    2.17, and the distances with it. Raises ValueError naming what is wrong.
+    """
+    import json
+    from pathlib import Path
+
+    from kirchhoff.varying import PlaneDistanceTable
+
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise OptionError(f"cannot read {path} as JSON: {exc}.") from None
+    if not isinstance(data, dict) or data.get("kind") != "kbem added-mass --sweep":
+        raise OptionError(f"{path} is not a `kbem added-mass --sweep ... --json` table (no kind 'kbem added-mass "
+                          "--sweep'); write one with kbem added-mass --sweep NAME:AXIS=START..STOP:COUNT --json FILE.")
+    try:
+        normal = np.array(data["plane"]["normal"], dtype=float)
+        matrices = np.array(data["matrices"], dtype=float)
+        distances = np.array(data["distances"], dtype=float)
+        offsets = np.array(data["offsets"], dtype=float)
+        old = np.array(data["point"], dtype=float)
+        rho = float(data["rho"])
+        name = str(data["plane"]["name"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise OptionError(f"{path}: the sweep table is incomplete ({exc}); write it again with kbem added-mass --sweep.") \
+            from None
+    if len(distances) < 4:
+        raise OptionError(f"{path} has {len(distances)} positions; a table for kbem simulate needs at least 4 "
+                          "(a cubic spline): sweep with COUNT >= 4.")
+    new = np.asarray(point, dtype=float)
+    mats = np.array([SpatialInertia(m, old).about(new).matrix for m in matrices])
+    dist = distances + float(normal @ (new - old))
+    axis = int(np.argmax(np.abs(normal)))
+    offset = float(offsets[0]) if plane_at is None else float(plane_at) * float(np.sign(normal[axis]))
+    order = np.argsort(dist)
+    return PlaneDistanceTable(dist[order], mats[order], normal=normal, offset=offset, point=new, rho=rho,
+                              label=f"{name} sweep from {path}")
+
+
+def run_varying(scenario, progress=None):
+    """Integrate a scenario whose hull fluid tensor is a table over position: a
+    :class:`kirchhoff.vehicle_sim.VehicleRun` with no joints (energy, impulse, path)."""
+    import time
+
+    from kirchhoff.varying import VaryingBody, simulate_varying
+    from kirchhoff.vehicle_sim import VehicleRun
+
+    v = scenario.vehicle
+    body = VaryingBody(v.hull_rigid, scenario.hull_fluid_table)
+    t0 = time.perf_counter()
+    run = simulate_varying(body, scenario.Omega0, scenario.g0, t_span=(0.0, scenario.duration), dt=scenario.dt,
+                           save_every=scenario.output_every, progress=progress)
+    wall = time.perf_counter() - t0
+    n = len(run.times)
+    com = np.einsum("nij,j->ni", run.poses[:, :3, :3], v.center_of_mass(np.zeros(0))) + run.poses[:, :3, 3]
+    table = scenario.hull_fluid_table
+    message = (f"{run.message} Distance of O from the {table.label.split(' sweep')[0]}: {run.distance.min():.4g} .. "
+               f"{run.distance.max():.4g} m; largest tilt from the tabulated orientation {np.degrees(run.tilt.max()):.3g} "
+               "deg (the table is exact for translations and turns about the plane's normal).")
+    return VehicleRun(
+        times=run.times, poses=run.poses, Omega=run.velocities, q=np.zeros((n, 0)), qdot=np.zeros((n, 0)),
+        torques=np.zeros((n, 0)), energy=run.energy, impulse=run.inertial_impulse, motor_work=np.zeros(n),
+        external_work=np.zeros(n), com=com, joint_names=(), method="rk4", dt=run.dt,
+        status="completed" if run.status == "success" else run.status,
+        message=message, wall_time=wall, point=v.point,
+    )
