@@ -1,6 +1,7 @@
 """Plane boundaries by the method of images: the seabed, a wall, the free surface, a channel.
 
-Depends on: numpy, bem.operators (the panel operators), bem.solver (Neumann data, the tensor).
+Depends on: numpy, scipy, bem.operators (assemble_direct with another source panel set), bem.panels,
+bem.problem, bem.solver (the tensor from the potentials).
 
 A plane ``{x : n . x = d}`` with the fluid on the side n points to is either
 
@@ -17,10 +18,11 @@ infinity) keeps only the body surface, and the direct formulation of
 
     (1/2 I - D - sum_k s_k D_k) phi = -(S + sum_k s_k S_k) dphi/dn,
 
-where ``D_k, S_k`` are the double and single layers of the body's own panels
-seen from the mapped collocation points ``T_k^-1 c_i`` (for an isometry T,
-``G(x, T y) = G(T^-1 x, y)``, and the normal derivative at y carries over), s_k
-the image's sign. The tensor is still ``-rho integral_body phi_i n_j dS``: the
+where ``D_k, S_k`` are the double and single layers of the image panels (the
+body's panels mapped by the image isometry T_k, outward normals, each carrying
+its panel's potential and Neumann data) at the body's collocation points, s_k
+the image's sign; equivalently the body's own panels seen from ``T_k^-1 c_i``,
+since ``G(x, T y) = G(T^-1 x, y)``. The tensor is still ``-rho integral_body phi_i n_j dS``: the
 plane adds nothing to ``T = -rho/2 integral phi dphi/dn`` since dphi/dn = 0 or
 phi = 0 on it.
 
