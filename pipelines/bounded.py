@@ -175,22 +175,14 @@ def _separate(args, hull, point) -> tuple[str, dict]:
     return "\n".join(lines), multi.as_dict()
 
 
-def run_bounded(args, hull, point, symmetry) -> int:
-    """Run --boundary / --sweep / --bodies separate: print the report and write --json."""
-    from pipelines.io import write_json_atomic
-
+def run_bounded(args, hull, point, symmetry) -> tuple[str, dict]:
+    """Run --boundary / --sweep / --bodies separate: (the report, the JSON-ready dict) for the command to print/write."""
     _check(args)
     if args.sweep:
-        text, data = _sweep(args, hull, point)
-    elif args.bodies == "separate":
-        text, data = _separate(args, hull, point)
-    else:
-        text, data = _single(args, hull, point, symmetry)
-    print(text)
-    if args.json is not None:
-        write_json_atomic(args.json, data)
-        print(f"\nwrote {args.json}")
-    return 0
+        return _sweep(args, hull, point)
+    if args.bodies == "separate":
+        return _separate(args, hull, point)
+    return _single(args, hull, point, symmetry)
 
 
 # ---------------------------------------------------------------------------

@@ -299,7 +299,12 @@ def run(args) -> int:
     from pipelines.bounded import run_bounded, wants_bounded
 
     if wants_bounded(args):
-        return run_bounded(args, hull, point, symmetry)
+        text, data = run_bounded(args, hull, point, symmetry)
+        print(text)
+        if args.json is not None:
+            write_json_atomic(args.json, data)
+            print(f"\nwrote {args.json}")
+        return 0
     extrapolated = None
     if args.extrapolate:
         extrapolated = _extrapolate(args, hull, point, symmetry)
