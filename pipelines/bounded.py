@@ -35,6 +35,9 @@ def _check(args) -> None:
                 f"{flag} does not combine with {what} yet (the flow, the recording and the extrapolation are those "
                 "of the unbounded single body); run without it."
             )
+    if getattr(args, "max_memory", None):
+        raise OptionError(f"{what} solves by dense LU (8 N^2 bytes for N panels, whatever the budget); --max-memory "
+                          "does not steer it yet: drop --max-memory.")
     if args.method not in ("auto", "direct"):
         raise OptionError(f"{what} solves by dense LU (the images are added to the dense matrix); drop --method "
                           f"{args.method} or give --method direct.")
