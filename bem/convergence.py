@@ -22,10 +22,11 @@ between the safety factors of Roache's grid-convergence index, 1.25 for
 three-grid studies whose observed order matches the formal one and 3 for
 two-grid studies: with 1.25 the surge term of a 320-panel (2, 1, 1) spheroid on
 its smooth surface slipped out of the bracket, measured 0.144 % against 0.114 %). Where they change sign or do
-not shrink, the levels are not in their asymptotic range: the estimate is then
-Fs max(|d1|, |d2|) and says so. With only two affordable levels the order is
-not measurable; the estimate assumes p = 1/2 (the sharp-edge rate, pessimistic
-by 3x on a smooth body) and says so.
+not shrink, the levels are not in their asymptotic range and the estimate says
+so: an oscillation that settles (|d2| < |d1|) is given Fs max(|d2|, |d1| / 4),
+a difference that does not shrink Fs max(|d1|, |d2|). With only two affordable levels the order is
+not measurable; the estimate assumes p = 1/2 (the sharp-edge rate) with Fs = 1.25,
+pessimistic by 3.75x on a smooth body, and says so.
 
 The reported tensor is the finest solve's (not an extrapolation), because that
 is what the estimate bounds: on bodies with exact values the estimate is then
@@ -49,7 +50,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bem.solver import AddedMassResult, added_mass
+from bem.solver import AddedMassResult, SymmetryMismatchError, added_mass
 from hulls.adapt import FittedMesh, fit_panels
 from hulls.mesh import Hull
 from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, refine_flat, refine_smooth
@@ -78,6 +79,9 @@ DEFAULT_MAX_PANELS = 20000
 SAFETY_FACTOR = 2.0
 #: The order (in 1/N) assumed when only two levels are affordable: the sharp-edge rate.
 ASSUMED_ORDER = 0.5
+#: Safety factor of the two-level estimate: the assumed order is already the pessimistic one
+#: (3.75x pessimistic on a smooth body, whose order is 1; bracketing down to order 0.5).
+SAFETY_FACTOR_TWO_LEVELS = 1.25
 #: Orders above this are not trusted (the smooth-body rate; faster is a cancellation): clipped.
 MAX_ORDER = 1.0
 #: Panel ratio between levels (each level splits every panel in four).
@@ -133,7 +137,7 @@ def estimate_from_levels(matrices, ratio: float = LEVEL_RATIO):
     if len(a) == 2:
         d = a[1] - a[0]
         factor = ratio ** ASSUMED_ORDER - 1.0
-        error = SAFETY_FACTOR * np.abs(d) / factor
+        error = SAFETY_FACTOR_TWO_LEVELS * np.abs(d) / factor
         return error, np.full(d.shape, np.nan), np.zeros(d.shape, dtype=bool), a[1] + d / factor
     d1, d2 = a[1] - a[0], a[2] - a[1]
     contracting = (d1 * d2 > 0.0) & (np.abs(d2) < np.abs(d1))
@@ -142,7 +146,12 @@ def estimate_from_levels(matrices, ratio: float = LEVEL_RATIO):
     q_used = np.minimum(q, ratio ** MAX_ORDER)
     with np.errstate(invalid="ignore", divide="ignore"):
         asymptotic_error = SAFETY_FACTOR * np.abs(d2) / (q_used - 1.0)
-    fallback = SAFETY_FACTOR * np.maximum(np.abs(d1), np.abs(d2))
+    # not asymptotic: a sign change with shrinking differences (an oscillation settling) is
+    # bounded by the last difference, or the first one reduced at the smooth-body rate; a growing
+    # or stalled difference by the largest one
+    shrinking = np.abs(d2) < np.abs(d1)
+    fallback = SAFETY_FACTOR * np.where(shrinking, np.maximum(np.abs(d2), np.abs(d1) / ratio),
+                                        np.maximum(np.abs(d1), np.abs(d2)))
     error = np.where(contracting, asymptotic_error, fallback)
     settled = (np.abs(d1) <= tiny) & (np.abs(d2) <= tiny)  # zero by symmetry, or converged to round-off
     error = np.where(settled, np.maximum(np.abs(d1), np.abs(d2)), error)
@@ -221,8 +230,9 @@ class ConvergedAddedMass:
             "; NOT all terms in their asymptotic range"
         target = "" if self.tol is None else \
             f"; tolerance {100 * self.tol:g} % {'reached' if self.reached else 'NOT reached'}"
+        why = "" if self.reached else f" ({self.stop_reason})"
         return (f"estimated error <= {100 * self.max_relative_error:.3g} % (worst diagonal term), {self.geometry} "
-                f"geometry, levels {panels} panels, {orders}{state}{target} ({self.stop_reason})")
+                f"geometry, levels {panels} panels, {orders}{state}{target}{why}")
 
 
 def _dense_bytes(n: int) -> int:
@@ -231,7 +241,8 @@ def _dense_bytes(n: int) -> int:
 
 def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: str = "flat",
                          max_panels: int = DEFAULT_MAX_PANELS, fit: bool = True, min_levels: int = 3,
-                         crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG, **added_mass_kwargs) -> ConvergedAddedMass:
+                         crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG, refine=None,
+                         **added_mass_kwargs) -> ConvergedAddedMass:
     """Added-mass tensor with an error estimate from nested refinements, refined until ``tol``.
 
     Parameters
@@ -246,6 +257,10 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         a budget that leaves room for ``min_levels`` levels under ``max_panels``.
     min_levels : levels to solve before the tolerance is checked (3 measures the order, 2
         assumes it).
+    refine : optional ``refine(hull) -> hull`` with 4x the panels, for a body whose exact surface
+        is known (a generator: e.g. ``hulls.generators.refine_ellipsoid`` puts the new vertices on
+        the ellipsoid); then ``geometry`` only names it and fitting is off (a split of a flat facet
+        is not on the curved body).
     **added_mass_kwargs : passed to :func:`bem.added_mass` for every level (rho kg/m^3, point m,
         method, symmetry (default "auto", detected once on the first level), progress).
     """
@@ -261,10 +276,12 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     if isinstance(max_panels, bool) or not isinstance(max_panels, (int, np.integer)) or max_panels < hull.n_panels:
         raise ConvergenceError(f"max_panels must be an integer of at least the mesh's {hull.n_panels} panels, "
                                f"got {max_panels!r}.")
+    if refine is not None and not callable(refine):
+        raise ConvergenceError(f"refine must be None or a callable Hull -> Hull (4x the panels), got {refine!r}.")
     kwargs = {"symmetry": "auto", **added_mass_kwargs}
     fitted = None
     base = hull
-    if fit:
+    if fit and refine is None:
         budget = max(hull.n_panels, int(max_panels) // LEVEL_RATIO ** (max(min_levels, 1) - 1))
         fitted = fit_panels(hull, budget, crease_angle_deg=crease_angle_deg)
         base = fitted.hull
@@ -274,7 +291,9 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
 
         kwargs["symmetry"] = detect_symmetry(base.vertices, base.faces)
 
-    def refine(h: Hull) -> Hull:
+    def next_level(h: Hull) -> Hull:
+        if refine is not None:
+            return refine(h)
         return refine_flat(h) if geometry == "flat" else refine_smooth(h, crease_angle_deg=crease_angle_deg)
 
     levels: list[Level] = []
@@ -282,7 +301,16 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     stop = ""
     while True:
         t0 = time.perf_counter()
-        result = added_mass(current, **kwargs)
+        try:
+            result = added_mass(current, **kwargs)
+        except SymmetryMismatchError:
+            if kwargs.get("symmetry") is None or added_mass_kwargs.get("symmetry", "auto") != "auto":
+                raise
+            # the detected group maps the vertices but not the triangulation (a quad's diagonal):
+            # solve every level without it, so that all levels are the same kind of result
+            kwargs["symmetry"] = None
+            levels, current = [], base
+            continue
         levels.append(Level(current, result, current.n_panels, time.perf_counter() - t0))
         estimate = _estimate(levels)
         if len(levels) >= max(min_levels, 2) and tol is not None and estimate is not None \
@@ -297,7 +325,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         if nxt > max_panels:
             stop = f"panel budget: the next level would have {nxt} panels, above max_panels {int(max_panels)}"
             break
-        current = refine(current)
+        current = next_level(current)
     finest = levels[-1].result
     rho = finest.rho
     if len(levels) >= 2:

@@ -80,6 +80,20 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "surface its vertices sample (sharp edges kept, see --crease-angle; the fine solve costs "
                         "4-16x the mesh's). The table and the JSON 'matrix' are the extrapolated tensor, with "
                         "both panel counts and the per-term error estimate")
+    p.add_argument("--tol", default="1%", metavar="TOL|none",
+                   help="relative tolerance of every diagonal term, e.g. 1%% or 0.01 (default 1%%): the panels are "
+                        "fitted to the geometry (flat splits, the polyhedron unchanged), then solved on nested 4x "
+                        "refinements until the error estimate (measured convergence order over three levels) is "
+                        "below it or --max-panels stops it; the table gives the estimate and the JSON "
+                        "'error_estimate'. 'none': one plain solve of the mesh as given, no estimate")
+    p.add_argument("--geometry", choices=("auto", "flat", "smooth"), default="auto",
+                   help="with --tol: the body the refinements converge to: flat = the polyhedron exactly as given "
+                        "(the creases of a box, a fin or a plate are real), smooth = the smooth surface the vertices "
+                        "sample (a round hull's facets are an approximation of it; edges sharper than --crease-angle "
+                        "kept). auto (default): flat for a mesh file (its polyhedron is the one geometry known for "
+                        "sure), smooth for a generated hull (its body is smooth by construction)")
+    p.add_argument("--max-panels", type=int, default=None, metavar="N",
+                   help="with --tol: no level larger than N panels (default 20000: a dense matrix of 3.2 GB)")
     p.add_argument("--crease-angle", type=float, default=None, metavar="DEG",
                    help="with --extrapolate on a mesh file: facets meeting at more than DEG degrees are a sharp "
                         "edge of the body, left sharp by the refinement (default 60)")
@@ -267,6 +281,62 @@ def _nested_refinement(name: str, params: dict):
     return lambda hull: refine_ellipsoid(hull, tuple(float(a) for a in axes))
 
 
+def parse_tol(text: str) -> float | None:
+    """'none', '1%' or '0.01' -> None or a relative tolerance in (0, 1)."""
+    t = text.strip().lower()
+    if t == "none":
+        return None
+    try:
+        value = float(t[:-1]) / 100.0 if t.endswith("%") else float(t)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and 0.0 < value < 1.0):
+        raise InputError(f"--tol must be a relative tolerance like 1% or 0.01 (between 0 and 100 %), or none for "
+                         f"one plain solve; got {text!r}.")
+    return value
+
+
+def _estimate_lines(conv) -> list[str]:
+    """The error-estimate table of a :class:`bem.convergence.ConvergedAddedMass`."""
+    from pipelines.report import _DIAGONAL, _DIAGONAL_UNITS
+
+    lines = ["", f"error estimate  {conv.summary()}"]
+    if conv.fitted is not None:
+        lines.append(f"  {conv.fitted.message}")
+    if len(conv.levels) >= 2:
+        diag, est, order = np.diag(conv.matrix), np.diag(conv.error_estimate), np.diag(conv.order)
+        lines.append(f"  {'term':8} {'value':>14} {'estimate':>12} {'relative':>9} {'order':>6}  "
+                     + "  ".join(f"{lv.panels:>10}" for lv in conv.levels))
+        for k in range(6):
+            lines.append(f"  {_DIAGONAL[k]:8} {diag[k]:14.6g} {est[k]:12.3g} {100 * conv.relative_error[k]:8.3f}% "
+                         f"{'-' if not np.isfinite(order[k]) else format(order[k], '.2f'):>6}  "
+                         + "  ".join(f"{lv.result.matrix[k, k]:10.6g}" for lv in conv.levels) + f"  {_DIAGONAL_UNITS[k]}")
+        lines.append("  value = the finest level's solve; estimate = Fs |d2| / (|d1/d2| - 1) per entry from the last "
+                     "three levels (order in 1/N measured; Fs = 2), the JSON 'error_estimate'")
+    return lines
+
+
+def _estimate_json(conv) -> dict:
+    return {
+        "error_estimate": np.asarray(conv.error_estimate).tolist(),
+        "error_summary": conv.summary(),
+        "convergence": {
+            "geometry": conv.geometry,
+            "tol": conv.tol,
+            "reached": conv.reached,
+            "stop_reason": conv.stop_reason,
+            "levels_panels": [lv.panels for lv in conv.levels],
+            "levels_time_s": [lv.time_s for lv in conv.levels],
+            "levels_diagonal": [np.diag(lv.result.matrix).tolist() for lv in conv.levels],
+            "relative_error_diagonal": np.asarray(conv.relative_error).tolist(),
+            "order_diagonal": [None if not np.isfinite(x) else float(x) for x in np.diag(conv.order)],
+            "extrapolated_matrix": np.asarray(conv.extrapolated).tolist(),
+            "fitted": None if conv.fitted is None else conv.fitted.message,
+            "panels_input": None if conv.fitted is None else conv.fitted.panels_before,
+        },
+    }
+
+
 def _symmetry_from_arg(spec: str, hull):
     """The symmetry group to project with: "auto" (detected by bem.added_mass), declared, or None ('none')."""
     spec = spec.strip().lower()
@@ -282,7 +352,7 @@ def _symmetry_from_arg(spec: str, hull):
 def run(args) -> int:
     import bem
     from pipelines.io import check_output_paths, save_npz_atomic, write_json_atomic
-    from pipelines.report import added_mass_report, added_mass_json
+    from pipelines.report import added_mass_json, added_mass_report
 
     check_output_paths(args.json, args.npz, args.rrd, inputs=[args.mesh])
     if not (np.isfinite(args.rho) and args.rho > 0):
@@ -290,9 +360,13 @@ def run(args) -> int:
     point = parse_point(args.point)
     motion = parse_motion(args.motion)
     max_memory = parse_memory(args.max_memory)
-    if args.crease_angle is not None and not (args.extrapolate and args.mesh is not None):
-        raise InputError("--crease-angle applies to --extrapolate on a mesh file (it steers the refinement of "
-                         "the mesh); drop it, or add --extrapolate.")
+    if args.crease_angle is not None and not ((args.extrapolate and args.mesh is not None)
+                                              or args.tol.strip().lower() != "none"):
+        raise InputError("--crease-angle applies to --extrapolate on a mesh file or to the refinements of --tol (it "
+                         "says which edges are sharp); drop it, or add --extrapolate.")
+    tol = parse_tol(args.tol)
+    if args.max_panels is not None and (args.max_panels < 1):
+        raise InputError(f"--max-panels must be a positive panel count, got {args.max_panels}.")
     hull = hull_from_args(args)
     export_out = _export_path(args, hull)
     symmetry = _symmetry_from_arg(args.symmetry, hull)
@@ -305,8 +379,26 @@ def run(args) -> int:
             write_json_atomic(args.json, data)
             print(f"\nwrote {args.json}")
         return 0
-    extrapolated = None
-    if args.extrapolate:
+    extrapolated = conv = None
+    if tol is not None and not args.extrapolate:
+        from bem.convergence import DEFAULT_MAX_PANELS, converged_added_mass
+
+        max_panels = max(hull.n_panels, DEFAULT_MAX_PANELS if args.max_panels is None else args.max_panels)
+        crease = {} if args.crease_angle is None else {"crease_angle_deg": args.crease_angle}
+        geometry = args.geometry if args.geometry != "auto" else ("flat" if args.mesh is not None else "smooth")
+        exact = _nested_refinement(args.hull, generator_params(args)) if args.hull is not None and geometry == "smooth" \
+            else None
+        conv = converged_added_mass(hull, tol=tol, geometry=geometry, max_panels=max_panels, refine=exact, rho=args.rho,
+                                    point=point, method=args.method, progress=args.progress,
+                                    symmetry="auto" if symmetry is not None and args.symmetry.strip().lower() == "auto"
+                                    else symmetry, **crease)
+        from hulls.mesh import Hull
+
+        # the report names the mesh solved, with the repairs made to the input
+        result = conv.finest.result
+        hull = Hull(conv.finest.hull.vertices, conv.finest.hull.faces, name=conv.finest.hull.name,
+                    warnings=hull.warnings)
+    elif args.extrapolate:
         extrapolated = _extrapolate(args, hull, point, symmetry)
         # the report, the NPZ and the recording describe the fine solve, on its own mesh
         result, hull = extrapolated.fine, extrapolated.fine_hull
@@ -314,8 +406,13 @@ def run(args) -> int:
         result = bem.added_mass(hull, rho=args.rho, point=point, method=args.method, progress=args.progress,
                                 symmetry=symmetry, max_memory=max_memory)
     print(added_mass_report(result, hull, order=args.order, extrapolated=extrapolated))
+    if conv is not None:
+        print("\n".join(_estimate_lines(conv)))
     if args.json is not None:
-        write_json_atomic(args.json, added_mass_json(result, hull, extrapolated=extrapolated))
+        payload = added_mass_json(result, hull, extrapolated=extrapolated)
+        if conv is not None:
+            payload.update(_estimate_json(conv))
+        write_json_atomic(args.json, payload)
         print(f"\nwrote {args.json}")
     if args.npz is not None:
         save_npz_atomic(args.npz, **result.solution_arrays(hull))

@@ -73,3 +73,47 @@ def test_bad_arguments_name_the_fix():
         converged_added_mass(sphere, max_panels=10)
     with pytest.raises(ConvergenceError, match="needs two or three tensors"):
         estimate_from_levels([np.eye(6)])
+
+
+# ------------------------------------------------------------------ kbem added-mass --tol
+
+
+def _run_cli(argv, capsys):
+    from pipelines.cli import main
+
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_cli_default_run_reports_the_estimate_table_and_json(tmp_path, capsys):
+    import json
+
+    mesh = tmp_path / "cube.stl"
+    trimesh.creation.box((1.0, 1.0, 1.0)).export(mesh)
+    out_json = tmp_path / "c.json"
+    code, out, err = _run_cli(["added-mass", mesh, "--tol", "50%", "--max-panels", 768, "--json", out_json], capsys)
+    assert code == 0, err
+    assert "error estimate  estimated error <= " in out and "flat geometry, levels 48 -> 192 -> 768 panels" in out
+    assert "panels fitted to the geometry: 12 -> 48" in out
+    data = json.loads(out_json.read_text())
+    estimate = np.array(data["error_estimate"])
+    assert estimate.shape == (6, 6) and np.all(estimate >= 0.0)
+    assert data["panels"] == 768 and data["convergence"]["levels_panels"] == [48, 192, 768]
+    assert data["error_summary"].startswith("estimated error <= ") and data["convergence"]["reached"]
+    # the estimate is of the matrix it is written beside: the finest level's tensor
+    np.testing.assert_allclose(np.diag(data["matrix"]), data["convergence"]["levels_diagonal"][-1])
+
+
+def test_cli_tol_none_is_the_plain_solve_and_a_bad_tol_is_refused(tmp_path, capsys):
+    import json
+
+    out_json = tmp_path / "s.json"
+    code, out, err = _run_cli(["added-mass", "--hull", "sphere", "--panels", 200, "--tol", "none",
+                               "--json", out_json], capsys)
+    assert code == 0, err
+    data = json.loads(out_json.read_text())
+    assert "error_estimate" not in data and "error estimate" not in out
+    code, _, err = _run_cli(["added-mass", "--hull", "sphere", "--tol", "150%", "--json", tmp_path / "x.json"], capsys)
+    assert code == 2 and "--tol must be a relative tolerance like 1% or 0.01" in err
+    assert not (tmp_path / "x.json").exists()

@@ -216,9 +216,9 @@ def test_cli_extrapolate_generated_hull_writes_the_fine_mesh_npz(tmp_path, capsy
 
 
 def test_cli_crease_angle_needs_extrapolate_on_a_mesh_file(tmp_path, capsys):
-    code, _, err = run_cli(["added-mass", "--hull", "sphere", "--crease-angle", 30, "--json", tmp_path / "o.json"],
-                           capsys)
-    assert code == 2 and "--crease-angle applies to --extrapolate on a mesh file" in err
+    code, _, err = run_cli(["added-mass", "--hull", "sphere", "--crease-angle", 30, "--tol", "none",
+                            "--json", tmp_path / "o.json"], capsys)
+    assert code == 2 and "--crease-angle applies to --extrapolate on a mesh file or to the refinements of --tol" in err
     assert not (tmp_path / "o.json").exists()
 
 

@@ -1,0 +1,198 @@
+"""Validation of the error estimate of bem.convergence: estimate, true error, their ratio, time.
+
+Each case runs the default ladder (`bem.convergence.converged_added_mass`, tol 1 %: panels
+fitted, three nested levels, the order measured) in its own child process (peak memory
+VmHWM is then the case's own), and compares the estimate of every significant diagonal term
+with its true error:
+
+* Lamb's ellipsoids (kirchhoff.lamb) as generated hulls, each level the exact nested
+  refinement onto the ellipsoid (hulls.generators.refine_ellipsoid): sphere, (3, 1, 0.5),
+  slender (6, 1, 1), oblate (1, 1, 0.3);
+* faceted bodies whose exact tensor is unknown (a cube, a 1 x 1 x 0.1 plate, a box with a fused
+  plate, a box-and-plate ROV, the real LAUV collision mesh): the reference is the Richardson value
+  with the order measured one level further up (levels 2-4 of the ladder), i.e. a
+  converged value computed by refinement.
+
+Columns: the ladder's panel counts, the worst relative estimate and the worst true error (%,
+significant diagonal terms), the smallest and largest ratio estimate / true error over those
+terms (>= 1: bracketed; the issue asks <= 5), wall time (warm numba cache) and peak memory.
+
+    python benchmarks/bench_estimate.py          # every case (~10 minutes on 2 shared cores)
+    python benchmarks/bench_estimate.py --quick  # the sphere and the cube only (CI smoke run)
+    python benchmarks/bench_estimate.py --targets  # the time targets of issue 13 (5k-panel meshes)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+
+RHO = 1025.0
+REAL_MESHES = os.environ.get("KBEM_REAL_MESHES", os.path.join(os.path.dirname(__file__), "..", "..", "..",
+                                                               "shared", "real-meshes"))
+
+
+def _peak_gb() -> float:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024**2
+    return float("nan")
+
+
+def _box(extents, offset=(0.0, 0.0, 0.0)):
+    import trimesh
+
+    m = trimesh.creation.box(extents)
+    m.apply_translation(offset)
+    return m
+
+
+def _hull_of(mesh, name):
+    from hulls import validate_hull
+
+    return validate_hull(mesh.vertices, mesh.faces, name=name)
+
+
+def box_and_plate_rov():
+    """A 1.2 x 0.8 x 0.6 m box with a 1.6 x 1.2 x 0.03 m plate fused under it (manifold3d union)."""
+    import trimesh
+
+    union = trimesh.boolean.union([_box((1.2, 0.8, 0.6)), _box((1.6, 1.2, 0.03), (0.0, 0.0, -0.3))],
+                                  engine="manifold")
+    return _hull_of(union, "box_and_plate_rov")
+
+
+def case_hull(name):
+    """(hull, refine or None, reference kind, exact diagonal or None)."""
+    import hulls
+    from hulls.generators import refine_ellipsoid
+    from kirchhoff.lamb import lamb_ellipsoid
+
+    ellipsoids = {"sphere": ((1.0, 1.0, 1.0), 320), "ellipsoid_3x1x0.5": ((3.0, 1.0, 0.5), 1000),
+                  "slender_6x1x1": ((6.0, 1.0, 1.0), 1000), "oblate_1x1x0.3": ((1.0, 1.0, 0.3), 1000)}
+    if name in ellipsoids:
+        axes, n = ellipsoids[name]
+        return (hulls.ellipsoid(axes, n), lambda h: refine_ellipsoid(h, axes), "Lamb",
+                np.diag(lamb_ellipsoid(axes, rho=RHO).matrix))
+    if name == "cube":
+        return _hull_of(_box((1.0, 1.0, 1.0)), "cube"), None, "refined", None
+    if name == "plate_1x1x0.1":
+        return _hull_of(_box((1.0, 1.0, 0.1)), "plate"), None, "refined", None
+    if name == "box_and_plate_rov":
+        return box_and_plate_rov(), None, "refined", None
+    if name == "lauv_collision":
+        return hulls.load_hull(os.path.join(REAL_MESHES, "lauv_body.stl")), None, "refined", None
+    raise ValueError(name)
+
+
+CASES = ["sphere", "ellipsoid_3x1x0.5", "slender_6x1x1", "oblate_1x1x0.3", "cube", "plate_1x1x0.1",
+         "box_and_plate_rov", "lauv_collision"]
+QUICK = ["sphere", "cube"]
+
+
+def run_case(name: str, max_panels: int) -> dict:
+    import bem
+    import hulls
+    from bem.convergence import (
+        converged_added_mass,
+        estimate_from_levels,
+        relative_to_blocks,
+    )
+    from hulls.refine import refine_flat
+
+    warnings.simplefilter("ignore")
+    hull, refine, kind, exact = case_hull(name)
+    bem.added_mass(hulls.sphere(1.0, 200), symmetry=None)  # numba kernels loaded from the cache
+    t0 = time.perf_counter()
+    conv = converged_added_mass(hull, tol=0.01, max_panels=max_panels, refine=refine,
+                                geometry="smooth" if refine is not None else "flat", rho=RHO)
+    elapsed = time.perf_counter() - t0
+    peak = _peak_gb()
+    value = np.diag(conv.matrix)
+    if exact is None:
+        from hulls.symmetry import detect_symmetry
+
+        group = None if conv.finest.result.symmetry == "none" else \
+            detect_symmetry(conv.levels[0].hull.vertices, conv.levels[0].hull.faces)  # as the ladder's
+        finer = bem.added_mass(refine_flat(conv.finest.hull), symmetry=group, rho=RHO)
+        mats = [lv.result.matrix for lv in conv.levels[-2:]] + [finer.matrix]
+        exact = np.diag(estimate_from_levels(mats)[3])
+    terms = conv.significant
+    true = np.abs(value - exact)
+    est = np.diag(conv.error_estimate)
+    rel_true = relative_to_blocks(conv.matrix, np.diag(true), RHO)
+    ratio = est[terms] / np.maximum(true[terms], 1e-300)
+    return {"case": name, "reference": kind, "levels": [lv.panels for lv in conv.levels],
+            "input_panels": hull.n_panels, "est": float(np.max(np.abs(conv.relative_error[terms]))),
+            "true": float(np.max(rel_true[terms])), "ratio_min": float(ratio.min()), "ratio_max": float(ratio.max()),
+            "time_s": elapsed, "peak_gb": peak, "reached": conv.reached, "summary": conv.summary()}
+
+
+def targets() -> None:
+    """The 5k-panel time targets: the plain solve, the default run and the 0.1 % run, no symmetry."""
+    import bem
+    import hulls
+    from bem.convergence import converged_added_mass
+    from kirchhoff.lamb import lamb_ellipsoid
+
+    warnings.simplefilter("ignore")
+    mesh = hulls.ellipsoid((3.0, 1.0, 0.5), 5000)
+    mesh = hulls.validate_hull(mesh.vertices, mesh.faces, name="ellipsoid_mesh")  # as a file: no generator
+    exact = np.diag(lamb_ellipsoid((3.0, 1.0, 0.5), rho=RHO).matrix)
+    bem.added_mass(hulls.sphere(1.0, 200), symmetry=None)
+    t0 = time.perf_counter()
+    plain = bem.added_mass(mesh, symmetry=None, rho=RHO)
+    t_plain = time.perf_counter() - t0
+    print(f"plain solve, {mesh.n_panels} panels, no symmetry: {t_plain:.2f} s, "
+          f"true error {100 * np.max(np.abs(np.diag(plain.matrix) / exact - 1)):.3f} %")
+    for label, kwargs in (("default run (tol 1 %, flat)", {}),
+                          ("tol 0.1 %, smooth, max 80k panels", {"tol": 0.001, "geometry": "smooth",
+                                                                  "max_panels": 80000})):
+        t0 = time.perf_counter()
+        conv = converged_added_mass(mesh, symmetry=None, rho=RHO, **kwargs)
+        t = time.perf_counter() - t0
+        true = 100 * np.max(np.abs(np.diag(conv.matrix) / exact - 1))
+        print(f"{label}: {t:.2f} s = {t / t_plain:.1f}x the plain solve, true error (vs Lamb) {true:.3f} %; "
+              f"{conv.summary()}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--targets", action="store_true")
+    ap.add_argument("--case", help=argparse.SUPPRESS)
+    ap.add_argument("--max-panels", type=int, default=20000)
+    args = ap.parse_args(argv)
+    if args.case:
+        print(json.dumps(run_case(args.case, args.max_panels)))
+        return 0
+    if args.targets:
+        targets()
+        return 0
+    cases = QUICK if args.quick else CASES
+    max_panels = 6000 if args.quick else args.max_panels
+    print("| body | reference | input | levels (panels) | est % | true % | est/true min | est/true max | s | GB |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for name in cases:
+        done = subprocess.run([sys.executable, __file__, "--case", name, "--max-panels", str(max_panels)],
+                              capture_output=True, text=True)
+        if done.returncode != 0:
+            print(f"| {name} | failed: {done.stderr.strip().splitlines()[-1] if done.stderr.strip() else '?'} |")
+            continue
+        r = json.loads(done.stdout.strip().splitlines()[-1])
+        print(f"| {r['case']} | {r['reference']} | {r['input_panels']} | {' -> '.join(map(str, r['levels']))} | "
+              f"{100 * r['est']:.3g} | {100 * r['true']:.3g} | {r['ratio_min']:.2f} | {r['ratio_max']:.2f} | "
+              f"{r['time_s']:.1f} | {r['peak_gb']:.2f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
