@@ -70,9 +70,12 @@ __all__ = [
     "relative_to_blocks",
 ]
 
-#: Relative tolerance of the default run (1 %: the accuracy a vehicle model needs of its
-#: added mass, reached by a fitted mesh of about a thousand panels on the bodies of the benchmark).
-DEFAULT_TOL = 0.01
+#: Relative tolerance of the default run: 2 % on the *estimate*, which is a bound 2-3x above the
+#: true error on the validation cases (benchmarks/bench_estimate.py), so the true error is
+#: typically below 1 %; finer than the rigid-body inertia and damping of a vehicle model are
+#: known. At 2 % a generated 5000-panel ellipsoid stops at the requested mesh (its J terms are
+#: 1 % off there, estimated 2 %); at 1 % it needs a 20k-panel level (16x the solve).
+DEFAULT_TOL = 0.02
 #: Largest level solved by default: a dense 20k-panel matrix is 3.2 GB.
 DEFAULT_MAX_PANELS = 20000
 #: Safety factor on the Richardson error of the finest level (see the module docstring).

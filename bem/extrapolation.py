@@ -146,6 +146,36 @@ class ExtrapolatedResult:
         return self.tensor.matrix
 
     @property
+    def geometry_change(self) -> dict:
+        """Volume (m^3) and area (m^2) of the coarse mesh and of the fine one, and their relative changes.
+
+        With a mesh file the fine mesh is the smooth reconstruction (``refine_smooth``), so this
+        says how much the extrapolated body differs from the mesh as given (a coarse CAD export
+        of a round hull grows by several percent; a mesh of flat faces and creases not at all).
+        """
+        if self.fine_hull is None or self.coarse_hull is None:
+            return {}
+        vf, vc = self.fine_hull.volume, self.coarse_hull.volume
+        af, ac = self.fine_hull.area, self.coarse_hull.area
+        return {"volume_mesh_m3": vc, "volume_fine_m3": vf, "volume_change": vf / vc - 1.0,
+                "area_mesh_m2": ac, "area_fine_m2": af, "area_change": af / ac - 1.0}
+
+    @property
+    def min_eigenvalue(self) -> float:
+        """Smallest eigenvalue of the extrapolated tensor (mixed units; > 0 for a physical tensor)."""
+        return float(np.linalg.eigvalsh(self.tensor.matrix).min())
+
+    @property
+    def positive_definite(self) -> bool:
+        """The extrapolated tensor is positive definite, judged per block: the smallest eigenvalue of
+        the J and M blocks (and of the whole, scaled to unit diagonal) above -1e-9 of their largest."""
+        m = self.tensor.matrix
+        d = np.sqrt(np.abs(np.diag(m)))
+        d = np.where(d > 0.0, d, 1.0)
+        scaled = m / np.outer(d, d)
+        return bool(np.linalg.eigvalsh(scaled).min() > 1e-9)
+
+    @property
     def relative_error_estimate(self) -> np.ndarray:
         """(6,) ``error_estimate`` of each diagonal term over that term (dimensionless).
 

@@ -1,6 +1,6 @@
 """Validation of the error estimate of bem.convergence: estimate, true error, their ratio, time.
 
-Each case runs the default ladder (`bem.convergence.converged_added_mass`, tol 1 %: panels
+Each case runs the default ladder (`bem.convergence.converged_added_mass`, tol 2 %: panels
 fitted, three nested levels, the order measured) in its own child process (peak memory
 VmHWM is then the case's own), and compares the estimate of every significant diagonal term
 with its true error:
@@ -11,7 +11,8 @@ with its true error:
 * faceted bodies whose exact tensor is unknown (a cube, a 1 x 1 x 0.1 plate, a box with a fused
   plate, a box-and-plate ROV, the real LAUV collision mesh): the reference is the Richardson value
   with the order measured one level further up (levels 2-4 of the ladder), i.e. a
-  converged value computed by refinement.
+  converged value computed by refinement; their ladders stop at max_panels / 4 so that the
+  reference level is at most max_panels.
 
 Columns: the ladder's panel counts, the worst relative estimate and the worst true error (%,
 significant diagonal terms), the smallest and largest ratio estimate / true error over those
@@ -93,6 +94,10 @@ def case_hull(name):
     raise ValueError(name)
 
 
+def case_kind(name: str) -> str:
+    return "refined" if name in ("cube", "plate_1x1x0.1", "box_and_plate_rov", "lauv_collision") else "Lamb"
+
+
 CASES = ["sphere", "ellipsoid_3x1x0.5", "slender_6x1x1", "oblate_1x1x0.3", "cube", "plate_1x1x0.1",
          "box_and_plate_rov", "lauv_collision"]
 QUICK = ["sphere", "cube"]
@@ -112,7 +117,7 @@ def run_case(name: str, max_panels: int) -> dict:
     hull, refine, kind, exact = case_hull(name)
     bem.added_mass(hulls.sphere(1.0, 200), symmetry=None)  # numba kernels loaded from the cache
     t0 = time.perf_counter()
-    conv = converged_added_mass(hull, tol=0.01, max_panels=max_panels, refine=refine,
+    conv = converged_added_mass(hull, max_panels=max_panels, refine=refine,
                                 geometry="smooth" if refine is not None else "flat", rho=RHO)
     elapsed = time.perf_counter() - t0
     peak = _peak_gb()
@@ -153,7 +158,10 @@ def targets() -> None:
     t_plain = time.perf_counter() - t0
     print(f"plain solve, {mesh.n_panels} panels, no symmetry: {t_plain:.2f} s, "
           f"true error {100 * np.max(np.abs(np.diag(plain.matrix) / exact - 1)):.3f} %")
-    for label, kwargs in (("default run (tol 1 %, flat)", {}),
+    t0 = time.perf_counter()
+    rov = converged_added_mass(box_and_plate_rov(), tol=0.02, rho=RHO)
+    print(f"box-and-plate ROV to 2 %: {time.perf_counter() - t0:.1f} s, peak {_peak_gb():.2f} GB; {rov.summary()}")
+    for label, kwargs in (("default run (tol 2 %, flat)", {}),
                           ("tol 0.1 %, smooth, max 80k panels", {"tol": 0.001, "geometry": "smooth",
                                                                   "max_panels": 80000})):
         t0 = time.perf_counter()
@@ -179,10 +187,12 @@ def main(argv=None) -> int:
         return 0
     cases = QUICK if args.quick else CASES
     max_panels = 6000 if args.quick else args.max_panels
+    # a faceted case's reference solves one level above its ladder: keep that level at max_panels
     print("| body | reference | input | levels (panels) | est % | true % | est/true min | est/true max | s | GB |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for name in cases:
-        done = subprocess.run([sys.executable, __file__, "--case", name, "--max-panels", str(max_panels)],
+        cap = max_panels if case_kind(name) == "Lamb" else max(max_panels // 4, 1000)
+        done = subprocess.run([sys.executable, __file__, "--case", name, "--max-panels", str(cap)],
                               check=False, capture_output=True, text=True)
         if done.returncode != 0:
             print(f"| {name} | failed: {done.stderr.strip().splitlines()[-1] if done.stderr.strip() else '?'} |")

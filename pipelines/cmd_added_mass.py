@@ -80,8 +80,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "surface its vertices sample (sharp edges kept, see --crease-angle; the fine solve costs "
                         "4-16x the mesh's). The table and the JSON 'matrix' are the extrapolated tensor, with "
                         "both panel counts and the per-term error estimate")
-    p.add_argument("--tol", default="1%", metavar="TOL|none",
-                   help="relative tolerance of every diagonal term, e.g. 1%% or 0.01 (default 1%%): the panels are "
+    p.add_argument("--tol", default="2%", metavar="TOL|none",
+                   help="relative tolerance of every diagonal term's error estimate, e.g. 1%% or 0.01 (default 2%%, "
+                        "the estimate being 2-3x above the true error on the validation bodies): the panels are "
                         "fitted to the geometry (flat splits, the polyhedron unchanged), then solved on nested 4x "
                         "refinements until the error estimate (measured convergence order over three levels) is "
                         "below it or --max-panels stops it; the table gives the estimate and the JSON "
@@ -256,6 +257,29 @@ def _extrapolate(args, hull, point, symmetry):
                                    symmetry=group, max_memory=parse_memory(args.max_memory))
 
 
+#: Smallest first level of a generated hull's ladder (below it the tips of a slender body are
+#: not resolved and the levels are not yet in their asymptotic range).
+MIN_FIRST_LEVEL = 250
+
+
+def _generated_ladder(args, hull):
+    """First level and exact refinement of a generated hull's ladder.
+
+    For the ellipsoid family the ladder ends at the requested panel count: the generator at
+    1/16 of it, refined twice onto the exact body (``refine_ellipsoid``), so the estimate costs
+    about 1/16 + 1/256 of the solve itself. Other generators start at the requested mesh and
+    refine onto its smooth reconstruction.
+    """
+    import hulls
+
+    params = generator_params(args)
+    params.pop("panels", None)
+    exact = _nested_refinement(args.hull, params)
+    if exact is None or hull.n_panels // 16 < MIN_FIRST_LEVEL:
+        return hull, exact
+    return hulls.generate(args.hull, panels=hull.n_panels // 16, **params), exact
+
+
 def _nested_refinement(name: str, params: dict):
     """``refine(hull)`` for the ellipsoid family (sphere, spheroid, ellipsoid), else None.
 
@@ -313,6 +337,22 @@ def _estimate_lines(conv) -> list[str]:
                          + "  ".join(f"{lv.result.matrix[k, k]:10.6g}" for lv in conv.levels) + f"  {_DIAGONAL_UNITS[k]}")
         lines.append("  value = the finest level's solve; estimate = Fs |d2| / (|d1/d2| - 1) per entry from the last "
                      "three levels (order in 1/N measured; Fs = 2), the JSON 'error_estimate'")
+    return lines
+
+
+def _extrapolated_body_lines(extrapolated) -> list[str]:
+    """The body that --extrapolate solved against the mesh, and whether its tensor is physical."""
+    g = extrapolated.geometry_change
+    lines = [""]
+    if g:
+        lines.append(f"geometry    fine mesh ({extrapolated.refinement}): volume {g['volume_fine_m3']:.6g} m^3 "
+                     f"({100 * g['volume_change']:+.3g} % against the coarse mesh's {g['volume_mesh_m3']:.6g}), area "
+                     f"{g['area_fine_m2']:.6g} m^2 ({100 * g['area_change']:+.3g} %); for the mesh exactly as given "
+                     "use --tol with --geometry flat")
+    if not extrapolated.positive_definite:
+        lines.append(f"warning     the extrapolated tensor is NOT positive definite (smallest eigenvalue "
+                     f"{extrapolated.min_eigenvalue:.4g}): the two levels are not in the 1/N regime (sharp edges "
+                     "converge slower); use --tol, which measures the order over three levels")
     return lines
 
 
@@ -386,9 +426,8 @@ def run(args) -> int:
         max_panels = max(hull.n_panels, DEFAULT_MAX_PANELS if args.max_panels is None else args.max_panels)
         crease = {} if args.crease_angle is None else {"crease_angle_deg": args.crease_angle}
         geometry = args.geometry if args.geometry != "auto" else ("flat" if args.mesh is not None else "smooth")
-        exact = _nested_refinement(args.hull, generator_params(args)) if args.hull is not None and geometry == "smooth" \
-            else None
-        conv = converged_added_mass(hull, tol=tol, geometry=geometry, max_panels=max_panels, refine=exact, rho=args.rho,
+        start, exact = _generated_ladder(args, hull) if args.hull is not None and geometry == "smooth" else (hull, None)
+        conv = converged_added_mass(start, tol=tol, geometry=geometry, max_panels=max_panels, refine=exact, rho=args.rho,
                                     point=point, method=args.method, progress=args.progress,
                                     symmetry="auto" if symmetry is not None and args.symmetry.strip().lower() == "auto"
                                     else symmetry, **crease)
@@ -408,10 +447,16 @@ def run(args) -> int:
     print(added_mass_report(result, hull, order=args.order, extrapolated=extrapolated))
     if conv is not None:
         print("\n".join(_estimate_lines(conv)))
+    if extrapolated is not None:
+        print("\n".join(_extrapolated_body_lines(extrapolated)))
     if args.json is not None:
         payload = added_mass_json(result, hull, extrapolated=extrapolated)
         if conv is not None:
             payload.update(_estimate_json(conv))
+        if extrapolated is not None and "extrapolated" in payload:
+            payload["extrapolated"].update({**extrapolated.geometry_change,
+                                            "positive_definite": extrapolated.positive_definite,
+                                            "min_eigenvalue": extrapolated.min_eigenvalue})
         write_json_atomic(args.json, payload)
         print(f"\nwrote {args.json}")
     if args.npz is not None:
