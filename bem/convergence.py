@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bem.solver import AddedMassResult, SymmetryMismatchError, added_mass
+from bem.solver import AddedMassResult, added_mass
 from hulls.adapt import FittedMesh, fit_panels
 from hulls.mesh import Hull
 from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, refine_flat, refine_smooth
@@ -265,7 +265,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         the ellipsoid); then ``geometry`` only names it and fitting is off (a split of a flat facet
         is not on the curved body).
     **added_mass_kwargs : passed to :func:`bem.added_mass` for every level (rho kg/m^3, point m,
-        method, symmetry (default "auto", detected once on the first level), progress).
+        method, symmetry (default "auto": detected on each level), progress).
     """
     if not isinstance(hull, Hull):
         raise ConvergenceError(f"converged_added_mass expects a hulls.Hull, got {type(hull).__name__}.")
@@ -288,11 +288,6 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         budget = max(hull.n_panels, int(max_panels) // LEVEL_RATIO ** (max(min_levels, 1) - 1))
         fitted = fit_panels(hull, budget, crease_angle_deg=crease_angle_deg)
         base = fitted.hull
-    if isinstance(kwargs["symmetry"], str) and kwargs["symmetry"] == "auto":
-        # every level is a nested refinement of the first and keeps its symmetry
-        from hulls.symmetry import detect_symmetry
-
-        kwargs["symmetry"] = detect_symmetry(base.vertices, base.faces)
 
     def next_level(h: Hull) -> Hull:
         if refine is not None:
@@ -304,16 +299,9 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     stop = ""
     while True:
         t0 = time.perf_counter()
-        try:
-            result = added_mass(current, **kwargs)
-        except SymmetryMismatchError:
-            if kwargs.get("symmetry") is None or added_mass_kwargs.get("symmetry", "auto") != "auto":
-                raise
-            # the detected group maps the vertices but not the triangulation (a quad's diagonal):
-            # solve every level without it, so that all levels are the same kind of result
-            kwargs["symmetry"] = None
-            levels, current = [], base
-            continue
+        # symmetry "auto" is detected on every level (bem.added_mass falls back to the subgroup
+        # the tensor follows where a triangulation breaks a symmetry of the vertices)
+        result = added_mass(current, **kwargs)
         levels.append(Level(current, result, current.n_panels, time.perf_counter() - t0))
         estimate = _estimate(levels)
         if len(levels) >= max(min_levels, 2) and tol is not None and estimate is not None \

@@ -431,12 +431,11 @@ def run(args) -> int:
                                     point=point, method=args.method, progress=args.progress,
                                     symmetry="auto" if symmetry is not None and args.symmetry.strip().lower() == "auto"
                                     else symmetry, **crease)
-        from hulls.mesh import Hull
+        import dataclasses
 
-        # the report names the mesh solved, with the repairs made to the input
+        # the report names the mesh solved (its parts too), with the repairs made to the input
         result = conv.finest.result
-        hull = Hull(conv.finest.hull.vertices, conv.finest.hull.faces, name=conv.finest.hull.name,
-                    warnings=hull.warnings)
+        hull = dataclasses.replace(conv.finest.hull, warnings=hull.warnings)
     elif args.extrapolate:
         extrapolated = _extrapolate(args, hull, point, symmetry)
         # the report, the NPZ and the recording describe the fine solve, on its own mesh

@@ -216,7 +216,9 @@ def test_assembly_through_the_cli_symmetric_solver_npz_and_batch(tmp_path, capsy
     path.write_text("\n".join(lines) + "\n")
     out, npz = tmp_path / "pair.json", tmp_path / "pair.npz"
     with pytest.warns(MeshRepairWarning, match="2 separate closed parts"):
-        code = main(["added-mass", str(path), "--method", "symmetric", "--json", str(out), "--npz", str(npz)])
+        # --tol none: the plain solve of the file (compared with bem.added_mass of it below)
+        code = main(["added-mass", str(path), "--method", "symmetric", "--tol", "none", "--json", str(out),
+                     "--npz", str(npz)])
     assert code == 0
     text = capsys.readouterr().out
     assert "2 separate closed parts solved as one rigid body" in text

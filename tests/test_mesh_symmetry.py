@@ -248,9 +248,10 @@ def test_auto_falls_back_to_the_subgroup_the_coarse_tensor_follows(capsys, tmp_p
     out = tmp_path / "box.json"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        assert main(["added-mass", str(path), "--symmetry", "xy,xz,yz", "--json", str(out)]) == 2
+        # --tol none: this mesh exactly (the default ladder would solve its fitted panels)
+        assert main(["added-mass", str(path), "--symmetry", "xy,xz,yz", "--tol", "none", "--json", str(out)]) == 2
         assert "far from the structure" in capsys.readouterr().err and not out.exists()
-        assert main(["added-mass", str(path), "--json", str(out)]) == 0
+        assert main(["added-mass", str(path), "--tol", "none", "--json", str(out)]) == 0
     assert "the mesh's vertices have D2h" in capsys.readouterr().out
 
 
