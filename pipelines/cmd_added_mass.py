@@ -430,7 +430,7 @@ def run(args) -> int:
         conv = converged_added_mass(start, tol=tol, geometry=geometry, max_panels=max_panels, refine=exact, rho=args.rho,
                                     point=point, method=args.method, progress=args.progress,
                                     symmetry="auto" if symmetry is not None and args.symmetry.strip().lower() == "auto"
-                                    else symmetry, **crease)
+                                    else symmetry, max_memory=max_memory, **crease)
         import dataclasses
 
         # the report names the mesh solved (its parts too), with the repairs made to the input
