@@ -228,9 +228,9 @@ def test_a_200_mm_sphere_written_in_mm_gets_a_unit_hint(tmp_path, capsys):
         assert run(["added-mass", path, "--symmetry", "none"], capsys)[0] == 0
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        code, out, _ = run(["added-mass", path, "--symmetry", "none", "--units", "mm"], capsys)
+        code, out, _ = run(["added-mass", path, "--symmetry", "none", "--units", "mm", "--tol", "none"], capsys)
     assert code == 0 and not [w for w in caught if issubclass(w.category, UnitsWarning)]
-    # read in mm: the 0.1 m sphere's M = rho V / 2 (320 flat panels: within 3 %), not 1e9 times it
+    # read in mm: the 0.1 m sphere's M = rho V / 2 (320 flat panels, one plain solve: within 3 %), not 1e9 times it
     m11 = float(out.split("\n  u ")[1].split()[3])
     np.testing.assert_allclose(m11, 1025.0 * 4.0 / 3.0 * np.pi * 0.1**3 / 2.0, rtol=0.03)
 

@@ -38,7 +38,7 @@ def _json(path):
 
 
 def test_added_mass_plans_within_the_budget(tmp_path, capsys):
-    base = ["added-mass", "--hull", "sphere", "--panels", "1500", "--symmetry", "none"]
+    base = ["added-mass", "--hull", "sphere", "--panels", "1500", "--symmetry", "none", "--tol", "none"]
     assert main(base + ["--json", str(tmp_path / "a.json")]) == 0
     free = capsys.readouterr().out
     assert main(base + ["--max-memory", "12M", "--json", str(tmp_path / "b.json")]) == 0
