@@ -322,7 +322,7 @@ def results_table(rows: list[StoredResult], meta: dict | None = None, store_name
         point = "(" + ", ".join(f"{0.0 if abs(x) < 1e-12 * scale else x:.4g}" for x in r.point) + ")"
         body.append([r.variant_id, r.status, *params, str(r.panels), f"{r.rho:g}", point]
                     + [f"{t[k, k]:.6g}" for k in (3, 4, 5, 0, 1, 2)]
-                    + [f"{np.abs(t[:3, 3:]).max():.3g}", f"{r.asymmetry:.2g}", ""])
+                    + [f"{np.abs(t[:3, 3:]).max():.3g}", "" if r.asymmetry is None else f"{r.asymmetry:.2g}", ""])
     widths = [max(len(x) for x in col) for col in zip(header, *body)]
     lines.append("  ".join(h.ljust(w) for h, w in zip(header, widths)).rstrip())
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in body]

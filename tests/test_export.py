@@ -297,3 +297,16 @@ def test_table_shows_the_swept_parameters_with_units(store_path):
             line = next(x for x in text.splitlines() if x.startswith(r.variant_id + " "))
             cells = line.split()
             assert f"{r.params['diameter']:.6g}" in cells and str(r.params["theta_deg"]) in cells
+
+
+def test_table_of_a_done_row_without_diagnostics(store_path):
+    """A done row stored without its solver diagnostics (a hand-made or partly written row) still prints."""
+    import dataclasses
+
+    from pipelines.export import results_table
+
+    path, rows = store_path
+    first = next(r for r in rows if r.status == "done")
+    bare = dataclasses.replace(first, asymmetry=None, min_eigenvalue=None, iterations=None, method=None)
+    line = next(x for x in results_table([bare]).splitlines() if x.startswith(first.variant_id + " "))
+    assert f"{first.tensor[3, 3]:.6g}" in line
