@@ -11,6 +11,7 @@ import numpy as np
 
 from hulls.units import UnitsWarning  # re-exported: the warning kbem gives for an implausible size
 from kirchhoff.errors import InputError
+from pipelines.options import parse_point  # re-exported: kbem's --point syntax
 
 __all__ = ["add_subparser", "parse_point", "parse_params", "parse_memory", "hull_from_args", "add_hull_arguments",
            "UnitsWarning"]
@@ -125,20 +126,6 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "(default 1e-3)")
     p.set_defaults(func=run)
     return p
-
-
-def parse_point(text: str) -> np.ndarray | str:
-    """'centroid' or 'x,y,z' (m)."""
-    if text.strip().lower() == "centroid":
-        return "centroid"
-    parts = text.split(",")
-    try:
-        values = [float(x) for x in parts]
-    except ValueError:
-        values = []
-    if len(values) != 3 or not np.all(np.isfinite(values)):
-        raise InputError(f"--point must be 'centroid' or three finite numbers in m like 0,0,0.1; got {text!r}.")
-    return np.array(values)
 
 
 _MEMORY_UNITS = {"": 1, "b": 1, "k": 10**3, "kb": 10**3, "m": 10**6, "mb": 10**6, "g": 10**9, "gb": 10**9,
@@ -322,7 +309,7 @@ def parse_tol(text: str) -> float | None:
 
 def _estimate_lines(conv) -> list[str]:
     """The error-estimate table of a :class:`bem.convergence.ConvergedAddedMass`."""
-    from pipelines.report import _DIAGONAL, _DIAGONAL_UNITS
+    from pipelines.report import DIAGONAL, DIAGONAL_UNITS
 
     lines = ["", f"error estimate  {conv.summary()}"]
     if conv.fitted is not None:
@@ -332,9 +319,9 @@ def _estimate_lines(conv) -> list[str]:
         lines.append(f"  {'term':8} {'value':>14} {'estimate':>12} {'relative':>9} {'order':>6}  "
                      + "  ".join(f"{lv.panels:>10}" for lv in conv.levels))
         for k in range(6):
-            lines.append(f"  {_DIAGONAL[k]:8} {diag[k]:14.6g} {est[k]:12.3g} {100 * conv.relative_error[k]:8.3f}% "
+            lines.append(f"  {DIAGONAL[k]:8} {diag[k]:14.6g} {est[k]:12.3g} {100 * conv.relative_error[k]:8.3f}% "
                          f"{'-' if not np.isfinite(order[k]) else format(order[k], '.2f'):>6}  "
-                         + "  ".join(f"{lv.result.matrix[k, k]:10.6g}" for lv in conv.levels) + f"  {_DIAGONAL_UNITS[k]}")
+                         + "  ".join(f"{lv.result.matrix[k, k]:10.6g}" for lv in conv.levels) + f"  {DIAGONAL_UNITS[k]}")
         lines.append("  value = the finest level's solve; estimate = Fs |d2| / (|d1/d2| - 1) per entry from the last "
                      "three levels (order in 1/N measured; Fs = 2), the JSON 'error_estimate'")
     return lines

@@ -406,7 +406,7 @@ def sweep_png(rows: list[StoredResult], terms, param: str) -> bytes:
 
 
 # ------------------------------------------------------------------ writing
-def _write_netcdf_atomic(ds, path: Path) -> None:
+def write_netcdf_atomic(ds, path: Path) -> None:
     from pipelines.io import write_via_temp
 
     write_via_temp(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4"), ".nc")
@@ -448,7 +448,7 @@ def export_results(store_path, fmt: str = "table", out=None, status: str | None 
         out = check_outputs(store_path, out)[0]
     rows, meta = _rows(store_path, status)
     if fmt == "netcdf":
-        _write_netcdf_atomic(results_dataset(rows, meta), out)
+        write_netcdf_atomic(results_dataset(rows, meta), out)
         return None
     if fmt == "table":
         text = results_table(rows, meta, str(store_path), full)

@@ -15,8 +15,8 @@ def _fmt_point(p, scale: float = 1.0) -> str:
     return "(" + ", ".join(f"{0.0 if abs(x) < 1e-12 * scale else x:.6g}" for x in p) + ") m"
 
 
-_DIAGONAL = ("J1 (p)", "J2 (q)", "J3 (r)", "M1 (u)", "M2 (v)", "M3 (w)")
-_DIAGONAL_UNITS = ("kg m^2",) * 3 + ("kg",) * 3
+DIAGONAL = ("J1 (p)", "J2 (q)", "J3 (r)", "M1 (u)", "M2 (v)", "M3 (w)")
+DIAGONAL_UNITS = ("kg m^2",) * 3 + ("kg",) * 3
 
 
 def _extrapolation_lines(extrapolated) -> list[str]:
@@ -33,8 +33,8 @@ def _extrapolation_lines(extrapolated) -> list[str]:
     ]
     fine = np.diag(extrapolated.fine.tensor.matrix)
     for k in range(6):
-        lines.append(f"  {_DIAGONAL[k]:8} {diag[k]:14.6g} {fine[k]:14.6g} {estimate[k]:15.3g} {100 * relative[k]:8.3f}% "
-                     f"{_DIAGONAL_UNITS[k]}")
+        lines.append(f"  {DIAGONAL[k]:8} {diag[k]:14.6g} {fine[k]:14.6g} {estimate[k]:15.3g} {100 * relative[k]:8.3f}% "
+                     f"{DIAGONAL_UNITS[k]}")
     lines.append("  error estimate = |fine - extrapolated|: the error of the fine result where the error is "
                  "1/N-clean; the tensor above is the extrapolated one")
     return lines

@@ -398,7 +398,7 @@ def _resolve_point(source: Source, point) -> tuple[np.ndarray, str]:
                 raise SimulatorExportError(f"{source.origin} does not give the hull's volume centroid; pass the "
                                            "point as --point X,Y,Z (m, mesh coordinates).")
             return np.array(source.volume_centroid), "the volume centroid (centre of buoyancy)"
-        from pipelines.cmd_added_mass import parse_point
+        from pipelines.options import parse_point
 
         try:
             return np.asarray(parse_point(point), dtype=float), "the given point"
@@ -915,7 +915,7 @@ def export(prep: Prepared, out=None, length: float = 1.0, link_name: str = "base
 
         write_via_temp(out, lambda tmp: scipy.io.savemat(tmp, content, oned_as="row"), ".mat")
     else:
-        from pipelines.export import _write_netcdf_atomic
+        from pipelines.export import write_netcdf_atomic
 
-        _write_netcdf_atomic(content, out)
+        write_netcdf_atomic(content, out)
     return None

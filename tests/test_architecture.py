@@ -67,13 +67,8 @@ GRAPH = {name: _imports(name, path) for name, path in MODULES.items()}
 
 #: Known debts, to be removed by the modules' owners; the tests fail on any NEW cycle or private import,
 #: and on an entry here that no longer occurs (so the lists only shrink).
-KNOWN_CYCLES = [
-    # the export commands import each other inside functions (issue #15)
-    {"pipelines.cmd_added_mass", "pipelines.cmd_export", "pipelines.simulators"},
-]
-KNOWN_PRIVATE = {
-    ("pipelines.simulators", "pipelines.export", "_write_netcdf_atomic"),  # issue #15
-}
+KNOWN_CYCLES = []
+KNOWN_PRIVATE = set()
 
 
 def test_the_walk_sees_every_package():
