@@ -1,6 +1,6 @@
 """Plane boundaries by the method of images: the seabed, a wall, the free surface, a channel.
 
-Depends on: numpy, scipy, bem.operators (assemble_direct with another source panel set), bem.panels,
+Depends on: numpy, bem.operators (assemble_direct with another source panel set), bem.panels,
 bem.problem, bem.solver (the tensor from the potentials).
 
 A plane ``{x : n . x = d}`` with the fluid on the side n points to is either
@@ -51,11 +51,11 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from bem.errors import BemNumericalError
 from bem.operators import (
     DEFAULT_RULE,
+    DenseOperator,
     QuadratureRule,
     assemble_direct,
     check_closed_surface,
@@ -424,8 +424,9 @@ class _UnboundedSystem:
         dm += self.matrix
         dr += self.rhs
         t1 = time.perf_counter()
-        lu = scipy.linalg.lu_factor(dm.T, overwrite_a=True, check_finite=False)
-        phi = scipy.linalg.lu_solve(lu, dr, trans=1, check_finite=False)
+        system = DenseOperator(dm)
+        system.factor()
+        phi = system.solve(dr)
         t2 = time.perf_counter()
         if not np.all(np.isfinite(phi)):
             raise BoundaryError("The potentials near the boundary hold NaN/inf: the system is singular; check that "

@@ -38,6 +38,7 @@ import scipy.linalg
 from bem.boundaries import Boundary, Plane, boundary_for, image_terms, mesh_of
 from bem.operators import (
     DEFAULT_RULE,
+    DenseOperator,
     QuadratureRule,
     assemble_direct,
     check_closed_surface,
@@ -229,8 +230,9 @@ def added_mass_bodies(bodies, rho: float = 1025.0, points=None, names=None, boun
         matrix += dm
         rhs += dr
     t1 = time.perf_counter()
-    lu = scipy.linalg.lu_factor(matrix.T, overwrite_a=True, check_finite=False)
-    phi = scipy.linalg.lu_solve(lu, rhs, trans=1, check_finite=False)
+    system = DenseOperator(matrix)
+    system.factor()
+    phi = system.solve(rhs)
     t2 = time.perf_counter()
     if not np.all(np.isfinite(phi)):
         raise MultiBodyError("The potentials hold NaN/inf: the system of the bodies is singular; check that no two "

@@ -59,6 +59,7 @@ side; see DESIGN.md for the signs. :func:`double_layer_operator` and
 
 from __future__ import annotations
 
+import abc
 import math
 import mmap
 from dataclasses import dataclass
@@ -442,7 +443,7 @@ def single_layer_operator(geometry: PanelGeometry, points=None, self_index=None,
     return out
 
 
-class Operator:
+class Operator(abc.ABC):
     """A linear operator on panel values: ``shape`` (n, n), ``matmat(X)`` for X (n, k), ``matvec(x)``.
 
     Subclasses implement :meth:`matmat`; those with a factorisation also ``factor()`` and
@@ -454,17 +455,20 @@ class Operator:
     #: True where :meth:`factor` / :meth:`solve` exist.
     can_factor = False
 
+    @abc.abstractmethod
     def matmat(self, X: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """The product with X (n, k) -> (n, k); every operator implements it."""
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
         return self.matmat(np.asarray(x, dtype=np.float64)[:, None])[:, 0]
 
     def factor(self) -> None:
-        raise NotImplementedError(f"{type(self).__name__} has no factorisation; solve it by bem.krylov.block_gmres.")
+        raise BemInputError(f"{type(self).__name__} has no factorisation (can_factor is False); solve it by "
+                            "bem.krylov.block_gmres with its matmat.")
 
     def solve(self, B: np.ndarray) -> np.ndarray:
-        raise NotImplementedError(f"{type(self).__name__} has no factorisation; solve it by bem.krylov.block_gmres.")
+        raise BemInputError(f"{type(self).__name__} has no factorisation (can_factor is False); solve it by "
+                            "bem.krylov.block_gmres with its matmat.")
 
 
 class DenseOperator(Operator):
