@@ -1,7 +1,7 @@
 """Plane boundaries by the method of images: the seabed, a wall, the free surface, a channel.
 
 Depends on: numpy, bem.operators (assemble_direct with another source panel set), bem.panels,
-bem.problem, bem.solver (the tensor from the potentials).
+bem.problem, bem.solver (the tensor from the potentials), bem.field (the flow field, with the images).
 
 A plane ``{x : n . x = d}`` with the fluid on the side n points to is either
 
@@ -67,15 +67,18 @@ from kirchhoff.errors import KbemError
 
 __all__ = [
     "DEFAULT_IMAGE_TOL",
+    "MAX_IMAGES",
     "PLANE_NAMES",
     "Boundary",
     "BoundaryError",
     "BoundedAddedMass",
+    "BoundedFlowField",
     "Image",
     "Plane",
     "SweepResult",
     "added_mass_bounded",
     "boundary_for",
+    "image_mesh",
     "image_panels",
     "image_terms",
     "mesh_of",
@@ -94,7 +97,8 @@ PLANE_NAMES = {
 }
 #: Relative truncation error of an image series (estimate, of the unbounded tensor) by default.
 DEFAULT_IMAGE_TOL = 1e-3
-_MAX_IMAGES = 400
+#: Most images an image series may keep (two close parallel planes); more is refused with the fix.
+MAX_IMAGES = 400
 _AXES = {"x": 0, "y": 1, "z": 2}
 
 
@@ -249,15 +253,61 @@ class Boundary:
         """Distance (m) of the body's centre from each plane."""
         return np.array([float(p.distance(self.center)) for p in self.planes])
 
-    def as_dict(self) -> dict:
+    def as_dict(self, vertices=None) -> dict:
+        """JSON-ready: each plane (name, kind, unit normal into the fluid, offset m, condition, description;
+        with the hull's ``vertices`` (n, 3) m also ``clearance_m``, its nearest point's distance), the
+        number of images, the truncation estimate, and the bounding sphere (centre, radius m)."""
+        v = None if vertices is None else np.asarray(vertices, dtype=float)
         return {
             "planes": [{"name": p.name, "kind": p.kind, "normal": p.normal.tolist(), "offset": p.offset,
-                        "condition": "dphi/dn = 0" if p.kind == "rigid" else "phi = 0"} for p in self.planes],
+                        "condition": "dphi/dn = 0" if p.kind == "rigid" else "phi = 0", "description": p.describe(),
+                        **({} if v is None else {"clearance_m": float(p.distance(v).min())})}
+                       for p in self.planes],
             "images": len(self.images),
             "truncation_estimate": self.truncation_estimate,
             "center": self.center.tolist(),
             "bounding_radius": self.radius,
         }
+
+    def in_fluid(self, points, margin: float = 0.0) -> np.ndarray:
+        """(P,) bool: the points (P, 3) m lie on the fluid side of every plane, more than ``margin`` m from it."""
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        return np.all(np.stack([pl.distance(p) > margin for pl in self.planes]), axis=0)
+
+    def as_arrays(self) -> dict:
+        """Plain arrays of the planes and images (keys ``boundary_*``), e.g. for an NPZ file; :meth:`from_arrays`."""
+        return {
+            "boundary_normals": np.array([p.normal for p in self.planes]),
+            "boundary_offsets": np.array([p.offset for p in self.planes]),
+            "boundary_kinds": np.array([p.kind for p in self.planes]),
+            "boundary_names": np.array([p.name for p in self.planes]),
+            "boundary_image_Q": np.array([im.Q for im in self.images]).reshape(-1, 3, 3),
+            "boundary_image_t": np.array([im.t for im in self.images]).reshape(-1, 3),
+            "boundary_image_sign": np.array([im.sign for im in self.images]),
+            "boundary_image_word": np.array([im.word for im in self.images]),
+            "boundary_truncation": np.array(self.truncation_estimate),
+            "boundary_center": self.center,
+            "boundary_radius": np.array(self.radius),
+        }
+
+    @classmethod
+    def from_arrays(cls, arrays) -> Boundary | None:
+        """The boundary of :meth:`as_arrays` (a dict or an NPZ), or None if ``arrays`` holds none."""
+        if "boundary_normals" not in arrays:
+            return None
+        try:
+            planes = tuple(Plane(n, float(d), str(k), str(name)) for n, d, k, name in zip(
+                np.asarray(arrays["boundary_normals"], dtype=float).reshape(-1, 3), arrays["boundary_offsets"],
+                arrays["boundary_kinds"], arrays["boundary_names"], strict=True))
+            images = tuple(Image(np.asarray(Q, dtype=float), np.asarray(t, dtype=float), float(s), str(w))
+                           for Q, t, s, w in zip(arrays["boundary_image_Q"], arrays["boundary_image_t"],
+                                                 arrays["boundary_image_sign"], arrays["boundary_image_word"],
+                                                 strict=True))
+            return cls(planes, images, float(arrays["boundary_truncation"]),
+                       np.asarray(arrays["boundary_center"], dtype=float).reshape(3), float(arrays["boundary_radius"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise BoundaryError(f"The boundary arrays are incomplete or inconsistent ({exc}); write the file again "
+                                "with kbem added-mass --boundary ... --npz.") from None
 
 
 def boundary_for(planes, vertices, tol: float = DEFAULT_IMAGE_TOL) -> Boundary:
@@ -327,8 +377,8 @@ def boundary_for(planes, vertices, tol: float = DEFAULT_IMAGE_TOL) -> Boundary:
                     new.append(item)
                 else:
                     infinite = True
-        if len(found) > 20 * _MAX_IMAGES:
-            raise BoundaryError(f"The image series of these planes needs more than {20 * _MAX_IMAGES} images to "
+        if len(found) > 20 * MAX_IMAGES:
+            raise BoundaryError(f"The image series of these planes needs more than {20 * MAX_IMAGES} images to "
                                 f"reach a truncation error of {tol:g}; raise the tolerance or widen the gap.")
         frontier = new
     dist = np.array([np.linalg.norm(Q @ center + t - center) for Q, t, *_ in found])
@@ -338,7 +388,7 @@ def boundary_for(planes, vertices, tol: float = DEFAULT_IMAGE_TOL) -> Boundary:
     tail = 6.0 * radius**3 / (min(gaps) * reach**2) if (infinite and gaps) else 0.0
     remaining = np.concatenate([np.cumsum(effect[::-1])[::-1][1:], [0.0]]) + tail
     keep = int(np.argmax(remaining < tol)) + 1 if np.any(remaining < tol) else len(found)
-    if keep > _MAX_IMAGES:
+    if keep > MAX_IMAGES:
         raise BoundaryError(
             f"The image series needs {keep} images for a truncation error of {tol:g} (the planes are close to a "
             f"body of radius {radius:.3g} m); raise the tolerance or widen the gap."
@@ -348,11 +398,17 @@ def boundary_for(planes, vertices, tol: float = DEFAULT_IMAGE_TOL) -> Boundary:
     return Boundary(tuple(planes), images, estimate, center, radius)
 
 
-def image_panels(vertices, faces, image: Image) -> Panels:
-    """The panels of the body's image T(body), outward, in the body's panel order (faces reversed by a reflection)."""
+def image_mesh(vertices, faces, image: Image) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (n, 3) m, faces (m, 3)) of the body's image T(body): outward, in the body's face order
+    (each face's winding reversed by a reflection, so that its normal is Q n, out of the image body)."""
     v = np.asarray(vertices, dtype=np.float64) @ image.Q.T + image.t
     f = np.asarray(faces, dtype=np.int64)
-    return Panels.from_mesh(v, f[:, ::-1] if np.linalg.det(image.Q) < 0 else f)
+    return v, np.ascontiguousarray(f[:, ::-1] if np.linalg.det(image.Q) < 0 else f)
+
+
+def image_panels(vertices, faces, image: Image) -> Panels:
+    """The panels of the body's image T(body), outward, in the body's panel order (:func:`image_mesh`)."""
+    return Panels.from_mesh(*image_mesh(vertices, faces, image))
 
 
 def image_terms(vertices, faces, geometry: Panels, boundary: Boundary, neumann: np.ndarray,
@@ -381,6 +437,53 @@ def image_terms(vertices, faces, geometry: Panels, boundary: Boundary, neumann: 
         raise BemNumericalError("The image operators hold NaN/inf: an image panel lies on the hull; check that "
                                 "the hull clears every plane.")
     return matrix, rhs
+
+
+class BoundedFlowField:
+    """The flow of a solved hull beside the planes of ``boundary``, at field points in the fluid.
+
+    Green's representation with G_B = G + sum_k s_k G(., T_k y) (module docstring): substituting
+    y' = T_k y, each image term is the body's own representation carried by the image mesh
+    (:func:`image_mesh`, outward normals Q n) with the same panel data, times s_k. So
+    ``potential`` and ``velocity`` are :class:`bem.field.FlowField`'s over the body and its images,
+    summed with the images' signs; the result satisfies the planes' conditions up to the truncation
+    of an image series. Arguments as :class:`bem.field.FlowField` (vertices m, faces outward, phi and
+    dphi/dn per panel, (N,) or (N, k)); ``centroids``/``panel_radius`` are the body's own.
+    """
+
+    def __init__(self, vertices, faces, phi, dphidn, boundary: Boundary):
+        from bem.field import FlowField
+
+        self.body = FlowField(vertices, faces, phi, dphidn)
+        self.boundary = boundary
+        self.images = tuple((im.sign, FlowField(*image_mesh(vertices, faces, im), phi, dphidn))
+                            for im in boundary.images)
+
+    @property
+    def n_panels(self) -> int:
+        return self.body.n_panels
+
+    @property
+    def panel_radius(self) -> np.ndarray:
+        return self.body.panel_radius
+
+    @property
+    def centroids(self) -> np.ndarray:
+        return self.body.centroids
+
+    def potential(self, points) -> np.ndarray:
+        """phi at points (P, 3) m in the fluid: (P,) or (P, k)."""
+        out = self.body.potential(points)
+        for sign, field in self.images:
+            out = out + sign * field.potential(points)
+        return out
+
+    def velocity(self, points) -> np.ndarray:
+        """grad phi at points (P, 3) m in the fluid: (P, 3) or (P, k, 3), m/s."""
+        out = self.body.velocity(points)
+        for sign, field in self.images:
+            out = out + sign * field.velocity(points)
+        return out
 
 
 def mesh_of(hull_or_mesh):

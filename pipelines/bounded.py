@@ -27,14 +27,19 @@ def wants_bounded(args) -> bool:
 
 
 def _check(args) -> None:
-    what = ("--sweep" if args.sweep else "--boundary" if args.boundary else "--bodies separate")
-    refused = [("extrapolate", "--extrapolate"), ("rrd", "--rrd"), ("npz", "--npz"), ("export", "--export")]
-    for attr, flag in refused:
-        if getattr(args, attr, None):
-            raise OptionError(
-                f"{flag} does not combine with {what} yet (the flow, the recording and the extrapolation are those "
-                "of the unbounded single body); run without it."
-            )
+    what = ("--sweep" if args.sweep else "--bodies separate" if args.bodies == "separate" else "--boundary")
+    if getattr(args, "extrapolate", False):
+        raise OptionError(
+            f"--extrapolate does not combine with {what} yet (the extrapolation is that of the unbounded single "
+            "body); run without it."
+        )
+    if what != "--boundary":
+        why = ("a sweep is one tensor per position: write the table with --json, or give one position with "
+               "--boundary" if args.sweep else
+               "the result is the 6N x 6N tensor of several bodies, not one body's 6x6: write it with --json")
+        for attr, flag in (("rrd", "--rrd"), ("npz", "--npz"), ("export", "--export")):
+            if getattr(args, attr, None):
+                raise OptionError(f"{flag} does not combine with {what} ({why}).")
     if getattr(args, "max_memory", None):
         raise OptionError(f"{what} solves by dense LU (8 N^2 bytes for N panels, whatever the budget); --max-memory "
                           "does not steer it yet: drop --max-memory.")
@@ -74,7 +79,7 @@ def _boundary_lines(bounded) -> list[str]:
     return lines
 
 
-def _single(args, hull, point, symmetry) -> tuple[str, dict]:
+def _single(args, hull, point, symmetry) -> tuple:
     from bem.boundaries import added_mass_bounded
     from bem.solver import symmetrised
     from pipelines.report import added_mass_json, added_mass_report
@@ -94,8 +99,11 @@ def _single(args, hull, point, symmetry) -> tuple[str, dict]:
     head, _, tail = text.partition("\npoint ")
     text = "\n".join([head, *_boundary_lines(bounded)]) + "\npoint " + tail
     data = added_mass_json(result, hull)
-    data["boundary"] = {**bounded.boundary.as_dict(), "position_dependent": True, "invariance": bounded.invariance}
-    return text, data
+    data["boundary"] = {**bounded.boundary.as_dict(hull.vertices), "position_dependent": True,
+                        "invariance": bounded.invariance,
+                        "valid": "for the hull at this position relative to the planes only (distances: each plane's "
+                                 "description and clearance_m, the hull's nearest point)"}
+    return text, data, result, bounded.boundary
 
 
 def sweep_table(sweep, order: str = "seed") -> str:
@@ -178,13 +186,15 @@ def _separate(args, hull, point) -> tuple[str, dict]:
     return "\n".join(lines), multi.as_dict()
 
 
-def run_bounded(args, hull, point, symmetry) -> tuple[str, dict]:
-    """Run --boundary / --sweep / --bodies separate: (the report, the JSON-ready dict) for the command to print/write."""
+def run_bounded(args, hull, point, symmetry) -> tuple:
+    """Run --boundary / --sweep / --bodies separate for the command to print/write: (the report, the JSON-ready
+    dict, the `bem.solver.AddedMassResult` and the `bem.boundaries.Boundary` of one body beside planes, for
+    --npz, --rrd and --export; None and None for a sweep or several bodies)."""
     _check(args)
     if args.sweep:
-        return _sweep(args, hull, point)
+        return (*_sweep(args, hull, point), None, None)
     if args.bodies == "separate":
-        return _separate(args, hull, point)
+        return (*_separate(args, hull, point), None, None)
     return _single(args, hull, point, symmetry)
 
 

@@ -378,7 +378,7 @@ def _symmetry_from_arg(spec: str, hull):
 
 def run(args) -> int:
     import bem
-    from pipelines.io import check_output_paths, save_npz_atomic, write_json_atomic
+    from pipelines.io import check_output_paths, write_json_atomic
     from pipelines.report import added_mass_json, added_mass_report
 
     check_output_paths(args.json, args.npz, args.rrd, inputs=[args.mesh])
@@ -400,11 +400,13 @@ def run(args) -> int:
     from pipelines.bounded import run_bounded, wants_bounded
 
     if wants_bounded(args):
-        text, data = run_bounded(args, hull, point, symmetry)
+        text, data, result, boundary = run_bounded(args, hull, point, symmetry)
         print(text)
         if args.json is not None:
             write_json_atomic(args.json, data)
             print(f"\nwrote {args.json}")
+        if result is not None:
+            _write_solution(args, result, hull, data, motion, export_out, boundary)
         return 0
     extrapolated = conv = None
     if tol is not None and not args.extrapolate:
@@ -445,24 +447,35 @@ def run(args) -> int:
                                             "min_eigenvalue": extrapolated.min_eigenvalue})
         write_json_atomic(args.json, payload)
         print(f"\nwrote {args.json}")
+    _write_solution(args, result, hull, added_mass_json(result, hull, extrapolated=extrapolated), motion, export_out)
+    return 0
+
+
+def _write_solution(args, result, hull, payload: dict, motion, export_out, boundary=None) -> None:
+    """--npz, --rrd and --export of one solved hull (each file written atomically; paths checked before the solve).
+
+    ``payload`` is the result's JSON dict (the tensor --export writes, with its provenance: a bounded one has
+    its "boundary"); ``boundary`` the `bem.boundaries.Boundary` of a bounded solve: its planes and images go
+    into the NPZ (``boundary_*`` arrays) and the recording (the planes drawn, the images in the flow).
+    """
+    from pipelines.io import save_npz_atomic
+
     if args.npz is not None:
-        save_npz_atomic(args.npz, **result.solution_arrays(hull))
+        save_npz_atomic(args.npz, **result.solution_arrays(hull), **({} if boundary is None else boundary.as_arrays()))
         print(f"wrote {args.npz}")
     if args.rrd is not None:
         from pipelines.viz_rerun import record_added_mass
 
-        record_added_mass(result, hull, args.rrd, motion=motion)
+        record_added_mass(result, hull, args.rrd, motion=motion, boundary=boundary)
         print(f"wrote {args.rrd}")
     if args.export is not None:
         from pipelines.cmd_export import write_export
         from pipelines.simulators import source_from_result_json
 
-        source = source_from_result_json(added_mass_json(result, hull, extrapolated=extrapolated),
-                                         f"kbem added-mass ({hull.name})")
+        source = source_from_result_json(payload, f"kbem added-mass ({hull.name})")
         print()
         write_export(source, args.export, export_out, args.export_point, args.export_frame, args.export_length,
                      args.export_link_name, sys.stdout)
-    return 0
 
 
 def _export_path(args, hull) -> Path | None:

@@ -124,10 +124,12 @@ def _check_npz_shapes(path: Path, headers: dict) -> None:
     """Refuse an NPZ whose arrays are larger than its kind of result holds, or than half the free memory.
 
     A solved hull of m panels (``faces`` (m, 3), m <= hulls.preflight.MAX_FILE_PANELS) holds arrays of at
-    most 6 m values (``potentials`` (m, 6)), and at most 3 m + 3 vertices; a simulation of T samples
+    most 6 m values (``potentials`` (m, 6)), and at most 3 m + 3 vertices (the ``boundary_*`` arrays
+    of a bounded solve: at most 9 values per image, bem.boundaries.MAX_IMAGES images); a simulation of T samples
     (``times`` (T,)) holds per-sample arrays of at most 64 values a sample, meshes of at most
     MAX_FILE_PANELS triangles and small per-body arrays.
     """
+    from bem.boundaries import MAX_IMAGES
     from bem.method import available_memory_bytes
     from hulls.preflight import MAX_FILE_PANELS
 
@@ -147,6 +149,8 @@ def _check_npz_shapes(path: Path, headers: dict) -> None:
             refuse("faces", 3 * MAX_FILE_PANELS, f"of at most {MAX_FILE_PANELS:,} triangles (m, 3)")
         for name in headers:
             limit = 3 * (3 * m + 3) if name == "vertices" else 6 * m + 64
+            if name.startswith("boundary_"):  # the planes and images of a bounded solve (bem.boundaries)
+                limit = max(limit, 9 * MAX_IMAGES + 64)
             if size(name) > limit:
                 refuse(name, limit, f"a solved hull of {m:,} panels holds")
     elif "times" in headers:

@@ -84,18 +84,21 @@ __all__ = [
     "FMU_MAX_DT",
     "FRD_FROM_FLU",
     "GAZEBO_TAGS",
+    "KINDS",
     "PLUGIN_TAGS",
     "TARGETS",
     "Prepared",
     "SimulatorExportError",
     "Source",
     "Target",
+    "boundary_lines",
     "build_fmu",
     "capytaine_dataset",
     "export",
     "fluid_added_mass_from_sdf",
     "fmu_slave_source",
     "format_point",
+    "frequency_limits",
     "gazebo_plugin_snippet",
     "gazebo_snippet",
     "hydrodynamics_from_sdf",
@@ -154,7 +157,10 @@ class Source:
     ``tensor`` is in the input's own axes (the mesh's coordinates), about its own point, seed order.
     ``error_estimate`` (6, 6) or None: per-entry error estimate of ``tensor`` (same order, axes,
     point and units). ``volume_centroid`` (3,) m or None. ``rigid``: the vehicle's own rigid-body
-    tensor (same axes) when the input is a scenario, else None. The other fields describe the solve.
+    tensor (same axes) when the input is a scenario, else None. ``boundary``: the ``"boundary"`` of a
+    ``kbem added-mass --boundary`` result (its planes in the mesh's coordinates, images, clearance),
+    the tensor being valid only at that position; None for an unbounded fluid. The other fields
+    describe the solve.
     """
 
     tensor: SpatialInertia
@@ -168,6 +174,7 @@ class Source:
     error_kind: str = ""
     raw_asymmetry: float | None = None
     rigid: SpatialInertia | None = None
+    boundary: dict | None = None
 
 
 def _matrix(value, what: str, origin: str) -> np.ndarray:
@@ -211,10 +218,57 @@ def source_from_result_json(data: dict, origin: str) -> Source:
     centroid = hull.get("volume_centroid_m")
     est, kind = _error_estimate(data, origin)
     diag = data.get("diagnostics") if isinstance(data.get("diagnostics"), dict) else {}
+    boundary = data.get("boundary")
+    if boundary is not None:
+        boundary = _checked_boundary(boundary, origin)
     return Source(
         SpatialInertia(_matrix(data["matrix"], "'matrix'", origin), point, float(rho), "fluid"),
         origin, hull.get("name"), data.get("panels"), diag.get("method"), data.get("symmetry"),
-        None if centroid is None else np.array(centroid, dtype=float), est, kind, diag.get("asymmetry"))
+        None if centroid is None else np.array(centroid, dtype=float), est, kind, diag.get("asymmetry"),
+        boundary=boundary)
+
+
+def _checked_boundary(boundary, origin: str) -> dict:
+    """The ``"boundary"`` of a bounded result, with each plane's normal (3,) and offset (m) checked."""
+    planes = boundary.get("planes") if isinstance(boundary, dict) else None
+    try:
+        for plane in planes:
+            n, d = np.array(plane["normal"], dtype=float), float(plane["offset"])
+            if n.shape != (3,) or not np.all(np.isfinite(n)) or not np.isfinite(d) or plane["kind"] not in KINDS:
+                raise ValueError(plane)
+    except (KeyError, TypeError, ValueError):
+        raise SimulatorExportError(f"{origin}: its 'boundary' is not the planes of `kbem added-mass --boundary` "
+                                   "(each a normal, an offset in m and a kind rigid or zero); write it again.") from None
+    if not planes:
+        raise SimulatorExportError(f"{origin}: its 'boundary' has no plane; write it again with kbem added-mass.")
+    return boundary
+
+
+#: The kinds of plane a boundary has: dphi/dn = 0 (seabed, wall, rigid lid) or phi = 0 (high-frequency surface).
+KINDS = ("rigid", "zero")
+
+
+def boundary_lines(prep) -> list[str]:
+    """What a bounded tensor is valid for (no comment markers): each plane, in the mesh's coordinates, and its
+    distance from the exported point and from the hull; empty for a tensor of an unbounded fluid."""
+    b = prep.source.boundary
+    if b is None:
+        return []
+    lines = []
+    for plane in b["planes"]:
+        n, d = np.array(plane["normal"], dtype=float), float(plane["offset"])
+        where = plane.get("description") or f"{plane.get('name', 'plane')} n . x = {d:g} m, n = {n.tolist()}"
+        clear = plane.get("clearance_m")
+        lines.append(f"valid only at this position: {where}, in the mesh's coordinates; the exported point is "
+                     f"{float(n @ prep.point_mesh - d):.6g} m from it"
+                     + (f", the hull's nearest point {float(clear):.6g} m" if clear is not None else ""))
+    images = b.get("images")
+    trunc = float(b.get("truncation_estimate") or 0.0)
+    lines.append("the tensor depends on the distance from the plane(s): it holds for the hull at this distance only "
+                 "(moving it across a plane changes it; kbem added-mass --sweep tabulates it, kbem simulate uses "
+                 "the table)" + (f"; {images} image(s) of the hull" if images is not None else "")
+                 + (f", image series truncated at an estimated {trunc:.2g} of the unbounded tensor" if trunc > 0 else ""))
+    return lines
 
 
 def _from_store(path: Path, variant: str | None) -> Source:
@@ -450,8 +504,10 @@ def provenance_lines(prep: Prepared) -> list[str]:
     """Where the numbers came from and their conventions, one statement a line (no comment markers)."""
     s, t, tgt = prep.source, prep.tensor, prep.target
     scale = max(1.0, float(np.abs(prep.point_mesh).max()), float(np.abs(s.tensor.point).max()))
-    lines = [f"kbem export, target {tgt.name}: fluid added mass of a body in an unbounded ideal fluid"]
+    fluid = "an unbounded ideal fluid" if s.boundary is None else "an ideal fluid bounded by plane(s), by images"
+    lines = [f"kbem export, target {tgt.name}: fluid added mass of a body in {fluid}"]
     lines.append(f"source: {s.origin}" + (f"; hull {s.hull}" if s.hull else ""))
+    lines += boundary_lines(prep)
     solve = []
     if s.panels:
         solve.append(f"{s.panels} panels")
@@ -635,31 +691,78 @@ def wamit_1(prep: Prepared, length: float = 1.0) -> str:
     ``Abar_ij = A_ij / (rho L^k)``, k = 3 (both translations), 4 (mixed), 5 (both rotations), ``L`` = WAMIT's
     ULEN in m (the file cannot hold it, nor rho: give both to the reader). Modes 1..6 = surge, sway, heave,
     roll, pitch, yaw, body axes FLU, about the origin of the body coordinates. An unbounded fluid has no
-    free surface, so both lines hold the same tensor. No comments: the format is purely numeric.
+    free surface, so both lines hold the same tensor; so does a fluid bounded by a seabed or walls only.
+    Beside a free surface (``kbem added-mass --boundary surface:...``) the tensor is one of the two limits:
+    phi = 0 the infinite frequency (PER = 0 only), the rigid lid the zero frequency (PER = -1 only), see
+    :func:`frequency_limits`. No comments: the format is purely numeric.
     """
     if not (np.isfinite(length) and length > 0):
         raise SimulatorExportError(f"--length (WAMIT's ULEN) must be a positive length in m, got {length!r}.")
     A = prep.marine
     out = []
-    for per in (-1.0, 0.0):
+    for per in frequency_limits(prep.source)[0]:
         for i in range(6):
             for j in range(6):
                 out.append(f"{per: .6E} {i + 1:5d} {j + 1:5d} {A[i, j] / (prep.rho * length ** _wamit_k(i, j)): .16E}")
     return "\n".join(out) + "\n"
 
 
+def frequency_limits(source: Source) -> tuple[tuple[float, ...], str]:
+    """(WAMIT periods, words): the wave-frequency limits the tensor of ``source`` stands for.
+
+    Unbounded, or bounded by a seabed or walls only: no free surface, both limits (PER = -1 and 0)
+    are the same tensor. A free surface with phi = 0 on it is the infinite-frequency limit (PER = 0);
+    the rigid lid (dphi/dn = 0 on the surface) the zero-frequency limit (PER = -1).
+    """
+    planes = [] if source.boundary is None else source.boundary["planes"]
+    surfaces = [p for p in planes if str(p.get("name", "")).startswith("surface")]
+    if any(p["kind"] == "zero" for p in surfaces):
+        return (0.0,), "the infinite-frequency limit (phi = 0 on the free surface)"
+    if surfaces:
+        return (-1.0,), "the zero-frequency limit (rigid lid: dphi/dn = 0 on the free surface)"
+    return (-1.0, 0.0), "both limits (no free surface: zero and infinite frequency give the same tensor)"
+
+
+def _capytaine_surface(source: Source) -> tuple[float, float, float]:
+    """(omega, free_surface z, water_depth) of Capytaine's dataset for ``source`` (m, rad/s; inf where none).
+
+    Capytaine's free surface is a horizontal plane z = free_surface with the fluid below, its sea bottom the
+    plane water_depth below it; the tensor's planes are used where they are such planes (normal along z).
+    """
+    planes = [] if source.boundary is None else source.boundary["planes"]
+    omega = np.inf if frequency_limits(source)[0] != (-1.0,) else 0.0
+
+    def height(p):   # z of a horizontal plane, else None
+        n = np.array(p["normal"], dtype=float)
+        return float(p["offset"]) * float(n[2]) if abs(abs(n[2]) - 1.0) < 1e-12 else None
+
+    surface = [height(p) for p in planes if str(p.get("name", "")).startswith("surface") and height(p) is not None]
+    bottom = [height(p) for p in planes if str(p.get("name", "")).split(" ")[0] in ("seabed", "bottom")
+              and height(p) is not None]
+    z_s = surface[0] if surface else np.inf
+    depth = z_s - bottom[0] if (surface and bottom) else np.inf
+    return omega, z_s, depth
+
+
 def capytaine_dataset(prep: Prepared):
     """An ``xarray.Dataset`` in Capytaine's layout: ``added_mass(omega, influenced_dof, radiating_dof)`` at
     ``omega = inf`` (kg, kg m, kg m^2), ``radiation_damping`` (zero), dof names Surge..Yaw, ``rho``, ``g``,
     ``water_depth = inf``, ``forward_speed = 0``, ``rotation_center`` (m, FLU axes). Capytaine itself cannot
-    store the unbounded case (its assemble_dataset drops free_surface = inf, Capytaine issue #88)."""
+    store the unbounded case (its assemble_dataset drops free_surface = inf, Capytaine issue #88).
+    A bounded tensor (``kbem added-mass --boundary``): ``omega`` 0 for the rigid lid, inf otherwise
+    (:func:`frequency_limits`); ``free_surface`` the height z of a horizontal surface plane and
+    ``water_depth`` its height above a horizontal seabed (m, inf where there is none); every plane, and
+    that the tensor holds at this position only, in the ``provenance`` attribute."""
     import xarray as xr
 
     A = prep.marine[None, :, :]
     dofs = np.array(CAPYTAINE_DOFS, dtype=object)
+    omega, z_surface, depth = _capytaine_surface(prep.source)
+    bounded = prep.source.boundary is not None
     coords = {
-        "omega": ("omega", np.array([np.inf]), {"units": "rad/s", "long_name": "angular frequency (inf: no waves)"}),
-        "period": ("omega", np.array([0.0]), {"units": "s"}),
+        "omega": ("omega", np.array([omega]), {"units": "rad/s", "long_name": "angular frequency (inf: no waves)"
+                                               if not bounded else f"angular frequency: {frequency_limits(prep.source)[1]}"}),
+        "period": ("omega", np.array([np.inf if omega == 0 else 0.0]), {"units": "s"}),
         "influenced_dof": ("influenced_dof", dofs),
         "radiating_dof": ("radiating_dof", dofs),
         "space_coordinate": ("space_coordinate", np.array(["x", "y", "z"], dtype=object)),
@@ -667,9 +770,10 @@ def capytaine_dataset(prep: Prepared):
                             {"units": "m", "long_name": "point the rotation dofs turn about (FLU axes)"}),
         "rho": ((), prep.rho, {"units": "kg/m^3"}),
         "g": ((), 9.81, {"units": "m/s^2"}),
-        "water_depth": ((), np.inf, {"units": "m"}),
+        "water_depth": ((), depth, {"units": "m"}),
         "forward_speed": ((), 0.0, {"units": "m/s"}),
-        "free_surface": ((), np.inf, {"long_name": "inf: no free surface (unbounded fluid)"}),
+        "free_surface": ((), z_surface, {"units": "m", "long_name": "inf: no free surface" + (
+            " (unbounded fluid)" if not bounded else "; every plane of the solve is in the 'provenance' attribute")}),
         "body_name": ((), str(prep.source.hull or "body")),
     }
     data = {

@@ -27,6 +27,10 @@ with unit vertex normals (smooth shading):
     or half a hull size behind it. Logged as 2-point LineStrips3D segments, each coloured by the
     relative speed (viridis), with its colour bar ``motion/streamlines/legend``. Only for a motion
     with a translation (v != 0).
+  - ``motion/boundary/<k>_<name>`` (a solve beside planes, `bem.boundaries`): each plane as a
+    see-through square of 3 hull sizes (sand: seabed, grey: wall, blue: surface) with a grid
+    (``/grid``) and its description (``/label``); the flow field and streamlines then include the
+    hull's images, and arrows and streamlines stay on the fluid side.
   - ``info``: a markdown text with the tensor, rho, point, motion and the colour ranges.
     Layout: one large 3-D view of ``motion`` titled with the motion in words (``surge 1 m/s``)
     and the pressure range, beside ``info``, above the row of potentials.
@@ -88,6 +92,7 @@ __all__ = [
     "body_mesh_arrays",
     "record_added_mass",
     "record_simulation",
+    "flow_field",
     "flow_recording_bytes",
     "simulation_recording_bytes",
     "streamlines",
@@ -126,7 +131,9 @@ class SolvedHull:
     vertices (n, 3) m and faces (N, 3) int (counter-clockwise seen from the fluid), body axes;
     potentials (N, 6) phi_i at the panel centroids (seed order omega_x..z, v_x..z);
     point (3,) the reference point O of the rotation modes, m; rho kg/m^3;
-    matrix (6, 6) the fluid tensor (seed order) or None.
+    matrix (6, 6) the fluid tensor (seed order) or None;
+    boundary: the `bem.boundaries.Boundary` (planes and images) the potentials were solved beside,
+    or None (unbounded fluid).
     """
 
     vertices: np.ndarray
@@ -135,6 +142,7 @@ class SolvedHull:
     point: np.ndarray
     rho: float
     matrix: np.ndarray | None = None
+    boundary: object | None = None
 
     def __post_init__(self):
         v = np.ascontiguousarray(self.vertices, dtype=float)
@@ -156,14 +164,19 @@ class SolvedHull:
             object.__setattr__(self, "matrix", np.asarray(self.matrix, dtype=float).reshape(6, 6))
 
     @classmethod
-    def from_result(cls, result, hull) -> SolvedHull:
-        """From a `bem.AddedMassResult` and the Hull (or (vertices, faces)) it was solved on."""
+    def from_result(cls, result, hull, boundary=None) -> SolvedHull:
+        """From a `bem.AddedMassResult` and the Hull (or (vertices, faces)) it was solved on (beside
+        ``boundary``, a `bem.boundaries.Boundary`, if the solve had one)."""
         vertices, faces = _mesh_of(hull)
-        return cls(vertices, faces, result.potentials, result.point, result.rho, getattr(result, "matrix", None))
+        return cls(vertices, faces, result.potentials, result.point, result.rho, getattr(result, "matrix", None),
+                   boundary)
 
     @classmethod
     def from_arrays(cls, arrays) -> SolvedHull:
-        """From the arrays of a ``kbem added-mass --npz`` file (keys vertices, faces, potentials, point, rho, matrix)."""
+        """From the arrays of a ``kbem added-mass --npz`` file (keys vertices, faces, potentials, point, rho, matrix,
+        and the ``boundary_*`` arrays of `bem.boundaries.Boundary.as_arrays` for a bounded solve)."""
+        from bem.boundaries import Boundary
+
         missing = [k for k in ("vertices", "faces", "potentials") if k not in arrays]
         if missing:
             raise VizError(f"Not a solved-hull file: it lacks {', '.join(missing)}. Write one with "
@@ -171,7 +184,8 @@ class SolvedHull:
         point = arrays["point"] if "point" in arrays else np.zeros(3)
         rho = float(arrays["rho"]) if "rho" in arrays else 1025.0
         matrix = arrays["matrix"] if "matrix" in arrays else None
-        return cls(arrays["vertices"], arrays["faces"], arrays["potentials"], point, rho, matrix)
+        return cls(arrays["vertices"], arrays["faces"], arrays["potentials"], point, rho, matrix,
+                   Boundary.from_arrays(arrays))
 
 
 @dataclass(frozen=True)
@@ -602,17 +616,32 @@ def _inside(flow_unit, points):
     return flow_unit.potential(points) < -0.5
 
 
-def streamlines(vertices, faces, potentials, motion, seeds, *, steps=200, length=None, point=(0.0, 0.0, 0.0)):
+def flow_field(vertices, faces, phi, dphidn, boundary=None):
+    """The `bem.field.FlowField` of a solved surface, or with ``boundary`` (a `bem.boundaries.Boundary`)
+    the `bem.boundaries.BoundedFlowField` that adds the images' flow."""
+    if boundary is None:
+        from bem.field import FlowField
+
+        return FlowField(vertices, faces, phi, dphidn)
+    from bem.boundaries import BoundedFlowField
+
+    return BoundedFlowField(vertices, faces, phi, dphidn, boundary)
+
+
+def streamlines(vertices, faces, potentials, motion, seeds, *, steps=200, length=None, point=(0.0, 0.0, 0.0),
+                boundary=None):
     """Streamlines of the flow relative to the body, ``u_rel = grad phi - (v + omega x r)`` (body frame).
 
     RK4 with ``steps`` fixed steps of ``dt = length / (steps |v|)`` (s) from each seed (S, 3), m; a
     line stops when it comes within one panel radius of a panel centroid (at the hull) or leaves the
-    box of 4 hull sizes around the hull. ``length`` (m) defaults to 3 hull sizes. Returns a list of
-    (k_i, 3) arrays (k_i >= 1 points each).
+    box of 4 hull sizes around the hull. ``length`` (m) defaults to 3 hull sizes. With ``boundary``
+    (the `bem.boundaries.Boundary` the potentials were solved beside) the flow includes the images
+    and a line also stops within one panel radius of a plane (a seed beyond a plane gives a line of
+    one point). Returns a list of (k_i, 3) arrays (k_i >= 1 points each).
     """
     from scipy.spatial import cKDTree
 
-    from bem.field import FlowField, motion_potential, neumann_data
+    from bem.field import motion_potential, neumann_data
 
     w = _motion(motion)
     v = np.asarray(vertices, dtype=float)
@@ -622,10 +651,14 @@ def streamlines(vertices, faces, potentials, motion, seeds, *, steps=200, length
     dt = length / (steps * speed)
     o = np.asarray(point, dtype=float)
     nd = neumann_data(v, faces, o)
-    flow = FlowField(v, faces, motion_potential(potentials, w), nd @ w)
+    flow = flow_field(v, faces, motion_potential(potentials, w), nd @ w, boundary)
     tree = cKDTree(flow.centroids)
     stop_distance = float(flow.panel_radius.max())
     centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+
+    def clear(points):   # away from the hull, and from every plane
+        ok = tree.query(points)[0] > stop_distance
+        return ok if boundary is None else ok & boundary.in_fluid(points, stop_distance)
 
     def rel(x):
         return flow.velocity(x) - (w[3:] + np.cross(w[:3], x - o))
@@ -633,7 +666,7 @@ def streamlines(vertices, faces, potentials, motion, seeds, *, steps=200, length
     x = np.array(seeds, dtype=float).reshape(-1, 3)
     lines = [[p.copy()] for p in x]
     active = np.ones(len(x), dtype=bool)
-    active &= tree.query(x)[0] > stop_distance
+    active &= clear(x)
     for _ in range(steps):
         idx = np.flatnonzero(active)
         if idx.size == 0:
@@ -642,22 +675,22 @@ def streamlines(vertices, faces, potentials, motion, seeds, *, steps=200, length
         k1 = rel(p)
         # an RK stage that would land at the hull ends the line there (no evaluation on the surface)
         stage = p + 0.5 * dt * k1
-        ok = tree.query(stage)[0] > stop_distance
+        ok = clear(stage)
         k2 = np.zeros_like(p)
         k3 = np.zeros_like(p)
         k4 = np.zeros_like(p)
         if ok.any():
             k2[ok] = rel(stage[ok])
             s3 = p + 0.5 * dt * k2
-            ok &= tree.query(s3)[0] > stop_distance
+            ok &= clear(s3)
         if ok.any():
             k3[ok] = rel((p + 0.5 * dt * k2)[ok])
             s4 = p + dt * k3
-            ok &= tree.query(s4)[0] > stop_distance
+            ok &= clear(s4)
         if ok.any():
             k4[ok] = rel((p + dt * k3)[ok])
         new = p + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        ok &= tree.query(new)[0] > stop_distance
+        ok &= clear(new)
         ok &= np.all(np.abs(new - centre) < 4.0 * size, axis=1)
         for i, good, q in zip(idx, ok, new):
             if good:
@@ -711,6 +744,48 @@ def _segments(lines, values):
 # ----------------------------------------------------------------------------- recordings
 
 
+#: Colours (RGBA, see-through) of the planes: the seabed/bottom, a wall, the free surface (phi = 0 / rigid lid).
+_PLANE_RGBA = {"seabed": (196, 160, 110, 70), "bottom": (196, 160, 110, 70), "wall": (150, 150, 165, 70),
+               "surface": (70, 140, 230, 60)}
+
+
+def _log_boundary(rr, rec, boundary, centre, size) -> list[str]:
+    """Draw each plane of ``boundary`` as a see-through square of 3 hull sizes centred below the hull's centre,
+    with a grid of hull-size/2 lines and its name as a label: ``motion/boundary/<k>`` (``/grid``, ``/label``).
+    Returns the lines of the info text that describe the planes and the images."""
+    lines = [f"**bounded fluid** ({len(boundary.images)} image(s) of the hull"
+             + (f", series truncated: estimated error {boundary.truncation_estimate:.2g} of the unbounded tensor)"
+                if boundary.truncation_estimate > 0 else ", exact)")
+             + ": the potentials, the flow and the pressure include the images; the pressure is the steady-motion "
+               "value, exact for a motion parallel to the plane(s)"]
+    half = 1.5 * size
+    for k, plane in enumerate(boundary.planes):
+        n = plane.normal
+        foot = centre - plane.distance(centre) * n           # the hull centre projected on the plane
+        a = np.eye(3)[int(np.argmin(np.abs(n)))]
+        e1 = np.cross(n, a)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)
+        corners = np.array([foot + half * (s1 * e1 + s2 * e2) for s1, s2 in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+        kind = plane.name.split(" ")[0]
+        rgba = _PLANE_RGBA.get(kind, (160, 160, 160, 70))
+        entity = f"motion/boundary/{k}_{kind}"
+        rec.log(entity, rr.Mesh3D(vertex_positions=corners, triangle_indices=np.array([[0, 1, 2], [0, 2, 3],
+                                                                                        [0, 2, 1], [0, 3, 2]],
+                                                                                       dtype=np.uint32),
+                                  albedo_factor=list(rgba)), static=True)
+        ticks = np.linspace(-half, half, 7)
+        grid = [np.array([foot + t * e1 - half * e2, foot + t * e1 + half * e2]) for t in ticks] + \
+               [np.array([foot - half * e1 + t * e2, foot + half * e1 + t * e2]) for t in ticks]
+        rec.log(f"{entity}/grid", rr.LineStrips3D(grid, radii=0.002 * size, colors=[list(rgba[:3]) + [160]]),
+                static=True)
+        text = plane.describe()
+        rec.log(f"{entity}/label", rr.Points3D([corners[2]], radii=0.01 * size, colors=[list(rgba[:3])],
+                                               labels=[text], show_labels=True), static=True)
+        lines.append(f"plane {k + 1}: {text}, {plane.distance(centre):.4g} m from the hull's centre")
+    return lines
+
+
 def flow_recording_bytes(solved: SolvedHull, motion=None, *, grid=32, n_streamlines=36, steps=160) -> bytes:
     """The flow recording of a solved hull (entities in the module docstring) as .rrd bytes, with its layout.
 
@@ -759,7 +834,7 @@ def flow_recording_bytes(solved: SolvedHull, motion=None, *, grid=32, n_streamli
               f".. {p_hi:.4g} Pa (red), each side stretched on its own (coolwarm)")
     rec.log("motion/pressure/range", rr.TextDocument(p_text), static=True)
 
-    flow = FlowField(v, f, motion_potential(solved.potentials, w), nd @ w)
+    flow = flow_field(v, f, motion_potential(solved.potentials, w), nd @ w, solved.boundary)
     unit = FlowField(v, f, np.ones(len(f)), np.zeros(len(f)))
     e1, e2 = _plane_axes(v, w[3:])
     if np.cross(e1, e2)[2] < 0.0:  # e3 = e1 x e2 is the view's up: keep it on the side of +z
@@ -779,6 +854,8 @@ def flow_recording_bytes(solved: SolvedHull, motion=None, *, grid=32, n_streamli
     radius = float(flow.panel_radius.max())
     dist = cKDTree(flow.centroids).query(pts)[0]
     keep = (dist > 2.0 * radius) & (dist < max(0.25 * size, 4.0 * radius))
+    if solved.boundary is not None:
+        keep &= solved.boundary.in_fluid(pts, 2.0 * radius)
     keep[keep] = ~_inside(unit, pts[keep])
     pts = pts[keep]
     vel = flow.velocity(pts) if len(pts) else np.zeros((0, 3))
@@ -802,7 +879,8 @@ def flow_recording_bytes(solved: SolvedHull, motion=None, *, grid=32, n_streamli
         seeds = _upstream_seeds(v, w[3:], e2, n_streamlines)
         # long enough to pass the hull and end half a hull size behind it
         reach = float(np.ptp((v - centre) @ e1)) + 1.0 * size
-        lines = streamlines(v, f, solved.potentials, w, seeds, steps=steps, point=solved.point, length=reach)
+        lines = streamlines(v, f, solved.potentials, w, seeds, steps=steps, point=solved.point, length=reach,
+                            boundary=solved.boundary)
         o = solved.point
         speeds = [np.linalg.norm(flow.velocity(line) - (w[3:] + np.cross(w[:3], line - o)), axis=1) for line in lines]
         strips, seg_speed = _segments(lines, speeds)
@@ -817,6 +895,8 @@ def flow_recording_bytes(solved: SolvedHull, motion=None, *, grid=32, n_streamli
                        f"coloured by speed {s_lo:.4g} .. {s_hi:.4g} m/s (viridis)")
     info = ["# kirchhoff-bem flow", f"**{title}**", f"rho = {solved.rho:g} kg/m^3, point O = {solved.point.tolist()} m, "
             f"{len(f)} panels", f"motion Omega = {w.tolist()} (omega rad/s, v m/s)", "", p_text, stream_text, *ranges]
+    if solved.boundary is not None:
+        info[4:4] = ["", *_log_boundary(rr, rec, solved.boundary, centre, size)]
     if solved.matrix is not None:
         info += ["", "fluid tensor JJ_f (seed order omega, v; kg m^2, kg m, kg):", "```",
                  np.array2string(solved.matrix, precision=6, max_line_width=200), "```"]
@@ -1107,14 +1187,15 @@ def simulation_recording_bytes(sim: SimulationData) -> bytes:
 _SERIES_COLORS = ((230, 90, 60), (60, 170, 230), (120, 200, 80), (220, 80, 200), (240, 190, 40), (160, 160, 160))
 
 
-def record_added_mass(result, hull, path, motion=None, *, spawn=False, **options) -> Path:
+def record_added_mass(result, hull, path, motion=None, *, spawn=False, boundary=None, **options) -> Path:
     """Write the flow recording of a solved hull to ``path`` (.rrd), atomically; returns the path.
 
     result: a `bem.AddedMassResult` (or a `SolvedHull`, then ``hull`` may be None); hull: the Hull
     or (vertices, faces) it was solved on; motion: Omega (6,) for pressure/flow/streamlines
-    (default unit surge); options: ``grid``, ``n_streamlines``, ``steps`` of `flow_recording_bytes`.
+    (default unit surge); boundary: the `bem.boundaries.Boundary` of a bounded solve (drawn, and its
+    images in the flow); options: ``grid``, ``n_streamlines``, ``steps`` of `flow_recording_bytes`.
     """
-    solved = result if isinstance(result, SolvedHull) else SolvedHull.from_result(result, hull)
+    solved = result if isinstance(result, SolvedHull) else SolvedHull.from_result(result, hull, boundary)
     if spawn:
         require_display()
     out = write_atomic(path, flow_recording_bytes(solved, motion, **options))

@@ -244,7 +244,7 @@ def test_cli_sweep_feeds_simulate(tmp_path, capsys):
 def test_cli_boundary_errors_exit_2_and_write_nothing(tmp_path, capsys):
     out = tmp_path / "x.json"
     for extra, message in ((["--boundary", "seabed:z=-0.3"], "crosses or touches the seabed"),
-                           (["--boundary", "seabed:z=-1", "--rrd", tmp_path / "x.rrd"], "--rrd does not combine"),
+                           (["--sweep", "seabed:z=-1..-2:4", "--rrd", tmp_path / "x.rrd"], "--rrd does not combine"),
                            (["--boundary", "seabed:z=-1", "--method", "fmm"], "dense LU"),
                            (["--sweep", "seabed:z=-1..-2"], "START..STOP:COUNT"),
                            (["--bodies", "separate"], "several closed parts"),
