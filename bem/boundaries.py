@@ -1,7 +1,8 @@
 """Plane boundaries by the method of images: the seabed, a wall, the free surface, a channel.
 
 Depends on: numpy, bem.operators (assemble_direct with another source panel set), bem.panels,
-bem.problem, bem.solver (the tensor from the potentials), bem.field (the flow field, with the images).
+bem.problem, bem.dense (LU or GMRES), bem.symmetric (the folded solve with images), bem.solver
+(the tensor from the potentials), bem.field (the flow field, with the images), kirchhoff.symmetry.
 
 A plane ``{x : n . x = d}`` with the fluid on the side n points to is either
 
@@ -40,7 +41,16 @@ gap H). Other angles between planes have no image solution and are refused.
 
 A boundary breaks the invariance of the tensor under moving the body
 (translations along the normal change it); what is left: translations along
-the planes, and the hull's symmetries that map every plane onto itself.
+the planes, and the hull's symmetries that map the set of planes onto itself,
+each plane onto one of the same kind (:func:`kept_symmetry`; for one plane the
+maps that fix its normal, ``R n = n``: a mirror of the hull parallel to the plane
+is broken, the mirrors perpendicular to it and the rotations about its normal are
+kept). Those maps carry every image onto an image of the same sign, so the
+bounded operators keep that symmetry and :func:`added_mass_bounded` solves on it
+by the symmetric solver (:func:`bem.symmetric.solve_symmetric` with the images:
+each representative row gets the image rows before it is folded), the folded
+assembly costing (1 + K) N^2 / |G| kernel evaluations for K images; where no
+symmetry is left, the dense system (LU up to DIRECT_MAX_PANELS panels, GMRES above).
 """
 
 from __future__ import annotations
@@ -60,12 +70,16 @@ from bem.operators import (
     assemble_direct,
     check_closed_surface,
 )
-from bem.panels import Panels, neumann_data, volume_centroid
-from bem.problem import PotentialSolution, check_point
+from bem.dense import solve_operator
+from bem.panels import Panels, mapped_mesh, mapped_panels, neumann_data, volume_centroid
+from bem.problem import PotentialSolution, RadiationProblem, check_point
 from bem.solver import AddedMassResult, added_mass_from_solution
+from bem.symmetric import images_invariant, panel_symmetry, solve_symmetric
 from kirchhoff.errors import KbemError
+from kirchhoff.symmetry import SymmetryGroup
 
 __all__ = [
+    "BOUNDED_METHODS",
     "DEFAULT_IMAGE_TOL",
     "MAX_IMAGES",
     "PLANE_NAMES",
@@ -81,6 +95,7 @@ __all__ = [
     "image_mesh",
     "image_panels",
     "image_terms",
+    "kept_symmetry",
     "mesh_of",
     "parse_plane",
     "parse_sweep",
@@ -388,6 +403,10 @@ def boundary_for(planes, vertices, tol: float = DEFAULT_IMAGE_TOL) -> Boundary:
     tail = 6.0 * radius**3 / (min(gaps) * reach**2) if (infinite and gaps) else 0.0
     remaining = np.concatenate([np.cumsum(effect[::-1])[::-1][1:], [0.0]]) + tail
     keep = int(np.argmax(remaining < tol)) + 1 if np.any(remaining < tol) else len(found)
+    # never cut between images at the same distance (mirror images of each other about the body's centre):
+    # the truncated set keeps the symmetry of the full series (kept_symmetry)
+    while keep < len(found) and dist[order[keep]] - dist[order[keep - 1]] <= 1e-9 * scale:
+        keep += 1
     if keep > MAX_IMAGES:
         raise BoundaryError(
             f"The image series needs {keep} images for a truncation error of {tol:g} (the planes are close to a "
@@ -401,14 +420,12 @@ def boundary_for(planes, vertices, tol: float = DEFAULT_IMAGE_TOL) -> Boundary:
 def image_mesh(vertices, faces, image: Image) -> tuple[np.ndarray, np.ndarray]:
     """(vertices (n, 3) m, faces (m, 3)) of the body's image T(body): outward, in the body's face order
     (each face's winding reversed by a reflection, so that its normal is Q n, out of the image body)."""
-    v = np.asarray(vertices, dtype=np.float64) @ image.Q.T + image.t
-    f = np.asarray(faces, dtype=np.int64)
-    return v, np.ascontiguousarray(f[:, ::-1] if np.linalg.det(image.Q) < 0 else f)
+    return mapped_mesh(vertices, faces, image.Q, image.t)
 
 
 def image_panels(vertices, faces, image: Image) -> Panels:
     """The panels of the body's image T(body), outward, in the body's panel order (:func:`image_mesh`)."""
-    return Panels.from_mesh(*image_mesh(vertices, faces, image))
+    return mapped_panels(vertices, faces, image.Q, image.t)
 
 
 def image_terms(vertices, faces, geometry: Panels, boundary: Boundary, neumann: np.ndarray,
@@ -520,36 +537,112 @@ class _UnboundedSystem:
         return cls(np.array(vertices, dtype=np.float64), np.array(faces, dtype=np.int64), geometry, p, q,
                    matrix, rhs, time.perf_counter() - t0, rule)
 
-    def solve(self, boundary: Boundary) -> PotentialSolution:
-        """Dense LU of the system with the images of ``boundary`` added (module docstring)."""
+    def solve(self, boundary: Boundary, method: str = "auto") -> PotentialSolution:
+        """The system with the images of ``boundary`` added (module docstring), solved by
+        :func:`bem.dense.solve_operator` (``method`` "auto": LU up to DIRECT_MAX_PANELS panels, GMRES above)."""
         t0 = time.perf_counter()
         dm, dr = image_terms(self.vertices, self.faces, self.geometry, boundary, self.neumann, self.rule)
         dm += self.matrix
         dr += self.rhs
         t1 = time.perf_counter()
-        system = DenseOperator(dm)
-        system.factor()
-        phi = system.solve(dr)
+        phi, chosen, iterations, residual = solve_operator(DenseOperator(dm), dr, method)
         t2 = time.perf_counter()
         if not np.all(np.isfinite(phi)):
             raise BoundaryError("The potentials near the boundary hold NaN/inf: the system is singular; check that "
                                 "the hull clears every plane and the mesh is closed.")
         return PotentialSolution(
             potentials=phi, neumann=self.neumann, vertices=self.vertices, faces=self.faces, geometry=self.geometry,
-            point=self.point, method=f"direct+images ({len(boundary.images)})", iterations=0,
-            residual=float("nan"), time_assembly_s=self.time_s + (t1 - t0), time_solve_s=t2 - t1,
+            point=self.point, method=f"{chosen}+images ({len(boundary.images)})", iterations=int(iterations),
+            residual=residual, time_assembly_s=self.time_s + (t1 - t0), time_solve_s=t2 - t1,
         )
 
 
+def kept_symmetry(group: SymmetryGroup | None, boundary: Boundary) -> SymmetryGroup | None:
+    """The subgroup of the hull's ``group`` that is a symmetry of the bounded problem, or None (order 1).
+
+    An element g (``x -> C + R (x - C)``, mapping the hull onto itself) is kept iff it maps the set of
+    images onto itself with their signs (:func:`bem.symmetric.images_invariant`), i.e. g maps the set of
+    planes onto itself, each plane onto one of the same kind. For one plane ``n . x = d`` that means
+    ``R n = n``: the rotations about axes parallel to n through C and the mirrors whose plane contains
+    n (mirror normal perpendicular to n) are kept. ``R n = -n`` would need the plane through C, which a
+    hull that clears the plane never allows: a mirror plane of the hull *parallel* to the boundary is
+    always broken (a seabed under a D2h hull keeps C2v: the two vertical mirrors and the half-turn
+    about the vertical; a wall y = const keeps the mirrors x = 0 and z = 0 and the half-turn about y).
+    Between two parallel planes of the same kind midway from C, the mirror parallel to them swaps them
+    and is kept as well (the image series is truncated symmetrically, :func:`boundary_for`).
+    A continuous axial symmetry is kept iff its axis is parallel to every plane's normal.
+    """
+    if group is None:
+        return None
+    keep = np.flatnonzero(images_invariant(group, boundary.images, boundary.radius))
+    normals = np.array([p.normal for p in boundary.planes])
+    axes = [a for a in group.axial_axes if np.allclose(np.abs(normals @ a), 1.0, atol=1e-9)]
+    if len(keep) < 2 and not axes:
+        return None
+    return SymmetryGroup(group.elements[keep], group.center, np.array(axes).reshape(-1, 3))
+
+
+#: The solvers of a hull beside planes: "auto" (the symmetric solver on the symmetry the boundary
+#: keeps, else dense), "symmetric", "direct" (dense LU), "gmres" (dense GMRES), "dense" (LU up to
+#: DIRECT_MAX_PANELS panels, GMRES above).
+BOUNDED_METHODS = ("auto", "symmetric", "dense", "direct", "gmres")
+
+
+def _check_bounded_method(method) -> str:
+    if method not in BOUNDED_METHODS:
+        raise BoundaryError(f"Unknown method {method!r} for a hull beside planes; expected one of "
+                            f"{', '.join(map(repr, BOUNDED_METHODS))} (auto: symmetric where the boundary keeps a "
+                            "symmetry of the hull, else dense).")
+    return method
+
+
+def _plan(geometry: Panels, vertices, faces, boundary: Boundary, method: str, hull: SymmetryGroup | None = None):
+    """(kept group or None, why): the symmetry the symmetric solver folds on, for ``method``.
+
+    ``hull`` the hull's panel symmetry if known (a sweep detects it once), else detected here."""
+    if method in ("dense", "direct", "gmres"):
+        return None, "chosen by the user"
+    hull = panel_symmetry(geometry, vertices, faces) if hull is None else hull
+    kept = kept_symmetry(hull, boundary)
+    if kept is not None and kept.order >= 2:
+        return kept, (f"the boundary keeps {kept.description} of the hull's panel symmetry {hull.name} (the maps that "
+                      "carry every image onto an image of the same sign): folded on it")
+    if method == "symmetric":
+        raise BoundaryError(
+            f"method 'symmetric' needs a symmetry of the hull that the boundary keeps; the hull's panels have "
+            f"{hull.name} and the boundary ({boundary.describe()}) keeps none of its maps but the identity. "
+            "Use method 'auto' or 'dense'.")
+    why = (f"the hull's panels have no symmetry ({hull.name})" if hull.order < 2 else
+           f"the boundary keeps none of the hull's panel symmetry {hull.name} but the identity")
+    return None, why + ": dense solve"
+
+
+def _solve_symmetric_bounded(vertices, faces, point, boundary: Boundary, kept: SymmetryGroup,
+                             rule: QuadratureRule, progress: bool) -> PotentialSolution:
+    problem = RadiationProblem.build(vertices, faces, point)
+    return solve_symmetric(problem, group=kept, progress=progress, rule=rule, images=boundary.images)
+
+
 def solve_potentials_bounded(vertices, faces, boundary: Boundary, point=(0.0, 0.0, 0.0),
-                             rule: QuadratureRule = DEFAULT_RULE, progress: bool = False) -> PotentialSolution:
-    """The six radiation problems of a hull beside the planes of ``boundary`` (dense LU).
+                             rule: QuadratureRule = DEFAULT_RULE, progress: bool = False,
+                             method: str = "auto") -> PotentialSolution:
+    """The six radiation problems of a hull beside the planes of ``boundary``.
 
     Same data as :func:`bem.solver.solve_potentials` (vertices m, faces outward,
     point O m, body axes); the potentials satisfy the planes' conditions through
-    the images (module docstring). ``method`` of the solution is "direct+images (k)".
+    the images (module docstring). ``method`` (:data:`BOUNDED_METHODS`): "auto" folds
+    the system on the symmetry the boundary keeps (:func:`kept_symmetry`) with
+    :func:`bem.symmetric.solve_symmetric` and its images, and solves it dense where none
+    is kept. The solution's ``method`` says which: "symmetric+images (k):<group>",
+    "direct+images (k)" or "gmres+images (k)".
     """
-    return _UnboundedSystem.assemble(vertices, faces, point, rule, progress).solve(boundary)
+    _check_bounded_method(method)
+    geometry = Panels.from_mesh(vertices, faces)
+    kept, _ = _plan(geometry, vertices, faces, boundary, method)
+    if kept is not None:
+        return _solve_symmetric_bounded(vertices, faces, point, boundary, kept, rule, progress)
+    dense = "auto" if method in ("auto", "dense") else method
+    return _UnboundedSystem.assemble(vertices, faces, point, rule, progress).solve(boundary, dense)
 
 
 @dataclass(frozen=True)
@@ -559,12 +652,15 @@ class BoundedAddedMass:
     ``result`` the :class:`bem.solver.AddedMassResult` (tensor about its point,
     seed order, with rho and diagnostics); ``boundary`` the planes and images;
     ``invariance`` what the tensor is still invariant under, in words (a
-    boundary breaks the invariance under moving the body).
+    boundary breaks the invariance under moving the body); ``symmetry`` the
+    subgroup of the hull's panel symmetry the boundary keeps and the solve was
+    folded on (:func:`kept_symmetry`), None for a dense solve.
     """
 
     result: AddedMassResult
     boundary: Boundary
     invariance: str
+    symmetry: SymmetryGroup | None = None
 
     @property
     def tensor(self):
@@ -581,13 +677,17 @@ def _invariance(boundary: Boundary) -> str:
 
 
 def added_mass_bounded(hull_or_vertices_faces, boundary, rho: float = 1025.0, point=(0.0, 0.0, 0.0),
-                       tol: float = DEFAULT_IMAGE_TOL, progress: bool = False) -> BoundedAddedMass:
+                       tol: float = DEFAULT_IMAGE_TOL, progress: bool = False, method: str = "auto") -> BoundedAddedMass:
     """The 6x6 fluid tensor of a hull in a fluid bounded by planes.
 
     ``boundary`` a :class:`Boundary`, a plane spec ("seabed:z=-12"), a
     :class:`Plane` or a list of them; ``tol`` the truncation of an image
-    series (two parallel planes); other parameters as :func:`bem.solver.added_mass`.
+    series (two parallel planes); ``method`` one of :data:`BOUNDED_METHODS` ("auto":
+    the symmetric solver on the symmetry the boundary keeps, :func:`kept_symmetry`, else
+    dense LU up to DIRECT_MAX_PANELS panels and dense GMRES above; the choice and why are in
+    ``result.method`` and ``result.method_reason``); other parameters as :func:`bem.solver.added_mass`.
     """
+    _check_bounded_method(method)
     vertices, faces, centroid = mesh_of(hull_or_vertices_faces)
     if isinstance(point, str):
         if point != "centroid":
@@ -596,10 +696,16 @@ def added_mass_bounded(hull_or_vertices_faces, boundary, rho: float = 1025.0, po
     if not isinstance(boundary, Boundary):
         items = [boundary] if isinstance(boundary, (str, Plane)) else list(boundary)
         boundary = boundary_for(items, vertices, tol)
-    sol = solve_potentials_bounded(vertices, faces, boundary, point, progress=progress)
-    result = added_mass_from_solution(sol, float(rho), method_reason=f"dense LU with {len(boundary.images)} image(s) "
-                                                                     f"of the hull: {boundary.describe()}")
-    return BoundedAddedMass(result, boundary, _invariance(boundary))
+    geometry = Panels.from_mesh(vertices, faces)
+    kept, why = _plan(geometry, vertices, faces, boundary, method)
+    if kept is not None:
+        sol = _solve_symmetric_bounded(vertices, faces, point, boundary, kept, DEFAULT_RULE, progress)
+    else:
+        dense = "auto" if method in ("auto", "dense") else method
+        sol = _UnboundedSystem.assemble(vertices, faces, point, progress=progress).solve(boundary, dense)
+    result = added_mass_from_solution(sol, float(rho), method_reason=f"{why}; {len(boundary.images)} image(s) of "
+                                                                     f"the hull: {boundary.describe()}")
+    return BoundedAddedMass(result, boundary, _invariance(boundary), kept)
 
 
 _SWEEP = re.compile(r"^\s*([a-z]+)\s*:\s*([xyz])\s*=\s*([-+0-9.eE]+?)\s*\.\.\s*([-+0-9.eE]+)\s*:\s*([0-9]+)\s*"
@@ -645,7 +751,10 @@ class SweepResult:
     images, truncation : (k,) images used and the estimated truncation error at each position.
     fixed : the planes that stay where they are (descriptions).
     point : (3,) O, m. rho : kg/m^3. panels : N.
-    time_base_s : the hull's own system, assembled once; time_per_position_s : (k,) images + LU, s.
+    time_base_s : the hull's own dense system, assembled once (0 if every position was solved folded);
+    time_per_position_s : (k,) s, each position's solve (folded: the hull's and the images' rows;
+    dense: images + LU or GMRES).
+    methods : (k,) the solver of each position ("symmetric+images (1):C2v", "direct+images (1)", ...).
     """
 
     plane: Plane
@@ -661,6 +770,7 @@ class SweepResult:
     panels: int
     time_base_s: float
     time_per_position_s: np.ndarray
+    methods: tuple = ()
 
     def table(self, plane_offset: float | None = None, label: str = ""):
         """A :class:`kirchhoff.varying.PlaneDistanceTable` of this sweep for ``kbem simulate``.
@@ -693,16 +803,21 @@ class SweepResult:
             "panels": self.panels,
             "time_base_s": self.time_base_s,
             "time_per_position_s": self.time_per_position_s.tolist(),
+            "methods": list(self.methods),
         }
 
 
 def sweep_bounded(hull_or_vertices_faces, planes, rho: float = 1025.0, point=(0.0, 0.0, 0.0), fixed=(),
-                  tol: float = DEFAULT_IMAGE_TOL, progress: bool = False) -> SweepResult:
+                  tol: float = DEFAULT_IMAGE_TOL, progress: bool = False, method: str = "auto") -> SweepResult:
     """The tensor for each position of a plane (``planes``: a sweep spec or a list of parallel Planes).
 
-    The hull's own system is assembled once; each position adds its images and
-    solves (dense LU). ``fixed`` planes (specs or Planes) stay at their place.
+    ``method`` as :func:`added_mass_bounded`: "auto" solves each position on the symmetry
+    the boundary keeps (the folded rows of the hull and of its images, assembled per
+    position); where none is kept, and for the dense methods, the hull's own dense system is
+    assembled once and each position adds its images and solves (LU, or GMRES above
+    DIRECT_MAX_PANELS panels). ``fixed`` planes (specs or Planes) stay at their place.
     """
+    _check_bounded_method(method)
     vertices, faces, centroid = mesh_of(hull_or_vertices_faces)
     if isinstance(point, str):
         if point != "centroid":
@@ -712,8 +827,13 @@ def sweep_bounded(hull_or_vertices_faces, planes, rho: float = 1025.0, point=(0.
     if not planes:
         raise BoundaryError("A sweep needs at least one plane position.")
     fixed = [parse_plane(p) if isinstance(p, str) else p for p in fixed]
-    system = _UnboundedSystem.assemble(vertices, faces, point, progress=progress)
-    out = {k: [] for k in ("offsets", "distances", "matrices", "asymmetry", "images", "truncation", "time")}
+    p = check_point(point)
+    geometry = Panels.from_mesh(vertices, faces)
+    hull = None if method in ("dense", "direct", "gmres") else panel_symmetry(geometry, vertices, faces)
+    dense = "auto" if method in ("auto", "dense") else method
+    system = None  # the hull's dense system, assembled when a position needs it
+    out = {k: [] for k in ("offsets", "distances", "matrices", "asymmetry", "images", "truncation", "time",
+                           "method")}
     first = None
     for plane in planes:
         t0 = time.perf_counter()
@@ -728,9 +848,17 @@ def sweep_bounded(hull_or_vertices_faces, planes, rho: float = 1025.0, point=(0.
                 f"The swept {plane.name} passes through the hull's side: at {swept.describe()} the body is on the "
                 "other side than at the first position; sweep on one side of the hull only."
             )
-        result = added_mass_from_solution(system.solve(boundary), float(rho))
+        kept, _ = _plan(geometry, vertices, faces, boundary, method, hull)
+        if kept is not None:
+            sol = _solve_symmetric_bounded(vertices, faces, p, boundary, kept, DEFAULT_RULE, progress)
+        else:
+            if system is None:
+                system = _UnboundedSystem.assemble(vertices, faces, p, progress=progress)
+            sol = system.solve(boundary, dense)
+        result = added_mass_from_solution(sol, float(rho))
+        out["method"].append(sol.method)
         out["offsets"].append(swept.offset)
-        out["distances"].append(float(swept.distance(system.point)))
+        out["distances"].append(float(swept.distance(p)))
         out["matrices"].append(result.matrix)
         out["asymmetry"].append(result.asymmetry)
         out["images"].append(len(boundary.images))
@@ -738,5 +866,6 @@ def sweep_bounded(hull_or_vertices_faces, planes, rho: float = 1025.0, point=(0.
         out["time"].append(time.perf_counter() - t0)
     return SweepResult(first, np.array(out["offsets"]), np.array(out["distances"]), np.array(out["matrices"]),
                        np.array(out["asymmetry"]), np.array(out["images"]), np.array(out["truncation"]),
-                       tuple(p.describe() for p in boundary.planes[:-1]), system.point, float(rho),
-                       system.geometry.n_panels, system.time_s, np.array(out["time"]))
+                       tuple(q.describe() for q in boundary.planes[:-1]), p, float(rho),
+                       geometry.n_panels, 0.0 if system is None else system.time_s, np.array(out["time"]),
+                       tuple(out["method"]))

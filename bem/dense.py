@@ -23,7 +23,7 @@ from bem.operators import DEFAULT_RULE, DenseOperator, QuadratureRule, check_clo
 from bem.problem import PotentialSolution, RadiationProblem, check_potentials
 from bem.thresholds import DIRECT_MAX_PANELS
 
-__all__ = ["solve_dense", "solve_potentials", "DENSE_METHODS", "GMRES_RTOL", "GMRES_RESTART", "GMRES_MAX_PRODUCTS"]
+__all__ = ["solve_dense", "solve_operator", "solve_potentials", "DENSE_METHODS", "GMRES_RTOL", "GMRES_RESTART", "GMRES_MAX_PRODUCTS"]
 
 log = logging.getLogger(__name__)
 
@@ -53,16 +53,32 @@ def solve_dense(problem: RadiationProblem, method: str = "auto", progress: bool 
         :class:`GmresNotConvergedError` if it stalls). progress: a tqdm bar for the assembly.
     """
     _check_method(method)
-    n = problem.n_panels
     t0 = time.perf_counter()
     op = DenseOperator.assemble(problem.panels, problem.neumann, rule=rule, progress=progress)
     check_closed_surface(op.row_sums)
     t1 = time.perf_counter()
+    phi, chosen, iterations, residual = solve_operator(op, op.rhs, method)
+    t2 = time.perf_counter()
+    check_potentials(phi, "BEM system")
+    return PotentialSolution.of(problem, phi, method=chosen, iterations=int(iterations), residual=residual,
+                                time_assembly_s=t1 - t0, time_solve_s=t2 - t1)
+
+
+def solve_operator(op: DenseOperator, rhs, method: str = "auto"):
+    """Solve ``op X = rhs`` (rhs (N, k)): dense LU, or GMRES on the one-pass product (:func:`solve_dense`'s rules).
+
+    method "auto": LU up to ``DIRECT_MAX_PANELS`` rows, GMRES to ``GMRES_RTOL`` above (LU on the same
+    matrix if GMRES misses it, logged); "direct"; "gmres" (raises :class:`GmresNotConvergedError` if
+    it stalls). The LU is in place: ``op``'s matrix is overwritten. Returns (X, the method used:
+    "direct", "gmres" or "direct after gmres", GMRES products, largest relative residual or NaN after LU).
+    """
+    _check_method(method)
+    n = op.shape[0]
     chosen = method if method != "auto" else ("direct" if n <= DIRECT_MAX_PANELS else "gmres")
     iterations = 0
     residual = float("nan")
     if chosen == "gmres":
-        krylov = block_gmres(lambda v, columns: op.matmat(v), op.rhs, rtol=GMRES_RTOL, restart=GMRES_RESTART,
+        krylov = block_gmres(lambda v, columns: op.matmat(v), rhs, rtol=GMRES_RTOL, restart=GMRES_RESTART,
                              maxiter=GMRES_MAX_PRODUCTS)
         phi, iterations, residual = krylov.x, krylov.calls, float(krylov.residual.max())
         if residual > 10 * GMRES_RTOL:
@@ -78,12 +94,9 @@ def solve_dense(problem: RadiationProblem, method: str = "auto", progress: bool 
             chosen = "direct after gmres"  # auto: fall back to LU on the same matrix
     if chosen.startswith("direct"):
         op.factor()  # in place: the residual cannot be recomputed afterwards
-        phi = op.solve(op.rhs)
+        phi = op.solve(rhs)
         residual = float("nan")
-    t2 = time.perf_counter()
-    check_potentials(phi, "BEM system")
-    return PotentialSolution.of(problem, phi, method=chosen, iterations=int(iterations), residual=residual,
-                                time_assembly_s=t1 - t0, time_solve_s=t2 - t1)
+    return phi, chosen, iterations, residual
 
 
 def solve_potentials(vertices, faces, point=(0.0, 0.0, 0.0), method: str = "auto", progress: bool = False,

@@ -36,6 +36,7 @@ import numpy as np
 import scipy.linalg
 
 from bem.boundaries import Boundary, Plane, boundary_for, image_terms, mesh_of
+from bem.dense import DENSE_METHODS, solve_operator
 from bem.operators import (
     DEFAULT_RULE,
     DenseOperator,
@@ -161,7 +162,8 @@ def _modes(centroids, normals, point) -> np.ndarray:
 
 
 def added_mass_bodies(bodies, rho: float = 1025.0, points=None, names=None, boundary=None,
-                      tol: float | None = None, rule: QuadratureRule = DEFAULT_RULE) -> MultiBodyResult:
+                      tol: float | None = None, rule: QuadratureRule = DEFAULT_RULE,
+                      method: str = "auto") -> MultiBodyResult:
     """The 6N x 6N fluid tensor of N >= 2 closed bodies moving independently (module docstring).
 
     Parameters
@@ -174,7 +176,13 @@ def added_mass_bodies(bodies, rho: float = 1025.0, points=None, names=None, boun
         :class:`bem.boundaries.Plane`, a list of them, or a :class:`bem.boundaries.Boundary`
         (planes with images of all the bodies).
     tol : truncation of an image series (two parallel planes), default bem.boundaries.DEFAULT_IMAGE_TOL.
+    method : the dense solve of the union's system (:func:`bem.dense.solve_operator`): "auto" (LU up to
+        DIRECT_MAX_PANELS panels in all, GMRES above), "direct" or "gmres". The symmetric solver does not
+        take several bodies (a symmetry may swap bodies, which the per-body modes do not fold on).
     """
+    if method not in DENSE_METHODS:
+        raise MultiBodyError(f"Unknown method {method!r} for several bodies; expected one of "
+                             f"{', '.join(map(repr, DENSE_METHODS))}.")
     bodies = list(bodies)
     if len(bodies) < 2:
         raise MultiBodyError(f"Several bodies need at least two meshes, got {len(bodies)}; "
@@ -230,9 +238,7 @@ def added_mass_bodies(bodies, rho: float = 1025.0, points=None, names=None, boun
         matrix += dm
         rhs += dr
     t1 = time.perf_counter()
-    system = DenseOperator(matrix)
-    system.factor()
-    phi = system.solve(rhs)
+    phi, _, _, _ = solve_operator(DenseOperator(matrix), rhs, method)
     t2 = time.perf_counter()
     if not np.all(np.isfinite(phi)):
         raise MultiBodyError("The potentials hold NaN/inf: the system of the bodies is singular; check that no two "

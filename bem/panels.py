@@ -17,7 +17,7 @@ import numpy as np
 
 from bem.errors import BemInputError
 
-__all__ = ["Panels", "PanelGeometry", "STRANG_FIX_3", "neumann_data", "panel_table", "volume_centroid"]
+__all__ = ["Panels", "PanelGeometry", "STRANG_FIX_3", "mapped_mesh", "mapped_panels", "neumann_data", "panel_table", "volume_centroid"]
 
 #: Barycentric coordinates of the symmetric 3-point degree-2 rule (Strang & Fix
 #: 1973, table 4.1): each point has weight 1/3 of the area.
@@ -82,6 +82,13 @@ class Panels(NamedTuple):
         :meth:`from_mesh` of those faces (each field is computed panel by panel)."""
         return Panels(*(np.ascontiguousarray(np.take(a, order, axis=1 if name == "table" else 0))
                         for name, a in zip(self._fields, self)))
+
+    @classmethod
+    def concatenate(cls, parts) -> "Panels":
+        """The panels of ``parts`` (a sequence of :class:`Panels`) one after the other, in that order."""
+        parts = list(parts)
+        return cls(*(np.ascontiguousarray(np.concatenate([p[k] for p in parts], axis=1 if name == "table" else 0))
+                     for k, name in enumerate(cls._fields)))
 
     @classmethod
     def from_mesh(cls, vertices, faces) -> "Panels":
@@ -157,6 +164,24 @@ class Panels(NamedTuple):
             qpoints=np.ascontiguousarray(qpoints),
             table=panel_table(tri, normals, centroids, areas, moments, radius2),
         )
+
+
+def mapped_mesh(vertices, faces, Q, t) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (n, 3) m, faces (m, 3)) of the mesh's image under the isometry ``x -> Q x + t``.
+
+    Q (3, 3) orthogonal, t (3,) m. Same face order; a reflection (det Q < 0) reverses every
+    face's winding, so the image's normals (Q n) point out of the image body, into the fluid
+    (an image operator, :mod:`bem.boundaries`).
+    """
+    Q = np.asarray(Q, dtype=np.float64)
+    v = np.asarray(vertices, dtype=np.float64) @ Q.T + np.asarray(t, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    return v, np.ascontiguousarray(f[:, ::-1] if np.linalg.det(Q) < 0 else f)
+
+
+def mapped_panels(vertices, faces, Q, t) -> Panels:
+    """The panels of :func:`mapped_mesh`, in the mesh's panel order."""
+    return Panels.from_mesh(*mapped_mesh(vertices, faces, Q, t))
 
 
 #: The former name of :class:`Panels`.

@@ -80,7 +80,7 @@ from bem._numba_config import NJIT, NJIT_PARALLEL, NJIT_PARALLEL_SUM
 from bem.errors import BemInputError, InsufficientMemoryError
 from bem.krylov import block_gmres
 from bem.operators import DEFAULT_RULE, Operator, QuadratureRule, check_closed_surface, check_finite, direct_row
-from bem.panels import Panels, neumann_data
+from bem.panels import Panels, mapped_panels, neumann_data
 from bem.problem import PotentialSolution, RadiationProblem, check_potentials
 from hulls.panel_matching import INVARIANCE_RTOL, MeshNotInvariantError
 from hulls.panel_matching import panel_permutations as match_panels
@@ -93,7 +93,9 @@ __all__ = [
     "SymmetryReduction",
     "INVARIANCE_RTOL",
     "SUB_RTOL",
+    "images_invariant",
     "panel_permutations",
+    "panel_symmetry",
     "symmetry_reduction",
     "solve_symmetric",
     "solve_potentials_symmetric",
@@ -124,6 +126,51 @@ def panel_permutations(geometry: Panels, group: SymmetryGroup, rtol: float = INV
     """``perm[g, i]``, the panel onto which element g maps panel i (:func:`hulls.panel_matching.panel_permutations`
     on the centroids and vertices of ``geometry``)."""
     return match_panels(geometry.centroids, geometry.tri, group, rtol, strict)
+
+
+def panel_symmetry(geometry: Panels, vertices, faces, rtol: float = INVARIANCE_RTOL) -> SymmetryGroup:
+    """The symmetry group of a mesh that maps its panels onto each other (identity alone: none).
+
+    :func:`hulls.symmetry.detect_symmetry` compares vertex sets only; the elements that do not
+    map the panels (a triangulation less symmetric than its vertices) are dropped (logged), and
+    so are continuous axial symmetries (the folding uses the finite elements that represent them).
+    """
+    detected = detect_symmetry(vertices, faces)
+    perms = panel_permutations(geometry, detected, rtol, strict=False)
+    keep = np.flatnonzero(perms[:, 0] >= 0)
+    if keep.size < detected.order:
+        log.info("detected symmetry %s: %d of its %d maps do not map the panels onto each other, dropped",
+                 detected.name, detected.order - keep.size, detected.order)
+    return SymmetryGroup(detected.elements[keep], detected.center)
+
+
+def images_invariant(group: SymmetryGroup, images, length: float) -> np.ndarray:
+    """(|G|,) bool: which elements g of ``group`` map the set of images onto itself with the same signs.
+
+    Image k is the isometry ``T_k x = Q_k x + t_k`` with sign ``s_k`` (``images``: objects with
+    ``Q``, ``t``, ``sign``, e.g. :class:`bem.boundaries.Image`), the Green function
+    ``G(x, y) + sum_k s_k G(x, T_k y)``. Since ``G(g x, T_k g y) = G(x, g^-1 T_k g y)``, the bounded
+    operators are invariant under g (and the folding of :func:`solve_symmetric` exact) iff every
+    conjugate ``g^-1 T_k g`` is again an image, of the same sign. With ``g x = R x + a``,
+    ``a = C - R C``: ``g^-1 T_k g x = R^T Q_k R x + R^T (Q_k a + t_k - a)``. ``length`` (m) scales the
+    tolerance on the translations (1e-9 of it; 1e-9 on the matrices).
+    """
+    Qs = np.array([np.asarray(im.Q, dtype=float) for im in images]).reshape(-1, 3, 3)
+    ts = np.array([np.asarray(im.t, dtype=float) for im in images]).reshape(-1, 3)
+    signs = np.array([float(im.sign) for im in images])
+    tol_t = 1e-9 * (float(length) or 1.0)
+    out = np.ones(group.order, dtype=bool)
+    if len(signs) == 0:
+        return out
+    C = group.center
+    for e, R in enumerate(group.elements):
+        a = C - R @ C
+        Qc = np.einsum("ji,kjl,lm->kim", R, Qs, R)
+        tc = np.einsum("ji,kj->ki", R, np.einsum("kij,j->ki", Qs, a) + ts - a)
+        same = ((np.abs(Qc[:, None] - Qs[None]).reshape(len(signs), len(signs), 9).max(axis=2) < 1e-9)
+                & (np.abs(tc[:, None] - ts[None]).max(axis=2) < tol_t) & (signs[:, None] == signs[None, :]))
+        out[e] = bool(np.all(same.any(axis=1)))
+    return out
 
 
 @dataclass(frozen=True)
@@ -185,14 +232,9 @@ def symmetry_reduction(geometry: Panels, group: SymmetryGroup | None = None, ver
     if group is None:
         if vertices is None or faces is None:
             raise BemInputError("symmetry_reduction(group=None) detects the group and needs `vertices` and `faces`.")
-        detected = detect_symmetry(vertices, faces)
-        perms = panel_permutations(geometry, detected, rtol, strict=False)
-        keep = np.flatnonzero(perms[:, 0] >= 0)
-        if keep.size < detected.order:
-            log.info("detected symmetry %s: %d of its %d maps do not map the panels onto each other, dropped",
-                     detected.name, detected.order - keep.size, detected.order)
-        elements = detected.elements[keep]
-        perms = perms[keep]
+        detected = panel_symmetry(geometry, vertices, faces, rtol)
+        perms = panel_permutations(geometry, detected, rtol, strict=True)
+        elements = detected.elements
         center = detected.center
     else:
         perms = panel_permutations(geometry, group, rtol, strict=True)
@@ -315,17 +357,44 @@ def _fold_row(row, gather, inv_stab, chi_r, chi_i, col_dest, base, is_cplx, out_
                 out_i[base[c] + k] = ai
 
 
+@njit(**NJIT)
+def _add_image_rows(r, panels, images, image_neumann_t, image_sign, near2, no_self, row, rhs):
+    """Add the images' part of row r to ``row`` (N,) and ``rhs`` (6,): ``sum_k s_k`` (row of image k).
+
+    ``images`` the K image panel sets one after the other (image k's panel j at k N + j, carrying panel
+    j's potential), ``image_neumann_t`` (6, K N) their Neumann data times their signs ``image_sign`` (K,);
+    the same row kernel :func:`bem.operators.direct_row` as the hull's own row (no own panel: ``no_self``
+    holds -1), so the entries are those of :func:`bem.boundaries.image_terms` bit for bit.
+    """
+    n = row.shape[0]
+    m = images.tri.shape[0]
+    img = np.empty(m)
+    single = np.empty(m)
+    exact = np.empty(m, dtype=np.bool_)
+    extra = np.empty(6)
+    direct_row(r, panels.centroids, no_self, images, image_neumann_t, near2, img, single, exact, extra)
+    for k in range(image_sign.shape[0]):
+        s = image_sign[k]
+        seg = img[k * n:(k + 1) * n]
+        for j in range(n):
+            row[j] += s * seg[j]
+    for c in range(6):
+        rhs[c] += extra[c]
+
+
 @njit(**NJIT_PARALLEL)
 def _assemble_folded(row0, row1, panels, neumann_t, near2, gather, inv_stab, chi_r, chi_i, col_dest, offset, size,
-                     is_cplx, n_free, seg_start, out_r, out_i, out_rhs, out_row_sums):
+                     is_cplx, n_free, seg_start, images, image_neumann_t, image_sign, out_r, out_i, out_rhs,
+                     out_row_sums):
     """Rows row0 .. row1 - 1 (representatives) assembled and folded for every character at once.
 
     Each row of ``1/2 I - D`` and of ``-S @ neumann`` is computed by the dense
     solve's row kernel :func:`bem.operators.direct_row` into scratch of its
-    own (N floats, in the L2 cache), and folded right away by
-    :func:`_fold_row` into the flat folded matrices out_r / out_i (character
+    own (N floats, in the L2 cache), the rows of the images of a plane boundary
+    added (:func:`_add_image_rows`; none when ``image_sign`` is empty), and folded
+    right away by :func:`_fold_row` into the flat folded matrices out_r / out_i (character
     c's ``size[c] x size[c]`` matrix from ``offset[c]``, row-major); the
-    right-hand side of row r goes to ``out_rhs[r]`` and the sum of the full row to
+    right-hand side of row r goes to ``out_rhs[r]`` and the sum of the hull's own row to
     ``out_row_sums[r]`` (the closed-surface check of :func:`bem.operators.check_closed_surface`). No block of full rows is
     stored, so the rows are read from cache, not from memory. Each iteration
     writes only its own output rows.
@@ -333,6 +402,7 @@ def _assemble_folded(row0, row1, panels, neumann_t, near2, gather, inv_stab, chi
     n = panels.tri.shape[0]
     nchar = chi_r.shape[0]
     own = np.arange(n)
+    no_self = np.full(n, -1, dtype=np.int64)
     for r in prange(row0, row1):
         row = np.empty(n)
         single = np.empty(n)
@@ -342,6 +412,8 @@ def _assemble_folded(row0, row1, panels, neumann_t, near2, gather, inv_stab, chi
         for j in range(n):
             total += row[j]
         out_row_sums[r] = total
+        if image_sign.shape[0] > 0:
+            _add_image_rows(r, panels, images, image_neumann_t, image_sign, near2, no_self, row, out_rhs[r])
         base = np.empty(nchar, dtype=np.int64)
         for c in range(nchar):
             d = col_dest[c, r]
@@ -644,7 +716,7 @@ class FoldedOperator(Operator):
 
 def solve_symmetric(problem: RadiationProblem, reduction: SymmetryReduction | None = None,
                     group: SymmetryGroup | None = None, progress: bool = False, rule: QuadratureRule = DEFAULT_RULE,
-                    rtol: float = INVARIANCE_RTOL, sub_solver: str = "gmres") -> PotentialSolution:
+                    rtol: float = INVARIANCE_RTOL, sub_solver: str = "gmres", images=()) -> PotentialSolution:
     """The six radiation problems of ``problem`` solved on the fundamental part of its symmetric mesh.
 
     ``reduction`` (from :func:`symmetry_reduction`) or ``group`` (a
@@ -654,8 +726,17 @@ def solve_symmetric(problem: RadiationProblem, reduction: SymmetryReduction | No
     "lu" (dense LU per block). O need not be fixed by the group: the problems are solved
     about the group centre C and the rotation columns moved to O exactly (they are linear in O).
 
+    ``images``: the images of a plane boundary (:class:`bem.boundaries.Image`, or anything with
+    ``Q`` (3, 3), ``t`` (3,) m and ``sign`` +-1): the Green function becomes
+    ``G(x, y) + sum_k s_k G(x, T_k y)`` and each representative row gets the rows of the
+    image panels (:func:`_add_image_rows`) before it is folded. Every element of the group
+    must map the image set onto itself with the signs (:func:`images_invariant`; else
+    :class:`bem.errors.BemInputError`): then the bounded operators are invariant too and
+    the folding is the same.
+
     Returns a :class:`bem.problem.PotentialSolution` (potentials (N, 6) in the original panel
-    order, seed order) with ``method = "symmetric:<group name>"``, ``iterations`` the GMRES
+    order, seed order) with ``method = "symmetric:<group name>"`` (with images
+    ``"symmetric+images (K):<group name>"``), ``iterations`` the GMRES
     products summed over the blocks (0 with LU) and ``residual = NaN``.
     """
     if sub_solver not in ("gmres", "lu"):
@@ -663,11 +744,22 @@ def solve_symmetric(problem: RadiationProblem, reduction: SymmetryReduction | No
     geometry = problem.panels
     p = problem.point
     t0 = time.perf_counter()
+    images = tuple(images)
+    if images and reduction is None and group is None:
+        raise BemInputError("solve_symmetric with `images` needs the `group` (or `reduction`) that maps the images "
+                            "onto themselves (bem.boundaries.kept_symmetry); a detected group may not.")
     red = reduction if reduction is not None else symmetry_reduction(geometry, group, problem.vertices,
                                                                      problem.faces, rtol)
     if red.perms.shape[1] != geometry.n_panels:
         raise BemInputError(f"The `reduction` was planned for {red.perms.shape[1]} panels, the mesh has "
                             f"{geometry.n_panels}; plan it with symmetry_reduction on this mesh.")
+    if images:
+        kept = images_invariant(red.group, images, geometry.size)
+        if not np.all(kept):
+            raise BemInputError(
+                f"{int(np.sum(~kept))} of the {red.group.order} maps of {red.group.name} do not map the images of "
+                "the boundary onto themselves with their signs, so the folded system would not be the bounded one; "
+                "solve on the subgroup that does (bem.boundaries.kept_symmetry).")
     center = red.group.center
     # representatives with a free orbit first (the fast path of _fold_row); local copies in that order
     rep_perm = np.argsort(red.stabiliser_size > 1, kind="stable")
@@ -698,6 +790,13 @@ def solve_symmetric(problem: RadiationProblem, reduction: SymmetryReduction | No
     where[order] = np.arange(order.size)
     reordered = geometry.take(order)
     q_center = neumann_data(reordered.centroids, reordered.normals, center)
+    # the images of a plane boundary: image k's panel j (carrying panel j's potential) at k N + j, in the
+    # reordered panel order; their Neumann data are the hull's times the image's sign
+    image_set = Panels.concatenate([mapped_panels(problem.vertices, problem.faces, im.Q, im.t).take(order)
+                                    for im in images]) if images else reordered.take(np.zeros(0, dtype=np.int64))
+    image_sign = np.array([float(im.sign) for im in images], dtype=np.float64)
+    image_qt = np.ascontiguousarray(np.hstack([s * q_center.T for s in image_sign]) if images
+                                    else np.zeros((6, 0)))
     # column layout of each character's problem: allowed representatives, in order
     col_index = [np.flatnonzero(a) for a in allowed]
     row_pos = []
@@ -723,8 +822,8 @@ def solve_symmetric(problem: RadiationProblem, reduction: SymmetryReduction | No
                       total=math.ceil(n_rep / _BLOCK_ROWS))
     for r0 in starts:
         _assemble_folded(r0, min(r0 + _BLOCK_ROWS, n_rep), reordered, qt, rule.near2, gather, inv_stab, chi_r, chi_i,
-                         col_dest, op.offset, op.sizes, op.is_complex, n_free, seg_start, op.folded_r, op.folded_i,
-                         rhs_rep, row_sums)
+                         col_dest, op.offset, op.sizes, op.is_complex, n_free, seg_start, image_set, image_qt,
+                         image_sign, op.folded_r, op.folded_i, rhs_rep, row_sums)
     check_finite("BEM right-hand side", rhs_rep)  # the folded matrices: only if a solution is not finite
     if not np.all(np.isfinite(row_sums)):
         check_finite("BEM matrix", op.folded_r)
@@ -759,14 +858,15 @@ def solve_symmetric(problem: RadiationProblem, reduction: SymmetryReduction | No
     phi[:, :3] += phi_c[:, 3:] @ shift
     t2 = time.perf_counter()
     check_potentials(phi, "reduced BEM system")
-    return PotentialSolution.of(problem, phi, method=f"symmetric:{red.group.name}", iterations=int(op.iterations),
+    method = f"symmetric+images ({len(images)}):{red.group.name}" if images else f"symmetric:{red.group.name}"
+    return PotentialSolution.of(problem, phi, method=method, iterations=int(op.iterations),
                                 residual=float("nan"), time_assembly_s=t1 - t0, time_solve_s=t2 - t1)
 
 
 def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: SymmetryGroup | None = None,
                                progress: bool = False, rule: QuadratureRule = DEFAULT_RULE,
                                rtol: float = INVARIANCE_RTOL, reduction: SymmetryReduction | None = None,
-                               sub_solver: str = "gmres") -> PotentialSolution:
+                               sub_solver: str = "gmres", images=()) -> PotentialSolution:
     """:func:`solve_symmetric` of the mesh (vertices (n, 3) m, faces (m, 3) outward) about ``point`` (m)."""
     return solve_symmetric(RadiationProblem.build(vertices, faces, point), reduction=reduction, group=group,
-                           progress=progress, rule=rule, rtol=rtol, sub_solver=sub_solver)
+                           progress=progress, rule=rule, rtol=rtol, sub_solver=sub_solver, images=images)

@@ -12,6 +12,14 @@ Rows (warm: numba compiled first on a small mesh; best of --repeat):
 * "sweep / position": kbem added-mass --sweep: the hull's own system once, then images + LU per position;
 * "two bodies": bem.multibody, the sphere and a copy beside it (12 x 12, twice the panels).
 
+Since the symmetric solver takes images, "seabed" and the sweep are solved folded on the
+symmetry the seabed keeps (C2v of a D2h hull; the method is printed). A second table
+compares, for a D2h ellipsoid (3, 1, 0.5) of about 6000 panels (--quick: 1000) above a
+seabed at 1.5 half-heights: the unbounded symmetric solve (D2h, order 8), the bounded
+symmetric solve (C2v, order 4, one image: (1 + 1) N^2 / 4 kernel evaluations against N^2 / 8)
+and the bounded dense solves (dense GMRES, dense LU: 2 N^2 kernel evaluations), with the
+speed-up over the bounded dense LU and the largest difference of the bounded tensors.
+
 "err %" is the largest error of M_perp, M_par against the exact image solution
 (kirchhoff.references.sphere_plane) at h = 1.5 a for the sphere rows, in percent; it is
 the 1/N error of the panels, the same as the unbounded solve's (Richardson over a nested
@@ -59,7 +67,7 @@ def main(argv=None) -> int:
         cases.append(("sphere", refine_ellipsoid(coarse, (1.0, 1.0, 1.0), levels=2), 1.0))
         cases.append(("ellipsoid 3,1,0.5", hulls.generate("ellipsoid", axes=(3.0, 1.0, 0.5), panels=5000), 0.5))
 
-    print(f"{'hull':18} {'panels':>6}  {'case':22} {'images':>6} {'time s':>8} {'x dense':>8} {'err %':>7}")
+    print(f"{'hull':18} {'panels':>6}  {'case':28} {'images':>6} {'time s':>8} {'x dense':>8} {'err %':>7}")
     for name, hull, half_height in cases:
         n = hull.n_panels
         h = 1.5 * half_height
@@ -72,7 +80,7 @@ def main(argv=None) -> int:
             ex = sphere_plane(1.0, h, "rigid", RHO)
             M = sea.tensor.M
             err = 100 * max(abs(M[2, 2] / ex.perpendicular - 1), abs(M[0, 0] / ex.parallel - 1))
-        rows.append(("seabed", len(sea.boundary.images), t_sea, err))
+        rows.append((f"seabed ({sea.result.method.split(' ')[0]})", len(sea.boundary.images), t_sea, err))
         t_ch, ch = best(lambda hull=hull, h=h: added_mass_bounded(hull, [f"seabed:z={-h}", f"surface:z={2 * h}"], rho=RHO),
                         repeat)
         rows.append(("seabed + surface", len(ch.boundary.images), t_ch, None))
@@ -84,9 +92,39 @@ def main(argv=None) -> int:
         t_two, _ = best(lambda hull=hull, copy=copy: added_mass_bodies([hull, copy], rho=RHO), repeat)
         rows.append(("two bodies (12 x 12)", 0, t_two, None))
         for case, images, t, e in rows:
-            print(f"{name:18} {n:6d}  {case:22} {images:6d} {t:8.3f} {t / t_dense:8.2f} "
+            print(f"{name:18} {n:6d}  {case:28} {images:6d} {t:8.3f} {t / t_dense:8.2f} "
                   f"{'' if e is None else f'{e:7.3f}'}")
+    symmetric_table(1000 if args.quick else 6000, repeat)
     return 0
+
+
+def symmetric_table(panels: int, repeat: int) -> None:
+    """The cost of a seabed for the symmetric solver: unbounded and bounded, folded and dense."""
+    import bem
+    import hulls
+    from bem.boundaries import added_mass_bounded
+
+    hull = hulls.generate("ellipsoid", axes=(3.0, 1.0, 0.5), panels=panels)
+    seabed = "seabed:z=-0.75"
+    runs = [
+        ("unbounded symmetric", lambda: bem.added_mass(hull, rho=RHO, method="symmetric", symmetry=None)),
+        ("seabed symmetric", lambda: added_mass_bounded(hull, seabed, rho=RHO, method="symmetric").result),
+        ("seabed dense GMRES", lambda: added_mass_bounded(hull, seabed, rho=RHO, method="gmres").result),
+        ("seabed dense LU", lambda: added_mass_bounded(hull, seabed, rho=RHO, method="direct").result),
+    ]
+    results = {}
+    for case, fn in runs:
+        results[case] = best(fn, repeat)
+    t_ref = results["seabed dense LU"][0]
+    ref = results["seabed dense LU"][1].raw_matrix
+    print()
+    print(f"D2h ellipsoid 3,1,0.5, {hull.n_panels} panels, {seabed} (warm, best of {repeat})")
+    print(f"{'case':22} {'method':30} {'assembly s':>10} {'solve s':>8} {'total s':>8} {'x LU':>6} {'diff':>8}")
+    for case, (t, r) in results.items():
+        diff = np.abs(r.raw_matrix - ref).max() / np.abs(ref).max() if case.startswith("seabed") else float("nan")
+        d = r.diagnostics
+        print(f"{case:22} {r.method:30} {d.time_assembly_s:10.3f} {d.time_solve_s:8.3f} {t:8.3f} {t_ref / t:6.2f} "
+              f"{diff:8.1e}")
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ from kirchhoff.errors import KbemError
 from kirchhoff.inertia import SpatialInertia
 from pipelines.tables import UNITS_NOTE, tensor_table
 
-__all__ = ["OptionError", "kept_symmetry", "run_bounded", "sweep_table", "wants_bounded"]
+__all__ = ["OptionError", "run_bounded", "sweep_table", "wants_bounded"]
 
 
 class OptionError(KbemError, ValueError):
@@ -41,33 +41,20 @@ def _check(args) -> None:
             if getattr(args, attr, None):
                 raise OptionError(f"{flag} does not combine with {what} ({why}).")
     if getattr(args, "max_memory", None):
-        raise OptionError(f"{what} solves by dense LU (8 N^2 bytes for N panels, whatever the budget); --max-memory "
-                          "does not steer it yet: drop --max-memory.")
-    if args.method not in ("auto", "direct"):
-        raise OptionError(f"{what} solves by dense LU (the images are added to the dense matrix); drop --method "
-                          f"{args.method} or give --method direct.")
+        raise OptionError(f"{what} solves folded on the symmetry the boundary keeps or by dense LU/GMRES (8 N^2 "
+                          "bytes for N panels, whatever the budget); --max-memory does not steer it yet: drop "
+                          "--max-memory.")
+    if args.method not in ("auto", "direct", "gmres", "symmetric"):
+        raise OptionError(f"{what} solves folded on the symmetry the boundary keeps (symmetric) or by dense LU "
+                          f"(direct) or GMRES (gmres): the images are added to those rows; the {args.method} solver "
+                          f"does not take images yet. Drop --method {args.method} or give one of those.")
+    if args.bodies == "separate" and args.method == "symmetric":
+        raise OptionError("--bodies separate solves the bodies' coupled system by dense LU; it does not fold on a "
+                          "symmetry yet: drop --method symmetric.")
     if not (args.image_tol > 0 and np.isfinite(args.image_tol)):
         raise OptionError(f"--image-tol must be a positive fraction (e.g. 1e-3), got {args.image_tol}.")
     if args.sweep and args.bodies == "separate":
         raise OptionError("--sweep tabulates one body's 6x6 tensor; it does not combine with --bodies separate.")
-
-
-def kept_symmetry(group, boundary):
-    """The subgroup of ``group`` that maps every plane of ``boundary`` onto itself (Q n = n), or None.
-
-    A plane parallel to a mirror plane of the hull breaks that mirror and keeps
-    the mirrors perpendicular to it and the rotations about its normal.
-    """
-    from kirchhoff.symmetry import SymmetryGroup
-
-    if group is None:
-        return None
-    normals = np.array([p.normal for p in boundary.planes])
-    keep = [k for k, Q in enumerate(group.elements) if np.allclose(normals @ Q.T, normals, atol=1e-9)]
-    axes = [a for a in group.axial_axes if np.allclose(np.abs(normals @ a), 1.0, atol=1e-9)]
-    if len(keep) < 2 and not axes:
-        return None
-    return SymmetryGroup(group.elements[keep], group.center, np.array(axes).reshape(-1, 3))
 
 
 def _boundary_lines(bounded) -> list[str]:
@@ -80,12 +67,12 @@ def _boundary_lines(bounded) -> list[str]:
 
 
 def _single(args, hull, point, symmetry) -> tuple:
-    from bem.boundaries import added_mass_bounded
+    from bem.boundaries import added_mass_bounded, kept_symmetry
     from bem.solver import symmetrised
     from pipelines.report import added_mass_json, added_mass_report
 
     bounded = added_mass_bounded(hull, args.boundary, rho=args.rho, point=point, tol=args.image_tol,
-                                 progress=args.progress)
+                                 progress=args.progress, method=args.method)
     result = bounded.result
     if isinstance(symmetry, str):  # "auto": the group detected on the hull
         from hulls.symmetry import detect_symmetry_auto
@@ -125,7 +112,7 @@ def _sweep(args, hull, point) -> tuple[str, dict]:
     from bem.boundaries import sweep_bounded
 
     sweep = sweep_bounded(hull, args.sweep, rho=args.rho, point=point, fixed=args.boundary or (), tol=args.image_tol,
-                          progress=args.progress)
+                          progress=args.progress, method=args.method)
     axis = int(np.argmax(np.abs(sweep.plane.normal)))
     positions = sweep.offsets * sweep.plane.normal[axis]
     lines = [
@@ -140,8 +127,9 @@ def _sweep(args, hull, point) -> tuple[str, dict]:
         f"diagonal of the fluid tensor against the plane's position, {UNITS_NOTE}",
         sweep_table(sweep, args.order),
         "",
-        f"time        the hull's system once {sweep.time_base_s:.3f} s, then {np.mean(sweep.time_per_position_s):.3f} s "
-        "per position (images + LU)",
+        f"time        {np.mean(sweep.time_per_position_s):.3f} s per position ("
+        + ", ".join(f"{m}: {sweep.methods.count(m)}" for m in dict.fromkeys(sweep.methods)) + ")"
+        + (f", the hull's dense system once {sweep.time_base_s:.3f} s" if sweep.time_base_s else ""),
         "use         the JSON (--json) is a tensor table for `kbem simulate`: [hull.fluid] sweep = \"FILE.json\"",
     ]
     return "\n".join(lines), sweep.as_dict()
@@ -159,7 +147,7 @@ def _separate(args, hull, point) -> tuple[str, dict]:
     parts = [hull.part(i) for i in range(n)]
     points = None if isinstance(point, str) else np.tile(np.asarray(point, dtype=float), (n, 1))
     multi = added_mass_bodies(parts, rho=args.rho, points=points, names=[p.name for p in parts],
-                              boundary=args.boundary or None, tol=args.image_tol)
+                              boundary=args.boundary or None, tol=args.image_tol, method=args.method)
     lines = [
         f"hull        {hull.name}: {n} bodies moving independently ({', '.join(multi.names)}), "
         f"{int(multi.panels.sum())} panels",

@@ -20,6 +20,7 @@ from bem.boundaries import (
     BoundaryError,
     added_mass_bounded,
     boundary_for,
+    kept_symmetry,
     parse_plane,
     parse_sweep,
     sweep_bounded,
@@ -259,7 +260,6 @@ def test_the_symmetry_a_boundary_leaves():
     """A seabed below a D2h ellipsoid keeps the two mirrors perpendicular to it (C2v); a wall beside as well keeps
     one mirror (Cs); a body of revolution about z over the seabed keeps its axial symmetry."""
     from hulls.symmetry import detect_symmetry
-    from pipelines.bounded import kept_symmetry
 
     ell = hulls.generate("ellipsoid", axes=(3.0, 1.0, 0.5), panels=400)
     group = detect_symmetry(ell.vertices, ell.faces)
