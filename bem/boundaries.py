@@ -264,6 +264,15 @@ class Boundary:
                   f"{len(self.images)} image{'s' if len(self.images) != 1 else ''} (exact)")
         return f"{planes}; {series}"
 
+    @property
+    def invariance(self) -> str:
+        """What a tensor beside these planes is still invariant under, in words."""
+        rank = np.linalg.matrix_rank(np.array([p.normal for p in self.planes]), tol=1e-9)
+        along = {1: "translations along the plane", 2: "translations along the line the planes share",
+                 3: "no translation"}[int(rank)]
+        return (f"position-dependent: moving the body towards or away from a plane changes the tensor; it is "
+                f"invariant only under {along} (a tensor table over position: --sweep)")
+
     def distances(self) -> np.ndarray:
         """Distance (m) of the body's centre from each plane."""
         return np.array([float(p.distance(self.center)) for p in self.planes])
@@ -667,15 +676,6 @@ class BoundedAddedMass:
         return self.result.tensor
 
 
-def _invariance(boundary: Boundary) -> str:
-    normals = [p.normal for p in boundary.planes]
-    rank = np.linalg.matrix_rank(np.array(normals), tol=1e-9)
-    along = {1: "translations along the plane", 2: "translations along the line the planes share",
-             3: "no translation"}[int(rank)]
-    return (f"position-dependent: moving the body towards or away from a plane changes the tensor; it is invariant "
-            f"only under {along} (a tensor table over position: --sweep)")
-
-
 def added_mass_bounded(hull_or_vertices_faces, boundary, rho: float = 1025.0, point=(0.0, 0.0, 0.0),
                        tol: float = DEFAULT_IMAGE_TOL, progress: bool = False, method: str = "auto") -> BoundedAddedMass:
     """The 6x6 fluid tensor of a hull in a fluid bounded by planes.
@@ -696,6 +696,14 @@ def added_mass_bounded(hull_or_vertices_faces, boundary, rho: float = 1025.0, po
     if not isinstance(boundary, Boundary):
         items = [boundary] if isinstance(boundary, (str, Plane)) else list(boundary)
         boundary = boundary_for(items, vertices, tol)
+    else:   # made for another mesh of the body (a refinement): this one must clear the planes too
+        for plane in boundary.planes:
+            if float(plane.distance(vertices).min()) <= 0.0:
+                raise BoundaryError(
+                    f"The hull reaches the {plane.name} plane ({plane.describe()}): its nearest vertex is "
+                    f"{float(plane.distance(vertices).min()):.3g} m from it, on the wrong side. A body must lie in "
+                    "the fluid; move the plane away from the hull."
+                )
     geometry = Panels.from_mesh(vertices, faces)
     kept, why = _plan(geometry, vertices, faces, boundary, method)
     if kept is not None:
@@ -705,7 +713,7 @@ def added_mass_bounded(hull_or_vertices_faces, boundary, rho: float = 1025.0, po
         sol = _UnboundedSystem.assemble(vertices, faces, point, progress=progress).solve(boundary, dense)
     result = added_mass_from_solution(sol, float(rho), method_reason=f"{why}; {len(boundary.images)} image(s) of "
                                                                      f"the hull: {boundary.describe()}")
-    return BoundedAddedMass(result, boundary, _invariance(boundary), kept)
+    return BoundedAddedMass(result, boundary, boundary.invariance, kept)
 
 
 _SWEEP = re.compile(r"^\s*([a-z]+)\s*:\s*([xyz])\s*=\s*([-+0-9.eE]+?)\s*\.\.\s*([-+0-9.eE]+)\s*:\s*([0-9]+)\s*"

@@ -218,6 +218,7 @@ def extrapolated_added_mass(
     panels: int,
     ratio: float = 4.0,
     refine: Callable[[Hull], Hull] | None = None,
+    solve: Callable[[Hull], AddedMassResult] | None = None,
     **added_mass_kwargs,
 ) -> ExtrapolatedResult:
     """Added-mass tensor extrapolated to infinitely many panels from two meshes of one generator.
@@ -236,6 +237,10 @@ def extrapolated_added_mass(
         coarse mesh, of ``panels / ratio`` panels, comes from ``make_hull``. Recommended where
         available: independently generated meshes have different layouts whose 1/N error
         constants differ (up to ~0.1 % of a term), a nested pair shares one expansion.
+    solve : optional ``solve(hull) -> AddedMassResult`` used for both meshes instead of
+        :func:`bem.added_mass` (e.g. the solve beside plane boundaries of
+        :func:`bem.boundaries.added_mass_bounded`, the same planes and images for both, each
+        result projected on the symmetry the planes leave); then ``added_mass_kwargs`` must be empty.
     **added_mass_kwargs : passed to :func:`bem.added_mass` for both solves (rho in kg/m^3,
         point in m, method, progress, symmetry). ``symmetry`` defaults to "auto": both
         tensors are projected on the detected group before extrapolating, so entries that
@@ -263,7 +268,7 @@ def extrapolated_added_mass(
             f"at least {MIN_COARSE_PANELS} are needed for the 1/N error model. "
             f"Ask for panels >= {int(np.ceil(MIN_COARSE_PANELS * float(ratio)))} or a smaller ratio."
         )
-    kwargs = {"symmetry": "auto", **added_mass_kwargs}
+    kwargs = _solver_kwargs(solve, added_mass_kwargs)
     if refine is not None and not callable(refine):
         raise ExtrapolationError(f"refine must be None or a callable Hull -> Hull (a nested refinement), got {refine!r}.")
 
@@ -289,10 +294,22 @@ def extrapolated_added_mass(
             "must be at least 2."
         )
     refinement = "the fine mesh a nested refinement of the coarse" if refine is not None else "two independent meshes"
-    return _extrapolate_pair(fine_hull, coarse_hull, refine is not None, refinement, kwargs)
+    return _extrapolate_pair(fine_hull, coarse_hull, refine is not None, refinement, kwargs, solve)
+
+
+def _solver_kwargs(solve, added_mass_kwargs: dict) -> dict:
+    """The keyword arguments of :func:`bem.added_mass` (symmetry "auto" by default), or {} with ``solve``."""
+    if solve is None:
+        return {"symmetry": "auto", **added_mass_kwargs}
+    if not callable(solve):
+        raise ExtrapolationError(f"solve must be None or a callable Hull -> AddedMassResult, got {solve!r}.")
+    if added_mass_kwargs:
+        raise ExtrapolationError(f"with solve, the solver's options belong to it; got also {sorted(added_mass_kwargs)}.")
+    return {}
 
 
 def extrapolated_added_mass_of_mesh(hull: Hull, crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG,
+                                    solve: Callable[[Hull], AddedMassResult] | None = None,
                                     **added_mass_kwargs) -> ExtrapolatedResult:
     """Added-mass tensor of a fixed mesh, extrapolated to infinitely many panels.
 
@@ -307,7 +324,7 @@ def extrapolated_added_mass_of_mesh(hull: Hull, crease_angle_deg: float = DEFAUL
     hull : a closed outward :class:`hulls.Hull` (``hulls.load_hull(path)``) of at least
         ``MIN_COARSE_PANELS`` panels, vertices on the body's surface, m.
     crease_angle_deg : the sharp-edge threshold, degrees (default 60).
-    **added_mass_kwargs : as in :func:`extrapolated_added_mass`.
+    solve, **added_mass_kwargs : as in :func:`extrapolated_added_mass`.
 
     Returns
     -------
@@ -327,15 +344,16 @@ def extrapolated_added_mass_of_mesh(hull: Hull, crease_angle_deg: float = DEFAUL
         fine_hull = refine_smooth(hull, crease_angle_deg=crease_angle_deg)
     except MeshError as exc:
         raise ExtrapolationError(str(exc)) from exc
-    kwargs = {"symmetry": "auto", **added_mass_kwargs}
+    kwargs = _solver_kwargs(solve, added_mass_kwargs)
     return _extrapolate_pair(fine_hull, hull, True,
                              f"the fine mesh the coarse one refined onto its smooth surface "
-                             f"(crease angle {float(crease_angle_deg):g} deg)", kwargs)
+                             f"(crease angle {float(crease_angle_deg):g} deg)", kwargs, solve)
 
 
 def _extrapolate_pair(fine_hull: Hull, coarse_hull: Hull, nested: bool, refinement: str,
-                      kwargs: dict) -> ExtrapolatedResult:
-    """Solve both meshes, check they share the reference point, and extrapolate."""
+                      kwargs: dict, solve=None) -> ExtrapolatedResult:
+    """Solve both meshes (by ``solve``, else :func:`bem.added_mass` with ``kwargs``), check they share the
+    reference point, and extrapolate."""
     n_f, n_c = fine_hull.n_panels, coarse_hull.n_panels
     if nested and isinstance(kwargs.get("symmetry"), str) and kwargs["symmetry"] == "auto":
         # a nested refinement keeps the coarse mesh's symmetry: detect it once, on the smaller mesh
@@ -343,8 +361,11 @@ def _extrapolate_pair(fine_hull: Hull, coarse_hull: Hull, nested: bool, refineme
         from hulls.symmetry import detect_symmetry
 
         kwargs = {**kwargs, "symmetry": detect_symmetry(coarse_hull.vertices, coarse_hull.faces)}
-    fine = added_mass(fine_hull, **kwargs)
-    coarse = added_mass(coarse_hull, **kwargs)
+    if solve is None:
+        def solve(hull):
+            return added_mass(hull, **kwargs)
+    fine = solve(fine_hull)
+    coarse = solve(coarse_hull)
     if not np.allclose(fine.point, coarse.point, rtol=0.0, atol=1e-9 * max(1.0, float(np.abs(fine.point).max()))):
         raise ExtrapolationError(
             f"the fine and coarse reference points differ ({fine.point} and {coarse.point} m): with "

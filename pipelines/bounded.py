@@ -28,12 +28,10 @@ def wants_bounded(args) -> bool:
 
 def _check(args) -> None:
     what = ("--sweep" if args.sweep else "--bodies separate" if args.bodies == "separate" else "--boundary")
-    if getattr(args, "extrapolate", False):
-        raise OptionError(
-            f"--extrapolate does not combine with {what} yet (the extrapolation is that of the unbounded single "
-            "body); run without it."
-        )
     if what != "--boundary":
+        if getattr(args, "extrapolate", False):
+            raise OptionError(f"--extrapolate does not combine with {what} yet (it extrapolates one body's 6x6 at one "
+                              "position); give one position with --boundary, or drop --extrapolate.")
         why = ("a sweep is one tensor per position: write the table with --json, or give one position with "
                "--boundary" if args.sweep else
                "the result is the 6N x 6N tensor of several bodies, not one body's 6x6: write it with --json")
@@ -57,40 +55,52 @@ def _check(args) -> None:
         raise OptionError("--sweep tabulates one body's 6x6 tensor; it does not combine with --bodies separate.")
 
 
-def _boundary_lines(bounded) -> list[str]:
-    b = bounded.boundary
+def _boundary_lines(boundary) -> list[str]:
+    b = boundary
     lines = [f"boundary    {p.describe()}" for p in b.planes]
     lines.append(f"images      {len(b.images)}" + (f", image series truncated: estimated error {b.truncation_estimate:.2g} "
                                                      "of the unbounded tensor" if b.truncation_estimate > 0 else " (exact)"))
-    lines.append(f"position    {bounded.invariance}")
+    lines.append(f"position    {b.invariance}")
     return lines
 
 
-def _single(args, hull, point, symmetry) -> tuple:
-    from bem.boundaries import added_mass_bounded, kept_symmetry
+def _single(args, hull, point, symmetry, extrapolate=None) -> tuple:
+    """One hull beside the planes of --boundary; with --extrapolate, ``extrapolate(args, hull, point, symmetry,
+    solve=...)`` (pipelines.cmd_added_mass.extrapolate) runs both meshes through the same bounded solve."""
+    from bem.boundaries import added_mass_bounded, boundary_for, kept_symmetry
     from bem.solver import symmetrised
-    from pipelines.report import added_mass_json, added_mass_report
+    from pipelines.report import added_mass_json, added_mass_report, extrapolated_body_lines
 
-    bounded = added_mass_bounded(hull, args.boundary, rho=args.rho, point=point, tol=args.image_tol,
-                                 progress=args.progress, method=args.method)
-    result = bounded.result
+    boundary = boundary_for(args.boundary, hull.vertices, args.image_tol)
     if isinstance(symmetry, str):  # "auto": the group detected on the hull
         from hulls.symmetry import detect_symmetry_auto
 
         symmetry = detect_symmetry_auto(hull.vertices, hull.faces)[0]
-    group = kept_symmetry(symmetry, bounded.boundary)
-    if group is not None:
-        result = symmetrised(result, group)
-    text = added_mass_report(result, hull, order=args.order)
+    group = kept_symmetry(symmetry, boundary)
+
+    def solve(mesh):   # the same planes and images for every mesh of the body
+        result = added_mass_bounded(mesh, boundary, rho=args.rho, point=point, progress=args.progress,
+                                    method=args.method).result
+        return symmetrised(result, group) if group is not None else result
+
+    extrapolated = None
+    if getattr(args, "extrapolate", False):
+        extrapolated = extrapolate(args, hull, point, symmetry, solve=solve)
+        result, hull = extrapolated.fine, extrapolated.fine_hull
+    else:
+        result = solve(hull)
+    text = added_mass_report(result, hull, order=args.order, extrapolated=extrapolated)
     text = text.replace("unbounded, ideal", "ideal, bounded by the plane(s) below")
     head, _, tail = text.partition("\npoint ")
-    text = "\n".join([head, *_boundary_lines(bounded)]) + "\npoint " + tail
-    data = added_mass_json(result, hull)
-    data["boundary"] = {**bounded.boundary.as_dict(hull.vertices), "position_dependent": True,
-                        "invariance": bounded.invariance,
+    text = "\n".join([head, *_boundary_lines(boundary)]) + "\npoint " + tail
+    if extrapolated is not None:
+        text += "\n".join(extrapolated_body_lines(extrapolated))
+    data = added_mass_json(result, hull, extrapolated=extrapolated)
+    data["boundary"] = {**boundary.as_dict(hull.vertices), "position_dependent": True,
+                        "invariance": boundary.invariance,
                         "valid": "for the hull at this position relative to the planes only (distances: each plane's "
                                  "description and clearance_m, the hull's nearest point)"}
-    return text, data, result, bounded.boundary
+    return text, data, result, boundary
 
 
 def sweep_table(sweep, order: str = "seed") -> str:
@@ -174,16 +184,17 @@ def _separate(args, hull, point) -> tuple[str, dict]:
     return "\n".join(lines), multi.as_dict()
 
 
-def run_bounded(args, hull, point, symmetry) -> tuple:
+def run_bounded(args, hull, point, symmetry, extrapolate=None) -> tuple:
     """Run --boundary / --sweep / --bodies separate for the command to print/write: (the report, the JSON-ready
     dict, the `bem.solver.AddedMassResult` and the `bem.boundaries.Boundary` of one body beside planes, for
-    --npz, --rrd and --export; None and None for a sweep or several bodies)."""
+    --npz, --rrd and --export; None and None for a sweep or several bodies). ``extrapolate``: the function of
+    --extrapolate (pipelines.cmd_added_mass.extrapolate), given by the command."""
     _check(args)
     if args.sweep:
         return (*_sweep(args, hull, point), None, None)
     if args.bodies == "separate":
         return (*_separate(args, hull, point), None, None)
-    return _single(args, hull, point, symmetry)
+    return _single(args, hull, point, symmetry, extrapolate)
 
 
 # ---------------------------------------------------------------------------

@@ -14,7 +14,7 @@ from kirchhoff.errors import InputError
 from pipelines.options import parse_point  # re-exported: kbem's --point syntax
 
 __all__ = ["add_subparser", "parse_point", "parse_params", "parse_memory", "hull_from_args", "add_hull_arguments",
-           "UnitsWarning"]
+           "extrapolate", "UnitsWarning"]
 
 log = logging.getLogger(__name__)
 
@@ -80,7 +80,8 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "about --panels / 4 panels; a mesh file also refined to 4x its panels onto the smooth "
                         "surface its vertices sample (sharp edges kept, see --crease-angle; the fine solve costs "
                         "4-16x the mesh's). The table and the JSON 'matrix' are the extrapolated tensor, with "
-                        "both panel counts and the per-term error estimate")
+                        "both panel counts and the per-term error estimate. With --boundary both meshes are solved "
+                        "beside the same planes")
     p.add_argument("--tol", default="2%", metavar="TOL|none",
                    help="relative tolerance of every diagonal term's error estimate, e.g. 1%% or 0.01 (default 2%%, "
                         "the estimate being 2-3x above the true error on the validation bodies): the panels are "
@@ -216,8 +217,13 @@ def generator_params(args) -> dict:
     return params
 
 
-def _extrapolate(args, hull, point, symmetry):
-    """Richardson extrapolation over the generator of --hull (fine: --panels, coarse: a quarter)."""
+def extrapolate(args, hull, point, symmetry, solve=None):
+    """Richardson extrapolation (bem.extrapolation) of --extrapolate: over the generator of --hull (fine:
+    --panels, coarse: a quarter, nested where the body is known), or a mesh file and its smooth refinement.
+
+    ``solve(hull) -> AddedMassResult`` replaces `bem.added_mass` with the options of the command line for
+    both meshes (the solve beside planes of --boundary, pipelines.bounded).
+    """
     import inspect
 
     import hulls
@@ -226,22 +232,20 @@ def _extrapolate(args, hull, point, symmetry):
     # "auto": each mesh is projected on the group detected on it; a declared group (built on the
     # fine hull's centroid) is used for both
     group = "auto" if args.symmetry.strip().lower() == "auto" else symmetry
+    options = {} if solve is not None else dict(rho=args.rho, point=point, method=args.method, progress=args.progress,
+                                                symmetry=group, max_memory=parse_memory(args.max_memory))
     if args.hull is None:
         from bem.extrapolation import extrapolated_added_mass_of_mesh
         from hulls.refine import DEFAULT_CREASE_ANGLE_DEG
 
         crease = DEFAULT_CREASE_ANGLE_DEG if args.crease_angle is None else args.crease_angle
-        return extrapolated_added_mass_of_mesh(hull, crease_angle_deg=crease, rho=args.rho, point=point,
-                                               method=args.method, progress=args.progress, symmetry=group,
-                                               max_memory=parse_memory(args.max_memory))
+        return extrapolated_added_mass_of_mesh(hull, crease_angle_deg=crease, solve=solve, **options)
     params = generator_params(args)
     panels = params.pop("panels", None)
     if panels is None:
         panels = inspect.signature(hulls.GENERATORS[args.hull]).parameters["panels"].default
     return extrapolated_added_mass(lambda n: hulls.generate(args.hull, panels=n, **params), int(panels),
-                                   refine=_nested_refinement(args.hull, params),
-                                   rho=args.rho, point=point, method=args.method, progress=args.progress,
-                                   symmetry=group, max_memory=parse_memory(args.max_memory))
+                                   refine=_nested_refinement(args.hull, params), solve=solve, **options)
 
 
 #: Smallest first level of a generated hull's ladder (below it the tips of a slender body are
@@ -327,22 +331,6 @@ def _estimate_lines(conv) -> list[str]:
     return lines
 
 
-def _extrapolated_body_lines(extrapolated) -> list[str]:
-    """The body that --extrapolate solved against the mesh, and whether its tensor is physical."""
-    g = extrapolated.geometry_change
-    lines = [""]
-    if g:
-        lines.append(f"geometry    fine mesh ({extrapolated.refinement}): volume {g['volume_fine_m3']:.6g} m^3 "
-                     f"({100 * g['volume_change']:+.3g} % against the coarse mesh's {g['volume_mesh_m3']:.6g}), area "
-                     f"{g['area_fine_m2']:.6g} m^2 ({100 * g['area_change']:+.3g} %); for the mesh exactly as given "
-                     "use --tol with --geometry flat")
-    if not extrapolated.positive_definite:
-        lines.append(f"warning     the extrapolated tensor is NOT positive definite (smallest eigenvalue "
-                     f"{extrapolated.min_eigenvalue:.4g}): the two levels are not in the 1/N regime (sharp edges "
-                     "converge slower); use --tol, which measures the order over three levels")
-    return lines
-
-
 def _estimate_json(conv) -> dict:
     return {
         "error_estimate": np.asarray(conv.error_estimate).tolist(),
@@ -379,7 +367,7 @@ def _symmetry_from_arg(spec: str, hull):
 def run(args) -> int:
     import bem
     from pipelines.io import check_output_paths, write_json_atomic
-    from pipelines.report import added_mass_json, added_mass_report
+    from pipelines.report import added_mass_json, added_mass_report, extrapolated_body_lines
 
     check_output_paths(args.json, args.npz, args.rrd, inputs=[args.mesh])
     if not (np.isfinite(args.rho) and args.rho > 0):
@@ -400,7 +388,7 @@ def run(args) -> int:
     from pipelines.bounded import run_bounded, wants_bounded
 
     if wants_bounded(args):
-        text, data, result, boundary = run_bounded(args, hull, point, symmetry)
+        text, data, result, boundary = run_bounded(args, hull, point, symmetry, extrapolate)
         print(text)
         if args.json is not None:
             write_json_atomic(args.json, data)
@@ -426,7 +414,7 @@ def run(args) -> int:
         result = conv.finest.result
         hull = dataclasses.replace(conv.finest.hull, warnings=hull.warnings)
     elif args.extrapolate:
-        extrapolated = _extrapolate(args, hull, point, symmetry)
+        extrapolated = extrapolate(args, hull, point, symmetry)
         # the report, the NPZ and the recording describe the fine solve, on its own mesh
         result, hull = extrapolated.fine, extrapolated.fine_hull
     else:
@@ -436,15 +424,11 @@ def run(args) -> int:
     if conv is not None:
         print("\n".join(_estimate_lines(conv)))
     if extrapolated is not None:
-        print("\n".join(_extrapolated_body_lines(extrapolated)))
+        print("\n".join(extrapolated_body_lines(extrapolated)))
     if args.json is not None:
         payload = added_mass_json(result, hull, extrapolated=extrapolated)
         if conv is not None:
             payload.update(_estimate_json(conv))
-        if extrapolated is not None and "extrapolated" in payload:
-            payload["extrapolated"].update({**extrapolated.geometry_change,
-                                            "positive_definite": extrapolated.positive_definite,
-                                            "min_eigenvalue": extrapolated.min_eigenvalue})
         write_json_atomic(args.json, payload)
         print(f"\nwrote {args.json}")
     _write_solution(args, result, hull, added_mass_json(result, hull, extrapolated=extrapolated), motion, export_out)

@@ -7,7 +7,7 @@ import numpy as np
 from kirchhoff.inertia import SpatialInertia
 from pipelines.tables import UNITS_NOTE, tensor_table
 
-__all__ = ["added_mass_report", "added_mass_json"]
+__all__ = ["added_mass_report", "added_mass_json", "extrapolated_body_lines"]
 
 
 def _fmt_point(p, scale: float = 1.0) -> str:
@@ -126,5 +126,24 @@ def added_mass_json(result, hull, extrapolated=None) -> dict:
             "error_estimate": np.asarray(extrapolated.error_estimate).tolist(),
             "relative_error_estimate_diagonal": np.asarray(extrapolated.relative_error_estimate).tolist(),
             "coarse_time_s": extrapolated.coarse.time_assembly_s + extrapolated.coarse.time_solve_s,
+            **extrapolated.geometry_change,
+            "positive_definite": extrapolated.positive_definite,
+            "min_eigenvalue": extrapolated.min_eigenvalue,
         }
     return out
+
+
+def extrapolated_body_lines(extrapolated) -> list[str]:
+    """The body that --extrapolate solved against the mesh, and whether its tensor is physical."""
+    g = extrapolated.geometry_change
+    lines = [""]
+    if g:
+        lines.append(f"geometry    fine mesh ({extrapolated.refinement}): volume {g['volume_fine_m3']:.6g} m^3 "
+                     f"({100 * g['volume_change']:+.3g} % against the coarse mesh's {g['volume_mesh_m3']:.6g}), area "
+                     f"{g['area_fine_m2']:.6g} m^2 ({100 * g['area_change']:+.3g} %); for the mesh exactly as given "
+                     "use --tol with --geometry flat")
+    if not extrapolated.positive_definite:
+        lines.append(f"warning     the extrapolated tensor is NOT positive definite (smallest eigenvalue "
+                     f"{extrapolated.min_eigenvalue:.4g}): the two levels are not in the 1/N regime (sharp edges "
+                     "converge slower); use --tol, which measures the order over three levels")
+    return lines

@@ -140,7 +140,37 @@ def test_outputs_that_do_not_combine_and_the_input_guard(tmp_path, capsys):
     trimesh.creation.icosphere(subdivisions=2, radius=0.5).export(mesh)
     for extra, message in ((["--sweep", "seabed:z=-1..-2:4", "--rrd", tmp_path / "x.rrd"], "one tensor per position"),
                            (["--sweep", "seabed:z=-1..-2:4", "--export", "mss"], "--export does not combine"),
+                           (["--sweep", "seabed:z=-1..-2:4", "--extrapolate"], "--extrapolate does not combine"),
                            (["--boundary", "seabed:z=-1", "--npz", mesh], "it is an input of this run")):
         code, _, err = run_cli(["added-mass", mesh, *extra], capsys)
         assert code == 2 and message in err, err
     assert not (tmp_path / "x.rrd").exists() and mesh.stat().st_size > 0
+
+
+@pytest.mark.parametrize("spec, kind, h", [("seabed:z=-1.1", "rigid", 1.1), ("surface:z=1.1", "zero", 1.1)])
+def test_cli_extrapolate_beside_a_plane_against_the_exact_image_solution(spec, kind, h, tmp_path, capsys):
+    """--extrapolate with --boundary: the nested sphere pair 296 / 1184 panels, both beside the plane, Richardson
+    in 1/N. Measured at clearance 0.1 a (a third of the coarse panels' edge): the 1184-panel solve is 0.3-0.9 %
+    low, the extrapolated tensor within 0.03 % of the exact one (the panels' errors 3.44 / 0.88 / 0.22 % at
+    296 / 1184 / 4736 panels fall as 1/N: the pair is in its asymptotic range)."""
+    out = tmp_path / "e.json"
+    code, text, err = run_cli(["added-mass", "--hull", "sphere", "--radius", "1", "--panels", "1200", "--rho", RHO,
+                               "--boundary", spec, "--extrapolate", "--json", out], capsys)
+    assert code == 0, err
+    assert "Richardson-extrapolated from 1184 and 296 panels" in text and "bounded by the plane" in text
+    data = json.loads(out.read_text())
+    exact = sphere_plane(1.0, h, kind, RHO)
+    M, fine = np.array(data["M"]), np.array(data["extrapolated"]["fine_matrix"])[3:, 3:]
+    for got, want in ((M[2, 2], exact.perpendicular), (M[0, 0], exact.parallel), (M[1, 1], exact.parallel)):
+        assert got == pytest.approx(want, rel=1e-3)
+    assert abs(fine[2, 2] / exact.perpendicular - 1) > 2e-3   # the fine solve alone is not that close
+    assert data["boundary"]["planes"][0]["kind"] == kind
+
+
+def test_a_boundary_made_for_one_mesh_refuses_a_mesh_that_reaches_the_plane():
+    small = hulls.generate("sphere", radius=0.5, panels=200)
+    from bem.boundaries import BoundaryError, boundary_for
+
+    boundary = boundary_for(["seabed:z=-0.6"], small.vertices)
+    with pytest.raises(BoundaryError, match="reaches the seabed plane .* move the plane away"):
+        added_mass_bounded(hulls.generate("sphere", radius=0.7, panels=200), boundary)
