@@ -614,8 +614,8 @@ def _plan(geometry: Panels, vertices, faces, boundary: Boundary, method: str, hu
     hull = panel_symmetry(geometry, vertices, faces) if hull is None else hull
     kept = kept_symmetry(hull, boundary)
     if kept is not None and kept.order >= 2:
-        return kept, (f"the boundary keeps {kept.description} of the hull's panel symmetry {hull.name} (the maps that "
-                      "carry every image onto an image of the same sign): folded on it")
+        return kept, (f"the boundary keeps {kept.name} of the hull's panel symmetry {hull.name} (the maps that carry "
+                      "every image onto an image of the same sign): folded on it")
     if method == "symmetric":
         raise BoundaryError(
             f"method 'symmetric' needs a symmetry of the hull that the boundary keeps; the hull's panels have "
@@ -711,8 +711,7 @@ def added_mass_bounded(hull_or_vertices_faces, boundary, rho: float = 1025.0, po
     else:
         dense = "auto" if method in ("auto", "dense") else method
         sol = _UnboundedSystem.assemble(vertices, faces, point, progress=progress).solve(boundary, dense)
-    result = added_mass_from_solution(sol, float(rho), method_reason=f"{why}; {len(boundary.images)} image(s) of "
-                                                                     f"the hull: {boundary.describe()}")
+    result = added_mass_from_solution(sol, float(rho), method_reason=f"{why}, {len(boundary.images)} image(s)")
     return BoundedAddedMass(result, boundary, boundary.invariance, kept)
 
 

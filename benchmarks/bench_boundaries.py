@@ -9,7 +9,8 @@ Rows (warm: numba compiled first on a small mesh; best of --repeat):
 * "unbounded auto": the method auto picks (symmetric on these hulls);
 * "seabed": one rigid plane (1 image: the image doubles the kernel work of the dense assembly);
 * "seabed + surface": the channel of a seabed and the phi = 0 surface (an image series, --image-tol 1e-3);
-* "sweep / position": kbem added-mass --sweep: the hull's own system once, then images + LU per position;
+* "sweep / position": kbem added-mass --sweep: each position folded on the symmetry the plane keeps (where
+  none is kept: the hull's own dense system once, "sweep, the hull once", then images + LU per position);
 * "two bodies": bem.multibody, the sphere and a copy beside it (12 x 12, twice the panels).
 
 Since the symmetric solver takes images, "seabed" and the sweep are solved folded on the
@@ -87,7 +88,8 @@ def main(argv=None) -> int:
         k = 4 if args.quick else 12
         _, sw = best(lambda hull=hull, h=h, k=k: sweep_bounded(hull, f"seabed:z={-h}..{-4 * h}:{k}", rho=RHO), 1)
         rows.append((f"sweep / position ({k})", 1, float(np.mean(sw.time_per_position_s)), None))
-        rows.append(("sweep, the hull once", 0, sw.time_base_s, None))
+        if sw.time_base_s > 0:   # a position solved dense: the hull's dense system, assembled once
+            rows.append(("sweep, the hull once", 0, sw.time_base_s, None))
         copy = (hull.vertices + np.array([0.0, 3.0 * half_height * 2, 0.0]), hull.faces)
         t_two, _ = best(lambda hull=hull, copy=copy: added_mass_bodies([hull, copy], rho=RHO), repeat)
         rows.append(("two bodies (12 x 12)", 0, t_two, None))
@@ -99,7 +101,11 @@ def main(argv=None) -> int:
 
 
 def symmetric_table(panels: int, repeat: int) -> None:
-    """The cost of a seabed for the symmetric solver: unbounded and bounded, folded and dense."""
+    """The cost of a seabed for the symmetric solver: unbounded and bounded, folded and dense.
+
+    "speed-up" is over the dense LU of the same fluid (unbounded or bounded), "diff" the
+    largest difference of the raw tensor from that dense LU's, relative to its largest entry.
+    """
     import bem
     import hulls
     from bem.boundaries import added_mass_bounded
@@ -107,23 +113,21 @@ def symmetric_table(panels: int, repeat: int) -> None:
     hull = hulls.generate("ellipsoid", axes=(3.0, 1.0, 0.5), panels=panels)
     seabed = "seabed:z=-0.75"
     runs = [
+        ("unbounded dense LU", lambda: bem.added_mass(hull, rho=RHO, method="direct", symmetry=None)),
         ("unbounded symmetric", lambda: bem.added_mass(hull, rho=RHO, method="symmetric", symmetry=None)),
-        ("seabed symmetric", lambda: added_mass_bounded(hull, seabed, rho=RHO, method="symmetric").result),
-        ("seabed dense GMRES", lambda: added_mass_bounded(hull, seabed, rho=RHO, method="gmres").result),
         ("seabed dense LU", lambda: added_mass_bounded(hull, seabed, rho=RHO, method="direct").result),
+        ("seabed dense GMRES", lambda: added_mass_bounded(hull, seabed, rho=RHO, method="gmres").result),
+        ("seabed symmetric", lambda: added_mass_bounded(hull, seabed, rho=RHO, method="symmetric").result),
     ]
-    results = {}
-    for case, fn in runs:
-        results[case] = best(fn, repeat)
-    t_ref = results["seabed dense LU"][0]
-    ref = results["seabed dense LU"][1].raw_matrix
+    results = {case: best(fn, repeat) for case, fn in runs}
     print()
     print(f"D2h ellipsoid 3,1,0.5, {hull.n_panels} panels, {seabed} (warm, best of {repeat})")
-    print(f"{'case':22} {'method':30} {'assembly s':>10} {'solve s':>8} {'total s':>8} {'x LU':>6} {'diff':>8}")
+    print(f"{'case':22} {'method':28} {'assembly s':>10} {'solve s':>8} {'total s':>8} {'speed-up':>8} {'diff':>8}")
     for case, (t, r) in results.items():
-        diff = np.abs(r.raw_matrix - ref).max() / np.abs(ref).max() if case.startswith("seabed") else float("nan")
+        t_ref, ref = results["seabed dense LU" if case.startswith("seabed") else "unbounded dense LU"]
+        diff = np.abs(r.raw_matrix - ref.raw_matrix).max() / np.abs(ref.raw_matrix).max()
         d = r.diagnostics
-        print(f"{case:22} {r.method:30} {d.time_assembly_s:10.3f} {d.time_solve_s:8.3f} {t:8.3f} {t_ref / t:6.2f} "
+        print(f"{case:22} {r.method:28} {d.time_assembly_s:10.3f} {d.time_solve_s:8.3f} {t:8.3f} {t_ref / t:8.2f} "
               f"{diff:8.1e}")
 
 

@@ -114,7 +114,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                    help="a plane beside the hull, by images (bem.boundaries), repeatable: seabed:z=-12, wall:y=3 "
                         "(rigid, dphi/dn = 0), surface:z=0 (phi = 0, the high-frequency free surface; surface:z=0:low "
                         "is the rigid lid); body axes, m. Two parallel planes: an image series truncated at "
-                        "--image-tol. The tensor then depends on the position")
+                        "--image-tol. The tensor then depends on the position. Solved folded on the symmetry the "
+                        "planes leave the hull (a seabed keeps the mirrors perpendicular to it), dense where none is "
+                        "left; --method symmetric, direct or gmres forces one")
     p.add_argument("--sweep", metavar="NAME:AXIS=START..STOP:COUNT",
                    help="the tensor against a plane's position, e.g. seabed:z=-0.6..-5:24 (24 positions, m); --json "
                         "writes the table that `kbem simulate` takes ([hull.fluid] sweep = FILE)")
