@@ -38,12 +38,15 @@ RHO = 1025.0
 
 
 def best(fn, repeat):
-    times, out = [], None
+    """(the shortest time of ``repeat`` runs of fn, s; that run's result)."""
+    fastest, out = float("inf"), None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), out
+        result = fn()
+        elapsed = time.perf_counter() - t0
+        if elapsed < fastest:
+            fastest, out = elapsed, result
+    return fastest, out
 
 
 def main(argv=None) -> int:
