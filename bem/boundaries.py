@@ -620,7 +620,7 @@ def _plan(geometry: Panels, vertices, faces, boundary: Boundary, method: str, hu
         raise BoundaryError(
             f"method 'symmetric' needs a symmetry of the hull that the boundary keeps; the hull's panels have "
             f"{hull.name} and the boundary ({boundary.describe()}) keeps none of its maps but the identity. "
-            "Use method 'auto' or 'dense'.")
+            "Use method 'auto', 'direct' or 'gmres' (dense).")
     why = (f"the hull's panels have no symmetry ({hull.name})" if hull.order < 2 else
            f"the boundary keeps none of the hull's panel symmetry {hull.name} but the identity")
     return None, why + ": dense solve"

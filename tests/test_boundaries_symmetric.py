@@ -128,6 +128,22 @@ def test_the_tensor_has_the_structure_of_the_kept_group_not_of_the_hull(ellipsoi
     assert np.abs(group.project(bounded.tensor, via_center=True).matrix - m).max() > 1e-3 * np.abs(m).max()
 
 
+def test_complex_characters_a_screw_beside_a_wall_across_its_axis_keeps_its_rotations():
+    """A 3-fold screw (C3 about x, no mirror) beside the wall x = const keeps C3 (complex characters); above a
+    seabed (normal across the axis) it keeps nothing and is solved dense."""
+    import hulls.generators as gen
+
+    hull = gen.screw_shell(k=3, panels=600)
+    wall = f"wall:x={hull.vertices[:, 0].min() - 0.3}"
+    sym = added_mass_bounded(hull, wall, rho=RHO, point=POINT)
+    dense = added_mass_bounded(hull, wall, rho=RHO, point=POINT, method="direct")
+    assert sym.result.method == "symmetric+images (1):C3"
+    raw_d = dense.result.raw_matrix
+    assert np.abs(sym.result.raw_matrix - raw_d).max() <= 1e-8 * np.abs(raw_d).max()
+    seabed = added_mass_bounded(hull, f"seabed:z={hull.vertices[:, 2].min() - 0.3}", rho=RHO, point=POINT)
+    assert seabed.symmetry is None and seabed.result.method == "direct+images (1)"
+
+
 def test_a_boundary_that_breaks_every_symmetry_falls_back_to_dense(ellipsoid):
     hull, _ = ellipsoid
     planes = ["wall:x=4", "seabed:z=-2", "wall:y=3"]
@@ -135,7 +151,7 @@ def test_a_boundary_that_breaks_every_symmetry_falls_back_to_dense(ellipsoid):
     assert result.symmetry is None and result.result.method == "direct+images (7)"
     assert "keeps none of the hull's panel symmetry D2h but the identity: dense solve" in result.result.method_reason
     with pytest.raises(BoundaryError, match=r"method 'symmetric' needs a symmetry of the hull that the boundary "
-                                            r"keeps.*Use method 'auto' or 'dense'"):
+                                            r"keeps.*Use method 'auto', 'direct' or 'gmres'"):
         added_mass_bounded(hull, planes, rho=RHO, method="symmetric")
     with pytest.raises(BoundaryError, match=r"Unknown method 'fmm'.*expected one of"):
         added_mass_bounded(hull, planes, rho=RHO, method="fmm")
@@ -149,6 +165,17 @@ def test_solve_symmetric_refuses_a_group_the_images_do_not_keep(ellipsoid):
         solve_symmetric(problem, group=group, images=boundary.images)
     with pytest.raises(BemInputError, match=r"needs the `group`"):
         solve_symmetric(problem, images=boundary.images)
+
+
+def test_cli_method_symmetric_without_a_kept_symmetry_exits_2_and_writes_nothing(tmp_path, capsys):
+    from pipelines.cli import main
+
+    out = tmp_path / "x.json"
+    code = main(["added-mass", "--hull", "ellipsoid", "--axes", "3,1,0.5", "--panels", "400", "--boundary",
+                 "seabed:z=-1", "--boundary", "wall:y=2", "--boundary", "wall:x=4", "--method", "symmetric",
+                 "--json", str(out)])
+    assert code == 2 and "keeps none of its maps but the identity" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_the_sweep_solves_each_position_folded(ellipsoid):
