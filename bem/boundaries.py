@@ -616,13 +616,12 @@ def _plan(geometry: Panels, vertices, faces, boundary: Boundary, method: str, hu
     if kept is not None and kept.order >= 2:
         return kept, (f"the boundary keeps {kept.name} of the hull's panel symmetry {hull.name} (the maps that carry "
                       "every image onto an image of the same sign): folded on it")
-    if method == "symmetric":
-        raise BoundaryError(
-            f"method 'symmetric' needs a symmetry of the hull that the boundary keeps; the hull's panels have "
-            f"{hull.name} and the boundary ({boundary.describe()}) keeps none of its maps but the identity. "
-            "Use method 'auto', 'direct' or 'gmres' (dense).")
     why = (f"the hull's panels have no symmetry ({hull.name})" if hull.order < 2 else
            f"the boundary keeps none of the hull's panel symmetry {hull.name} but the identity")
+    if method == "symmetric":
+        raise BoundaryError(
+            f"method 'symmetric' needs a symmetry of the hull that the boundary keeps, but {why} (boundary: "
+            f"{boundary.describe()}). Use method 'auto', 'direct' or 'gmres' (dense).")
     return None, why + ": dense solve"
 
 

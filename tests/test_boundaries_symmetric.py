@@ -151,7 +151,8 @@ def test_a_boundary_that_breaks_every_symmetry_falls_back_to_dense(ellipsoid):
     assert result.symmetry is None and result.result.method == "direct+images (7)"
     assert "keeps none of the hull's panel symmetry D2h but the identity: dense solve" in result.result.method_reason
     with pytest.raises(BoundaryError, match=r"method 'symmetric' needs a symmetry of the hull that the boundary "
-                                            r"keeps.*Use method 'auto', 'direct' or 'gmres'"):
+                                            r"keeps, but the boundary keeps none of the hull's panel symmetry D2h.*"
+                                            r"Use method 'auto', 'direct' or 'gmres'"):
         added_mass_bounded(hull, planes, rho=RHO, method="symmetric")
     with pytest.raises(BoundaryError, match=r"Unknown method 'fmm'.*expected one of"):
         added_mass_bounded(hull, planes, rho=RHO, method="fmm")
@@ -174,7 +175,7 @@ def test_cli_method_symmetric_without_a_kept_symmetry_exits_2_and_writes_nothing
     code = main(["added-mass", "--hull", "ellipsoid", "--axes", "3,1,0.5", "--panels", "400", "--boundary",
                  "seabed:z=-1", "--boundary", "wall:y=2", "--boundary", "wall:x=4", "--method", "symmetric",
                  "--json", str(out)])
-    assert code == 2 and "keeps none of its maps but the identity" in capsys.readouterr().err
+    assert code == 2 and "keeps none of the hull's panel symmetry D2h but the identity" in capsys.readouterr().err
     assert not out.exists()
 
 
