@@ -57,7 +57,7 @@ from bem.errors import BemInputError, BemNumericalError
 from bem.panels import Panels, neumann_data
 from bem.problem import PotentialSolution, check_point
 from bem.solver import AddedMassResult, added_mass_from_solution
-from hulls.sheets import Sheet, subdivide_sheet
+from hulls.sheets import Sheet, refine_sheet, subdivide_sheet
 from kirchhoff.inertia import SpatialInertia
 
 __all__ = ["ESTIMATE_MIN_PANELS", "ESTIMATE_SAFETY", "THIN_SHEET_METHOD", "ThinSheetEstimate", "ThinSheetResult",
@@ -183,11 +183,11 @@ def thin_sheet_added_mass(sheet: Sheet, rho: float = 1025.0, point=(0.0, 0.0, 0.
             "thin plate.")
     rho = _check_rho(rho)
     p = check_point(point)
-    t0 = time.perf_counter()
-    panels = Panels.from_mesh(sheet.vertices, sheet.faces) if sheet.n_panels >= 4 else None
-    if panels is None:
+    if sheet.n_panels < 4:
         raise BemInputError(f"{sheet.name!r} has {sheet.n_panels} panels; a sheet needs at least 4 (refine it, "
                             "e.g. hulls.sheets.subdivide_sheet(sheet, 2)).")
+    t0 = time.perf_counter()
+    panels = Panels.from_mesh(sheet.vertices, sheet.faces)
     matrix = np.empty((panels.n_panels, panels.n_panels))
     doublet_normal_velocity_matrix(panels.centroids, panels.normals, panels.tri, matrix)
     if not np.all(np.isfinite(matrix)):
@@ -270,16 +270,23 @@ def thin_sheet_estimate(sheet: Sheet, rho: float = 1025.0, point=(0.0, 0.0, 0.0)
                         min_panels: int = ESTIMATE_MIN_PANELS) -> ThinSheetEstimate:
     """The sheet's tensor (:func:`thin_sheet_added_mass`) with an error estimate from a second, coarser solve.
 
-    ``sheet`` is subdivided (hulls.sheets.subdivide_sheet, four panels per panel, the sheet
-    unchanged) until it has at least ``min_panels`` panels (the coarse level), and once more
-    (the fine level: 4x the panels, 16x the time of the coarse one). Other arguments as
+    The coarse level is ``sheet`` with no edge longer than those of an equilateral mesh of
+    ``min_panels`` panels of its area (hulls.sheets.refine_sheet, longest-edge bisection, the
+    sheet unchanged) and at least ``min_panels`` panels (hulls.sheets.subdivide_sheet); the
+    fine level is it subdivided once (four panels per panel: 4x the panels, 16x the time).
+    Measured on the 64-triangle fan of a closed disk's mid-surface: 1860 and 7440 panels,
+    M33 +1.7 % and +0.64 %, J11 +8.0 % and +3.8 %, the extrapolated value -0.4 % and -0.5 %
+    (of which -0.24 % and -0.40 % is the 64-gon's smaller area). Other arguments as
     :func:`thin_sheet_added_mass`.
     """
     if not isinstance(sheet, Sheet):
         thin_sheet_added_mass(sheet)  # raises the error that names the fix
     if isinstance(min_panels, bool) or not isinstance(min_panels, (int, np.integer)) or min_panels < 4:
         raise BemInputError(f"min_panels must be an integer >= 4, got {min_panels!r}.")
-    coarse = sheet
+    # the coarse level: no edge longer than that of an equilateral mesh of min_panels panels
+    # (longest-edge bisection, which also shortens the long thin faces of a fan), then
+    # subdivided until it has min_panels panels
+    coarse = refine_sheet(sheet, math.sqrt(4.0 * sheet.area / (math.sqrt(3.0) * min_panels)))
     while coarse.n_panels < min_panels:
         coarse = subdivide_sheet(coarse, 1)
     c = thin_sheet_added_mass(coarse, rho, point)

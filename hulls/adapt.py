@@ -398,7 +398,9 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
         text = (f"{hull.name!r}: a part of the body is {t_thin:.3g} m thick but its panels are up to "
                 f"{thin_size:.3g} m long (the panel budget {budget} stops the splitting); panel methods resolve a "
                 "plate or fin only once its panels are smaller than its thickness, so the tensor can be off by "
-                "tens of percent there. Raise the panel budget or model the part as thicker.")
+                "tens of percent there. Raise the panel budget, or, for a flat plate or fin, solve it as a "
+                "zero-thickness sheet on its mid-surface: kbem added-mass --thin-sheet MESH (bem.thin_sheet; the "
+                "thickness adds O(thickness / width)).")
         message += f"; thin part {t_thin:.3g} m thick with panels up to {thin_size:.3g} m (not resolved)"
         if warn:
             warnings.warn(text, ThinPartWarning, stacklevel=2)

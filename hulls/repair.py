@@ -402,7 +402,8 @@ def close_open_edges(vertices, faces, labels, report: MeshReport, repair_allowed
         report.problem(
             f"not watertight: {_plural(n_edges, 'hole')} that cannot be capped safely (largest {diameter:.4g} m "
             f"across, {why}, at {_where(where)})",
-            f"close them in your CAD tool (export the closed solid, e.g. the collision mesh) or with {REMESH_TOOLS}",
+            f"close them in your CAD tool (export the closed solid, e.g. the collision mesh) or with {REMESH_TOOLS}; "
+            "a zero-thickness sheet (a fin or plate meshed as one surface) is solved by kbem added-mass --thin-sheet",
             False)
         report.blocked = True
     if not (slivers or holes):

@@ -16,7 +16,8 @@ with it). Lengths in m.
   the constant-doublet method is first order in the panel size everywhere, not only
   at the rim, and the cosine law's coarser centre costs more than its fine rim gains
   (M33 +4.4 % with 12 uniform rings, 916 panels; +6.9 % with 12 cosine rings, 1405);
-* :func:`subdivide_sheet` -- nested midpoint refinement (the sheet unchanged);
+* :func:`refine_sheet`, :func:`subdivide_sheet` -- longest-edge bisection to a panel size,
+  and nested midpoint refinement (the sheet unchanged);
 * :func:`thicken` -- the closed plate of a given thickness whose mid-surface is a flat sheet;
 * :func:`mid_surface` -- the mid-surface of a closed, flat plate of uniform thickness
   (its faces on one side moved to the middle plane), for a closed thin plate that a
@@ -32,11 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .adapt import THIN_FRACTION
+from .adapt import THIN_FRACTION, bisect_faces
 from .mesh import Hull, MeshError, validate_hull
 from .refine import subdivide
 
-__all__ = ["MidSurface", "Sheet", "disk_sheet", "load_sheet", "mid_surface", "rectangle_sheet", "subdivide_sheet",
+__all__ = ["MidSurface", "Sheet", "disk_sheet", "load_sheet", "mid_surface", "rectangle_sheet", "refine_sheet", "subdivide_sheet",
            "thicken", "validate_sheet"]
 
 #: Spacings of :func:`disk_sheet` and :func:`rectangle_sheet`.
@@ -254,6 +255,27 @@ def subdivide_sheet(sheet: Sheet, levels: int = 1) -> Sheet:
     for _ in range(k):
         V, F, _, _ = subdivide(V, F)
     return sheet if k == 0 else validate_sheet(V, F, name=f"{sheet.name}_flat{k}")
+
+
+def refine_sheet(sheet: Sheet, max_edge: float) -> Sheet:
+    """``sheet`` with its faces split by longest-edge bisection until no edge is longer than ``max_edge`` (m).
+
+    Conforming (Rivara) bisection, hulls.adapt.bisect_faces: the sheet is unchanged (every new
+    vertex is an edge midpoint) and long thin faces (a fan's spokes) become short ones, the
+    cuts never making an angle smaller than half the smallest angle of the input.
+    """
+    if not isinstance(sheet, Sheet):
+        raise MeshError(f"refine_sheet expects a hulls.sheets.Sheet, got {type(sheet).__name__}.")
+    h = _check_length(max_edge, "refine_sheet: max_edge")
+    V, F = np.array(sheet.vertices), np.array(sheet.faces)
+    while True:
+        tri = V[F]
+        longest = np.linalg.norm(np.roll(tri, -1, axis=1) - tri, axis=2).max(axis=1)
+        marked = longest > h
+        if not marked.any():
+            break
+        V, F, _ = bisect_faces(V, F, marked)
+    return sheet if len(F) == sheet.n_panels else validate_sheet(V, F, name=f"{sheet.name}_h{h:.3g}")
 
 
 @dataclass(frozen=True)

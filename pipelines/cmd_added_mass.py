@@ -97,6 +97,12 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "sure), smooth for a generated hull (its body is smooth by construction)")
     p.add_argument("--max-panels", type=int, default=None, metavar="N",
                    help="with --tol: no level larger than N panels (default 20000: a dense matrix of 3.2 GB)")
+    p.add_argument("--thin-sheet", action="store_true",
+                   help="solve the mesh file as a zero-thickness sheet (bem.thin_sheet, doublet panels): an open sheet "
+                        "(a fin, a plate's mid-surface) or a closed flat plate, whose mid-surface is taken; for a plate "
+                        "thinner than 1/20 of its width, which the closed-body BEM resolves only with panels smaller "
+                        "than its thickness. Solved twice (the sheet subdivided to 400+ panels, and 4x) for the error "
+                        "estimate")
     p.add_argument("--crease-angle", type=float, default=None, metavar="DEG",
                    help="with --extrapolate on a mesh file: facets meeting at more than DEG degrees are a sharp "
                         "edge of the body, left sharp by the refinement (default 60)")
@@ -382,6 +388,10 @@ def run(args) -> int:
         raise InputError("--crease-angle applies to --extrapolate on a mesh file or to the refinements of --tol (it "
                          "says which edges are sharp); drop it, or add --extrapolate.")
     tol = parse_tol(args.tol)
+    if args.thin_sheet:
+        from pipelines.cmd_thin_sheet import run_thin_sheet
+
+        return run_thin_sheet(args, tol)
     if args.max_panels is not None and (args.max_panels < 1):
         raise InputError(f"--max-panels must be a positive panel count, got {args.max_panels}.")
     hull = hull_from_args(args)
@@ -420,6 +430,9 @@ def run(args) -> int:
         # the report, the NPZ and the recording describe the fine solve, on its own mesh
         result, hull = extrapolated.fine, extrapolated.fine_hull
     else:
+        from pipelines.cmd_thin_sheet import warn_thin_plate
+
+        warn_thin_plate(hull, str(args.mesh) if args.mesh is not None else "MESH")
         result = bem.added_mass(hull, rho=args.rho, point=point, method=args.method, progress=args.progress,
                                 symmetry=symmetry, max_memory=max_memory)
     print(added_mass_report(result, hull, order=args.order, extrapolated=extrapolated))

@@ -22,6 +22,7 @@ from bem.thin_sheet import (
     thin_sheet_estimate,
 )
 from hulls import MeshError, ellipsoid, validate_hull
+from hulls.adapt import ThinPartWarning
 from hulls.sheets import disk_sheet, mid_surface, rectangle_sheet, thicken, validate_sheet
 from kirchhoff.lamb import lamb_ellipsoid
 
@@ -194,3 +195,63 @@ def _bevelled_plate():
     bottom = np.array([[-0.5, -0.5, -0.01], [0.5, -0.5, -0.01], [0.5, 0.5, -0.01], [-0.5, 0.5, -0.01]])
     hull = trimesh.convex.convex_hull(np.vstack([top, bottom]))
     return hull.vertices, hull.faces
+
+
+# -- kbem added-mass: the warning for a closed plate thinner than its panels, and --thin-sheet
+
+
+def _cli(argv, capsys):
+    from pipelines.cli import main
+
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_cli_warns_for_a_plate_thinner_than_its_panels_and_names_thin_sheet(tmp_path, capsys):
+    box = trimesh.creation.box((1.0, 1.0, 0.005))
+    path = tmp_path / "plate.stl"
+    box.export(path)
+    with pytest.warns(ThinPartWarning, match=r"(?s)plate 0\.005 m thick .* panels up to 1\.41 m .* kbem added-mass "
+                      r"--thin-sheet .*plate\.stl"):
+        code, out, err = _cli(["added-mass", path, "--tol", "none", "--rho", RHO], capsys)
+    assert code == 0
+
+
+def re_search(pattern, text):
+    import re
+
+    return re.search(pattern, text, flags=re.S) is not None
+
+
+def test_cli_thin_sheet_solves_a_closed_plate_on_its_mid_surface(tmp_path, capsys):
+    import json
+
+    box = trimesh.creation.box((1.0, 1.0, 0.005))
+    path, out_json = tmp_path / "plate.stl", tmp_path / "plate.json"
+    box.export(path)
+    code, out, err = _cli(["added-mass", path, "--thin-sheet", "--rho", RHO, "--json", out_json], capsys)
+    assert code == 0, err
+    assert "the mid-surface of a closed plate 0.005 m thick" in out and "error estimate" in out
+    data = json.loads(out_json.read_text())
+    matrix, estimate = np.array(data["matrix"]), np.array(data["error_estimate"])
+    # the zero-thickness square plate: DNV-RP-H103's C_A = 0.579 (3 digits) bracketed by the estimate
+    reference = 0.579 * np.pi / 4 * RHO
+    assert abs(matrix[5, 5] - reference) < estimate[5, 5] + 1e-3 * reference
+    assert np.array(data["extrapolated_matrix"])[5, 5] == pytest.approx(reference, rel=5e-3)
+    assert data["sheet"]["mid_surface_of_thickness_m"] == pytest.approx(0.005)
+
+
+def test_cli_thin_sheet_errors_name_the_fix(tmp_path, capsys):
+    thick = tmp_path / "cube.stl"
+    trimesh.creation.box((1.0, 1.0, 1.0)).export(thick)
+    out_json = tmp_path / "x.json"
+    for argv, message in (
+        (["--hull", "sphere", "--thin-sheet"], r"--thin-sheet needs a mesh file.*--hull\) is a closed body"),
+        ([thick, "--thin-sheet", "--json", out_json], r"not a thin plate .* solve it as a closed body"),
+        ([thick, "--thin-sheet", "--point", "centroid"], r"a sheet has no volume: give the point as X,Y,Z"),
+        ([thick, "--thin-sheet", "--extrapolate"], r"--extrapolate does not apply to --thin-sheet"),
+    ):
+        code, out, err = _cli(["added-mass", *argv], capsys)
+        assert code == 2 and re_search(message, err), (argv, err)
+    assert not out_json.exists()
