@@ -32,12 +32,27 @@ Several planes: every composition of the planes' reflections is an image
 meeting the seabed) give 3 images, exactly; two parallel planes (a channel,
 or the surface above a seabed) an infinite series of reflections and
 translations by twice the gap, truncated here when the estimated effect of
-the images left out falls below ``tol``. The estimate takes each omitted image
-at centre distance L as a doublet of the body's bounding sphere (radius R):
-``3 (R / L)^3`` of the unbounded tensor (the perpendicular image effect of a
-sphere, the larger of the two), summed over the omitted images (the tail of
-the series summed in closed form, ``3 R^3 / (H L_max^2)`` per direction for
-gap H). Other angles between planes have no image solution and are refused.
+the images left out falls below ``tol`` (relative to the largest entry of the
+unbounded translational block M). An image far away acts on the body through
+its far field, a dipole per translation of moment ``W U``, ``W = M / rho + V I``
+(:class:`FarField`, from the hull's own unbounded solve): the interaction of two
+such dipoles at distance L changes an entry of M by at most
+``rho ||W||^2 / (2 pi L^3)``. The estimate sums ``c / (L - 2 h)^3`` over the
+omitted images, ``c = ||W||^2 / (2 pi max|M / rho|)`` and ``h`` the body's
+half-extent along the line to the image (the body and its image are at least
+``L - 2 h`` apart: the near-field correction of a long body seen end-on), plus
+the tail of the series in closed form (``c / (H (L_max - 2 h_max)^2)`` per
+direction for gap H, doubled). For a sphere ``c = 3 a^3``, the perpendicular
+image effect ``(3/8)(a/h)^3``; a slender body has a far smaller ``c`` than its
+bounding sphere's ``3 R^3`` (a 3 x 1 x 0.5 m ellipsoid: 4.1 against 81 m^3), so
+its series is cut much sooner (measured: the truncation error of M stays below
+0.5 x the estimate on a slender ellipsoid between a seabed and a phi = 0
+surface and on one standing between two walls, benchmarks/bench_boundaries.py
+and tests/test_boundaries_truncation.py). Without a far field (``boundary_for``
+alone) the estimate takes each image as a doublet of the bounding sphere
+(radius R), ``3 (R / L)^3``: safe (the virtual-volume tensor grows with the
+body, so no body inside the sphere has a larger dipole) but conservative. Other
+angles between planes have no image solution and are refused.
 
 A boundary breaks the invariance of the tensor under moving the body
 (translations along the normal change it); what is left: translations along
@@ -81,6 +96,7 @@ from kirchhoff.symmetry import SymmetryGroup
 __all__ = [
     "BOUNDED_METHODS",
     "DEFAULT_IMAGE_TOL",
+    "FarField",
     "MAX_IMAGES",
     "PLANE_NAMES",
     "Boundary",
@@ -334,13 +350,53 @@ class Boundary:
                                 "with kbem added-mass --boundary ... --npz.") from None
 
 
-def boundary_for(planes, vertices, tol: float = DEFAULT_IMAGE_TOL) -> Boundary:
+@dataclass(frozen=True)
+class FarField:
+    """What the body's far field needs for the truncation estimate of an image series (m^3).
+
+    ``added_volume`` (3, 3): the translational block M of the body's tensor in the unbounded fluid over
+    rho; ``volume`` V: the displaced volume. A translation U makes the far field of a dipole of moment
+    ``W U`` with ``W = added_volume + V I`` (the virtual-volume tensor; phi ~ (W U) . r / (4 pi r^3),
+    Landau-Lifshitz section 11), so an image at centre distance L acts on the body through the interaction
+    of two such dipoles, ``rho W G(L) W / (4 pi)`` with ``G = (3 e e^T - I) / L^3``: at most
+    ``rho ||W||^2 / (2 pi L^3)`` on any entry of M (two spheres: Lamb's 2 pi rho a^3 b^3 / c^3).
+    """
+
+    added_volume: np.ndarray
+    volume: float
+
+    @classmethod
+    def of_mesh(cls, vertices, faces) -> FarField:
+        """From the unbounded solve of the mesh (:func:`bem.solver.added_mass`, method auto, rho = 1)."""
+        from bem.solver import added_mass
+
+        result = added_mass((vertices, faces), rho=1.0, method="auto", symmetry=None)
+        return cls(np.array(result.tensor.M), float(abs(_mesh_volume(vertices, faces))))
+
+    @property
+    def coefficient(self) -> float:
+        """``||W||_2^2 / (2 pi max |A_ij|)`` (m^3): an image at distance L changes M by at most this / L^3
+        of its largest entry, to leading order in 1/L (a sphere of radius a: 3 a^3, the old estimate)."""
+        W = np.asarray(self.added_volume, dtype=float) + self.volume * np.eye(3)
+        return float(np.linalg.norm(W, 2) ** 2 / (2.0 * np.pi * np.abs(self.added_volume).max()))
+
+
+def _mesh_volume(vertices, faces) -> float:
+    """The volume (m^3) enclosed by a closed outward triangle mesh (divergence theorem)."""
+    tri = np.asarray(vertices, dtype=float)[np.asarray(faces)]
+    return float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
+
+
+def boundary_for(planes, vertices, tol: float = DEFAULT_IMAGE_TOL, far_field=None) -> Boundary:
     """The images of a body (``vertices`` (n, 3), m) between ``planes`` (one to three).
 
     Each pair of planes must be parallel or perpendicular (else there is no
     image solution). Images are the compositions of the planes' reflections,
     generated by word length and kept in order of distance until the estimated
-    effect of the rest (module docstring) is below ``tol``.
+    effect of the rest (module docstring) is below ``tol``. ``far_field``: a
+    :class:`FarField` of the body, or a callable that makes one (called only
+    for an infinite series, two parallel planes), for the dipole estimate;
+    None: the bounding-sphere estimate.
     """
     planes = [parse_plane(p) if isinstance(p, str) else p for p in planes]
     if not 1 <= len(planes) <= 3:
@@ -372,11 +428,19 @@ def boundary_for(planes, vertices, tol: float = DEFAULT_IMAGE_TOL) -> Boundary:
     scale = radius or 1.0
     gaps = [abs(planes[i].offset + planes[j].offset) for i in range(len(planes)) for j in range(i + 1, len(planes))
             if abs(planes[i].normal @ planes[j].normal + 1.0) < 1e-9]
+    # effect of an image at centre distance L, relative to the largest entry of M: c / (L - s)^3, with
+    # c = 3 R^3 and s = 0 (a doublet of the bounding sphere) or, with the body's far field, its dipole
+    # coefficient and s = twice the body's half-extent along the line to the image (module docstring)
+    if callable(far_field):   # solved only for an infinite series; a finite image set is exact anyway
+        far_field = far_field() if gaps else None
+    c = 3.0 * radius**3 if far_field is None else far_field.coefficient
+    half = 0.5 * np.ptp(v, axis=0)          # half-extents along x, y, z, m
+    shift = 0.0 if far_field is None else 2.0 * float(half.max())
     # generate images out to where one image is far below tol and the tail beyond (parallel planes:
-    # images on a line, two per gap in each direction, effect 3 (R/L)^3 each) sums to < tol / 10
-    reach = radius * (300.0 / tol) ** (1.0 / 3.0)
+    # images on a line, two per gap in each direction) sums to < tol / 10
+    reach = shift + (100.0 * c / tol) ** (1.0 / 3.0)
     if gaps:
-        reach = max(reach, math.sqrt(60.0 * radius**3 / (min(gaps) * tol)))
+        reach = max(reach, shift + math.sqrt(20.0 * c / (min(gaps) * tol)))
     reflections = [p.reflection() for p in planes]
     def key(Q, t):   # a map up to round-off, for the dictionary of images found
         return tuple(np.round(np.concatenate([Q.ravel(), t / scale]), 8) + 0.0)
@@ -405,11 +469,16 @@ def boundary_for(planes, vertices, tol: float = DEFAULT_IMAGE_TOL) -> Boundary:
             raise BoundaryError(f"The image series of these planes needs more than {20 * MAX_IMAGES} images to "
                                 f"reach a truncation error of {tol:g}; raise the tolerance or widen the gap.")
         frontier = new
-    dist = np.array([np.linalg.norm(Q @ center + t - center) for Q, t, *_ in found])
+    offsets = np.array([Q @ center + t - center for Q, t, *_ in found])
+    dist = np.linalg.norm(offsets, axis=1)
     order = np.argsort(dist, kind="stable")
-    effect = 3.0 * (radius / dist[order]) ** 3
-    # beyond the reach: per direction, images of density 1/gap: integral of 3 R^3 / L^3 dL / gap, doubled
-    tail = 6.0 * radius**3 / (min(gaps) * reach**2) if (infinite and gaps) else 0.0
+    if far_field is None:
+        effect = c / dist[order] ** 3
+    else:   # the body and its image are at least L - 2 h apart (h: half-extent along the line joining them)
+        along = 2.0 * np.abs(offsets[order] / dist[order, None]) @ half
+        effect = c / np.maximum(dist[order] - along, 1e-12 * scale) ** 3
+    # beyond the reach: per direction, images of density 1/gap: integral of c / (L - s)^3 dL / gap, doubled
+    tail = 2.0 * c / (min(gaps) * (reach - shift) ** 2) if (infinite and gaps) else 0.0
     remaining = np.concatenate([np.cumsum(effect[::-1])[::-1][1:], [0.0]]) + tail
     keep = int(np.argmax(remaining < tol)) + 1 if np.any(remaining < tol) else len(found)
     # never cut between images at the same distance (mirror images of each other about the body's centre):
@@ -694,7 +763,7 @@ def added_mass_bounded(hull_or_vertices_faces, boundary, rho: float = 1025.0, po
         point = centroid if centroid is not None else volume_centroid(vertices, faces)
     if not isinstance(boundary, Boundary):
         items = [boundary] if isinstance(boundary, (str, Plane)) else list(boundary)
-        boundary = boundary_for(items, vertices, tol)
+        boundary = boundary_for(items, vertices, tol, far_field=lambda: FarField.of_mesh(vertices, faces))
     else:   # made for another mesh of the body (a refinement): this one must clear the planes too
         for plane in boundary.planes:
             if float(plane.distance(vertices).min()) <= 0.0:
@@ -841,9 +910,16 @@ def sweep_bounded(hull_or_vertices_faces, planes, rho: float = 1025.0, point=(0.
     out = {k: [] for k in ("offsets", "distances", "matrices", "asymmetry", "images", "truncation", "time",
                            "method")}
     first = None
+    far = []   # the hull's far field, solved once if a position has an image series
+
+    def far_field():
+        if not far:
+            far.append(FarField.of_mesh(vertices, faces))
+        return far[0]
+
     for plane in planes:
         t0 = time.perf_counter()
-        boundary = boundary_for([*fixed, plane], vertices, tol)
+        boundary = boundary_for([*fixed, plane], vertices, tol, far_field=far_field)
         swept = boundary.planes[-1]
         if first is None:
             first = swept

@@ -21,6 +21,12 @@ symmetric solve (C2v, order 4, one image: (1 + 1) N^2 / 4 kernel evaluations aga
 and the bounded dense solves (dense GMRES, dense LU: 2 N^2 kernel evaluations), with the
 speed-up over the bounded dense LU and the largest difference of the bounded tensors.
 
+A third table: the image series of that ellipsoid between a seabed and a phi = 0 surface 2.25 m
+apart (--quick: 400 panels, else 5000), truncated by the bounding-sphere estimate and by the
+body's own far field (bem.boundaries.FarField; its time includes the hull's unbounded solve):
+images, the stated estimate, time, and the largest change of M between the two (below the
+far-field estimate).
+
 "err %" is the largest error of M_perp, M_par against the exact image solution
 (kirchhoff.references.sphere_plane) at h = 1.5 a for the sphere rows, in percent; it is
 the 1/N error of the panels, the same as the unbounded solve's (Richardson over a nested
@@ -100,7 +106,36 @@ def main(argv=None) -> int:
             print(f"{name:18} {n:6d}  {case:28} {images:6d} {t:8.3f} {t / t_dense:8.2f} "
                   f"{'' if e is None else f'{e:7.3f}'}")
     symmetric_table(1000 if args.quick else 6000, repeat)
+    truncation_table(400 if args.quick else 5000, repeat)
     return 0
+
+
+def truncation_table(panels: int, repeat: int) -> None:
+    """The image series of a slender body between close planes: the bounding-sphere estimate against the
+    body's own far field (bem.boundaries.FarField), images, time and the change of M between the two."""
+    import hulls
+    from bem.boundaries import FarField, added_mass_bounded, boundary_for
+
+    hull = hulls.generate("ellipsoid", axes=(3.0, 1.0, 0.5), panels=panels)
+    planes = ["seabed:z=-0.75", "surface:z=1.5"]   # a gap of 2.25 m, 1.5 half-heights from the seabed
+    t_far, far = best(lambda: FarField.of_mesh(hull.vertices, hull.faces), repeat)
+    rows = {}
+    for case, boundary in (("bounding sphere", boundary_for(planes, hull.vertices)),
+                           ("far field", boundary_for(planes, hull.vertices, far_field=far))):
+        t, out = best(lambda boundary=boundary: added_mass_bounded(hull, boundary, rho=RHO), repeat)
+        rows[case] = (boundary, t, out)
+    m_ref = RHO * np.abs(far.added_volume).max()
+    M_sphere = rows["bounding sphere"][2].tensor.M
+    print()
+    print(f"ellipsoid 3,1,0.5, {hull.n_panels} panels, {' + '.join(planes)} (gap 2.25 m), --image-tol 1e-3 "
+          f"(warm, best of {repeat}); far field: c = {far.coefficient:.3g} m^3 against 3 R^3 = 81 m^3, "
+          f"its unbounded solve {t_far:.2f} s")
+    print(f"{'estimate':16} {'images':>6} {'estimate':>9} {'time s':>8} {'method':28} {'|dM|/M':>8}")
+    for case, (boundary, t, out) in rows.items():
+        extra = t_far if case == "far field" else 0.0
+        change = np.abs(out.tensor.M - M_sphere).max() / m_ref
+        print(f"{case:16} {len(boundary.images):6d} {boundary.truncation_estimate:9.2e} {t + extra:8.2f} "
+              f"{out.result.method:28} {change:8.1e}")
 
 
 def symmetric_table(panels: int, repeat: int) -> None:

@@ -67,11 +67,12 @@ def _boundary_lines(boundary) -> list[str]:
 def _single(args, hull, point, symmetry, extrapolate=None) -> tuple:
     """One hull beside the planes of --boundary; with --extrapolate, ``extrapolate(args, hull, point, symmetry,
     solve=...)`` (pipelines.cmd_added_mass.extrapolate) runs both meshes through the same bounded solve."""
-    from bem.boundaries import added_mass_bounded, boundary_for, kept_symmetry
+    from bem.boundaries import FarField, added_mass_bounded, boundary_for, kept_symmetry
     from bem.solver import symmetrised
     from pipelines.report import added_mass_json, added_mass_report, extrapolated_body_lines
 
-    boundary = boundary_for(args.boundary, hull.vertices, args.image_tol)
+    boundary = boundary_for(args.boundary, hull.vertices, args.image_tol,
+                            far_field=lambda: FarField.of_mesh(hull.vertices, hull.faces))
     if isinstance(symmetry, str):  # "auto": the group detected on the hull
         from hulls.symmetry import detect_symmetry_auto
 
