@@ -13,7 +13,9 @@ One chain, each module one idea (nothing imports upwards):
 * :mod:`bem.problem` -- the six Neumann problems, built once, and their solution;
 * :mod:`bem.krylov` -- :func:`~bem.krylov.block_gmres`, the one Krylov solver;
 * :mod:`bem.method` -- which solver for which mesh (thresholds in :mod:`bem.thresholds`);
-* :mod:`bem.solver` -- :func:`added_mass`, the front door, and its result.
+* :mod:`bem.solver` -- :func:`added_mass`, the front door, and its result;
+* :mod:`bem.thin_sheet` -- :func:`~bem.thin_sheet.thin_sheet_added_mass`, a zero-thickness
+  sheet (a fin, a plate's mid-surface) by doublet panels.
 
     >>> from bem import added_mass
     >>> from hulls import generators
@@ -40,6 +42,7 @@ from bem.solver import (
     solve_potentials,
     symmetrised,
 )
+from bem.thin_sheet import ThinSheetResult, thin_sheet_added_mass
 
 __all__ = [
     "AddedMassResult",
@@ -57,10 +60,12 @@ __all__ = [
     "QuadratureRule",
     "RadiationProblem",
     "SymmetryMismatchError",
+    "ThinSheetResult",
     "added_mass",
     "added_mass_from_solution",
     "block_gmres",
     "neumann_data",
     "solve_potentials",
     "symmetrised",
+    "thin_sheet_added_mass",
 ]

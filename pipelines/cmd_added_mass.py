@@ -101,8 +101,11 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                    help="solve the mesh file as a zero-thickness sheet (bem.thin_sheet, doublet panels): an open sheet "
                         "(a fin, a plate's mid-surface) or a closed flat plate, whose mid-surface is taken; for a plate "
                         "thinner than 1/20 of its width, which the closed-body BEM resolves only with panels smaller "
-                        "than its thickness. Solved twice (the sheet subdivided to 400+ panels, and 4x) for the error "
+                        "than its thickness. Solved twice (the sheet refined to --sheet-panels, and 4x) for the error "
                         "estimate")
+    p.add_argument("--sheet-panels", type=int, default=None, metavar="N",
+                   help="with --thin-sheet: the coarse level has at least N panels (default 400), the fine one about "
+                        "4N; the time grows like N^3 (4N = 1600 panels: about 1 s, 8000: 30 s)")
     p.add_argument("--crease-angle", type=float, default=None, metavar="DEG",
                    help="with --extrapolate on a mesh file: facets meeting at more than DEG degrees are a sharp "
                         "edge of the body, left sharp by the refinement (default 60)")
@@ -388,6 +391,9 @@ def run(args) -> int:
         raise InputError("--crease-angle applies to --extrapolate on a mesh file or to the refinements of --tol (it "
                          "says which edges are sharp); drop it, or add --extrapolate.")
     tol = parse_tol(args.tol)
+    if args.sheet_panels is not None and not args.thin_sheet:
+        raise InputError("--sheet-panels applies to --thin-sheet (the panels of its coarse level); drop it, or add "
+                         "--thin-sheet.")
     if args.thin_sheet:
         from pipelines.cmd_thin_sheet import run_thin_sheet
 

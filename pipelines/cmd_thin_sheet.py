@@ -1,7 +1,8 @@
 """``kbem added-mass --thin-sheet``: a plate or fin as a zero-thickness sheet, and the warning that points to it.
 
-A closed plate thinner than its panels is not resolved by the closed-body BEM (a
-1e-4 m disk meshed at 0.05 m panels: M33 +49 %, J +65 %). :func:`warn_thin_plate`
+A closed plate much thinner than its panels is far off by the closed-body BEM (a
+0.5 m disk 1e-4 m thick: M33 +49 %, J +65 % at 256 panels), which converges only at
+first order in the panel size (+3.6 % and +10 % at 16384 panels, 87 s). :func:`warn_thin_plate`
 says so for the plain solve (``--tol none``; the refinements of ``--tol`` have
 hulls.adapt's own warning) with the measured thickness, the panel size and the
 command that solves the plate as a sheet. :func:`run_thin_sheet` is that command:
@@ -59,10 +60,11 @@ def warn_thin_plate(hull, mesh_name: str = "MESH") -> None:
     thickness, width, longest = found
     warnings.warn(
         f"{hull.name!r} is a plate {thickness:.3g} m thick and {width:.3g} m wide with panels up to {longest:.3g} m "
-        "long: the closed-body BEM resolves a plate only once its panels are smaller than its thickness (a 1e-4 m "
-        "disk at 0.05 m panels: M33 +49 %). Solve it as a zero-thickness sheet on its mid-surface: "
-        f"kbem added-mass --thin-sheet {mesh_name} (bem.thin_sheet; the thickness adds O(t / width)), or refine "
-        "the panels below the thickness (--tol with --max-panels).", ThinPartWarning, stacklevel=2)
+        "long: on a plate much thinner than its panels the closed-body BEM is tens of percent off and converges "
+        "slowly (a 0.5 m disk 1e-4 m thick: M33 +49 % at 256 panels, +3.6 % at 16384). Solve it as a "
+        f"zero-thickness sheet on its mid-surface: kbem added-mass --thin-sheet {mesh_name} (bem.thin_sheet, with "
+        "an error estimate; the thickness adds O(t / width)), or refine with --tol and --max-panels.",
+        ThinPartWarning, stacklevel=2)
 
 
 def _sheet_from_file(args):
@@ -107,8 +109,12 @@ def run_thin_sheet(args, tol: float | None) -> int:
         raise InputError("--point centroid is the volume centroid of a closed body; a sheet has no volume: give the "
                          "point as X,Y,Z in m.")
     point = parse_point(args.point)
+    min_panels = ESTIMATE_MIN_PANELS if args.sheet_panels is None else args.sheet_panels
+    if not 4 <= min_panels <= 20000:
+        raise InputError(f"--sheet-panels must be a panel count between 4 and 20000 (the fine level is 4x it, a dense "
+                         f"matrix), got {min_panels}.")
     sheet, mid = _sheet_from_file(args)
-    est = thin_sheet_estimate(sheet, rho=args.rho, point=point, min_panels=ESTIMATE_MIN_PANELS)
+    est = thin_sheet_estimate(sheet, rho=args.rho, point=point, min_panels=min_panels)
     result = est.fine
     source = (f"the mid-surface of a closed plate {mid.thickness:.4g} m thick and {mid.width:.4g} m wide (the thickness "
               f"adds O(t / width) = {100 * mid.thickness / mid.width:.2g} % order to the plate's terms)"

@@ -23,7 +23,15 @@ from bem.thin_sheet import (
 )
 from hulls import MeshError, ellipsoid, validate_hull
 from hulls.adapt import ThinPartWarning
-from hulls.sheets import disk_sheet, mid_surface, rectangle_sheet, thicken, validate_sheet
+from hulls.sheets import (
+    disk_sheet,
+    mid_surface,
+    rectangle_sheet,
+    refine_sheet,
+    subdivide_sheet,
+    thicken,
+    validate_sheet,
+)
 from kirchhoff.lamb import lamb_ellipsoid
 
 RHO = 1000.0
@@ -146,6 +154,24 @@ def test_the_estimate_brackets_the_true_error_of_the_disk():
     assert "error estimate" in est.summary()
 
 
+def test_refinements_leave_the_sheet_unchanged():
+    sheet = mid_surface(validate_hull(*_vf(trimesh.creation.cylinder(radius=A, height=1e-3, sections=16)))).sheet
+    rim_length = np.linalg.norm(sheet.rim()[:, 1] - sheet.rim()[:, 0], axis=1).sum()
+    for refined in (refine_sheet(sheet, 0.1), subdivide_sheet(sheet, 2)):
+        assert refined.n_panels > sheet.n_panels
+        assert refined.area == pytest.approx(sheet.area, rel=1e-12)
+        rim = refined.rim()
+        assert np.linalg.norm(rim[:, 1] - rim[:, 0], axis=1).sum() == pytest.approx(rim_length, rel=1e-12)
+        assert np.abs(refined.vertices[:, 2]).max() < 1e-15  # still the plane z = 0
+    tri = refine_sheet(sheet, 0.1).vertices[refine_sheet(sheet, 0.1).faces]
+    assert np.linalg.norm(np.roll(tri, -1, axis=1) - tri, axis=2).max() <= 0.1
+    assert subdivide_sheet(sheet, 2).n_panels == 16 * sheet.n_panels
+
+
+def _vf(mesh):
+    return mesh.vertices, mesh.faces
+
+
 def test_mid_surface_of_a_closed_thin_plate_is_its_sheet():
     sheet = rectangle_sheet(1.0, 0.8, 4)
     plate = thicken(sheet, 0.02)
@@ -230,7 +256,8 @@ def test_cli_thin_sheet_solves_a_closed_plate_on_its_mid_surface(tmp_path, capsy
     box = trimesh.creation.box((1.0, 1.0, 0.005))
     path, out_json = tmp_path / "plate.stl", tmp_path / "plate.json"
     box.export(path)
-    code, out, err = _cli(["added-mass", path, "--thin-sheet", "--rho", RHO, "--json", out_json], capsys)
+    code, out, err = _cli(["added-mass", path, "--thin-sheet", "--rho", RHO, "--json", out_json, "--sheet-panels", 100],
+                          capsys)
     assert code == 0, err
     assert "the mid-surface of a closed plate 0.005 m thick" in out and "error estimate" in out
     data = json.loads(out_json.read_text())
@@ -240,6 +267,19 @@ def test_cli_thin_sheet_solves_a_closed_plate_on_its_mid_surface(tmp_path, capsy
     assert abs(matrix[5, 5] - reference) < estimate[5, 5] + 1e-3 * reference
     assert np.array(data["extrapolated_matrix"])[5, 5] == pytest.approx(reference, rel=5e-3)
     assert data["sheet"]["mid_surface_of_thickness_m"] == pytest.approx(0.005)
+    # the same plate as an open sheet file (its mid-surface, 4 x 4 cells): the same physics
+    open_path = tmp_path / "sheet.obj"
+    sheet = rectangle_sheet(1.0, 1.0, 4)
+    trimesh.Trimesh(sheet.vertices, sheet.faces, process=False).export(open_path)
+    code, out, err = _cli(["added-mass", open_path, "--thin-sheet", "--rho", RHO, "--order", "marine",
+                           "--sheet-panels", 100], capsys)
+    assert code == 0, err
+    assert "an open sheet" in out
+    import re
+
+    row = re.search(r"M3 \(w\)\s+(\S+)\s+(\S+)\s+\S+%\s+(\S+)\s+kg", out)
+    value, estimate, extrapolated = (float(x) for x in row.groups())
+    assert abs(value - reference) < estimate and extrapolated == pytest.approx(reference, rel=5e-3)
 
 
 def test_cli_thin_sheet_errors_name_the_fix(tmp_path, capsys):
@@ -251,6 +291,8 @@ def test_cli_thin_sheet_errors_name_the_fix(tmp_path, capsys):
         ([thick, "--thin-sheet", "--json", out_json], r"not a thin plate .* solve it as a closed body"),
         ([thick, "--thin-sheet", "--point", "centroid"], r"a sheet has no volume: give the point as X,Y,Z"),
         ([thick, "--thin-sheet", "--extrapolate"], r"--extrapolate does not apply to --thin-sheet"),
+        ([thick, "--sheet-panels", 100], r"--sheet-panels applies to --thin-sheet"),
+        ([thick, "--thin-sheet", "--sheet-panels", 2], r"--sheet-panels must be a panel count between 4 and"),
     ):
         code, out, err = _cli(["added-mass", *argv], capsys)
         assert code == 2 and re_search(message, err), (argv, err)
