@@ -89,7 +89,7 @@ from bem.dense import solve_operator
 from bem.panels import Panels, mapped_mesh, mapped_panels, neumann_data, volume_centroid
 from bem.problem import PotentialSolution, RadiationProblem, check_point
 from bem.solver import AddedMassResult, added_mass_from_solution
-from bem.symmetric import images_invariant, panel_symmetry, solve_symmetric
+from bem.symmetric import FoldedHull, images_invariant, panel_symmetry, solve_symmetric, symmetry_reduction
 from kirchhoff.errors import KbemError
 from kirchhoff.symmetry import SymmetryGroup
 
@@ -826,9 +826,9 @@ class SweepResult:
     images, truncation : (k,) images used and the estimated truncation error at each position.
     fixed : the planes that stay where they are (descriptions).
     point : (3,) O, m. rho : kg/m^3. panels : N.
-    time_base_s : the hull's own dense system, assembled once (0 if every position was solved folded);
-    time_per_position_s : (k,) s, each position's solve (folded: the hull's and the images' rows;
-    dense: images + LU or GMRES).
+    time_base_s : the hull's own system, assembled once (folded on each symmetry a position keeps, dense if
+    one keeps none), s; time_per_position_s : (k,) s, each position's images and solve (folded: the
+    images' rows added to the hull's folded rows; dense: images + LU or GMRES).
     methods : (k,) the solver of each position ("symmetric+images (1):C2v", "direct+images (1)", ...).
     """
 
@@ -887,8 +887,9 @@ def sweep_bounded(hull_or_vertices_faces, planes, rho: float = 1025.0, point=(0.
     """The tensor for each position of a plane (``planes``: a sweep spec or a list of parallel Planes).
 
     ``method`` as :func:`added_mass_bounded`: "auto" solves each position on the symmetry
-    the boundary keeps (the folded rows of the hull and of its images, assembled per
-    position); where none is kept, and for the dense methods, the hull's own dense system is
+    the boundary keeps: the hull's folded rows on that group are assembled once
+    (:class:`bem.symmetric.FoldedHull`) and each position folds its images' rows onto them;
+    where none is kept, and for the dense methods, the hull's own dense system is
     assembled once and each position adds its images and solves (LU, or GMRES above
     DIRECT_MAX_PANELS panels). ``fixed`` planes (specs or Planes) stay at their place.
     """
@@ -903,10 +904,13 @@ def sweep_bounded(hull_or_vertices_faces, planes, rho: float = 1025.0, point=(0.
         raise BoundaryError("A sweep needs at least one plane position.")
     fixed = [parse_plane(p) if isinstance(p, str) else p for p in fixed]
     p = check_point(point)
-    geometry = Panels.from_mesh(vertices, faces)
+    problem = RadiationProblem.build(vertices, faces, p)
+    geometry = problem.panels
     hull = None if method in ("dense", "direct", "gmres") else panel_symmetry(geometry, vertices, faces)
     dense = "auto" if method in ("auto", "dense") else method
     system = None  # the hull's dense system, assembled when a position needs it
+    folded = {}    # the hull's folded rows on each kept group, assembled when a position needs them
+    time_base = 0.0
     out = {k: [] for k in ("offsets", "distances", "matrices", "asymmetry", "images", "truncation", "time",
                            "method")}
     first = None
@@ -932,10 +936,19 @@ def sweep_bounded(hull_or_vertices_faces, planes, rho: float = 1025.0, point=(0.
             )
         kept, _ = _plan(geometry, vertices, faces, boundary, method, hull)
         if kept is not None:
-            sol = _solve_symmetric_bounded(vertices, faces, p, boundary, kept, DEFAULT_RULE, progress)
+            key = tuple(np.round(kept.elements, 9).ravel() + 0.0)
+            if key not in folded:
+                t_base = time.perf_counter()
+                folded[key] = FoldedHull(problem, symmetry_reduction(geometry, kept), progress=progress)
+                time_base += time.perf_counter() - t_base
+                t0 += time.perf_counter() - t_base
+            sol = folded[key].solve(boundary.images)
         else:
             if system is None:
+                t_base = time.perf_counter()
                 system = _UnboundedSystem.assemble(vertices, faces, p, progress=progress)
+                time_base += time.perf_counter() - t_base
+                t0 += time.perf_counter() - t_base
             sol = system.solve(boundary, dense)
         result = added_mass_from_solution(sol, float(rho))
         out["method"].append(sol.method)
@@ -949,5 +962,5 @@ def sweep_bounded(hull_or_vertices_faces, planes, rho: float = 1025.0, point=(0.
     return SweepResult(first, np.array(out["offsets"]), np.array(out["distances"]), np.array(out["matrices"]),
                        np.array(out["asymmetry"]), np.array(out["images"]), np.array(out["truncation"]),
                        tuple(q.describe() for q in boundary.planes[:-1]), p, float(rho),
-                       geometry.n_panels, 0.0 if system is None else system.time_s, np.array(out["time"]),
+                       geometry.n_panels, time_base, np.array(out["time"]),
                        tuple(out["method"]))

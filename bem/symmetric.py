@@ -69,7 +69,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
@@ -88,6 +88,7 @@ from hulls.symmetry import detect_symmetry
 from kirchhoff.symmetry import SymmetryGroup, abelian_subgroup, characters, group_action, multiplication_table
 
 __all__ = [
+    "FoldedHull",
     "FoldedOperator",
     "MeshNotInvariantError",
     "SymmetryReduction",
@@ -384,13 +385,14 @@ def _add_image_rows(r, panels, images, image_neumann_t, image_sign, near2, no_se
 
 @njit(**NJIT_PARALLEL)
 def _assemble_folded(row0, row1, panels, neumann_t, near2, gather, inv_stab, chi_r, chi_i, col_dest, offset, size,
-                     is_cplx, n_free, seg_start, images, image_neumann_t, image_sign, out_r, out_i, out_rhs,
+                     is_cplx, n_free, seg_start, own_rows, images, image_neumann_t, image_sign, out_r, out_i, out_rhs,
                      out_row_sums):
     """Rows row0 .. row1 - 1 (representatives) assembled and folded for every character at once.
 
     Each row of ``1/2 I - D`` and of ``-S @ neumann`` is computed by the dense
     solve's row kernel :func:`bem.operators.direct_row` into scratch of its
-    own (N floats, in the L2 cache), the rows of the images of a plane boundary
+    own (N floats, in the L2 cache) (``own_rows`` False: the row starts at 0, for
+    images added to a hull folded before, :class:`FoldedHull`), the rows of the images of a plane boundary
     added (:func:`_add_image_rows`; none when ``image_sign`` is empty), and folded
     right away by :func:`_fold_row` into the flat folded matrices out_r / out_i (character
     c's ``size[c] x size[c]`` matrix from ``offset[c]``, row-major); the
@@ -404,10 +406,13 @@ def _assemble_folded(row0, row1, panels, neumann_t, near2, gather, inv_stab, chi
     own = np.arange(n)
     no_self = np.full(n, -1, dtype=np.int64)
     for r in prange(row0, row1):
-        row = np.empty(n)
-        single = np.empty(n)
-        exact = np.empty(n, dtype=np.bool_)
-        direct_row(r, panels.centroids, own, panels, neumann_t, near2, row, single, exact, out_rhs[r])
+        row = np.zeros(n)
+        if own_rows:
+            single = np.empty(n)
+            exact = np.empty(n, dtype=np.bool_)
+            direct_row(r, panels.centroids, own, panels, neumann_t, near2, row, single, exact, out_rhs[r])
+        else:
+            out_rhs[r, :] = 0.0
         total = 0.0
         for j in range(n):
             total += row[j]
@@ -714,6 +719,180 @@ class FoldedOperator(Operator):
                 X[seg, [q for cc, q in owner if cc == c]] = result.x[: seg.stop - seg.start, js]
 
 
+def _check_images(group: SymmetryGroup, images, length: float) -> None:
+    kept = images_invariant(group, images, length)
+    if not np.all(kept):
+        raise BemInputError(
+            f"{int(np.sum(~kept))} of the {group.order} maps of {group.name} do not map the images of "
+            "the boundary onto themselves with their signs, so the folded system would not be the bounded one; "
+            "solve on the subgroup that does (bem.boundaries.kept_symmetry).")
+
+
+class FoldedHull:
+    """The folded system of a symmetric hull on one abelian group: its own rows assembled once, images added per solve.
+
+    ``FoldedHull(problem, reduction, images=...)`` assembles the representative rows of the
+    hull's direct system (N^2 / |G| kernel evaluations), with the rows of the ``images`` of
+    a plane boundary added before the fold (see :func:`solve_symmetric`), into one
+    :class:`FoldedOperator`; :meth:`solve` solves it, or, given further images (the
+    positions of a sweep), folds only their rows (K N^2 / |G|), adds them to a copy of the
+    hull's and solves that: the hull's own rows, the dearest (their near field is exact),
+    are assembled once for all positions. Every image set must be invariant under the
+    group (:func:`images_invariant`). ``time_assembly_s`` the construction's assembly time, s.
+    """
+
+    def __init__(self, problem: RadiationProblem, reduction: SymmetryReduction, rule: QuadratureRule = DEFAULT_RULE,
+                 images=(), progress: bool = False):
+        t0 = time.perf_counter()
+        red = reduction
+        geometry = problem.panels
+        if red.perms.shape[1] != geometry.n_panels:
+            raise BemInputError(f"The `reduction` was planned for {red.perms.shape[1]} panels, the mesh has "
+                                f"{geometry.n_panels}; plan it with symmetry_reduction on this mesh.")
+        self.problem, self.reduction, self.rule = problem, red, rule
+        self.images = tuple(images)
+        if self.images:
+            _check_images(red.group, self.images, geometry.size)
+        # representatives with a free orbit first (the fast path of _fold_row); local copies in that order
+        rep_perm = np.argsort(red.stabiliser_size > 1, kind="stable")
+        orbits = red.orbits[rep_perm]
+        allowed = red.allowed[:, rep_perm]
+        stab_size = red.stabiliser_size[rep_perm]
+        self.n_free = int(np.sum(stab_size == 1))
+        n_rep = orbits.shape[0]
+        # Panels reordered with the representatives first, so that their rows are rows 0 .. R-1 of a
+        # geometry that the (row-range) assembly kernels accept; `where[i]` is panel i's new position.
+        # Further panels follow element by element (the images of every representative under g_1, then
+        # g_2, ...), so that the columns of each orbit element are contiguous for the fold. The images
+        # of the free representatives come first in each element's part (they are never seen before),
+        # so those of element e are the contiguous columns seg_start[e] + s, s < n_free.
+        seen = np.zeros(geometry.n_panels, dtype=bool)
+        parts = []
+        self.seg_start = np.zeros(red.group.order, dtype=np.int64)
+        at = 0
+        for e in range(red.group.order):
+            col = orbits[:, e]
+            fresh = col[~seen[col]]
+            self.seg_start[e] = at
+            parts.append(fresh)
+            at += fresh.size
+            seen[col] = True
+        self.order = np.concatenate(parts)
+        where = np.empty_like(self.order)
+        where[self.order] = np.arange(self.order.size)
+        self.reordered = geometry.take(self.order)
+        self.q_center = neumann_data(self.reordered.centroids, self.reordered.normals, red.group.center)
+        # column layout of each character's problem: allowed representatives, in order
+        self.col_index = [np.flatnonzero(a) for a in allowed]
+        row_pos = []
+        for a in allowed:
+            pos = np.full(n_rep, -1, dtype=np.int64)
+            pos[a] = np.arange(int(a.sum()))
+            row_pos.append(pos)
+        self.orbits = orbits
+        self.gather = np.ascontiguousarray(where[orbits])  # (R, |G|) columns of each orbit in the reordered rows
+        self.inv_stab = 1.0 / stab_size.astype(np.float64)
+        self.chi_r = np.ascontiguousarray(red.characters.real)
+        self.chi_i = np.ascontiguousarray(red.characters.imag)
+        self.col_dest = (np.ascontiguousarray(np.stack(row_pos)) if self.col_index
+                         else np.zeros((0, n_rep), dtype=np.int64))
+        self.op, self.rhs_rep = self._fold(self.images, own=True, progress=progress)
+        self.time_assembly_s = time.perf_counter() - t0
+
+    def _fold(self, images, own: bool, progress: bool = False) -> tuple[FoldedOperator, np.ndarray]:
+        """(folded operator, (R, 6) right-hand sides) of the hull's rows (``own``) plus those of ``images``."""
+        red = self.reduction
+        n_rep = self.orbits.shape[0]
+        # the images of a plane boundary: image k's panel j (carrying panel j's potential) at k N + j, in the
+        # reordered panel order; their Neumann data are the hull's times the image's sign
+        vertices, faces = self.problem.vertices, self.problem.faces
+        image_set = (Panels.concatenate([mapped_panels(vertices, faces, im.Q, im.t).take(self.order) for im in images])
+                     if images else self.reordered.take(np.zeros(0, dtype=np.int64)))
+        image_sign = np.array([float(im.sign) for im in images], dtype=np.float64)
+        image_qt = np.ascontiguousarray(np.hstack([s * self.q_center.T for s in image_sign]) if images
+                                        else np.zeros((6, 0)))
+        op = FoldedOperator.allocate(red.problem_sizes, red.is_complex)
+        rhs_rep = np.empty((n_rep, 6))
+        row_sums = np.empty(n_rep)
+        qt = np.ascontiguousarray(self.q_center.T)
+        starts = range(0, n_rep, _BLOCK_ROWS)
+        if progress:
+            from tqdm.auto import tqdm
+
+            starts = tqdm(starts, desc=f"BEM assembly ({red.group.name})", unit="block",
+                          total=math.ceil(n_rep / _BLOCK_ROWS))
+        for r0 in starts:
+            _assemble_folded(r0, min(r0 + _BLOCK_ROWS, n_rep), self.reordered, qt, self.rule.near2, self.gather,
+                             self.inv_stab, self.chi_r, self.chi_i, self.col_dest, op.offset, op.sizes, op.is_complex,
+                             self.n_free, self.seg_start, own, image_set, image_qt, image_sign, op.folded_r,
+                             op.folded_i, rhs_rep, row_sums)
+        check_finite("BEM right-hand side", rhs_rep)  # the folded matrices: only if a solution is not finite
+        if own:
+            if not np.all(np.isfinite(row_sums)):
+                check_finite("BEM matrix", op.folded_r)
+            every_row = np.empty(self.problem.n_panels)  # the row of panel g(r) is the row of r permuted: same sum
+            for e in range(red.group.order):
+                every_row[self.orbits[:, e]] = row_sums
+            check_closed_surface(every_row)
+        return op, rhs_rep
+
+    def solve(self, images=(), sub_solver: str = "gmres") -> PotentialSolution:
+        """The six problems with the hull's rows (and the images given at construction) plus those of ``images``.
+
+        ``sub_solver`` as :func:`solve_symmetric`. The solution's ``time_assembly_s`` is the
+        construction's assembly plus the folding of ``images``; ``method`` names all the images.
+        """
+        if sub_solver not in ("gmres", "lu"):
+            raise BemInputError(f"sub_solver must be 'gmres' or 'lu', got {sub_solver!r}.")
+        t0 = time.perf_counter()
+        red = self.reduction
+        images = tuple(images)
+        if images:
+            _check_images(red.group, images, self.problem.panels.size)
+            op, rhs_rep = self._fold(images, own=False)
+            op.folded_r += self.op.folded_r
+            if np.any(op.is_complex):
+                op.folded_i += self.op.folded_i
+            rhs_rep += self.rhs_rep
+        else:   # the hull's own operator, not modified by the solve (an LU factors copies of its blocks)
+            op = FoldedOperator(self.op.folded_r, self.op.folded_i, self.op.sizes, self.op.is_complex)
+            rhs_rep = self.rhs_rep
+        t1 = time.perf_counter()
+        n_chi = len(self.col_index)
+        # P.T = u @ v: only rank(P) columns are solved (a real character has a real projector); column block
+        # cols[c] of B is character c's right-hand side, nonzero only in block c
+        bases = [_range_basis(red.projectors[c] if op.is_complex[c] else red.projectors[c].real)
+                 for c in range(n_chi)]
+        rhs_c = [rhs_rep[self.col_index[c]] @ bases[c][0] for c in range(n_chi)]
+        ends = np.cumsum([0] + [r.shape[1] for r in rhs_c])
+        cols = [slice(int(ends[c]), int(ends[c + 1])) for c in range(n_chi)]
+        B = np.zeros((op.shape[0], int(ends[-1])))
+        for c in range(n_chi):
+            op._put(c, B, rhs_c[c], cols[c])
+        if sub_solver == "lu":
+            op.factor()
+        X = op.solve(B)
+        phi_rep = np.zeros((self.orbits.shape[0], 6))
+        for c in range(n_chi):
+            f = op._complex(c, X)[:, cols[c]] @ bases[c][1]
+            phi_rep[self.col_index[c]] += 2.0 * f.real if red.conjugate_pair[c] else f.real
+        # expand to every panel: phi[perm_g(r)] = Ad_g phi[r]
+        phi_c = np.empty((self.problem.n_panels, 6))
+        for e in range(red.group.order):
+            phi_c[self.orbits[:, e]] = phi_rep @ red.actions[e].T
+        # move the rotation columns from C to O: (c - O) x n = (c - C) x n + (C - O) x n
+        shift = np.cross(np.eye(3), red.group.center - self.problem.point).T  # shift[b, a] = (e_a x (C - O))_b
+        phi = phi_c.copy()
+        phi[:, :3] += phi_c[:, 3:] @ shift
+        t2 = time.perf_counter()
+        check_potentials(phi, "reduced BEM system")
+        k = len(self.images) + len(images)
+        method = f"symmetric+images ({k}):{red.group.name}" if k else f"symmetric:{red.group.name}"
+        return PotentialSolution.of(self.problem, phi, method=method, iterations=int(op.iterations),
+                                    residual=float("nan"), time_assembly_s=self.time_assembly_s + (t1 - t0),
+                                    time_solve_s=t2 - t1)
+
+
 def solve_symmetric(problem: RadiationProblem, reduction: SymmetryReduction | None = None,
                     group: SymmetryGroup | None = None, progress: bool = False, rule: QuadratureRule = DEFAULT_RULE,
                     rtol: float = INVARIANCE_RTOL, sub_solver: str = "gmres", images=()) -> PotentialSolution:
@@ -732,7 +911,8 @@ def solve_symmetric(problem: RadiationProblem, reduction: SymmetryReduction | No
     image panels (:func:`_add_image_rows`) before it is folded. Every element of the group
     must map the image set onto itself with the signs (:func:`images_invariant`; else
     :class:`bem.errors.BemInputError`): then the bounded operators are invariant too and
-    the folding is the same.
+    the folding is the same. (:class:`FoldedHull` keeps the hull's folded rows for several
+    image sets.)
 
     Returns a :class:`bem.problem.PotentialSolution` (potentials (N, 6) in the original panel
     order, seed order) with ``method = "symmetric:<group name>"`` (with images
@@ -741,126 +921,16 @@ def solve_symmetric(problem: RadiationProblem, reduction: SymmetryReduction | No
     """
     if sub_solver not in ("gmres", "lu"):
         raise BemInputError(f"sub_solver must be 'gmres' or 'lu', got {sub_solver!r}.")
-    geometry = problem.panels
-    p = problem.point
     t0 = time.perf_counter()
     images = tuple(images)
     if images and reduction is None and group is None:
         raise BemInputError("solve_symmetric with `images` needs the `group` (or `reduction`) that maps the images "
                             "onto themselves (bem.boundaries.kept_symmetry); a detected group may not.")
-    red = reduction if reduction is not None else symmetry_reduction(geometry, group, problem.vertices,
+    red = reduction if reduction is not None else symmetry_reduction(problem.panels, group, problem.vertices,
                                                                      problem.faces, rtol)
-    if red.perms.shape[1] != geometry.n_panels:
-        raise BemInputError(f"The `reduction` was planned for {red.perms.shape[1]} panels, the mesh has "
-                            f"{geometry.n_panels}; plan it with symmetry_reduction on this mesh.")
-    if images:
-        kept = images_invariant(red.group, images, geometry.size)
-        if not np.all(kept):
-            raise BemInputError(
-                f"{int(np.sum(~kept))} of the {red.group.order} maps of {red.group.name} do not map the images of "
-                "the boundary onto themselves with their signs, so the folded system would not be the bounded one; "
-                "solve on the subgroup that does (bem.boundaries.kept_symmetry).")
-    center = red.group.center
-    # representatives with a free orbit first (the fast path of _fold_row); local copies in that order
-    rep_perm = np.argsort(red.stabiliser_size > 1, kind="stable")
-    orbits = red.orbits[rep_perm]
-    allowed = red.allowed[:, rep_perm]
-    stab_size = red.stabiliser_size[rep_perm]
-    n_free = int(np.sum(stab_size == 1))
-    n_rep = orbits.shape[0]
-    # Panels reordered with the representatives first, so that their rows are rows 0 .. R-1 of a
-    # geometry that the (row-range) assembly kernels accept; `where[i]` is panel i's new position.
-    # Further panels follow element by element (the images of every representative under g_1, then
-    # g_2, ...), so that the columns of each orbit element are contiguous for the fold. The images
-    # of the free representatives come first in each element's part (they are never seen before),
-    # so those of element e are the contiguous columns seg_start[e] + s, s < n_free.
-    seen = np.zeros(geometry.n_panels, dtype=bool)
-    parts = []
-    seg_start = np.zeros(red.group.order, dtype=np.int64)
-    at = 0
-    for e in range(red.group.order):
-        col = orbits[:, e]
-        fresh = col[~seen[col]]
-        seg_start[e] = at
-        parts.append(fresh)
-        at += fresh.size
-        seen[col] = True
-    order = np.concatenate(parts)
-    where = np.empty_like(order)
-    where[order] = np.arange(order.size)
-    reordered = geometry.take(order)
-    q_center = neumann_data(reordered.centroids, reordered.normals, center)
-    # the images of a plane boundary: image k's panel j (carrying panel j's potential) at k N + j, in the
-    # reordered panel order; their Neumann data are the hull's times the image's sign
-    image_set = Panels.concatenate([mapped_panels(problem.vertices, problem.faces, im.Q, im.t).take(order)
-                                    for im in images]) if images else reordered.take(np.zeros(0, dtype=np.int64))
-    image_sign = np.array([float(im.sign) for im in images], dtype=np.float64)
-    image_qt = np.ascontiguousarray(np.hstack([s * q_center.T for s in image_sign]) if images
-                                    else np.zeros((6, 0)))
-    # column layout of each character's problem: allowed representatives, in order
-    col_index = [np.flatnonzero(a) for a in allowed]
-    row_pos = []
-    for a in allowed:
-        pos = np.full(n_rep, -1, dtype=np.int64)
-        pos[a] = np.arange(int(a.sum()))
-        row_pos.append(pos)
-    n_chi = len(col_index)
-    op = FoldedOperator.allocate(red.problem_sizes, red.is_complex)
-    gather = np.ascontiguousarray(where[orbits])  # (R, |G|) columns of each orbit in the reordered rows
-    inv_stab = 1.0 / stab_size.astype(np.float64)
-    chi_r = np.ascontiguousarray(red.characters.real)
-    chi_i = np.ascontiguousarray(red.characters.imag)
-    col_dest = np.ascontiguousarray(np.stack(row_pos)) if n_chi else np.zeros((0, n_rep), dtype=np.int64)
-    rhs_rep = np.empty((n_rep, 6))
-    row_sums = np.empty(n_rep)
-    qt = np.ascontiguousarray(q_center.T)
-    starts = range(0, n_rep, _BLOCK_ROWS)
-    if progress:
-        from tqdm.auto import tqdm
-
-        starts = tqdm(starts, desc=f"BEM assembly ({red.group.name})", unit="block",
-                      total=math.ceil(n_rep / _BLOCK_ROWS))
-    for r0 in starts:
-        _assemble_folded(r0, min(r0 + _BLOCK_ROWS, n_rep), reordered, qt, rule.near2, gather, inv_stab, chi_r, chi_i,
-                         col_dest, op.offset, op.sizes, op.is_complex, n_free, seg_start, image_set, image_qt,
-                         image_sign, op.folded_r, op.folded_i, rhs_rep, row_sums)
-    check_finite("BEM right-hand side", rhs_rep)  # the folded matrices: only if a solution is not finite
-    if not np.all(np.isfinite(row_sums)):
-        check_finite("BEM matrix", op.folded_r)
-    every_row = np.empty(geometry.n_panels)  # the row of panel g(r) is the row of r permuted: the same sum
-    for e in range(red.group.order):
-        every_row[orbits[:, e]] = row_sums
-    check_closed_surface(every_row)
-    t1 = time.perf_counter()
-    # P.T = u @ v: only rank(P) columns are solved (a real character has a real projector); column block
-    # cols[c] of B is character c's right-hand side, nonzero only in block c
-    bases = [_range_basis(red.projectors[c] if op.is_complex[c] else red.projectors[c].real) for c in range(n_chi)]
-    rhs_c = [rhs_rep[col_index[c]] @ bases[c][0] for c in range(n_chi)]
-    ends = np.cumsum([0] + [r.shape[1] for r in rhs_c])
-    cols = [slice(int(ends[c]), int(ends[c + 1])) for c in range(n_chi)]
-    B = np.zeros((op.shape[0], int(ends[-1])))
-    for c in range(n_chi):
-        op._put(c, B, rhs_c[c], cols[c])
-    if sub_solver == "lu":
-        op.factor()
-    X = op.solve(B)
-    phi_rep = np.zeros((n_rep, 6))
-    for c in range(n_chi):
-        f = op._complex(c, X)[:, cols[c]] @ bases[c][1]
-        phi_rep[col_index[c]] += 2.0 * f.real if red.conjugate_pair[c] else f.real
-    # expand to every panel: phi[perm_g(r)] = Ad_g phi[r]
-    phi_c = np.empty((geometry.n_panels, 6))
-    for e in range(red.group.order):
-        phi_c[orbits[:, e]] = phi_rep @ red.actions[e].T
-    # move the rotation columns from C to O: (c - O) x n = (c - C) x n + (C - O) x n
-    shift = np.cross(np.eye(3), center - p).T  # shift[b, a] = (e_a x (C - O))_b
-    phi = phi_c.copy()
-    phi[:, :3] += phi_c[:, 3:] @ shift
-    t2 = time.perf_counter()
-    check_potentials(phi, "reduced BEM system")
-    method = f"symmetric+images ({len(images)}):{red.group.name}" if images else f"symmetric:{red.group.name}"
-    return PotentialSolution.of(problem, phi, method=method, iterations=int(op.iterations),
-                                residual=float("nan"), time_assembly_s=t1 - t0, time_solve_s=t2 - t1)
+    planning = time.perf_counter() - t0
+    sol = FoldedHull(problem, red, rule, images=images, progress=progress).solve(sub_solver=sub_solver)
+    return replace(sol, time_assembly_s=planning + sol.time_assembly_s)   # the plan counts as assembly
 
 
 def solve_potentials_symmetric(vertices, faces, point=(0.0, 0.0, 0.0), group: SymmetryGroup | None = None,

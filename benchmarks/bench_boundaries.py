@@ -9,8 +9,8 @@ Rows (warm: numba compiled first on a small mesh; best of --repeat):
 * "unbounded auto": the method auto picks (symmetric on these hulls);
 * "seabed": one rigid plane (1 image: the image doubles the kernel work of the dense assembly);
 * "seabed + surface": the channel of a seabed and the phi = 0 surface (an image series, --image-tol 1e-3);
-* "sweep / position": kbem added-mass --sweep: each position folded on the symmetry the plane keeps (where
-  none is kept: the hull's own dense system once, "sweep, the hull once", then images + LU per position);
+* "sweep / position": kbem added-mass --sweep: the hull's own rows once ("sweep, the hull once": folded on
+  the symmetry the plane keeps, or dense where none is kept), then each position's images and solve;
 * "two bodies": bem.multibody, the sphere and a copy beside it (12 x 12, twice the panels).
 
 Since the symmetric solver takes images, "seabed" and the sweep are solved folded on the
@@ -97,8 +97,7 @@ def main(argv=None) -> int:
         k = 4 if args.quick else 12
         _, sw = best(lambda hull=hull, h=h, k=k: sweep_bounded(hull, f"seabed:z={-h}..{-4 * h}:{k}", rho=RHO), 1)
         rows.append((f"sweep / position ({k})", 1, float(np.mean(sw.time_per_position_s)), None))
-        if sw.time_base_s > 0:   # a position solved dense: the hull's dense system, assembled once
-            rows.append(("sweep, the hull once", 0, sw.time_base_s, None))
+        rows.append(("sweep, the hull once", 0, sw.time_base_s, None))
         copy = (hull.vertices + np.array([0.0, 3.0 * half_height * 2, 0.0]), hull.faces)
         t_two, _ = best(lambda hull=hull, copy=copy: added_mass_bodies([hull, copy], rho=RHO), repeat)
         rows.append(("two bodies (12 x 12)", 0, t_two, None))

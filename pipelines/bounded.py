@@ -140,7 +140,7 @@ def _sweep(args, hull, point) -> tuple[str, dict]:
         "",
         f"time        {np.mean(sweep.time_per_position_s):.3f} s per position ("
         + ", ".join(f"{m}: {sweep.methods.count(m)}" for m in dict.fromkeys(sweep.methods)) + ")"
-        + (f", the hull's dense system once {sweep.time_base_s:.3f} s" if sweep.time_base_s else ""),
+        + f", the hull's own system once {sweep.time_base_s:.3f} s",
         "use         the JSON (--json) is a tensor table for `kbem simulate`: [hull.fluid] sweep = \"FILE.json\"",
     ]
     return "\n".join(lines), sweep.as_dict()

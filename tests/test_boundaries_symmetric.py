@@ -48,6 +48,13 @@ def unbounded(hull):
     return _UNBOUNDED["raw"]
 
 
+def unbounded_potentials(hull):
+    """The unbounded potentials of the hull about POINT (dense LU)."""
+    import bem
+
+    return bem.added_mass(hull, rho=RHO, point=POINT, method="direct", symmetry=None).potentials
+
+
 def _elements(group):
     """The diagonals of a group of axis-aligned maps, as a set of tuples."""
     assert np.allclose(group.elements, np.einsum("gii->gi", group.elements)[:, :, None] * np.eye(3))
@@ -179,12 +186,32 @@ def test_cli_method_symmetric_without_a_kept_symmetry_exits_2_and_writes_nothing
     assert not out.exists()
 
 
+def test_the_folded_hull_takes_one_image_set_after_another(ellipsoid):
+    """FoldedHull keeps the hull's folded rows: a seabed, no boundary and the seabed again, solved on it in turn,
+    give the dense solves of each (a solve leaves the hull's rows as they were); a wall's images it refuses."""
+    from bem.symmetric import FoldedHull, symmetry_reduction
+
+    hull, group = ellipsoid
+    problem = RadiationProblem.build(hull.vertices, hull.faces, POINT)
+    seabed = boundary_for(["seabed:z=-1"], hull.vertices)
+    kept = kept_symmetry(group, seabed)
+    folded = FoldedHull(problem, symmetry_reduction(problem.panels, kept))
+    bounded = added_mass_bounded(hull, seabed, point=POINT, method="direct").result.potentials
+    free = unbounded_potentials(hull)
+    for images, ref in ((seabed.images, bounded), ((), free), (seabed.images, bounded)):
+        phi = folded.solve(images).potentials
+        assert np.abs(phi - ref).max() <= 1e-8 * np.abs(ref).max()
+    wall = boundary_for(["wall:x=3.5"], hull.vertices)   # keeps the mirrors y = 0, z = 0: not the seabed's C2v
+    with pytest.raises(BemInputError, match="do not map the images"):
+        folded.solve(wall.images)
+
+
 def test_the_sweep_solves_each_position_folded(ellipsoid):
     hull, _ = ellipsoid
     spec = "seabed:z=-0.8..-2:3"
     auto = sweep_bounded(hull, spec, rho=RHO, point=POINT)
     dense = sweep_bounded(hull, spec, rho=RHO, point=POINT, method="direct")
-    assert auto.methods == ("symmetric+images (1):C2v",) * 3 and auto.time_base_s == 0.0
+    assert auto.methods == ("symmetric+images (1):C2v",) * 3 and auto.time_base_s > 0.0
     assert dense.methods == ("direct+images (1)",) * 3 and dense.time_base_s > 0.0
     np.testing.assert_allclose(auto.matrices, dense.matrices, rtol=0, atol=1e-8 * np.abs(dense.matrices).max())
     assert np.all(np.diff(auto.matrices[:, 5, 5]) < 0)   # heave added mass falls as the seabed recedes
