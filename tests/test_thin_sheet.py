@@ -89,6 +89,25 @@ def test_disk_heave_and_roll_converge_at_first_order_to_the_exact_disk():
     np.testing.assert_allclose(2 * values[16] - values[8], exact, rtol=6e-3)
 
 
+def test_elliptic_plate_matches_lambs_limit_and_the_closed_form():
+    # the 2 x 1 elliptic plate (semi-axes 1, 0.5): broadside M33 = (4 pi / 3) rho a b^2 / E(e),
+    # E the complete elliptic integral of the second kind, e^2 = 1 - b^2/a^2 (Korotkin 2009, the
+    # elliptic plate), which Lamb's ellipsoid with c = 1e-6 reproduces; J11 != J22 from that
+    # limit. The sheet: the disk's rings stretched (its panels 2:1), first order as the disk;
+    # Richardson of 8/16 rings measured +0.45 % (J11), +0.17 % (J22), +0.13 % (M33): within 0.8 %
+    from scipy.special import ellipe
+
+    a, b = 1.0, 0.5
+    lamb = np.diag(lamb_ellipsoid((a, b, 1e-6 * a), RHO).matrix)[[0, 1, 5]]
+    assert lamb[2] == pytest.approx(4.0 / 3.0 * np.pi * RHO * a * b**2 / ellipe(1.0 - (b / a) ** 2), rel=1e-5)
+    values = []
+    for rings in (8, 16):
+        disk = disk_sheet(a, rings)
+        stretched = validate_sheet(disk.vertices * np.array([1.0, b / a, 1.0]), disk.faces)
+        values.append(np.diag(thin_sheet_added_mass(stretched, RHO).matrix)[[0, 1, 5]])
+    np.testing.assert_allclose(2 * values[1] - values[0], lamb, rtol=8e-3)
+
+
 def test_square_plate_heave_matches_the_tabulated_value():
     # DNV-RP-H103 (2011), table A-2, rectangular plate b/a = 1: C_A = 0.579 with the reference
     # added mass rho pi/4 a^2 b, i.e. 0.4547 rho a^3; the Richardson value of 8/16 cells per side
