@@ -63,7 +63,8 @@ def warn_thin_plate(hull, mesh_name: str = "MESH") -> None:
         "long: on a plate much thinner than its panels the closed-body BEM is tens of percent off and converges "
         "slowly (a 0.5 m disk 1e-4 m thick: M33 +49 % at 256 panels, +3.6 % at 16384). Solve it as a "
         f"zero-thickness sheet on its mid-surface: kbem added-mass --thin-sheet {mesh_name} (bem.thin_sheet, with "
-        "an error estimate; the thickness adds O(t / width)), or refine with --tol and --max-panels.",
+        "an error estimate; the thickness itself is left out: a square-cut rim adds +3.7 % to M33 at t / width = "
+        "0.0125), or refine with --tol and --max-panels.",
         ThinPartWarning, stacklevel=2)
 
 
@@ -116,8 +117,9 @@ def run_thin_sheet(args, tol: float | None) -> int:
     sheet, mid = _sheet_from_file(args)
     est = thin_sheet_estimate(sheet, rho=args.rho, point=point, min_panels=min_panels)
     result = est.fine
-    source = (f"the mid-surface of a closed plate {mid.thickness:.4g} m thick and {mid.width:.4g} m wide (the thickness "
-              f"adds O(t / width) = {100 * mid.thickness / mid.width:.2g} % order to the plate's terms)"
+    source = (f"the mid-surface of a closed plate {mid.thickness:.4g} m thick and {mid.width:.4g} m wide, t / width = "
+              f"{mid.thickness / mid.width:.3g}: the thickness itself is not modelled (measured on a square plate with a "
+              "square-cut rim, M33 +3.7 % at t / width = 0.0125, +10 % at 0.05; an elliptic rim -1.5 % at 0.05)"
               if mid is not None else "an open sheet")
     lines = [
         f"sheet       {sheet.name}: {sheet.n_panels} panels, one-sided area {sheet.area:.6g} m^2, {source}",
