@@ -55,6 +55,13 @@ Characters are found for any abelian group from its multiplication table
 abelian subgroup found greedily (e.g. C_4h inside D_4h), which is exact, only
 less reduced.
 
+Beside plane boundaries (:mod:`bem.boundaries`) the Green function carries the images
+``T_k`` of the hull with signs ``s_k``; an element g that maps the image set onto itself
+with the signs (:func:`images_invariant`) leaves the bounded operators invariant, so the
+folding is unchanged and each representative row only gets the image rows added before
+it is folded (``solve_symmetric(..., images=...)``; :class:`FoldedHull` keeps the hull's
+own folded rows for many image sets, a sweep over a plane's position).
+
 The result equals the full dense solve to round-off (1e-12 relative in the
 tests) when the mesh is exactly invariant; the check that it is uses a
 tolerance relative to the mesh size and raises :class:`MeshNotInvariantError`
