@@ -146,21 +146,37 @@ def _sweep(args, hull, point) -> tuple[str, dict]:
     return "\n".join(lines), sweep.as_dict()
 
 
-def _separate(args, hull, point) -> tuple[str, dict]:
+def _separate(args, hull, point, more=()) -> tuple[str, dict]:
+    """--bodies separate: the parts of one file, or (``more``: the hulls of the further mesh files) each file
+    one body, named by its file stem (a file of several parts is one rigid body of them)."""
+    from pathlib import Path
+
     from bem.multibody import added_mass_bodies
 
-    n = int(getattr(hull, "n_parts", 1))
-    if n < 2:
-        raise OptionError(
-            f"--bodies separate needs a mesh of several closed parts (one body each); {hull.name!r} has one. "
-            "Give a file with several solids, or drop --bodies."
-        )
-    parts = [hull.part(i) for i in range(n)]
+    if more:
+        parts = [hull, *more]
+        names = [Path(p).stem for p in (args.mesh, *args.more_meshes)]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise OptionError(f"--bodies separate names each body by its file's name; {', '.join(twice)} is given "
+                              "twice. Give the files different names.")
+        what = f"{len(parts)} files"
+    else:
+        n = int(getattr(hull, "n_parts", 1))
+        if n < 2:
+            raise OptionError(
+                f"--bodies separate needs several bodies: a mesh of several closed parts (one body each) or several "
+                f"mesh files; {hull.name!r} has one part. Give a file with several solids, more files, or drop --bodies."
+            )
+        parts = [hull.part(i) for i in range(n)]
+        names = [p.name for p in parts]
+        what = hull.name
+    n = len(parts)
     points = None if isinstance(point, str) else np.tile(np.asarray(point, dtype=float), (n, 1))
-    multi = added_mass_bodies(parts, rho=args.rho, points=points, names=[p.name for p in parts],
+    multi = added_mass_bodies(parts, rho=args.rho, points=points, names=names,
                               boundary=args.boundary or None, tol=args.image_tol, method=args.method)
     lines = [
-        f"hull        {hull.name}: {n} bodies moving independently ({', '.join(multi.names)}), "
+        f"hull        {what}: {n} bodies moving independently ({', '.join(multi.names)}), "
         f"{int(multi.panels.sum())} panels",
         f"fluid       rho = {multi.rho:g} kg/m^3, ideal, " + ("unbounded" if multi.boundary is None else
                                                              multi.boundary.describe()),
@@ -182,19 +198,24 @@ def _separate(args, hull, point) -> tuple[str, dict]:
         f"  smallest eigenvalue {multi.min_eigenvalue:.6g} (of the {6 * n} x {6 * n}; >= 0 expected)",
         f"  time                assembly {multi.time_assembly_s:.3f} s, solve {multi.time_solve_s:.3f} s",
     ]
-    return "\n".join(lines), multi.as_dict()
+    data = multi.as_dict()
+    if more:
+        for body, path in zip(data["bodies"], (args.mesh, *args.more_meshes)):
+            body["file"] = str(path)
+    return "\n".join(lines), data
 
 
-def run_bounded(args, hull, point, symmetry, extrapolate=None) -> tuple:
+def run_bounded(args, hull, point, symmetry, extrapolate=None, more=()) -> tuple:
     """Run --boundary / --sweep / --bodies separate for the command to print/write: (the report, the JSON-ready
     dict, the `bem.solver.AddedMassResult` and the `bem.boundaries.Boundary` of one body beside planes, for
     --npz, --rrd and --export; None and None for a sweep or several bodies). ``extrapolate``: the function of
-    --extrapolate (pipelines.cmd_added_mass.extrapolate), given by the command."""
+    --extrapolate (pipelines.cmd_added_mass.extrapolate), given by the command; ``more``: the hulls of the
+    further mesh files (``kbem added-mass a.stl b.stl --bodies separate``), loaded by the command."""
     _check(args)
     if args.sweep:
         return (*_sweep(args, hull, point), None, None)
     if args.bodies == "separate":
-        return (*_separate(args, hull, point), None, None)
+        return (*_separate(args, hull, point, more), None, None)
     return _single(args, hull, point, symmetry, extrapolate)
 
 

@@ -50,6 +50,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("added-mass", help="6x6 fluid added-mass tensor of a hull", description=HELP,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     add_hull_arguments(p)
+    p.add_argument("more_meshes", nargs="*", type=Path, default=[], metavar="MESH2",
+                   help="further mesh files, with --bodies separate: each file one body moving on its own, named by "
+                        "its file stem (kbem added-mass a.stl b.stl --bodies separate); same --units/--scale/--repair")
     p.add_argument("--rho", type=float, default=1025.0, metavar="KG_M3", help="fluid density in kg/m^3 (default 1025, sea water)")
     p.add_argument("--point", default="0,0,0", metavar="X,Y,Z|centroid",
                    help="reference point O in body coordinates, m, or 'centroid' for the volume centroid (default 0,0,0)")
@@ -130,8 +133,8 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                    help="the tensor against a plane's position, e.g. seabed:z=-0.6..-5:24 (24 positions, m); --json "
                         "writes the table that `kbem simulate` takes ([hull.fluid] sweep = FILE)")
     p.add_argument("--bodies", choices=("rigid", "separate"), default="rigid",
-                   help="a mesh of several closed parts: rigid = one body (default), separate = each part moves on its "
-                        "own: the 6N x 6N tensor with every coupling block (--point centroid: each part about its own "
+                   help="a mesh of several closed parts: rigid = one body (default), separate = each part (or each mesh "
+                        "file, MESH MESH2 ...) moves on its own: the 6N x 6N tensor with every coupling block (--point centroid: each part about its own "
                         "volume centroid; X,Y,Z: all about that point)")
     p.add_argument("--image-tol", type=float, default=1e-3, metavar="TOL",
                    help="truncation of an image series (two parallel planes), relative to the unbounded tensor "
@@ -380,7 +383,11 @@ def run(args) -> int:
     from pipelines.io import check_output_paths, write_json_atomic
     from pipelines.report import added_mass_json, added_mass_report, extrapolated_body_lines
 
-    check_output_paths(args.json, args.npz, args.rrd, inputs=[args.mesh])
+    check_output_paths(args.json, args.npz, args.rrd, inputs=_inputs(args))
+    more_files = list(getattr(args, "more_meshes", []) or [])
+    if more_files and args.bodies != "separate":
+        raise InputError(f"{len(more_files) + 1} mesh files are {len(more_files) + 1} bodies: add --bodies separate "
+                         "(each file a body moving on its own), or join them into one file for one rigid body.")
     if not (np.isfinite(args.rho) and args.rho > 0):
         raise InputError(f"--rho must be a positive density in kg/m^3 (sea water 1025, fresh water 1000); got {args.rho}.")
     point = parse_point(args.point)
@@ -406,7 +413,11 @@ def run(args) -> int:
     from pipelines.bounded import run_bounded, wants_bounded
 
     if wants_bounded(args):
-        text, data, result, boundary = run_bounded(args, hull, point, symmetry, extrapolate)
+        import hulls
+
+        more = [hulls.load_hull(path, units=getattr(args, "units", None), scale=args.scale,
+                                repair=getattr(args, "repair", False)) for path in more_files]
+        text, data, result, boundary = run_bounded(args, hull, point, symmetry, extrapolate, more)
         print(text)
         if args.json is not None:
             write_json_atomic(args.json, data)
@@ -493,5 +504,10 @@ def _export_path(args, hull) -> Path | None:
     if args.export not in TARGETS:
         raise SimulatorExportError(f"--export {args.export!r}: unknown target; choose one of {', '.join(TARGETS)}.")
     out = args.export_out or (args.json or Path(hull.name)).with_suffix(TARGETS[args.export].suffix)
-    check_output_paths(args.json, args.npz, args.rrd, out, inputs=[args.mesh])
+    check_output_paths(args.json, args.npz, args.rrd, out, inputs=_inputs(args))
     return out
+
+
+def _inputs(args) -> list:
+    """The mesh files the command reads (none of them may be an output)."""
+    return [args.mesh, *(getattr(args, "more_meshes", None) or [])]

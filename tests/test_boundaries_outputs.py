@@ -174,3 +174,43 @@ def test_a_boundary_made_for_one_mesh_refuses_a_mesh_that_reaches_the_plane():
     boundary = boundary_for(["seabed:z=-0.6"], small.vertices)
     with pytest.raises(BoundaryError, match="reaches the seabed plane .* move the plane away"):
         added_mass_bounded(hulls.generate("sphere", radius=0.7, panels=200), boundary)
+
+
+def test_cli_bodies_separate_on_two_files_names_the_bodies_by_their_files(tmp_path, capsys):
+    """kbem added-mass big.stl small.stl --bodies separate: each file a body; Lamb's coupling of two spheres."""
+    import trimesh
+
+    from kirchhoff.references import two_spheres
+
+    big, small = tmp_path / "big.stl", tmp_path / "small.stl"
+    trimesh.creation.icosphere(subdivisions=2, radius=1.0).export(big)
+    b = trimesh.creation.icosphere(subdivisions=2, radius=0.6)
+    b.apply_translation([0.0, 0.0, 3.0])
+    b.export(small)
+    out = tmp_path / "pair.json"
+    code, text, err = run_cli(["added-mass", big, small, "--bodies", "separate", "--point", "centroid", "--rho", RHO,
+                               "--json", out], capsys)
+    assert code == 0, err
+    assert "2 files: 2 bodies moving independently (big, small)" in text
+    data = json.loads(out.read_text())
+    assert set(data["blocks"]) == {"big|big", "big|small", "small|big", "small|small"}
+    assert [b["file"] for b in data["bodies"]] == [str(big), str(small)]
+    T = np.array(data["matrix"])
+    np.testing.assert_allclose(T, T.T, atol=1e-12 * np.abs(T).max())
+    assert np.linalg.eigvalsh(0.5 * (T + T.T)).min() > -1e-9 * np.abs(T).max()
+    exact = two_spheres(1.0, 0.6, 3.0, RHO)
+    # 320 panels per sphere: the 1/N error of the inscribed icosphere, about 5 % on the coupling
+    coupling = np.array(data["blocks"]["big|small"])
+    assert coupling[5, 5] == pytest.approx(exact.axial[0, 1], rel=0.08)
+    assert coupling[3, 3] == pytest.approx(exact.transverse[0, 1], rel=0.08)
+    np.testing.assert_allclose(data["blocks"]["small|big"], coupling.T, atol=1e-12 * np.abs(T).max())
+    # two files without --bodies separate, and two bodies of one name, are refused before any solve
+    (tmp_path / "other").mkdir()
+    twin = tmp_path / "other" / "big.stl"
+    twin.write_bytes(small.read_bytes())
+    for argv, message in (([big, small], "add --bodies separate"),
+                          ([big, twin, "--bodies", "separate"], "big is given twice"),
+                          ([big, small, "--bodies", "separate", "--json", small], "it is an input of this run")):
+        code, _, err = run_cli(["added-mass", *argv], capsys)
+        assert code == 2 and message in err, err
+    assert small.stat().st_size > 0
