@@ -746,7 +746,7 @@ def _segments(lines, values):
 
 #: Colours (RGBA, see-through) of the planes: the seabed/bottom, a wall, the free surface (phi = 0 / rigid lid).
 _PLANE_RGBA = {"seabed": (196, 160, 110, 70), "bottom": (196, 160, 110, 70), "wall": (150, 150, 165, 70),
-               "surface": (70, 140, 230, 60)}
+               "surface": (70, 140, 230, 35)}   # fainter: a surface above is between the eye and the hull
 
 
 def _log_boundary(rr, rec, boundary, centre, size) -> list[str]:
