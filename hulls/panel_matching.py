@@ -22,8 +22,12 @@ from kirchhoff.symmetry import SymmetryError, SymmetryGroup, describe_map
 
 __all__ = ["MeshNotInvariantError", "INVARIANCE_RTOL", "panel_permutations"]
 
-#: Default tolerance of the panel-by-panel invariance check, relative to the bounding-box diagonal.
-INVARIANCE_RTOL = 1e-8
+#: Default tolerance of the panel-by-panel invariance check, relative to the bounding-box diagonal: the
+#: tolerance of hulls.symmetry.detect_symmetry, so that a group it finds is not refused here. An STL stores
+#: float32 coordinates (6e-8 relative): a symmetric hull written rotated has mirror vertices that differ by
+#: ~1e-7 of its size, which 1e-8 refused (a 5000-panel D2h ellipsoid lost its 8x reduction). A map that is
+#: a symmetry to 1e-6 changes the tensor by about that, far below the discretisation error.
+INVARIANCE_RTOL = 1e-6
 #: Two group elements are the same below this (max entry difference).
 _SAME_ELEMENT = 1e-7
 

@@ -259,3 +259,23 @@ def test_folded_operator_is_a_block_diagonal_matrix(rng):
     assert op.iterations > 0
     op.factor()
     np.testing.assert_allclose(op.solve(B), want, rtol=0, atol=1e-12)
+
+
+def test_a_symmetric_hull_stored_in_float32_and_rotated_keeps_its_reduction(ellipsoid_case):
+    """An STL stores float32 coordinates: a D2h hull written in rotated axes has mirror vertices that
+    differ by ~1e-7 of its size. Detection (rtol 1e-6) finds D2h; the panel check must accept it
+    too, and the folded solve must equal the dense one to the float32 rounding (~1e-6)."""
+    from scipy.spatial.transform import Rotation
+
+    h, _ = ellipsoid_case
+    R = Rotation.from_euler("xyz", [0.3, 0.5, 0.7]).as_matrix()
+    v = (h.vertices @ R.T).astype(np.float32).astype(np.float64)
+    geom = PanelGeometry.from_mesh(v, h.faces)
+    reduction = symmetry_reduction(geom, None, v, h.faces)
+    assert reduction.group.order == 8
+    dense = solve_potentials(v, h.faces, (0.0, 0.0, 0.0), method="direct")
+    folded = solve_potentials_symmetric(v, h.faces, (0.0, 0.0, 0.0), reduction=reduction)
+    def tensor(sol):
+        return tensor_from_potentials(sol.potentials, sol.neumann, sol.geometry.areas, 1025.0)
+
+    assert relative(tensor(folded), tensor(dense)) < 1e-5
