@@ -76,8 +76,10 @@ __all__ = [
 #: known. At 2 % a generated 5000-panel ellipsoid stops at the requested mesh (its J terms are
 #: 1 % off there, estimated 2 %); at 1 % it needs a 20k-panel level (16x the solve).
 DEFAULT_TOL = 0.02
-#: Largest level solved by default: a dense 20k-panel matrix is 3.2 GB.
-DEFAULT_MAX_PANELS = 20000
+#: Largest level solved by default: a dense 24k-panel matrix is 4.6 GB (under the 6 GB the issue allows a
+#: default run), solved by dense GMRES in about 8 s here; with 20000 a 5008-panel mesh got no estimate, its
+#: first refinement (20032 panels) being just over the budget.
+DEFAULT_MAX_PANELS = 24000
 #: Safety factor on the Richardson error of the finest level (see the module docstring).
 SAFETY_FACTOR = 2.0
 #: The order (in 1/N) assumed when only two levels are affordable: the sharp-edge rate.
@@ -243,7 +245,7 @@ def _dense_bytes(n: int) -> int:
 
 
 def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: str = "flat",
-                         max_panels: int = DEFAULT_MAX_PANELS, fit: bool = True, min_levels: int = 3,
+                         max_panels: int = DEFAULT_MAX_PANELS, fit: bool | None = None, min_levels: int = 3,
                          crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG, refine=None,
                          **added_mass_kwargs) -> ConvergedAddedMass:
     """Added-mass tensor with an error estimate from nested refinements, refined until ``tol``.
@@ -257,7 +259,10 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         the smooth surface the vertices sample, creases sharper than ``crease_angle_deg`` kept).
     max_panels : no level larger than this (the dense matrix of N panels takes 8 N^2 bytes).
     fit : split panels first (:func:`hulls.adapt.fit_panels`, flat, the geometry unchanged), with
-        a budget that leaves room for ``min_levels`` levels under ``max_panels``.
+        a budget that leaves room for ``min_levels`` levels under ``max_panels``. Default (None):
+        with the flat geometry only. Flat splits of a round hull put vertices on its facets, and
+        the smooth levels then pass through them: a 16-facet cylinder fitted first gained 0.21 %
+        of volume towards the round body instead of 1.67 % (benchmarks/bench_geometry.py).
     min_levels : levels to solve before the tolerance is checked (3 measures the order, 2
         assumes it).
     refine : optional ``refine(hull) -> hull`` with 4x the panels, for a body whose exact surface
@@ -281,6 +286,8 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                                f"got {max_panels!r}.")
     if refine is not None and not callable(refine):
         raise ConvergenceError(f"refine must be None or a callable Hull -> Hull (4x the panels), got {refine!r}.")
+    if fit is None:
+        fit = geometry == "flat"
     kwargs = {"symmetry": "auto", **added_mass_kwargs}
     fitted = None
     base = hull

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from hulls.units import UnitsWarning  # re-exported: the warning kbem gives for an implausible size
-from kirchhoff.errors import InputError
+from kirchhoff.errors import InputError, KbemError
 from pipelines.options import parse_point  # re-exported: kbem's --point syntax
 
 __all__ = ["add_subparser", "parse_point", "parse_params", "parse_memory", "hull_from_args", "add_hull_arguments",
@@ -99,7 +99,7 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "kept). auto (default): flat for a mesh file (its polyhedron is the one geometry known for "
                         "sure), smooth for a generated hull (its body is smooth by construction)")
     p.add_argument("--max-panels", type=int, default=None, metavar="N",
-                   help="with --tol: no level larger than N panels (default 20000: a dense matrix of 3.2 GB)")
+                   help="with --tol: no level larger than N panels (default 24000: a dense matrix of 4.6 GB)")
     p.add_argument("--thin-sheet", action="store_true",
                    help="solve the mesh file as a zero-thickness sheet (bem.thin_sheet, doublet panels): an open sheet "
                         "(a fin, a plate's mid-surface) or a closed flat plate, whose mid-surface is taken; for a plate "
@@ -325,6 +325,42 @@ def parse_tol(text: str) -> float | None:
     return value
 
 
+#: The smooth surface through a mesh's vertices holding this much more volume than its facets says the
+#: facets approximate a round body (a 320-panel sphere: 3.2 %; a box: 0).
+ROUND_BODY_VOLUME_CHANGE = 0.005
+
+
+def _round_body_note(hull, crease_angle_deg) -> tuple[str, float] | None:
+    """A note for the flat default on a mesh whose facets look like a round hull's, and the volume change.
+
+    The flat geometry is the default for a mesh file because its error estimate bounds the error of
+    a well-defined body, the polyhedron; the smooth surface's estimate does not cover the error of
+    the reconstruction itself (benchmarks/bench_geometry.py: a 320-panel (3, 1, 0.5) ellipsoid,
+    estimate 5.5 %, true error 10.8 %). But on a round hull the polyhedron is a few % below the
+    body it stands for (the 320-panel sphere: 3.3 % low flat, 0.15 % smooth), so the user is told,
+    with the measured volume the smooth surface adds. None for a faceted body (nothing added).
+    """
+    import warnings
+
+    from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, refine_smooth
+
+    crease = DEFAULT_CREASE_ANGLE_DEG if crease_angle_deg is None else crease_angle_deg
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            smooth = refine_smooth(hull, crease_angle_deg=crease)
+    except KbemError:  # too coarse to reconstruct: nothing to say about a smooth body
+        return None
+    change = float(smooth.volume / hull.volume - 1.0)
+    if change < ROUND_BODY_VOLUME_CHANGE:
+        return None
+    return (f"geometry    flat (the default for a mesh file): the polyhedron exactly as given, and the estimate is "
+            f"its error. The smooth surface through its vertices (edges over {crease:g} deg kept sharp) holds "
+            f"{100 * change:.2g} % more volume: if the facets approximate a round hull, that hull's tensor is higher "
+            "by a few % (a 320-panel sphere: 3.3 % low flat, 0.15 % smooth); --geometry smooth solves it, with an "
+            "estimate that does not yet include the reconstruction's own error", change)
+
+
 def _estimate_lines(conv) -> list[str]:
     """The error-estimate table of a :class:`bem.convergence.ConvergedAddedMass`."""
     from pipelines.report import DIAGONAL, DIAGONAL_UNITS
@@ -425,7 +461,7 @@ def run(args) -> int:
         if result is not None:
             _write_solution(args, result, hull, data, motion, export_out, boundary)
         return 0
-    extrapolated = conv = None
+    extrapolated = conv = round_note = None
     if tol is not None and not args.extrapolate:
         from bem.convergence import DEFAULT_MAX_PANELS, converged_added_mass
 
@@ -439,6 +475,8 @@ def run(args) -> int:
                                     else symmetry, max_memory=max_memory, **crease)
         import dataclasses
 
+        round_note = _round_body_note(hull, args.crease_angle) if geometry == "flat" and args.mesh is not None \
+            and args.geometry == "auto" else None
         # the report names the mesh solved (its parts too), with the repairs made to the input
         result = conv.finest.result
         hull = dataclasses.replace(conv.finest.hull, warnings=hull.warnings)
@@ -455,12 +493,16 @@ def run(args) -> int:
     print(added_mass_report(result, hull, order=args.order, extrapolated=extrapolated))
     if conv is not None:
         print("\n".join(_estimate_lines(conv)))
+        if round_note is not None:
+            print(round_note[0])
     if extrapolated is not None:
         print("\n".join(extrapolated_body_lines(extrapolated)))
     if args.json is not None:
         payload = added_mass_json(result, hull, extrapolated=extrapolated)
         if conv is not None:
             payload.update(_estimate_json(conv))
+            if round_note is not None:
+                payload["convergence"]["smooth_surface_volume_change"] = round_note[1]
         write_json_atomic(args.json, payload)
         print(f"\nwrote {args.json}")
     _write_solution(args, result, hull, added_mass_json(result, hull, extrapolated=extrapolated), motion, export_out)

@@ -117,3 +117,37 @@ def test_cli_tol_none_is_the_plain_solve_and_a_bad_tol_is_refused(tmp_path, caps
     code, _, err = _run_cli(["added-mass", "--hull", "sphere", "--tol", "150%", "--json", tmp_path / "x.json"], capsys)
     assert code == 2 and "--tol must be a relative tolerance like 1% or 0.01" in err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_cli_flat_default_on_a_round_mesh_names_the_volume_of_its_smooth_surface(tmp_path, capsys):
+    """A coarse sphere file: the polyhedron is solved (the default), and the run says how much volume
+    the smooth surface through its vertices adds (the inscribed 80-facet icosphere: about 10 %); a
+    box file, all creases, gets no such note."""
+    import json
+
+    ico = trimesh.creation.icosphere(2)  # 320 facets on the unit sphere
+    mesh = tmp_path / "ball.stl"
+    ico.export(mesh)
+    out_json = tmp_path / "b.json"
+    code, out, err = _run_cli(["added-mass", mesh, "--tol", "50%", "--max-panels", 1280, "--json", out_json], capsys)
+    assert code == 0, err
+    change = json.loads(out_json.read_text())["convergence"]["smooth_surface_volume_change"]
+    sphere_gap = 4.0 / 3.0 * np.pi / ico.volume - 1.0  # what a perfect reconstruction would add
+    assert 0.5 * sphere_gap < change < 1.2 * sphere_gap, (change, sphere_gap)
+    assert f"holds {100 * change:.2g} % more volume" in out and "--geometry smooth" in out
+    box = tmp_path / "box.stl"
+    trimesh.creation.box((1.0, 1.0, 1.0)).export(box)
+    code, out, err = _run_cli(["added-mass", box, "--tol", "50%", "--max-panels", 768], capsys)
+    assert code == 0, err
+    assert "more volume" not in out
+
+
+def test_smooth_ladder_of_a_mesh_is_not_fitted_flat_first():
+    """Flat splits would pin the smooth surface to the facets: the smooth ladder starts at the mesh."""
+    cyl = trimesh.creation.cylinder(radius=0.5, height=3.0, sections=16)
+    hull = validate_hull(cyl.vertices, cyl.faces, name="cylinder16")
+    conv = converged_added_mass(hull, tol=None, geometry="smooth", max_panels=4 * 16 * hull.n_panels)
+    assert conv.fitted is None and conv.levels[0].panels == hull.n_panels
+    circle_gap = np.pi / (8.0 * np.sin(np.pi / 8.0)) - 1.0  # circle over its inscribed 16-gon: 2.6 %
+    gained = conv.finest.hull.volume / hull.volume - 1.0
+    assert 0.4 * circle_gap < gained < 1.05 * circle_gap, (gained, circle_gap)
