@@ -63,6 +63,13 @@ DEFAULT_MAX_PANELS = 1500
 THIN_FRACTION = 0.05
 #: Most bisection passes (each at most doubles the panels of the marked region).
 MAX_PASSES = 40
+#: Lengths within this relative difference are taken as equal by every rule: an STL stores float32
+#: coordinates (6e-8 relative), so the faces a symmetry maps to each other differ by ~1e-7 in size; with a
+#: 1e-9 margin they fell on both sides of a threshold and the LAUV's fitted mesh lost its 4-fold symmetry.
+TIE = 1e-6
+#: Faces whose longest edge is at most FAT_ASPECT / 2 times their height are split keeping their symmetry
+#: (tied longest edges all cut, four similar triangles); thinner ones by plain longest-edge bisection.
+FAT_ASPECT = 4.0
 
 
 class ThinPartWarning(UserWarning):
@@ -112,11 +119,16 @@ def bisect_faces(vertices: np.ndarray, faces: np.ndarray, marked: np.ndarray) ->
     """Split the ``marked`` faces across their longest edge, conformingly; geometry unchanged.
 
     Closure (Rivara's longest-edge propagation): a face with a cut edge gets its longest edge
-    cut too, until nothing changes; a face's longest edge is unique (equal lengths, within
-    1e-9, are ordered by edge index). Then a face with one cut edge (its longest) is bisected
-    from its midpoint to the opposite vertex, one with two is bisected and the half holding
-    the second cut is bisected again (three triangles), one with three is split into four.
-    Orientation is kept.
+    cut too, until nothing changes. Every rule depends on lengths only, so a mesh that a
+    rotation or mirror maps onto itself is split into a mesh it still maps onto itself:
+    edges tied for the longest (within ``TIE`` relative, the two legs of an isosceles face) are
+    all cut, and such a face with two cut edges gets its third cut too (an order of cutting
+    would have to pick one of two mirror-image splits); a sliver (longest edge over
+    ``FAT_ASPECT / 2`` times its height) is cut across one longest edge only, so that its
+    pieces get less thin, at the price of that symmetry. Then a face with one cut edge (its
+    longest) is bisected from its midpoint to the opposite vertex, one with two is bisected and
+    the half holding the second cut is bisected again (three triangles), one with three is
+    split into four similar triangles. Orientation is kept.
 
     Returns the new vertices (the old ones first, then one midpoint per cut edge), the new
     faces and, per new face, the index of the face it came from.
@@ -126,36 +138,49 @@ def bisect_faces(vertices: np.ndarray, faces: np.ndarray, marked: np.ndarray) ->
     marked = np.asarray(marked, dtype=bool)
     edges, face_edge = _edges(F)
     length = _edge_lengths(V, F)
-    key = np.round(length / length.max(), 9) * (len(edges) + 1) + face_edge / (len(edges) + 1.0)
-    k_long = np.argmax(key, axis=1)  # (m,) slot of the longest edge
+    longest = length.max(axis=1)
+    tied = length >= longest[:, None] * (1.0 - TIE)  # (m, 3): the face's longest edges
+    k_long = np.argmax(np.where(tied, 1.0, 0.0) + length / (2.0 * longest[:, None]), axis=1)
     rows = np.arange(len(F))
-    long_edge = face_edge[rows, k_long]
+    # a thin face with tied longest edges (an isosceles sliver) is bisected across one of them, the
+    # first: splitting it into four similar slivers would never reduce its aspect ratio
+    area2 = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    fat = longest * longest <= FAT_ASPECT * area2  # longest / height <= FAT_ASPECT / 2
+    tied &= fat[:, None]
+    tied[rows, k_long] = True
     cut = np.zeros(len(edges), dtype=bool)
-    cut[long_edge[marked]] = True
+    cut[face_edge[marked][tied[marked]]] = True
     while True:
         touched = cut[face_edge].any(axis=1)
-        add = long_edge[touched & ~cut[long_edge]]
+        want = face_edge[touched & tied.any(axis=1)][tied[touched]]
+        two = (cut[face_edge].sum(axis=1) >= 2) & (tied.sum(axis=1) >= 2)
+        want = np.concatenate([want, face_edge[two].reshape(-1)])
+        add = want[~cut[want]]
         if len(add) == 0:
             break
         cut[add] = True
     mid_index = np.full(len(edges), -1, dtype=np.int64)
     mid_index[cut] = len(V) + np.arange(int(cut.sum()))
     new_v = np.vstack([V, 0.5 * (V[edges[cut, 0]] + V[edges[cut, 1]])])
-    # rotate every face so that its longest edge is 0 -> 1: (a, b, c)
+    # rotate every face so that its (cut) longest edge is 0 -> 1: (a, b, c)
     a, b, c = (F[rows, (k_long + s) % 3] for s in range(3))
     m01, m12, m20 = (mid_index[face_edge[rows, (k_long + s) % 3]] for s in range(3))
     c01, c12, c20 = m01 >= 0, m12 >= 0, m20 >= 0
-    out, parent = [F[~c01]], [rows[~c01]]
+    ncut = c01.astype(int) + c12 + c20
+    if np.any((ncut > 0) & ~c01):
+        raise MeshError("bisect_faces: the closure left a face cut but not across its longest edge (a degenerate "
+                        "face?); validate the mesh first.")
+    out, parent = [F[ncut == 0]], [rows[ncut == 0]]
 
     def add(sel, *tris):
         for t in tris:
             out.append(np.stack([x[sel] for x in t], axis=1))
             parent.append(rows[sel])
 
-    add(c01 & ~c12 & ~c20, (a, m01, c), (m01, b, c))
-    add(c01 & c12 & ~c20, (a, m01, c), (m01, b, m12), (m01, m12, c))
-    add(c01 & ~c12 & c20, (a, m01, m20), (m20, m01, c), (m01, b, c))
-    add(c01 & c12 & c20, (a, m01, m20), (m01, b, m12), (m20, m12, c), (m01, m12, m20))
+    add(ncut == 1, (a, m01, c), (m01, b, c))
+    add((ncut == 2) & c12, (a, m01, c), (m01, b, m12), (m01, m12, c))
+    add((ncut == 2) & c20, (a, m01, m20), (m20, m01, c), (m01, b, c))
+    add(ncut == 3, (a, m01, m20), (m01, b, m12), (m20, m12, c), (m01, m12, m20))
     return new_v, np.concatenate(out).astype(np.int64), np.concatenate(parent)
 
 
@@ -342,12 +367,13 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
         small = np.full(len(edges), np.inf)
         np.minimum.at(small, flat, np.repeat(size, 3))
         neighbour_min = small[face_edge].min(axis=1)
+        over = longest * (1.0 - TIE)  # a face is too long only beyond the tie margin (see TIE)
         rules = {
-            "aspect": longest > max_aspect * height,
-            "thickness": longest > thickness_fraction * thickness[origin],
-            "gap": longest > thickness_fraction * feature[origin],
-            "edge": longest > np.maximum(h_edge, edge_grading * d_edge),
-            "neighbour": size > neighbour_ratio * neighbour_min * (1.0 + 1e-9),
+            "aspect": over > max_aspect * height,
+            "thickness": over > thickness_fraction * thickness[origin],
+            "gap": over > thickness_fraction * feature[origin],
+            "edge": over > np.maximum(h_edge, edge_grading * d_edge),
+            "neighbour": size * (1.0 - TIE) > neighbour_ratio * neighbour_min,
         }
         marked = np.zeros(len(F), dtype=bool)
         for key, rule in rules.items():
@@ -364,10 +390,14 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
                 np.where(rules["thickness"] | rules["gap"], thickness_fraction * feature[origin], np.inf),
                 np.where(rules["edge"], np.maximum(h_edge, edge_grading * d_edge), np.inf),
                 np.where(rules["neighbour"], neighbour_ratio * neighbour_min * longest / size, np.inf)])
-            # by thresholds on the (rounded) badness, so faces a symmetry maps to each other are
-            # split together and a symmetric mesh stays symmetric
-            level = np.round(np.where(marked, badness, 0.0), 6)
-            thresholds = np.unique(level[marked])[::-1]
+            # by thresholds between clusters of equal badness (values closer than 10 TIE in ratio,
+            # chained), so faces a symmetry maps to each other are split together and a symmetric
+            # mesh stays symmetric
+            level = np.where(marked, np.log(np.where(marked, badness, 1.0)), -np.inf)
+            ranked = np.sort(level[marked])[::-1]
+            starts = np.concatenate([[True], ranked[:-1] - ranked[1:] > 10.0 * TIE])
+            ends = np.concatenate([starts[1:], [True]])
+            thresholds = ranked[ends]  # the smallest value of each cluster, largest cluster first
             k = 0
             lo, hi = 0, len(thresholds)  # the largest prefix of thresholds that fits the budget
             while lo < hi:
