@@ -246,7 +246,7 @@ def _dense_bytes(n: int) -> int:
 
 def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: str = "flat",
                          max_panels: int = DEFAULT_MAX_PANELS, fit: bool | None = None, min_levels: int = 3,
-                         crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG, refine=None,
+                         crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG, refine=None, solver=None,
                          **added_mass_kwargs) -> ConvergedAddedMass:
     """Added-mass tensor with an error estimate from nested refinements, refined until ``tol``.
 
@@ -269,6 +269,9 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         is known (a generator: e.g. ``hulls.generators.refine_ellipsoid`` puts the new vertices on
         the ellipsoid); then ``geometry`` only names it and fitting is off (a split of a flat facet
         is not on the curved body).
+    solver : optional ``solver(hull) -> bem.solver.AddedMassResult`` that solves every level instead
+        of :func:`bem.added_mass` (e.g. beside the planes of a boundary, bem.boundaries); then
+        ``added_mass_kwargs`` must be empty.
     **added_mass_kwargs : passed to :func:`bem.added_mass` for every level (rho kg/m^3, point m,
         method, symmetry (default "auto": detected on each level), progress).
     """
@@ -284,6 +287,9 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     if isinstance(max_panels, bool) or not isinstance(max_panels, (int, np.integer)) or max_panels < hull.n_panels:
         raise ConvergenceError(f"max_panels must be an integer of at least the mesh's {hull.n_panels} panels, "
                                f"got {max_panels!r}.")
+    if solver is not None and (not callable(solver) or added_mass_kwargs):
+        raise ConvergenceError("solver must be a callable Hull -> AddedMassResult, given without added_mass "
+                               f"keywords (got {sorted(added_mass_kwargs)}): it sets rho, point and method itself.")
     if refine is not None and not callable(refine):
         raise ConvergenceError(f"refine must be None or a callable Hull -> Hull (4x the panels), got {refine!r}.")
     if fit is None:
@@ -308,7 +314,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         t0 = time.perf_counter()
         # symmetry "auto" is detected on every level (bem.added_mass falls back to the subgroup
         # the tensor follows where a triangulation breaks a symmetry of the vertices)
-        result = added_mass(current, **kwargs)
+        result = solver(current) if solver is not None else added_mass(current, **kwargs)
         levels.append(Level(current, result, current.n_panels, time.perf_counter() - t0))
         estimate = _estimate(levels)
         if len(levels) >= max(min_levels, 2) and tol is not None and estimate is not None \

@@ -64,7 +64,7 @@ def _boundary_lines(boundary) -> list[str]:
     return lines
 
 
-def _single(args, hull, point, symmetry, extrapolate=None) -> tuple:
+def _single(args, hull, point, symmetry, extrapolate=None, converge=None) -> tuple:
     """One hull beside the planes of --boundary; with --extrapolate, ``extrapolate(args, hull, point, symmetry,
     solve=...)`` (pipelines.cmd_added_mass.extrapolate) runs both meshes through the same bounded solve."""
     from bem.boundaries import FarField, added_mass_bounded, boundary_for, kept_symmetry
@@ -84,10 +84,13 @@ def _single(args, hull, point, symmetry, extrapolate=None) -> tuple:
                                     method=args.method).result
         return symmetrised(result, group) if group is not None else result
 
-    extrapolated = None
+    extrapolated = conv = None
     if getattr(args, "extrapolate", False):
         extrapolated = extrapolate(args, hull, point, symmetry, solve=solve)
         result, hull = extrapolated.fine, extrapolated.fine_hull
+    elif converge is not None:   # --tol: every level of the ladder beside the same planes and images
+        conv, estimate_text, estimate_data = converge(hull, solve)
+        result, hull = conv.finest.result, conv.finest.hull
     else:
         result = solve(hull)
     text = added_mass_report(result, hull, order=args.order, extrapolated=extrapolated)
@@ -97,6 +100,9 @@ def _single(args, hull, point, symmetry, extrapolate=None) -> tuple:
     if extrapolated is not None:
         text += "\n".join(extrapolated_body_lines(extrapolated))
     data = added_mass_json(result, hull, extrapolated=extrapolated)
+    if conv is not None:
+        text += "\n" + estimate_text
+        data.update(estimate_data)
     data["boundary"] = {**boundary.as_dict(hull.vertices), "position_dependent": True,
                         "invariance": boundary.invariance,
                         "valid": "for the hull at this position relative to the planes only (distances: each plane's "
@@ -205,18 +211,21 @@ def _separate(args, hull, point, more=()) -> tuple[str, dict]:
     return "\n".join(lines), data
 
 
-def run_bounded(args, hull, point, symmetry, extrapolate=None, more=()) -> tuple:
+def run_bounded(args, hull, point, symmetry, extrapolate=None, more=(), converge=None) -> tuple:
     """Run --boundary / --sweep / --bodies separate for the command to print/write: (the report, the JSON-ready
     dict, the `bem.solver.AddedMassResult` and the `bem.boundaries.Boundary` of one body beside planes, for
     --npz, --rrd and --export; None and None for a sweep or several bodies). ``extrapolate``: the function of
     --extrapolate (pipelines.cmd_added_mass.extrapolate), given by the command; ``more``: the hulls of the
-    further mesh files (``kbem added-mass a.stl b.stl --bodies separate``), loaded by the command."""
+    further mesh files (``kbem added-mass a.stl b.stl --bodies separate``), loaded by the command;
+    ``converge(hull, solver) -> (ConvergedAddedMass, report lines, JSON fields)``: the --tol ladder, each level
+    solved beside the same planes (given by the command: pipelines.cmd_added_mass.converge), or None for one
+    plain solve."""
     _check(args)
     if args.sweep:
         return (*_sweep(args, hull, point), None, None)
     if args.bodies == "separate":
         return (*_separate(args, hull, point, more), None, None)
-    return _single(args, hull, point, symmetry, extrapolate)
+    return _single(args, hull, point, symmetry, extrapolate, converge)
 
 
 # ---------------------------------------------------------------------------

@@ -361,6 +361,50 @@ def _round_body_note(hull, crease_angle_deg) -> tuple[str, float] | None:
             "estimate that does not yet include the reconstruction's own error", change)
 
 
+def converge(args, hull, point, symmetry, tol: float, max_memory=None, solver=None):
+    """The --tol ladder of ``hull`` (bem.convergence.converged_added_mass) as the options ask: (the
+    :class:`bem.convergence.ConvergedAddedMass`, the note of :func:`_round_body_note` or None).
+
+    ``solver(hull) -> AddedMassResult`` replaces the unbounded solve of every level (the planes of
+    --boundary: pipelines.bounded); ``point`` m, ``symmetry`` as `_symmetry_from_arg` gives it,
+    ``max_memory`` bytes or None.
+    """
+    from bem.convergence import DEFAULT_MAX_PANELS, converged_added_mass
+
+    max_panels = max(hull.n_panels, DEFAULT_MAX_PANELS if args.max_panels is None else args.max_panels)
+    crease = {} if args.crease_angle is None else {"crease_angle_deg": args.crease_angle}
+    geometry = args.geometry if args.geometry != "auto" else ("flat" if args.mesh is not None else "smooth")
+    start, exact = _generated_ladder(args, hull) if args.hull is not None and geometry == "smooth" else (hull, None)
+    solve_kwargs = {} if solver is not None else dict(
+        rho=args.rho, point=point, method=args.method, progress=args.progress, max_memory=max_memory,
+        symmetry="auto" if symmetry is not None and args.symmetry.strip().lower() == "auto" else symmetry)
+    conv = converged_added_mass(start, tol=tol, geometry=geometry, max_panels=max_panels, refine=exact,
+                                solver=solver, **crease, **solve_kwargs)
+    round_note = _round_body_note(hull, args.crease_angle) if geometry == "flat" and args.mesh is not None \
+        and args.geometry == "auto" else None
+    return conv, round_note
+
+
+def _converge_report(args, hull, point, symmetry, tol, solver):
+    """:func:`converge` with ``solver``, and its report text and JSON fields (for pipelines.bounded)."""
+    conv, note = converge(args, hull, point, symmetry, tol, solver=solver)
+    return conv, "\n".join(estimate_lines(conv, note)), estimate_json(conv, note)
+
+
+def estimate_lines(conv, round_note=None) -> list[str]:
+    """The error-estimate table of a :class:`bem.convergence.ConvergedAddedMass` (and the flat-geometry note)."""
+    lines = _estimate_lines(conv)
+    return lines + ([round_note[0]] if round_note is not None else [])
+
+
+def estimate_json(conv, round_note=None) -> dict:
+    """The JSON fields of the error estimate: error_estimate, error_summary, convergence."""
+    data = _estimate_json(conv)
+    if round_note is not None:
+        data["convergence"]["smooth_surface_volume_change"] = round_note[1]
+    return data
+
+
 def _estimate_lines(conv) -> list[str]:
     """The error-estimate table of a :class:`bem.convergence.ConvergedAddedMass`."""
     from pipelines.report import DIAGONAL, DIAGONAL_UNITS
@@ -453,7 +497,10 @@ def run(args) -> int:
 
         more = [hulls.load_hull(path, units=getattr(args, "units", None), scale=args.scale,
                                 repair=getattr(args, "repair", False)) for path in more_files]
-        text, data, result, boundary = run_bounded(args, hull, point, symmetry, extrapolate, more)
+        text, data, result, boundary = run_bounded(args, hull, point, symmetry, extrapolate, more,
+                                                   converge=None if tol is None or args.extrapolate else
+                                                   lambda h, solver: _converge_report(args, h, point, symmetry, tol,
+                                                                                      solver))
         print(text)
         if args.json is not None:
             write_json_atomic(args.json, data)
@@ -463,20 +510,9 @@ def run(args) -> int:
         return 0
     extrapolated = conv = round_note = None
     if tol is not None and not args.extrapolate:
-        from bem.convergence import DEFAULT_MAX_PANELS, converged_added_mass
-
-        max_panels = max(hull.n_panels, DEFAULT_MAX_PANELS if args.max_panels is None else args.max_panels)
-        crease = {} if args.crease_angle is None else {"crease_angle_deg": args.crease_angle}
-        geometry = args.geometry if args.geometry != "auto" else ("flat" if args.mesh is not None else "smooth")
-        start, exact = _generated_ladder(args, hull) if args.hull is not None and geometry == "smooth" else (hull, None)
-        conv = converged_added_mass(start, tol=tol, geometry=geometry, max_panels=max_panels, refine=exact, rho=args.rho,
-                                    point=point, method=args.method, progress=args.progress,
-                                    symmetry="auto" if symmetry is not None and args.symmetry.strip().lower() == "auto"
-                                    else symmetry, max_memory=max_memory, **crease)
         import dataclasses
 
-        round_note = _round_body_note(hull, args.crease_angle) if geometry == "flat" and args.mesh is not None \
-            and args.geometry == "auto" else None
+        conv, round_note = converge(args, hull, point, symmetry, tol, max_memory)
         # the report names the mesh solved (its parts too), with the repairs made to the input
         result = conv.finest.result
         hull = dataclasses.replace(conv.finest.hull, warnings=hull.warnings)
@@ -492,17 +528,13 @@ def run(args) -> int:
                                 symmetry=symmetry, max_memory=max_memory)
     print(added_mass_report(result, hull, order=args.order, extrapolated=extrapolated))
     if conv is not None:
-        print("\n".join(_estimate_lines(conv)))
-        if round_note is not None:
-            print(round_note[0])
+        print("\n".join(estimate_lines(conv, round_note)))
     if extrapolated is not None:
         print("\n".join(extrapolated_body_lines(extrapolated)))
     if args.json is not None:
         payload = added_mass_json(result, hull, extrapolated=extrapolated)
         if conv is not None:
-            payload.update(_estimate_json(conv))
-            if round_note is not None:
-                payload["convergence"]["smooth_surface_volume_change"] = round_note[1]
+            payload.update(estimate_json(conv, round_note))
         write_json_atomic(args.json, payload)
         print(f"\nwrote {args.json}")
     _write_solution(args, result, hull, added_mass_json(result, hull, extrapolated=extrapolated), motion, export_out)

@@ -300,3 +300,22 @@ def test_cli_bodies_separate_on_a_two_part_file(tmp_path, capsys):
     # 320 panels per sphere: the 1/N error of the inscribed icosphere, about 5 % on the coupling
     assert np.array(data["blocks"]["part 1|part 2"])[5, 5] == pytest.approx(exact.axial[0, 1], rel=0.08)
     assert np.array(data["blocks"]["part 1|part 2"])[3, 3] == pytest.approx(exact.transverse[0, 1], rel=0.08)
+
+
+def test_cli_boundary_gets_the_error_estimate_of_tol_and_it_brackets_the_exact_image_solution(tmp_path, capsys):
+    """--tol (default 2 %) beside a boundary: every level of the ladder is solved beside the same plane, and the
+    estimate of each translational term covers its true error against the exact sphere-plane solution."""
+    import json
+
+    out = tmp_path / "b.json"
+    code, text, err = run_cli(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "300", "--rho", "1000",
+                               "--boundary", "surface:z=0.8", "--json", out], capsys)
+    assert code == 0, err
+    assert "error estimate  estimated error <= " in text and "tolerance 2 % reached" in text
+    data = json.loads(out.read_text())
+    levels = data["convergence"]["levels_panels"]
+    assert len(levels) == 3 and levels[-1] == 16 * levels[0]
+    exact = sphere_plane(0.5, 0.8, "zero", 1000.0)
+    true = np.abs(np.diag(np.array(data["M"])) - [exact.parallel, exact.parallel, exact.perpendicular])
+    estimate = np.diag(np.array(data["error_estimate"]))[3:]
+    assert np.all(true <= estimate) and np.all(estimate <= 5.0 * true), (true, estimate)
