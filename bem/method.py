@@ -190,7 +190,9 @@ def solve_auto(problem: RadiationProblem, progress: bool = False, rule: Quadratu
     if choice.name == "symmetric":
         sol = solve_symmetric(problem, reduction=reduction, progress=progress, rule=rule)
     elif choice.name in ("direct", "gmres"):
-        sol = solve_dense(problem, method=choice.name, progress=progress, rule=rule)
+        # bem.dense's "auto" is this choice (LU up to DIRECT_MAX_PANELS, GMRES above) plus LU on the same
+        # matrix where GMRES stalls (a plate much thinner than its panels), instead of an error blaming the mesh
+        sol = solve_dense(problem, method="auto", progress=progress, rule=rule)
     else:
         sol = solve_matrix_free(problem, backend="fmm" if choice.name == "fmm" else "numba", progress=progress,
                                 rule=rule)

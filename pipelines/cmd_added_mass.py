@@ -508,6 +508,9 @@ def run(args) -> int:
         if result is not None:
             _write_solution(args, result, hull, data, motion, export_out, boundary)
         return 0
+    from pipelines.cmd_thin_sheet import warn_thin_plate
+
+    warn_thin_plate(hull, str(args.mesh) if args.mesh is not None else "MESH")
     extrapolated = conv = round_note = None
     if tol is not None and not args.extrapolate:
         import dataclasses
@@ -521,9 +524,6 @@ def run(args) -> int:
         # the report, the NPZ and the recording describe the fine solve, on its own mesh
         result, hull = extrapolated.fine, extrapolated.fine_hull
     else:
-        from pipelines.cmd_thin_sheet import warn_thin_plate
-
-        warn_thin_plate(hull, str(args.mesh) if args.mesh is not None else "MESH")
         result = bem.added_mass(hull, rho=args.rho, point=point, method=args.method, progress=args.progress,
                                 symmetry=symmetry, max_memory=max_memory)
     print(added_mass_report(result, hull, order=args.order, extrapolated=extrapolated))

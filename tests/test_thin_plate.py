@@ -21,10 +21,12 @@ level below t is 0.43 % above it (asserted < 1 %, the size of the last differenc
 import numpy as np
 import pytest
 
+import bem.dense
 from bem import added_mass
 from bem.thin_sheet import thin_sheet_added_mass
+from bem.thresholds import DIRECT_MAX_PANELS
 from hulls.refine import refine_flat
-from hulls.sheets import rectangle_sheet, thicken
+from hulls.sheets import disk_sheet, rectangle_sheet, thicken
 
 RHO = 1000.0
 T = 0.05
@@ -59,3 +61,16 @@ def test_a_thin_plates_heave_converges_once_panels_are_smaller_than_its_thicknes
     assert limit + RHO * plate.volume > sheet
     # ... by a thickness correction of the order of a square-cut strip's (+7 % at t/w = 0.05)
     assert 0.035 < limit / sheet - 1.0 < 0.21
+
+
+def test_method_auto_solves_a_thin_plate_where_gmres_stalls(monkeypatch):
+    # on the fitted mesh of a 1e-4 m disk (4800 panels) GMRES stalled at a residual 1.2e-9 after
+    # 600 products and kbem stopped with an error blaming the mesh; method "auto" now solves the
+    # same matrix by LU (forced here with a 5-product GMRES on a 1526-panel disk 1e-4 m thick)
+    plate = thicken(disk_sheet(0.5, 10), 1e-4)
+    assert plate.n_panels > DIRECT_MAX_PANELS
+    monkeypatch.setattr(bem.dense, "GMRES_MAX_PRODUCTS", 5)
+    result = added_mass(plate, RHO, symmetry=None)
+    assert result.method == "direct after gmres"
+    direct = added_mass(plate, RHO, method="direct", symmetry=None)
+    np.testing.assert_allclose(result.matrix, direct.matrix, rtol=1e-12, atol=1e-12 * np.abs(direct.matrix).max())
