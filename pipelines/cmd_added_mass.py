@@ -103,9 +103,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--thin-sheet", action="store_true",
                    help="solve the mesh file as a zero-thickness sheet (bem.thin_sheet, doublet panels): an open sheet "
                         "(a fin, a plate's mid-surface) or a closed flat plate, whose mid-surface is taken; for a plate "
-                        "thinner than 1/20 of its width, which the closed-body BEM resolves only with panels smaller "
-                        "than its thickness. Solved twice (the sheet refined to --sheet-panels, and 4x) for the error "
-                        "estimate")
+                        "thinner than 1/20 of its width, on which the closed-body BEM is far off with panels longer "
+                        "than its thickness, and slow to converge. Solved twice (the sheet refined to --sheet-panels, "
+                        "and 4x) for the error estimate; the thickness itself is left out")
     p.add_argument("--sheet-panels", type=int, default=None, metavar="N",
                    help="with --thin-sheet: the coarse level has at least N panels (default 400), the fine one about "
                         "4N; the time grows like N^3 (4N = 1600 panels: about 1 s, 8000: 30 s)")
