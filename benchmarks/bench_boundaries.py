@@ -27,6 +27,13 @@ body's own far field (bem.boundaries.FarField; its time includes the hull's unbo
 images, the stated estimate, time, and the largest change of M between the two (below the
 far-field estimate).
 
+A fourth table (`spheroid_wall_table`): a prolate (2, 1, 1) m and an oblate (1, 2, 2) m spheroid
+beside a rigid wall, axis along and across it, at h / L = 1.5 ... 6 (L = 2 m): Delta M (bounded minus
+unbounded BEM, Richardson over a nested pair of --quick 200/800, else 800/3200 panels) against
+Korotkin's first approximation, the dipole-image law (kirchhoff.references.plane_dipole_correction),
+their ratio, and the ratio to the law with the ellipsoid's next order h^-5 (kirchhoff.references.
+ellipsoid_plane).
+
 "err %" is the largest error of M_perp, M_par against the exact image solution
 (kirchhoff.references.sphere_plane) at h = 1.5 a for the sphere rows, in percent; it is
 the 1/N error of the panels, the same as the unbounded solve's (Richardson over a nested
@@ -106,7 +113,56 @@ def main(argv=None) -> int:
                   f"{'' if e is None else f'{e:7.3f}'}")
     symmetric_table(1000 if args.quick else 6000, repeat)
     truncation_table(400 if args.quick else 5000, repeat)
+    spheroid_wall_table(200 if args.quick else 800, (2.0, 6.0) if args.quick else (1.5, 2.0, 3.0, 4.0, 6.0))
     return 0
+
+
+def spheroid_wall_table(coarse_panels: int, h_over_L) -> None:
+    """Delta M of a spheroid beside a rigid wall: the BEM against the dipole-image law and its next order.
+
+    Delta M (kg) is the bounded minus the unbounded BEM tensor of the same mesh, Richardson-extrapolated in
+    1/N over a nested pair (``coarse_panels`` and 4x); "e %" its 1/N error measured from the pair (the fine
+    mesh's); "BEM/dipole" the ratio to plane_dipole_correction with Lamb's exact unbounded tensor,
+    "BEM/h^-5" to the law with the next order (ellipsoid_plane.total).
+    """
+    import bem
+    import hulls
+    from bem.boundaries import parse_plane, sweep_bounded
+    from hulls.generators import refine_ellipsoid
+    from kirchhoff.references import ellipsoid_plane
+
+    spheroids = {"prolate 2,1,1": (2.0, 1.0, 1.0), "oblate 1,2,2": (1.0, 2.0, 2.0)}
+    orientations = {"axis along wall": ("z", ("along axis", "across axis", "normal")),
+                    "axis across wall": ("x", ("normal (axis)", "along wall", None))}
+    print()
+    print(f"spheroid beside a rigid wall, Richardson over {coarse_panels}/{4 * coarse_panels} panels "
+          "(bounded minus unbounded BEM), against the dipole-image law (Korotkin 4.2.7)")
+    print(f"{'spheroid':14} {'orientation':17} {'mode':13} {'h/L':>4} {'dM BEM kg':>11} {'dM dipole kg':>12} "
+          f"{'BEM/dipole':>10} {'BEM/h^-5':>9} {'e %':>5}")
+    for sname, axes in spheroids.items():
+        L = max(axes)
+        coarse = hulls.generate("spheroid", a=axes[0], b=axes[1], panels=coarse_panels)
+        meshes = (coarse, refine_ellipsoid(coarse, axes))
+        for oname, (axis, modes) in orientations.items():
+            planes = [parse_plane(f"wall:{axis}={-h * L}") for h in h_over_L]
+            dM = []
+            for mesh in meshes:
+                unbounded = bem.added_mass(mesh, rho=RHO).tensor.M
+                sw = sweep_bounded(mesh, planes, rho=RHO)
+                dM.append(np.diagonal(sw.matrices[:, 3:, 3:] - unbounded, axis1=1, axis2=2))
+            nc, nf = meshes[0].n_panels, meshes[1].n_panels
+            rich = (nf * dM[1] - nc * dM[0]) / (nf - nc)
+            normal = np.eye(3)["xyz".index(axis)]
+            for k, h in enumerate(h_over_L):
+                ref = ellipsoid_plane(axes, normal, h * L, "rigid", RHO)
+                dip, two = np.diag(ref.leading), np.diag(ref.total)
+                for j, mode in enumerate(modes):
+                    if mode is None:
+                        continue
+                    i = "xyz".index(axis) if mode.startswith("normal") else j if axis == "z" else 1
+                    e = abs(dM[1][k, i] - dM[0][k, i]) / 3.0 / abs(dip[i])
+                    print(f"{sname:14} {oname:17} {mode:13} {h:4.1f} {rich[k, i]:11.4g} {dip[i]:12.4g} "
+                          f"{rich[k, i] / dip[i]:10.4f} {rich[k, i] / two[i]:9.4f} {100 * e:5.2f}")
 
 
 def truncation_table(panels: int, repeat: int) -> None:

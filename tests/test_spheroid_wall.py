@@ -127,9 +127,11 @@ def test_dipole_law_errors():
 
 @pytest.mark.parametrize("axes", list(SPHEROIDS.values()), ids=list(SPHEROIDS))
 def test_ellipsoid_next_order_matches_the_spheroid_closed_forms(axes):
-    """On the line of centres d_e d_e d_kl (1/r) = (12, -6; 9, 3 ...) / r^2 times d_kl (1/r) (by hand, the
-    ellipsoid_plane docstring): +3/5 (a^2 - b^2)/h^2 with the axis across the plane; -9/20, -3/20, -3/10
-    (along the axis, across it along the plane, across the plane) with the axis along it."""
+    """By hand: on the line of centres (r = 2h along n) d_e d_e d_kl (1/r) is c_kl / r^2 times d_kl (1/r),
+    with c = 12 for every kl if e = n, and c = -9 (kl = ee), -3 (across e, along the plane), -6 (kl = nn)
+    if e is along the plane; with A = b^2 I + (a^2 - b^2) e e^T, A* = A, the next term is
+    2/10 (a^2 - b^2) c / (4 h^2) of the leading one: +3/5 (a^2 - b^2)/h^2 with the axis across the plane,
+    -9/20, -3/20, -3/10 times (a^2 - b^2)/h^2 with the axis along it."""
     a, b = axes[0], axes[1]
     h = 7.0
     q = (a**2 - b**2) / h**2
