@@ -118,13 +118,15 @@ class ReferenceRangeError(KbemError, ValueError):
     """Arguments outside the range where a reference solution is defined (overlapping spheres, ...)."""
 
 
-def _length(x, name) -> float:
+def _length(x, name, unit: str = "m") -> float:
+    """``x`` as a positive finite float; the error names the quantity and its unit."""
+    what = "length" if unit == "m" else "value"
     try:
         v = float(x)
     except (TypeError, ValueError):
-        raise ReferenceRangeError(f"`{name}` must be a length in m, got {x!r}.") from None
+        raise ReferenceRangeError(f"`{name}` must be a {what} in {unit}, got {x!r}.") from None
     if not np.isfinite(v) or v <= 0:
-        raise ReferenceRangeError(f"`{name}` must be a positive finite length in m, got {x!r}.")
+        raise ReferenceRangeError(f"`{name}` must be a positive finite {what} in {unit}, got {x!r}.")
     return v
 
 
@@ -214,7 +216,7 @@ def two_spheres(a: float, b: float, c: float, rho: float = 1025.0) -> TwoSpheres
     gap is so small that degree 1024 is not enough (gap below ~1e-3 radii).
     """
     a, b, c = _length(a, "a"), _length(b, "b"), _length(c, "c")
-    rho = _length(rho, "rho")
+    rho = _length(rho, "rho", "kg/m^3")
     if c <= a + b:
         raise ReferenceRangeError(
             f"The spheres overlap or touch: centre distance c = {c:g} m <= a + b = {a + b:g} m; "
@@ -392,8 +394,8 @@ def plane_dipole_correction(unbounded, rho: float, volume: float, normal, h: flo
     choice of x0 inside it changes Delta M at relative O(L/h).
     """
     kind = _kind(kind)
-    rho = _length(rho, "rho")
-    volume = _length(volume, "volume")
+    rho = _length(rho, "rho", "kg/m^3")
+    volume = _length(volume, "volume", "m^3")
     h = _length(h, "h")
     if isinstance(unbounded, SpatialInertia):
         if unbounded.rho is not None and abs(unbounded.rho - rho) > 1e-12 * rho:

@@ -117,6 +117,10 @@ def test_dipole_law_errors():
         plane_dipole_correction(lamb, RHO, 8.0, [0, 0, 1], 5.0, kind="seabed")
     with pytest.raises(ReferenceRangeError, match="`h` must be a positive"):
         plane_dipole_correction(lamb, RHO, 8.0, [0, 0, 1], -5.0)
+    with pytest.raises(ReferenceRangeError, match="`volume` must be a positive finite value in m\\^3"):
+        plane_dipole_correction(lamb, RHO, 0.0, [0, 0, 1], 5.0)
+    with pytest.raises(ReferenceRangeError, match="`rho` must be a value in kg/m\\^3, got 'sea'"):
+        plane_dipole_correction(lamb.M, "sea", 8.0, [0, 0, 1], 5.0)
     with pytest.raises(ReferenceRangeError, match="NaN or inf"):
         plane_dipole_correction(np.diag([1.0, np.inf, 1.0]), RHO, 8.0, [0, 0, 1], 5.0)
     with pytest.raises(ReferenceRangeError, match="cuts the plane.*give h > 2 m"):
