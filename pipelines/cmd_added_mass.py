@@ -508,9 +508,10 @@ def run(args) -> int:
         if result is not None:
             _write_solution(args, result, hull, data, motion, export_out, boundary)
         return 0
-    from pipelines.cmd_thin_sheet import warn_thin_plate
+    if tol is None or args.extrapolate:  # (the panel fitting of --tol gives its own ThinPartWarning)
+        from pipelines.cmd_thin_sheet import warn_thin_plate
 
-    warn_thin_plate(hull, str(args.mesh) if args.mesh is not None else "MESH")
+        warn_thin_plate(hull, str(args.mesh) if args.mesh is not None else "MESH")
     extrapolated = conv = round_note = None
     if tol is not None and not args.extrapolate:
         import dataclasses

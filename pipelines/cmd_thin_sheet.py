@@ -3,10 +3,9 @@
 A closed plate much thinner than its panels is far off by the closed-body BEM (a
 0.5 m disk 1e-4 m thick: M33 +49 %, J +65 % at 256 panels), which converges only at
 first order in the panel size (+3.6 % and +10 % at 16384 panels, 87 s). :func:`warn_thin_plate`
-says so before any closed-body solve (the plain one, ``--tol``, ``--extrapolate``)
-with the measured thickness, the panel size and the command that solves the plate
-as a sheet: on such a plate the ``--tol`` ladder's estimate does not bracket the
-error either (the 1e-4 m disk: M33 -17 % at 19200 fitted panels, estimated 4.2 %). :func:`run_thin_sheet` is that command:
+says so for the plain solve and ``--extrapolate`` (the panel fitting of ``--tol``
+gives its own warning) with the measured thickness, the panel size and the command
+that solves the plate as a sheet. :func:`run_thin_sheet` is that command:
 the mesh file is an open sheet (a fin, a plate's mid-surface) or a closed flat
 plate, whose mid-surface is taken (hulls.sheets.mid_surface); the sheet is solved
 by bem.thin_sheet at two nested levels, for the error estimate.
@@ -62,9 +61,8 @@ def warn_thin_plate(hull, mesh_name: str = "MESH") -> None:
     warnings.warn(
         f"{hull.name!r} is a plate {thickness:.3g} m thick and {width:.3g} m wide with panels up to {longest:.3g} m "
         "long: on a plate much thinner than its panels the closed-body BEM is tens of percent off and converges "
-        "slowly (a 0.5 m disk 1e-4 m thick: M33 +49 % at 256 panels, +3.6 % at 16384), and the --tol estimate "
-        "does not bracket it (that disk: M33 -17 % at 19200 fitted panels after 7 minutes, estimated 4.2 %). "
-        "Solve it as a "
+        "slowly (a 0.5 m disk 1e-4 m thick: M33 +49 % at 256 panels, +3.6 % at 16384; by --tol, J11 +8.5 % at "
+        "23296 fitted panels, estimated 14 %). Solve it as a "
         f"zero-thickness sheet on its mid-surface: kbem added-mass --thin-sheet {mesh_name} (bem.thin_sheet, with "
         "an error estimate; the thickness itself is left out: a square-cut rim adds +3.7 % to M33 at t / width = "
         "0.0125), or refine with --tol and --max-panels.",

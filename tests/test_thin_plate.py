@@ -64,9 +64,9 @@ def test_a_thin_plates_heave_converges_once_panels_are_smaller_than_its_thicknes
 
 
 def test_method_auto_solves_a_thin_plate_where_gmres_stalls(monkeypatch):
-    # on the fitted mesh of a 1e-4 m disk (4800 panels) GMRES stalled at a residual 1.2e-9 after
-    # 600 products and kbem stopped with an error blaming the mesh; method "auto" now solves the
-    # same matrix by LU (forced here with a 5-product GMRES on a 1526-panel disk 1e-4 m thick)
+    # on a fitted mesh of a 1e-4 m disk (4800 panels, without symmetry) GMRES stalled at a residual
+    # 1.2e-9 after 600 products and kbem stopped with an error blaming the mesh; method "auto" now
+    # solves the same matrix by LU (forced here with a 5-product GMRES on a 1526-panel disk 1e-4 m thick)
     plate = thicken(disk_sheet(0.5, 10), 1e-4)
     assert plate.n_panels > DIRECT_MAX_PANELS
     monkeypatch.setattr(bem.dense, "GMRES_MAX_PRODUCTS", 5)

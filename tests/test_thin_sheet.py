@@ -261,8 +261,8 @@ def test_cli_warns_for_a_plate_thinner_than_its_panels_and_names_thin_sheet(tmp_
                       r"--thin-sheet .*plate\.stl"):
         code, out, err = _cli(["added-mass", path, "--tol", "none", "--rho", RHO], capsys)
     assert code == 0
-    # the --tol ladder too, before it solves (its estimate does not bracket the error there)
-    with pytest.warns(ThinPartWarning, match=r"(?s)the --tol estimate does not bracket it.*--thin-sheet"):
+    # the --tol ladder: the panel fitting's own warning names --thin-sheet too
+    with pytest.warns(ThinPartWarning, match=r"(?s)0\.005 m thick but its panels are up to.*--thin-sheet"):
         code, out, err = _cli(["added-mass", path, "--max-panels", 200, "--rho", RHO], capsys)
     assert code == 0
 
