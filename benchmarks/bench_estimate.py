@@ -8,7 +8,9 @@ with its true error:
 * Lamb's ellipsoids (kirchhoff.lamb) as generated hulls, each level the exact nested
   refinement onto the ellipsoid (hulls.generators.refine_ellipsoid): sphere, (3, 1, 0.5),
   slender (6, 1, 1), oblate (1, 1, 0.3);
-* faceted bodies whose exact tensor is unknown (a cube, a 1 x 1 x 0.1 plate, a box with a fused
+* two unit spheres 4 radii apart as one two-part hull (a rigid assembly), each level put back
+  on the spheres, against the exact tensor of Hicks's series (kirchhoff.references);
+* faceted bodies whose exact tensor is unknown (and a capsule's polyhedron) (a cube, a 1 x 1 x 0.1 plate, a box with a fused
   plate, a box-and-plate ROV, the real LAUV collision mesh): the reference is the Richardson value
   with the order measured one level further up (levels 2-4 of the ladder), i.e. a
   converged value computed by refinement; their ladders stop at max_panels / 4 so that the
@@ -36,7 +38,8 @@ import warnings
 import numpy as np
 
 RHO = 1025.0
-REAL_MESHES = os.environ.get("KBEM_REAL_MESHES", os.path.join(os.path.dirname(__file__), "..", "..", "..",
+# ../shared/real-meshes beside the project's root (the layout of a checkout next to shared/)
+REAL_MESHES = os.environ.get("KBEM_REAL_MESHES", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..",
                                                                "shared", "real-meshes"))
 
 
@@ -83,6 +86,11 @@ def case_hull(name):
         axes, n = ellipsoids[name]
         return (hulls.ellipsoid(axes, n), lambda h: refine_ellipsoid(h, axes), "Lamb",
                 np.diag(lamb_ellipsoid(axes, rho=RHO).matrix))
+    if name == "two_spheres_c4":
+        return (_two_spheres(320), _refine_on_spheres, "exact", _two_spheres_exact())
+    if name == "capsule":
+        h = hulls.capsule(0.5, 3.0, 1000)
+        return h, None, "refined", None
     if name == "cube":
         return _hull_of(_box((1.0, 1.0, 1.0)), "cube"), None, "refined", None
     if name == "plate_1x1x0.1":
@@ -94,12 +102,55 @@ def case_hull(name):
     raise ValueError(name)
 
 
+SPHERE_CENTRES = np.array([[-2.0, 0.0, 0.0], [2.0, 0.0, 0.0]])  # unit spheres, centre distance 4 radii
+
+
+def _two_spheres(panels):
+    """Two unit spheres 4 radii apart as one two-part hull (a rigid assembly)."""
+    import hulls
+    from hulls.mesh import Hull
+
+    s = hulls.sphere(1.0, panels)
+    n = len(s.vertices)
+    v = np.vstack([s.vertices + c for c in SPHERE_CENTRES])
+    f = np.vstack([s.faces, s.faces + n])
+    return Hull(v, f, name="two_spheres")
+
+
+def _refine_on_spheres(h):
+    """4x flat split with every vertex put back on its sphere: the nested levels of the exact body."""
+    from hulls.mesh import Hull
+    from hulls.refine import refine_flat
+
+    r = refine_flat(h)
+    v = np.array(r.vertices)
+    near = np.argmin(np.linalg.norm(v[:, None, :] - SPHERE_CENTRES[None], axis=2), axis=1)
+    d = v - SPHERE_CENTRES[near]
+    v = SPHERE_CENTRES[near] + d / np.linalg.norm(d, axis=1)[:, None]
+    return Hull(v, r.faces, name=h.name)
+
+
+def _two_spheres_exact():
+    """Diagonal of the exact rigid-assembly tensor about the origin (Hicks's series, kirchhoff.references)."""
+    from kirchhoff.references import two_spheres_tensor
+
+    A = two_spheres_tensor(1.0, 1.0, SPHERE_CENTRES[0], SPHERE_CENTRES[1], rho=RHO)
+    T = np.zeros((12, 6))  # the assembly's twist (omega, v) at the origin -> each sphere's at its centre
+    for k, c in enumerate(SPHERE_CENTRES):
+        T[6 * k:6 * k + 3, 0:3] = np.eye(3)
+        T[6 * k + 3:6 * k + 6, 3:6] = np.eye(3)
+        T[6 * k + 3:6 * k + 6, 0:3] = -np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+    return np.diag(T.T @ A @ T)
+
+
 def case_kind(name: str) -> str:
-    return "refined" if name in ("cube", "plate_1x1x0.1", "box_and_plate_rov", "lauv_collision") else "Lamb"
+    if name == "two_spheres_c4":
+        return "exact"
+    return "refined" if name in ("cube", "plate_1x1x0.1", "box_and_plate_rov", "lauv_collision", "capsule") else "Lamb"
 
 
-CASES = ["sphere", "ellipsoid_3x1x0.5", "slender_6x1x1", "oblate_1x1x0.3", "cube", "plate_1x1x0.1",
-         "box_and_plate_rov", "lauv_collision"]
+CASES = ["sphere", "ellipsoid_3x1x0.5", "slender_6x1x1", "oblate_1x1x0.3", "two_spheres_c4", "capsule", "cube",
+         "plate_1x1x0.1", "box_and_plate_rov", "lauv_collision"]
 QUICK = ["sphere", "cube"]
 
 
@@ -177,7 +228,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--targets", action="store_true")
     ap.add_argument("--case", help=argparse.SUPPRESS)
-    ap.add_argument("--max-panels", type=int, default=20000)
+    ap.add_argument("--max-panels", type=int, default=24000)
     args = ap.parse_args(argv)
     if args.case:
         print(json.dumps(run_case(args.case, args.max_panels)))
@@ -191,7 +242,7 @@ def main(argv=None) -> int:
     print("| body | reference | input | levels (panels) | est % | true % | est/true min | est/true max | s | GB |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for name in cases:
-        cap = max_panels if case_kind(name) == "Lamb" else max(max_panels // 4, 1000)
+        cap = max_panels if case_kind(name) in ("Lamb", "exact") else max(max_panels // 4, 1000)
         done = subprocess.run([sys.executable, __file__, "--case", name, "--max-panels", str(cap)],
                               check=False, capture_output=True, text=True)
         if done.returncode != 0:
