@@ -50,6 +50,7 @@ __all__ = [
     "GmresNotConvergedError",
     "added_mass",
     "added_mass_from_solution",
+    "check_rho",
     "solve_potentials",
     "tensor_from_potentials",
     "neumann_data",
@@ -243,7 +244,8 @@ class AddedMassResult:
         }
 
 
-def _check_rho(rho) -> float:
+def check_rho(rho) -> float:
+    """``rho`` as a float, or :class:`BemInputError` if it is not a positive finite density in kg/m^3."""
     if isinstance(rho, bool) or not isinstance(rho, (int, float, np.floating, np.integer)) \
             or not (math.isfinite(rho) and rho > 0):
         raise BemInputError(f"rho must be a positive finite density in kg/m^3 (sea water 1025, fresh water 1000), "
@@ -307,7 +309,7 @@ def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0
     AddedMassResult; ``result.tensor`` is the fluid tensor JJ_f = [[J, D], [D^T, M]] in the
     seed order (omega, v) about ``point``; ``print(result)`` shows it with its diagnostics.
     """
-    rho = _check_rho(rho)
+    rho = check_rho(rho)
     if method not in ADDED_MASS_METHODS:
         raise BemInputError(f"Unknown method {method!r}; expected one of {', '.join(map(repr, ADDED_MASS_METHODS))} "
                             "(auto picks from the panel count, the symmetry and the free memory).")
@@ -403,7 +405,7 @@ def added_mass_from_solution(solution: PotentialSolution, rho: float, method_rea
     ``JJ = -rho sum_k phi_i(k) n_j(k) A_k`` about ``solution.point``; the tensor is its
     symmetric part, the raw matrix and its asymmetry are kept as diagnostics.
     """
-    rho = _check_rho(rho)
+    rho = check_rho(rho)
     sol = solution
     p = np.asarray(sol.point, dtype=float)
     raw = tensor_from_potentials(sol.potentials, sol.neumann, sol.geometry.areas, rho)

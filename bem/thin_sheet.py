@@ -56,7 +56,7 @@ from bem._numba_config import NJIT, NJIT_PARALLEL
 from bem.errors import BemInputError, BemNumericalError
 from bem.panels import Panels, neumann_data
 from bem.problem import PotentialSolution, check_point
-from bem.solver import AddedMassResult, added_mass_from_solution
+from bem.solver import AddedMassResult, added_mass_from_solution, check_rho
 from hulls.sheets import Sheet, refine_sheet, subdivide_sheet
 from kirchhoff.inertia import SpatialInertia
 
@@ -150,14 +150,6 @@ class ThinSheetResult(AddedMassResult):
         return self.solution.potentials
 
 
-def _check_rho(rho) -> float:
-    if isinstance(rho, bool) or not isinstance(rho, (int, float, np.floating, np.integer)) \
-            or not (math.isfinite(rho) and rho > 0):
-        raise BemInputError(f"rho must be a positive finite density in kg/m^3 (sea water 1025, fresh water 1000), "
-                            f"got {rho!r}.")
-    return float(rho)
-
-
 def thin_sheet_added_mass(sheet: Sheet, rho: float = 1025.0, point=(0.0, 0.0, 0.0)) -> ThinSheetResult:
     """The 6x6 fluid added-mass tensor of a rigid zero-thickness sheet in an unbounded ideal fluid.
 
@@ -181,7 +173,7 @@ def thin_sheet_added_mass(sheet: Sheet, rho: float = 1025.0, point=(0.0, 0.0, 0.
             f"thin_sheet_added_mass expects a hulls.sheets.Sheet, got {type(sheet).__name__}; build one with "
             "hulls.sheets.validate_sheet(vertices, faces) or load_sheet(path), or mid_surface(hull) for a closed "
             "thin plate.")
-    rho = _check_rho(rho)
+    rho = check_rho(rho)
     p = check_point(point)
     if sheet.n_panels < 4:
         raise BemInputError(f"{sheet.name!r} has {sheet.n_panels} panels; a sheet needs at least 4 (refine it, "
