@@ -70,19 +70,20 @@ def warn_thin_plate(hull, mesh_name: str = "MESH") -> None:
 
 
 def _sheet_from_file(args):
-    """(sheet, mid-surface or None) of the mesh file: an open sheet, or a closed flat plate's mid-surface."""
+    """(sheet, mid-surface or None, closed hull or None) of the mesh file: an open sheet, or a closed flat
+    plate's mid-surface (with the plate)."""
     import hulls
     from hulls import MeshError
     from hulls.sheets import load_sheet, mid_surface
 
     try:
-        return load_sheet(args.mesh, scale=args.scale), None
+        return load_sheet(args.mesh, scale=args.scale), None, None
     except MeshError as exc:
         if "closed surface" not in str(exc):
             raise
     hull = hulls.load_hull(args.mesh, scale=args.scale)
     mid = mid_surface(hull)
-    return mid.sheet, mid
+    return mid.sheet, mid, hull
 
 
 def run_thin_sheet(args, tol: float | None) -> int:
@@ -115,7 +116,7 @@ def run_thin_sheet(args, tol: float | None) -> int:
     if not 4 <= min_panels <= 20000:
         raise InputError(f"--sheet-panels must be a panel count between 4 and 20000 (the fine level is 4x it, a dense "
                          f"matrix), got {min_panels}.")
-    sheet, mid = _sheet_from_file(args)
+    sheet, mid, plate = _sheet_from_file(args)
     est = thin_sheet_estimate(sheet, rho=args.rho, point=point, min_panels=min_panels)
     result = est.fine
     source = (f"the mid-surface of a closed plate {mid.thickness:.4g} m thick and {mid.width:.4g} m wide, t / width = "
@@ -154,6 +155,10 @@ def run_thin_sheet(args, tol: float | None) -> int:
             "model": "zero-thickness sheet (bem.thin_sheet: constant doublets, vortex rings)",
             "sheet": {"name": sheet.name, "panels_input": sheet.n_panels, "area_m2": sheet.area,
                       "mid_surface_of_thickness_m": None if mid is None else mid.thickness},
+            # the closed plate the sheet stands for (its volume centroid is the default point of some exports)
+            **({} if plate is None else {"hull": {"name": plate.name, "volume_m3": plate.volume,
+                                                  "volume_centroid_m": plate.volume_centroid.tolist(),
+                                                  "parts": list(plate.part_names), "warnings": list(plate.warnings)}}),
             "error_estimate": np.asarray(est.error_estimate).tolist(), "error_summary": est.summary(),
             "extrapolated_matrix": est.extrapolated.matrix.tolist(), "coarse_panels": int(est.coarse.panels),
             "diagnostics": {"method": result.method, "asymmetry": result.asymmetry,

@@ -290,6 +290,7 @@ def test_cli_thin_sheet_solves_a_closed_plate_on_its_mid_surface(tmp_path, capsy
     assert abs(matrix[5, 5] - reference) < estimate[5, 5] + 1e-3 * reference
     assert np.array(data["extrapolated_matrix"])[5, 5] == pytest.approx(reference, rel=5e-3)
     assert data["sheet"]["mid_surface_of_thickness_m"] == pytest.approx(0.005)
+    assert data["hull"]["volume_m3"] == pytest.approx(0.005)  # the closed plate's, for exports' default point
     # the same plate as an open sheet file (its mid-surface, 4 x 4 cells): the same physics
     open_path = tmp_path / "sheet.obj"
     sheet = rectangle_sheet(1.0, 1.0, 4)
