@@ -129,6 +129,40 @@ def closed_plate_table(levels) -> None:
               f"plate {sheet:.2f} kg: thickness correction {100 * (limit / sheet - 1):+.1f} %")
 
 
+def estimate_table(min_panels: int) -> None:
+    from scipy.special import ellipe
+
+    from bem.thin_sheet import thin_sheet_estimate
+    from hulls.sheets import mid_surface, validate_sheet
+
+    print()
+    print(f"5. thin_sheet_estimate (coarse level >= {min_panels} panels, fine 4x) against known values")
+    disk = disk_sheet(A, 6)
+    ellipse = validate_sheet(disk_sheet(1.0, 6).vertices * np.array([1.0, 0.5, 1.0]), disk.faces)
+    fan = trimesh.creation.cylinder(radius=A, height=1e-4, sections=64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fan_sheet = mid_surface(validate_hull(fan.vertices, fan.faces, name="closed disk")).sheet
+    from kirchhoff.lamb import lamb_ellipsoid
+
+    cases = [
+        ("disk, 6 uniform rings", disk, {0: J11, 1: J11, 5: M33}),
+        ("disk, 64-fan mid-surface", fan_sheet, {0: J11, 1: J11, 5: M33}),
+        ("ellipse 2 x 1", ellipse, {k: v for k, v in zip((0, 1, 5), np.diag(
+            lamb_ellipsoid((1.0, 0.5, 1e-6), RHO).matrix)[[0, 1, 5]])}),
+        ("square 1 x 1 (DNV, 3 digits)", rectangle_sheet(1.0, 1.0, 4), {5: 0.579 * np.pi / 4 * RHO}),
+    ]
+    assert abs(cases[2][2][5] / (4 / 3 * np.pi * RHO * 0.25 / ellipe(0.75)) - 1) < 1e-5
+    print(f"  {'sheet':30} {'panels':>11} {'term':>4} {'est %':>7} {'true %':>7} {'est/true':>8} {'time':>6}")
+    for name, sheet, exact in cases:
+        est, t = _timed(thin_sheet_estimate, sheet, RHO, min_panels=min_panels)
+        d, e = np.diag(est.fine.matrix), np.diag(est.error_estimate)
+        for k, value in exact.items():
+            true = abs(d[k] - value) / value
+            print(f"  {name:30} {est.coarse.panels:5d}/{est.fine.panels:5d} {('J1', 'J2', 'J3', 'M1', 'M2', 'M3')[k]:>4} "
+                  f"{100 * e[k] / value:7.2f} {100 * true:7.2f} {e[k] / value / true:8.2f} {t:6.2f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="small sizes only (CI smoke run)")
@@ -138,11 +172,13 @@ def main() -> None:
         square_table((8, 16))
         closed_disk_table((1e-2,), (0, 1))
         closed_plate_table(3)
+        estimate_table(60)
         return
     disk_table((4, 8, 12, 16, 24))
     square_table((8, 16, 32))
     closed_disk_table((1e-4, 1e-2), (0, 1, 2, 3))
     closed_plate_table(4)
+    estimate_table(400)
 
 
 if __name__ == "__main__":
