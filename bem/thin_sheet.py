@@ -39,8 +39,14 @@ within 0.1-0.3 %. The error is spread over the sheet, not only at the rim: rings
 clustered at the rim by a cosine law are worse for the same panel count.
 :func:`thin_sheet_estimate` gives the error estimate of a solve from a coarser one.
 
-Depends on: numpy, scipy (LU), numba (bem._numba_config), bem.panels, bem.problem, bem.solver, hulls.sheets,
-kirchhoff.
+:func:`added_mass_with_sheets` couples a closed hull (the exterior direct equation of
+bem.operators) with a sheet apart from it, one rigid body: validated against the closed-body
+BEM of the sphere and the disk as a 4 mm plate (a second closed part), whose interaction terms
+agree to 0.5-1 %, and against the far-apart limit (the sum of the two, plus an interaction
+falling like c^-3). A fin attached to the hull is not supported.
+
+Depends on: numpy, scipy (LU), numba (bem._numba_config), bem.kernels, bem.panels, bem.operators, bem.problem,
+bem.solver, hulls.sheets, kirchhoff.
 """
 
 from __future__ import annotations
@@ -54,13 +60,15 @@ from numba import njit, prange
 
 from bem._numba_config import NJIT, NJIT_PARALLEL
 from bem.errors import BemInputError, BemNumericalError
+from bem.kernels import solid_angle
 from bem.panels import Panels, neumann_data
 from bem.problem import PotentialSolution, check_point
 from bem.solver import AddedMassResult, added_mass_from_solution, check_rho
 from hulls.sheets import Sheet, refine_sheet, subdivide_sheet
 from kirchhoff.inertia import SpatialInertia
 
-__all__ = ["ESTIMATE_MIN_PANELS", "ESTIMATE_SAFETY", "THIN_SHEET_METHOD", "ThinSheetEstimate", "ThinSheetResult",
+__all__ = ["ESTIMATE_MIN_PANELS", "ESTIMATE_SAFETY", "SHEET_CLEARANCE", "added_mass_with_sheets", "source_velocity",
+           "source_normal_velocity_matrix", "THIN_SHEET_METHOD", "ThinSheetEstimate", "ThinSheetResult",
            "doublet_normal_velocity_matrix", "ring_velocity", "thin_sheet_added_mass", "thin_sheet_estimate"]
 
 #: The method name in the diagnostics.
@@ -286,3 +294,116 @@ def thin_sheet_estimate(sheet: Sheet, rho: float = 1025.0, point=(0.0, 0.0, 0.0)
     extrapolated = SpatialInertia(2.0 * f.matrix - c.matrix, f.point, f.rho, "fluid (thin sheet, extrapolated)")
     return ThinSheetEstimate(fine=f, coarse=c, error_estimate=ESTIMATE_SAFETY * np.abs(f.matrix - c.matrix),
                              extrapolated=extrapolated)
+
+
+@njit(**NJIT)
+def source_velocity(x, y, z, p, j):  # pragma: no cover - compiled
+    """``grad_x integral over panel j of G(x, y) dS_y`` (dimensionless), G = 1/(4 pi |x - y|), exact.
+
+    For a flat triangle (Hess & Smith 1967; Newman 1986): the normal part is ``Omega_j(x) n / (4 pi)``
+    (bem.kernels' solid angle, positive on the body side) and the in-plane part
+    ``-sum_e m_e ln((r_a + r_b + l_e) / (r_a + r_b - l_e)) / (4 pi)`` over the edges e (ends a, b,
+    length l_e, outward in-plane unit normal m_e: ``p.edges``), the divergence theorem in the plane.
+    Not on the panel's own edges (the logarithm is singular there).
+    """
+    omega = solid_angle(x, y, z, p, j)
+    u = omega * p.normals[j, 0]
+    v = omega * p.normals[j, 1]
+    w = omega * p.normals[j, 2]
+    for e in range(3):
+        a = 3 * e
+        b = 3 * ((e + 1) % 3)
+        ra = math.sqrt((x - p.tri[j, a]) ** 2 + (y - p.tri[j, a + 1]) ** 2 + (z - p.tri[j, a + 2]) ** 2)
+        rb = math.sqrt((x - p.tri[j, b]) ** 2 + (y - p.tri[j, b + 1]) ** 2 + (z - p.tri[j, b + 2]) ** 2)
+        length = p.edges[j, 9 + e]
+        log = math.log((ra + rb + length) / (ra + rb - length))
+        u -= p.edges[j, a] * log
+        v -= p.edges[j, a + 1] * log
+        w -= p.edges[j, a + 2] * log
+    return u / (4.0 * math.pi), v / (4.0 * math.pi), w / (4.0 * math.pi)
+
+
+@njit(**NJIT_PARALLEL)
+def source_normal_velocity_matrix(points, normals, p, out):  # pragma: no cover - compiled
+    """``out[i, j] = normals[i] . grad integral_j G(points[i], y) dS_y`` (dimensionless), rows in parallel."""
+    for i in prange(points.shape[0]):
+        for j in range(p.tri.shape[0]):
+            u, v, w = source_velocity(points[i, 0], points[i, 1], points[i, 2], p, j)
+            out[i, j] = normals[i, 0] * u + normals[i, 1] * v + normals[i, 2] * w
+
+
+#: A sheet point nearer a hull panel's centroid than this many of its radii counts as touching the hull.
+SHEET_CLEARANCE = 1.5
+
+
+def added_mass_with_sheets(hull, sheet: Sheet, rho: float = 1025.0, point=(0.0, 0.0, 0.0)) -> AddedMassResult:
+    """The tensor of a closed hull and a zero-thickness sheet apart from it, moving as one rigid body.
+
+    Green's identity over the fluid bounded by the hull S_B and the two faces of the sheet S_W:
+    ``phi(x) = integral_B [phi dG/dn - G dphi/dn] + integral_W mu dG/dn``. On the hull (the
+    exterior direct equation of bem.operators) ``(1/2 I - D_BB) phi - D_BW mu = -S_BB dphi/dn``;
+    on the sheet, the normal velocity of that phi (hull doublet panels and sheet panels as
+    vortex rings, hull source panels by :func:`source_velocity`) equals the sheet's Neumann
+    data. One dense LU on N_B + N_W unknowns; ``JJ = -rho (sum_B phi n A + sum_W mu n A)``,
+    seed order (omega, v) about ``point`` (m), J kg m^2, D kg m, M kg.
+
+    ``hull``: a hulls.Hull (closed, outward); ``sheet``: a hulls.sheets.Sheet outside the hull,
+    every vertex and centroid at least ``SHEET_CLEARANCE`` radii from every hull panel's centroid
+    (a fin attached to the hull is not supported: the hull's potential jumps along its root). The
+    result's ``solution`` holds the hull's panels and potentials only; its ``diagnostics.panels``
+    is N_B + N_W.
+    """
+    import scipy.linalg
+
+    from bem.operators import assemble_direct, double_layer_operator
+
+    if not isinstance(sheet, Sheet):
+        thin_sheet_added_mass(sheet)  # raises the error that names the fix
+    rho = check_rho(rho)
+    p = check_point(point)
+    vertices, faces = np.asarray(hull.vertices, dtype=np.float64), np.asarray(hull.faces, dtype=np.int64)
+    t0 = time.perf_counter()
+    hp = Panels.from_mesh(vertices, faces)
+    sp = Panels.from_mesh(sheet.vertices, sheet.faces)
+    # apart: every sheet vertex and centroid at least SHEET_CLEARANCE hull-panel radii from every
+    # hull panel's centroid (so at least 0.5 radii from the panel itself), and outside the hull
+    probes = np.vstack([np.asarray(sheet.vertices), sp.centroids])
+    closeness = np.min(np.linalg.norm(probes[:, None, :] - hp.centroids[None], axis=2) / np.sqrt(hp.radius2)[None])
+    inside = -double_layer_operator(hp, points=probes).sum(axis=1)  # 1 inside the hull, 0 outside
+    if closeness < SHEET_CLEARANCE or np.any(inside > 0.5):
+        raise BemInputError(
+            f"The sheet {sheet.name!r} touches or enters the hull (a point of it {'inside the hull' if np.any(inside > 0.5) else f'{closeness:.2g} panel radii from a hull panel'}): "
+            f"a sheet must lie apart from the hull, at least {SHEET_CLEARANCE:g} of the nearby hull panels' radii; a "
+            "fin attached to a hull is not supported yet: model it as a thin closed part of the hull (kbem "
+            "added-mass --tol), or solve the fin alone (kbem added-mass --thin-sheet) and the hull alone.")
+    nb, nw = hp.n_panels, sp.n_panels
+    sigma = neumann_data(hp.centroids, hp.normals, p)
+    b_w = neumann_data(sp.centroids, sp.normals, p)
+    matrix = np.empty((nb + nw, nb + nw))
+    rhs = np.empty((nb + nw, 6))
+    matrix[:nb, :nb], rhs[:nb] = assemble_direct(hp, sigma)
+    matrix[:nb, nb:] = -double_layer_operator(sp, points=hp.centroids)
+    block = np.empty((nw, nb))
+    doublet_normal_velocity_matrix(sp.centroids, sp.normals, hp.tri, block)
+    matrix[nb:, :nb] = block
+    doublet_normal_velocity_matrix(sp.centroids, sp.normals, sp.tri, matrix[nb:, nb:])
+    source_normal_velocity_matrix(sp.centroids, sp.normals, hp, block)
+    rhs[nb:] = b_w + block @ sigma
+    if not (np.all(np.isfinite(matrix)) and np.all(np.isfinite(rhs))):
+        raise BemNumericalError(f"The coupled system of the hull and the sheet {sheet.name!r} holds NaN/inf: "
+                                "overlapping or degenerate panels.")
+    t1 = time.perf_counter()
+    x = scipy.linalg.lu_solve(scipy.linalg.lu_factor(matrix, overwrite_a=True, check_finite=False), rhs,
+                              check_finite=False)
+    t2 = time.perf_counter()
+    phi, mu = x[:nb], x[nb:]
+    solution = PotentialSolution(potentials=phi, neumann=sigma, vertices=vertices, faces=faces, geometry=hp, point=p,
+                                 method="hull and thin sheet (dense LU)", iterations=0, residual=float("nan"),
+                                 time_assembly_s=t1 - t0, time_solve_s=t2 - t1)
+    raw = -rho * (np.einsum("ki,kj,k->ij", phi, sigma, hp.areas) + np.einsum("ki,kj,k->ij", mu, b_w, sp.areas))
+    base = added_mass_from_solution(solution, rho, method_reason=f"closed hull ({nb} panels) and a sheet ({nw})")
+    tensor = SpatialInertia(0.5 * (raw + raw.T), p, rho, "fluid (hull and thin sheet)")
+    scale = np.abs(raw).max() or 1.0
+    diagnostics = replace(base.diagnostics, panels=nb + nw, asymmetry=float(np.abs(raw - raw.T).max() / scale),
+                          min_eigenvalue=float(tensor.eigenvalues()[0]))
+    return AddedMassResult(tensor=tensor, raw_matrix=raw, solution=solution, diagnostics=diagnostics)

@@ -321,3 +321,89 @@ def test_cli_thin_sheet_errors_name_the_fix(tmp_path, capsys):
         code, out, err = _cli(["added-mass", *argv], capsys)
         assert code == 2 and re_search(message, err), (argv, err)
     assert not out_json.exists()
+
+
+# -- a closed hull and a sheet apart from it (bem.thin_sheet.added_mass_with_sheets)
+
+
+def test_source_velocity_is_the_gradient_of_the_exact_single_layer():
+    from bem.kernels import single_layer_exact
+    from bem.thin_sheet import source_velocity
+
+    rng = np.random.default_rng(5)
+    tri = np.array([[0.0, 0.0, 0.0], [1.0, 0.1, 0.1], [0.2, 0.9, -0.1]])
+    panels = Panels.from_mesh(np.vstack([tri, tri + 5.0, tri + 9.0, tri - 7.0]), np.arange(12).reshape(4, 3))
+    h = 1e-6
+    for x in rng.normal(0.3, 0.6, size=(8, 3)):
+        s = [single_layer_exact(*(x + sign * h * e), panels, 0) for e in np.eye(3) for sign in (1, -1)]
+        gradient = (np.array(s[0::2]) - np.array(s[1::2])) / (2 * h)
+        np.testing.assert_allclose(source_velocity(*x, panels, 0), gradient, rtol=1e-6, atol=1e-9)
+
+
+def _disk_at(x, radius=0.3, rings=6):
+    disk = disk_sheet(radius, rings)
+    return validate_sheet(disk.vertices + np.array([x, 0.0, 0.0]), disk.faces, name=f"disk_at_{x:g}")
+
+
+def test_a_sphere_and_a_distant_disk_tend_to_the_sum_of_their_tensors():
+    # DESIGN.md: far apart, the tensor of two bodies moving together is the sum of theirs plus a
+    # dipole interaction of order (a/c)^3; measured on the heave term (disk broadside): +11.1,
+    # +1.23, +0.151 kg at c = 1, 2, 4 m (ratios 9.0, 8.2)
+    from bem import added_mass
+    from bem.thin_sheet import added_mass_with_sheets
+    from hulls import sphere
+
+    ball = sphere(0.5, 600)
+    alone = added_mass(ball, RHO, symmetry=None).matrix
+    interaction = []
+    for c in (2.0, 4.0):
+        disk = _disk_at(c)
+        both = added_mass_with_sheets(ball, disk, RHO)
+        parts = alone + thin_sheet_added_mass(disk, RHO).matrix
+        interaction.append(both.matrix[5, 5] - parts[5, 5])
+        scale = np.abs(both.matrix).max()
+        assert both.asymmetry < 1e-3 and both.min_eigenvalue > -1e-10 * scale
+        # every entry against its diagonal terms: measured 3.7e-3 at c = 2, 4.6e-4 at c = 4 (ratio 8.1)
+        diag = np.abs(np.diag(parts))
+        assert np.all(np.abs(both.matrix - parts) <= 0.06 / c**3 * np.sqrt(np.outer(diag, diag)) + 1e-9 * scale)
+    assert interaction[1] > 0 and 6.5 < interaction[0] / interaction[1] < 10.0
+    # the shift law, as for one body
+    p = np.array([0.2, -0.3, 0.4])
+    np.testing.assert_allclose(added_mass_with_sheets(ball, disk, RHO, point=p).matrix,
+                               both.tensor.about(p).matrix, atol=1e-10 * scale)
+
+
+def test_the_hull_sheet_interaction_matches_the_closed_two_part_body():
+    # the same sphere and disk at c = 1 m, the disk also as a closed plate 4 mm thick (a second
+    # closed part, solved with the sphere by the closed-body BEM): the interaction terms
+    # (both - sphere alone - disk alone) agree, measured M33 11.07 against 11.12 kg (0.5 %), J22
+    # 0.1158 against 0.1169 kg m^2 (1 %); the thickness and the plate's rim panels differ
+    import warnings
+
+    from bem import added_mass
+    from bem.thin_sheet import added_mass_with_sheets
+    from hulls import sphere
+
+    ball = sphere(0.5, 600)
+    disk = _disk_at(1.0)
+    plate = thicken(disk, 0.004)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the plate's thin-part warnings
+        two = validate_hull(np.vstack([ball.vertices, plate.vertices]),
+                            np.vstack([ball.faces, plate.faces + ball.n_vertices]))
+    alone = added_mass(ball, RHO, symmetry=None).matrix
+    coupled = added_mass_with_sheets(ball, disk, RHO).matrix - alone - thin_sheet_added_mass(disk, RHO).matrix
+    closed = added_mass(two, RHO, symmetry=None).matrix - alone - added_mass(plate, RHO, symmetry=None).matrix
+    assert two.n_parts == 2 and coupled[5, 5] > 10.0
+    assert coupled[5, 5] == pytest.approx(closed[5, 5], rel=0.02)
+    assert coupled[1, 1] == pytest.approx(closed[1, 1], rel=0.03)
+
+
+def test_a_sheet_touching_the_hull_is_refused_with_the_fix():
+    from bem.thin_sheet import added_mass_with_sheets
+    from hulls import sphere
+
+    ball = sphere(0.5, 200)
+    for disk in (_disk_at(0.8), _disk_at(0.0, radius=0.2)):  # its rim on the sphere; inside it
+        with pytest.raises(BemInputError, match=r"touches or enters the hull.*attached to a hull is not supported"):
+            added_mass_with_sheets(ball, disk, RHO)
