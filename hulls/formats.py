@@ -9,6 +9,17 @@ its faces re-wound so that they keep the orientation the author gave them),
 quads and polygons come triangulated by trimesh, and the unit the file declares
 (COLLADA ``<unit meter="...">``; glTF is metres by its specification) is applied.
 Nothing is merged or repaired here: that is `hulls.mesh.validate_hull`'s job.
+
+COLLADA's ``<asset><up_axis>`` (COLLADA 1.4.1 specification, section 5 "asset"): X_UP, Y_UP
+or Z_UP, **Y_UP when absent**; its table of axes (right, up, in) is X_UP: (-y, +x, +z), Y_UP:
+(+x, +y, +z), Z_UP: (+x, +z, -y). kbem's body axes are z up, so a Y_UP or X_UP file is turned by
+the rotation that takes the file's right, up and in axes onto Z_UP's (det +1, so the winding
+stays): Y_UP (x, y, z) -> (x, -z, y), a quarter turn about x; X_UP (x, y, z) -> (-y, -z, x). Only
+the document's own ``<asset>`` counts (as in pycollada; an ``<asset>`` inside a node is not read).
+Neither trimesh nor pycollada applies ``up_axis`` (pycollada reads it, default Y_UP; trimesh ignores
+it and writes Y_UP on export, as pycollada does unless told), and Gazebo's COLLADA loader ignores it
+too: a file whose coordinates are already z up must say ``<up_axis>Z_UP</up_axis>`` (the real
+vehicle meshes of Gazebo packages do), or its tensor comes out in the turned axes.
 """
 
 from __future__ import annotations
@@ -19,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MeshSoup", "read_mesh_file"]
+__all__ = ["MeshSoup", "READ_NOTES", "UP_AXIS_ROTATIONS", "collada_up_axis", "read_mesh_file"]
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +46,8 @@ class MeshSoup:
         piece_names: names of the scene's geometry instances (node names), in file order.
         unit_factor: metres per file unit that was applied (1.0 when the file declares none).
         unit_source: where that factor came from, e.g. "COLLADA <unit meter=0.001>" or "none declared".
-        notes: what was done while reading (mirrored nodes re-wound, pieces without faces skipped).
+        notes: what was done while reading (mirrored nodes re-wound, pieces without faces skipped, a
+            COLLADA up_axis other than Z_UP rotated to z up).
     """
 
     vertices: np.ndarray
@@ -45,6 +57,56 @@ class MeshSoup:
     unit_factor: float
     unit_source: str
     notes: tuple[str, ...] = ()
+
+
+#: How the notes of `MeshSoup.notes` that say how the file was read (not what it lacks) begin.
+READ_NOTES = ("COLLADA up_axis", "node ")
+
+#: Rotation from a COLLADA file's axes to z-up body axes, for each ``<up_axis>`` (see the module docstring):
+#: ``body = R @ file``; with the rotated axes, as the report states them.
+UP_AXIS_ROTATIONS = {
+    "Z_UP": (np.eye(3), "(x, y, z)"),
+    "Y_UP": (np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]), "(x, -z, y)"),
+    "X_UP": (np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]]), "(-y, -z, x)"),
+}
+
+
+def collada_up_axis(source) -> str | None:
+    """The text of the ``<up_axis>`` of a COLLADA document's own ``<asset>`` (``source``: a path or a binary
+    file object), or None when that ``<asset>`` has none. Reads only up to the end of that ``<asset>``."""
+    import xml.etree.ElementTree as ET
+
+    if isinstance(source, (str, Path)):
+        with open(source, "rb") as f:
+            return collada_up_axis(f)
+    depth, in_asset, found = 0, False, None
+    for event, element in ET.iterparse(source, events=("start", "end")):
+        tag = element.tag.rsplit("}", 1)[-1]
+        if event == "start":
+            depth += 1
+            in_asset = in_asset or (depth == 2 and tag == "asset")
+            continue
+        depth -= 1
+        if in_asset and tag == "up_axis" and depth == 2:
+            found = (element.text or "").strip()
+        if depth == 1:  # a child of <COLLADA> ended: the document's <asset> comes first if there is one
+            break
+    return found
+
+
+def _up_axis_rotation(path) -> tuple[np.ndarray, str | None]:
+    """Rotation to z up of a COLLADA file, and the note saying which was applied (None for Z_UP)."""
+    declared = collada_up_axis(path)
+    axis = "Y_UP" if declared is None else declared
+    if axis not in UP_AXIS_ROTATIONS:
+        raise ValueError(f"<asset><up_axis> is {declared!r}; COLLADA allows X_UP, Y_UP or Z_UP (write the axis "
+                         "that points up in the file's coordinates, e.g. <up_axis>Z_UP</up_axis>)")
+    R, axes = UP_AXIS_ROTATIONS[axis]
+    if axis == "Z_UP":
+        return R, None
+    what = f"COLLADA up_axis {axis}" if declared is not None else "COLLADA up_axis Y_UP (none declared: the COLLADA default)"
+    return R, (f"{what}: rotated to z up, (x, y, z) -> {axes}; if the coordinates are already z up, say "
+               "<up_axis>Z_UP</up_axis> in the file's <asset>")
 
 
 def _declared_unit(scene, file_type: str) -> tuple[float, str]:
@@ -81,6 +143,7 @@ def read_mesh_file(path: Path, file_type: str) -> MeshSoup:
     scene = trimesh.load_scene(loadable_source(path, file_type), file_type=file_type, process=False,
                                resolver=trimesh.resolvers.FilePathResolver(str(path)))
     factor, source = _declared_unit(scene, file_type)
+    up, up_note = _up_axis_rotation(path) if file_type == "dae" else (np.eye(3), None)
     vertex_blocks, face_blocks, piece_blocks, names, notes, skipped = [], [], [], [], [], []
     offset = 0
     for node in scene.graph.nodes_geometry:
@@ -108,10 +171,12 @@ def read_mesh_file(path: Path, file_type: str) -> MeshSoup:
     if not face_blocks:
         return MeshSoup(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64),
                         (), factor, source, tuple(notes))
+    if up_note is not None:
+        notes.append(up_note)
     if len(names) > 1:
         log.info("mesh file %s holds %d geometry instances; read them all", path, len(names))
     return MeshSoup(
-        vertices=np.concatenate(vertex_blocks) * factor,
+        vertices=(np.concatenate(vertex_blocks) @ up.T) * factor,
         faces=np.concatenate(face_blocks),
         face_piece=np.concatenate(piece_blocks),
         piece_names=tuple(names),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hulls.formats import READ_NOTES
 from kirchhoff.inertia import SpatialInertia
 from pipelines.tables import UNITS_NOTE, tensor_table
 
@@ -57,7 +58,7 @@ def added_mass_report(result, hull, order: str = "seed", extrapolated=None) -> s
         f"hull        {hull.name}: {hull.n_panels} panels, volume {hull.volume:.6g} m^3, "
         f"centroid {_fmt_point(hull.volume_centroid, hull.length_scale)}"
         + (f", {hull.n_parts} separate closed parts solved as one rigid body" if hull.n_parts > 1 else ""),
-        *[f"repaired    {w}" for w in hull.warnings],
+        *[f"{'read' if w.startswith(READ_NOTES) else 'repaired':<12}{w}" for w in hull.warnings],
         f"fluid       rho = {result.rho:g} kg/m^3, unbounded, ideal",
         f"point       {_fmt_point(result.point)} (body axes)",
         f"order       {order_text}",

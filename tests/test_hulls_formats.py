@@ -134,3 +134,82 @@ def test_implausible_size_names_the_likely_unit(tmp_path, capsys):
 def test_units_and_scale_refused_for_a_generated_hull(capsys):
     assert main(["added-mass", "--hull", "sphere", "--units", "mm"]) == 2
     assert "--units applies to a mesh file" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ COLLADA <up_axis>
+#: The COLLADA 1.4.1 axes table (right, up, in): X_UP (-y, +x, +z), Y_UP (+x, +y, +z), Z_UP (+x, +z, -y).
+#: Body = R @ file, R the rotation taking the file's right/up/in onto Z_UP's, written out here by hand.
+_TO_Z_UP = {
+    "Z_UP": np.eye(3),
+    "Y_UP": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),  # (x, y, z) -> (x, -z, y)
+    "X_UP": np.array([[0, -1.0, 0], [0, 0, -1], [1, 0, 0]]),  # (x, y, z) -> (-y, -z, x)
+    None: np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),  # none declared: Y_UP, the COLLADA default
+}
+
+
+def _box_dae(tmp_path, up_axis, name):
+    """A 4 x 2 x 1 box (file units mm) whose node moves it by (1000, 2000, 3000) mm, with ``up_axis`` (None: no tag)."""
+    box = trimesh.creation.box(extents=[4000.0, 2000.0, 1000.0])
+    T = np.eye(4)
+    T[:3, 3] = [1000.0, 2000.0, 3000.0]
+    text = _dae([(np.asarray(box.vertices), np.asarray(box.faces), T)], unit_meter=0.001)
+    tag = "" if up_axis is None else f"<up_axis>{up_axis}</up_axis>"
+    path = tmp_path / f"{name}.dae"
+    path.write_text(text.replace("<up_axis>Z_UP</up_axis>", tag))
+    return path, (np.asarray(box.vertices) + T[:3, 3]) * 1e-3
+
+
+def _sorted_rows(a):
+    a = np.asarray(a, float).round(9)
+    return a[np.lexsort(a.T[::-1])]
+
+
+@pytest.mark.parametrize("up_axis", ["Z_UP", "Y_UP", "X_UP", None])
+def test_collada_up_axis_is_rotated_to_z_up(tmp_path, up_axis):
+    path, file_vertices = _box_dae(tmp_path, up_axis, f"box_{up_axis}")
+    hull = _quiet(hulls.load_hull, path)
+    R = _TO_Z_UP[up_axis]
+    # every vertex where the rotation puts it (the unit applied too), the orientation kept (det R = +1)
+    np.testing.assert_allclose(_sorted_rows(hull.vertices), _sorted_rows(file_vertices @ R.T), atol=1e-9)
+    np.testing.assert_allclose(hull.volume_centroid, R @ [1.0, 2.0, 3.0], atol=1e-9)
+    assert hull.volume == pytest.approx(8.0, rel=1e-12)
+    assert not any("flipped" in w or "re-wound" in w for w in hull.warnings)
+    notes = [w for w in hull.warnings if w.startswith("COLLADA up_axis")]
+    if up_axis == "Z_UP":
+        assert notes == []
+    elif up_axis is None:
+        assert notes and notes[0].startswith("COLLADA up_axis Y_UP (none declared: the COLLADA default): rotated "
+                                             "to z up, (x, y, z) -> (x, -z, y)")
+    else:
+        axes = {"Y_UP": "(x, -z, y)", "X_UP": "(-y, -z, x)"}[up_axis]
+        assert notes and notes[0].startswith(f"COLLADA up_axis {up_axis}: rotated to z up, (x, y, z) -> {axes}")
+
+
+def test_collada_up_axis_in_the_report_and_the_tensor_rotates_with_it(tmp_path, capsys):
+    """The Y_UP file's tensor about the origin is Q JJ Q^T of the Z_UP file's, Q = diag(R, R): the same panels
+    turned, so equal to round-off; the report says which rotation was applied."""
+    import json
+
+    tensors = {}
+    for up_axis in ("Z_UP", "Y_UP"):
+        path, _ = _box_dae(tmp_path, up_axis, f"box_{up_axis}")
+        out = tmp_path / f"{up_axis}.json"
+        assert _quiet(main, ["added-mass", str(path), "--tol", "none", "--symmetry", "none", "--json", str(out)]) == 0
+        text = capsys.readouterr().out
+        tensors[up_axis] = np.array(json.loads(out.read_text())["matrix"])
+        line = [t for t in text.splitlines() if "COLLADA up_axis" in t]
+        if up_axis == "Y_UP":
+            assert line and line[0].startswith("read        COLLADA up_axis Y_UP: rotated to z up, (x, y, z) -> (x, -z, y)")
+        else:
+            assert line == []
+    R = _TO_Z_UP["Y_UP"]
+    Q = np.kron(np.eye(2), R)
+    scale = np.abs(tensors["Z_UP"]).max()
+    np.testing.assert_allclose(tensors["Y_UP"], Q @ tensors["Z_UP"] @ Q.T, atol=1e-9 * scale)
+    assert not np.allclose(tensors["Y_UP"], tensors["Z_UP"], atol=1e-3 * scale)  # the rotation matters here
+
+
+def test_collada_unknown_up_axis_is_refused(tmp_path):
+    path, _ = _box_dae(tmp_path, "z_up", "bad_axis")
+    with pytest.raises(hulls.MeshError, match=r"<asset><up_axis> is 'z_up'; COLLADA allows X_UP, Y_UP or Z_UP"):
+        _quiet(hulls.load_hull, path)
