@@ -44,7 +44,9 @@ __all__ = [
     "MeshError",
     "MeshQuality",
     "MeshRepairWarning",
+    "HullFile",
     "load_hull",
+    "read_hull_file",
     "validate_hull",
     "EXPORT_FORMATS",
 ]
@@ -644,8 +646,32 @@ def _check_path(path: Path):
     return file_type
 
 
+@dataclass(frozen=True)
+class HullFile:
+    """A hull read from a mesh file (`read_hull_file`), with how its coordinates became metres.
+
+    Attributes:
+        hull: the validated hull, m; ``hull.warnings`` lists the repairs (with ``repair=True``) and how the
+            file was read (a COLLADA up_axis rotated to z up, mirrored nodes re-wound).
+        unit_factor: metres per file unit applied, before any ``scale`` (1.0 when read as metres).
+        units: where that factor came from: ``"--units mm"``, ``"unit: COLLADA <unit meter=0.001>"``,
+            ``"unit: none declared"``, with ``", --scale F"`` when a scale was applied.
+    """
+
+    hull: Hull
+    unit_factor: float
+    units: str
+
+
 def load_hull(path, name: str | None = None, *, units: str | None = None, scale=None,
               repair: bool = False) -> Hull:
+    """Read a hull from a mesh file, in metres, and validate it: `read_hull_file` (see it) without the
+    record of the units."""
+    return read_hull_file(path, name, units=units, scale=scale, repair=repair).hull
+
+
+def read_hull_file(path, name: str | None = None, *, units: str | None = None, scale=None,
+                   repair: bool = False) -> HullFile:
     """Read a hull from a mesh file, in metres, and validate it (see `validate_hull`).
 
     Any format trimesh reads by suffix: STL (ascii/binary), OBJ (quads and polygons are
@@ -661,12 +687,19 @@ def load_hull(path, name: str | None = None, *, units: str | None = None, scale=
     implausible for a vehicle (longest side under 5 cm or over 300 m) gives a
     `hulls.units.UnitsWarning` naming the likely unit.
 
+    Axes: body axes are the file's, except that a COLLADA file declaring ``<up_axis>`` Y_UP
+    (the COLLADA default when it declares none) or X_UP is rotated to z up (`hulls.formats`),
+    which ``hull.warnings`` says.
+
     Args:
         path: file name.
         name: hull name; default the file name without suffix.
         units: the length unit of the file's coordinates, or None (declared, else metres).
         scale: extra factor applied after the unit (e.g. a model-scale file), or None.
         repair: apply the safe repairs (see `validate_hull`).
+
+    Returns:
+        `HullFile`: the hull and the unit applied.
     """
     from hulls.formats import read_mesh_file
     from hulls.units import UnitsWarning, implausible_size_message, unit_factor
@@ -712,4 +745,4 @@ def load_hull(path, name: str | None = None, *, units: str | None = None, scale=
                          label_names=soup.piece_names if len(soup.piece_names) > 1 else None)
     if soup.notes:
         hull = replace(hull, warnings=tuple(soup.notes) + hull.warnings)
-    return hull
+    return HullFile(hull, float(chosen if chosen is not None else soup.unit_factor), how)

@@ -2,8 +2,11 @@
 
 The driver (the process that calls :func:`run_batch`):
 
-1. reads the variants, builds each hull (generator or mesh file, validated) and
-   computes its key (``pipelines.variants.variant_key``). A mesh that cannot be
+1. reads the variants, builds each hull (generator or mesh file, read in the unit of
+   ``units`` and with the safe repairs if ``repair``, validated) and computes its key
+   (``pipelines.variants.variant_key``): the workers receive the mesh in metres as
+   built, so the mesh options act once, here, for local and remote workers alike, and
+   each row of the store records how its file was read (``StoredResult.mesh``). A mesh that cannot be
    built is stored as failed at once, with its message; a variant whose key an
    earlier one of the batch already has is a duplicate and computed once;
 2. skips keys the store already holds as done, and drops the old failure of a
@@ -170,30 +173,33 @@ class _Job:
     variant: Variant
     vertices: np.ndarray
     faces: np.ndarray
+    mesh: dict | None = None  # how the mesh file was read (Variant.read), stored with the result
 
 
 def _prepare(variants: list[Variant]):
-    """Build every hull in the driver; returns (jobs, build failures, duplicates)."""
+    """Build every hull in the driver; returns (jobs, build failures, duplicates: (key, variant) of each variant
+    whose mesh and settings an earlier one has)."""
     jobs: dict[str, _Job] = {}
     failures: list[tuple[str, Variant, dict]] = []
-    duplicates = 0
+    duplicates: list[tuple[str, Variant]] = []
     for v in variants:
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
-                hull = v.build()
+                hull, mesh = v.read()
             for w in caught:
                 log.info("%s: %s", v.id, w.message)
         except Exception as exc:  # MeshError and anything a generator raises
             failures.append((unloadable_key(v), v, {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
-                                                     "code_version": code_version(), "worker": "driver"}))
+                                                     "code_version": code_version(), "worker": "driver",
+                                                     "mesh": v.mesh_options()}))
             continue
         key = variant_key(hull.vertices, hull.faces, v.solver)
         if key in jobs:
-            duplicates += 1
+            duplicates.append((key, v))
             log.info("%s has the same mesh and settings as %s; computed once", v.id, jobs[key].variant.id)
             continue
-        jobs[key] = _Job(key, v, np.asarray(hull.vertices), np.asarray(hull.faces))
+        jobs[key] = _Job(key, v, np.asarray(hull.vertices), np.asarray(hull.faces), mesh)
     return list(jobs.values()), failures, duplicates
 
 
@@ -344,7 +350,7 @@ class _Heartbeat(threading.Thread):
 def run_batch(variants, store_path, workers: int | None = None, scheduler: str | None = None,
               progress: bool = True, lease_s: float = 300.0, poll_s: float = 0.5, max_worker_deaths: int = 2,
               task_hook: str | None = None, stream=None, worker_timeout_s: float = 120.0,
-              max_memory: int | None = None) -> BatchSummary:
+              max_memory: int | None = None, units: str | None = None, repair: bool = False) -> BatchSummary:
     """Compute every variant not yet done in the store, on Dask.
 
     Args:
@@ -370,6 +376,11 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
             of each solve (default: none beyond each solve's own free-memory rule).
         worker_timeout_s: stop (BatchError, results so far kept) when variants are left and no worker
             has been available for this long, s: none joined, or every worker died and none replaced it.
+        units: the length unit of every mesh file's coordinates (``m, cm, mm, in, ft``; kbem batch
+            ``--units``), or None: each file's declared unit, else m. As ``kbem added-mass --units``.
+        repair: apply the safe repairs to every mesh file (``--repair``); a mesh that needs them fails
+            without it, with its defects named, and the batch goes on.
+            Both are refused for generated hulls, and recorded in each row (``StoredResult.mesh``).
 
     Returns:
         :class:`BatchSummary`. Raises :class:`BatchError`, ``VariantsError`` or
@@ -403,6 +414,7 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
     variants = list(variants)
     if not all(isinstance(v, Variant) for v in variants):
         raise BatchError("variants must be a variants TOML path or a list of pipelines.variants.Variant.")
+    variants = _with_mesh_options(variants, units, repair)
     _refuse_store_on_inputs(store_path, inputs + [v.mesh_path for v in variants if v.mesh_path is not None])
     check_store(store_path)  # before the meshes are built: a wrong store path fails at once, untouched
     if scheduler is not None:
@@ -415,8 +427,9 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
         for key, v, result in build_failures:
             if store.record(key, v, result, run):
                 failed += 1
-        for job in jobs:
-            store.drop_superseded_failures(job.key, job.variant)
+        for key, variant in [(job.key, job.variant) for job in jobs] + duplicates:
+            # (a duplicate too: a file that failed and now builds, e.g. with --repair, into another's mesh)
+            store.drop_superseded_failures(key, variant)
         status = store.statuses(j.key for j in jobs)
         todo = deque(j for j in jobs if status.get(j.key) != "done")
         skipped = len(jobs) - len(todo)
@@ -425,7 +438,24 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
                             float(worker_timeout_s), max_memory)
             d, f, s = _compute(todo, store, run, store_path, opts, len(build_failures))
             done, failed, skipped = done + d, failed + f, skipped + s
-    return BatchSummary(len(variants), done, failed, skipped, duplicates, time.perf_counter() - t0, str(store_path))
+    return BatchSummary(len(variants), done, failed, skipped, len(duplicates), time.perf_counter() - t0,
+                        str(store_path))
+
+
+def _with_mesh_options(variants: list[Variant], units: str | None, repair: bool) -> list[Variant]:
+    """The variants, each mesh file read in ``units`` and with ``repair`` (as kbem added-mass --units/--repair)."""
+    from dataclasses import replace
+
+    from pipelines.options import mesh_file_option_error
+
+    if not isinstance(repair, bool):
+        raise BatchError(f"repair must be True or False, got {repair!r}.")
+    if units is None and not repair:
+        return variants
+    generated = [v.id for v in variants if v.generator is not None]
+    if generated:
+        raise mesh_file_option_error("units" if units is not None else "repair")
+    return [replace(v, units=units if units is not None else v.units, repair=repair or v.repair) for v in variants]
 
 
 def _refuse_store_on_inputs(store_path, inputs) -> None:
@@ -631,13 +661,14 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
                 continue
             future, job, addr, result = got
             future.release()
+            result = {**result, "mesh": job.mesh}
             try:
                 written = store.record(job.key, job.variant, result, run)
             except StoreIOError:
                 raise  # a full disk, a damaged store: stop, with every result committed before kept
             except StoreError as exc:  # a result the store refuses (a non-finite tensor): stored as a failure
                 written = store.record(job.key, job.variant, {"status": "failed", "error": f"StoreError: {exc}",
-                                                              "worker": result.get("worker")}, run)
+                                                              "worker": result.get("worker"), "mesh": job.mesh}, run)
                 result = {"status": "failed"}
             if not written:
                 skipped += 1
@@ -668,6 +699,8 @@ def _compute_quietly(todo, store, run, store_path, opts: _Options, already_faile
 # ------------------------------------------------------------------ command line
 def batch_subparser(subparsers) -> argparse.ArgumentParser:
     """Add ``kbem batch VARIANTS.toml --store STORE`` to an argparse subparsers object."""
+    from pipelines.options import add_mesh_file_arguments
+
     p = subparsers.add_parser(
         "batch",
         help="compute the added mass of many hull variants on Dask into a results store",
@@ -699,6 +732,7 @@ def batch_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--worker-timeout", type=float, default=120.0, metavar="S",
                    help="stop, keeping every result so far, when variants are left and no Dask worker has been "
                         "available for S seconds (none joined, or all died; default 120)")
+    add_mesh_file_arguments(p, files="every mesh file's")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_batch)
     return p
@@ -721,7 +755,8 @@ def cmd_batch(args) -> int:
     store = args.store if args.store is not None else args.variants.with_suffix(".sqlite")
     summary = run_batch(args.variants, store, workers=args.workers, scheduler=args.scheduler,
                         progress=not args.no_progress, lease_s=args.lease, max_worker_deaths=args.max_worker_deaths,
-                        worker_timeout_s=args.worker_timeout, max_memory=parse_memory(args.max_memory))
+                        worker_timeout_s=args.worker_timeout, max_memory=parse_memory(args.max_memory),
+                        units=args.units, repair=args.repair)
     print(summary.text())
     return 1 if summary.failed else 0
 

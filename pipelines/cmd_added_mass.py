@@ -11,6 +11,7 @@ import numpy as np
 
 from hulls.units import UnitsWarning  # re-exported: the warning kbem gives for an implausible size
 from kirchhoff.errors import InputError, KbemError
+from pipelines.options import add_mesh_file_arguments, mesh_file_option_error
 from pipelines.options import parse_point  # re-exported: kbem's --point syntax
 
 __all__ = ["add_subparser", "parse_point", "parse_params", "parse_memory", "hull_from_args", "add_hull_arguments",
@@ -36,12 +37,7 @@ def add_hull_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--panels", type=int, metavar="N", help="target number of triangular panels of a generated hull (default: the generator's)")
     p.add_argument("--scale", type=float, metavar="FACTOR",
                    help="multiply the mesh file's coordinates by FACTOR (after --units) to get metres")
-    p.add_argument("--units", choices=("m", "cm", "mm", "in", "ft"),
-                   help="length unit of the mesh file's coordinates (default: the unit the file declares, e.g. "
-                        "COLLADA <unit>, else m); every length printed is in m")
-    p.add_argument("--repair", action="store_true",
-                   help="apply the safe mesh repairs (degenerate and duplicated faces removed, winding made "
-                        "consistent, slivers and small planar holes closed) and report what changed")
+    add_mesh_file_arguments(p)
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="any other generator parameter, repeatable, lengths in m and angles in degrees, e.g. --param diameter=0.19")
 
@@ -202,9 +198,9 @@ def hull_from_args(args):
         raise InputError("Give either a mesh file or --hull NAME, not both.")
     if args.mesh is None and args.hull is None:
         raise InputError("No hull given: pass a mesh file (e.g. hull.stl) or --hull NAME (e.g. --hull ellipsoid --axes 3,1,0.5).")
-    for option in ("scale", "units"):
-        if getattr(args, option, None) is not None and args.mesh is None:
-            raise InputError(f"--{option} applies to a mesh file; a generated hull takes its sizes in m.")
+    for option in ("scale", "units", "repair"):
+        if getattr(args, option, None) not in (None, False) and args.mesh is None:
+            raise mesh_file_option_error(option)
     generator_only = [name for name in ("axes", "radius", "panels") if getattr(args, name) is not None] + (["param"] if args.param else [])
     if args.mesh is not None:
         if generator_only:

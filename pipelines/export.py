@@ -16,8 +16,10 @@ Formats (all written atomically, temp file + ``os.replace``):
   time_total_s`` (s), ``code_version, finished_at``, then ``param_<name>`` for
   every generator parameter (a list as JSON), then the 36 tensor entries
   ``JJ_<row><col>`` (e.g. ``JJ_uu`` = M11, ``JJ_pu`` = D11) and the 36 raw BEM
-  entries ``raw_<row><col>``. Empty cell = no value. Floats are written with
-  ``repr`` and read back bit-exact.
+  entries ``raw_<row><col>``, then ``mesh_units`` (how a mesh file's coordinates became
+  metres, e.g. ``--units mm``), ``mesh_unit_factor`` (m per file unit) and ``mesh_changes``
+  (the repairs made and how the file was read, ``; ``-separated). Empty cell = no value.
+  Floats are written with ``repr`` and read back bit-exact.
 * ``json``: ``{"schema_version", "order", "units", "entry_units", "results": [...]}``.
 * ``netcdf``: an xarray Dataset with dims ``(variant, i, j)`` (and ``xyz`` for
   the point); ``variant`` is the key, with coordinates ``variant_id``,
@@ -178,7 +180,8 @@ def results_csv(rows: list[StoredResult]) -> str:
     labels = [a + b for a in SEED_LABELS for b in SEED_LABELS]
     header = (["key", "variant_id", "status", "source", "error", "rho", "point_x", "point_y", "point_z"]
               + list(_SCALAR_COLUMNS) + [f"param_{p}" for p in params]
-              + [f"JJ_{x}" for x in labels] + [f"raw_{x}" for x in labels])
+              + [f"JJ_{x}" for x in labels] + [f"raw_{x}" for x in labels]
+              + ["mesh_units", "mesh_unit_factor", "mesh_changes"])
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(header)
@@ -187,9 +190,18 @@ def results_csv(rows: list[StoredResult]) -> str:
         tensor = [None] * 36 if r.tensor is None else [float(x) for x in r.tensor.ravel()]
         raw = [None] * 36 if r.raw_matrix is None else [float(x) for x in r.raw_matrix.ravel()]
         values = ([r.key, r.variant_id, r.status, r.source, r.error, r.rho] + point
-                  + [getattr(r, c) for c in _SCALAR_COLUMNS] + [r.params.get(p) for p in params] + tensor + raw)
+                  + [getattr(r, c) for c in _SCALAR_COLUMNS] + [r.params.get(p) for p in params] + tensor + raw
+                  + _mesh_cells(r.mesh))
         w.writerow([_fmt(v) for v in values])
     return buf.getvalue()
+
+
+def _mesh_cells(mesh: dict | None) -> list:
+    """The mesh_units, mesh_unit_factor and mesh_changes cells of a row."""
+    if mesh is None:
+        return [None, None, None]
+    changes = mesh.get("changes")
+    return [mesh.get("units"), mesh.get("unit_factor"), None if changes is None else "; ".join(changes)]
 
 
 def _row_dict(r: StoredResult) -> dict:
@@ -202,7 +214,7 @@ def _row_dict(r: StoredResult) -> dict:
         "panels": r.panels, "method": r.method, "iterations": r.iterations, "asymmetry": r.asymmetry,
         "min_eigenvalue": r.min_eigenvalue, "time_assembly_s": r.time_assembly_s, "time_solve_s": r.time_solve_s,
         "time_total_s": r.time_total_s, "worker": r.worker, "code_version": r.code_version, "attempts": r.attempts,
-        "created_at": r.created_at, "finished_at": r.finished_at,
+        "created_at": r.created_at, "finished_at": r.finished_at, "mesh": r.mesh,
     }
 
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from kirchhoff.errors import InputError
 
-__all__ = ["parse_point"]
+__all__ = ["add_mesh_file_arguments", "mesh_file_option_error", "parse_point"]
 
 
 def parse_point(text: str) -> np.ndarray | str:
@@ -24,3 +24,20 @@ def parse_point(text: str) -> np.ndarray | str:
     if len(values) != 3 or not np.all(np.isfinite(values)):
         raise InputError(f"--point must be 'centroid' or three finite numbers in m like 0,0,0.1; got {text!r}.")
     return np.array(values)
+
+
+def add_mesh_file_arguments(p, files: str = "the mesh file's") -> None:
+    """``--units`` and ``--repair``: how a mesh file is read (kbem added-mass, kbem batch; `hulls.load_hull`)."""
+    p.add_argument("--units", choices=("m", "cm", "mm", "in", "ft"),
+                   help=f"length unit of {files} coordinates (default: the unit the file declares, e.g. "
+                        "COLLADA <unit>, else m); every length printed is in m")
+    p.add_argument("--repair", action="store_true",
+                   help="apply the safe mesh repairs (degenerate and duplicated faces removed, winding made "
+                        "consistent, slivers and small planar holes closed) and report what changed")
+
+
+def mesh_file_option_error(option: str) -> InputError:
+    """The error of ``--scale``, ``--units`` or ``--repair`` given for a generated hull (they say how a file is read)."""
+    why = ("a generated hull is closed and valid by construction" if option == "repair"
+           else "a generated hull takes its sizes in m")
+    return InputError(f"--{option} applies to a mesh file; {why}.")

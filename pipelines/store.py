@@ -84,6 +84,7 @@ CREATE TABLE IF NOT EXISTS results (
     worker TEXT,
     code_version TEXT,
     error TEXT,
+    mesh TEXT,
     created_at TEXT NOT NULL,
     updated_at TEXT NOT NULL,
     finished_at TEXT
@@ -95,7 +96,7 @@ _COLUMNS = (
     "key", "variant_id", "source", "params", "solver", "status", "run_id", "host", "pid", "lease_until",
     "attempts", "tensor", "raw_matrix", "point", "rho", "panels", "asymmetry", "min_eigenvalue", "method",
     "iterations", "time_assembly_s", "time_solve_s", "time_total_s", "worker", "code_version", "error",
-    "created_at", "updated_at", "finished_at",
+    "created_at", "updated_at", "finished_at", "mesh",
 )
 
 
@@ -211,6 +212,9 @@ class StoredResult:
         time_assembly_s, time_solve_s, time_total_s: timings in s (total includes
             mesh handling and transfer in the worker).
         error: ``"<ExceptionType>: message"`` of a failure, else None.
+        mesh: how a mesh file was read (see ``pipelines.variants.Variant.read``: ``units``, ``unit_factor``
+            m per file unit, ``repair``, ``changes``; a failure to read it: the ``units`` and ``repair`` asked
+            for), or None (a generated hull, or a row written before this was recorded).
     """
 
     key: str
@@ -239,6 +243,7 @@ class StoredResult:
     created_at: str
     updated_at: str
     finished_at: str | None
+    mesh: dict | None = None
 
 
 def _json_matrix(x, shape, name) -> str:
@@ -398,6 +403,7 @@ class ResultsStore:
             self._db = sqlite3.connect(str(self.path), timeout=busy_timeout_s, isolation_level=None)
             self._db.execute(f"PRAGMA busy_timeout = {int(busy_timeout_s * 1000)}")
             self._check_schema()
+            self._columns = self._read_columns()
             if mode == "w":
                 self._db.execute("PRAGMA synchronous = NORMAL")
         except sqlite3.DatabaseError as exc:
@@ -443,6 +449,19 @@ class ResultsStore:
             )
             error.version = version
             raise error
+
+    def _read_columns(self) -> str:
+        """The SELECT list of a row; a store written before the ``mesh`` column gets it (mode "w", a
+        nullable column, readable by older code too) or reads it as NULL (mode "r")."""
+        have = {r[1] for r in self._db.execute("PRAGMA table_info(results)")}
+        if "mesh" not in have and self.mode == "w":
+            try:
+                self._db.execute("ALTER TABLE results ADD COLUMN mesh TEXT")
+            except sqlite3.OperationalError as exc:  # another run added it a moment ago
+                if "duplicate column" not in str(exc).lower():
+                    raise
+            have.add("mesh")
+        return ", ".join(c if c in have else f"NULL AS {c}" for c in _COLUMNS)
 
     @_sql_errors
     def meta(self) -> dict[str, str]:
@@ -539,7 +558,8 @@ class ResultsStore:
         with ``tensor``, ``raw_matrix`` (6x6, thesis order), ``point`` (m), ``rho``
         (kg/m^3), ``panels``, ``asymmetry``, ``min_eigenvalue``, ``method``,
         ``iterations``, ``time_assembly_s``, ``time_solve_s``, ``time_total_s`` (s),
-        ``worker``, ``code_version``; or ``status`` ``"failed"`` with ``error``.
+        ``worker``, ``code_version``; or ``status`` ``"failed"`` with ``error``; either may carry ``mesh``
+        (how the mesh file was read, a JSON-ready dict; see `StoredResult`).
         A done row is never overwritten (the first result wins).
         """
         self._require_write()
@@ -559,6 +579,7 @@ class ResultsStore:
             "worker": result.get("worker"),
             "code_version": result.get("code_version") or code_version(),
             "time_total_s": _opt_float(result, "time_total_s"),
+            "mesh": None if result.get("mesh") is None else json.dumps(result["mesh"]),
         }
         if status == "done":
             values.update(
@@ -652,13 +673,13 @@ class ResultsStore:
     @_sql_errors
     def get(self, key: str) -> StoredResult | None:
         """The row of ``key``, or None."""
-        row = self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM results WHERE key = ?", (key,)).fetchone()
+        row = self._db.execute(f"SELECT {self._columns} FROM results WHERE key = ?", (key,)).fetchone()
         return None if row is None else self._to_result(row)
 
     @_sql_errors
     def results(self, status: str | None = None) -> list[StoredResult]:
         """All rows (or those with ``status``), ordered by variant id then key."""
-        sql = f"SELECT {', '.join(_COLUMNS)} FROM results"
+        sql = f"SELECT {self._columns} FROM results"
         args: tuple = ()
         if status is not None:
             sql += " WHERE status = ?"
@@ -685,6 +706,7 @@ class ResultsStore:
             iterations=r["iterations"], time_assembly_s=r["time_assembly_s"], time_solve_s=r["time_solve_s"],
             time_total_s=r["time_total_s"], worker=r["worker"], code_version=r["code_version"], run_id=r["run_id"],
             attempts=r["attempts"], created_at=r["created_at"], updated_at=r["updated_at"], finished_at=r["finished_at"],
+            mesh=None if r["mesh"] is None else json.loads(r["mesh"]),
         )
 
     # ------------------------------------------------------------- misc

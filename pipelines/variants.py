@@ -39,6 +39,7 @@ once.
 from __future__ import annotations
 
 from kirchhoff.errors import KbemError
+from pipelines.options import mesh_file_option_error
 import glob as _glob
 import hashlib
 import inspect
@@ -149,6 +150,9 @@ class Variant:
         generator: generator name in ``hulls.generators.GENERATORS``, or None.
         mesh_path: absolute path of the mesh file, or None.
         solver: the solver settings.
+        units: the length unit of the mesh file's coordinates (``m, cm, mm, in, ft``, kbem batch
+            ``--units``), or None: the unit the file declares, else m (`hulls.load_hull`).
+        repair: apply the safe repairs of `hulls.validate_hull` to the mesh file (``--repair``).
 
     ``params`` is a plain dict, so a Variant is not hashable; use its key.
     """
@@ -158,6 +162,8 @@ class Variant:
     generator: str | None = None
     mesh_path: str | None = None
     solver: SolverSettings = field(default_factory=SolverSettings)
+    units: str | None = None
+    repair: bool = False
 
     def __post_init__(self):
         if (self.generator is None) == (self.mesh_path is None):
@@ -168,6 +174,15 @@ class Variant:
         if self.mesh_path is not None and self.params:
             raise VariantsError(f"variant {self.id!r} is a mesh file; params only apply to generators, got {self.params!r}.")
         object.__setattr__(self, "params", dict(self.params))
+        if self.generator is not None and (self.units is not None or self.repair):
+            option = "units" if self.units is not None else "repair"
+            raise VariantsError(f"variant {self.id!r}: {mesh_file_option_error(option)}")
+        if self.units is not None:
+            from hulls.units import unit_factor
+
+            unit_factor(self.units)  # an unknown unit name: UnitsError naming the ones known
+        if not isinstance(self.repair, bool):
+            raise VariantsError(f"variant {self.id!r}: repair must be True or False, got {self.repair!r}.")
 
     @property
     def source(self) -> str:
@@ -176,12 +191,27 @@ class Variant:
 
     def build(self):
         """Generate or load the hull (a ``hulls.Hull``); raises ``hulls.MeshError`` for a bad mesh."""
+        return self.read()[0]
+
+    def read(self):
+        """``(hull, mesh)``: the hull of `build` and, for a mesh file, how it was read (None for a generator).
+
+        ``mesh`` is a JSON-ready dict: ``units`` (where the unit came from, e.g. ``"--units mm"`` or ``"unit:
+        none declared"``), ``unit_factor`` (m per file unit), ``repair`` (asked for) and ``changes`` (each
+        repair made and how the file was read, e.g. a COLLADA up_axis rotated to z up, one sentence each).
+        """
         from hulls.generators import generate
-        from hulls.mesh import load_hull
+        from hulls.mesh import read_hull_file
 
         if self.generator is not None:
-            return generate(self.generator, **self.params)
-        return load_hull(self.mesh_path)
+            return generate(self.generator, **self.params), None
+        read = read_hull_file(self.mesh_path, units=self.units, repair=self.repair)
+        return read.hull, {"units": read.units, "unit_factor": read.unit_factor, "repair": self.repair,
+                           "changes": list(read.hull.warnings)}
+
+    def mesh_options(self) -> dict | None:
+        """The mesh-file options asked for (``units``: the --units name or None, ``repair``), None for a generator."""
+        return None if self.generator is not None else {"units": self.units, "repair": self.repair}
 
 
 # ----------------------------------------------------------------------- keys
