@@ -19,7 +19,9 @@ the document's own ``<asset>`` counts (as in pycollada; an ``<asset>`` inside a 
 Neither trimesh nor pycollada applies ``up_axis`` (pycollada reads it, default Y_UP; trimesh ignores
 it and writes Y_UP on export, as pycollada does unless told), and Gazebo's COLLADA loader ignores it
 too: a file whose coordinates are already z up must say ``<up_axis>Z_UP</up_axis>`` (the real
-vehicle meshes of Gazebo packages do), or its tensor comes out in the turned axes.
+vehicle meshes of Gazebo packages do), or be read with ``up_axis="z"`` (kbem ``--up-axis z``),
+or its tensor comes out in the turned axes. ``up_axis`` names the up axis of any file's
+coordinates (an STL exported y up: ``--up-axis y``) and overrides a COLLADA declaration.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MeshSoup", "READ_NOTES", "UP_AXIS_ROTATIONS", "collada_up_axis", "read_mesh_file"]
+__all__ = ["MeshSoup", "READ_NOTES", "UP_AXIS_ROTATIONS", "collada_up_axis", "read_mesh_file", "up_axis_name"]
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +62,7 @@ class MeshSoup:
 
 
 #: How the notes of `MeshSoup.notes` that say how the file was read (not what it lacks) begin.
-READ_NOTES = ("COLLADA up_axis", "node ")
+READ_NOTES = ("COLLADA up_axis", "--up-axis", "node ")
 
 #: Rotation from a COLLADA file's axes to z-up body axes, for each ``<up_axis>`` (see the module docstring):
 #: ``body = R @ file``; with the rotated axes, as the report states them.
@@ -94,19 +96,43 @@ def collada_up_axis(source) -> str | None:
     return found
 
 
-def _up_axis_rotation(path) -> tuple[np.ndarray, str | None]:
-    """Rotation to z up of a COLLADA file, and the note saying which was applied (None for Z_UP)."""
-    declared = collada_up_axis(path)
-    axis = "Y_UP" if declared is None else declared
-    if axis not in UP_AXIS_ROTATIONS:
+def up_axis_name(up_axis: str | None) -> str | None:
+    """``"x"``, ``"y"``, ``"z"`` (or ``"X_UP"`` ...) -> ``"X_UP"`` ...; None -> None."""
+    if up_axis is None:
+        return None
+    key = str(up_axis).strip().upper()
+    key = key if key.endswith("_UP") else key + "_UP"
+    if key not in UP_AXIS_ROTATIONS:
+        from kirchhoff.errors import InputError
+
+        raise InputError(f"up axis must be x, y or z (the axis that points up in the mesh file's coordinates), "
+                         f"got {up_axis!r}.")
+    return key
+
+
+def _up_axis_rotation(path, file_type: str, up_axis: str | None) -> tuple[np.ndarray, str | None]:
+    """Rotation to z up of a file's coordinates, and the note saying which was applied (None: none, nothing to say)."""
+    chosen = up_axis_name(up_axis)
+    declared = collada_up_axis(path) if file_type == "dae" else None
+    if file_type == "dae" and chosen is None and declared is not None and declared not in UP_AXIS_ROTATIONS:
         raise ValueError(f"<asset><up_axis> is {declared!r}; COLLADA allows X_UP, Y_UP or Z_UP (write the axis "
-                         "that points up in the file's coordinates, e.g. <up_axis>Z_UP</up_axis>)")
-    R, axes = UP_AXIS_ROTATIONS[axis]
-    if axis == "Z_UP":
+                         "that points up in the file's coordinates, e.g. <up_axis>Z_UP</up_axis>, or read it "
+                         "with --up-axis x|y|z)")
+    what = (f"COLLADA up_axis {declared}" if declared is not None
+            else "COLLADA up_axis Y_UP (none declared: the COLLADA default)" if file_type == "dae" else None)
+    file_axis = declared if declared is not None else "Y_UP" if file_type == "dae" else "Z_UP"
+    if chosen is not None:
+        R, axes = UP_AXIS_ROTATIONS[chosen]
+        flag = f"--up-axis {chosen[0].lower()}"
+        if chosen != "Z_UP":
+            over = f" (the file says {what[8:]})" if what is not None and chosen != file_axis else ""
+            return R, f"{flag}{over}: rotated to z up, (x, y, z) -> {axes}"
+        return R, (None if file_axis == "Z_UP" else f"{what}, overridden by {flag}: not rotated")
+    R, axes = UP_AXIS_ROTATIONS[file_axis]
+    if file_axis == "Z_UP":
         return R, None
-    what = f"COLLADA up_axis {axis}" if declared is not None else "COLLADA up_axis Y_UP (none declared: the COLLADA default)"
-    return R, (f"{what}: rotated to z up, (x, y, z) -> {axes}; if the coordinates are already z up, say "
-               "<up_axis>Z_UP</up_axis> in the file's <asset>")
+    return R, (f"{what}: rotated to z up, (x, y, z) -> {axes}; if the coordinates are already z up, pass "
+               "--up-axis z or say <up_axis>Z_UP</up_axis> in the file's <asset>")
 
 
 def _declared_unit(scene, file_type: str) -> tuple[float, str]:
@@ -128,8 +154,11 @@ def _declared_unit(scene, file_type: str) -> tuple[float, str]:
     return factor, f"declared unit {units!r}"
 
 
-def read_mesh_file(path: Path, file_type: str) -> MeshSoup:
-    """All triangles of the scene in ``path`` (see the module docstring), in metres.
+def read_mesh_file(path: Path, file_type: str, up_axis: str | None = None) -> MeshSoup:
+    """All triangles of the scene in ``path`` (see the module docstring), in metres, z up.
+
+    ``up_axis``: ``"x"``, ``"y"`` or ``"z"``, the axis that points up in the file's coordinates (rotated
+    to z up), or None: the COLLADA ``<up_axis>`` (Y_UP when none is declared), z for other formats.
 
     The file goes through `hulls.preflight.loadable_source` (text trimesh reads right).
     Raises whatever trimesh raises for a broken file; `hulls.mesh.load_hull`
@@ -143,7 +172,7 @@ def read_mesh_file(path: Path, file_type: str) -> MeshSoup:
     scene = trimesh.load_scene(loadable_source(path, file_type), file_type=file_type, process=False,
                                resolver=trimesh.resolvers.FilePathResolver(str(path)))
     factor, source = _declared_unit(scene, file_type)
-    up, up_note = _up_axis_rotation(path) if file_type == "dae" else (np.eye(3), None)
+    up, up_note = _up_axis_rotation(path, file_type, up_axis)
     vertex_blocks, face_blocks, piece_blocks, names, notes, skipped = [], [], [], [], [], []
     offset = 0
     for node in scene.graph.nodes_geometry:

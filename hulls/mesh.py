@@ -664,14 +664,14 @@ class HullFile:
 
 
 def load_hull(path, name: str | None = None, *, units: str | None = None, scale=None,
-              repair: bool = False) -> Hull:
+              repair: bool = False, up_axis: str | None = None) -> Hull:
     """Read a hull from a mesh file, in metres, and validate it: `read_hull_file` (see it) without the
     record of the units."""
-    return read_hull_file(path, name, units=units, scale=scale, repair=repair).hull
+    return read_hull_file(path, name, units=units, scale=scale, repair=repair, up_axis=up_axis).hull
 
 
 def read_hull_file(path, name: str | None = None, *, units: str | None = None, scale=None,
-                   repair: bool = False) -> HullFile:
+                   repair: bool = False, up_axis: str | None = None) -> HullFile:
     """Read a hull from a mesh file, in metres, and validate it (see `validate_hull`).
 
     Any format trimesh reads by suffix: STL (ascii/binary), OBJ (quads and polygons are
@@ -689,7 +689,8 @@ def read_hull_file(path, name: str | None = None, *, units: str | None = None, s
 
     Axes: body axes are the file's, except that a COLLADA file declaring ``<up_axis>`` Y_UP
     (the COLLADA default when it declares none) or X_UP is rotated to z up (`hulls.formats`),
-    which ``hull.warnings`` says.
+    which ``hull.warnings`` says; ``up_axis`` (``"x"``, ``"y"``, ``"z"``) names the up axis of
+    the file's coordinates instead, for any format.
 
     Args:
         path: file name.
@@ -697,18 +698,21 @@ def read_hull_file(path, name: str | None = None, *, units: str | None = None, s
         units: the length unit of the file's coordinates, or None (declared, else metres).
         scale: extra factor applied after the unit (e.g. a model-scale file), or None.
         repair: apply the safe repairs (see `validate_hull`).
+        up_axis: the axis pointing up in the file's coordinates, rotated to z up, or None (COLLADA:
+            its ``<up_axis>``; other formats: z).
 
     Returns:
         `HullFile`: the hull and the unit applied.
     """
-    from hulls.formats import read_mesh_file
+    from hulls.formats import read_mesh_file, up_axis_name
     from hulls.units import UnitsWarning, implausible_size_message, unit_factor
 
     path = Path(path)
+    up_axis_name(up_axis)  # an unknown axis: refused before the file is read
     name = path.stem if name is None else name
     file_type = _check_path(path)
     try:
-        soup = read_mesh_file(path, file_type)
+        soup = read_mesh_file(path, file_type, up_axis)
     except Exception as exc:  # trimesh raises many types for broken files
         raise MeshError(
             f"cannot read hull file '{path}' as {file_type.upper()}: {type(exc).__name__}: {exc}. "

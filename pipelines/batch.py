@@ -350,7 +350,8 @@ class _Heartbeat(threading.Thread):
 def run_batch(variants, store_path, workers: int | None = None, scheduler: str | None = None,
               progress: bool = True, lease_s: float = 300.0, poll_s: float = 0.5, max_worker_deaths: int = 2,
               task_hook: str | None = None, stream=None, worker_timeout_s: float = 120.0,
-              max_memory: int | None = None, units: str | None = None, repair: bool = False) -> BatchSummary:
+              max_memory: int | None = None, units: str | None = None, repair: bool = False,
+              up_axis: str | None = None) -> BatchSummary:
     """Compute every variant not yet done in the store, on Dask.
 
     Args:
@@ -380,7 +381,9 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
             ``--units``), or None: each file's declared unit, else m. As ``kbem added-mass --units``.
         repair: apply the safe repairs to every mesh file (``--repair``); a mesh that needs them fails
             without it, with its defects named, and the batch goes on.
-            Both are refused for generated hulls, and recorded in each row (``StoredResult.mesh``).
+        up_axis: ``"x"``, ``"y"`` or ``"z"``, the up axis of every mesh file's coordinates (``--up-axis``), or
+            None (a COLLADA file's ``<up_axis>``, else z). All three are refused for generated hulls, and
+            recorded in each row (``StoredResult.mesh``).
 
     Returns:
         :class:`BatchSummary`. Raises :class:`BatchError`, ``VariantsError`` or
@@ -414,7 +417,7 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
     variants = list(variants)
     if not all(isinstance(v, Variant) for v in variants):
         raise BatchError("variants must be a variants TOML path or a list of pipelines.variants.Variant.")
-    variants = _with_mesh_options(variants, units, repair)
+    variants = _with_mesh_options(variants, units, repair, up_axis)
     _refuse_store_on_inputs(store_path, inputs + [v.mesh_path for v in variants if v.mesh_path is not None])
     check_store(store_path)  # before the meshes are built: a wrong store path fails at once, untouched
     if scheduler is not None:
@@ -442,20 +445,22 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
                         str(store_path))
 
 
-def _with_mesh_options(variants: list[Variant], units: str | None, repair: bool) -> list[Variant]:
-    """The variants, each mesh file read in ``units`` and with ``repair`` (as kbem added-mass --units/--repair)."""
+def _with_mesh_options(variants: list[Variant], units: str | None, repair: bool,
+                       up_axis: str | None = None) -> list[Variant]:
+    """The variants, each mesh file read in ``units``, with ``repair``, ``up_axis`` up (as kbem added-mass)."""
     from dataclasses import replace
 
     from pipelines.options import mesh_file_option_error
 
     if not isinstance(repair, bool):
         raise BatchError(f"repair must be True or False, got {repair!r}.")
-    if units is None and not repair:
+    if units is None and not repair and up_axis is None:
         return variants
     generated = [v.id for v in variants if v.generator is not None]
     if generated:
-        raise mesh_file_option_error("units" if units is not None else "repair")
-    return [replace(v, units=units if units is not None else v.units, repair=repair or v.repair) for v in variants]
+        raise mesh_file_option_error("units" if units is not None else "repair" if repair else "up-axis")
+    return [replace(v, units=units if units is not None else v.units, repair=repair or v.repair,
+                    up_axis=up_axis if up_axis is not None else v.up_axis) for v in variants]
 
 
 def _refuse_store_on_inputs(store_path, inputs) -> None:
@@ -756,7 +761,7 @@ def cmd_batch(args) -> int:
     summary = run_batch(args.variants, store, workers=args.workers, scheduler=args.scheduler,
                         progress=not args.no_progress, lease_s=args.lease, max_worker_deaths=args.max_worker_deaths,
                         worker_timeout_s=args.worker_timeout, max_memory=parse_memory(args.max_memory),
-                        units=args.units, repair=args.repair)
+                        units=args.units, repair=args.repair, up_axis=args.up_axis)
     print(summary.text())
     return 1 if summary.failed else 0
 

@@ -198,9 +198,9 @@ def hull_from_args(args):
         raise InputError("Give either a mesh file or --hull NAME, not both.")
     if args.mesh is None and args.hull is None:
         raise InputError("No hull given: pass a mesh file (e.g. hull.stl) or --hull NAME (e.g. --hull ellipsoid --axes 3,1,0.5).")
-    for option in ("scale", "units", "repair"):
+    for option in ("scale", "units", "repair", "up_axis"):
         if getattr(args, option, None) not in (None, False) and args.mesh is None:
-            raise mesh_file_option_error(option)
+            raise mesh_file_option_error(option.replace("_", "-"))
     generator_only = [name for name in ("axes", "radius", "panels") if getattr(args, name) is not None] + (["param"] if args.param else [])
     if args.mesh is not None:
         if generator_only:
@@ -208,7 +208,7 @@ def hull_from_args(args):
         if args.scale is not None and not (np.isfinite(args.scale) and args.scale > 0):
             raise InputError(f"--scale must be a positive factor (0.001 for millimetres), got {args.scale}.")
         return hulls.load_hull(args.mesh, units=getattr(args, "units", None), scale=args.scale,
-                               repair=getattr(args, "repair", False))
+                               repair=getattr(args, "repair", False), up_axis=getattr(args, "up_axis", None))
     return hulls.generate(args.hull, **generator_params(args))
 
 
@@ -492,7 +492,7 @@ def run(args) -> int:
         import hulls
 
         more = [hulls.load_hull(path, units=getattr(args, "units", None), scale=args.scale,
-                                repair=getattr(args, "repair", False)) for path in more_files]
+                                repair=getattr(args, "repair", False), up_axis=getattr(args, "up_axis", None)) for path in more_files]
         text, data, result, boundary = run_bounded(args, hull, point, symmetry, extrapolate, more,
                                                    converge=None if tol is None or args.extrapolate else
                                                    lambda h, solver: _converge_report(args, h, point, symmetry, tol,

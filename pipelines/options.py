@@ -27,17 +27,22 @@ def parse_point(text: str) -> np.ndarray | str:
 
 
 def add_mesh_file_arguments(p, files: str = "the mesh file's") -> None:
-    """``--units`` and ``--repair``: how a mesh file is read (kbem added-mass, kbem batch; `hulls.load_hull`)."""
+    """``--units``, ``--repair`` and ``--up-axis``: how a mesh file is read (kbem added-mass, kbem batch; `hulls.load_hull`)."""
     p.add_argument("--units", choices=("m", "cm", "mm", "in", "ft"),
                    help=f"length unit of {files} coordinates (default: the unit the file declares, e.g. "
                         "COLLADA <unit>, else m); every length printed is in m")
     p.add_argument("--repair", action="store_true",
                    help="apply the safe mesh repairs (degenerate and duplicated faces removed, winding made "
                         "consistent, slivers and small planar holes closed) and report what changed")
+    p.add_argument("--up-axis", choices=("x", "y", "z"), default=None,
+                   help=f"the axis pointing up in {files} coordinates, rotated to kbem's z up (default: a COLLADA "
+                        "file's <up_axis>, Y_UP when it declares none as COLLADA specifies; z for other formats); "
+                        "--up-axis z keeps a COLLADA file's coordinates as they are, as Gazebo draws them")
 
 
 def mesh_file_option_error(option: str) -> InputError:
-    """The error of ``--scale``, ``--units`` or ``--repair`` given for a generated hull (they say how a file is read)."""
-    why = ("a generated hull is closed and valid by construction" if option == "repair"
-           else "a generated hull takes its sizes in m")
+    """The error of ``--scale``, ``--units``, ``--repair`` or ``--up-axis`` given for a generated hull (they say how
+    a file is read)."""
+    why = {"repair": "a generated hull is closed and valid by construction",
+           "up-axis": "a generated hull is built in kbem's z-up body axes"}.get(option, "a generated hull takes its sizes in m")
     return InputError(f"--{option} applies to a mesh file; {why}.")

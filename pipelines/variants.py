@@ -153,6 +153,8 @@ class Variant:
         units: the length unit of the mesh file's coordinates (``m, cm, mm, in, ft``, kbem batch
             ``--units``), or None: the unit the file declares, else m (`hulls.load_hull`).
         repair: apply the safe repairs of `hulls.validate_hull` to the mesh file (``--repair``).
+        up_axis: ``"x"``, ``"y"`` or ``"z"``, the axis pointing up in the mesh file's coordinates
+            (``--up-axis``), or None: a COLLADA file's ``<up_axis>``, z for other formats.
 
     ``params`` is a plain dict, so a Variant is not hashable; use its key.
     """
@@ -164,6 +166,7 @@ class Variant:
     solver: SolverSettings = field(default_factory=SolverSettings)
     units: str | None = None
     repair: bool = False
+    up_axis: str | None = None
 
     def __post_init__(self):
         if (self.generator is None) == (self.mesh_path is None):
@@ -174,13 +177,17 @@ class Variant:
         if self.mesh_path is not None and self.params:
             raise VariantsError(f"variant {self.id!r} is a mesh file; params only apply to generators, got {self.params!r}.")
         object.__setattr__(self, "params", dict(self.params))
-        if self.generator is not None and (self.units is not None or self.repair):
-            option = "units" if self.units is not None else "repair"
+        if self.generator is not None and (self.units is not None or self.repair or self.up_axis is not None):
+            option = "units" if self.units is not None else "repair" if self.repair else "up-axis"
             raise VariantsError(f"variant {self.id!r}: {mesh_file_option_error(option)}")
         if self.units is not None:
             from hulls.units import unit_factor
 
             unit_factor(self.units)  # an unknown unit name: UnitsError naming the ones known
+        if self.up_axis is not None:
+            from hulls.formats import up_axis_name
+
+            up_axis_name(self.up_axis)
         if not isinstance(self.repair, bool):
             raise VariantsError(f"variant {self.id!r}: repair must be True or False, got {self.repair!r}.")
 
@@ -197,21 +204,24 @@ class Variant:
         """``(hull, mesh)``: the hull of `build` and, for a mesh file, how it was read (None for a generator).
 
         ``mesh`` is a JSON-ready dict: ``units`` (where the unit came from, e.g. ``"--units mm"`` or ``"unit:
-        none declared"``), ``unit_factor`` (m per file unit), ``repair`` (asked for) and ``changes`` (each
-        repair made and how the file was read, e.g. a COLLADA up_axis rotated to z up, one sentence each).
+        none declared"``), ``unit_factor`` (m per file unit), ``repair`` and ``up_axis`` (as asked for) and
+        ``changes`` (each repair made and how the file was read, e.g. a COLLADA up_axis rotated to z up, one
+        sentence each).
         """
         from hulls.generators import generate
         from hulls.mesh import read_hull_file
 
         if self.generator is not None:
             return generate(self.generator, **self.params), None
-        read = read_hull_file(self.mesh_path, units=self.units, repair=self.repair)
+        read = read_hull_file(self.mesh_path, units=self.units, repair=self.repair, up_axis=self.up_axis)
         return read.hull, {"units": read.units, "unit_factor": read.unit_factor, "repair": self.repair,
-                           "changes": list(read.hull.warnings)}
+                           "up_axis": self.up_axis, "changes": list(read.hull.warnings)}
 
     def mesh_options(self) -> dict | None:
-        """The mesh-file options asked for (``units``: the --units name or None, ``repair``), None for a generator."""
-        return None if self.generator is not None else {"units": self.units, "repair": self.repair}
+        """The mesh-file options asked for (``units``: the --units name or None, ``repair``, ``up_axis``), None
+        for a generator."""
+        return None if self.generator is not None else {"units": self.units, "repair": self.repair,
+                                                         "up_axis": self.up_axis}
 
 
 # ----------------------------------------------------------------------- keys

@@ -65,7 +65,7 @@ def test_batch_of_millimetre_files_with_units_mm_equals_the_metre_meshes(tmp_pat
         # STL stores float32: the mm and m files differ by that rounding (6e-8 relative per coordinate)
         np.testing.assert_allclose(row.tensor, reference, rtol=0, atol=1e-6 * np.abs(reference).max())
         assert row.tensor[3, 3] < row.tensor[4, 4]  # a spheroid long along x: less added mass in surge
-        assert row.mesh == {"units": "--units mm", "unit_factor": 0.001, "repair": False,
+        assert row.mesh == {"units": "--units mm", "unit_factor": 0.001, "repair": False, "up_axis": None,
                             "changes": [c for c in row.mesh["changes"] if c.startswith("merged")]}
     csv_text = results_csv(rows)
     header, first = csv_text.splitlines()[:2]
@@ -92,7 +92,7 @@ def test_repair_in_a_batch_fixes_a_duplicated_face_and_without_it_only_that_item
     assert failed.status == "failed" and failed.tensor is None
     assert failed.error.startswith("MeshError: ")
     assert "1 duplicated face" in failed.error and "[--repair fixes this]" in failed.error
-    assert failed.mesh == {"units": None, "repair": False}
+    assert failed.mesh == {"units": None, "repair": False, "up_axis": None}
 
     assert _cli([toml, "--store", store_path, "--repair"]) == 0
     # clean.stl: the same mesh as before (nothing to repair), the same key: not computed again
@@ -115,7 +115,11 @@ def test_units_and_repair_refused_for_generated_hulls_before_anything_runs(tmp_p
         run_batch(spheroids, store_path, workers=1, progress=False, units="mm")
     with pytest.raises(InputError, match=r"--repair applies to a mesh file; a generated hull is closed and valid"):
         run_batch(spheroids, store_path, workers=1, progress=False, repair=True)
+    with pytest.raises(InputError, match=r"--up-axis applies to a mesh file; a generated hull is built in kbem's z-up"):
+        run_batch(spheroids, store_path, workers=1, progress=False, up_axis="y")
     assert not store_path.exists()
+    with pytest.raises(InputError, match=r"up axis must be x, y or z .*got 'w'"):
+        Variant(id="x", mesh_path=str(tmp_path / "x.stl"), up_axis="w")
     with pytest.raises(InputError, match=r"unknown length unit 'furlong'; expected one of m, cm, mm, in, ft"):
         Variant(id="x", mesh_path=str(tmp_path / "x.stl"), units="furlong")
 

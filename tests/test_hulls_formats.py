@@ -11,6 +11,7 @@ import trimesh
 import hulls
 from hulls import MeshRepairWarning
 from hulls.units import UnitsWarning, implausible_size_message
+from kirchhoff.errors import InputError
 from pipelines.cli import main
 
 RHO = 1025.0
@@ -213,3 +214,22 @@ def test_collada_unknown_up_axis_is_refused(tmp_path):
     path, _ = _box_dae(tmp_path, "z_up", "bad_axis")
     with pytest.raises(hulls.MeshError, match=r"<asset><up_axis> is 'z_up'; COLLADA allows X_UP, Y_UP or Z_UP"):
         _quiet(hulls.load_hull, path)
+
+
+def test_up_axis_option_overrides_the_file(tmp_path, capsys):
+    # --up-axis z keeps a Y_UP file's coordinates as they are (as Gazebo draws them), and says so
+    path, file_vertices = _box_dae(tmp_path, "Y_UP", "box_y")
+    hull = _quiet(hulls.load_hull, path, up_axis="z")
+    np.testing.assert_allclose(_sorted_rows(hull.vertices), _sorted_rows(file_vertices), atol=1e-9)
+    assert "COLLADA up_axis Y_UP, overridden by --up-axis z: not rotated" in hull.warnings
+    # any format: an STL written y up, read with --up-axis y, lands where the Y_UP COLLADA file does
+    stl = tmp_path / "box_y.stl"
+    trimesh.Trimesh(file_vertices, trimesh.creation.box().faces, process=False).export(stl)
+    from_stl = _quiet(hulls.load_hull, stl, up_axis="y")
+    np.testing.assert_allclose(_sorted_rows(from_stl.vertices), _sorted_rows(file_vertices @ _TO_Z_UP["Y_UP"].T),
+                               atol=1e-6)  # STL: float32
+    assert any(w.startswith("--up-axis y: rotated to z up, (x, y, z) -> (x, -z, y)") for w in from_stl.warnings)
+    with pytest.raises(InputError, match=r"up axis must be x, y or z .*got 'up'"):
+        hulls.load_hull(stl, up_axis="up")
+    assert main(["added-mass", "--hull", "sphere", "--up-axis", "y"]) == 2
+    assert "--up-axis applies to a mesh file; a generated hull is built in kbem's z-up body axes" in capsys.readouterr().err
