@@ -18,7 +18,8 @@ Columns: case, geometry, the ladder's panels, volume of the finest level against
 the worst relative error estimate (%), the worst true error against the exact tensor (%, round
 hulls only), the largest relative difference between the two choices' tensors (%), time (s).
 
-    python benchmarks/bench_geometry.py
+    python benchmarks/bench_geometry.py           # every case (~2 minutes on 2 cores)
+    python benchmarks/bench_geometry.py --quick   # the 320-facet sphere and the cube, up to 1500 panels
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 from bench_estimate import REAL_MESHES, RHO, _box, _hull_of, box_and_plate_rov  # noqa: E402
+
+
+QUICK = ("sphere 320", "cube")
 
 
 def cases():
@@ -56,19 +60,27 @@ def cases():
         yield "lauv_body.stl", hulls.load_hull(lauv), None
 
 
-def main() -> int:
+def main(argv=None) -> int:
+    import argparse
+
     import bem
     import hulls
     from bem.convergence import converged_added_mass, relative_to_blocks
 
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="two cases, levels up to 1500 panels (a smoke run)")
+    ap.add_argument("--max-panels", type=int, default=20480, help="largest level (default 20480)")
+    args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     bem.added_mass(hulls.sphere(1.0, 200), symmetry=None)  # numba kernels loaded from the cache
-    max_panels = int(os.environ.get("KBEM_BENCH_MAX_PANELS", "20480"))
+    max_panels = 1500 if args.quick else args.max_panels
     head = (f"{'case':<22} {'geometry':<8} {'levels':<20} {'volume %':>9} {'estimate %':>11} {'true %':>8} "
             f"{'smooth-flat %':>14} {'time s':>7}")
     print(head)
     print("-" * len(head))
     for name, hull, exact in cases():
+        if args.quick and name not in QUICK:
+            continue
         out = {}
         for geometry in ("flat", "smooth"):
             t0 = time.perf_counter()

@@ -44,9 +44,11 @@ sys.exit(code)
 """
 
 
-def run_kbem(mesh: Path, options: list[str], out: Path) -> dict:
-    """One `kbem added-mass` run in a child process: exit code, stderr, JSON (or None), time, peak MB."""
-    cmd = [sys.executable, "-c", _CHILD, "added-mass", str(mesh), "--json", str(out), *options]
+def run_kbem(mesh: Path, options: list[str], out: Path, base=()) -> dict:
+    """One `kbem added-mass` run in a child process: exit code, stderr, JSON (or None), time, peak MB.
+
+    ``options``: those kbem suggested (shown in the table); ``base``: the options of every run."""
+    cmd = [sys.executable, "-c", _CHILD, "added-mass", str(mesh), "--json", str(out), *base, *options]
     t0 = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=_env())
     elapsed = time.perf_counter() - t0
@@ -109,7 +111,8 @@ def corpus(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in SUFFIXES)
 
 
-def table(files: list[Path]) -> None:
+def table(files: list[Path], base: tuple = ()) -> None:
+    """Run every file as a user would (default options, ``base`` added), then with the options kbem suggests."""
     head = (f"{'file':28} {'parts':>5} {'panels':>6} {'volume':>9} {'M11':>9} {'M22':>9} {'M33':>9} "
             f"{'J11':>9} {'J22':>9} {'J33':>9} {'sym':>5} {'time':>6} {'MB':>5}  what")
     print(head)
@@ -117,11 +120,11 @@ def table(files: list[Path]) -> None:
     solved = 0
     with tempfile.TemporaryDirectory() as tmp:
         for k, path in enumerate(files):
-            first = run_kbem(path, [], Path(tmp) / f"{k}.json")
+            first = run_kbem(path, [], Path(tmp) / f"{k}.json", base)
             final = first
             options = suggested_options(first["stderr"])
             if options and (first["code"] != 0 or "--units" in options):
-                final = run_kbem(path, options, Path(tmp) / f"{k}b.json")
+                final = run_kbem(path, options, Path(tmp) / f"{k}b.json", base)
             what = _what(first, final)
             if final["code"] == 0:
                 solved += 1
@@ -172,7 +175,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.quick:
         with tempfile.TemporaryDirectory() as tmp:
-            table(quick_corpus(Path(tmp)))
+            table(quick_corpus(Path(tmp)), base=("--max-panels", "3000"))  # a smoke run: small ladders
         return
     if args.folder is None or not args.folder.is_dir():
         parser.error("give a folder of mesh files, or --quick")

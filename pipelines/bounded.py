@@ -107,7 +107,7 @@ def _single(args, hull, point, symmetry, extrapolate=None, converge=None) -> tup
                         "invariance": boundary.invariance,
                         "valid": "for the hull at this position relative to the planes only (distances: each plane's "
                                  "description and clearance_m, the hull's nearest point)"}
-    return text, data, result, boundary
+    return text, data, result, boundary, hull
 
 
 def sweep_table(sweep, order: str = "seed") -> str:
@@ -214,7 +214,8 @@ def _separate(args, hull, point, more=()) -> tuple[str, dict]:
 def run_bounded(args, hull, point, symmetry, extrapolate=None, more=(), converge=None) -> tuple:
     """Run --boundary / --sweep / --bodies separate for the command to print/write: (the report, the JSON-ready
     dict, the `bem.solver.AddedMassResult` and the `bem.boundaries.Boundary` of one body beside planes, for
-    --npz, --rrd and --export; None and None for a sweep or several bodies). ``extrapolate``: the function of
+    --npz, --rrd and --export, None and None for a sweep or several bodies; and the hull solved: the finest
+    level of --tol, the fine mesh of --extrapolate, else the hull given). ``extrapolate``: the function of
     --extrapolate (pipelines.cmd_added_mass.extrapolate), given by the command; ``more``: the hulls of the
     further mesh files (``kbem added-mass a.stl b.stl --bodies separate``), loaded by the command;
     ``converge(hull, solver) -> (ConvergedAddedMass, report lines, JSON fields)``: the --tol ladder, each level
@@ -222,9 +223,9 @@ def run_bounded(args, hull, point, symmetry, extrapolate=None, more=(), converge
     plain solve."""
     _check(args)
     if args.sweep:
-        return (*_sweep(args, hull, point), None, None)
+        return (*_sweep(args, hull, point), None, None, hull)
     if args.bodies == "separate":
-        return (*_separate(args, hull, point, more), None, None)
+        return (*_separate(args, hull, point, more), None, None, hull)
     return _single(args, hull, point, symmetry, extrapolate, converge)
 
 

@@ -493,7 +493,7 @@ def run(args) -> int:
 
         more = [hulls.load_hull(path, units=getattr(args, "units", None), scale=args.scale,
                                 repair=getattr(args, "repair", False), up_axis=getattr(args, "up_axis", None)) for path in more_files]
-        text, data, result, boundary = run_bounded(args, hull, point, symmetry, extrapolate, more,
+        text, data, result, boundary, solved = run_bounded(args, hull, point, symmetry, extrapolate, more,
                                                    converge=None if tol is None or args.extrapolate else
                                                    lambda h, solver: _converge_report(args, h, point, symmetry, tol,
                                                                                       solver))
@@ -501,8 +501,11 @@ def run(args) -> int:
         if args.json is not None:
             write_json_atomic(args.json, data)
             print(f"\nwrote {args.json}")
-        if result is not None:
-            _write_solution(args, result, hull, data, motion, export_out, boundary)
+        if result is not None:  # the mesh solved: the finest level of --tol, the fine mesh of --extrapolate
+            import dataclasses
+
+            solved = solved if solved is hull else dataclasses.replace(solved, warnings=hull.warnings)
+            _write_solution(args, result, solved, data, motion, export_out, boundary)
         return 0
     if tol is None or args.extrapolate:  # (the panel fitting of --tol gives its own ThinPartWarning)
         from pipelines.cmd_thin_sheet import warn_thin_plate
