@@ -11,17 +11,15 @@ quads and polygons come triangulated by trimesh, and the unit the file declares
 Nothing is merged or repaired here: that is `hulls.mesh.validate_hull`'s job.
 
 COLLADA's ``<asset><up_axis>`` (COLLADA 1.4.1 specification, section 5 "asset"): X_UP, Y_UP
-or Z_UP, **Y_UP when absent**; its table of axes (right, up, in) is X_UP: (-y, +x, +z), Y_UP:
-(+x, +y, +z), Z_UP: (+x, +z, -y). kbem's body axes are z up, so a Y_UP or X_UP file is turned by
-the rotation that takes the file's right, up and in axes onto Z_UP's (det +1, so the winding
-stays): Y_UP (x, y, z) -> (x, -z, y), a quarter turn about x; X_UP (x, y, z) -> (-y, -z, x). Only
-the document's own ``<asset>`` counts (as in pycollada; an ``<asset>`` inside a node is not read).
-Neither trimesh nor pycollada applies ``up_axis`` (pycollada reads it, default Y_UP; trimesh ignores
-it and writes Y_UP on export, as pycollada does unless told), and Gazebo's COLLADA loader ignores it
-too: a file whose coordinates are already z up must say ``<up_axis>Z_UP</up_axis>`` (the real
-vehicle meshes of Gazebo packages do), or be read with ``up_axis="z"`` (kbem ``--up-axis z``),
-or its tensor comes out in the turned axes. ``up_axis`` names the up axis of any file's
-coordinates (an STL exported y up: ``--up-axis y``) and overrides a COLLADA declaration.
+or Z_UP, Y_UP when absent; its table of axes (right, up, in) is X_UP: (-y, +x, +z), Y_UP:
+(+x, +y, +z), Z_UP: (+x, +z, -y). It is **not** applied by default: Gazebo's COLLADA loader
+ignores it, trimesh ignores it and writes Y_UP on export whatever the data, and pycollada writes
+Y_UP unless told, so a z-up vehicle file often declares Y_UP or nothing, and the tensor must be
+in the axes the simulator draws the mesh in. A declaration other than Z_UP is reported with the
+option that applies it: ``up_axis="y"`` (kbem ``--up-axis y``) turns the file's right, up and in
+axes onto Z_UP's (det +1, so the winding stays): Y_UP (x, y, z) -> (x, -z, y), a quarter turn
+about x; X_UP (x, y, z) -> (-y, -z, x); for any format (an STL exported y up). Only the
+document's own ``<asset>`` counts (as in pycollada; an ``<asset>`` inside a node is not read).
 """
 
 from __future__ import annotations
@@ -49,7 +47,7 @@ class MeshSoup:
         unit_factor: metres per file unit that was applied (1.0 when the file declares none).
         unit_source: where that factor came from, e.g. "COLLADA <unit meter=0.001>" or "none declared".
         notes: what was done while reading (mirrored nodes re-wound, pieces without faces skipped, a
-            COLLADA up_axis other than Z_UP rotated to z up).
+            COLLADA up_axis other than Z_UP declared, or the --up-axis rotation applied).
     """
 
     vertices: np.ndarray
@@ -111,28 +109,31 @@ def up_axis_name(up_axis: str | None) -> str | None:
 
 
 def _up_axis_rotation(path, file_type: str, up_axis: str | None) -> tuple[np.ndarray, str | None]:
-    """Rotation to z up of a file's coordinates, and the note saying which was applied (None: none, nothing to say)."""
+    """Rotation to z up of a file's coordinates, and the note saying what was done (None: nothing to say).
+
+    Without ``up_axis`` the coordinates are kept as stored, whatever a COLLADA file declares (as Gazebo,
+    trimesh and the simulators kbem exports to read it); a declaration other than Z_UP is reported with
+    the option that applies it.
+    """
     chosen = up_axis_name(up_axis)
     declared = collada_up_axis(path) if file_type == "dae" else None
     if file_type == "dae" and chosen is None and declared is not None and declared not in UP_AXIS_ROTATIONS:
         raise ValueError(f"<asset><up_axis> is {declared!r}; COLLADA allows X_UP, Y_UP or Z_UP (write the axis "
                          "that points up in the file's coordinates, e.g. <up_axis>Z_UP</up_axis>, or read it "
                          "with --up-axis x|y|z)")
-    what = (f"COLLADA up_axis {declared}" if declared is not None
-            else "COLLADA up_axis Y_UP (none declared: the COLLADA default)" if file_type == "dae" else None)
-    file_axis = declared if declared is not None else "Y_UP" if file_type == "dae" else "Z_UP"
-    if chosen is not None:
+    identity = UP_AXIS_ROTATIONS["Z_UP"][0]
+    if chosen is not None and chosen != "Z_UP":
         R, axes = UP_AXIS_ROTATIONS[chosen]
-        flag = f"--up-axis {chosen[0].lower()}"
-        if chosen != "Z_UP":
-            over = f" (the file says {what[8:]})" if what is not None and chosen != file_axis else ""
-            return R, f"{flag}{over}: rotated to z up, (x, y, z) -> {axes}"
-        return R, (None if file_axis == "Z_UP" else f"{what}, overridden by {flag}: not rotated")
-    R, axes = UP_AXIS_ROTATIONS[file_axis]
-    if file_axis == "Z_UP":
-        return R, None
-    return R, (f"{what}: rotated to z up, (x, y, z) -> {axes}; if the coordinates are already z up, pass "
-               "--up-axis z or say <up_axis>Z_UP</up_axis> in the file's <asset>")
+        over = f" (the file says {declared})" if declared is not None and declared != chosen else ""
+        return R, f"--up-axis {chosen[0].lower()}{over}: rotated to z up, (x, y, z) -> {axes}"
+    if declared is None or declared == "Z_UP":
+        return identity, None
+    if chosen == "Z_UP":
+        return identity, f"COLLADA up_axis {declared}, overridden by --up-axis z: not rotated"
+    flag = f"--up-axis {declared[0].lower()}"
+    return identity, (f"COLLADA up_axis {declared} declared: coordinates kept as stored (z up), as Gazebo and "
+                      f"trimesh read COLLADA; if {declared[0].lower()} points up in them, pass {flag} (turned to "
+                      "z up)")
 
 
 def _declared_unit(scene, file_type: str) -> tuple[float, str]:
@@ -158,7 +159,7 @@ def read_mesh_file(path: Path, file_type: str, up_axis: str | None = None) -> Me
     """All triangles of the scene in ``path`` (see the module docstring), in metres, z up.
 
     ``up_axis``: ``"x"``, ``"y"`` or ``"z"``, the axis that points up in the file's coordinates (rotated
-    to z up), or None: the COLLADA ``<up_axis>`` (Y_UP when none is declared), z for other formats.
+    to z up), or None: the coordinates as stored (a COLLADA ``<up_axis>`` other than Z_UP is reported).
 
     The file goes through `hulls.preflight.loadable_source` (text trimesh reads right).
     Raises whatever trimesh raises for a broken file; `hulls.mesh.load_hull`

@@ -35,9 +35,9 @@ def add_mesh_file_arguments(p, files: str = "the mesh file's") -> None:
                    help="apply the safe mesh repairs (degenerate and duplicated faces removed, winding made "
                         "consistent, slivers and small planar holes closed) and report what changed")
     p.add_argument("--up-axis", choices=("x", "y", "z"), default=None,
-                   help=f"the axis pointing up in {files} coordinates, rotated to kbem's z up (default: a COLLADA "
-                        "file's <up_axis>, Y_UP when it declares none as COLLADA specifies; z for other formats); "
-                        "--up-axis z keeps a COLLADA file's coordinates as they are, as Gazebo draws them")
+                   help=f"the axis pointing up in {files} coordinates, rotated to kbem's z up (default: the "
+                        "coordinates as stored, as Gazebo draws them; a COLLADA <up_axis> other than Z_UP is "
+                        "reported, not applied: trimesh and pycollada write Y_UP whatever the data)")
 
 
 def mesh_file_option_error(option: str) -> InputError:

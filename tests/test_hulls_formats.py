@@ -144,7 +144,6 @@ _TO_Z_UP = {
     "Z_UP": np.eye(3),
     "Y_UP": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),  # (x, y, z) -> (x, -z, y)
     "X_UP": np.array([[0, -1.0, 0], [0, 0, -1], [1, 0, 0]]),  # (x, y, z) -> (-y, -z, x)
-    None: np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),  # none declared: Y_UP, the COLLADA default
 }
 
 
@@ -166,41 +165,47 @@ def _sorted_rows(a):
 
 
 @pytest.mark.parametrize("up_axis", ["Z_UP", "Y_UP", "X_UP", None])
-def test_collada_up_axis_is_rotated_to_z_up(tmp_path, up_axis):
+def test_collada_up_axis_is_reported_and_the_coordinates_kept_as_gazebo_reads_them(tmp_path, up_axis):
     path, file_vertices = _box_dae(tmp_path, up_axis, f"box_{up_axis}")
     hull = _quiet(hulls.load_hull, path)
-    R = _TO_Z_UP[up_axis]
-    # every vertex where the rotation puts it (the unit applied too), the orientation kept (det R = +1)
-    np.testing.assert_allclose(_sorted_rows(hull.vertices), _sorted_rows(file_vertices @ R.T), atol=1e-9)
-    np.testing.assert_allclose(hull.volume_centroid, R @ [1.0, 2.0, 3.0], atol=1e-9)
+    # every vertex where the file puts it (the unit applied), whatever the declaration
+    np.testing.assert_allclose(_sorted_rows(hull.vertices), _sorted_rows(file_vertices), atol=1e-9)
+    np.testing.assert_allclose(hull.volume_centroid, [1.0, 2.0, 3.0], atol=1e-9)
     assert hull.volume == pytest.approx(8.0, rel=1e-12)
-    assert not any("flipped" in w or "re-wound" in w for w in hull.warnings)
     notes = [w for w in hull.warnings if w.startswith("COLLADA up_axis")]
-    if up_axis == "Z_UP":
+    if up_axis in ("Z_UP", None):
         assert notes == []
-    elif up_axis is None:
-        assert notes and notes[0].startswith("COLLADA up_axis Y_UP (none declared: the COLLADA default): rotated "
-                                             "to z up, (x, y, z) -> (x, -z, y)")
     else:
+        flag = f"--up-axis {up_axis[0].lower()}"
+        assert notes and notes[0].startswith(f"COLLADA up_axis {up_axis} declared: coordinates kept as stored (z up)")
+        assert f"pass {flag}" in notes[0]
+        # the option the note names applies the declaration: the COLLADA axes table, det +1
+        turned = _quiet(hulls.load_hull, path, up_axis=up_axis[0].lower())
+        R = _TO_Z_UP[up_axis]
+        np.testing.assert_allclose(_sorted_rows(turned.vertices), _sorted_rows(file_vertices @ R.T), atol=1e-9)
+        assert turned.volume == pytest.approx(8.0, rel=1e-12)
+        assert not any("flipped" in w or "re-wound" in w for w in turned.warnings)
         axes = {"Y_UP": "(x, -z, y)", "X_UP": "(-y, -z, x)"}[up_axis]
-        assert notes and notes[0].startswith(f"COLLADA up_axis {up_axis}: rotated to z up, (x, y, z) -> {axes}")
+        assert any(w.startswith(f"{flag}: rotated to z up, (x, y, z) -> {axes}") for w in turned.warnings)
 
 
 def test_collada_up_axis_in_the_report_and_the_tensor_rotates_with_it(tmp_path, capsys):
-    """The Y_UP file's tensor about the origin is Q JJ Q^T of the Z_UP file's, Q = diag(R, R): the same panels
-    turned, so equal to round-off; the report says which rotation was applied."""
+    """The Y_UP file read with --up-axis y: its tensor about the origin is Q JJ Q^T of the Z_UP file's,
+    Q = diag(R, R): the same panels turned, so equal to round-off; the report says which rotation was applied."""
     import json
 
     tensors = {}
     for up_axis in ("Z_UP", "Y_UP"):
         path, _ = _box_dae(tmp_path, up_axis, f"box_{up_axis}")
         out = tmp_path / f"{up_axis}.json"
-        assert _quiet(main, ["added-mass", str(path), "--tol", "none", "--symmetry", "none", "--json", str(out)]) == 0
+        extra = ["--up-axis", "y"] if up_axis == "Y_UP" else []
+        assert _quiet(main, ["added-mass", str(path), "--tol", "none", "--symmetry", "none", "--json", str(out),
+                             *extra]) == 0
         text = capsys.readouterr().out
         tensors[up_axis] = np.array(json.loads(out.read_text())["matrix"])
-        line = [t for t in text.splitlines() if "COLLADA up_axis" in t]
+        line = [t for t in text.splitlines() if "--up-axis y" in t]
         if up_axis == "Y_UP":
-            assert line and line[0].startswith("read        COLLADA up_axis Y_UP: rotated to z up, (x, y, z) -> (x, -z, y)")
+            assert line and line[0].startswith("read        --up-axis y: rotated to z up, (x, y, z) -> (x, -z, y)")
         else:
             assert line == []
     R = _TO_Z_UP["Y_UP"]
