@@ -167,13 +167,25 @@ class ExtrapolatedResult:
 
     @property
     def positive_definite(self) -> bool:
-        """The extrapolated tensor is positive definite, judged per block: the smallest eigenvalue of
-        the J and M blocks (and of the whole, scaled to unit diagonal) above -1e-9 of their largest."""
+        """The extrapolated tensor is positive definite up to what its discretisation resolves.
+
+        The tensor is scaled to unit diagonal, a term below 0.1 % of its block's reference (zero by
+        symmetry, the sphere's J: :func:`bem.convergence.relative_to_blocks`) scaled by that
+        reference instead, and its smallest eigenvalue must be above -1e-3 (the 0.1 % below which
+        a term counts as zero): an extrapolated zero
+        term a little below zero (the sphere's J falls faster than 1/N, so Richardson overshoots
+        it by ~1e-6 of M L^2) is not an unphysical tensor, a negative roll term of a hull is.
+        """
         m = self.tensor.matrix
-        d = np.sqrt(np.abs(np.diag(m)))
+        diag = np.abs(np.diag(m))
+        m_max = diag[3:].max()
+        rho = self.tensor.rho if self.tensor.rho else 1000.0
+        j_ref = max(diag[:3].max(), m_max * (m_max / rho) ** (2.0 / 3.0))
+        block = np.array([j_ref] * 3 + [m_max] * 3)
+        d = np.sqrt(np.where(diag > 1e-3 * block, diag, block))
         d = np.where(d > 0.0, d, 1.0)
         scaled = m / np.outer(d, d)
-        return bool(np.linalg.eigvalsh(scaled).min() > 1e-9)
+        return bool(np.linalg.eigvalsh(0.5 * (scaled + scaled.T)).min() > -1e-3)
 
     @property
     def relative_error_estimate(self) -> np.ndarray:

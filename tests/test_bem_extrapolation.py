@@ -242,3 +242,22 @@ def test_extrapolated_added_mass_of_mesh_on_the_sphere():
         extrapolated_added_mass_of_mesh((sphere.vertices, sphere.faces))
     with pytest.raises(ExtrapolationError, match="crease_angle_deg must lie strictly between 0 and 180"):
         extrapolated_added_mass_of_mesh(sphere, crease_angle_deg=200)
+
+
+def test_positive_definite_judges_a_zero_term_against_its_block():
+    """The sphere's J is zero; Richardson overshoots it slightly below zero (it falls faster than 1/N),
+    ~1e-5 of the block's scale M L^2: still positive definite to what the mesh resolves. A roll term
+    negative by 1 % of that scale is not."""
+    import dataclasses
+
+    from kirchhoff.inertia import SpatialInertia
+
+    r = extrapolated_added_mass(lambda n: hulls.generate("sphere", panels=n), 1200)
+    m = r.tensor.matrix
+    assert np.diag(m)[:3].min() < 0.0 and r.positive_definite
+    m_max = np.diag(m)[3:].max()
+    j_scale = m_max * (m_max / r.tensor.rho) ** (2.0 / 3.0)
+    bad = m.copy()
+    bad[0, 0] = -0.01 * j_scale
+    broken = dataclasses.replace(r, tensor=SpatialInertia(bad, rho=r.tensor.rho))
+    assert not broken.positive_definite
