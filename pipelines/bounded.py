@@ -149,7 +149,20 @@ def _sweep(args, hull, point) -> tuple[str, dict]:
         + f", the hull's own system once {sweep.time_base_s:.3f} s",
         "use         the JSON (--json) is a tensor table for `kbem simulate`: [hull.fluid] sweep = \"FILE.json\"",
     ]
-    return "\n".join(lines), sweep.as_dict()
+    data = sweep.as_dict()
+    lines += _no_estimate(args, data, "a sweep solves each position once, on the mesh as given",
+                          "kbem added-mass ... --boundary PLANE at the nearest position")
+    return "\n".join(lines), data
+
+
+def _no_estimate(args, data: dict, why: str, instead: str) -> list[str]:
+    """The line (and the JSON ``error_summary``) saying that --tol gave no estimate here, and what gives one."""
+    if str(getattr(args, "tol", "none")).strip().lower() == "none":
+        return []
+    text = (f"{why} (--tol {args.tol} applies to one body beside fixed planes); for the estimate of a "
+            f"configuration run {instead}")
+    data["error_summary"] = f"no error estimate: {text}"
+    return ["", f"error estimate  none: {text}"]
 
 
 def _separate(args, hull, point, more=()) -> tuple[str, dict]:
@@ -208,6 +221,9 @@ def _separate(args, hull, point, more=()) -> tuple[str, dict]:
     if more:
         for body, path in zip(data["bodies"], (args.mesh, *args.more_meshes)):
             body["file"] = str(path)
+    lines += _no_estimate(args, data, f"the {6 * n} x {6 * n} tensor is solved once, on the meshes as given",
+                          "kbem added-mass ... on the bodies together (--bodies rigid), whose estimate covers the "
+                          "same panels")
     return "\n".join(lines), data
 
 

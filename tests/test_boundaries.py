@@ -224,7 +224,10 @@ def test_cli_sweep_feeds_simulate(tmp_path, capsys):
     code, text, _ = run_cli(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "300", "--rho", "1000",
                              "--sweep", "seabed:z=-0.6..-2:6", "--json", table], capsys)
     assert code == 0 and "per position" in text
+    # the default --tol gives no estimate for a sweep, and says so instead of ignoring it
+    assert "error estimate  none: a sweep solves each position once" in text
     data = json.loads(table.read_text())
+    assert data["error_summary"].startswith("no error estimate: a sweep solves each position once")
     np.testing.assert_allclose(data["distances"], np.linspace(0.6, 2.0, 6), rtol=1e-12)
     M33 = np.array(data["matrices"])[:, 5, 5]
     assert np.all(np.diff(M33) < 0)   # the normal added mass falls with the distance
