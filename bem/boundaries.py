@@ -86,9 +86,9 @@ from bem.operators import (
     check_closed_surface,
 )
 from bem.dense import solve_operator
-from bem.panels import Panels, mapped_mesh, mapped_panels, neumann_data, volume_centroid
+from bem.panels import Panels, mapped_mesh, mapped_panels, neumann_data
 from bem.problem import PotentialSolution, RadiationProblem, check_point
-from bem.solver import AddedMassResult, added_mass_from_solution
+from bem.solver import AddedMassResult, added_mass_from_solution, reference_point
 from bem.symmetric import FoldedHull, images_invariant, panel_symmetry, solve_symmetric, symmetry_reduction
 from kirchhoff.errors import KbemError
 from kirchhoff.symmetry import SymmetryGroup
@@ -757,10 +757,7 @@ def added_mass_bounded(hull_or_vertices_faces, boundary, rho: float = 1025.0, po
     """
     _check_bounded_method(method)
     vertices, faces, centroid = mesh_of(hull_or_vertices_faces)
-    if isinstance(point, str):
-        if point != "centroid":
-            raise ValueError(f"point must be three coordinates in m or the string \"centroid\", got {point!r}.")
-        point = centroid if centroid is not None else volume_centroid(vertices, faces)
+    point = reference_point(point, vertices, faces, centroid)
     if not isinstance(boundary, Boundary):
         items = [boundary] if isinstance(boundary, (str, Plane)) else list(boundary)
         boundary = boundary_for(items, vertices, tol, far_field=lambda: FarField.of_mesh(vertices, faces))
@@ -895,10 +892,7 @@ def sweep_bounded(hull_or_vertices_faces, planes, rho: float = 1025.0, point=(0.
     """
     _check_bounded_method(method)
     vertices, faces, centroid = mesh_of(hull_or_vertices_faces)
-    if isinstance(point, str):
-        if point != "centroid":
-            raise ValueError(f"point must be three coordinates in m or the string \"centroid\", got {point!r}.")
-        point = centroid if centroid is not None else volume_centroid(vertices, faces)
+    point = reference_point(point, vertices, faces, centroid)
     planes = parse_sweep(planes) if isinstance(planes, str) else list(planes)
     if not planes:
         raise BoundaryError("A sweep needs at least one plane position.")

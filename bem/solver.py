@@ -60,6 +60,7 @@ __all__ = [
     "SymmetryMismatchError",
     "symmetrised",
     "symmetrised_auto",
+    "reference_point",
 ]
 
 #: Methods that ``added_mass`` accepts: the dense ones, and the symmetry-reduced, matrix-free and
@@ -253,6 +254,16 @@ def check_rho(rho) -> float:
     return float(rho)
 
 
+def reference_point(point, vertices, faces, centroid=None) -> np.ndarray:
+    """The reference point O (3,) in m: ``point`` as three coordinates, or "centroid" for the volume
+    centroid of the closed mesh (``centroid`` if already known, e.g. a Hull's)."""
+    if isinstance(point, str):
+        if point != "centroid":
+            raise BemInputError(f"point must be three coordinates in m or the string \"centroid\", got {point!r}.")
+        return np.asarray(centroid if centroid is not None else volume_centroid(vertices, faces), dtype=float)
+    return check_point(point)
+
+
 def _mesh_of(hull_or_mesh):
     """(vertices, faces, volume_centroid or None) from a hulls.Hull or a (vertices, faces) pair."""
     if hasattr(hull_or_mesh, "vertices") and hasattr(hull_or_mesh, "faces"):
@@ -314,12 +325,7 @@ def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0
         raise BemInputError(f"Unknown method {method!r}; expected one of {', '.join(map(repr, ADDED_MASS_METHODS))} "
                             "(auto picks from the panel count, the symmetry and the free memory).")
     vertices, faces, centroid = _mesh_of(hull_or_vertices_faces)
-    if isinstance(point, str):
-        if point != "centroid":
-            raise BemInputError(f"point must be three coordinates in m or the string \"centroid\", got {point!r}.")
-        p = np.asarray(centroid if centroid is not None else volume_centroid(vertices, faces), dtype=float)
-    else:
-        p = check_point(point)
+    p = reference_point(point, vertices, faces, centroid)
     group = _symmetry_group(symmetry, vertices, faces)
     if group is not None and group.order < 2:
         group = None

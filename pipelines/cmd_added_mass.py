@@ -384,25 +384,12 @@ def converge(args, hull, point, symmetry, tol: float, max_memory=None, solver=No
 def _converge_report(args, hull, point, symmetry, tol, solver):
     """:func:`converge` with ``solver``, and its report text and JSON fields (for pipelines.bounded)."""
     conv, note = converge(args, hull, point, symmetry, tol, solver=solver)
-    return conv, "\n".join(estimate_lines(conv, note)), estimate_json(conv, note)
+    return conv, "\n".join(_estimate_lines(conv, note)), _estimate_json(conv, note)
 
 
-def estimate_lines(conv, round_note=None) -> list[str]:
-    """The error-estimate table of a :class:`bem.convergence.ConvergedAddedMass` (and the flat-geometry note)."""
-    lines = _estimate_lines(conv)
-    return lines + ([round_note[0]] if round_note is not None else [])
-
-
-def estimate_json(conv, round_note=None) -> dict:
-    """The JSON fields of the error estimate: error_estimate, error_summary, convergence."""
-    data = _estimate_json(conv)
-    if round_note is not None:
-        data["convergence"]["smooth_surface_volume_change"] = round_note[1]
-    return data
-
-
-def _estimate_lines(conv) -> list[str]:
-    """The error-estimate table of a :class:`bem.convergence.ConvergedAddedMass`."""
+def _estimate_lines(conv, round_note=None) -> list[str]:
+    """The error-estimate table of a :class:`bem.convergence.ConvergedAddedMass`, and the flat-geometry note
+    of :func:`_round_body_note` (None: none)."""
     from pipelines.report import DIAGONAL, DIAGONAL_UNITS
 
     lines = ["", f"error estimate  {conv.summary()}"]
@@ -418,11 +405,15 @@ def _estimate_lines(conv) -> list[str]:
                          + "  ".join(f"{lv.result.matrix[k, k]:10.6g}" for lv in conv.levels) + f"  {DIAGONAL_UNITS[k]}")
         lines.append("  value = the finest level's solve; estimate = Fs |d2| / (|d1/d2| - 1) per entry from the last "
                      "three levels (order in 1/N measured; Fs = 2), the JSON 'error_estimate'")
+    if round_note is not None:
+        lines.append(round_note[0])
     return lines
 
 
-def _estimate_json(conv) -> dict:
-    return {
+def _estimate_json(conv, round_note=None) -> dict:
+    """The JSON fields of the error estimate: error_estimate, error_summary, convergence (with the smooth
+    surface's volume change of the flat-geometry note, if any)."""
+    data = {
         "error_estimate": np.asarray(conv.error_estimate).tolist(),
         "error_summary": conv.summary(),
         "convergence": {
@@ -440,6 +431,9 @@ def _estimate_json(conv) -> dict:
             "panels_input": None if conv.fitted is None else conv.fitted.panels_before,
         },
     }
+    if round_note is not None:
+        data["convergence"]["smooth_surface_volume_change"] = round_note[1]
+    return data
 
 
 def _symmetry_from_arg(spec: str, hull):
@@ -528,13 +522,13 @@ def run(args) -> int:
                                 symmetry=symmetry, max_memory=max_memory)
     print(added_mass_report(result, hull, order=args.order, extrapolated=extrapolated))
     if conv is not None:
-        print("\n".join(estimate_lines(conv, round_note)))
+        print("\n".join(_estimate_lines(conv, round_note)))
     if extrapolated is not None:
         print("\n".join(extrapolated_body_lines(extrapolated)))
     if args.json is not None:
         payload = added_mass_json(result, hull, extrapolated=extrapolated)
         if conv is not None:
-            payload.update(estimate_json(conv, round_note))
+            payload.update(_estimate_json(conv, round_note))
         write_json_atomic(args.json, payload)
         print(f"\nwrote {args.json}")
     _write_solution(args, result, hull, added_mass_json(result, hull, extrapolated=extrapolated), motion, export_out)
