@@ -21,7 +21,7 @@ coarse ring mesh as if it were a file and refine it from the mesh alone
 what `kbem added-mass MESH --extrapolate` gets without the body's equation.
 
     python benchmarks/bench_added_mass.py            # ~1k, 5k, 14k panels (a few minutes)
-    python benchmarks/bench_added_mass.py --quick    # ~1k panels only (CI smoke run)
+    python benchmarks/bench_added_mass.py --quick    # ~1k panels only, no cold start (CI smoke run)
 
 The dominant error is the mesh, not the solve: the tensor integral runs over
 the facets, whose total area an inscribed mesh underestimates (see
@@ -198,10 +198,13 @@ def main(argv=None) -> int:
     cases += [("ellipsoid", "ico", s) for s in ([3] if args.quick else [3, 4])]
     cases += [(shape, "ico-a", s) for shape in ("sphere", "ellipsoid") for s in ([3] if args.quick else [3, 4])]
 
-    with tempfile.TemporaryDirectory() as cache:
-        cold = _run_child({"cold": True}, env={**os.environ, "NUMBA_CACHE_DIR": cache})
-    print(f"rho = {RHO:g} kg/m^3; cold first call (numba compilation, empty cache, 80 panels, GMRES): "
-          f"{cold['cold_first_call_s']:.1f} s; the same call warm: {cold['warm_same_call_s'] * 1e3:.1f} ms")
+    if args.quick:  # the smoke run does not recompile every kernel (bench_cold_start.py measures that)
+        print(f"rho = {RHO:g} kg/m^3; cold first call: not measured with --quick (benchmarks/bench_cold_start.py)")
+    else:
+        with tempfile.TemporaryDirectory() as cache:
+            cold = _run_child({"cold": True}, env={**os.environ, "NUMBA_CACHE_DIR": cache})
+        print(f"rho = {RHO:g} kg/m^3; cold first call (numba compilation, empty cache, 80 panels, GMRES): "
+              f"{cold['cold_first_call_s']:.1f} s; the same call warm: {cold['warm_same_call_s'] * 1e3:.1f} ms")
     print("mesh: hulls = hulls.generators (relaxed, uniform panels); ico = affine image of an icosphere "
           "(vertices on the surface); ico-a = the same with the vertices pushed out by the factor that gives "
           "the unit icosphere the sphere's area (facets straddle the surface)")
