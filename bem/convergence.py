@@ -39,7 +39,7 @@ vertices sample (:func:`hulls.refine.refine_smooth`, creases kept), so each
 level is a better approximation of a round hull and the estimate covers the
 reconstruction's convergence as well (the levels differ in geometry too).
 
-Depends on: numpy, hulls (fit_panels, refine_flat, refine_smooth), kirchhoff, bem.solver.
+Depends on: numpy, hulls (split_flipped_quads, fit_panels, refine_flat, refine_smooth), kirchhoff, bem.solver.
 """
 
 from __future__ import annotations
@@ -50,15 +50,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bem.solver import AddedMassResult, added_mass
+from bem.solver import AddedMassResult, added_mass, solve_memory_bytes
 from hulls.adapt import FittedMesh, fit_panels
 from hulls.mesh import Hull
+from hulls.quads import QuadSplit, split_flipped_quads
 from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, refine_flat, refine_smooth
 from kirchhoff.errors import KbemError
 from kirchhoff.inertia import SpatialInertia
 
 __all__ = [
     "ASSUMED_ORDER",
+    "DEFAULT_LEVEL_MEMORY",
     "DEFAULT_MAX_PANELS",
     "DEFAULT_TOL",
     "SAFETY_FACTOR",
@@ -76,10 +78,14 @@ __all__ = [
 #: known. At 2 % a generated 5000-panel ellipsoid stops at the requested mesh (its J terms are
 #: 1 % off there, estimated 2 %); at 1 % it needs a 20k-panel level (16x the solve).
 DEFAULT_TOL = 0.02
-#: Largest level solved by default: a dense 24k-panel matrix is 4.6 GB (under the 6 GB the issue allows a
+#: The largest level without symmetry: a dense 24k-panel matrix is 4.6 GB (under the 6 GB the issue allows a
 #: default run), solved by dense GMRES in about 8 s here; with 20000 a 5008-panel mesh got no estimate, its
 #: first refinement (20032 panels) being just over the budget.
 DEFAULT_MAX_PANELS = 24000
+#: Memory of the largest level's solve by default, bytes: that dense matrix, 8 DEFAULT_MAX_PANELS^2. A mesh
+#: that folds on a symmetry of order k holds k blocks of (N/k)^2 (bem.symmetric), so it gets levels of about
+#: 24000 sqrt(k) panels in the same memory and about the same time (N^2/k kernel evaluations either way).
+DEFAULT_LEVEL_MEMORY = 8 * DEFAULT_MAX_PANELS ** 2
 #: Safety factor on the Richardson error of the finest level (see the module docstring).
 SAFETY_FACTOR = 2.0
 #: The order (in 1/N) assumed when only two levels are affordable: the sharp-edge rate.
@@ -184,6 +190,7 @@ class ConvergedAddedMass:
     levels : the solves, coarse to fine.
     geometry : "flat" (the polyhedron as given) or "smooth" (the reconstructed surface).
     fitted : what :func:`hulls.adapt.fit_panels` did (None without fitting).
+    quads : what :func:`hulls.quads.split_flipped_quads` did before the fitting (None: not tried).
     tol : the relative tolerance asked for (None: no target), reached : whether the largest
         relative estimate is below it, stop_reason : why the ladder stopped, in words.
     """
@@ -200,6 +207,7 @@ class ConvergedAddedMass:
     tol: float | None
     reached: bool
     stop_reason: str
+    quads: QuadSplit | None = None
 
     @property
     def matrix(self) -> np.ndarray:
@@ -245,7 +253,8 @@ def _dense_bytes(n: int) -> int:
 
 
 def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: str = "flat",
-                         max_panels: int = DEFAULT_MAX_PANELS, fit: bool | None = None, min_levels: int = 3,
+                         max_panels: int | None = None, level_memory: int = DEFAULT_LEVEL_MEMORY,
+                         fit: bool | None = None, min_levels: int = 3,
                          crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG, refine=None, solver=None,
                          **added_mass_kwargs) -> ConvergedAddedMass:
     """Added-mass tensor with an error estimate from nested refinements, refined until ``tol``.
@@ -257,9 +266,13 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         ``min_levels`` levels and stop.
     geometry : "flat" (refine_flat: the polyhedron exactly as given) or "smooth" (refine_smooth:
         the smooth surface the vertices sample, creases sharper than ``crease_angle_deg`` kept).
-    max_panels : no level larger than this (the dense matrix of N panels takes 8 N^2 bytes).
+    max_panels : no level larger than this many panels (None: only ``level_memory`` limits them).
+    level_memory : no level whose solve holds more than this many bytes
+        (:func:`bem.solver.solve_memory_bytes`: 8 N^2 dense, about 8 N^2 / k folded on a symmetry of
+        order k; with ``solver=`` the dense figure), nor more than a ``max_memory`` given for the
+        solves. Default 4.6 GB: 24000 panels without symmetry, about 68000 folded on D2h.
     fit : split panels first (:func:`hulls.adapt.fit_panels`, flat, the geometry unchanged), with
-        a budget that leaves room for ``min_levels`` levels under ``max_panels``. Default (None):
+        a budget that leaves room for ``min_levels`` levels under those limits. Default (None):
         with the flat geometry only. Flat splits of a round hull put vertices on its facets, and
         the smooth levels then pass through them: a 16-facet cylinder fitted first gained 0.21 %
         of volume towards the round body instead of 1.67 % (benchmarks/bench_geometry.py).
@@ -284,9 +297,12 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         raise ConvergenceError(f"tol must be a relative tolerance between 0 and 1 (0.01 = 1 %) or None, got {tol!r}.")
     if min_levels not in (1, 2, 3):
         raise ConvergenceError(f"min_levels must be 1, 2 or 3, got {min_levels!r}.")
-    if isinstance(max_panels, bool) or not isinstance(max_panels, (int, np.integer)) or max_panels < hull.n_panels:
-        raise ConvergenceError(f"max_panels must be an integer of at least the mesh's {hull.n_panels} panels, "
-                               f"got {max_panels!r}.")
+    if max_panels is not None and (isinstance(max_panels, bool) or not isinstance(max_panels, (int, np.integer))
+                                   or max_panels < hull.n_panels):
+        raise ConvergenceError(f"max_panels must be None or an integer of at least the mesh's {hull.n_panels} "
+                               f"panels, got {max_panels!r}.")
+    if isinstance(level_memory, bool) or not isinstance(level_memory, (int, np.integer)) or level_memory <= 0:
+        raise ConvergenceError(f"level_memory must be a positive number of bytes, got {level_memory!r}.")
     if solver is not None and (not callable(solver) or added_mass_kwargs):
         raise ConvergenceError("solver must be a callable Hull -> AddedMassResult, given without added_mass "
                                f"keywords (got {sorted(added_mass_kwargs)}): it sets rho, point and method itself.")
@@ -295,11 +311,30 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     if fit is None:
         fit = geometry == "flat"
     kwargs = {"symmetry": "auto", **added_mass_kwargs}
+    memory = int(level_memory) if kwargs.get("max_memory") is None else min(int(level_memory),
+                                                                            int(kwargs["max_memory"]))
+
+    def solve_bytes(h: Hull) -> int:
+        if solver is not None:
+            return 8 * h.n_panels ** 2
+        return solve_memory_bytes(h, symmetry=kwargs["symmetry"], method=kwargs.get("method", "auto"))
+
     fitted = None
+    quads = None
     base = hull
     if fit and refine is None:
-        budget = max(hull.n_panels, int(max_panels) // LEVEL_RATIO ** (max(min_levels, 1) - 1))
+        # flat quads split along one diagonal keep the triangles less symmetric than the vertices:
+        # cut them at the diagonals' crossing first (the polyhedron unchanged) so the levels fold more
+        if kwargs["symmetry"] is not None:
+            quads = split_flipped_quads(hull)
+            hull = quads.hull
+        steps = max(min_levels, 1) - 1
+        budget = max(hull.n_panels, _base_budget(hull.n_panels, solve_bytes(hull), memory, max_panels, steps))
         fitted = fit_panels(hull, budget, crease_angle_deg=crease_angle_deg)
+        # a fitted mesh less symmetric than the input folds less: plan again on it, and fit less if needed
+        smaller = _base_budget(fitted.hull.n_panels, solve_bytes(fitted.hull), memory, max_panels, steps)
+        if smaller < fitted.hull.n_panels:
+            fitted = fit_panels(hull, max(hull.n_panels, smaller), crease_angle_deg=crease_angle_deg)
         base = fitted.hull
 
     def next_level(h: Hull) -> Hull:
@@ -309,6 +344,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
 
     levels: list[Level] = []
     current = base
+    current_bytes = solve_bytes(base)
     stop = ""
     while True:
         t0 = time.perf_counter()
@@ -326,10 +362,21 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
             stop = f"{len(levels)} levels solved (no tolerance)"
             break
         nxt = current.n_panels * LEVEL_RATIO
-        if nxt > max_panels:
+        if max_panels is not None and nxt > max_panels:
             stop = f"panel budget: the next level would have {nxt} panels, above max_panels {int(max_panels)}"
             break
-        current = next_level(current)
+        # the next level keeps the symmetry (a 4x split is canonical): 16x the memory; checked on the
+        # level itself before it is solved, in case its panels fold less
+        need = LEVEL_RATIO ** 2 * current_bytes
+        candidate = None
+        if need <= memory:
+            candidate = next_level(current)
+            need = solve_bytes(candidate)
+        if need > memory:
+            stop = (f"memory budget: the next level ({nxt} panels) would hold {need / 1e9:.3g} GB, above "
+                    f"{memory / 1e9:.3g} GB")
+            break
+        current, current_bytes = candidate, need
     finest = levels[-1].result
     rho = finest.rho
     if len(levels) >= 2:
@@ -344,7 +391,20 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     return ConvergedAddedMass(tensor=finest.tensor, error_estimate=error, relative_error=relative, order=order,
                               asymptotic=asymptotic, extrapolated=0.5 * (extrapolated + extrapolated.T),
                               levels=tuple(levels), geometry=geometry, fitted=fitted, tol=tol, reached=reached,
-                              stop_reason=stop)
+                              stop_reason=stop, quads=quads)
+
+
+def _base_budget(n_panels: int, bytes_now: int, memory: int, max_panels: int | None, steps: int) -> int:
+    """Panels of a first level that leave room for ``steps`` 4x refinements under both limits.
+
+    A mesh of ``n_panels`` whose solve holds ``bytes_now``: under nested refinement the memory grows
+    like N^2 on the same symmetry, so the largest affordable level has ``N sqrt(memory / bytes_now)``
+    panels.
+    """
+    largest = n_panels * math.sqrt(memory / max(bytes_now, 1))
+    if max_panels is not None:
+        largest = min(largest, float(max_panels))
+    return int(largest) // LEVEL_RATIO ** steps
 
 
 def _estimate(levels):

@@ -36,7 +36,7 @@ from bem.problem import (
     check_point,
     tensor_from_potentials,
 )
-from bem.symmetric import solve_symmetric
+from bem.symmetric import MeshNotInvariantError, panel_subgroup, solve_symmetric, symmetry_reduction
 from bem.thresholds import DIRECT_MAX_PANELS
 from hulls.symmetry import declared_symmetry, detect_symmetry_auto, subgroups
 from kirchhoff.inertia import SEED_LABELS, SpatialInertia
@@ -51,6 +51,7 @@ __all__ = [
     "added_mass",
     "added_mass_from_solution",
     "check_rho",
+    "solve_memory_bytes",
     "solve_potentials",
     "tensor_from_potentials",
     "neumann_data",
@@ -288,6 +289,46 @@ def _symmetry_group(symmetry, vertices, faces) -> SymmetryGroup | None:
     return symmetry
 
 
+def _solve_group(problem: RadiationProblem, symmetry, group: SymmetryGroup | None):
+    """(group, detect) for :func:`bem.method.solve_auto` under ``method="auto"``.
+
+    With ``symmetry="auto"`` the solve folds on the part of the detected group that maps the
+    panels onto each other (:func:`bem.symmetric.panel_subgroup`): a triangulation less symmetric
+    than its vertices still folds on what it keeps, instead of being solved whole. A declared
+    group is used as given (the solver says so if the panels do not follow it); "none" lets the
+    solver detect the panel symmetry itself, None forbids it.
+    """
+    if isinstance(symmetry, str) and symmetry == "auto" and group is not None:
+        kept = panel_subgroup(problem.panels, group)
+        return (kept, False) if kept.order >= 2 else (None, False)
+    return group, symmetry is not None
+
+
+def solve_memory_bytes(hull_or_vertices_faces, symmetry="auto", method: str = "auto") -> int:
+    """Bytes of the matrices the solve of :func:`added_mass` holds (the peak, besides O(N) arrays).
+
+    The folded blocks (:meth:`bem.symmetric.SymmetryReduction.memory_bytes`) when ``method`` is
+    "auto" or "symmetric" and the panels fold on the symmetry ``added_mass`` would use, else the
+    dense ``8 N^2`` (also for "matrix-free"/"fmm", which need less: an upper bound). For planning
+    a ladder of refinements (:mod:`bem.convergence`) before solving them.
+    """
+    vertices, faces, _ = _mesh_of(hull_or_vertices_faces)
+    n = len(faces)
+    dense = 8 * n * n
+    if method not in ("auto", "symmetric"):
+        return dense
+    group = _symmetry_group(symmetry, vertices, faces)
+    problem = RadiationProblem.build(vertices, faces)
+    solve_group, detect = _solve_group(problem, symmetry, group)
+    if solve_group is None and not detect:
+        return dense
+    try:
+        reduction = symmetry_reduction(problem.panels, solve_group, vertices, faces)
+    except MeshNotInvariantError:
+        return dense
+    return dense if reduction.group.order < 2 else min(dense, reduction.memory_bytes())
+
+
 def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0), method: str = "auto",
                progress: bool = False, symmetry="auto", max_memory: int | None = None) -> AddedMassResult:
     """The 6x6 fluid added-mass tensor of a rigid hull in an unbounded ideal fluid.
@@ -331,8 +372,8 @@ def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0
         group = None
     problem = RadiationProblem.build(vertices, faces, p)
     if method == "auto":
-        sol, choice = solve_auto(problem, progress=progress, group=group, detect=symmetry is not None,
-                                 max_memory=max_memory)
+        solve_group, detect = _solve_group(problem, symmetry, group)
+        sol, choice = solve_auto(problem, progress=progress, group=solve_group, detect=detect, max_memory=max_memory)
         reason = choice.reason
     else:
         reason = "chosen by the user"

@@ -103,6 +103,7 @@ __all__ = [
     "SUB_RTOL",
     "images_invariant",
     "panel_permutations",
+    "panel_subgroup",
     "panel_symmetry",
     "symmetry_reduction",
     "solve_symmetric",
@@ -143,13 +144,23 @@ def panel_symmetry(geometry: Panels, vertices, faces, rtol: float = INVARIANCE_R
     map the panels (a triangulation less symmetric than its vertices) are dropped (logged), and
     so are continuous axial symmetries (the folding uses the finite elements that represent them).
     """
-    detected = detect_symmetry(vertices, faces)
-    perms = panel_permutations(geometry, detected, rtol, strict=False)
+    return panel_subgroup(geometry, detect_symmetry(vertices, faces), rtol)
+
+
+def panel_subgroup(geometry: Panels, group: SymmetryGroup, rtol: float = INVARIANCE_RTOL) -> SymmetryGroup:
+    """The elements of ``group`` that map the panels onto each other: a subgroup (identity alone: none).
+
+    The maps that carry every panel onto a panel are closed under composition, so they form a
+    group: the one the folded solve can use when the triangulation is less symmetric than the
+    vertices (a quad split along one diagonal keeps the half-turn that swaps its triangles but not
+    the mirrors). Continuous axial symmetries are represented by their finite elements.
+    """
+    perms = panel_permutations(geometry, group, rtol, strict=False)
     keep = np.flatnonzero(perms[:, 0] >= 0)
-    if keep.size < detected.order:
-        log.info("detected symmetry %s: %d of its %d maps do not map the panels onto each other, dropped",
-                 detected.name, detected.order - keep.size, detected.order)
-    return SymmetryGroup(detected.elements[keep], detected.center)
+    if keep.size < group.order:
+        log.info("symmetry %s: %d of its %d maps do not map the panels onto each other, dropped",
+                 group.name, group.order - keep.size, group.order)
+    return SymmetryGroup(group.elements[keep], group.center)
 
 
 def images_invariant(group: SymmetryGroup, images, length: float) -> np.ndarray:

@@ -86,8 +86,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "the estimate being 2-3x above the true error on the validation bodies): the panels are "
                         "fitted to the geometry (flat splits, the polyhedron unchanged), then solved on nested 4x "
                         "refinements until the error estimate (measured convergence order over three levels) is "
-                        "below it or --max-panels stops it; the table gives the estimate and the JSON "
-                        "'error_estimate'. 'none': one plain solve of the mesh as given, no estimate")
+                        "below it or the memory (4.6 GB per level, or --max-memory) or --max-panels stops it; the "
+                        "table gives the estimate and the JSON 'error_estimate'. 'none': one plain solve of the mesh "
+                        "as given, no estimate")
     p.add_argument("--geometry", choices=("auto", "flat", "smooth"), default="auto",
                    help="with --tol: the body the refinements converge to: flat = the polyhedron exactly as given "
                         "(the creases of a box, a fin or a plate are real), smooth = the smooth surface the vertices "
@@ -95,7 +96,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "kept). auto (default): flat for a mesh file (its polyhedron is the one geometry known for "
                         "sure), smooth for a generated hull (its body is smooth by construction)")
     p.add_argument("--max-panels", type=int, default=None, metavar="N",
-                   help="with --tol: no level larger than N panels (default 24000: a dense matrix of 4.6 GB)")
+                   help="with --tol: no level larger than N panels (default: no panel cap; every level's solve is "
+                        "kept under 4.6 GB, or --max-memory: 24000 panels without symmetry, about 24000 sqrt(k) on a "
+                        "mesh that folds on a symmetry of order k)")
     p.add_argument("--thin-sheet", action="store_true",
                    help="solve the mesh file as a zero-thickness sheet (bem.thin_sheet, doublet panels): an open sheet "
                         "(a fin, a plate's mid-surface) or a closed flat plate, whose mid-surface is taken; for a plate "
@@ -365,9 +368,9 @@ def converge(args, hull, point, symmetry, tol: float, max_memory=None, solver=No
     --boundary: pipelines.bounded); ``point`` m, ``symmetry`` as `_symmetry_from_arg` gives it,
     ``max_memory`` bytes or None.
     """
-    from bem.convergence import DEFAULT_MAX_PANELS, converged_added_mass
+    from bem.convergence import converged_added_mass
 
-    max_panels = max(hull.n_panels, DEFAULT_MAX_PANELS if args.max_panels is None else args.max_panels)
+    max_panels = None if args.max_panels is None else max(hull.n_panels, args.max_panels)
     crease = {} if args.crease_angle is None else {"crease_angle_deg": args.crease_angle}
     geometry = args.geometry if args.geometry != "auto" else ("flat" if args.mesh is not None else "smooth")
     start, exact = _generated_ladder(args, hull) if args.hull is not None and geometry == "smooth" else (hull, None)
@@ -393,6 +396,8 @@ def _estimate_lines(conv, round_note=None) -> list[str]:
     from pipelines.report import DIAGONAL, DIAGONAL_UNITS
 
     lines = ["", f"error estimate  {conv.summary()}"]
+    if conv.quads is not None and conv.quads.message:
+        lines.append(f"  {conv.quads.message}")
     if conv.fitted is not None:
         lines.append(f"  {conv.fitted.message}")
     if len(conv.levels) >= 2:
@@ -428,7 +433,9 @@ def _estimate_json(conv, round_note=None) -> dict:
             "order_diagonal": [None if not np.isfinite(x) else float(x) for x in np.diag(conv.order)],
             "extrapolated_matrix": np.asarray(conv.extrapolated).tolist(),
             "fitted": None if conv.fitted is None else conv.fitted.message,
-            "panels_input": None if conv.fitted is None else conv.fitted.panels_before,
+            "quads_split": None if conv.quads is None else conv.quads.quads_split,
+            "panels_input": conv.quads.panels_before if conv.quads is not None else (
+                None if conv.fitted is None else conv.fitted.panels_before),
         },
     }
     if round_note is not None:

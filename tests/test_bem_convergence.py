@@ -69,7 +69,7 @@ def test_bad_arguments_name_the_fix():
         converged_added_mass(sphere, geometry="round")
     with pytest.raises(ConvergenceError, match="tol must be a relative tolerance between 0 and 1"):
         converged_added_mass(sphere, tol=1.0)
-    with pytest.raises(ConvergenceError, match="max_panels must be an integer of at least the mesh's"):
+    with pytest.raises(ConvergenceError, match="max_panels must be None or an integer of at least the mesh's"):
         converged_added_mass(sphere, max_panels=10)
     with pytest.raises(ConvergenceError, match="needs two or three tensors"):
         estimate_from_levels([np.eye(6)])
@@ -95,8 +95,11 @@ def test_cli_default_run_reports_the_estimate_table_and_json(tmp_path, capsys):
     code, out, err = _run_cli(["added-mass", mesh, "--tol", "50%", "--max-panels", 768, "--json", out_json], capsys)
     assert code == 0, err
     assert "error estimate  estimated error <= " in out and "flat geometry, levels 48 -> 192 -> 768 panels" in out
-    assert "panels fitted to the geometry: 12 -> 48" in out
+    # the STL's one diagonal per face keeps only D2 of the cube's mirrors: the quads are cut first
+    assert "6 flat quads cut at their diagonals' crossing (12 -> 24 panels, the polyhedron unchanged)" in out
+    assert "panels fitted to the geometry: 24 -> 48" in out
     data = json.loads(out_json.read_text())
+    assert data["convergence"]["panels_input"] == 12 and data["convergence"]["quads_split"] == 6
     estimate = np.array(data["error_estimate"])
     assert estimate.shape == (6, 6) and np.all(estimate >= 0.0)
     assert data["panels"] == 768 and data["convergence"]["levels_panels"] == [48, 192, 768]
@@ -151,3 +154,29 @@ def test_smooth_ladder_of_a_mesh_is_not_fitted_flat_first():
     circle_gap = np.pi / (8.0 * np.sin(np.pi / 8.0)) - 1.0  # circle over its inscribed 16-gon: 2.6 %
     gained = conv.finest.hull.volume / hull.volume - 1.0
     assert 0.4 * circle_gap < gained < 1.05 * circle_gap, (gained, circle_gap)
+
+
+# ------------------------------------------------------------------ the memory budget of the levels
+
+
+def test_a_mesh_that_folds_gets_finer_levels_in_the_same_memory():
+    """Levels are limited by the memory of their solve: a cube folded on its symmetry holds about
+    8 N^2 / k bytes, so it is fitted to a larger first level than the same cube solved whole."""
+    budget = 8 * 600**2  # a dense 600-panel matrix
+    folded = converged_added_mass(_cube(), tol=None, min_levels=2, level_memory=budget)
+    whole = converged_added_mass(_cube(), tol=None, min_levels=2, level_memory=budget, symmetry=None)
+    assert folded.quads is not None and folded.quads.panel_order_after == 48  # the 12-triangle cube: Oh again
+    assert whole.quads is None
+    assert all(lv.result.diagnostics.method.startswith("symmetric") for lv in folded.levels[1:])
+    assert whole.levels[-1].panels <= 600 < folded.levels[-1].panels
+    for conv in (folded, whole):
+        assert bem.solver.solve_memory_bytes(conv.levels[-1].hull, symmetry=None if conv is whole else "auto") \
+            <= budget
+
+
+def test_the_ladder_says_when_the_memory_stops_it():
+    conv = converged_added_mass(_cube(), tol=1e-6, level_memory=8 * 400**2, symmetry=None)
+    assert not conv.reached and conv.stop_reason.startswith("memory budget: the next level")
+    assert "above 0.00128 GB" in conv.stop_reason
+    with pytest.raises(ConvergenceError, match="level_memory must be a positive number of bytes"):
+        converged_added_mass(_cube(), level_memory=0)

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+import bem
 import hulls.generators as gen
 from bem.operators import PanelGeometry
 from bem.solver import solve_potentials, tensor_from_potentials
@@ -279,3 +280,19 @@ def test_a_symmetric_hull_stored_in_float32_and_rotated_keeps_its_reduction(elli
         return tensor_from_potentials(sol.potentials, sol.neumann, sol.geometry.areas, 1025.0)
 
     assert relative(tensor(folded), tensor(dense)) < 1e-5
+
+
+def test_auto_folds_on_the_part_of_the_vertex_symmetry_the_panels_keep():
+    """A box exported with one diagonal per face: its vertices have D2h, its triangles only D2; the
+    solve folds on D2 (it used to be solved whole) and equals the dense solve."""
+    import trimesh
+
+    from hulls import validate_hull
+    from hulls.refine import refine_flat
+
+    m = trimesh.creation.box((1.2, 0.8, 0.6))
+    box = refine_flat(validate_hull(m.vertices, m.faces, name="box"), 3)
+    folded = bem.added_mass(box, symmetry="auto")
+    dense = bem.added_mass(box, symmetry=None, method="direct")
+    assert folded.diagnostics.method == "symmetric:D2"
+    assert np.abs(folded.raw_matrix - dense.raw_matrix).max() <= 1e-7 * np.abs(dense.matrix).max()
