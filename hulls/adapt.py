@@ -43,11 +43,19 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+import scipy.sparse
+import scipy.sparse.csgraph
+from scipy.spatial import cKDTree
+
+from kirchhoff.symmetry import SymmetryGroup
 
 from .mesh import Hull, MeshError, validate_hull
+from .panel_matching import INVARIANCE_RTOL, vertex_permutations
 from .refine import DEFAULT_CREASE_ANGLE_DEG
+from .symmetry import detect_symmetry_auto
 
-__all__ = ["FittedMesh", "ThinPartWarning", "bisect_faces", "fit_panels", "local_thickness", "sharp_edges"]
+__all__ = ["FittedMesh", "ThinPartWarning", "bisect_faces", "fit_panels", "local_thickness", "sharp_edges",
+           "symmetric_bisect_faces", "symmetric_triangulation"]
 
 #: A face longer than this many times its height is split (an equilateral triangle: 1.15).
 DEFAULT_MAX_ASPECT = 4.0
@@ -70,6 +78,12 @@ TIE = 1e-6
 #: Faces whose longest edge is at most FAT_ASPECT / 2 times their height are split keeping their symmetry
 #: (tied longest edges all cut, four similar triangles); thinner ones by plain longest-edge bisection.
 FAT_ASPECT = 4.0
+#: With a symmetry, clusters of faces tried one by one after the largest prefix that fits the budget, at most
+#: this many that do not fit.
+GREEDY_TRIES = 16
+#: Facets whose normals differ by less than this (rad) are one flat polygon for :func:`symmetric_triangulation`
+#: (the two triangles of a CAD quad: 1e-8 to 1e-6; facets of a 32-sided body of revolution: 0.2).
+FLAT_ANGLE = 1e-4
 
 
 class ThinPartWarning(UserWarning):
@@ -91,6 +105,8 @@ class FittedMesh:
         no thin part).
     resolved : False if ``max_panels`` stopped the splitting before every rule was met.
     message : one sentence for reports.
+    symmetry : name of the symmetry group of the input's triangulation that the split mesh keeps
+        (it maps onto itself panel by panel under it, as the input did); "C1" for none.
     """
 
     hull: Hull
@@ -101,6 +117,7 @@ class FittedMesh:
     thin_panel_size: float
     resolved: bool
     message: str
+    symmetry: str = "C1"
 
 
 def _edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -119,19 +136,86 @@ def bisect_faces(vertices: np.ndarray, faces: np.ndarray, marked: np.ndarray) ->
     """Split the ``marked`` faces across their longest edge, conformingly; geometry unchanged.
 
     Closure (Rivara's longest-edge propagation): a face with a cut edge gets its longest edge
-    cut too, until nothing changes. Every rule depends on lengths only, so a mesh that a
-    rotation or mirror maps onto itself is split into a mesh it still maps onto itself:
-    edges tied for the longest (within ``TIE`` relative, the two legs of an isosceles face) are
-    all cut, and such a face with two cut edges gets its third cut too (an order of cutting
-    would have to pick one of two mirror-image splits); a sliver (longest edge over
-    ``FAT_ASPECT / 2`` times its height) is cut across one longest edge only, so that its
-    pieces get less thin, at the price of that symmetry. Then a face with one cut edge (its
-    longest) is bisected from its midpoint to the opposite vertex, one with two is bisected and
-    the half holding the second cut is bisected again (three triangles), one with three is
-    split into four similar triangles. Orientation is kept.
+    cut too, until nothing changes. Edges tied for the longest (within ``TIE`` relative, the two
+    legs of an isosceles face) are all cut, and such a face with two cut edges gets its third
+    cut too; a sliver (longest edge over ``FAT_ASPECT / 2`` times its height) is cut across one
+    longest edge only (the first), so that its pieces get less thin. Then a face with one cut
+    edge (its longest) is bisected from its midpoint to the opposite vertex, one with two is
+    bisected and the half holding the second cut is bisected again (three triangles), one with
+    three is split into four similar triangles. Orientation is kept. A mesh that maps onto
+    itself under a group is split keeping that group only by :func:`symmetric_bisect_faces`
+    (the choice of "the first" leg of a sliver is not equivariant).
 
     Returns the new vertices (the old ones first, then one midpoint per cut edge), the new
     faces and, per new face, the index of the face it came from.
+    """
+    V, F, parent, _ = symmetric_bisect_faces(vertices, faces, marked, None)
+    return V, F, parent
+
+
+def _edge_images(edges: np.ndarray, n_vertices: int, vertex_perm: np.ndarray) -> np.ndarray:
+    """(k, E): the edge onto which each vertex permutation (k, n) maps each sorted edge of ``edges`` (E, 2)."""
+    key = edges[:, 0] * n_vertices + edges[:, 1]  # np.unique sorted the edges: the keys are sorted
+    a, b = vertex_perm[:, edges[:, 0]], vertex_perm[:, edges[:, 1]]
+    image = np.minimum(a, b) * n_vertices + np.maximum(a, b)
+    pos = np.minimum(np.searchsorted(key, image), len(key) - 1)
+    if not np.array_equal(key[pos], image):
+        raise MeshError("symmetric_bisect_faces: a vertex permutation does not map the edges onto edges; pass the "
+                        "permutations of hulls.panel_matching.vertex_permutations for this mesh.")
+    return pos
+
+
+def _face_images(faces: np.ndarray, n_vertices: int, vertex_perm: np.ndarray) -> np.ndarray:
+    """(k, m): the face onto which each vertex permutation (k, n) maps each face of ``faces`` (m, 3)."""
+    def keys(f):
+        s = np.sort(f, axis=-1)
+        return (s[..., 0] * n_vertices + s[..., 1]) * n_vertices + s[..., 2]
+
+    key = keys(faces)
+    order = np.argsort(key)
+    image = keys(vertex_perm[:, faces])
+    pos = np.minimum(np.searchsorted(key[order], image), len(key) - 1)
+    if not np.array_equal(key[order][pos], image):
+        raise MeshError("symmetric_bisect_faces: a vertex permutation does not map the faces onto faces; pass the "
+                        "permutations of hulls.panel_matching.vertex_permutations for this mesh.")
+    return order[pos]
+
+
+def _transport(face_edge: np.ndarray, edge_img: np.ndarray, face_img: np.ndarray, flags: np.ndarray, k_long: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-face choices made on one face of each orbit and carried to the others by the group.
+
+    ``flags`` (m, 3) bool and ``k_long`` (m,) are per face, in its own edge order. The
+    representative of a face's orbit is its smallest-index image; face f = g(r) gets the images
+    under g of r's flagged edges and of its longest edge, so images of a face decide alike
+    (float32 coordinates make the lengths of mirror-image edges differ by ~1e-7).
+    """
+    rows = np.arange(len(face_edge))
+    rep = face_img.min(axis=0)
+    g = np.argmax(face_img[:, rep] == rows[None, :], axis=0)  # an element mapping rep onto the face
+    img = edge_img[g[:, None], face_edge[rep]]  # (m, 3) the images of the representative's edges
+    match = img[:, :, None] == face_edge[:, None, :]  # (m, 3 rep's, 3 own)
+    new_flags = np.any(flags[rep][:, :, None] & match, axis=1)
+    new_k = np.argmax(match[rows, k_long[rep]], axis=1)
+    return new_flags, new_k
+
+
+def symmetric_bisect_faces(vertices: np.ndarray, faces: np.ndarray, marked: np.ndarray,
+                           vertex_perm: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """:func:`bisect_faces` that keeps a symmetry group of the mesh: the split mesh maps onto itself under it.
+
+    ``vertex_perm`` (k, n) int: the vertex permutations of the group's elements
+    (:func:`hulls.panel_matching.vertex_permutations`), or None (plain :func:`bisect_faces`).
+    With a group, the cut edges are closed under it inside the Rivara closure (a cut edge cuts
+    its images), the per-face choices (which edges count as the longest, which is cut first) are
+    made on one face of each orbit and carried to its images, and a face with two cut edges tied
+    in length gets its third cut (one of two mirror-image splits would have to be picked). Every
+    per-face split is then determined by the set of its cut edges, so the split commutes with
+    the group. A sliver that a symmetry of its own maps onto itself with its two long legs
+    swapped is split into four similar triangles (the only equivariant split).
+
+    Returns the new vertices, faces, parent face of each new face, and the vertex permutations
+    of the group on the new mesh (None without a group).
     """
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
@@ -149,19 +233,49 @@ def bisect_faces(vertices: np.ndarray, faces: np.ndarray, marked: np.ndarray) ->
     tied &= fat[:, None]
     tied[rows, k_long] = True
     cut = np.zeros(len(edges), dtype=bool)
-    cut[face_edge[marked][tied[marked]]] = True
+    edge_img = None
+    base_split = np.zeros(len(F), dtype=bool)  # a sliver on a mirror of its own: cut across its base
+    k_base = k_long
+    if vertex_perm is not None:
+        vertex_perm = np.asarray(vertex_perm, dtype=np.int64)
+        edge_img = _edge_images(edges, len(V), vertex_perm)
+        face_img = _face_images(F, len(V), vertex_perm)
+        tied, k_long = _transport(face_edge, edge_img, face_img, tied, k_long)
+        # a face that a symmetry of its own maps onto itself moving its longest edge (the legs of an
+        # isosceles face on a mirror plane) has no equivariant "first" cut: two cuts make it four
+        long_edge = face_edge[rows, k_long]
+        stab = face_img == rows[None, :]  # (k, m): the elements that map the face onto itself
+        ambiguous = np.any(stab & (edge_img[:, long_edge] != long_edge[None, :]), axis=0)
+        # such a sliver is split across the one edge its symmetries keep (its base, midpoint to apex: two
+        # mirror-image halves that the next passes can bisect), not into four slivers of its own shape
+        fixed = np.stack([~np.any(stab & (edge_img[:, face_edge[:, j]] != face_edge[None, :, j]), axis=0)
+                          for j in range(3)], axis=1)
+        base_split = ambiguous & ~fat[face_img.min(axis=0)] & (fixed.sum(axis=1) == 1)
+        k_base = np.where(base_split, np.argmax(fixed, axis=1), k_long)
+    first = np.where(base_split[:, None], np.arange(3)[None, :] == k_base[:, None], tied)
+    cut[face_edge[marked][first[marked]]] = True
     while True:
-        touched = cut[face_edge].any(axis=1)
+        if edge_img is not None:  # the images of every cut edge are cut
+            cut[edge_img[:, cut].reshape(-1)] = True
+        cf = cut[face_edge]
+        only_base = base_split & (cf.sum(axis=1) == 1) & cf[rows, k_base]
+        touched = cf.any(axis=1) & ~only_base
         want = face_edge[touched & tied.any(axis=1)][tied[touched]]
-        two = (cut[face_edge].sum(axis=1) >= 2) & (tied.sum(axis=1) >= 2)
+        two = (cf.sum(axis=1) >= 2) & (tied.sum(axis=1) >= 2)
+        if edge_img is not None:
+            two |= (cf.sum(axis=1) >= 2) & ambiguous
         want = np.concatenate([want, face_edge[two].reshape(-1)])
         add = want[~cut[want]]
         if len(add) == 0:
             break
         cut[add] = True
+    k_long = np.where(only_base, k_base, k_long)  # the edge cut first, rotated to 0 -> 1 below
     mid_index = np.full(len(edges), -1, dtype=np.int64)
     mid_index[cut] = len(V) + np.arange(int(cut.sum()))
     new_v = np.vstack([V, 0.5 * (V[edges[cut, 0]] + V[edges[cut, 1]])])
+    new_perm = None
+    if edge_img is not None:
+        new_perm = np.concatenate([vertex_perm, mid_index[edge_img[:, cut]]], axis=1)
     # rotate every face so that its (cut) longest edge is 0 -> 1: (a, b, c)
     a, b, c = (F[rows, (k_long + s) % 3] for s in range(3))
     m01, m12, m20 = (mid_index[face_edge[rows, (k_long + s) % 3]] for s in range(3))
@@ -181,7 +295,7 @@ def bisect_faces(vertices: np.ndarray, faces: np.ndarray, marked: np.ndarray) ->
     add((ncut == 2) & c12, (a, m01, c), (m01, b, m12), (m01, m12, c))
     add((ncut == 2) & c20, (a, m01, m20), (m20, m01, c), (m01, b, c))
     add(ncut == 3, (a, m01, m20), (m01, b, m12), (m20, m12, c), (m01, m12, m20))
-    return new_v, np.concatenate(out).astype(np.int64), np.concatenate(parent)
+    return new_v, np.concatenate(out).astype(np.int64), np.concatenate(parent), new_perm
 
 
 def sharp_edges(vertices, faces, crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG) -> np.ndarray:
@@ -294,10 +408,128 @@ def local_thickness(hull: Hull, points=None, normals=None, faces_of_points=None
     return thick, gap, walls
 
 
+def symmetric_triangulation(vertices: np.ndarray, faces: np.ndarray, group: SymmetryGroup,
+                            rtol: float = INVARIANCE_RTOL, max_thinning: float = 1.0
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Re-triangulate the flat polygons whose triangles break a symmetry of the vertices; the surface unchanged.
+
+    A vehicle mesh is often symmetric as a point set and as a surface but not panel by panel:
+    a flat quad is split along one diagonal (a mirror maps it onto the other), a flat end cap
+    is a fan from one of its rim vertices. The panel-folded solver then cannot use the symmetry.
+    Each connected group of coplanar triangles (normals within ``FLAT_ANGLE`` rad, vertices within
+    ``rtol`` times the mesh size of one plane) holding a triangle that an element of ``group``
+    (vertices (n, 3) in m, faces (m, 3)) does not map onto a triangle is replaced by the fan
+    from the mean of its vertices to its boundary edges: the same flat polygon (the volume and
+    area change only by the polygon's own non-planarity, at most ``rtol`` times the mesh size in
+    height), triangulated in a way that every symmetry of the polygon set keeps. Only a polygon
+    that is a disk with every vertex on its rim (a triangulated convex polygon) and that the fan
+    covers with positive triangles is re-triangulated, and only if the fan's thinnest triangle
+    (longest edge over height) is at most ``max_thinning`` times thinner than the polygon's own: an end cap fanned from a rim
+    vertex is, a long quad split along a diagonal is not (its fan has two isosceles slivers that
+    only a four-way split keeps symmetric: on the LAUV the estimate of the default run rose from
+    11 % to 24 % with them). Other polygons are left as they are, and the symmetries they break
+    are lost.
+
+    Returns the new vertices (the old ones first, then one centre per re-triangulated polygon),
+    the faces, and per new face the input face it lies on (for a fan face: the face of its
+    polygon with the largest height 2 A / L).
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces, dtype=np.int64)
+    size = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    tol = rtol * size
+    c0 = np.asarray(group.center, dtype=np.float64)
+    tree = cKDTree(V)
+    perms = []
+    for Q in group.elements:
+        dist, idx = tree.query(c0 + (V - c0) @ np.asarray(Q, dtype=np.float64).T)
+        if dist.max() <= tol and np.bincount(idx, minlength=len(V)).max() == 1:
+            perms.append(idx.astype(np.int64))
+    source = np.arange(len(F))
+    if len(perms) < 2:
+        return V, F, source
+    n_v = len(V)
+    edges, face_edge = _edges(F)
+    key = edges[:, 0] * n_v + edges[:, 1]  # sorted (np.unique)
+    a, b = np.array(perms)[:, edges[:, 0]], np.array(perms)[:, edges[:, 1]]
+    image = np.minimum(a, b) * n_v + np.maximum(a, b)
+    pos = np.minimum(np.searchsorted(key, image), len(key) - 1)
+    symmetric = np.all(key[pos] == image, axis=0)  # (E,): every image of the edge is an edge
+    if symmetric.all():
+        return V, F, source
+    tri = V[F]
+    area_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # 2 A n
+    normal = area_n / np.linalg.norm(area_n, axis=1)[:, None]
+    length = _edge_lengths(V, F).max(axis=1)
+    height = np.linalg.norm(area_n, axis=1) / length
+    order = np.argsort(face_edge.reshape(-1), kind="stable")
+    pairs = np.repeat(np.arange(len(F)), 3)[order].reshape(-1, 2)  # (E, 2): the two faces of each edge
+    if len(pairs) != len(edges):
+        raise MeshError("symmetric_triangulation needs a closed mesh (every edge in two faces); validate it first.")
+    flat = np.einsum("ei,ei->e", normal[pairs[:, 0]], normal[pairs[:, 1]]) > np.cos(FLAT_ANGLE)
+    # the polygons: faces joined across the flat edges that a symmetry does not keep
+    join = pairs[flat & ~symmetric]
+    graph = scipy.sparse.coo_matrix((np.ones(len(join)), (join[:, 0], join[:, 1])), shape=(len(F), len(F)))
+    _, label = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    keep = np.ones(len(F), dtype=bool)
+    new_v, new_f, new_src = [V], [], []
+    members = np.argsort(label, kind="stable")
+    bounds = np.searchsorted(label[members], np.arange(label.max() + 2))
+    for r in np.unique(label[pairs[flat & ~symmetric, 0]]):
+        region = members[bounds[r]:bounds[r + 1]]
+        if len(region) < 2:
+            continue
+        fr = F[region]
+        verts = np.unique(fr)
+        directed = np.concatenate([fr[:, [0, 1]], fr[:, [1, 2]], fr[:, [2, 0]]])
+        dkey = directed[:, 0] * n_v + directed[:, 1]
+        rim = directed[~np.isin(directed[:, 1] * n_v + directed[:, 0], dkey)]
+        if len(rim) != len(verts) or len(fr) != len(verts) - 2:
+            continue  # not a disk with every vertex on its rim
+        centre = V[verts].mean(axis=0)
+        n_r = area_n[region].sum(axis=0)
+        n_r /= np.linalg.norm(n_r)
+        if np.abs((V[verts] - centre) @ n_r).max() > tol:
+            continue  # not flat enough: a re-triangulation would move the surface
+        fan = np.cross(V[rim[:, 0]] - centre, V[rim[:, 1]] - centre) @ n_r
+        if fan.min() <= 1e-9 * float(np.abs(fan).sum()):
+            continue  # the fan from the centre would fold over (a non-convex polygon)
+        fan_long = np.maximum.reduce([np.linalg.norm(V[rim[:, 0]] - centre, axis=1),
+                                      np.linalg.norm(V[rim[:, 1]] - centre, axis=1),
+                                      np.linalg.norm(V[rim[:, 1]] - V[rim[:, 0]], axis=1)])
+        if (fan_long ** 2 / fan).max() > max_thinning * (length[region] ** 2 / np.linalg.norm(area_n[region], axis=1)).max():
+            continue  # thinner triangles than the polygon has (a long quad): the symmetry is not worth them
+        c_index = sum(len(x) for x in new_v)
+        new_v.append(centre[None])
+        new_f.append(np.column_stack([np.full(len(rim), c_index), rim]))
+        new_src.append(np.full(len(rim), region[np.argmax(height[region])]))
+        keep[region] = False
+    if not new_f:
+        return V, F, source
+    return (np.vstack(new_v), np.concatenate([F[keep], *new_f]).astype(np.int64),
+            np.concatenate([source[keep], *new_src]))
+
+
+def _panel_group(V: np.ndarray, F: np.ndarray, group: SymmetryGroup) -> tuple[str, np.ndarray | None]:
+    """The symmetry group of the triangulation (name) and its vertex permutations, None if only the identity.
+
+    As the solver finds it: ``group`` detected on the vertices (:func:`hulls.symmetry.detect_symmetry_auto`),
+    kept are the elements that map the panels onto panels (:func:`hulls.panel_matching.vertex_permutations`).
+    """
+    if group.order < 2:
+        return "C1", None
+    kept, perm = vertex_permutations(V, F, group)
+    if len(kept) < 2:
+        return "C1", None
+    name = group.name if len(kept) == group.order else SymmetryGroup(group.elements[kept], group.center).name
+    return name, perm
+
+
 def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float = DEFAULT_MAX_ASPECT,
                thickness_fraction: float = DEFAULT_THICKNESS_FRACTION, edge_grading: float = DEFAULT_EDGE_GRADING,
                edge_size: float | None = None, neighbour_ratio: float = DEFAULT_NEIGHBOUR_RATIO,
-               crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG, warn: bool = True) -> FittedMesh:
+               crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG, symmetrize: bool = True,
+               warn: bool = True) -> FittedMesh:
     """Split the panels of ``hull`` that are too large for the geometry; the polyhedron stays exactly the same.
 
     Parameters
@@ -313,7 +545,14 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
     neighbour_ratio : split a face larger (square root of the area) than this many times an
         edge-neighbour.
     crease_angle_deg : facets meeting at more than this (degrees) make a sharp edge.
+    symmetrize : first re-triangulate the flat polygons whose triangles break a symmetry of the
+        vertices (:func:`symmetric_triangulation`), when the budget allows and the panels then
+        follow more of that symmetry (otherwise the input is kept as it is).
     warn : emit a :class:`ThinPartWarning` for parts left thinner than their panels.
+
+    The splitting keeps the symmetry group of the (re-)triangulation: a mesh that maps onto itself
+    panel by panel under mirrors and rotations still does after fitting (:func:`symmetric_bisect_faces`),
+    so the solver can fold every level over it.
 
     Returns
     -------
@@ -332,6 +571,24 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
     V = np.array(hull.vertices, dtype=np.float64)
     F = np.array(hull.faces, dtype=np.int64)
     L = hull.length_scale
+    group, _ = detect_symmetry_auto(V, F)
+    height_input = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1) \
+        / _edge_lengths(V, F).max(axis=1)
+    source = np.arange(n0)  # the input face each working face lies on
+    work = hull
+    group_name, vertex_perm = _panel_group(V, F, group)
+    order = 1 if vertex_perm is None else len(vertex_perm)
+    if symmetrize and group.order > order:
+        V2, F2, src = symmetric_triangulation(V, F, group)
+        name2, perm2 = _panel_group(V2, F2, group) if len(F2) != n0 and len(F2) <= budget else ("C1", None)
+        if perm2 is not None and len(perm2) > order:  # kept only if it makes the panels more symmetric
+            work = validate_hull(V2, F2, name=hull.name)
+            if work.n_panels != len(F2) or not np.array_equal(np.asarray(work.faces), F2):
+                raise MeshError("fit_panels: the symmetric re-triangulation of the flat polygons gave a mesh that "
+                                "validate_hull changed; pass symmetrize=False and report the mesh.")
+            V, F, source = V2, F2, src
+            group_name, vertex_perm = name2, perm2
+    m0 = len(F)
     segments = sharp_edges(V, F, crease_angle_deg)
     h_edge = L / 16.0 if edge_size is None else float(edge_size)
     if not (np.isfinite(h_edge) and h_edge > 0.0):
@@ -343,15 +600,16 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
     n = n_raw / np.linalg.norm(n_raw, axis=1)[:, None]
     bary = np.array([[1 / 3, 1 / 3, 1 / 3], [2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]])
     pts = np.einsum("sk,fki->fsi", bary, tri).reshape(-1, 3)
-    thick, gap, walls = local_thickness(hull, pts, np.repeat(n, 4, axis=0), np.repeat(np.arange(n0), 4))
+    thick, gap, walls = local_thickness(work, pts, np.repeat(n, 4, axis=0), np.repeat(np.arange(m0), 4))
     # thickness counts between facing walls (a plate, a fin); across a rounded body the chord
     # near its rim is short but the curvature, not a thickness, sets the panel size there
     thick = np.where(walls, thick, np.inf)
-    feature = np.minimum(thick, gap).reshape(n0, 4).min(axis=1)
-    thickness = thick.reshape(n0, 4).min(axis=1)
+    feature = np.minimum(thick, gap).reshape(m0, 4).min(axis=1)
+    thickness = thick.reshape(m0, 4).min(axis=1)
     length0 = _edge_lengths(V, F).max(axis=1)
-    height0 = 2.0 * 0.5 * np.linalg.norm(n_raw, axis=1) / length0
-    origin = np.arange(n0)
+    # the height of the input facet: a fan of a re-triangulated polygon has that of the polygon's widest triangle
+    height0 = np.maximum(2.0 * 0.5 * np.linalg.norm(n_raw, axis=1) / length0, height_input[source])
+    origin = np.arange(m0)
     reasons = {"aspect": 0, "thickness": 0, "gap": 0, "edge": 0, "neighbour": 0}
     resolved = True
     for _ in range(MAX_PASSES):
@@ -381,7 +639,7 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
             marked |= rule
         if not marked.any():
             break
-        new_v, new_f, parent = bisect_faces(V, F, marked)
+        new_v, new_f, parent, new_perm = symmetric_bisect_faces(V, F, marked, vertex_perm)
         if len(new_f) > budget:
             # split only the worst faces, as many as the budget allows
             resolved = False
@@ -402,16 +660,33 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
             lo, hi = 0, len(thresholds)  # the largest prefix of thresholds that fits the budget
             while lo < hi:
                 mid = (lo + hi + 1) // 2
-                v_try, f_try, p_try = bisect_faces(V, F, level >= thresholds[mid - 1])
+                v_try, f_try, p_try, perm_try = symmetric_bisect_faces(V, F, level >= thresholds[mid - 1], vertex_perm)
                 if len(f_try) <= budget:
                     lo, k = mid, mid
-                    new_v, new_f, parent = v_try, f_try, p_try
+                    new_v, new_f, parent, new_perm = v_try, f_try, p_try, perm_try
                 else:
                     hi = mid - 1
+            if vertex_perm is not None:
+                # with a symmetry every cluster holds whole orbits (up to |G| faces, 128 for a 32-sided
+                # body of revolution): after the largest prefix, each next cluster that still fits is split
+                # too, worst first (the LAUV stopped at 1024 of 1500 panels without this)
+                chosen = level >= thresholds[k - 1] if k > 0 else np.zeros(len(F), dtype=bool)
+                fails = 0
+                for j in range(k, len(thresholds)):
+                    upper = thresholds[j - 1] if j > 0 else np.inf
+                    trial = chosen | ((level >= thresholds[j]) & (level < upper))
+                    v_try, f_try, p_try, perm_try = symmetric_bisect_faces(V, F, trial, vertex_perm)
+                    if len(f_try) <= budget:
+                        chosen, k = trial, k + 1
+                        new_v, new_f, parent, new_perm = v_try, f_try, p_try, perm_try
+                    else:
+                        fails += 1
+                        if fails >= GREEDY_TRIES:
+                            break
             if k > 0:
-                V, F, origin = new_v, new_f, origin[parent]
+                V, F, origin, vertex_perm = new_v, new_f, origin[parent], new_perm
             break
-        V, F, origin = new_v, new_f, origin[parent]
+        V, F, origin, vertex_perm = new_v, new_f, origin[parent], new_perm
     else:
         resolved = False
     fitted = validate_hull(V, F, name=hull.name if len(F) == n0 else f"{hull.name}_fitted")
@@ -421,7 +696,8 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
     on_thin = thin[origin]
     thin_size = float(longest[on_thin].max()) if on_thin.any() else 0.0
     t_thin = float(thickness[thin].min()) if thin.any() else min_thickness
-    message = f"panels fitted to the geometry: {n0} -> {len(F)} (flat splits, the polyhedron unchanged)"
+    message = f"panels fitted to the geometry: {n0} -> {len(F)} (flat splits, the polyhedron unchanged"
+    message += f", symmetry {group_name} kept)" if group_name != "C1" else ")"
     if not resolved:
         message += f"; panel budget {budget} reached before every rule was met"
     if on_thin.any() and thin_size > thickness_fraction * t_thin:
@@ -435,4 +711,5 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
         if warn:
             warnings.warn(text, ThinPartWarning, stacklevel=2)
     return FittedMesh(hull=fitted, panels_before=n0, panels_after=len(F), reasons=reasons,
-                      min_thickness=min_thickness, thin_panel_size=thin_size, resolved=resolved, message=message)
+                      min_thickness=min_thickness, thin_panel_size=thin_size, resolved=resolved, message=message,
+                      symmetry=group_name)

@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 from kirchhoff.errors import KbemError
 from kirchhoff.symmetry import SymmetryError, SymmetryGroup, describe_map
 
-__all__ = ["MeshNotInvariantError", "INVARIANCE_RTOL", "panel_permutations"]
+__all__ = ["MeshNotInvariantError", "INVARIANCE_RTOL", "panel_permutations", "vertex_permutations"]
 
 #: Default tolerance of the panel-by-panel invariance check, relative to the bounding-box diagonal: the
 #: tolerance of hulls.symmetry.detect_symmetry, so that a group it finds is not refused here. An STL stores
@@ -131,3 +131,39 @@ def panel_permutations(centroids: np.ndarray, tri: np.ndarray, group: SymmetryGr
             perms[e] = idx
             done.append(e)
     return perms
+
+
+def vertex_permutations(vertices, faces, group: SymmetryGroup, rtol: float = INVARIANCE_RTOL
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """The elements of ``group`` that map the mesh onto itself panel by panel, as vertex permutations.
+
+    vertices (n, 3) in m, faces (m, 3) int. Returns ``(kept, perm)``: the indices (k,) into
+    ``group.elements`` of the elements that map every panel onto a panel (by
+    :func:`panel_permutations`, tolerance ``rtol`` times the mesh size) and ``perm[j, v]`` (k, n)
+    int64, the vertex onto which element ``kept[j]`` maps vertex v. The identity is always kept
+    (first). An element whose vertex map is not a bijection that sends every face onto a face is
+    dropped: the rest form the group of the triangulation (a subgroup of ``group``).
+    """
+    V = np.ascontiguousarray(vertices, dtype=np.float64)
+    F = np.asarray(faces, dtype=np.int64)
+    tri = V[F]
+    perms = panel_permutations(tri.mean(axis=1), tri.reshape(-1, 9), group, rtol=rtol, strict=False)
+    size = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    tol = rtol * size
+    c0 = np.asarray(group.center, dtype=np.float64)
+    tree = cKDTree(V)
+    face_sets = np.sort(F, axis=1)
+    kept, rows = [], []
+    for e, Q in enumerate(group.elements):
+        if perms[e, 0] < 0:
+            continue
+        dist, idx = tree.query(c0 + (V - c0) @ np.asarray(Q, dtype=np.float64).T)
+        idx = idx.astype(np.int64)
+        if dist.max() > tol or np.bincount(idx, minlength=len(V)).max() != 1:
+            continue
+        if not np.array_equal(np.sort(idx[F], axis=1), face_sets[perms[e]]):
+            continue
+        kept.append(e)
+        rows.append(idx)
+    order = sorted(range(len(kept)), key=lambda j: not np.array_equal(rows[j], np.arange(len(V))))
+    return np.array([kept[j] for j in order], dtype=np.int64), np.array([rows[j] for j in order]).reshape(-1, len(V))
