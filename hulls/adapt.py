@@ -33,7 +33,23 @@ thickness and panel size (a plate's potential jump is not resolved until
 panels are smaller than its thickness: a 1e-4 m disk meshed at 0.05 m panels
 is off by +49 % in M33).
 
-Depends on: numpy, numba (the ray casting, ``cache=True``, no fastmath), hulls.mesh, hulls.refine.
+Symmetry. A mesh that maps onto itself panel by panel under mirrors and rotations (the group
+detected as the solver detects it: :func:`hulls.symmetry.detect_symmetry_auto`, kept are the maps
+of the panels, :func:`hulls.panel_matching.vertex_permutations`) is split into a mesh that still
+does, so that every level of the default run is solved folded (:mod:`bem.symmetric`, |G| times
+less memory). :func:`symmetric_bisect_faces` closes the cut edges under the group inside the
+Rivara closure and makes each face's choices (its longest edge, which legs count as tied) on one
+face of its orbit; a sliver that a mirror of its own halves (a pole-fan triangle) is cut across
+its base, the one edge the mirror keeps. Tie margins on the lengths were not enough: float32 and
+COLLADA coordinates make mirror-image lengths differ by 1e-7 to 1e-6, and the choice of one of two
+tied legs by index is not equivariant (the LAUV's D2 panel symmetry was lost). Before
+splitting, flat end caps fanned from a rim vertex (symmetric as a surface, not as panels) are
+re-fanned from their centre (:func:`symmetric_triangulation`) when that makes the panels more
+symmetric and no thinner; long quads split along one diagonal are kept (their centre fan has
+slivers). Without a symmetry the splitting is exactly the plain one.
+
+Depends on: numpy, scipy (sparse graphs, k-d tree), numba (the ray casting, ``cache=True``, no
+fastmath), kirchhoff.symmetry, hulls.mesh, hulls.refine, hulls.symmetry, hulls.panel_matching.
 """
 
 from __future__ import annotations
