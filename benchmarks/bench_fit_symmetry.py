@@ -5,8 +5,10 @@ written next to them), with the code of this checkout ("after") and of another c
 ``--before`` (e.g. an export of main before the change):
 
 * groups: ``vert`` the group of the vertex set (hulls.symmetry.detect_symmetry_auto), ``panel`` the
-  subgroup of it that maps the panels onto panels (what the folded solver can use), on the raw mesh
-  and on the mesh fitted with a 6000-panel budget (hulls.adapt.fit_panels);
+  subgroup of it that maps the panels onto panels (what the folded solver can use), on the raw mesh,
+  after the flat quads split along one diagonal are cut at their crossing (hulls.quads, as the default
+  run does first, where the checkout has it) and on that mesh fitted with a 6000-panel budget
+  (hulls.adapt.fit_panels);
 * the default run, ``bem.convergence.converged_added_mass(hull, rho=1025)`` (tol 2 %, max_panels
   24000): wall time (s), peak memory (MB, VmHWM of its own child process), the panels and the
   method of every level ("sym:<group>" when folded), the worst estimated error and the stop reason;
@@ -82,6 +84,12 @@ if options:  # a variant of the fitting, in this child only (e.g. {"symmetrize":
 if mode == "fit":
     from hulls.adapt import fit_panels
     out["raw"] = [h.n_panels, *groups(h)]
+    try:  # the default run cuts flat quads split along one diagonal before fitting (hulls.quads)
+        from hulls.quads import split_flipped_quads
+        h = split_flipped_quads(h).hull
+    except ImportError:
+        pass
+    out["quads"] = [h.n_panels, *groups(h)]
     t0 = time.perf_counter()
     f = fit_panels(h, 6000, warn=False, **options)
     out["fit_s"] = time.perf_counter() - t0
@@ -162,7 +170,7 @@ def main(argv=None) -> int:
         child(code, "run", "gen:sphere(1.0, 200)", False)
     print("groups: vert = of the vertex set, panel = the part that maps panels onto panels (the solver folds "
           "over it); times under load (2 shared cores)")
-    print(f"{'mesh':28s} {'code':6s} {'raw N':>6s} {'raw vert/panel':>16s} {'fit6000 N':>9s} "
+    print(f"{'mesh':28s} {'code':6s} {'raw N':>6s} {'raw vert/panel':>16s} {'quads N':>7s} {'panel':>6s} {'fit6000 N':>9s} "
           f"{'fit vert/panel':>16s} {'dV':>9s} {'sha':8s} | {'time s':>7s} {'peak MB':>8s} {'err %':>6s} levels")
     for mesh, repair in cases.items():
         for label, code, options in codes:
@@ -175,6 +183,7 @@ def main(argv=None) -> int:
                 f"{run.get('time', float('nan')):7.1f} {run.get('peak_mb', float('nan')):8.0f} "
                 f"{run.get('error_pct', float('nan')):6.2f} {_levels(run)}")
             print(f"{Path(mesh).name[:28]:28s} {label:6s} {fit['raw'][0]:6d} {fit['raw'][1] + '/' + fit['raw'][2]:>16s} "
+                  f"{fit['quads'][0]:7d} {fit['quads'][2]:>6s} "
                   f"{fit['fit'][0]:9d} {fit['fit'][1] + '/' + fit['fit'][2]:>16s} {fit['dV']:9.1e} {fit['sha']} | {solve}",
                   flush=True)
             if run.get("summary"):

@@ -432,21 +432,22 @@ def symmetric_triangulation(vertices: np.ndarray, faces: np.ndarray, group: Symm
     A vehicle mesh is often symmetric as a point set and as a surface but not panel by panel:
     a flat quad is split along one diagonal (a mirror maps it onto the other), a flat end cap
     is a fan from one of its rim vertices. The panel-folded solver then cannot use the symmetry.
-    Each connected group of coplanar triangles (normals within ``FLAT_ANGLE`` rad, vertices within
-    ``rtol`` times the mesh size of one plane) holding a triangle that an element of ``group``
-    (vertices (n, 3) in m, faces (m, 3)) does not map onto a triangle is replaced by the fan
-    from the mean of its vertices to its boundary edges: the same flat polygon (the volume and
-    area change only by the polygon's own non-planarity, at most ``rtol`` times the mesh size in
-    height), triangulated in a way that every symmetry of the polygon set keeps. Only a polygon
-    that is a disk with every vertex on its rim (a triangulated convex polygon) and that the fan
-    covers with positive triangles is re-triangulated, and only if the fan's thinnest triangle
-    (longest edge over height) is at most ``max_thinning`` times thinner than the polygon's own: an end cap fanned from a rim
-    vertex is, a long quad split along a diagonal is not (its fan has two isosceles slivers that
-    only a four-way split keeps symmetric: on the LAUV the estimate of the default run rose from
-    11 % to 24 % with them). Other polygons are left as they are, and the symmetries they break
-    are lost.
+    The polygons: triangles joined across the edges that are flat (normals within ``FLAT_ANGLE`` rad)
+    and that some element of ``group`` (vertices (n, 3) in m, faces (m, 3)) does not map onto an
+    edge. Each is replaced by the fan from the mean of its rim vertices to its rim edges: the same
+    flat polygon (within ``rtol`` times the mesh size of one plane, so the volume and area change
+    only by its own non-planarity; exactly nothing for a plane cap), triangulated in a way that
+    every symmetry of the polygon keeps. Only a polygon that is a disk bounded by one loop, that the
+    fan covers with positive triangles, and whose fan's thinnest triangle (longest edge squared over
+    twice the area) is at most ``max_thinning`` times thinner than the polygon's own is
+    re-triangulated: an end cap fanned from a rim vertex is; a long quad split along one diagonal is
+    not (its fan has two thin triangles on the short sides: on the slocum glider the estimate of the
+    default run was 20 % with them against 5 % without). Other polygons are left as they are, and
+    the symmetries they break are lost.
 
-    Returns the new vertices (the old ones first, then one centre per re-triangulated polygon),
+    A vertex inside such a polygon (where an earlier split crossed its diagonals) is dropped.
+
+    Returns the new vertices (the old ones first, less those dropped, then one centre per polygon),
     the faces, and per new face the input face it lies on (for a fan face: the face of its
     polygon with the largest height 2 A / L).
     """
@@ -500,8 +501,10 @@ def symmetric_triangulation(vertices: np.ndarray, faces: np.ndarray, group: Symm
         directed = np.concatenate([fr[:, [0, 1]], fr[:, [1, 2]], fr[:, [2, 0]]])
         dkey = directed[:, 0] * n_v + directed[:, 1]
         rim = directed[~np.isin(directed[:, 1] * n_v + directed[:, 0], dkey)]
-        if len(rim) != len(verts) or len(fr) != len(verts) - 2:
-            continue  # not a disk with every vertex on its rim
+        inner = len(verts) - len(rim)  # vertices inside the polygon (e.g. where a quad's diagonals cross)
+        if np.unique(rim[:, 0]).size != len(rim) or inner < 0 or len(fr) != len(rim) - 2 + 2 * inner:
+            continue  # not a disk bounded by one loop
+        verts = np.unique(rim)
         centre = V[verts].mean(axis=0)
         n_r = area_n[region].sum(axis=0)
         n_r /= np.linalg.norm(n_r)
@@ -522,8 +525,11 @@ def symmetric_triangulation(vertices: np.ndarray, faces: np.ndarray, group: Symm
         keep[region] = False
     if not new_f:
         return V, F, source
-    return (np.vstack(new_v), np.concatenate([F[keep], *new_f]).astype(np.int64),
-            np.concatenate([source[keep], *new_src]))
+    V_all, F_all = np.vstack(new_v), np.concatenate([F[keep], *new_f]).astype(np.int64)
+    used = np.zeros(len(V_all), dtype=bool)
+    used[F_all] = True  # the vertices inside a re-triangulated polygon are dropped
+    index = np.cumsum(used) - 1
+    return V_all[used], index[F_all], np.concatenate([source[keep], *new_src])
 
 
 def _panel_group(V: np.ndarray, F: np.ndarray, group: SymmetryGroup) -> tuple[str, np.ndarray | None]:
@@ -596,7 +602,8 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
     order = 1 if vertex_perm is None else len(vertex_perm)
     if symmetrize and group.order > order:
         V2, F2, src = symmetric_triangulation(V, F, group)
-        name2, perm2 = _panel_group(V2, F2, group) if len(F2) != n0 and len(F2) <= budget else ("C1", None)
+        changed = len(V2) != len(V) or len(F2) != n0 or not np.array_equal(F2, F)
+        name2, perm2 = _panel_group(V2, F2, group) if changed and len(F2) <= budget else ("C1", None)
         if perm2 is not None and len(perm2) > order:  # kept only if it makes the panels more symmetric
             work = validate_hull(V2, F2, name=hull.name)
             if work.n_panels != len(F2) or not np.array_equal(np.asarray(work.faces), F2):
