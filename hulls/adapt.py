@@ -228,10 +228,14 @@ def symmetric_bisect_faces(vertices: np.ndarray, faces: np.ndarray, marked: np.n
     in length gets its third cut (one of two mirror-image splits would have to be picked). Every
     per-face split is then determined by the set of its cut edges, so the split commutes with
     the group. A sliver that a symmetry of its own maps onto itself with its two long legs
-    swapped is split into four similar triangles (the only equivariant split).
+    swapped (a pole-fan triangle, an isosceles face halved by a mirror) cannot be bisected across
+    one leg: marked, or reached by a cut of its base only, it is halved across its base (the one
+    edge its symmetry keeps) from the base's midpoint to its apex; a cut of one leg cuts the
+    other (its image) and the face is split into four similar triangles. Permutations that do
+    not map this mesh's edges and faces onto its own give the plain split.
 
     Returns the new vertices, faces, parent face of each new face, and the vertex permutations
-    of the group on the new mesh (None without a group).
+    of the group on the new mesh (None without a group or after that fallback).
     """
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
@@ -254,8 +258,12 @@ def symmetric_bisect_faces(vertices: np.ndarray, faces: np.ndarray, marked: np.n
     k_base = k_long
     if vertex_perm is not None:
         vertex_perm = np.asarray(vertex_perm, dtype=np.int64)
-        edge_img = _edge_images(edges, len(V), vertex_perm)
-        face_img = _face_images(F, len(V), vertex_perm)
+        try:
+            edge_img = _edge_images(edges, len(V), vertex_perm)
+            face_img = _face_images(F, len(V), vertex_perm)
+        except MeshError:  # permutations that are not of this mesh: split it plainly (no symmetry kept)
+            edge_img = vertex_perm = None
+    if vertex_perm is not None:
         tied, k_long = _transport(face_edge, edge_img, face_img, tied, k_long)
         # a face that a symmetry of its own maps onto itself moving its longest edge (the legs of an
         # isosceles face on a mirror plane) has no equivariant "first" cut: two cuts make it four
@@ -605,12 +613,15 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
         changed = len(V2) != len(V) or len(F2) != n0 or not np.array_equal(F2, F)
         name2, perm2 = _panel_group(V2, F2, group) if changed and len(F2) <= budget else ("C1", None)
         if perm2 is not None and len(perm2) > order:  # kept only if it makes the panels more symmetric
-            work = validate_hull(V2, F2, name=hull.name)
-            if work.n_panels != len(F2) or not np.array_equal(np.asarray(work.faces), F2):
-                raise MeshError("fit_panels: the symmetric re-triangulation of the flat polygons gave a mesh that "
-                                "validate_hull changed; pass symmetrize=False and report the mesh.")
-            V, F, source = V2, F2, src
-            group_name, vertex_perm = name2, perm2
+            try:
+                checked = validate_hull(V2, F2, name=hull.name)
+            except MeshError:  # e.g. a fan triangle below the area tolerance: keep the input as it is
+                checked = None
+            if checked is not None and checked.n_panels == len(F2) and np.array_equal(np.asarray(checked.faces), F2) \
+                    and len(checked.vertices) == len(V2):
+                work = checked
+                V, F, source = V2, F2, src
+                group_name, vertex_perm = name2, perm2
     m0 = len(F)
     segments = sharp_edges(V, F, crease_angle_deg)
     h_edge = L / 16.0 if edge_size is None else float(edge_size)
