@@ -36,8 +36,26 @@ with the measured order is kept as ``extrapolated``.
 Geometry (``geometry=``): "flat" solves the polyhedron exactly as given (the
 facets of a CAD box are real); "smooth" refines onto the smooth surface the
 vertices sample (:func:`hulls.refine.refine_smooth`, creases kept), so each
-level is a better approximation of a round hull and the estimate covers the
-reconstruction's convergence as well (the levels differ in geometry too).
+level is a better approximation of a round hull and the ladder's estimate covers
+the convergence towards the reconstructed surface (the levels differ in geometry
+too). It does not cover that surface's own distance from the body the mesh
+stands for, which the mesh alone sets: :func:`reconstruction_error` adds it,
+
+    e_r = Fr sum_g |A1(g) - A1|,
+
+the change of the level-1 tensor when the level-1 midpoints of each direction
+group g (ends, sides, top/bottom) move outward by their uncertainty
+(:func:`hulls.refine.reconstruction_perturbations`: the end normals' disagreement
+with the chord, the quadratic arc's own error, and the would-be sagitta of a crease
+under 90 degrees), Fr = 2; three extra solves of the level-1 size. On 24 ellipsoid
+mesh files (ring and icosphere meshes of 320-5120 panels of a sphere and the
+(3, 1, 0.5), (6, 1, 1), (1, 1, 0.3) ellipsoids; benchmarks/bench_reconstruction.py)
+the smooth ladder alone bracketed the true error in 17 (est/true down to 0.03 on a
+term), the total in all 24, down to 1.14 (with Fr = 1 two slipped: 0.69, 0.98). It is
+pessimistic: its worst term over the worst true error is 1.7-5.4 on ring meshes, up to
+15 on icospheres stretched to (6, 1, 1), whose chord terms count curvature variation
+along their long edges as uncertainty.
+On a polyhedron whose creases are all 90 degrees or more (a cube) it is zero.
 
 Depends on: numpy, hulls (split_flipped_quads, fit_panels, refine_flat, refine_smooth), kirchhoff, bem.solver.
 """
@@ -54,7 +72,7 @@ from bem.solver import AddedMassResult, added_mass, solve_memory_bytes
 from hulls.adapt import FittedMesh, fit_panels
 from hulls.mesh import Hull
 from hulls.quads import QuadSplit, split_flipped_quads
-from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, refine_flat, refine_smooth
+from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, reconstruction_perturbations, refine_flat, refine_smooth
 from kirchhoff.errors import KbemError
 from kirchhoff.inertia import SpatialInertia
 
@@ -69,6 +87,7 @@ __all__ = [
     "Level",
     "converged_added_mass",
     "estimate_from_levels",
+    "reconstruction_error",
     "relative_to_blocks",
 ]
 
@@ -95,6 +114,9 @@ ASSUMED_ORDER = 0.5
 SAFETY_FACTOR_TWO_LEVELS = 1.25
 #: Orders above this are not trusted (the smooth-body rate; faster is a cancellation): clipped.
 MAX_ORDER = 1.0
+#: Safety factor on the reconstruction's error (see the module docstring: 1 left two of 24
+#: ellipsoid files unbracketed, the smallest ratio 2 gives is 1.14).
+RECONSTRUCTION_SAFETY_FACTOR = 2.0
 #: Panel ratio between levels (each level splits every panel in four).
 LEVEL_RATIO = 4
 GEOMETRIES = ("flat", "smooth")
@@ -180,7 +202,8 @@ class ConvergedAddedMass:
     tensor : SpatialInertia of the finest level (seed order (omega, v), about ``point``; J kg m^2,
         D kg m, M kg).
     error_estimate : (6, 6) estimated ``|tensor - exact|`` per entry, units of the tensor
-        (NaN where only one level was solved).
+        (NaN where only one level was solved); with the smooth geometry of a mesh, the ladder's
+        estimate plus ``reconstruction_error``.
     relative_error : (6,) estimate of each diagonal term relative to it (small terms judged by
         their block, :func:`relative_to_blocks`).
     order : (6, 6) observed convergence order in 1/N (NaN where not measured).
@@ -193,6 +216,10 @@ class ConvergedAddedMass:
     quads : what :func:`hulls.quads.split_flipped_quads` did before the fitting (None: not tried).
     tol : the relative tolerance asked for (None: no target), reached : whether the largest
         relative estimate is below it, stop_reason : why the ladder stopped, in words.
+    reconstruction_error : (6, 6) the part of ``error_estimate`` for the reconstructed surface's own
+        distance from the body (:func:`reconstruction_error`, units of the tensor), or None where
+        there is none (the flat geometry, a ``refine`` onto the exact body, one level solved).
+    reconstruction_time_s : wall time of its solves (s), 0 without it.
     """
 
     tensor: SpatialInertia
@@ -208,6 +235,8 @@ class ConvergedAddedMass:
     reached: bool
     stop_reason: str
     quads: QuadSplit | None = None
+    reconstruction_error: np.ndarray | None = None
+    reconstruction_time_s: float = 0.0
 
     @property
     def matrix(self) -> np.ndarray:
@@ -244,7 +273,11 @@ class ConvergedAddedMass:
         target = "" if self.tol is None else \
             f"; tolerance {100 * self.tol:g} % {'reached' if self.reached else 'NOT reached'}"
         why = "" if self.reached else f" ({self.stop_reason})"
-        return (f"estimated error <= {100 * self.max_relative_error:.3g} % (worst diagonal term), {self.geometry} "
+        recon = ""
+        if self.reconstruction_error is not None:
+            part = relative_to_blocks(self.matrix, self.reconstruction_error, self.tensor.rho)
+            recon = f" (of which the reconstructed surface's own error {100 * float(np.max(np.abs(part))):.3g} %)"
+        return (f"estimated error <= {100 * self.max_relative_error:.3g} % (worst diagonal term){recon}, {self.geometry} "
                 f"geometry, levels {panels} panels, {orders}{state}{target}{why}")
 
 
@@ -342,15 +375,18 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
             return refine(h)
         return refine_flat(h) if geometry == "flat" else refine_smooth(h, crease_angle_deg=crease_angle_deg)
 
+    def solve(h: Hull) -> AddedMassResult:
+        # symmetry "auto" is detected on every level (bem.added_mass falls back to the subgroup
+        # the tensor follows where a triangulation breaks a symmetry of the vertices)
+        return solver(h) if solver is not None else added_mass(h, **kwargs)
+
     levels: list[Level] = []
     current = base
     current_bytes = solve_bytes(base)
     stop = ""
     while True:
         t0 = time.perf_counter()
-        # symmetry "auto" is detected on every level (bem.added_mass falls back to the subgroup
-        # the tensor follows where a triangulation breaks a symmetry of the vertices)
-        result = solver(current) if solver is not None else added_mass(current, **kwargs)
+        result = solve(current)
         levels.append(Level(current, result, current.n_panels, time.perf_counter() - t0))
         estimate = _estimate(levels)
         if len(levels) >= max(min_levels, 2) and tol is not None and estimate is not None \
@@ -386,12 +422,21 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         order = np.full((6, 6), np.nan)
         asymptotic = np.zeros((6, 6), dtype=bool)
         extrapolated = finest.matrix.copy()
+    recon, recon_time = None, 0.0
+    if geometry == "smooth" and refine is None and len(levels) >= 2:
+        t0 = time.perf_counter()
+        recon = reconstruction_error(levels[0].hull, levels[1].result.matrix, solve, crease_angle_deg)
+        recon_time = time.perf_counter() - t0
+        error = error + recon
     relative = relative_to_blocks(finest.matrix, error, rho) if len(levels) >= 2 else np.full(6, np.nan)
     reached = tol is not None and len(levels) >= 2 and bool(np.all(np.abs(relative) <= tol))
+    if recon is not None and tol is not None and not reached and stop.startswith("tolerance"):
+        stop = (f"the ladder reached {100 * tol:g} %, but not with the reconstructed surface's own error added, "
+                "which finer levels do not reduce (a finer mesh file does)")
     return ConvergedAddedMass(tensor=finest.tensor, error_estimate=error, relative_error=relative, order=order,
                               asymptotic=asymptotic, extrapolated=0.5 * (extrapolated + extrapolated.T),
                               levels=tuple(levels), geometry=geometry, fitted=fitted, tol=tol, reached=reached,
-                              stop_reason=stop, quads=quads)
+                              stop_reason=stop, quads=quads, reconstruction_error=recon, reconstruction_time_s=recon_time)
 
 
 def _base_budget(n_panels: int, bytes_now: int, memory: int, max_panels: int | None, steps: int) -> int:
@@ -405,6 +450,24 @@ def _base_budget(n_panels: int, bytes_now: int, memory: int, max_panels: int | N
     if max_panels is not None:
         largest = min(largest, float(max_panels))
     return int(largest) // LEVEL_RATIO ** steps
+
+
+def reconstruction_error(level0: Hull, level1_matrix, solve, crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG
+                         ) -> np.ndarray:
+    """(6, 6) estimate of how far the smooth surface reconstructed from ``level0`` is, in the tensor,
+    from the body the mesh stands for (units of the tensor).
+
+    ``Fr sum_g |solve(P_g) - A1|`` over the perturbed level-1 meshes P_g of
+    :func:`hulls.refine.reconstruction_perturbations` (at most three solves of 4x ``level0``'s
+    panels), ``level1_matrix`` A1 the (6, 6) tensor of ``refine_smooth(level0)`` and ``solve`` the
+    ladder's ``Hull -> AddedMassResult``; Fr = ``RECONSTRUCTION_SAFETY_FACTOR``. Zero where no
+    midpoint is uncertain (a polyhedron with flat faces and creases of 90 degrees or more).
+    """
+    a1 = np.asarray(level1_matrix, dtype=float)
+    total = np.zeros((6, 6))
+    for perturbed in reconstruction_perturbations(level0, crease_angle_deg=crease_angle_deg):
+        total += np.abs(solve(perturbed).matrix - a1)
+    return RECONSTRUCTION_SAFETY_FACTOR * total
 
 
 def _estimate(levels):

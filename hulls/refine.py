@@ -53,7 +53,8 @@ import scipy.sparse.csgraph
 
 from .mesh import Hull, MeshError, validate_hull
 
-__all__ = ["DEFAULT_CREASE_ANGLE_DEG", "CoarseMeshWarning", "corner_normals", "refine_flat", "refine_smooth", "subdivide"]
+__all__ = ["DEFAULT_CREASE_ANGLE_DEG", "CoarseMeshWarning", "corner_normals", "reconstruction_perturbations", "refine_flat",
+           "refine_smooth", "subdivide"]
 
 #: Facets meeting at a larger angle (degrees) are taken as a sharp edge of the body. A
 #: coarse mesh of a smooth body turns by up to 50-60 degrees at tips and rims (the 1256-panel
@@ -166,7 +167,7 @@ def corner_normals(vertices, faces, crease_angle_deg: float = DEFAULT_CREASE_ANG
     return _corner_normals(vertices, faces, _check_crease_angle(crease_angle_deg))[0]
 
 
-def _corner_normals(vertices, faces, angle: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _corner_normals(vertices, faces, angle: float, cubic_fit: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`corner_normals`, per corner whether it is a sharp point (m, 3) bool, and per face
     edge k -> k+1 the cosine of the angle its two facets turn by (m, 3).
 
@@ -207,6 +208,8 @@ def _corner_normals(vertices, faces, angle: float) -> tuple[np.ndarray, np.ndarr
     normals = np.where((length > 0.0)[:, None], normals / np.where(length > 0.0, length, 1.0)[:, None], fallback)
     normals = normals.reshape(m, 3, 3)
     sharp = np.einsum("fki,fi->fk", normals, face_n) < np.cos(np.radians(angle))
+    if not cubic_fit:
+        return normals, sharp, cos_turn
     # Where a vertex and its whole 2-ring are smooth, refine Max's normal by a cubic fit.
     n_vertices = len(V)
     corner_vertex = F.reshape(-1)
@@ -282,6 +285,84 @@ def _cubic_fit_normals(V: np.ndarray, F: np.ndarray, n0: np.ndarray, smooth: np.
     return fitted, ok
 
 
+#: Facets turning by less than this (degrees) at a crease could as well be an under-resolved
+#: round (the mesh alone cannot say): the crease's would-be sagitta counts as uncertainty.
+#: A box's 90-degree edges are taken as real.
+AMBIGUOUS_CREASE_DEG = 90.0
+
+
+def _midpoint_uncertainty(chord, na, nb, offset, cos_turn, moved, crease) -> np.ndarray:
+    """(e,) how far (m) each new midpoint may be from the body, from the edge's own data.
+
+    Three terms, each an error the Hermite midpoint makes that the mesh shows:
+
+    * the end normals' disagreement with the chord: on an arc through a and b perpendicular to
+      exact normals ``(b - a) . (n_a + n_b)`` vanishes up to the curvature's variation along
+      the edge, while an error dn in the normals makes it ~ L dn, the same size as the error it
+      makes in the sagitta ``(b - a) . (n_a - n_b) / 8``; counted as ``|(b - a) . (n_a + n_b)| / 8``;
+    * the quadratic arc's own error: against the circular arc with the same end normals the
+      sagitta is short by ``|w| tan^2(theta / 4)`` (theta the angle between n_a and n_b);
+    * at a crease whose facets turn by tau < ``AMBIGUOUS_CREASE_DEG``, the sagitta the edge
+      would have if it were an under-resolved round, ``L tan(tau / 4) / 2``.
+
+    Measured on ellipsoid mesh files (benchmarks/bench_reconstruction.py) the area-weighted sum
+    is 0.8-10x the true area-weighted distance of the level-1 midpoints from the body.
+    """
+    length = np.linalg.norm(chord, axis=1)
+    chord_residual = np.abs(np.einsum("ei,ei->e", chord, na + nb)) / 8.0
+    theta = np.arccos(np.clip(np.einsum("ei,ei->e", na, nb), -1.0, 1.0))
+    arc = np.abs(offset) * np.tan(theta / 4.0) ** 2
+    turn = np.arccos(np.clip(cos_turn, -1.0, 1.0))
+    ambiguous = crease & (turn < np.radians(AMBIGUOUS_CREASE_DEG))
+    return np.where(moved, chord_residual + arc, 0.0) + np.where(ambiguous, 0.5 * length * np.tan(turn / 4.0), 0.0)
+
+
+def _split_smooth(vertices: np.ndarray, faces: np.ndarray, angle: float, cubic_fit: bool = True,
+                  uncertainty: bool = False):
+    """One smooth 4x split: the new vertices and faces, and per new vertex whether its edge is coarse.
+
+    The new vertices are :func:`subdivide`'s (old vertices first, then one per edge), each edge
+    midpoint moved by the Hermite-arc sagitta along the mean of its ends' corner normals (the
+    module docstring); ``cubic_fit=False`` uses Max's normals without the cubic-fit refinement
+    (a second, less accurate reconstruction of the same vertices). With ``uncertainty`` also
+    returns, per new vertex, :func:`_midpoint_uncertainty` (m) and the unit direction it is
+    measured along (the midpoint's move direction; the facets' mean normal on a crease).
+    """
+    normals, sharp, cos_turn_at = _corner_normals(vertices, faces, angle, cubic_fit=cubic_fit)
+    n_old = len(vertices)
+    new_vertices, new_faces, _, slot_edge = subdivide(vertices, faces)
+    # Each edge is seen from two faces; across a smooth edge both give the same normals.
+    # Take the ends' corner normals from the first face that holds the edge.
+    flat = slot_edge.reshape(-1)
+    _, first = np.unique(flat, return_index=True)
+    f, k = first // 3, first % 3
+    a, b = vertices[faces[f, k]], vertices[faces[f, (k + 1) % 3]]
+    na, nb = normals[f, k], normals[f, (k + 1) % 3]
+    cos_turn = cos_turn_at[f, k]
+    crease = cos_turn <= np.cos(np.radians(angle))
+    coarse = ~crease & (cos_turn < np.cos(np.radians(COARSE_TURN_DEG)))
+    chord = b - a
+    offset = -np.einsum("ei,ei->e", chord, na - nb) / 8.0
+    direction = na + nb
+    size = np.linalg.norm(direction, axis=1)
+    # A sharp edge, or an edge from a sharp point (a cone's generator), stays straight.
+    ok = ~crease & ~sharp[f, k] & ~sharp[f, (k + 1) % 3] & (size > 1e-3)
+    direction = direction / np.where(size > 0.0, size, 1.0)[:, None]
+    limit = MAX_OFFSET_FRACTION * np.linalg.norm(chord, axis=1)
+    offset = np.where(ok, np.clip(offset, -limit, limit), 0.0)
+    new_vertices[n_old:] += offset[:, None] * direction
+    if not uncertainty:
+        return new_vertices, new_faces, coarse
+    tri = vertices[faces]
+    face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    face_n /= np.linalg.norm(face_n, axis=1)[:, None]
+    facet_mean = face_n[f] + face_n[_edge_pairs(faces)[0][f, k]]
+    facet_mean /= np.maximum(np.linalg.norm(facet_mean, axis=1), 1e-12)[:, None]
+    measured_along = np.where(ok[:, None], direction, facet_mean)
+    u = _midpoint_uncertainty(chord, na, nb, offset, cos_turn, ok, crease)
+    return new_vertices, new_faces, coarse, u, measured_along
+
+
 def refine_smooth(hull: Hull, levels: int = 1, crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG) -> Hull:
     """``hull`` with every panel split in four, new vertices on the reconstructed smooth surface.
 
@@ -309,19 +390,7 @@ def refine_smooth(hull: Hull, levels: int = 1, crease_angle_deg: float = DEFAULT
     vertices = np.array(hull.vertices, dtype=np.float64)
     faces = np.array(hull.faces, dtype=np.int64)
     for _ in range(int(levels)):
-        normals, sharp, cos_turn_at = _corner_normals(vertices, faces, float(crease_angle_deg))
-        n_old = len(vertices)
-        new_vertices, new_faces, _, slot_edge = subdivide(vertices, faces)
-        # Each edge is seen from two faces; across a smooth edge both give the same normals.
-        # Take the ends' corner normals from the first face that holds the edge.
-        flat = slot_edge.reshape(-1)
-        _, first = np.unique(flat, return_index=True)
-        f, k = first // 3, first % 3
-        a, b = vertices[faces[f, k]], vertices[faces[f, (k + 1) % 3]]
-        na, nb = normals[f, k], normals[f, (k + 1) % 3]
-        cos_turn = cos_turn_at[f, k]
-        crease = cos_turn <= np.cos(np.radians(crease_angle_deg))
-        coarse = ~crease & (cos_turn < np.cos(np.radians(COARSE_TURN_DEG)))
+        vertices, faces, coarse = _split_smooth(vertices, faces, float(crease_angle_deg))
         if coarse.mean() > COARSE_EDGE_FRACTION:
             warnings.warn(
                 f"{hull.name!r}: {int(coarse.sum())} of {len(coarse)} edges ({100 * coarse.mean():.0f} %) have facets "
@@ -329,20 +398,46 @@ def refine_smooth(hull: Hull, levels: int = 1, crease_angle_deg: float = DEFAULT
                 "curvature there, so the reconstructed surface, and an extrapolation built on it, is unreliable. "
                 "Use a mesh with smaller panels where the body curves.",
                 CoarseMeshWarning, stacklevel=2)
-        chord = b - a
-        offset = -np.einsum("ei,ei->e", chord, na - nb) / 8.0
-        direction = na + nb
-        size = np.linalg.norm(direction, axis=1)
-        # A sharp edge, or an edge from a sharp point (a cone's generator), stays straight.
-        ok = ~crease & ~sharp[f, k] & ~sharp[f, (k + 1) % 3] & (size > 1e-3)
-        direction = direction / np.where(size > 0.0, size, 1.0)[:, None]
-        limit = MAX_OFFSET_FRACTION * np.linalg.norm(chord, axis=1)
-        offset = np.where(ok, np.clip(offset, -limit, limit), 0.0)
-        new_vertices[n_old:] += offset[:, None] * direction
-        vertices, faces = new_vertices, new_faces
     name = hull.name if levels == 0 else f"{hull.name}_smooth{int(levels)}"
     refined = validate_hull(vertices, faces, name=name)
     if refined.n_panels != hull.n_panels * 4 ** int(levels) or refined.volume <= 0.0:
         raise MeshError(f"refine_smooth: refining {hull.name!r} folded panels (the mesh is too coarse for its "
                         "curvature); refine it with more panels first or lower crease_angle_deg.")
     return refined
+
+
+def reconstruction_perturbations(hull: Hull, crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG) -> list[Hull]:
+    """The first smooth refinement of ``hull`` with its midpoints moved by their uncertainty, one
+    direction group at a time: a (possibly empty) list of up to three validated Hulls.
+
+    Every new midpoint of ``refine_smooth(hull)`` moves outward by :func:`_midpoint_uncertainty`
+    (m) along its move direction (the facets' mean normal on a crease); the midpoints are grouped
+    by which principal axis of the vertex cloud their direction is closest to (the ends, sides and
+    top/bottom of a hull: a group keeps every mirror symmetry of the vertices, and moves of one
+    sign within it do not cancel in the terms that one part of the surface dominates, such as
+    surge at the ends). A group whose midpoints have no uncertainty (the flat faces and real
+    creases of a polyhedron) is left out, so a cube gives an empty list. The tensor of each,
+    against that of ``refine_smooth(hull)``, measures how much the reconstruction's error can
+    move it (:func:`bem.convergence.reconstruction_error`).
+    """
+    if not isinstance(hull, Hull):
+        raise MeshError(f"reconstruction_perturbations expects a hulls.Hull, got {type(hull).__name__}.")
+    angle = _check_crease_angle(crease_angle_deg)
+    vertices = np.array(hull.vertices, dtype=np.float64)
+    faces = np.array(hull.faces, dtype=np.int64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CoarseMeshWarning)  # refine_smooth has said it already
+        refined, new_faces, _, uncertainty, direction = _split_smooth(vertices, faces, angle, uncertainty=True)
+    centred = vertices - vertices.mean(axis=0)
+    _, axes = np.linalg.eigh(centred.T @ centred)
+    group = np.argmax(np.abs(direction @ axes), axis=1)
+    scale = float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0)))
+    out = []
+    for g in range(3):
+        moved = (group == g) & (uncertainty > 1e-12 * scale)
+        if not np.any(moved):
+            continue
+        perturbed = refined.copy()
+        perturbed[len(vertices):][moved] += uncertainty[moved, None] * direction[moved]
+        out.append(validate_hull(perturbed, new_faces, name=f"{hull.name}_smooth1_perturbed{g}"))
+    return out

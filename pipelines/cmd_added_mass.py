@@ -93,7 +93,7 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                    help="with --tol: the body the refinements converge to: flat = the polyhedron exactly as given "
                         "(the creases of a box, a fin or a plate are real), smooth = the smooth surface the vertices "
                         "sample (a round hull's facets are an approximation of it; edges sharper than --crease-angle "
-                        "kept). auto (default): flat for a mesh file (its polyhedron is the one geometry known for "
+                        "kept; the estimate includes the reconstructed surface's own error). auto (default): flat for a mesh file (its polyhedron is the one geometry known for "
                         "sure), smooth for a generated hull (its body is smooth by construction)")
     p.add_argument("--max-panels", type=int, default=None, metavar="N",
                    help="with --tol: no level larger than N panels (default: no panel cap; every level's solve is "
@@ -333,9 +333,10 @@ def _round_body_note(hull, crease_angle_deg) -> tuple[str, float] | None:
     """A note for the flat default on a mesh whose facets look like a round hull's, and the volume change.
 
     The flat geometry is the default for a mesh file because its error estimate bounds the error of
-    a well-defined body, the polyhedron; the smooth surface's estimate does not cover the error of
-    the reconstruction itself (benchmarks/bench_geometry.py: a 320-panel (3, 1, 0.5) ellipsoid,
-    estimate 5.5 %, true error 10.8 %). But on a round hull the polyhedron is a few % below the
+    a well-defined body, the polyhedron; the smooth surface's estimate has to add the error of the
+    reconstruction itself, which on a coarse mesh can dominate (benchmarks/bench_reconstruction.py: a
+    320-panel (3, 1, 0.5) ring-mesh ellipsoid, true error 10.8 %, estimated 17.9 % of which 16.4 % is
+    the reconstruction's). But on a round hull the polyhedron is a few % below the
     body it stands for (the 320-panel sphere: 3.3 % low flat, 0.15 % smooth), so the user is told,
     with the measured volume the smooth surface adds. None for a faceted body (nothing added).
     """
@@ -357,7 +358,7 @@ def _round_body_note(hull, crease_angle_deg) -> tuple[str, float] | None:
             f"its error. The smooth surface through its vertices (edges over {crease:g} deg kept sharp) holds "
             f"{100 * change:.2g} % more volume: if the facets approximate a round hull, that hull's tensor is higher "
             "by a few % (a 320-panel sphere: 3.3 % low flat, 0.15 % smooth); --geometry smooth solves it, with an "
-            "estimate that does not yet include the reconstruction's own error", change)
+            "estimate that includes the reconstruction's own error", change)
 
 
 def converge(args, hull, point, symmetry, tol: float, max_memory=None, solver=None):
@@ -410,6 +411,11 @@ def _estimate_lines(conv, round_note=None) -> list[str]:
                          + "  ".join(f"{lv.result.matrix[k, k]:10.6g}" for lv in conv.levels) + f"  {DIAGONAL_UNITS[k]}")
         lines.append("  value = the finest level's solve; estimate = Fs |d2| / (|d1/d2| - 1) per entry from the last "
                      "three levels (order in 1/N measured; Fs = 2), the JSON 'error_estimate'")
+        if conv.reconstruction_error is not None:
+            part = np.diag(conv.reconstruction_error)
+            lines.append("  of which the reconstructed surface's own error (level-1 midpoints moved by their uncertainty, "
+                         f"{conv.reconstruction_time_s:.1f} s; JSON 'convergence.reconstruction_error'): "
+                         + ", ".join(f"{DIAGONAL[k]} {part[k]:.3g}" for k in range(6)))
     if round_note is not None:
         lines.append(round_note[0])
     return lines
@@ -436,6 +442,8 @@ def _estimate_json(conv, round_note=None) -> dict:
             "quads_split": None if conv.quads is None else conv.quads.quads_split,
             "panels_input": conv.quads.panels_before if conv.quads is not None else (
                 None if conv.fitted is None else conv.fitted.panels_before),
+            "reconstruction_error": None if conv.reconstruction_error is None
+            else np.asarray(conv.reconstruction_error).tolist(),
         },
     }
     if round_note is not None:

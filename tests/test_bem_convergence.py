@@ -8,9 +8,9 @@ import trimesh
 
 import bem
 import hulls
-from bem.convergence import ConvergenceError, converged_added_mass, estimate_from_levels
+from bem.convergence import ConvergenceError, converged_added_mass, estimate_from_levels, reconstruction_error
 from hulls import validate_hull
-from hulls.refine import refine_flat
+from hulls.refine import reconstruction_perturbations, refine_flat, refine_smooth
 from kirchhoff.lamb import lamb_ellipsoid
 
 
@@ -180,3 +180,53 @@ def test_the_ladder_says_when_the_memory_stops_it():
     assert "above 0.00128 GB" in conv.stop_reason
     with pytest.raises(ConvergenceError, match="level_memory must be a positive number of bytes"):
         converged_added_mass(_cube(), level_memory=0)
+
+
+def _as_file(vertices, faces, name):
+    """A mesh as a user's file gives it: vertices and faces, no generator behind the ladder."""
+    return validate_hull(np.array(vertices), np.array(faces), name=name)
+
+
+def test_reconstruction_error_is_zero_on_a_cube_and_absent_on_the_flat_geometry():
+    """A cube's smooth surface is the cube (90-degree creases, flat faces): nothing is uncertain."""
+    assert reconstruction_perturbations(_cube()) == []
+    smooth = converged_added_mass(_cube(), tol=None, geometry="smooth", min_levels=2, max_panels=768)
+    assert np.array_equal(smooth.reconstruction_error, np.zeros((6, 6)))
+    assert "reconstructed surface's own error 0 %" in smooth.summary()
+    flat = converged_added_mass(_cube(), tol=None, min_levels=2, max_panels=768)
+    assert flat.reconstruction_error is None and "reconstructed" not in flat.summary()
+
+
+def test_reconstruction_error_of_a_sphere_file_shrinks_at_the_arc_order():
+    """On a sphere the normals are near exact and the quadratic arc's error, h^4, is left: 16x per 4x
+    panels asymptotically (measured on icosphere files, M terms: 9.4x from 320 to 1280 facets, 21x from
+    1280 to 5120)."""
+    def recon(subdivisions):
+        ico = trimesh.creation.icosphere(subdivisions)
+        hull = _as_file(ico.vertices, ico.faces, "ball")
+        a1 = bem.added_mass(refine_smooth(hull)).matrix
+        return np.diag(reconstruction_error(hull, a1, bem.added_mass))[3:]
+
+    coarse, fine = recon(2), recon(3)
+    assert np.all(coarse > 0.0) and np.all(coarse / fine > 6.0), (coarse, fine)
+    mass = 1025.0 * 2.0 / 3.0 * np.pi  # rho V / 2 of the unit sphere
+    assert np.all(coarse < 2e-3 * mass), coarse / mass  # measured 0.065 % on the 320-facet file
+
+
+def test_total_estimate_brackets_a_coarse_ellipsoid_file_where_the_ladder_alone_does_not():
+    """The 320-panel (3, 1, 0.5) ring mesh as a file: its smooth surface is 9.5 % off Lamb in J2 while the
+    ladder converges to it (ladder estimate / true error 0.06-0.59); the total brackets every term
+    (measured 1.14-21, benchmarks/bench_reconstruction.py)."""
+    mesh = hulls.ellipsoid((3.0, 1.0, 0.5), 320)
+    hull = _as_file(mesh.vertices, mesh.faces, "ellipsoid_file")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", hulls.CoarseMeshWarning)
+        result = converged_added_mass(hull, tol=None, geometry="smooth", max_panels=6000)
+    exact = np.diag(lamb_ellipsoid((3.0, 1.0, 0.5), rho=result.tensor.rho).matrix)
+    true = np.abs(np.diag(result.matrix) - exact)
+    total = np.diag(result.error_estimate)
+    ladder = total - np.diag(result.reconstruction_error)
+    terms = result.significant
+    assert np.any(ladder[terms] < 0.7 * true[terms]), (ladder, true)
+    assert np.all(total[terms] >= true[terms]), (total, true)
+    assert "of which the reconstructed surface's own error" in result.summary()
