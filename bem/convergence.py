@@ -47,7 +47,10 @@ the change of the level-1 tensor when the level-1 midpoints of each direction
 group g (ends, sides, top/bottom) move outward by their uncertainty
 (:func:`hulls.refine.reconstruction_perturbations`: the end normals' disagreement
 with the chord, the quadratic arc's own error, and the would-be sagitta of a crease
-under 90 degrees), Fr = 2; three extra solves of the level-1 size. On 24 ellipsoid
+under 90 degrees), Fr = 2; three extra solves of the level-1 size, made only where
+the ladder has three levels or more (with two, level 1 is the finest and they would
+triple the cost: the estimate then says the term is missing; the two-level estimate
+assumes the pessimistic order 1/2 and bracketed all such files below). On 24 ellipsoid
 mesh files (ring and icosphere meshes of 320-5120 panels of a sphere and the
 (3, 1, 0.5), (6, 1, 1), (1, 1, 0.3) ellipsoids; benchmarks/bench_reconstruction.py)
 the smooth ladder alone bracketed the true error in 17 (est/true down to 0.03 on a
@@ -220,6 +223,7 @@ class ConvergedAddedMass:
         distance from the body (:func:`reconstruction_error`, units of the tensor), or None where
         there is none (the flat geometry, a ``refine`` onto the exact body, one level solved).
     reconstruction_time_s : wall time of its solves (s), 0 without it.
+    reconstruction_note : why a smooth ladder of a mesh has no ``reconstruction_error`` ("" otherwise).
     """
 
     tensor: SpatialInertia
@@ -237,6 +241,7 @@ class ConvergedAddedMass:
     quads: QuadSplit | None = None
     reconstruction_error: np.ndarray | None = None
     reconstruction_time_s: float = 0.0
+    reconstruction_note: str = ""
 
     @property
     def matrix(self) -> np.ndarray:
@@ -277,6 +282,8 @@ class ConvergedAddedMass:
         if self.reconstruction_error is not None:
             part = relative_to_blocks(self.matrix, self.reconstruction_error, self.tensor.rho)
             recon = f" (of which the reconstructed surface's own error {100 * float(np.max(np.abs(part))):.3g} %)"
+        elif self.reconstruction_note:
+            recon = f" ({self.reconstruction_note})"
         return (f"estimated error <= {100 * self.max_relative_error:.3g} % (worst diagonal term){recon}, {self.geometry} "
                 f"geometry, levels {panels} panels, {orders}{state}{target}{why}")
 
@@ -422,8 +429,11 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         order = np.full((6, 6), np.nan)
         asymptotic = np.zeros((6, 6), dtype=bool)
         extrapolated = finest.matrix.copy()
-    recon, recon_time = None, 0.0
-    if geometry == "smooth" and refine is None and len(levels) >= 2:
+    recon, recon_time, recon_note = None, 0.0, ""
+    if geometry == "smooth" and refine is None and len(levels) == 2:
+        recon_note = ("not including the reconstructed surface's own error: with two levels its three level-1 "
+                      "solves would be as large as the finest")
+    if geometry == "smooth" and refine is None and len(levels) >= 3:
         t0 = time.perf_counter()
         recon = reconstruction_error(levels[0].hull, levels[1].result.matrix, solve, crease_angle_deg)
         recon_time = time.perf_counter() - t0
@@ -436,7 +446,8 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     return ConvergedAddedMass(tensor=finest.tensor, error_estimate=error, relative_error=relative, order=order,
                               asymptotic=asymptotic, extrapolated=0.5 * (extrapolated + extrapolated.T),
                               levels=tuple(levels), geometry=geometry, fitted=fitted, tol=tol, reached=reached,
-                              stop_reason=stop, quads=quads, reconstruction_error=recon, reconstruction_time_s=recon_time)
+                              stop_reason=stop, quads=quads, reconstruction_error=recon, reconstruction_time_s=recon_time,
+                              reconstruction_note=recon_note)
 
 
 def _base_budget(n_panels: int, bytes_now: int, memory: int, max_panels: int | None, steps: int) -> int:

@@ -19,7 +19,8 @@ Columns: case, the ladder's panels, the true error of the smooth result against 
 significant diagonal term, %, judged as in :func:`bem.convergence.relative_to_blocks`), the
 reconstruction's part of it (the smooth finest level against the same triangulation refined
 onto the exact ellipsoid, :func:`hulls.generators.refine_ellipsoid`), the ladder's estimate and
-the reconstruction estimate (worst term, %), then min..max over the significant diagonal terms
+the reconstruction estimate (worst term, %; 0 where the ladder has two levels and does not
+make it), then min..max over the significant diagonal terms
 of estimate / true error for the ladder alone, ladder + geom, ladder + max and the total
 (``error_estimate``), and the total's worst term over the worst true error. An estimate that
 works has every min >= 1.
@@ -104,7 +105,8 @@ def main(argv=None) -> int:
         exact_geometry = np.diag(added_mass(refine_ellipsoid(hull, axes, levels=len(a) - 1), rho=RHO).matrix)
         true = np.abs(finest - exact)
         recon = np.abs(finest - exact_geometry)
-        recon_estimate = np.diag(conv.reconstruction_error)
+        # None with two levels (level 1 is the finest; the estimate says the term is missing)
+        recon_estimate = np.zeros(6) if conv.reconstruction_error is None else np.diag(conv.reconstruction_error)
         total = np.diag(conv.error_estimate)
         ladder = total - recon_estimate
         # the candidates that did not work: geometric spread of two reconstructions at level 1 times the

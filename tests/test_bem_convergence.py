@@ -190,9 +190,11 @@ def _as_file(vertices, faces, name):
 def test_reconstruction_error_is_zero_on_a_cube_and_absent_on_the_flat_geometry():
     """A cube's smooth surface is the cube (90-degree creases, flat faces): nothing is uncertain."""
     assert reconstruction_perturbations(_cube()) == []
-    smooth = converged_added_mass(_cube(), tol=None, geometry="smooth", min_levels=2, max_panels=768)
+    smooth = converged_added_mass(_cube(), tol=None, geometry="smooth", max_panels=768)
     assert np.array_equal(smooth.reconstruction_error, np.zeros((6, 6)))
     assert "reconstructed surface's own error 0 %" in smooth.summary()
+    two = converged_added_mass(_cube(), tol=None, geometry="smooth", min_levels=2, max_panels=768)
+    assert two.reconstruction_error is None and "not including the reconstructed" in two.summary()
     flat = converged_added_mass(_cube(), tol=None, min_levels=2, max_panels=768)
     assert flat.reconstruction_error is None and "reconstructed" not in flat.summary()
 
