@@ -55,7 +55,7 @@ mesh files (ring and icosphere meshes of 320-5120 panels of a sphere and the
 (3, 1, 0.5), (6, 1, 1), (1, 1, 0.3) ellipsoids; benchmarks/bench_reconstruction.py)
 the smooth ladder alone bracketed the true error in 17 (est/true down to 0.03 on a
 term), the total in all 24, down to 1.14 (with Fr = 1 two slipped: 0.69, 0.98). It is
-pessimistic: its worst term over the worst true error is 1.7-5.4 on ring meshes, up to
+pessimistic: its worst term over the worst true error is 1.5-5.4 on ring meshes, up to
 15 on icospheres stretched to (6, 1, 1), whose chord terms count curvature variation
 along their long edges as uncertainty.
 On a polyhedron whose creases are all 90 degrees or more (a cube) it is zero.
