@@ -120,6 +120,9 @@ MAX_ORDER = 1.0
 #: Safety factor on the reconstruction's error (see the module docstring: 1 left two of 24
 #: ellipsoid files unbracketed, the smallest ratio 2 gives is 1.14).
 RECONSTRUCTION_SAFETY_FACTOR = 2.0
+#: The panels are fitted again to a larger first level when the fitted mesh folds so much more than the
+#: input that the memory allows more than this factor more panels.
+REPLAN_GAIN = 1.25
 #: Panel ratio between levels (each level splits every panel in four).
 LEVEL_RATIO = 4
 GEOMETRIES = ("flat", "smooth")
@@ -363,18 +366,29 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     quads = None
     base = hull
     if fit and refine is None:
-        # flat quads split along one diagonal keep the triangles less symmetric than the vertices:
-        # cut them at the diagonals' crossing first (the polyhedron unchanged) so the levels fold more
+        # flat quads split along one diagonal keep the triangles less symmetric than the vertices (a
+        # CAD box): cut them at the diagonals' crossing first (the polyhedron unchanged) when that makes
+        # the triangles as symmetric as the vertices; a partial gain is left to the fitting, whose
+        # re-triangulation of flat polygons (end caps) the extra vertices would block
         if kwargs["symmetry"] is not None:
             quads = split_flipped_quads(hull)
-            hull = quads.hull
+            if quads.quads_split and quads.panel_order_after == quads.group_order:
+                hull = quads.hull
+            else:
+                quads = None
         steps = max(min_levels, 1) - 1
         budget = max(hull.n_panels, _base_budget(hull.n_panels, solve_bytes(hull), memory, max_panels, steps))
         fitted = fit_panels(hull, budget, crease_angle_deg=crease_angle_deg)
-        # a fitted mesh less symmetric than the input folds less: plan again on it, and fit less if needed
-        smaller = _base_budget(fitted.hull.n_panels, solve_bytes(fitted.hull), memory, max_panels, steps)
-        if smaller < fitted.hull.n_panels:
-            fitted = fit_panels(hull, max(hull.n_panels, smaller), crease_angle_deg=crease_angle_deg)
+        # the fitted mesh may fold more than the input (fitting re-fans a cap, a symmetric split) or less
+        # (a triangulation the splits cannot keep): plan again on it, and fit again, to a larger first
+        # level or to one that fits the memory
+        for _ in range(2):
+            planned = max(hull.n_panels, _base_budget(fitted.hull.n_panels, solve_bytes(fitted.hull), memory,
+                                                      max_panels, steps))
+            if fitted.hull.n_panels <= planned and (planned <= REPLAN_GAIN * budget or fitted.resolved):
+                break  # within the memory, and a larger budget would change little (or nothing: all rules met)
+            budget = planned
+            fitted = fit_panels(hull, budget, crease_angle_deg=crease_angle_deg)
         base = fitted.hull
 
     def next_level(h: Hull) -> Hull:
@@ -408,18 +422,17 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         if max_panels is not None and nxt > max_panels:
             stop = f"panel budget: the next level would have {nxt} panels, above max_panels {int(max_panels)}"
             break
-        # the next level keeps the symmetry (a 4x split is canonical): 16x the memory; checked on the
-        # level itself before it is solved, in case its panels fold less
+        # a level solved whole (not folded as planned) holds its dense matrix; the next level keeps the
+        # symmetry (a 4x split is canonical), so it holds 16x what this one does (planning on the level
+        # itself would detect its symmetry twice: 12 s on 82k panels)
+        if not result.diagnostics.method.startswith("symmetric"):
+            current_bytes = max(current_bytes, 8 * current.n_panels ** 2)
         need = LEVEL_RATIO ** 2 * current_bytes
-        candidate = None
-        if need <= memory:
-            candidate = next_level(current)
-            need = solve_bytes(candidate)
         if need > memory:
             stop = (f"memory budget: the next level ({nxt} panels) would hold {need / 1e9:.3g} GB, above "
                     f"{memory / 1e9:.3g} GB")
             break
-        current, current_bytes = candidate, need
+        current, current_bytes = next_level(current), need
     finest = levels[-1].result
     rho = finest.rho
     if len(levels) >= 2:

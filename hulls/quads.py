@@ -55,6 +55,8 @@ class QuadSplit:
     quads_split : number of quads cut into four triangles.
     panel_order_before, panel_order_after : order of the group of maps (of the vertices'
         symmetry group) that carry every triangle onto a triangle, before and after.
+    group_order : order of the vertices' symmetry group (``panel_order_after == group_order``:
+        the triangles are as symmetric as the vertices).
     message : one sentence for reports ("" when nothing was done).
     """
 
@@ -63,6 +65,7 @@ class QuadSplit:
     quads_split: int
     panel_order_before: int
     panel_order_after: int
+    group_order: int
     message: str
 
 
@@ -106,7 +109,7 @@ def split_flipped_quads(hull: Hull, group=None) -> QuadSplit:
     if group is None:
         group = detect_symmetry_auto(V, F)[0]
     before = _panel_order(V, F, group)
-    unchanged = QuadSplit(hull, len(F), 0, before, before, "")
+    unchanged = QuadSplit(hull, len(F), 0, before, before, group.order, "")
     if before == group.order:
         return unchanged
     a, b, f1, f2, c, d = _interior_edges(F)
@@ -161,4 +164,4 @@ def split_flipped_quads(hull: Hull, group=None) -> QuadSplit:
     message = (f"{k} flat quads cut at their diagonals' crossing ({len(F)} -> {len(F2)} panels, the polyhedron "
                f"unchanged): the panels now follow {after} of the {group.order} symmetries of the vertices "
                f"(were {before})")
-    return QuadSplit(split, len(F), k, before, after, message)
+    return QuadSplit(split, len(F), k, before, after, group.order, message)

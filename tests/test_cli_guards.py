@@ -65,7 +65,7 @@ def test_added_mass_refuses_the_mesh_through_a_link(sphere_obj, tmp_path, capsys
 @pytest.fixture
 def solved_npz(tmp_path, sphere_obj, capsys):
     path = tmp_path / "sol.npz"
-    code, _, err = run(["added-mass", sphere_obj, "--npz", path], capsys)
+    code, _, err = run(["added-mass", sphere_obj, "--npz", path, "--tol", "none"], capsys)  # any result will do
     assert code == 0, err
     return path
 
