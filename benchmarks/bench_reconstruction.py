@@ -26,7 +26,7 @@ of estimate / true error for the ladder alone, ladder + geom, ladder + max and t
 works has every min >= 1.
 
     python benchmarks/bench_reconstruction.py            # 24 cases, ~4 minutes on 2 cores under load
-    python benchmarks/bench_reconstruction.py --quick    # the ring meshes of 320 and 1280 panels
+    python benchmarks/bench_reconstruction.py --quick    # the ring meshes of 320 panels
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def cases(quick: bool):
                 continue
             ico = trimesh.creation.icosphere(subdivisions=subdivisions)
             yield f"ico {tag} {len(ico.faces)}", np.array(ico.vertices) * np.array(axes), np.array(ico.faces), axes
-        if quick and n == 1280:
+        if quick:  # the 320-panel ring meshes: a smoke run
             return
 
 
@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     from kirchhoff.lamb import lamb_ellipsoid
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="the ring meshes of 320 and 1280 panels only")
+    ap.add_argument("--quick", action="store_true", help="the ring meshes of 320 panels only")
     ap.add_argument("--max-panels", type=int, default=20480, help="largest level (default 20480)")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")

@@ -175,7 +175,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.quick:
         with tempfile.TemporaryDirectory() as tmp:
-            table(quick_corpus(Path(tmp)), base=("--max-panels", "3000"))  # a smoke run: small ladders
+            table(quick_corpus(Path(tmp)), base=("--max-panels", "1500"))  # a smoke run: small ladders
         return
     if args.folder is None or not args.folder.is_dir():
         parser.error("give a folder of mesh files, or --quick")

@@ -209,10 +209,11 @@ def test_a_mesh_in_millimetres_is_flagged_and_scale_fixes_it(tmp_path, capsys, s
     v, f = sphere_mesh
     path = write_mesh(tmp_path / "ball_mm.ply", 1000.0 * v, f)
     with pytest.warns(UserWarning, match="millimetres"):
-        code, out, err = run(["added-mass", path, "--symmetry", "none", "--json", tmp_path / "mm.json"], capsys)
+        code, out, err = run(["added-mass", path, "--symmetry", "none", "--tol", "none", "--json", tmp_path / "mm.json"],
+                             capsys)  # the plain solve: the units are the point, not the ladder
     assert code == 0
-    code, out, err = run(["added-mass", path, "--scale", "0.001", "--symmetry", "none", "--json", tmp_path / "m.json"],
-                         capsys)
+    code, out, err = run(["added-mass", path, "--scale", "0.001", "--symmetry", "none", "--tol", "none",
+                          "--json", tmp_path / "m.json"], capsys)
     assert code == 0
     m_mm = np.array(json.loads((tmp_path / "mm.json").read_text())["M"])
     m_m = np.array(json.loads((tmp_path / "m.json").read_text())["M"])
