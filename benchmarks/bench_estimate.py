@@ -13,8 +13,10 @@ with its true error:
 * faceted bodies whose exact tensor is unknown (and a capsule's polyhedron) (a cube, a 1 x 1 x 0.1 plate, a box with a fused
   plate, a box-and-plate ROV, the real LAUV collision mesh): the reference is the Richardson value
   with the order measured one level further up (levels 2-4 of the ladder), i.e. a
-  converged value computed by refinement; their ladders stop at max_panels / 4 so that the
-  reference level is at most max_panels.
+  converged value computed by refinement; their ladders stop where the next level's solve would
+  hold more than 1/16 of a dense max_panels^2 matrix (4.6 GB / 16 by default: 6000 panels solved
+  whole, about 6000 sqrt(k) folded on a symmetry of order k), so that the reference level's solve
+  holds at most that matrix.
 
 Columns: the ladder's panel counts, the worst relative estimate and the worst true error (%,
 significant diagonal terms), the smallest and largest ratio estimate / true error over those
@@ -154,7 +156,7 @@ CASES = ["sphere", "ellipsoid_3x1x0.5", "slender_6x1x1", "oblate_1x1x0.3", "two_
 QUICK = ["sphere", "cube"]
 
 
-def run_case(name: str, max_panels: int) -> dict:
+def run_case(name: str, max_panels: int | None, level_memory: int | None = None) -> dict:
     import bem
     import hulls
     from bem.convergence import (
@@ -168,16 +170,15 @@ def run_case(name: str, max_panels: int) -> dict:
     hull, refine, kind, exact = case_hull(name)
     bem.added_mass(hulls.sphere(1.0, 200), symmetry=None)  # numba kernels loaded from the cache
     t0 = time.perf_counter()
-    conv = converged_added_mass(hull, max_panels=max_panels, refine=refine,
+    limits = {"max_panels": max_panels} if level_memory is None else {"level_memory": level_memory}
+    conv = converged_added_mass(hull, **limits, refine=refine,
                                 geometry="smooth" if refine is not None else "flat", rho=RHO)
     elapsed = time.perf_counter() - t0
     peak = _peak_gb()
     value = np.diag(conv.matrix)
     if exact is None:
-        from hulls.symmetry import detect_symmetry
-
-        group = None if conv.finest.result.symmetry == "none" else \
-            detect_symmetry(conv.levels[0].hull.vertices, conv.levels[0].hull.faces)  # as the ladder's
+        # folded as the ladder's levels (symmetry "auto": on what the panels keep), or whole as they were
+        group = "auto" if conv.finest.result.diagnostics.method.startswith("symmetric") else None
         finer = bem.added_mass(refine_flat(conv.finest.hull), symmetry=group, rho=RHO)
         mats = [lv.result.matrix for lv in conv.levels[-2:]] + [finer.matrix]
         exact = np.diag(estimate_from_levels(mats)[3])
@@ -229,21 +230,24 @@ def main(argv=None) -> int:
     ap.add_argument("--targets", action="store_true")
     ap.add_argument("--case", help=argparse.SUPPRESS)
     ap.add_argument("--max-panels", type=int, default=24000)
+    ap.add_argument("--level-memory", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.case:
-        print(json.dumps(run_case(args.case, args.max_panels)))
+        print(json.dumps(run_case(args.case, None if args.level_memory else args.max_panels, args.level_memory)))
         return 0
     if args.targets:
         targets()
         return 0
     cases = QUICK if args.quick else CASES
     max_panels = 6000 if args.quick else args.max_panels
-    # a faceted case's reference solves one level above its ladder: keep that level at max_panels
+    # a faceted case's reference solves one level above its ladder: keep that level's memory at a dense
+    # max_panels matrix
     print("| body | reference | input | levels (panels) | est % | true % | est/true min | est/true max | s | GB |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for name in cases:
-        cap = max_panels if case_kind(name) in ("Lamb", "exact") else max(max_panels // 4, 1000)
-        done = subprocess.run([sys.executable, __file__, "--case", name, "--max-panels", str(cap)],
+        limit = ["--max-panels", str(max_panels)] if case_kind(name) in ("Lamb", "exact") else \
+            ["--level-memory", str(8 * max_panels ** 2 // 16)]
+        done = subprocess.run([sys.executable, __file__, "--case", name, *limit],
                               check=False, capture_output=True, text=True)
         if done.returncode != 0:
             print(f"| {name} | failed: {done.stderr.strip().splitlines()[-1] if done.stderr.strip() else '?'} |")
