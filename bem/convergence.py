@@ -357,10 +357,14 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     memory = int(level_memory) if kwargs.get("max_memory") is None else min(int(level_memory),
                                                                             int(kwargs["max_memory"]))
 
+    planned_bytes: dict[int, tuple[Hull, int]] = {}  # by id, the hull kept alive beside its figure
+
     def solve_bytes(h: Hull) -> int:
-        if solver is not None:
-            return 8 * h.n_panels ** 2
-        return solve_memory_bytes(h, symmetry=kwargs["symmetry"], method=kwargs.get("method", "auto"))
+        """The memory of h's solve, planned once per mesh (it detects the symmetry)."""
+        if id(h) not in planned_bytes:
+            planned_bytes[id(h)] = (h, 8 * h.n_panels ** 2 if solver is not None else solve_memory_bytes(
+                h, symmetry=kwargs["symmetry"], method=kwargs.get("method", "auto")))
+        return planned_bytes[id(h)][1]
 
     fitted = None
     quads = None

@@ -295,4 +295,5 @@ def test_auto_folds_on_the_part_of_the_vertex_symmetry_the_panels_keep():
     folded = bem.added_mass(box, symmetry="auto")
     dense = bem.added_mass(box, symmetry=None, method="direct")
     assert folded.diagnostics.method == "symmetric:D2"
+    # the folded blocks are solved by GMRES, the dense matrix by LU: measured 3e-8 of the largest term
     assert np.abs(folded.raw_matrix - dense.raw_matrix).max() <= 1e-7 * np.abs(dense.matrix).max()
