@@ -71,7 +71,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bem.solver import AddedMassResult, added_mass, solve_memory_bytes
+from bem.solver import AddedMassResult, SolvePlan, added_mass, solve_plan
 from hulls.adapt import FittedMesh, fit_panels
 from hulls.mesh import Hull
 from hulls.quads import QuadSplit, split_flipped_quads
@@ -82,6 +82,7 @@ from kirchhoff.inertia import SpatialInertia
 __all__ = [
     "ASSUMED_ORDER",
     "DEFAULT_LEVEL_MEMORY",
+    "DEFAULT_LEVEL_WORK",
     "DEFAULT_MAX_PANELS",
     "DEFAULT_TOL",
     "SAFETY_FACTOR",
@@ -108,6 +109,12 @@ DEFAULT_MAX_PANELS = 24000
 #: that folds on a symmetry of order k holds k blocks of (N/k)^2 (bem.symmetric), so it gets levels of about
 #: 24000 sqrt(k) panels in the same memory and about the same time (N^2/k kernel evaluations either way).
 DEFAULT_LEVEL_MEMORY = 8 * DEFAULT_MAX_PANELS ** 2
+#: Kernel evaluations (panel-pair influences) of the largest level's assembly by default: that dense
+#: solve's, DEFAULT_MAX_PANELS^2 (about 8 s here). Folding on a group of order k holds k blocks of
+#: (N/k)^2 at most, but assembles N^2/k influences: a hull of revolution folded on its 32 segments
+#: (bem.symmetric.panel_turn_order) would fit 440k panels in the memory and take 10x the time, so the
+#: work is limited too (to about 24000 sqrt(k) panels: 136k on C32, 48k on C2v).
+DEFAULT_LEVEL_WORK = DEFAULT_MAX_PANELS ** 2
 #: Safety factor on the Richardson error of the finest level (see the module docstring).
 SAFETY_FACTOR = 2.0
 #: The order (in 1/N) assumed when only two levels are affordable: the sharp-edge rate.
@@ -297,6 +304,7 @@ def _dense_bytes(n: int) -> int:
 
 def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: str = "flat",
                          max_panels: int | None = None, level_memory: int = DEFAULT_LEVEL_MEMORY,
+                         level_work: int = DEFAULT_LEVEL_WORK,
                          fit: bool | None = None, min_levels: int = 3,
                          crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG, refine=None, solver=None,
                          **added_mass_kwargs) -> ConvergedAddedMass:
@@ -311,9 +319,13 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         the smooth surface the vertices sample, creases sharper than ``crease_angle_deg`` kept).
     max_panels : no level larger than this many panels (None: only ``level_memory`` limits them).
     level_memory : no level whose solve holds more than this many bytes
-        (:func:`bem.solver.solve_memory_bytes`: 8 N^2 dense, about 8 N^2 / k folded on a symmetry of
-        order k; with ``solver=`` the dense figure), nor more than a ``max_memory`` given for the
-        solves. Default 4.6 GB: 24000 panels without symmetry, about 68000 folded on D2h.
+        (:attr:`bem.solver.SolvePlan.memory_bytes`: 8 N^2 dense, at most 8 N^2 / k folded on a symmetry
+        of order k; with ``solver=`` the dense figure), nor more than a ``max_memory`` given for the
+        solves. Default 4.6 GB: 24000 panels without symmetry.
+    level_work : no level whose assembly takes more than this many kernel evaluations
+        (:attr:`bem.solver.SolvePlan.kernel_evaluations`: N^2, or N^2 / k folded on a group of order k).
+        Default 24000^2, the dense 24000-panel solve's (about 8 s here): about 48000 panels on C2v,
+        136000 folded on the 32 segments of a hull of revolution.
     fit : split panels first (:func:`hulls.adapt.fit_panels`, flat, the geometry unchanged), with
         a budget that leaves room for ``min_levels`` levels under those limits. Default (None):
         with the flat geometry only. Flat splits of a round hull put vertices on its facets, and
@@ -346,6 +358,9 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                                f"panels, got {max_panels!r}.")
     if isinstance(level_memory, bool) or not isinstance(level_memory, (int, np.integer)) or level_memory <= 0:
         raise ConvergenceError(f"level_memory must be a positive number of bytes, got {level_memory!r}.")
+    if isinstance(level_work, bool) or not isinstance(level_work, (int, np.integer)) or level_work <= 0:
+        raise ConvergenceError(f"level_work must be a positive number of kernel evaluations (panel pairs), got "
+                               f"{level_work!r}.")
     if solver is not None and (not callable(solver) or added_mass_kwargs):
         raise ConvergenceError("solver must be a callable Hull -> AddedMassResult, given without added_mass "
                                f"keywords (got {sorted(added_mass_kwargs)}): it sets rho, point and method itself.")
@@ -357,14 +372,19 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     memory = int(level_memory) if kwargs.get("max_memory") is None else min(int(level_memory),
                                                                             int(kwargs["max_memory"]))
 
-    planned_bytes: dict[int, tuple[Hull, int]] = {}  # by id, the hull kept alive beside its figure
+    plans: dict[int, tuple[Hull, SolvePlan]] = {}  # by id, the hull kept alive beside its plan
+    steps = max(min_levels, 1) - 1
 
-    def solve_bytes(h: Hull) -> int:
-        """The memory of h's solve, planned once per mesh (it detects the symmetry)."""
-        if id(h) not in planned_bytes:
-            planned_bytes[id(h)] = (h, 8 * h.n_panels ** 2 if solver is not None else solve_memory_bytes(
+    def plan(h: Hull) -> SolvePlan:
+        """The memory and work of h's solve, planned once per mesh (it detects the symmetry)."""
+        if id(h) not in plans:
+            n = h.n_panels
+            plans[id(h)] = (h, SolvePlan(8 * n * n, n * n, 1) if solver is not None else solve_plan(
                 h, symmetry=kwargs["symmetry"], method=kwargs.get("method", "auto")))
-        return planned_bytes[id(h)][1]
+        return plans[id(h)][1]
+
+    def base_budget(h: Hull) -> int:
+        return _base_budget(h.n_panels, plan(h), memory, int(level_work), max_panels, steps)
 
     fitted = None
     quads = None
@@ -380,15 +400,13 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                 hull = quads.hull
             else:
                 quads = None
-        steps = max(min_levels, 1) - 1
-        budget = max(hull.n_panels, _base_budget(hull.n_panels, solve_bytes(hull), memory, max_panels, steps))
+        budget = max(hull.n_panels, base_budget(hull))
         fitted = fit_panels(hull, budget, crease_angle_deg=crease_angle_deg)
         # the fitted mesh may fold more than the input (fitting re-fans a cap, a symmetric split) or less
         # (a triangulation the splits cannot keep): plan again on it, and fit again, to a larger first
         # level or to one that fits the memory
         for _ in range(2):
-            planned = max(hull.n_panels, _base_budget(fitted.hull.n_panels, solve_bytes(fitted.hull), memory,
-                                                      max_panels, steps))
+            planned = max(hull.n_panels, base_budget(fitted.hull))
             if fitted.hull.n_panels <= planned and (planned <= REPLAN_GAIN * budget or fitted.resolved):
                 break  # within the memory, and a larger budget would change little (or nothing: all rules met)
             budget = planned
@@ -407,7 +425,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
 
     levels: list[Level] = []
     current = base
-    current_bytes = solve_bytes(base)
+    current_bytes, current_work = plan(base).memory_bytes, plan(base).kernel_evaluations
     stop = ""
     while True:
         t0 = time.perf_counter()
@@ -431,12 +449,17 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         # itself would detect its symmetry twice: 12 s on 82k panels)
         if not result.diagnostics.method.startswith("symmetric"):
             current_bytes = max(current_bytes, 8 * current.n_panels ** 2)
-        need = LEVEL_RATIO ** 2 * current_bytes
+            current_work = max(current_work, current.n_panels ** 2)
+        need, work = LEVEL_RATIO ** 2 * current_bytes, LEVEL_RATIO ** 2 * current_work
         if need > memory:
             stop = (f"memory budget: the next level ({nxt} panels) would hold {need / 1e9:.3g} GB, above "
                     f"{memory / 1e9:.3g} GB")
             break
-        current, current_bytes = next_level(current), need
+        if work > level_work:
+            stop = (f"work budget: the next level ({nxt} panels) would assemble {work:.3g} panel-pair influences, "
+                    f"above {float(level_work):.3g} (level_work)")
+            break
+        current, current_bytes, current_work = next_level(current), need, work
     finest = levels[-1].result
     rho = finest.rho
     if len(levels) >= 2:
@@ -467,14 +490,15 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                               reconstruction_note=recon_note)
 
 
-def _base_budget(n_panels: int, bytes_now: int, memory: int, max_panels: int | None, steps: int) -> int:
-    """Panels of a first level that leave room for ``steps`` 4x refinements under both limits.
+def _base_budget(n_panels: int, plan: SolvePlan, memory: int, work: int, max_panels: int | None, steps: int) -> int:
+    """Panels of a first level that leave room for ``steps`` 4x refinements under the three limits.
 
-    A mesh of ``n_panels`` whose solve holds ``bytes_now``: under nested refinement the memory grows
-    like N^2 on the same symmetry, so the largest affordable level has ``N sqrt(memory / bytes_now)``
-    panels.
+    A mesh of ``n_panels`` whose solve is ``plan``: under nested refinement its memory and work grow
+    like N^2 on the same symmetry, so the largest affordable level has ``N sqrt(memory / bytes)``
+    and ``N sqrt(work / kernel_evaluations)`` panels.
     """
-    largest = n_panels * math.sqrt(memory / max(bytes_now, 1))
+    largest = n_panels * min(math.sqrt(memory / max(plan.memory_bytes, 1)),
+                             math.sqrt(work / max(plan.kernel_evaluations, 1)))
     if max_panels is not None:
         largest = min(largest, float(max_panels))
     return int(largest) // LEVEL_RATIO ** steps

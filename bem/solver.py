@@ -52,6 +52,8 @@ __all__ = [
     "added_mass_from_solution",
     "check_rho",
     "solve_memory_bytes",
+    "solve_plan",
+    "SolvePlan",
     "solve_potentials",
     "tensor_from_potentials",
     "neumann_data",
@@ -304,29 +306,53 @@ def _solve_group(problem: RadiationProblem, symmetry, group: SymmetryGroup | Non
     return group, symmetry is not None
 
 
-def solve_memory_bytes(hull_or_vertices_faces, symmetry="auto", method: str = "auto") -> int:
-    """Bytes of the matrices the solve of :func:`added_mass` holds (the peak, besides O(N) arrays).
+@dataclass(frozen=True)
+class SolvePlan:
+    """What the solve of :func:`added_mass` will hold and compute, planned before it runs.
 
-    The folded blocks (:meth:`bem.symmetric.SymmetryReduction.memory_bytes`) when ``method`` is
-    "auto" or "symmetric" and the panels fold on the symmetry ``added_mass`` would use, else the
-    dense ``8 N^2`` (also for "matrix-free"/"fmm", which need less: an upper bound). For planning
-    a ladder of refinements (:mod:`bem.convergence`) before solving them.
+    memory_bytes : the matrices it holds (the peak, besides O(N) arrays): the folded blocks
+        (:meth:`bem.symmetric.SymmetryReduction.memory_bytes`), or the dense ``8 N^2``.
+    kernel_evaluations : panel-pair influences it assembles, ``N^2 / |G|`` folded on a group of
+        order |G| (the rows of one representative per orbit, against all N panels), ``N^2`` whole;
+        the assembly is most of the time of a large solve (about 8 s for 24000^2 here).
+    group_order : order of the group it folds on (1: solved whole).
+    """
+
+    memory_bytes: int
+    kernel_evaluations: int
+    group_order: int
+
+
+def solve_plan(hull_or_vertices_faces, symmetry="auto", method: str = "auto") -> SolvePlan:
+    """The :class:`SolvePlan` of ``added_mass(hull, symmetry=symmetry, method=method)``.
+
+    Folded when ``method`` is "auto" or "symmetric" and the panels fold on the symmetry
+    ``added_mass`` would use; else dense (also for "matrix-free"/"fmm", which hold less: an upper
+    bound). For planning a ladder of refinements (:mod:`bem.convergence`) before solving them.
     """
     vertices, faces, _ = _mesh_of(hull_or_vertices_faces)
     n = len(faces)
-    dense = 8 * n * n
+    whole = SolvePlan(8 * n * n, n * n, 1)
     if method not in ("auto", "symmetric"):
-        return dense
+        return whole
     group = _symmetry_group(symmetry, vertices, faces)
     problem = RadiationProblem.build(vertices, faces)
     solve_group, detect = _solve_group(problem, symmetry, group)
     if solve_group is None and not detect:
-        return dense
+        return whole
     try:
         reduction = symmetry_reduction(problem.panels, solve_group, vertices, faces)
     except MeshNotInvariantError:
-        return dense
-    return dense if reduction.group.order < 2 else min(dense, reduction.memory_bytes())
+        return whole
+    order = reduction.group.order
+    if order < 2:
+        return whole
+    return SolvePlan(min(whole.memory_bytes, reduction.memory_bytes()), -(-n * n // order), order)
+
+
+def solve_memory_bytes(hull_or_vertices_faces, symmetry="auto", method: str = "auto") -> int:
+    """Bytes of the matrices the solve of :func:`added_mass` holds (:attr:`SolvePlan.memory_bytes`)."""
+    return solve_plan(hull_or_vertices_faces, symmetry, method).memory_bytes
 
 
 def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0), method: str = "auto",

@@ -105,6 +105,7 @@ __all__ = [
     "panel_permutations",
     "panel_subgroup",
     "panel_symmetry",
+    "panel_turn_order",
     "symmetry_reduction",
     "solve_symmetric",
     "solve_potentials_symmetric",
@@ -116,6 +117,9 @@ log = logging.getLogger(__name__)
 _BLOCK_ROWS = 256
 #: Relative residual to which each folded problem is solved by GMRES (the full GMRES solve: 1e-10).
 SUB_RTOL = 1e-11
+#: Largest order of the discrete turn about an axial axis that :func:`panel_turn_order` looks for (a
+#: hull of revolution meshed with k segments keeps C_k; 256 segments are 1.4 degrees each).
+MAX_PANEL_TURN_ORDER = 256
 #: Krylov vectors per cycle and products per column of the folded GMRES.
 SUB_RESTART = 60
 SUB_MAX_PRODUCTS = 300
@@ -160,7 +164,63 @@ def panel_subgroup(geometry: Panels, group: SymmetryGroup, rtol: float = INVARIA
     if keep.size < group.order:
         log.info("symmetry %s: %d of its %d maps do not map the panels onto each other, dropped",
                  group.name, group.order - keep.size, group.order)
-    return SymmetryGroup(group.elements[keep], group.center)
+    kept = SymmetryGroup(group.elements[keep], group.center)
+    turns = [_rotation_matrix(a, 2.0 * np.pi / k) for a in group.axial_axes
+             if (k := panel_turn_order(geometry, a, group.center, rtol)) > 2]
+    if not turns:
+        return kept
+    extended = SymmetryGroup.from_generators([*kept.elements[1:], *turns], group.center,
+                                             max_order=2 * MAX_PANEL_TURN_ORDER * max(kept.order, 1))
+    if extended.order > kept.order:
+        log.info("symmetry %s: the panels keep a %d-element group with the turns about the axial axis (%s)",
+                 group.name, extended.order, extended.name)
+    return extended
+
+
+def panel_turn_order(geometry: Panels, axis, center, rtol: float = INVARIANCE_RTOL) -> int:
+    """The largest k <= ``MAX_PANEL_TURN_ORDER`` such that the turn by 2 pi / k about ``axis`` (through
+    ``center``, m) maps the panels onto each other (1: none).
+
+    A body of revolution is symmetric about its axis at every angle, but its mesh only under the turns of
+    its k segments; the folded solve uses those (C_k: one real and one complex problem of N/k panels, the
+    m = 0 and m = +-1 modes, instead of N/4 with the quarter turns that stand for the axial symmetry in
+    the 6x6 tensor). Every orbit of panels off the axis has k members, so k divides their number; the
+    divisors are tried largest first, each on 64 sample panels and then on all of them
+    (:func:`hulls.panel_matching.panel_permutations` of the one turn).
+    """
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    c0 = np.asarray(center, dtype=np.float64)
+    c = geometry.centroids
+    rel = c - c0
+    radial = rel - np.outer(rel @ a, a)
+    tol = rtol * geometry.size
+    off_axis = int(np.count_nonzero(np.einsum("ij,ij->i", radial, radial) > tol * tol))
+    if off_axis < 3:
+        return 1
+    from scipy.spatial import cKDTree  # noqa: PLC0415 (only bodies of revolution need it)
+
+    tree = cKDTree(c)
+    sample = np.linspace(0, len(c) - 1, min(64, len(c))).astype(np.int64)
+    for k in range(min(MAX_PANEL_TURN_ORDER, off_axis), 2, -1):
+        if off_axis % k:
+            continue
+        R = _rotation_matrix(a, 2.0 * np.pi / k)
+        if tree.query(c0 + (c[sample] - c0) @ R.T)[0].max() > tol:
+            continue
+        turn = SymmetryGroup.from_generators([R], c0, max_order=k)
+        perms = panel_permutations(geometry, turn, rtol, strict=False)
+        if np.all(perms[:, 0] >= 0):
+            return k
+    return 1
+
+
+def _rotation_matrix(axis, angle: float) -> np.ndarray:
+    """The proper rotation by ``angle`` rad about the unit ``axis`` (Rodrigues)."""
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
 
 
 def images_invariant(group: SymmetryGroup, images, length: float) -> np.ndarray:

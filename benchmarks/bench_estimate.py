@@ -14,9 +14,10 @@ with its true error:
   plate, a box-and-plate ROV, the real LAUV collision mesh): the reference is the Richardson value
   with the order measured one level further up (levels 2-4 of the ladder), i.e. a
   converged value computed by refinement; their ladders stop where the next level's solve would
-  hold more than 1/16 of a dense max_panels^2 matrix (4.6 GB / 16 by default: 6000 panels solved
-  whole, about 6000 sqrt(k) folded on a symmetry of order k), so that the reference level's solve
-  holds at most that matrix.
+  hold more than 1/16 of a dense max_panels^2 matrix or assemble more than 1/16 of its
+  max_panels^2 influences (4.6 GB and 24000^2 / 16 by default: 6000 panels solved whole, about
+  6000 sqrt(k) folded on a symmetry of order k), so that the reference level's solve is at most
+  that dense solve.
 
 Columns: the ladder's panel counts, the worst relative estimate and the worst true error (%,
 significant diagonal terms), the smallest and largest ratio estimate / true error over those
@@ -156,7 +157,7 @@ CASES = ["sphere", "ellipsoid_3x1x0.5", "slender_6x1x1", "oblate_1x1x0.3", "two_
 QUICK = ["sphere", "cube"]
 
 
-def run_case(name: str, max_panels: int | None, level_memory: int | None = None) -> dict:
+def run_case(name: str, max_panels: int | None, level_memory: int | None = None, level_work: int | None = None) -> dict:
     import bem
     import hulls
     from bem.convergence import (
@@ -171,6 +172,8 @@ def run_case(name: str, max_panels: int | None, level_memory: int | None = None)
     bem.added_mass(hulls.sphere(1.0, 200), symmetry=None)  # numba kernels loaded from the cache
     t0 = time.perf_counter()
     limits = {"max_panels": max_panels} if level_memory is None else {"level_memory": level_memory}
+    if level_work is not None:
+        limits["level_work"] = level_work
     conv = converged_added_mass(hull, **limits, refine=refine,
                                 geometry="smooth" if refine is not None else "flat", rho=RHO)
     elapsed = time.perf_counter() - t0
@@ -231,22 +234,24 @@ def main(argv=None) -> int:
     ap.add_argument("--case", help=argparse.SUPPRESS)
     ap.add_argument("--max-panels", type=int, default=24000)
     ap.add_argument("--level-memory", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--level-work", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.case:
-        print(json.dumps(run_case(args.case, None if args.level_memory else args.max_panels, args.level_memory)))
+        print(json.dumps(run_case(args.case, None if args.level_memory else args.max_panels, args.level_memory,
+                                  args.level_work)))
         return 0
     if args.targets:
         targets()
         return 0
     cases = QUICK if args.quick else CASES
     max_panels = 6000 if args.quick else args.max_panels
-    # a faceted case's reference solves one level above its ladder: keep that level's memory at a dense
-    # max_panels matrix
+    # a faceted case's reference solves one level above its ladder: keep that level's memory and assembly
+    # work at a dense max_panels solve's
     print("| body | reference | input | levels (panels) | est % | true % | est/true min | est/true max | s | GB |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for name in cases:
         limit = ["--max-panels", str(max_panels)] if case_kind(name) in ("Lamb", "exact") else \
-            ["--level-memory", str(8 * max_panels ** 2 // 16)]
+            ["--level-memory", str(8 * max_panels ** 2 // 16), "--level-work", str(max_panels ** 2 // 16)]
         done = subprocess.run([sys.executable, __file__, "--case", name, *limit],
                               check=False, capture_output=True, text=True)
         if done.returncode != 0:

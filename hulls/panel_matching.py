@@ -55,6 +55,20 @@ def _vertex_miss(tri: np.ndarray, Q: np.ndarray, center: np.ndarray, idx: np.nda
     return np.sqrt(worst)
 
 
+def _composed(perms: np.ndarray, elements: np.ndarray, done: list[int], Q: np.ndarray) -> np.ndarray | None:
+    """The panel map of Q as the composition ``perms[a][perms[b]]`` of two maps already found with
+    ``elements[a] @ elements[b] = Q``, or None where no such pair is known."""
+    if not done:
+        return None
+    known = elements[done]
+    products = np.einsum("aij,bjk->abik", known, known)
+    hit = np.flatnonzero(np.abs(products - Q).reshape(len(done) ** 2, 9).max(axis=1) < _SAME_ELEMENT)
+    if hit.size == 0:
+        return None
+    a, b = divmod(int(hit[0]), len(done))
+    return perms[done[a]][perms[done[b]]]
+
+
 def panel_permutations(centroids: np.ndarray, tri: np.ndarray, group: SymmetryGroup,
                        rtol: float = INVARIANCE_RTOL, strict: bool = True) -> np.ndarray:
     """``perm[g, i]``: the panel onto which element g of ``group`` maps panel i, (|G|, N) int64.
@@ -88,8 +102,7 @@ def panel_permutations(centroids: np.ndarray, tri: np.ndarray, group: SymmetryGr
             perms[e] = np.arange(n)
             continue
         mapped = c0 + (c - c0) @ Q.T
-        idx = next((perms[a][perms[b]] for a in done for b in done
-                    if np.abs(group.elements[a] @ group.elements[b] - Q).max() < _SAME_ELEMENT), None)
+        idx = _composed(perms, group.elements, done, Q)
         composed = idx is not None
         if idx is not None:
             dist = np.sqrt(((mapped - c[idx]) ** 2).sum(axis=1))

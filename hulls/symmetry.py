@@ -41,6 +41,7 @@ gives the axial structure (see kirchhoff.symmetry).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 
@@ -187,11 +188,19 @@ class _Matcher:
         return ok
 
     def full(self, Q: np.ndarray) -> bool:
-        for M in (Q, Q.T):
-            d, _ = self.tree.query(self.P @ M.T, distance_upper_bound=self.tol * (1 + 1e-9))
-            if not np.all(np.isfinite(d)):
-                return False
-        return True
+        """Q maps every vertex within tol of a vertex, and so does its inverse Q^T.
+
+        When the vertices Q maps them to are all distinct, Q is a bijection of the vertex set and
+        Q^T maps each vertex back within tol: the second query is needed only where two vertices map
+        onto one (a mesh with near-coincident vertices).
+        """
+        d, idx = self.tree.query(self.P @ Q.T, distance_upper_bound=self.tol * (1 + 1e-9))
+        if not np.all(np.isfinite(d)):
+            return False
+        if np.bincount(idx, minlength=len(self.P)).max() == 1:
+            return True
+        d, _ = self.tree.query(self.P @ Q, distance_upper_bound=self.tol * (1 + 1e-9))
+        return bool(np.all(np.isfinite(d)))
 
     def maps(self, Q: np.ndarray) -> bool:
         return self.keeps_moments(Q) and self.quick(Q) and self.full(Q)
@@ -421,6 +430,39 @@ def detect_symmetry_auto(vertices, faces, center=None, rtol: float = 1e-6,
     what fell back and why ("" when the first detection stood). Invalid arguments (a bad
     ``rtol``) and meshes that are not arrays still raise.
     """
+    key = _detection_key(vertices, faces, center, rtol, max_order)
+    if key is not None and key in _AUTO_DETECTIONS:
+        return _AUTO_DETECTIONS[key]
+    found = _detect_symmetry_auto(vertices, faces, center, rtol, max_order)
+    if key is not None:
+        while len(_AUTO_DETECTIONS) >= _AUTO_DETECTIONS_KEPT:
+            _AUTO_DETECTIONS.pop(next(iter(_AUTO_DETECTIONS)))
+        _AUTO_DETECTIONS[key] = found
+    return found
+
+
+#: The last few results of :func:`detect_symmetry_auto`, by a digest of the mesh's bytes: a ladder of
+#: refinements (bem.convergence) plans each level's solve and then solves it, and both detect the
+#: symmetry (2-3 s on a 120k-panel level); SymmetryGroup is immutable, so the result is shared.
+_AUTO_DETECTIONS: dict = {}
+_AUTO_DETECTIONS_KEPT = 4
+
+
+def _detection_key(vertices, faces, center, rtol, max_order):
+    """A digest of the detection's inputs, or None where they are not plain arrays (no caching)."""
+    try:
+        V = np.ascontiguousarray(vertices, dtype=np.float64)
+        F = np.ascontiguousarray(faces, dtype=np.int64)
+        c = None if center is None else tuple(np.asarray(center, dtype=np.float64).reshape(3).tolist())
+        settings = (float(rtol), int(max_order))
+    except (TypeError, ValueError):
+        return None
+    digest = hashlib.blake2b(V.tobytes(), digest_size=16)
+    digest.update(F.tobytes())
+    return V.shape, F.shape, digest.hexdigest(), c, settings
+
+
+def _detect_symmetry_auto(vertices, faces, center, rtol, max_order) -> tuple[SymmetryGroup, str]:
     reasons = []
     for factor in (1.0, 1e-2, 1e-4):
         try:

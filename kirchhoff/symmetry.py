@@ -212,19 +212,34 @@ def _element_orders(table: np.ndarray) -> np.ndarray:
     return orders
 
 
-def abelian_subgroup(table: np.ndarray) -> list[int]:
-    """Indices of a large abelian subgroup (identity, index 0, first), greedily: elements of high order first."""
+def abelian_subgroup(table: np.ndarray, starts_per_order: int = 4) -> list[int]:
+    """Indices of a large abelian subgroup (identity, index 0, first).
+
+    Greedily from a first element, then elements of high order first, each added with the closure
+    when it commutes with all chosen; the largest result over first elements of every order
+    (``starts_per_order`` of each) is returned. One greedy pass from the highest order is not enough:
+    in Oh it starts from a rotoreflection of order 6 and ends at S6 (6 elements), where starting from a
+    quarter turn gives C4h (8).
+    """
     m = len(table)
     commutes = table == table.T
     if commutes.all():
         return list(range(m))
     orders = _element_orders(table)
-    chosen = {0}
-    for a in sorted(range(1, m), key=lambda a: (-orders[a], a)):
-        if a in chosen or not all(commutes[a, b] for b in chosen):
-            continue
-        chosen = _table_closure(chosen | {a}, table)
-    return sorted(chosen)
+    by_order = sorted(range(1, m), key=lambda a: (-orders[a], a))
+    starts: list[int] = []
+    for o in sorted(set(orders[1:].tolist()), reverse=True):
+        starts += [a for a in by_order if orders[a] == o][:starts_per_order]
+    best: set[int] = {0}
+    for first in starts:
+        chosen = _table_closure({first}, table)
+        for a in by_order:
+            if a in chosen or not all(commutes[a, b] for b in chosen):
+                continue
+            chosen = _table_closure(chosen | {a}, table)
+        if len(chosen) > len(best):
+            best = chosen
+    return sorted(best)
 
 
 def characters(table: np.ndarray) -> np.ndarray:

@@ -182,6 +182,22 @@ def test_the_ladder_says_when_the_memory_stops_it():
         converged_added_mass(_cube(), level_memory=0)
 
 
+def test_levels_are_limited_by_their_assembly_work_too():
+    """A folded level holds about N^2 / k^2 but assembles N^2 / k influences: with memory to spare the
+    work budget stops the ladder (and plans the first level), in kernel evaluations."""
+    work = 300**2  # a dense 300-panel assembly
+    conv = converged_added_mass(_cube(), tol=1e-6, level_work=work)
+    assert not conv.reached and conv.stop_reason.startswith("work budget: the next level")
+    for lv in conv.levels:
+        assert bem.solver.solve_plan(lv.hull).kernel_evaluations <= work
+    finest = bem.solver.solve_plan(conv.levels[-1].hull)
+    # Oh is folded on an abelian subgroup of order 8 (C4h or D2h: characters are 1D)
+    assert finest.group_order == 8 and finest.kernel_evaluations == -(-conv.levels[-1].panels ** 2 // 8)
+    assert 16 * finest.kernel_evaluations > work  # the next level would have been over it
+    with pytest.raises(ConvergenceError, match="level_work must be a positive number of kernel evaluations"):
+        converged_added_mass(_cube(), level_work=-1)
+
+
 def _as_file(vertices, faces, name):
     """A mesh as a user's file gives it: vertices and faces, no generator behind the ladder."""
     return validate_hull(np.array(vertices), np.array(faces), name=name)

@@ -297,3 +297,28 @@ def test_auto_folds_on_the_part_of_the_vertex_symmetry_the_panels_keep():
     assert folded.diagnostics.method == "symmetric:D2"
     # the folded blocks are solved by GMRES, the dense matrix by LU: measured 3e-8 of the largest term
     assert np.abs(folded.raw_matrix - dense.raw_matrix).max() <= 1e-7 * np.abs(dense.matrix).max()
+
+
+@pytest.mark.parametrize("segments", [18, 20])
+def test_a_hull_of_revolution_folds_on_all_its_segments(segments):
+    """The vertices of a lathed spheroid are axial (above 12 segments detection reports a body of
+    revolution, represented by quarter turns in the 6x6 tensor), its panels keep the turns of its k
+    segments: the solve folds on C_k (two problems of N/k) and equals the dense solve. 18 segments have
+    no quarter turn at all."""
+    import trimesh
+
+    from bem.symmetric import panel_turn_order
+    from hulls import validate_hull
+
+    t = np.linspace(0.0, np.pi, 13)
+    lathe = trimesh.creation.revolve(np.c_[0.5 * np.sin(t), -1.5 * np.cos(t)], sections=segments)
+    h = validate_hull(lathe.vertices, lathe.faces, name="lathe")
+    geometry = PanelGeometry.from_mesh(h.vertices, h.faces)
+    assert panel_turn_order(geometry, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0)) == segments
+    assert panel_turn_order(geometry, (1.0, 0.0, 0.0), (0.0, 0.0, 0.0)) == 1  # not about a transverse axis
+    folded = bem.added_mass(h, symmetry="auto")
+    assert folded.diagnostics.method == f"symmetric:C{segments}"
+    assert bem.solver.solve_plan(h).group_order == segments
+    dense = bem.added_mass(h, symmetry=None, method="direct")
+    # folded blocks by GMRES against dense LU: measured 4e-13 of the largest term (20 segments)
+    assert np.abs(folded.raw_matrix - dense.raw_matrix).max() <= 1e-9 * np.abs(dense.matrix).max()

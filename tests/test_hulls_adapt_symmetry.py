@@ -232,14 +232,14 @@ def test_every_level_of_the_default_run_is_solved_folded():
 
 def test_the_default_run_plans_its_levels_on_the_fitted_mesh_when_that_folds_more():
     """The rim-fanned caps keep the input's panels from folding on the rotations; the fitted mesh's panels
-    follow D16 (the solver folds them on its 4-fold turns), so the memory affords a larger first level
+    follow D16 (the solver folds them on its 16 turns), so the memory affords a larger first level
     than the input's plan, and the ladder fits the panels again to it (its finest solve within the memory)."""
-    from bem.convergence import _base_budget
-    from bem.solver import solve_memory_bytes
+    from bem.convergence import DEFAULT_LEVEL_WORK, _base_budget
+    from bem.solver import solve_memory_bytes, solve_plan
 
     hull = _revolution(n_theta=16, n_rings=5, caps="flat")
     memory = 8 * 1200**2
-    on_input = _base_budget(hull.n_panels, solve_memory_bytes(hull), memory, None, 1)
+    on_input = _base_budget(hull.n_panels, solve_plan(hull), memory, DEFAULT_LEVEL_WORK, None, 1)
     result = converged_added_mass(hull, tol=None, min_levels=2, level_memory=memory, rho=1025.0)
     assert result.levels[0].panels > on_input and result.fitted.symmetry == "D16"
     assert all(level.result.diagnostics.method.startswith("symmetric") for level in result.levels[1:])

@@ -265,3 +265,16 @@ def test_subgroups_of_a_large_axial_group_are_few_and_largest_first():
     assert orders == sorted(orders, reverse=True) and max(orders) < group.order
     names = {g.name for g in subs}
     assert {"D2h", "C2v", "Cs", "C2", "Ci"} <= names
+
+
+def test_auto_detection_is_reused_for_the_same_mesh_and_redone_for_a_changed_one():
+    """A ladder plans a level's solve and then solves it, both detecting: the second detection of the same
+    vertices and faces is the first's result; a vertex moved in place is detected again."""
+    from hulls.symmetry import detect_symmetry_auto
+
+    box = trimesh.creation.box((1.2, 0.8, 0.6))
+    V, F = np.array(box.vertices), np.array(box.faces)
+    first = detect_symmetry_auto(V, F)
+    assert detect_symmetry_auto(V.copy(), F.copy()) is first and first[0].name == "D2h"
+    V[0] *= 1.1  # in place: the same array object, another mesh
+    assert detect_symmetry_auto(V, F)[0].order < first[0].order
