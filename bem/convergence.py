@@ -429,7 +429,15 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     stop = ""
     while True:
         t0 = time.perf_counter()
-        result = solve(current)
+        try:
+            result = solve(current)
+        except MemoryError as exc:  # also bem.errors.InsufficientMemoryError (the solver's own plan)
+            if not levels:
+                raise
+            # the levels solved are kept: the estimate is made from them, and the stop says why
+            stop = (f"out of memory solving the next level ({current.n_panels} panels: "
+                    f"{str(exc) or type(exc).__name__}); lower --max-memory or --max-panels to plan within it")
+            break
         levels.append(Level(current, result, current.n_panels, time.perf_counter() - t0))
         estimate = _estimate(levels)
         if len(levels) >= max(min_levels, 2) and tol is not None and estimate is not None \

@@ -198,6 +198,23 @@ def test_levels_are_limited_by_their_assembly_work_too():
         converged_added_mass(_cube(), level_work=-1)
 
 
+def test_a_level_that_runs_out_of_memory_keeps_the_levels_solved():
+    """The memory plan can be wrong (another process took the memory): the levels already solved are the
+    user's result, with the estimate they give and a stop reason that says what happened."""
+    from bem.errors import InsufficientMemoryError
+
+    def solver(h):
+        if h.n_panels > 200:
+            raise InsufficientMemoryError("2.1 GB needed, 1.0 GB free")
+        return bem.added_mass(h, symmetry=None)
+
+    conv = converged_added_mass(_cube(), tol=1e-6, solver=solver, fit=False)  # 12, 48, 192, then 768 panels
+    assert [lv.panels for lv in conv.levels] == [12, 48, 192] and np.all(np.isfinite(conv.error_estimate))
+    assert conv.stop_reason.startswith("out of memory solving the next level") and "1.0 GB free" in conv.stop_reason
+    with pytest.raises(MemoryError):
+        converged_added_mass(_cube(), tol=1e-6, solver=lambda h: solver(refine_flat(h, 3)), fit=False)
+
+
 def _as_file(vertices, faces, name):
     """A mesh as a user's file gives it: vertices and faces, no generator behind the ladder."""
     return validate_hull(np.array(vertices), np.array(faces), name=name)
