@@ -23,8 +23,14 @@ three-grid studies whose observed order matches the formal one and 3 for
 two-grid studies: with 1.25 the surge term of a 320-panel (2, 1, 1) spheroid on
 its smooth surface slipped out of the bracket, measured 0.144 % against 0.114 %). Where they change sign or do
 not shrink, the levels are not in their asymptotic range and the estimate says
-so: an oscillation that settles (|d2| < |d1|) is given Fs max(|d2|, |d1| / 4),
-a difference that does not shrink Fs max(|d1|, |d2|). With only two affordable levels the order is
+so: an oscillation that settles (|d2| < |d1|) is given Fs max(|d2|, |d1| / 4).
+Differences of one sign that shrink more slowly than the order MIN_ORDER = 1/4, or do
+not shrink, are pre-asymptotic too (the slowest singular rates of a polyhedron, 1/2 at a
+plate's rim and 2/3 at a box's edge, are well above 1/4): their error is taken at that
+order, Fs max(|d1|, |d2|) / (4^(1/4) - 1). Without that floor the formula above grows
+without bound as the ratio |d1| / |d2| nears 1: the LAUV's pitch term, levels 1920,
+7680, 30720 panels, moved by 0.0046 and 0.0045 kg m^2 (order 0.02) and was estimated
+at 28 % where the error was 0.7 % (it moved by 0.0024 at 122880 panels). With only two affordable levels the order is
 not measurable; the estimate assumes p = 1/2 (the sharp-edge rate) with Fs = 1.25,
 pessimistic by 3.75x on a smooth body, and says so.
 
@@ -124,6 +130,8 @@ ASSUMED_ORDER = 0.5
 SAFETY_FACTOR_TWO_LEVELS = 1.25
 #: Orders above this are not trusted (the smooth-body rate; faster is a cancellation): clipped.
 MAX_ORDER = 1.0
+#: Orders below this are pre-asymptotic (module docstring): the error is estimated at this order.
+MIN_ORDER = 0.25
 #: Safety factor on the reconstruction's error (see the module docstring: 1 left two of 24
 #: ellipsoid files unbracketed, the smallest ratio 2 gives is 1.14).
 RECONSTRUCTION_SAFETY_FACTOR = 2.0
@@ -189,20 +197,23 @@ def estimate_from_levels(matrices, ratio: float = LEVEL_RATIO):
     contracting = (d1 * d2 > 0.0) & (np.abs(d2) < np.abs(d1))
     q = np.where(contracting, np.abs(d1) / np.where(np.abs(d2) > 0, np.abs(d2), 1.0), np.nan)
     order = np.log(q) / math.log(ratio)
+    slow = ratio ** MIN_ORDER
     q_used = np.minimum(q, ratio ** MAX_ORDER)
+    steady = contracting & (q >= slow)  # one sign, shrinking at least at the slowest plausible order
     with np.errstate(invalid="ignore", divide="ignore"):
         asymptotic_error = SAFETY_FACTOR * np.abs(d2) / (q_used - 1.0)
     # not asymptotic: a sign change with shrinking differences (an oscillation settling) is
-    # bounded by the last difference, or the first one reduced at the smooth-body rate; a growing
-    # or stalled difference by the largest one
+    # bounded by the last difference, or the first one reduced at the smooth-body rate; differences
+    # of one sign that shrink too slowly, do not shrink or grow, by the largest one at the slowest order
+    sign_change = d1 * d2 < 0.0
     shrinking = np.abs(d2) < np.abs(d1)
-    fallback = SAFETY_FACTOR * np.where(shrinking, np.maximum(np.abs(d2), np.abs(d1) / ratio),
-                                        np.maximum(np.abs(d1), np.abs(d2)))
-    error = np.where(contracting, asymptotic_error, fallback)
+    fallback = SAFETY_FACTOR * np.where(sign_change & shrinking, np.maximum(np.abs(d2), np.abs(d1) / ratio),
+                                        np.maximum(np.abs(d1), np.abs(d2)) / (slow - 1.0))
+    error = np.where(steady, asymptotic_error, fallback)
     settled = (np.abs(d1) <= tiny) & (np.abs(d2) <= tiny)  # zero by symmetry, or converged to round-off
     error = np.where(settled, np.maximum(np.abs(d1), np.abs(d2)), error)
-    asymptotic = contracting | settled
-    extrapolated = np.where(contracting, a[2] + d2 / np.where(contracting, q_used - 1.0, 1.0), a[2])
+    asymptotic = steady | settled
+    extrapolated = np.where(steady, a[2] + d2 / np.where(steady, q_used - 1.0, 1.0), a[2])
     return error, np.where(contracting, order, np.nan), asymptotic, extrapolated
 
 
