@@ -405,12 +405,17 @@ def _estimate_lines(conv, round_note=None) -> list[str]:
         diag, est, order = np.diag(conv.matrix), np.diag(conv.error_estimate), np.diag(conv.order)
         lines.append(f"  {'term':8} {'value':>14} {'estimate':>12} {'relative':>9} {'order':>6}  "
                      + "  ".join(f"{lv.panels:>10}" for lv in conv.levels))
+        flagged = conv.significant & ~np.diag(conv.asymptotic) if len(conv.levels) >= 3 else np.zeros(6, bool)
         for k in range(6):
+            shown = "-" if not np.isfinite(order[k]) else format(order[k], ".2f")
             lines.append(f"  {DIAGONAL[k]:8} {diag[k]:14.6g} {est[k]:12.3g} {100 * conv.relative_error[k]:8.3f}% "
-                         f"{'-' if not np.isfinite(order[k]) else format(order[k], '.2f'):>6}  "
+                         f"{shown + ('*' if flagged[k] else ''):>6}  "
                          + "  ".join(f"{lv.result.matrix[k, k]:10.6g}" for lv in conv.levels) + f"  {DIAGONAL_UNITS[k]}")
         lines.append("  value = the finest level's solve; estimate = Fs |d2| / (|d1/d2| - 1) per entry from the last "
                      "three levels (order in 1/N measured; Fs = 2), the JSON 'error_estimate'")
+        if flagged.any():
+            lines.append("  * not in the asymptotic range (differences changing sign, not shrinking, or at an order "
+                         "below 1/4): a wider bound than the measured order gives (bem.convergence); finer levels would tell")
         if conv.reconstruction_error is not None:
             part = np.diag(conv.reconstruction_error)
             lines.append("  of which the reconstructed surface's own error (level-1 midpoints moved by their uncertainty, "

@@ -285,3 +285,19 @@ def test_total_estimate_brackets_a_coarse_ellipsoid_file_where_the_ladder_alone_
     assert np.any(ladder[terms] < 0.7 * true[terms]), (ladder, true)
     assert np.all(total[terms] >= true[terms]), (total, true)
     assert "of which the reconstructed surface's own error" in result.summary()
+
+
+def test_the_cli_table_marks_the_terms_not_in_their_asymptotic_range():
+    from dataclasses import replace
+
+    from pipelines.cmd_added_mass import _estimate_lines
+
+    conv = converged_added_mass(_cube(), tol=None, fit=False, symmetry=None)  # 12, 48, 192 panels
+    asymptotic = np.ones((6, 6), dtype=bool)
+    asymptotic[4, 4] = False
+    lines = _estimate_lines(replace(conv, asymptotic=asymptotic))
+    rows = {line.split()[0]: line for line in lines if line.startswith("  J") or line.startswith("  M")}
+    assert [name for name, line in rows.items() if "*" in line] == ["M2"]
+    assert any(line.startswith("  * not in the asymptotic range") for line in lines)
+    plain = _estimate_lines(replace(conv, asymptotic=np.ones((6, 6), dtype=bool)))
+    assert not any("*" in line for line in plain)
