@@ -27,10 +27,11 @@ so: an oscillation that settles (|d2| < |d1|) is given Fs max(|d2|, |d1| / 4).
 Differences of one sign that shrink more slowly than the order MIN_ORDER = 1/4, or do
 not shrink, are pre-asymptotic too (the slowest singular rates of a polyhedron, 1/2 at a
 plate's rim and 2/3 at a box's edge, are well above 1/4): their error is taken at that
-order, Fs max(|d1|, |d2|) / (4^(1/4) - 1). Without that floor the formula above grows
+order, Fs |d2| / (4^(1/4) - 1) (so is a growing oscillation's). Without that floor the formula above grows
 without bound as the ratio |d1| / |d2| nears 1: the LAUV's pitch term, levels 1920,
 7680, 30720 panels, moved by 0.0046 and 0.0045 kg m^2 (order 0.02) and was estimated
-at 28 % where the error was 0.7 % (it moved by 0.0024 at 122880 panels). With only two affordable levels the order is
+at 28 % where the error was 0.7 % (it moved by 0.0024 at 122880 panels); the box-and-plate
+ROV's yaw term, order 0.22 at 592, 2368, 9472 panels, is 4.0x its error. With only two affordable levels the order is
 not measurable; the estimate assumes p = 1/2 (the sharp-edge rate) with Fs = 1.25,
 pessimistic by 3.75x on a smooth body, and says so.
 
@@ -204,11 +205,12 @@ def estimate_from_levels(matrices, ratio: float = LEVEL_RATIO):
         asymptotic_error = SAFETY_FACTOR * np.abs(d2) / (q_used - 1.0)
     # not asymptotic: a sign change with shrinking differences (an oscillation settling) is
     # bounded by the last difference, or the first one reduced at the smooth-body rate; differences
-    # of one sign that shrink too slowly, do not shrink or grow, by the largest one at the slowest order
+    # that shrink too slowly, do not shrink or grow, by the last one at the slowest order (continuous
+    # with the asymptotic formula at q = slow)
     sign_change = d1 * d2 < 0.0
     shrinking = np.abs(d2) < np.abs(d1)
     fallback = SAFETY_FACTOR * np.where(sign_change & shrinking, np.maximum(np.abs(d2), np.abs(d1) / ratio),
-                                        np.maximum(np.abs(d1), np.abs(d2)) / (slow - 1.0))
+                                        np.abs(d2) / (slow - 1.0))
     error = np.where(steady, asymptotic_error, fallback)
     settled = (np.abs(d1) <= tiny) & (np.abs(d2) <= tiny)  # zero by symmetry, or converged to round-off
     error = np.where(settled, np.maximum(np.abs(d1), np.abs(d2)), error)

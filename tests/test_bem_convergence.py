@@ -74,7 +74,7 @@ def test_differences_that_barely_shrink_are_estimated_at_the_slowest_order_not_w
 
     floor = SAFETY_FACTOR / (4.0 ** MIN_ORDER - 1.0)
     barely, _, asymptotic, extrapolated = estimate_from_levels(levels(0.0046, 0.0045))  # order 0.016
-    assert not asymptotic[0, 0] and barely[0, 0] == pytest.approx(floor * 0.0046)
+    assert not asymptotic[0, 0] and barely[0, 0] == pytest.approx(floor * 0.0045)
     assert extrapolated[0, 0] == pytest.approx(1 + 0.0091)  # not extrapolated
     stalled = estimate_from_levels(levels(0.0045, 0.0046))[0]
     assert stalled[0, 0] == pytest.approx(floor * 0.0046)
