@@ -464,6 +464,8 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         nxt = current.n_panels * LEVEL_RATIO
         if max_panels is not None and nxt > max_panels:
             stop = f"panel budget: the next level would have {nxt} panels, above max_panels {int(max_panels)}"
+            if len(levels) == 1:
+                stop += f"; {_one_level_advice(current.n_panels, max_panels / current.n_panels)}"
             break
         # a level solved whole (not folded as planned) holds its dense matrix; the next level keeps the
         # symmetry (a 4x split is canonical), so it holds 16x what this one does (planning on the level
@@ -475,10 +477,14 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         if need > memory:
             stop = (f"memory budget: the next level ({nxt} panels) would hold {need / 1e9:.3g} GB, above "
                     f"{memory / 1e9:.3g} GB")
+            if len(levels) == 1:
+                stop += f"; {_one_level_advice(current.n_panels, math.sqrt(memory / max(current_bytes, 1)))}"
             break
         if work > level_work:
             stop = (f"work budget: the next level ({nxt} panels) would assemble {work:.3g} panel-pair influences, "
                     f"above {float(level_work):.3g} (level_work)")
+            if len(levels) == 1:
+                stop += f"; {_one_level_advice(current.n_panels, math.sqrt(level_work / max(current_work, 1)))}"
             break
         current, current_bytes, current_work = next_level(current), need, work
     finest = levels[-1].result
@@ -509,6 +515,17 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                               levels=tuple(levels), geometry=geometry, fitted=fitted, tol=tol, reached=reached,
                               stop_reason=stop, quads=quads, reconstruction_error=recon, reconstruction_time_s=recon_time,
                               reconstruction_note=recon_note)
+
+
+def _one_level_advice(n_panels: int, growth: float) -> str:
+    """What to do when only the first level (the mesh itself, ``n_panels``) fits: the limits allow levels
+    up to ``growth`` times its panels, and an estimate needs two levels 4x apart (three to measure the order)."""
+    largest = n_panels * growth
+    three, two = int(largest) // LEVEL_RATIO ** 2, int(largest) // LEVEL_RATIO
+    coarser = (f"a coarser mesh of the same body gets one (at most about {three} panels for three levels, "
+               f"{two} for two)" if two >= 1 else "a coarser mesh of the same body gets one")
+    return (f"an estimate needs a second level of {LEVEL_RATIO}x the mesh's {n_panels} panels, and {coarser}; "
+            "the tensor given is the plain solve of the mesh (--tol none gives it without the ladder)")
 
 
 def _base_budget(n_panels: int, plan: SolvePlan, memory: int, work: int, max_panels: int | None, steps: int) -> int:

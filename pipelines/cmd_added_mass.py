@@ -31,6 +31,9 @@ to a file. Unbounded ideal fluid of density --rho; the body moves with Omega = (
 def add_hull_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments shared by every command that takes one hull."""
     p.add_argument("mesh", nargs="?", type=Path, help="mesh file in metres (STL, OBJ, PLY, OFF, GLB, ...); omit with --hull")
+    # its own dest: argparse would reset a shared one to None from the empty optional positional
+    p.add_argument("--mesh", dest="mesh_option", type=Path, default=None, metavar="FILE",
+                   help="the mesh file, as an option (the same as giving FILE as the first argument)")
     p.add_argument("--hull", metavar="NAME", help="generate a hull instead of reading a file: sphere, ellipsoid, spheroid, capsule, myring, screw_shell")
     p.add_argument("--axes", metavar="A,B,C", help="ellipsoid semi-axes along x, y, z in m (with --hull ellipsoid), e.g. 3,1,0.5")
     p.add_argument("--radius", type=float, metavar="R", help="radius in m (sphere, capsule)")
@@ -193,10 +196,22 @@ def parse_params(items: list[str]) -> dict:
     return out
 
 
+def resolve_mesh_option(args) -> None:
+    """Move ``--mesh FILE`` into ``args.mesh`` (the positional MESH); a file also given as MESH comes after it,
+    as a further body (MESH2: refused without --bodies separate)."""
+    option = getattr(args, "mesh_option", None)
+    if option is None:
+        return
+    if getattr(args, "mesh", None) is not None:
+        args.more_meshes = [args.mesh, *(getattr(args, "more_meshes", None) or [])]
+    args.mesh, args.mesh_option = option, None
+
+
 def hull_from_args(args):
     """The Hull named by the command line: a mesh file or a generated hull."""
     import hulls
 
+    resolve_mesh_option(args)
     if args.mesh is not None and args.hull is not None:
         raise InputError("Give either a mesh file or --hull NAME, not both.")
     if args.mesh is None and args.hull is None:
@@ -429,8 +444,10 @@ def _estimate_lines(conv, round_note=None) -> list[str]:
 def _estimate_json(conv, round_note=None) -> dict:
     """The JSON fields of the error estimate: error_estimate, error_summary, convergence (with the smooth
     surface's volume change of the flat-geometry note, if any)."""
+    estimate = np.asarray(conv.error_estimate)
     data = {
-        "error_estimate": np.asarray(conv.error_estimate).tolist(),
+        # null when the ladder solved one level only (no estimate was made; kbem export then writes none)
+        "error_estimate": estimate.tolist() if np.all(np.isfinite(estimate)) else None,
         "error_summary": conv.summary(),
         "convergence": {
             "geometry": conv.geometry,
@@ -473,6 +490,7 @@ def run(args) -> int:
     from pipelines.io import check_output_paths, write_json_atomic
     from pipelines.report import added_mass_json, added_mass_report, extrapolated_body_lines
 
+    resolve_mesh_option(args)
     check_output_paths(args.json, args.npz, args.rrd, inputs=_inputs(args))
     more_files = list(getattr(args, "more_meshes", []) or [])
     if more_files and args.bodies != "separate":

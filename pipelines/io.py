@@ -162,8 +162,29 @@ def write_atomic(path, data: bytes | str) -> Path:
 
 
 def write_json_atomic(path, obj) -> Path:
-    """JSON with floats written in full precision (repr), atomically."""
-    return write_atomic(path, json.dumps(obj, indent=2, default=_json_default) + "\n")
+    """JSON with floats written in full precision (repr), atomically.
+
+    A float that is not finite (an estimate that could not be made) is written as ``null``: JSON has no
+    NaN or Infinity, and strict readers (jq, JavaScript, serde) refuse Python's ``NaN`` tokens.
+    """
+    return write_atomic(path, json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
+
+
+def json_safe(obj):
+    """``obj`` with numpy arrays and scalars as Python lists and numbers, non-finite floats as None."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        obj = obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    if obj is None or isinstance(obj, (str, int, float, bool)):
+        return obj
+    return _json_default(obj)
 
 
 def save_npz_atomic(path, **arrays) -> Path:

@@ -1,0 +1,65 @@
+"""`kbem added-mass` on inputs a new user brings: the default error-estimate run end to end.
+
+Each test reproduces a failure met by running the default command (`--tol 2%` ladder, `--json`) on
+a mesh made here: the option spelling, a ladder that affords one level only, parts that touch.
+"""
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from pipelines.cli import main
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def strict_json(path):
+    """The file parsed as RFC 8259 JSON (no NaN or Infinity tokens, which jq and JavaScript refuse)."""
+    def refuse(token):
+        raise ValueError(f"{path} holds the non-JSON token {token}")
+
+    return json.loads(path.read_text(), parse_constant=refuse)
+
+
+@pytest.fixture()
+def small_sphere(tmp_path):
+    path = tmp_path / "ball.stl"
+    trimesh.creation.icosphere(subdivisions=1, radius=0.5).export(path)
+    return path
+
+
+def test_mesh_given_as_option_is_the_same_run_as_positional(tmp_path, small_sphere, capsys):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    code, out, err = run(["added-mass", "--mesh", small_sphere, "--tol", "none", "--json", a], capsys)
+    assert code == 0, err
+    code, _, err = run(["added-mass", small_sphere, "--tol", "none", "--json", b], capsys)
+    assert code == 0, err
+    assert json.loads(a.read_text())["matrix"] == json.loads(b.read_text())["matrix"]
+    # a second file, as MESH beside --mesh, is a second body: refused without --bodies separate
+    code, _, err = run(["added-mass", "--mesh", small_sphere, small_sphere], capsys)
+    assert code == 2 and "--bodies separate" in err
+
+
+def test_one_level_ladder_writes_valid_json_and_says_what_to_do(tmp_path, small_sphere, capsys):
+    # 80 panels solved whole hold 51 kB; the next level (320 panels, 0.8 MB) is over the 100 kB budget,
+    # so the ladder has one level and no estimate
+    out_json = tmp_path / "one.json"
+    code, out, err = run(["added-mass", small_sphere, "--symmetry", "none", "--max-memory", "100k",
+                          "--json", out_json], capsys)
+    assert code == 0, err
+    assert "no error estimate: one level solved (80 panels)" in out
+    assert "a coarser mesh of the same body" in out and "--tol none" in out
+    data = strict_json(out_json)
+    assert data["error_estimate"] is None
+    assert data["convergence"]["relative_error_diagonal"] == [None] * 6
+    assert np.all(np.linalg.eigvalsh(np.array(data["M"])) > 0)
+    # the result exports (a missing estimate is no estimate, not a broken one)
+    code, text, err = run(["export", out_json, "--to", "gazebo"], capsys)
+    assert code == 0, err
+    assert "<fluid_added_mass>" in text
