@@ -74,6 +74,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -414,7 +415,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
             else:
                 quads = None
         budget = max(hull.n_panels, base_budget(hull))
-        fitted = fit_panels(hull, budget, crease_angle_deg=crease_angle_deg)
+        fitted, fit_warnings = _fit_quietly(hull, budget, crease_angle_deg)
         # the fitted mesh may fold more than the input (fitting re-fans a cap, a symmetric split) or less
         # (a triangulation the splits cannot keep): plan again on it, and fit again, to a larger first
         # level or to one that fits the memory
@@ -423,7 +424,10 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
             if fitted.hull.n_panels <= planned and (planned <= REPLAN_GAIN * budget or fitted.resolved):
                 break  # within the memory, and a larger budget would change little (or nothing: all rules met)
             budget = planned
-            fitted = fit_panels(hull, budget, crease_angle_deg=crease_angle_deg)
+            fitted, fit_warnings = _fit_quietly(hull, budget, crease_angle_deg)
+        # the warnings of the fitting used (a plan's first fitting, replaced, warned with another budget)
+        for caught in fit_warnings:
+            warnings.warn(caught.message, caught.category, stacklevel=2)
         base = fitted.hull
 
     def next_level(h: Hull) -> Hull:
@@ -515,6 +519,14 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                               levels=tuple(levels), geometry=geometry, fitted=fitted, tol=tol, reached=reached,
                               stop_reason=stop, quads=quads, reconstruction_error=recon, reconstruction_time_s=recon_time,
                               reconstruction_note=recon_note)
+
+
+def _fit_quietly(hull: Hull, budget: int, crease_angle_deg: float) -> tuple[FittedMesh, list]:
+    """:func:`hulls.adapt.fit_panels` to ``budget`` panels, and the warnings it gave (recorded, not shown)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fitted = fit_panels(hull, budget, crease_angle_deg=crease_angle_deg)
+    return fitted, list(caught)
 
 
 def _one_level_advice(n_panels: int, growth: float) -> str:

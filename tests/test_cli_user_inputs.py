@@ -63,3 +63,32 @@ def test_one_level_ladder_writes_valid_json_and_says_what_to_do(tmp_path, small_
     code, text, err = run(["export", out_json, "--to", "gazebo"], capsys)
     assert code == 0, err
     assert "<fluid_added_mass>" in text
+
+
+def test_replanned_fitting_warns_about_a_thin_part_once(monkeypatch):
+    # a 1 x 0.5 x 0.01 m plate: its first fitting folds more than the 12-triangle box, so the ladder
+    # fits again to a larger budget; the thin-part warning is the used fitting's, not one per plan
+    import warnings
+
+    import bem.convergence as convergence
+    from hulls.adapt import ThinPartWarning
+    from hulls.mesh import validate_hull
+
+    box = trimesh.creation.box(extents=(1.0, 0.5, 0.01))
+    plate = validate_hull(box.vertices, box.faces, name="plate")
+    budgets = []
+    fit = convergence.fit_panels
+
+    def spy(hull, budget, **kwargs):
+        budgets.append(budget)
+        return fit(hull, budget, **kwargs)
+
+    monkeypatch.setattr(convergence, "fit_panels", spy)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        conv = convergence.converged_added_mass(plate, tol=None, min_levels=2, level_memory=2_000_000)
+    thin = [w for w in caught if issubclass(w.category, ThinPartWarning)]
+    assert len(budgets) >= 2, "the plan did not fit twice: the test no longer exercises the re-plan"
+    assert len(thin) == 1
+    assert f"panel budget {budgets[-1]} " in str(thin[0].message)
+    assert conv.fitted.panels_after == conv.levels[0].panels
