@@ -81,6 +81,7 @@ import numpy as np
 
 from bem.solver import AddedMassResult, SolvePlan, added_mass, solve_plan
 from hulls.adapt import FittedMesh, fit_panels
+from hulls.errors import MeshRepairWarning
 from hulls.mesh import Hull
 from hulls.quads import QuadSplit, split_flipped_quads
 from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, reconstruction_perturbations, refine_flat, refine_smooth
@@ -425,9 +426,11 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                 break  # within the memory, and a larger budget would change little (or nothing: all rules met)
             budget = planned
             fitted, fit_warnings = _fit_quietly(hull, budget, crease_angle_deg)
-        # the warnings of the fitting used (a plan's first fitting, replaced, warned with another budget)
+        # the warnings of the fitting used (a plan's first fitting, replaced, warned with another budget),
+        # but not its mesh's validation notes: they repeat the input's (its parts, a part dropped)
         for caught in fit_warnings:
-            warnings.warn(caught.message, caught.category, stacklevel=2)
+            if not issubclass(caught.category, MeshRepairWarning):
+                warnings.warn(caught.message, caught.category, stacklevel=2)
         base = fitted.hull
 
     def next_level(h: Hull) -> Hull:

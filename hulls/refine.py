@@ -51,6 +51,7 @@ import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
 
+from .errors import MeshRepairWarning
 from .mesh import Hull, MeshError, validate_hull
 
 __all__ = ["DEFAULT_CREASE_ANGLE_DEG", "CoarseMeshWarning", "corner_normals", "reconstruction_perturbations", "refine_flat",
@@ -101,6 +102,17 @@ def subdivide(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     return np.vstack([vertices, midpoints]), new_faces.astype(np.int64), unique, np.ascontiguousarray(inverse.T)
 
 
+def _validate_derived(vertices, faces, name: str) -> Hull:
+    """`validate_hull` of a mesh made from a validated hull, without repeating its notes as warnings.
+
+    The notes (the parts solved as one vehicle, a part dropped, ...) were the input's, and the input's
+    warnings said them; every level of a ladder said them again. They stay in ``Hull.warnings``.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshRepairWarning)
+        return validate_hull(vertices, faces, name=name)
+
+
 def refine_flat(hull: Hull, levels: int = 1) -> Hull:
     """``hull`` with every panel split in four at its edge midpoints, ``levels`` times; geometry unchanged.
 
@@ -118,7 +130,7 @@ def refine_flat(hull: Hull, levels: int = 1) -> Hull:
     vertices, faces = np.array(hull.vertices, dtype=np.float64), np.array(hull.faces, dtype=np.int64)
     for _ in range(int(levels)):
         vertices, faces, _, _ = subdivide(vertices, faces)
-    return validate_hull(vertices, faces, name=f"{hull.name}_flat{int(levels)}")
+    return _validate_derived(vertices, faces, f"{hull.name}_flat{int(levels)}")
 
 
 def _check_crease_angle(crease_angle_deg) -> float:
@@ -399,7 +411,7 @@ def refine_smooth(hull: Hull, levels: int = 1, crease_angle_deg: float = DEFAULT
                 "Use a mesh with smaller panels where the body curves.",
                 CoarseMeshWarning, stacklevel=2)
     name = hull.name if levels == 0 else f"{hull.name}_smooth{int(levels)}"
-    refined = validate_hull(vertices, faces, name=name)
+    refined = _validate_derived(vertices, faces, name)
     if refined.n_panels != hull.n_panels * 4 ** int(levels) or refined.volume <= 0.0:
         raise MeshError(f"refine_smooth: refining {hull.name!r} folded panels (the mesh is too coarse for its "
                         "curvature); refine it with more panels first or lower crease_angle_deg.")
@@ -439,5 +451,5 @@ def reconstruction_perturbations(hull: Hull, crease_angle_deg: float = DEFAULT_C
             continue
         perturbed = refined.copy()
         perturbed[len(vertices):][moved] += uncertainty[moved, None] * direction[moved]
-        out.append(validate_hull(perturbed, new_faces, name=f"{hull.name}_smooth1_perturbed{g}"))
+        out.append(_validate_derived(perturbed, new_faces, f"{hull.name}_smooth1_perturbed{g}"))
     return out

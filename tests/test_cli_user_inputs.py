@@ -92,3 +92,29 @@ def test_replanned_fitting_warns_about_a_thin_part_once(monkeypatch):
     assert len(thin) == 1
     assert f"panel budget {budgets[-1]} " in str(thin[0].message)
     assert conv.fitted.panels_after == conv.levels[0].panels
+
+
+def test_ladder_levels_do_not_repeat_the_inputs_notes():
+    # two separate spheres: the input's validation says once that they are one rigid vehicle of two
+    # parts; the fitted and refined levels are made from it and said it again, once per level
+    import warnings
+
+    from bem.convergence import converged_added_mass
+    from hulls.errors import MeshRepairWarning
+    from hulls.mesh import validate_hull
+
+    a = trimesh.creation.icosphere(subdivisions=1, radius=0.5)
+    b = a.copy()
+    b.apply_translation((2.0, 0.0, 0.0))
+    both = trimesh.util.concatenate([a, b])
+    with warnings.catch_warnings(record=True) as given:
+        warnings.simplefilter("always")
+        hull = validate_hull(both.vertices, both.faces, name="pair")
+    assert [str(w.message) for w in given if issubclass(w.category, MeshRepairWarning)] == [
+        "mesh 'pair': solved as one rigid vehicle of 2 separate closed parts: 'part 1', 'part 2'"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        conv = converged_added_mass(hull, tol=None, min_levels=2, level_memory=3_000_000)
+    assert [lv.panels for lv in conv.levels] == [160, 640]
+    assert conv.finest.hull.n_parts == 2 and "2 separate closed parts" in " ".join(conv.finest.hull.warnings)
+    assert not [w for w in caught if issubclass(w.category, MeshRepairWarning)]
