@@ -493,7 +493,14 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
             if len(levels) == 1:
                 stop += f"; {_one_level_advice(current.n_panels, math.sqrt(level_work / max(current_work, 1)))}"
             break
-        current, current_bytes, current_work = next_level(current), need, work
+        refined = next_level(current)
+        if refined.n_panels != nxt:
+            # a level that is not the 4x split of the last (its validation joined and simplified parts
+            # again) would make the differences between levels meaningless: the ladder ends here
+            stop = (f"the refinement of the {current.n_panels}-panel level gave {refined.n_panels} panels instead "
+                    f"of {nxt}: it is not nested in it, so it cannot extend the estimate (please report the mesh)")
+            break
+        current, current_bytes, current_work = refined, need, work
     finest = levels[-1].result
     rho = finest.rho
     if len(levels) >= 2:

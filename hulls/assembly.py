@@ -87,6 +87,28 @@ def _manifold(vertices: np.ndarray, faces: np.ndarray, name: str):
     return solid
 
 
+def _refuse_pinch(vertices: np.ndarray, faces: np.ndarray, names: list[str], tol: float) -> None:
+    """A `MeshError` if the union of the parts ``names`` pinches: solids that touch only along an edge or
+    at a point, which manifold3d keeps apart by two coincident copies of the vertices there.
+
+    Such a union is no closed surface once its vertices are welded (edges of 4 faces), and every level
+    a ladder refines from it would be joined and simplified again, back to the input's panels.
+    """
+    from scipy.spatial import cKDTree
+
+    from hulls.errors import MeshError
+
+    pairs = cKDTree(vertices).query_pairs(tol, output_type="ndarray")
+    if pairs.size == 0:
+        return
+    where = vertices[pairs[0, 0]]
+    raise MeshError(
+        f"parts {', '.join(repr(n) for n in names)} touch only along an edge or at a point (near "
+        f"({', '.join(f'{x:.4g}' for x in where)}) m, {len(pairs)} coincident vertices of their union): the "
+        "surface pinches there and bounds no single solid. Move the parts so that they overlap (e.g. sink a fin "
+        "a little into the hull) or so that they are apart, or join them in your CAD tool.")
+
+
 def join_parts(vertices, faces, part, names, crossing_pairs, length_scale: float) -> JoinedParts:
     """Make closed, outward parts disjoint (see the module docstring).
 
@@ -166,6 +188,7 @@ def join_parts(vertices, faces, part, names, crossing_pairs, length_scale: float
             mesh = union.simplify(SIMPLIFY_TOLERANCE * length_scale).to_mesh64()
             uv = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
             uf_faces = np.asarray(mesh.tri_verts, dtype=np.int64)
+            _refuse_pinch(uv, uf_faces, [names[i] for i in group], tol)
             out_v.append(uv)
             out_f.append(uf_faces + n_v)
             n_v += len(uv)

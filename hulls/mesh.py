@@ -480,12 +480,16 @@ def validate_hull(vertices, faces, name: str = "hull", repair: bool = False, fac
     - repairable with ``repair=True``: degenerate faces (repeated vertex, or area below
       ``AREA_TOLERANCE * L**2``), duplicated faces, inconsistent winding, open slivers and
       small planar holes (see `hulls.repair`);
+    - closed solids that share edges (blocks stacked face to face, so that edges have 4
+      faces once welded) are separated there, each face kept with its own solid
+      (`hulls.repair.split_touching_solids`), and then joined as touching parts below;
     - never repaired: non-manifold edges, holes that cannot be capped safely, parts that
       enclose no volume, and a self-intersecting part (triangles of one closed surface
       crossing each other), with the reason and the tool to use;
     - several closed parts form one rigid vehicle: each part is oriented outward on its
       own, parts that cross or touch are joined by a boolean union, a part wholly inside
-      another is dropped (`hulls.assembly`); each of these is reported.
+      another is dropped (`hulls.assembly`); each of these is reported. Parts that touch
+      only along an edge or at a point are refused (their union pinches there).
 
     Repairs and changes are recorded in ``Hull.warnings`` and emitted as `MeshRepairWarning`.
     The parts are ``Hull.parts`` (faces sorted by part).
@@ -510,13 +514,20 @@ def validate_hull(vertices, faces, name: str = "hull", repair: bool = False, fac
     if len(merged) < len(vertices):
         notes.append(
             f"merged {len(vertices) - len(merged)} duplicate vertices (closer than {MERGE_TOLERANCE:g} x the "
-            "bounding-box diagonal; normal for STL, which stores every triangle's corners separately)")
+            "bounding-box diagonal; normal for STL and for exporters that store every triangle's corners separately)")
         faces, vertices = new_index[faces], merged
     area_tol = AREA_TOLERANCE * max(length_scale, np.finfo(float).tiny) ** 2
     faces, labels = rp.remove_degenerate_faces(vertices, faces, labels, area_tol, report)
     faces, labels = rp.remove_duplicate_faces(vertices, faces, labels, report)
     if len(faces) == 0:
         raise MeshError(report.message(repair) + "\nNo faces are left: the file holds no surface.")
+    split = rp.split_touching_solids(vertices, faces)
+    if split is not None:
+        # solids stacked face to face or touching along an edge: separate them there, and the parts
+        # that touch are joined below by a boolean union
+        vertices, faces, n_split = split
+        notes.append(f"separated the solids that touch along {_plural(n_split, 'edge')} shared by more than 2 faces "
+                     "(each face kept with its own solid's)")
     if rp.check_manifold(vertices, faces, report):
         faces, _ = rp.make_winding_consistent(faces, labels, report)
         if not report.blocked:

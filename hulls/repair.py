@@ -16,6 +16,9 @@ an open sliver left by a collinear (zero-area) face closed by splitting the
 face across it, small planar holes capped (the area added is reported).
 Never repaired: non-manifold edges, holes that are large or not planar,
 non-orientable surfaces, self-intersections, parts that enclose no volume.
+Not a repair but a reading of the file: closed solids that share edges (blocks
+stacked face to face) are separated there (`split_touching_solids`), each face
+kept with its own solid, and joined by the union of `hulls.assembly`.
 """
 
 from __future__ import annotations
@@ -214,6 +217,74 @@ def check_manifold(vertices, faces, report: MeshReport) -> bool:
         f"or remesh the surface, e.g. with {REMESH_TOOLS}", False)
     report.blocked = True
     return False
+
+
+def split_touching_solids(vertices, faces):
+    """Separate closed solids that share edges (two blocks stacked face to face, or touching along an edge).
+
+    Where solids touch, the welded surface has edges used by 4, 6, ... faces. Around such an edge
+    the faces, sorted by their angle about it, bound solid and fluid sectors in turn; a face whose
+    winding runs against the edge's direction (v -> u for the edge u -> v, normals out) has its solid
+    on the side of increasing angle, so it is paired with the next face, which must run u -> v (faces
+    at the same angle, two touching walls, take the u -> v one first: the zero-width gap between them
+    is fluid). The faces joined through ordinary edges and these pairs form the solids, and every
+    solid gets its own copies of the vertices it shares with another. An inside-out surface is tried
+    with the opposite rule.
+
+    Returns ``(vertices, faces, n_edges)`` with every edge then used by exactly two faces of one
+    solid (``faces`` keep their order and winding; ``n_edges`` the edges split), or None when the
+    mesh has no such edge or they cannot be paired this way (an odd count: a sheet or an internal
+    wall on the edge, or windings that do not alternate).
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    directed, keys, inverse, counts = edge_table(faces)
+    bad = np.flatnonzero(counts > 2)
+    if bad.size == 0 or np.any(counts[bad] % 2):
+        return None
+    m = len(faces)
+    face_of = np.tile(np.arange(m), 3)
+    third = np.concatenate([faces[:, 2], faces[:, 0], faces[:, 1]])  # the vertex off each directed edge
+    order = np.argsort(inverse, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(np.bincount(inverse, minlength=len(keys)))])
+    for sense in (1, -1):  # outward normals, then an inside-out surface
+        pairs = []
+        for k in bad:
+            uses = order[starts[k]:starts[k + 1]]
+            u, v = keys[k]
+            e = vertices[v] - vertices[u]
+            e /= np.linalg.norm(e)
+            a1 = np.cross(e, [1.0, 0.0, 0.0] if abs(e[0]) < 0.9 else [0.0, 1.0, 0.0])
+            a1 /= np.linalg.norm(a1)
+            a2 = np.cross(e, a1)  # (a1, a2, e) right-handed
+            d = vertices[third[uses]] - vertices[u]
+            theta = np.arctan2(d @ a2, d @ a1)
+            forward = (directed[uses, 0] == u) == (sense == 1)  # runs u -> v (for this rule)
+            theta = np.round(theta, 9)  # faces in one plane share an angle up to round-off
+            around = np.lexsort((~forward, theta))  # by angle; at one angle the forward face first
+            ring, fwd = uses[around], forward[around]
+            if fwd.all() or (~fwd).all():
+                break
+            # pair every backward face with the next one around the edge, which must be forward
+            start = int(np.flatnonzero(~fwd)[0])
+            ring, fwd = np.roll(ring, -start), np.roll(fwd, -start)
+            if np.any(fwd[0::2]) or not np.all(fwd[1::2]):
+                break
+            pairs.append(np.stack([face_of[ring[0::2]], face_of[ring[1::2]]], axis=1))
+        else:
+            pairs = np.concatenate(pairs)
+            ok = counts[inverse] == 2
+            pos = order[ok[order]]
+            a = np.concatenate([face_of[pos[0::2]], pairs[:, 0]])
+            b = np.concatenate([face_of[pos[1::2]], pairs[:, 1]])
+            n_solids, solid = _components(m, a, b)
+            # one copy of each vertex per solid that uses it
+            codes, new_index = np.unique(solid[:, None] * len(vertices) + faces, return_inverse=True)
+            new_faces = new_index.reshape(faces.shape)
+            new_vertices = vertices[codes % len(vertices)]
+            if np.all(edge_table(new_faces)[3] == 2):
+                return new_vertices, new_faces, int(bad.size)
+    return None
 
 
 def make_winding_consistent(faces, labels, report: MeshReport, *, quiet: bool = False):

@@ -548,9 +548,9 @@ def run(args) -> int:
         import dataclasses
 
         conv, round_note = converge(args, hull, point, symmetry, tol, max_memory)
-        # the report names the mesh solved (its parts too), with the repairs made to the input
+        # the report describes the mesh solved (its panels, its parts), by the input's name and with its repairs
         result = conv.finest.result
-        hull = dataclasses.replace(conv.finest.hull, warnings=hull.warnings)
+        hull = dataclasses.replace(conv.finest.hull, name=hull.name, warnings=hull.warnings)
     elif args.extrapolate:
         extrapolated = extrapolate(args, hull, point, symmetry)
         # the report, the NPZ and the recording describe the fine solve, on its own mesh

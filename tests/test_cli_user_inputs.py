@@ -118,3 +118,43 @@ def test_ladder_levels_do_not_repeat_the_inputs_notes():
     assert [lv.panels for lv in conv.levels] == [160, 640]
     assert conv.finest.hull.n_parts == 2 and "2 separate closed parts" in " ".join(conv.finest.hull.warnings)
     assert not [w for w in caught if issubclass(w.category, MeshRepairWarning)]
+
+
+def _stacked_cubes(offset, inward=False):
+    """Two unit cubes, the second moved by ``offset`` (m): trimesh's boxes, whose touching faces are split
+    along crossing diagonals, so the welded file has edges of 4 faces."""
+    a = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    b = a.copy()
+    b.apply_translation(offset)
+    both = trimesh.util.concatenate([a, b])
+    faces = both.faces[:, ::-1] if inward else both.faces
+    return np.asarray(both.vertices), np.asarray(faces)
+
+
+@pytest.mark.parametrize("inward", [False, True])
+def test_cubes_stacked_face_to_face_are_one_solid(inward):
+    import warnings
+
+    from hulls.mesh import validate_hull
+
+    v, f = _stacked_cubes((1.0, 0.0, 0.0), inward)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        hull = validate_hull(v, f, name="stack")
+    text = " ".join(str(w.message) for w in caught)
+    assert "separated the solids that touch along 4 edges" in text and "boolean union" in text
+    # the 2 x 1 x 1 box: the wall between the cubes is gone (area 10, not 12), outward
+    assert hull.n_parts == 1
+    assert hull.volume == pytest.approx(2.0, rel=1e-12)
+    assert hull.area == pytest.approx(10.0, rel=1e-12)
+    np.testing.assert_allclose(hull.volume_centroid, [0.5, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(hull.bounds, [[-0.5, -0.5, -0.5], [1.5, 0.5, 0.5]], atol=1e-12)
+
+
+@pytest.mark.parametrize("offset, where", [((1.0, 1.0, 0.0), "an edge"), ((1.0, 1.0, 1.0), "a point")])
+def test_cubes_touching_only_along_an_edge_or_a_point_are_refused(offset, where):
+    from hulls.mesh import MeshError, validate_hull
+
+    v, f = _stacked_cubes(offset)
+    with pytest.raises(MeshError, match="touch only along an edge or at a point .* overlap"):
+        validate_hull(v, f, name=f"touching at {where}")
