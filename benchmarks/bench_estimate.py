@@ -10,6 +10,11 @@ with its true error:
   slender (6, 1, 1), oblate (1, 1, 0.3);
 * two unit spheres 4 radii apart as one two-part hull (a rigid assembly), each level put back
   on the spheres, against the exact tensor of Hicks's series (kirchhoff.references);
+* mesh files of bodies of revolution (a capsule, a REMUS-like Myring hull whose tail ends in a
+  25-degree cone) solved on their smooth reconstruction (``geometry="smooth"``, the estimate with
+  the reconstructed surface's own error): the reference is the body itself, the Richardson value
+  with the order measured from the same mesh refined onto the exact surface, its last three levels
+  one level above the ladder's finest;
 * faceted bodies whose exact tensor is unknown (and a capsule's polyhedron) (a cube, a 1 x 1 x 0.1 plate, a box with a fused
   plate, a box-and-plate ROV, the real LAUV collision mesh): the reference is the Richardson value
   with the order measured one level further up (levels 2-4 of the ladder), i.e. a
@@ -102,7 +107,74 @@ def case_hull(name):
         return box_and_plate_rov(), None, "refined", None
     if name == "lauv_collision":
         return hulls.load_hull(os.path.join(REAL_MESHES, "lauv_body.stl")), None, "refined", None
+    if name in REVOLUTION_FILES:
+        make, radius = REVOLUTION_FILES[name]()
+        return make, None, "exact surface", radius
     raise ValueError(name)
+
+
+def _capsule_file():
+    """A 1000-panel capsule mesh as a file (no generator behind the ladder), and its radius r(x)."""
+    import hulls
+    from hulls.mesh import validate_hull
+
+    h = hulls.capsule(0.5, 3.0, 1000)
+
+    def radius(x):
+        cap = np.clip(np.abs(x) - 1.0, 0.0, 0.5)
+        return np.sqrt(np.clip(0.25 - cap**2, 0.0, None))
+
+    return validate_hull(np.array(h.vertices), np.array(h.faces), name="capsule_file"), radius
+
+
+def _myring_file():
+    """A 500-panel REMUS-like Myring hull mesh as a file (its tail a cone tip of half-angle 25 degrees)."""
+    import hulls
+    from hulls.generators import myring_radius
+    from hulls.mesh import validate_hull
+
+    h = hulls.myring(panels=500)
+    length = 0.191 + 0.654 + 0.541
+
+    def radius(x):
+        return myring_radius(0.5 * length - np.asarray(x), 0.191, 0.654, 0.541, 0.191)
+
+    return validate_hull(np.array(h.vertices), np.array(h.faces), name="myring_file"), radius
+
+
+#: Mesh files of bodies of revolution solved on their smooth reconstruction (``geometry="smooth"``): the
+#: reference is the body itself, by refinement onto its exact surface (:func:`_onto_revolution`).
+REVOLUTION_FILES = {"capsule_file_smooth": _capsule_file, "myring_file_smooth": _myring_file}
+
+
+def _onto_revolution(radius):
+    """4x flat split with the new vertices moved radially onto the body of revolution r = radius(x) about x."""
+    from hulls.mesh import Hull
+    from hulls.refine import refine_flat
+
+    def refine(h):
+        r = refine_flat(h)
+        v = np.array(r.vertices)
+        rad = np.hypot(v[:, 1], v[:, 2])
+        scale = np.where(rad > 0.0, radius(v[:, 0]) / np.where(rad > 0.0, rad, 1.0), 1.0)
+        v[:, 1:] *= scale[:, None]
+        return Hull(v, r.faces, name=h.name)
+
+    return refine
+
+
+def _exact_surface_reference(hull, radius, levels):
+    """Diagonal of the Richardson value (order measured) of three nested levels on the exact body, from the
+    ``levels[0]``-panel input: ``hull`` refined onto it ``len(levels) - 1`` times (the last three used)."""
+    import bem
+    from bem.convergence import estimate_from_levels
+
+    refine = _onto_revolution(radius)
+    h, mats = hull, []
+    for _ in levels:
+        mats.append(bem.added_mass(h, symmetry="auto", rho=RHO).matrix)
+        h = refine(h)
+    return np.diag(estimate_from_levels(mats[-3:])[3])
 
 
 SPHERE_CENTRES = np.array([[-2.0, 0.0, 0.0], [2.0, 0.0, 0.0]])  # unit spheres, centre distance 4 radii
@@ -149,11 +221,13 @@ def _two_spheres_exact():
 def case_kind(name: str) -> str:
     if name == "two_spheres_c4":
         return "exact"
+    if name in REVOLUTION_FILES:
+        return "exact surface"
     return "refined" if name in ("cube", "plate_1x1x0.1", "box_and_plate_rov", "lauv_collision", "capsule") else "Lamb"
 
 
 CASES = ["sphere", "ellipsoid_3x1x0.5", "slender_6x1x1", "oblate_1x1x0.3", "two_spheres_c4", "capsule", "cube",
-         "plate_1x1x0.1", "box_and_plate_rov", "lauv_collision"]
+         "plate_1x1x0.1", "box_and_plate_rov", "lauv_collision", "capsule_file_smooth", "myring_file_smooth"]
 QUICK = ["sphere", "cube"]
 
 
@@ -174,12 +248,14 @@ def run_case(name: str, max_panels: int | None, level_memory: int | None = None,
     limits = {"max_panels": max_panels} if level_memory is None else {"level_memory": level_memory}
     if level_work is not None:
         limits["level_work"] = level_work
-    conv = converged_added_mass(hull, **limits, refine=refine,
-                                geometry="smooth" if refine is not None else "flat", rho=RHO)
+    smooth = refine is not None or kind == "exact surface"
+    conv = converged_added_mass(hull, **limits, refine=refine, geometry="smooth" if smooth else "flat", rho=RHO)
     elapsed = time.perf_counter() - t0
     peak = _peak_gb()
     value = np.diag(conv.matrix)
-    if exact is None:
+    if kind == "exact surface":  # exact is the radius r(x): the reference one level above the ladder's finest
+        exact = _exact_surface_reference(hull, exact, conv.levels + (None,))
+    elif exact is None:
         # folded as the ladder's levels (symmetry "auto": on what the panels keep), or whole as they were
         group = "auto" if conv.finest.result.diagnostics.method.startswith("symmetric") else None
         finer = bem.added_mass(refine_flat(conv.finest.hull), symmetry=group, rho=RHO)
