@@ -75,7 +75,8 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--max-memory", metavar="SIZE",
                    help="memory budget of the solve, e.g. 4G, 512M, 2GiB (k, M, G, T: powers of 1000; KiB, MiB, "
                         "GiB, TiB: of 1024; a plain number: bytes): --method auto picks a solver whose plan fits "
-                        "in it (default: 60 %% of the memory free when the solve starts)")
+                        "in it (default: 60 %% of the memory free when the solve starts); with --tol it can lower the "
+                        "ladder's 4.6 GB per level, not raise it")
     p.add_argument("--progress", action="store_true", help="show progress bars for assembly and solve")
     p.add_argument("--extrapolate", action="store_true",
                    help="Richardson-extrapolate in 1/N (bem.extrapolation): a generated hull is solved also at "
@@ -89,7 +90,8 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "the estimate being 2-3x above the true error on the validation bodies): the panels are "
                         "fitted to the geometry (flat splits, the polyhedron unchanged), then solved on nested 4x "
                         "refinements until the error estimate (measured convergence order over three levels) is "
-                        "below it or the memory (4.6 GB per level, or --max-memory) or --max-panels stops it; the "
+                        "below it or the memory (4.6 GB per level, or a lower --max-memory), the assembly work (a dense "
+                        "24000-panel level's) or --max-panels stops it; the "
                         "table gives the estimate and the JSON 'error_estimate'. 'none': one plain solve of the mesh "
                         "as given, no estimate")
     p.add_argument("--geometry", choices=("auto", "flat", "smooth"), default="auto",
@@ -100,8 +102,8 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "sure), smooth for a generated hull (its body is smooth by construction)")
     p.add_argument("--max-panels", type=int, default=None, metavar="N",
                    help="with --tol: no level larger than N panels (default: no panel cap; every level's solve is "
-                        "kept under 4.6 GB, or --max-memory: 24000 panels without symmetry, about 24000 sqrt(k) on a "
-                        "mesh that folds on a symmetry of order k)")
+                        "kept under 4.6 GB, or a lower --max-memory, and the assembly work of a dense 24000-panel level: "
+                        "24000 panels without symmetry, more on a mesh that folds on a symmetry)")
     p.add_argument("--thin-sheet", action="store_true",
                    help="solve the mesh file as a zero-thickness sheet (bem.thin_sheet, doublet panels): an open sheet "
                         "(a fin, a plate's mid-surface) or a closed flat plate, whose mid-surface is taken; for a plate "
