@@ -565,13 +565,14 @@ def run(args) -> int:
         print("\n".join(_estimate_lines(conv, round_note)))
     if extrapolated is not None:
         print("\n".join(extrapolated_body_lines(extrapolated)))
+    payload = added_mass_json(result, hull, extrapolated=extrapolated)
+    if conv is not None:
+        payload.update(_estimate_json(conv, round_note))
     if args.json is not None:
-        payload = added_mass_json(result, hull, extrapolated=extrapolated)
-        if conv is not None:
-            payload.update(_estimate_json(conv, round_note))
         write_json_atomic(args.json, payload)
         print(f"\nwrote {args.json}")
-    _write_solution(args, result, hull, added_mass_json(result, hull, extrapolated=extrapolated), motion, export_out)
+    # --export takes the same payload as the JSON: with the ladder's error estimate in its comments
+    _write_solution(args, result, hull, payload, motion, export_out)
     return 0
 
 

@@ -536,7 +536,8 @@ def provenance_lines(prep: Prepared) -> list[str]:
         lines.append(f"{s.error_kind or 'error estimate'} of the diagonal (u v w p q r): "
                      + ", ".join(f"{e:.3g}" for e in est) + " (" + ", ".join(rel) + ")")
     else:
-        lines.append("error estimate: none in the input (run `kbem added-mass --extrapolate` for one)")
+        lines.append("error estimate: none in the input (the default run of kbem added-mass gives one; a run with "
+                     "the option tol none does not)")
     return lines
 
 

@@ -34,15 +34,17 @@ def small_sphere(tmp_path):
     return path
 
 
-def test_mesh_given_as_option_is_the_same_run_as_positional(tmp_path, small_sphere, capsys):
+def test_mesh_given_as_option_is_the_same_run_as_positional(tmp_path, capsys):
+    box = tmp_path / "box.stl"
+    trimesh.creation.box(extents=(1.0, 0.5, 0.3)).export(box)
     a, b = tmp_path / "a.json", tmp_path / "b.json"
-    code, out, err = run(["added-mass", "--mesh", small_sphere, "--tol", "none", "--json", a], capsys)
+    code, out, err = run(["added-mass", "--mesh", box, "--tol", "none", "--json", a], capsys)
     assert code == 0, err
-    code, _, err = run(["added-mass", small_sphere, "--tol", "none", "--json", b], capsys)
+    code, _, err = run(["added-mass", box, "--tol", "none", "--json", b], capsys)
     assert code == 0, err
     assert json.loads(a.read_text())["matrix"] == json.loads(b.read_text())["matrix"]
     # a second file, as MESH beside --mesh, is a second body: refused without --bodies separate
-    code, _, err = run(["added-mass", "--mesh", small_sphere, small_sphere], capsys)
+    code, _, err = run(["added-mass", "--mesh", box, box], capsys)
     assert code == 2 and "--bodies separate" in err
 
 
@@ -158,3 +160,22 @@ def test_cubes_touching_only_along_an_edge_or_a_point_are_refused(offset, where)
     v, f = _stacked_cubes(offset)
     with pytest.raises(MeshError, match="touch only along an edge or at a point .* overlap"):
         validate_hull(v, f, name=f"touching at {where}")
+
+
+def test_export_in_the_run_carries_the_ladders_error_estimate(tmp_path, capsys):
+    # --export of the default run wrote "error estimate: none in the input" although the run made one
+    box = tmp_path / "box.stl"
+    trimesh.creation.box(extents=(1.0, 0.5, 0.3)).export(box)
+    out_json, in_run, later = tmp_path / "b.json", tmp_path / "in_run.sdf", tmp_path / "later.sdf"
+    code, _, err = run(["added-mass", box, "--max-memory", "2M", "--json", out_json,
+                        "--export", "gazebo", "--export-out", in_run], capsys)
+    assert code == 0, err
+    assert strict_json(out_json)["error_estimate"] is not None
+    code, _, err = run(["export", out_json, "--to", "gazebo", "--out", later], capsys)
+    assert code == 0, err
+
+    def estimate_line(path):
+        return [line for line in path.read_text().splitlines() if "error estimate" in line]
+
+    assert estimate_line(in_run) == estimate_line(later)
+    assert "estimated error <=" in estimate_line(in_run)[0]
