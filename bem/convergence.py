@@ -24,14 +24,16 @@ two-grid studies: with 1.25 the surge term of a 320-panel (2, 1, 1) spheroid on
 its smooth surface slipped out of the bracket, measured 0.144 % against 0.114 %). Where they change sign or do
 not shrink, the levels are not in their asymptotic range and the estimate says
 so: an oscillation that settles (|d2| < |d1|) is given Fs max(|d2|, |d1| / 4).
-Differences of one sign that shrink more slowly than the order MIN_ORDER = 1/4, or do
-not shrink, are pre-asymptotic too (the slowest singular rates of a polyhedron, 1/2 at a
-plate's rim and 2/3 at a box's edge, are well above 1/4): their error is taken at that
-order, Fs |d2| / (4^(1/4) - 1) (so is a growing oscillation's). Without that floor the formula above grows
-without bound as the ratio |d1| / |d2| nears 1: the LAUV's pitch term, levels 1920,
-7680, 30720 panels, moved by 0.0046 and 0.0045 kg m^2 (order 0.02) and was estimated
-at 28 % where the error was 0.7 % (it moved by 0.0024 at 122880 panels); the box-and-plate
-ROV's yaw term, order 0.22 at 592, 2368, 9472 panels, is 4.0x its error. With only two affordable levels the order is
+A difference that does not shrink (or an oscillation that grows) is given Fs |d2|.
+Differences of one sign that shrink more slowly than the order MIN_ORDER = 1/4 (the
+slowest singular rates of a polyhedron, 1/2 at a plate's rim and 2/3 at a box's edge,
+are well above it) are pre-asymptotic too: with q = |d1| / |d2| between 1 and
+4^(1/4), the bound goes linearly in q from Fs |d2| to the formula's value at order 1/4,
+Fs |d2| / (4^(1/4) - 1). The formula itself grows without bound as q nears 1: the LAUV's
+pitch term, levels 1920, 7680, 30720 panels, moved by 0.0046 and 0.0045 kg m^2 (order
+0.02) and was estimated at 28 % where the error was 0.7 % (it moved by 0.0024 at 122880
+panels); now 1.8x its error, and the box-and-plate ROV's yaw term, order 0.22 at 592,
+2368, 9472 panels, 3.6x (from 4.7x). With only two affordable levels the order is
 not measurable; the estimate assumes p = 1/2 (the sharp-edge rate) with Fs = 1.25,
 pessimistic by 3.75x on a smooth body, and says so.
 
@@ -206,13 +208,18 @@ def estimate_from_levels(matrices, ratio: float = LEVEL_RATIO):
     with np.errstate(invalid="ignore", divide="ignore"):
         asymptotic_error = SAFETY_FACTOR * np.abs(d2) / (q_used - 1.0)
     # not asymptotic: a sign change with shrinking differences (an oscillation settling) is
-    # bounded by the last difference, or the first one reduced at the smooth-body rate; differences
-    # that shrink too slowly, do not shrink or grow, by the last one at the slowest order (continuous
-    # with the asymptotic formula at q = slow)
+    # bounded by the last difference, or the first one reduced at the smooth-body rate; a difference
+    # that does not shrink by the last one, Fs |d2|; between q = 1 and q = slow (one sign, shrinking
+    # too slowly) the bound goes linearly in q from that to the formula's value at the slowest order,
+    # Fs |d2| / (slow - 1), so that it is continuous (the formula itself has no bound as
+    # q nears 1)
     sign_change = d1 * d2 < 0.0
     shrinking = np.abs(d2) < np.abs(d1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q_raw = np.where(np.abs(d2) > 0, np.abs(d1) / np.where(np.abs(d2) > 0, np.abs(d2), 1.0), 0.0)
+    toward_slow = np.where(sign_change, 0.0, np.clip((q_raw - 1.0) / (slow - 1.0), 0.0, 1.0))
     fallback = SAFETY_FACTOR * np.where(sign_change & shrinking, np.maximum(np.abs(d2), np.abs(d1) / ratio),
-                                        np.abs(d2) / (slow - 1.0))
+                                        np.abs(d2) * (1.0 + toward_slow * (1.0 / (slow - 1.0) - 1.0)))
     error = np.where(steady, asymptotic_error, fallback)
     settled = (np.abs(d1) <= tiny) & (np.abs(d2) <= tiny)  # zero by symmetry, or converged to round-off
     error = np.where(settled, np.maximum(np.abs(d1), np.abs(d2)), error)

@@ -65,19 +65,28 @@ def test_tolerance_stops_the_ladder_and_says_so():
 
 def test_differences_that_barely_shrink_are_estimated_at_the_slowest_order_not_without_bound():
     """Richardson with the measured order, |d2| / (|d1| / |d2| - 1), grows without bound as the ratio nears
-    1; below the order 1/4 (slower than any polyhedral edge) the levels are taken as pre-asymptotic and the
-    error at that order, continuous with the stalled case, and a regular sequence is left as it was."""
+    1; below the order 1/4 (slower than any polyhedral edge) the levels are taken as pre-asymptotic, and
+    the bound goes from the stalled case's (q = 1) to the formula's at order 1/4, continuous and growing
+    with q; a regular sequence is left as it was."""
     from bem.convergence import MIN_ORDER, SAFETY_FACTOR
 
     def levels(d1, d2):
         return [np.eye(6), np.eye(6) * (1 + d1), np.eye(6) * (1 + d1 + d2)]
 
-    floor = SAFETY_FACTOR / (4.0 ** MIN_ORDER - 1.0)
+    slow = 4.0 ** MIN_ORDER
     barely, _, asymptotic, extrapolated = estimate_from_levels(levels(0.0046, 0.0045))  # order 0.016
-    assert not asymptotic[0, 0] and barely[0, 0] == pytest.approx(floor * 0.0045)
+    q = 0.0046 / 0.0045
+    expected = SAFETY_FACTOR * 0.0045 * (1 + (q - 1) / (slow - 1) * (1 / (slow - 1) - 1))
+    assert not asymptotic[0, 0] and barely[0, 0] == pytest.approx(expected)
     assert extrapolated[0, 0] == pytest.approx(1 + 0.0091)  # not extrapolated
     stalled = estimate_from_levels(levels(0.0045, 0.0046))[0]
-    assert stalled[0, 0] == pytest.approx(floor * 0.0046)
+    assert stalled[0, 0] == pytest.approx(SAFETY_FACTOR * 0.0046)
+    # continuous at q = slow: just below it the bound, just above it the formula
+    below = estimate_from_levels(levels(0.001 * slow * (1 - 1e-9), 0.001))[0][0, 0]
+    above = estimate_from_levels(levels(0.001 * slow * (1 + 1e-9), 0.001))[0][0, 0]
+    assert below == pytest.approx(above, rel=1e-6) == pytest.approx(SAFETY_FACTOR * 0.001 / (slow - 1))
+    grid = [estimate_from_levels(levels(0.001 * q, 0.001))[0][0, 0] for q in np.linspace(1.001, 1.4, 9)]
+    assert np.all(np.diff(grid) > 0)
     regular, order, asymptotic, _ = estimate_from_levels(levels(0.004, 0.002))  # order 1/2
     assert asymptotic[0, 0] and order[0, 0] == pytest.approx(0.5)
     assert regular[0, 0] == pytest.approx(SAFETY_FACTOR * 0.002 / (2.0 - 1.0))
