@@ -422,23 +422,28 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                 hull = quads.hull
             else:
                 quads = None
-        budget = max(hull.n_panels, base_budget(hull))
-        fitted, fit_warnings = _fit_quietly(hull, budget, crease_angle_deg)
-        # the fitted mesh may fold more than the input (fitting re-fans a cap, a symmetric split) or less
-        # (a triangulation the splits cannot keep): plan again on it, and fit again, to a larger first
-        # level or to one that fits the memory
-        for _ in range(2):
-            planned = max(hull.n_panels, base_budget(fitted.hull))
-            if fitted.hull.n_panels <= planned and (planned <= REPLAN_GAIN * budget or fitted.resolved):
-                break  # within the memory, and a larger budget would change little (or nothing: all rules met)
-            budget = planned
+        budget = base_budget(hull)
+        # a mesh already at least as large as the first level may be: the fitting could split nothing (it
+        # would only measure the mesh: 40 s on 20480 panels), so the mesh as given is the first level
+        if budget > hull.n_panels:
             fitted, fit_warnings = _fit_quietly(hull, budget, crease_angle_deg)
-        # the warnings of the fitting used (a plan's first fitting, replaced, warned with another budget),
-        # but not its mesh's validation notes: they repeat the input's (its parts, a part dropped)
-        for caught in fit_warnings:
-            if not issubclass(caught.category, MeshRepairWarning):
-                warnings.warn(caught.message, caught.category, stacklevel=2)
-        base = fitted.hull
+            # the fitted mesh may fold more than the input (fitting re-fans a cap, a symmetric split) or less
+            # (a triangulation the splits cannot keep): plan again on it, and fit again, to a larger first
+            # level or to one that fits the memory
+            for _ in range(2):
+                planned = max(hull.n_panels, base_budget(fitted.hull))
+                if fitted.hull.n_panels <= planned and (planned <= REPLAN_GAIN * budget or fitted.resolved):
+                    break  # within the memory, and a larger budget would change little (or nothing: all rules met)
+                budget = planned
+                fitted, fit_warnings = _fit_quietly(hull, budget, crease_angle_deg)
+            # the warnings of the fitting used (a plan's first fitting, replaced, warned with another budget),
+            # but not its mesh's validation notes: they repeat the input's (its parts, a part dropped)
+            for caught in fit_warnings:
+                if not issubclass(caught.category, MeshRepairWarning):
+                    warnings.warn(caught.message, caught.category, stacklevel=2)
+            base = fitted.hull
+        else:
+            base = hull
 
     def next_level(h: Hull) -> Hull:
         if refine is not None:

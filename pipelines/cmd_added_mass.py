@@ -418,6 +418,9 @@ def _estimate_lines(conv, round_note=None) -> list[str]:
         lines.append(f"  {conv.quads.message}")
     if conv.fitted is not None:
         lines.append(f"  {conv.fitted.message}")
+    elif conv.geometry == "flat" and conv.levels:
+        lines.append(f"  panels not fitted: the mesh's {conv.levels[0].panels} panels are already as many as the first "
+                     "level may have (its refinements must fit the memory and work budgets)")
     if len(conv.levels) >= 2:
         diag, est, order = np.diag(conv.matrix), np.diag(conv.error_estimate), np.diag(conv.order)
         lines.append(f"  {'term':8} {'value':>14} {'estimate':>12} {'relative':>9} {'order':>6}  "
@@ -465,7 +468,8 @@ def _estimate_json(conv, round_note=None) -> dict:
             "fitted": None if conv.fitted is None else conv.fitted.message,
             "quads_split": None if conv.quads is None else conv.quads.quads_split,
             "panels_input": conv.quads.panels_before if conv.quads is not None else (
-                None if conv.fitted is None else conv.fitted.panels_before),
+                conv.fitted.panels_before if conv.fitted is not None else
+                conv.levels[0].panels if conv.geometry == "flat" else None),
             "reconstruction_error": None if conv.reconstruction_error is None
             else np.asarray(conv.reconstruction_error).tolist(),
         },

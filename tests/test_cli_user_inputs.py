@@ -179,3 +179,21 @@ def test_export_in_the_run_carries_the_ladders_error_estimate(tmp_path, capsys):
 
     assert estimate_line(in_run) == estimate_line(later)
     assert "estimated error <=" in estimate_line(in_run)[0]
+
+
+def test_a_mesh_as_large_as_the_first_level_is_not_fitted(monkeypatch):
+    # the fitting of a mesh that already has the first level's panels could split nothing and only
+    # measured the mesh (40 s on 20480 panels, minutes on 200k); it is skipped, the mesh is level 1
+    import bem.convergence as convergence
+    from hulls.mesh import validate_hull
+
+    ball = trimesh.creation.icosphere(subdivisions=1, radius=0.5)  # 80 panels, solved whole below
+    hull = validate_hull(ball.vertices, ball.faces, name="ball")
+    calls = []
+    monkeypatch.setattr(convergence, "fit_panels", lambda *a, **k: calls.append(a[1]))
+    dense = 8 * hull.n_panels ** 2
+    # three levels of 80, 320, 1280 panels fit in 16^2 times the 80-panel matrix: level 1 is the mesh
+    conv = convergence.converged_added_mass(hull, tol=None, symmetry=None, level_memory=dense * 16 ** 2)
+    assert calls == [] and conv.fitted is None
+    assert [lv.panels for lv in conv.levels] == [80, 320, 1280]
+    assert np.all(np.isfinite(conv.error_estimate))
