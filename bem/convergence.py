@@ -82,7 +82,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bem.solver import AddedMassResult, SolvePlan, added_mass, solve_plan
-from hulls.adapt import FittedMesh, fit_panels
+from hulls.adapt import FittedMesh, fit_panels, warn_thin_parts
 from hulls.errors import MeshRepairWarning
 from hulls.mesh import Hull
 from hulls.quads import QuadSplit, split_flipped_quads
@@ -443,6 +443,9 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                     warnings.warn(caught.message, caught.category, stacklevel=2)
             base = fitted.hull
         else:
+            # not fitted, but a part thinner than these panels is still said, as the fitting says it
+            warn_thin_parts(hull, f"the mesh's {hull.n_panels} panels are as many as the first level may have, "
+                                  "so they were not split")
             base = hull
 
     def next_level(h: Hull) -> Hull:

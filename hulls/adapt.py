@@ -70,8 +70,8 @@ from .panel_matching import INVARIANCE_RTOL, vertex_permutations
 from .refine import DEFAULT_CREASE_ANGLE_DEG
 from .symmetry import detect_symmetry_auto
 
-__all__ = ["FittedMesh", "ThinPartWarning", "bisect_faces", "fit_panels", "local_thickness", "sharp_edges",
-           "symmetric_bisect_faces", "symmetric_triangulation"]
+__all__ = ["FittedMesh", "ThinPartWarning", "bisect_faces", "face_thickness", "fit_panels", "local_thickness",
+           "sharp_edges", "symmetric_bisect_faces", "symmetric_triangulation", "warn_thin_parts"]
 
 #: A face longer than this many times its height is split (an equilateral triangle: 1.15).
 DEFAULT_MAX_ASPECT = 4.0
@@ -555,6 +555,63 @@ def _panel_group(V: np.ndarray, F: np.ndarray, group: SymmetryGroup) -> tuple[st
     return name, perm
 
 
+def face_thickness(hull: Hull) -> tuple[np.ndarray, np.ndarray]:
+    """Per face of ``hull``: the thickness across the body and the smaller of it and the gap to another part, m.
+
+    Measured by :func:`local_thickness` at 4 points of each face (its centroid and the centroids of
+    its three corner sub-triangles), the smallest of the four. The thickness counts between facing
+    walls only (a plate, a fin: inf elsewhere); across a rounded body the chord near its rim is short
+    but the curvature, not a thickness, sets the panel size there.
+    """
+    V, F = np.asarray(hull.vertices, dtype=np.float64), np.asarray(hull.faces, dtype=np.int64)
+    tri = V[F]
+    n_raw = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n = n_raw / np.linalg.norm(n_raw, axis=1)[:, None]
+    bary = np.array([[1 / 3, 1 / 3, 1 / 3], [2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]])
+    pts = np.einsum("sk,fki->fsi", bary, tri).reshape(-1, 3)
+    m = len(F)
+    thick, gap, walls = local_thickness(hull, pts, np.repeat(n, 4, axis=0), np.repeat(np.arange(m), 4))
+    thick = np.where(walls, thick, np.inf)
+    return thick.reshape(m, 4).min(axis=1), np.minimum(thick, gap).reshape(m, 4).min(axis=1)
+
+
+def _thin_part(name: str, thickness: np.ndarray, origin: np.ndarray, longest: np.ndarray, length_scale: float,
+               thickness_fraction: float, why: str) -> tuple[float, float, str]:
+    """(thickness of the thinnest thin part m, longest panel on a thin part m, warning text or "").
+
+    ``thickness`` per input face, ``origin`` per panel the input face it lies on, ``longest`` per panel its
+    longest edge (m); a part is thin below ``THIN_FRACTION`` of ``length_scale``, and not resolved where a
+    panel on it is longer than ``thickness_fraction`` times the thickness; ``why`` says what left it so.
+    """
+    thin = thickness < THIN_FRACTION * length_scale
+    on_thin = thin[origin]
+    thin_size = float(longest[on_thin].max()) if on_thin.any() else 0.0
+    t_thin = float(thickness[thin].min()) if thin.any() else float("inf")
+    if not (on_thin.any() and thin_size > thickness_fraction * t_thin):
+        return t_thin, thin_size, ""
+    text = (f"{name!r}: a part of the body is {t_thin:.3g} m thick but its panels are up to {thin_size:.3g} m long "
+            f"({why}); panel methods resolve a plate or fin only once its panels are smaller than its thickness, so "
+            "the tensor can be off by tens of percent there. Raise the panel budget, or, for a flat plate or fin, "
+            "solve it as a zero-thickness sheet on its mid-surface: kbem added-mass --thin-sheet MESH "
+            "(bem.thin_sheet; the thickness adds O(thickness / width)).")
+    return t_thin, thin_size, text
+
+
+def warn_thin_parts(hull: Hull, why: str, thickness_fraction: float = DEFAULT_THICKNESS_FRACTION) -> str:
+    """Warn (:class:`ThinPartWarning`) if a part of ``hull`` is thinner than its panels, as :func:`fit_panels` does.
+
+    For a mesh solved as it is (not fitted): ``why`` says why its panels were not split (it ends the
+    warning's parenthesis). Returns the warning's text, "" when every thin part is resolved.
+    """
+    thickness, _ = face_thickness(hull)
+    V, F = np.asarray(hull.vertices, dtype=np.float64), np.asarray(hull.faces, dtype=np.int64)
+    _, _, text = _thin_part(hull.name, thickness, np.arange(len(F)), _edge_lengths(V, F).max(axis=1),
+                            hull.length_scale, thickness_fraction, why)
+    if text:
+        warnings.warn(text, ThinPartWarning, stacklevel=2)
+    return text
+
+
 def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float = DEFAULT_MAX_ASPECT,
                thickness_fraction: float = DEFAULT_THICKNESS_FRACTION, edge_grading: float = DEFAULT_EDGE_GRADING,
                edge_size: float | None = None, neighbour_ratio: float = DEFAULT_NEIGHBOUR_RATIO,
@@ -629,17 +686,9 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
         raise MeshError(f"fit_panels: edge_size must be a positive length in m, got {edge_size!r}.")
     # thickness and gap are measured once on the input facets (the surface does not change);
     # children inherit the smallest value measured on their ancestor face at 4 points
+    thickness, feature = face_thickness(work)
     tri = V[F]
     n_raw = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n = n_raw / np.linalg.norm(n_raw, axis=1)[:, None]
-    bary = np.array([[1 / 3, 1 / 3, 1 / 3], [2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]])
-    pts = np.einsum("sk,fki->fsi", bary, tri).reshape(-1, 3)
-    thick, gap, walls = local_thickness(work, pts, np.repeat(n, 4, axis=0), np.repeat(np.arange(m0), 4))
-    # thickness counts between facing walls (a plate, a fin); across a rounded body the chord
-    # near its rim is short but the curvature, not a thickness, sets the panel size there
-    thick = np.where(walls, thick, np.inf)
-    feature = np.minimum(thick, gap).reshape(m0, 4).min(axis=1)
-    thickness = thick.reshape(m0, 4).min(axis=1)
     length0 = _edge_lengths(V, F).max(axis=1)
     # the height of the input facet: a fan of a re-triangulated polygon has that of the polygon's widest triangle
     height0 = np.maximum(2.0 * 0.5 * np.linalg.norm(n_raw, axis=1) / length0, height_input[source])
@@ -725,22 +774,13 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
         resolved = False
     fitted = validate_hull(V, F, name=hull.name if len(F) == n0 else f"{hull.name}_fitted")
     min_thickness = float(thickness.min()) if np.isfinite(thickness).any() else float("inf")
-    thin = thickness < THIN_FRACTION * L
-    longest = _edge_lengths(V, F).max(axis=1)
-    on_thin = thin[origin]
-    thin_size = float(longest[on_thin].max()) if on_thin.any() else 0.0
-    t_thin = float(thickness[thin].min()) if thin.any() else min_thickness
+    t_thin, thin_size, text = _thin_part(hull.name, thickness, origin, _edge_lengths(V, F).max(axis=1), L,
+                                         thickness_fraction, f"the panel budget {budget} stops the splitting")
     message = f"panels fitted to the geometry: {n0} -> {len(F)} (flat splits, the polyhedron unchanged"
     message += f", symmetry {group_name} kept)" if group_name != "C1" else ")"
     if not resolved:
         message += f"; panel budget {budget} reached before every rule was met"
-    if on_thin.any() and thin_size > thickness_fraction * t_thin:
-        text = (f"{hull.name!r}: a part of the body is {t_thin:.3g} m thick but its panels are up to "
-                f"{thin_size:.3g} m long (the panel budget {budget} stops the splitting); panel methods resolve a "
-                "plate or fin only once its panels are smaller than its thickness, so the tensor can be off by "
-                "tens of percent there. Raise the panel budget, or, for a flat plate or fin, solve it as a "
-                "zero-thickness sheet on its mid-surface: kbem added-mass --thin-sheet MESH (bem.thin_sheet; the "
-                "thickness adds O(thickness / width)).")
+    if text:
         message += f"; thin part {t_thin:.3g} m thick with panels up to {thin_size:.3g} m (not resolved)"
         if warn:
             warnings.warn(text, ThinPartWarning, stacklevel=2)

@@ -197,3 +197,24 @@ def test_a_mesh_as_large_as_the_first_level_is_not_fitted(monkeypatch):
     assert calls == [] and conv.fitted is None
     assert [lv.panels for lv in conv.levels] == [80, 320, 1280]
     assert np.all(np.isfinite(conv.error_estimate))
+
+
+def test_a_thin_plate_solved_as_given_is_still_warned_about_once():
+    # the ladder that does not fit a mesh (already as large as its first level) still measures its thin
+    # parts: a 1 m plate 1 cm thick on 1 m panels is tens of percent off, and the user is told so
+    import warnings
+
+    import bem.convergence as convergence
+    from hulls.adapt import ThinPartWarning
+    from hulls.mesh import validate_hull
+
+    plate = trimesh.creation.box(extents=(1.0, 1.0, 0.01))
+    hull = validate_hull(plate.vertices, plate.faces, name="plate")
+    dense = 8 * hull.n_panels ** 2
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        conv = convergence.converged_added_mass(hull, tol=None, symmetry=None, level_memory=dense * 16 ** 2)
+    assert conv.fitted is None and conv.levels[0].panels == hull.n_panels
+    thin = [str(w.message) for w in caught if issubclass(w.category, ThinPartWarning)]
+    assert len(thin) == 1
+    assert "0.01 m thick" in thin[0] and "were not split" in thin[0] and "--thin-sheet" in thin[0]
