@@ -21,7 +21,7 @@ coarse ring mesh as if it were a file and refine it from the mesh alone
 what `kbem added-mass MESH --extrapolate` gets without the body's equation.
 
     python benchmarks/bench_added_mass.py            # ~1k, 5k, 14k panels (a few minutes)
-    python benchmarks/bench_added_mass.py --quick    # ~1k panels only, no cold start (CI smoke run)
+    python benchmarks/bench_added_mass.py --quick    # one ~1k-panel case of each kind, no cold start (CI smoke run)
 
 The dominant error is the mesh, not the solve: the tensor integral runs over
 the facets, whose total area an inscribed mesh underestimates (see
@@ -186,17 +186,21 @@ def _run_child(spec: dict, env=None) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="only the ~1k-panel cases (CI smoke run)")
+    ap.add_argument("--quick", action="store_true", help="one ~1k-panel case of each kind (CI smoke run)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
         print(json.dumps(child(json.loads(args.child))))
         return 0
 
-    counts = [1000] if args.quick else [1000, 5000, 14000]
+    counts = [1000, 5000, 14000]
     cases = [("sphere", "hulls", n) for n in counts] + [("ellipsoid", "hulls", n) for n in counts]
-    cases += [("ellipsoid", "ico", s) for s in ([3] if args.quick else [3, 4])]
-    cases += [(shape, "ico-a", s) for shape in ("sphere", "ellipsoid") for s in ([3] if args.quick else [3, 4])]
+    cases += [("ellipsoid", "ico", s) for s in [3, 4]]
+    cases += [(shape, "ico-a", s) for shape in ("sphere", "ellipsoid") for s in [3, 4]]
+    shapes = EXTRAPOLATION_SHAPES
+    if args.quick:  # each kind of mesh once, one body extrapolated: the smoke run checks the script runs
+        cases = [("ellipsoid", "hulls", 1000), ("ellipsoid", "ico", 3), ("ellipsoid", "ico-a", 3)]
+        shapes = {"(3,1,.5)": ELLIPSOID}
 
     if args.quick:  # the smoke run does not recompile every kernel (bench_cold_start.py measures that)
         print(f"rho = {RHO:g} kg/m^3; cold first call: not measured with --quick (benchmarks/bench_cold_start.py)")
@@ -235,7 +239,7 @@ def main(argv=None) -> int:
     print(head)
     print("-" * len(head))
     n_fine = 1000 if args.quick else 5000
-    for name, axes in EXTRAPOLATION_SHAPES.items():
+    for name, axes in shapes.items():
         r = _run_child({"extrapolate": True, "axes": list(axes), "panels": n_fine})
         raw = " ".join(f"{100 * e:7.3f}" for e in r["raw"])
         ext = " ".join(f"{100 * e:7.3f}" for e in r["ext"])

@@ -116,7 +116,9 @@ def child(code_root: Path, mode: str, mesh: str, repair: bool, options: str = "{
     """One case in a child process with ``code_root`` first on the path: the parsed RESULT line.
 
     ``options``: JSON keywords for hulls.adapt.fit_panels (in the fit and in the default run)."""
-    env = dict(os.environ, PYTHONPATH=str(code_root), NUMBA_CACHE_DIR=str(Path("/tmp") / f"numba_{code_root.name}"))
+    env = dict(os.environ, PYTHONPATH=str(code_root))
+    if code_root.resolve() != ROOT.resolve():  # another checkout: its kernels in a cache of its own
+        env["NUMBA_CACHE_DIR"] = str(Path("/tmp") / f"numba_{code_root.name}")
     t0 = time.perf_counter()
     done = subprocess.run([sys.executable, "-c", _CHILD, mode, mesh, "1" if repair else "0", options], capture_output=True,
                           text=True, cwd=code_root, env=env)
@@ -167,7 +169,7 @@ def main(argv=None) -> int:
     if args.before:
         codes.append(("before", args.before.resolve(), "{}"))
     for _, code, _ in codes:  # compile (numba, cached per checkout) outside the timed runs
-        child(code, "run", "gen:sphere(1.0, 200)", False)
+        child(code, "fit" if args.fit_only else "run", "gen:sphere(1.0, 200)", False)
     print("groups: vert = of the vertex set, panel = the part that maps panels onto panels (the solver folds "
           "over it); times under load (2 shared cores)")
     print(f"{'mesh':28s} {'code':6s} {'raw N':>6s} {'raw vert/panel':>16s} {'quads N':>7s} {'panel':>6s} {'fit6000 N':>9s} "

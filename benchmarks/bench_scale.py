@@ -8,7 +8,7 @@ busy moment in a 0.07 s symmetric solve shows as 30 %). The child first solves a
 mesh so that numba compilation (cached on disk) is not timed.
 
     python benchmarks/bench_scale.py                 # symmetric 5k/14k, matrix-free 20k, FMM 20k/50k/100k
-    python benchmarks/bench_scale.py --quick         # ~2k panels only (CI smoke run, < 1 min)
+    python benchmarks/bench_scale.py --quick         # ~600 panels only (CI smoke run)
     python benchmarks/bench_scale.py --huge          # also a 250k-panel FMM run
     python benchmarks/bench_scale.py --only sym      # one group: sym | mf | fmm
     python benchmarks/bench_scale.py --repeat 3      # best of 3 for the full and symmetric solves
@@ -124,7 +124,7 @@ HEADER = (f"{'case':<34} {'panels':>7} {'time s':>8} {'asm s':>7} {'solve s':>7}
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="~2k panels only (CI smoke run)")
+    parser.add_argument("--quick", action="store_true", help="~600 panels only (CI smoke run)")
     parser.add_argument("--huge", action="store_true", help="also a 250k-panel FMM run")
     parser.add_argument("--only", choices=("sym", "mf", "fmm"), help="run one group of cases")
     parser.add_argument("--repeat", type=int, default=None,
@@ -144,14 +144,14 @@ def main(argv=None) -> int:
     from bem.matrix_free import fmm_available
 
     tmp = tempfile.mkdtemp(prefix="bench_scale_")
-    sizes = [2000] if args.quick else [5000, 14000]
+    sizes = [600] if args.quick else [5000, 14000]
     print(HEADER)
     if args.only in (None, "sym"):
         cases = [("ellipsoid", "xz,xy", "two mirrors C2v"), ("ellipsoid", None, "detected D2h"),
                  ("screw3", "c3:x", "3-fold C3"), ("screw4", "c4:x", "4-fold C4")]
         for n in sizes:
             for kind in ("ellipsoid", "screw3", "screw4"):
-                if kind == "screw3" and n > 5000:
+                if kind == "screw3" and (n > 5000 or args.quick):  # (the smoke run: one rotation group)
                     continue
                 ref_file = os.path.join(tmp, f"{kind}_{n}.npy")
                 full = run_child({"hull": kind, "panels": n, "method": "full", "save": ref_file,
@@ -164,14 +164,14 @@ def main(argv=None) -> int:
                                    "compare": ref_file, "repeat": args.repeat})
                     print(_row(f"{kind} {label}", r, full.get("time_s")), flush=True)
     if args.only in (None, "mf"):
-        for n in ([2000] if args.quick else [20000]):
+        for n in ([600] if args.quick else [20000]):
             print(_row("ellipsoid matrix-free (numba)", run_child({"hull": "ellipsoid", "panels": n,
                                                                       "method": "numba"})), flush=True)
     if args.only in (None, "fmm"):
         if not fmm_available():
             print("fmm3dpy not installed: FMM cases skipped (pip install fmm3dpy)")
         else:
-            fsizes = [2000] if args.quick else [20000, 50000, 100000] + ([250000] if args.huge else [])
+            fsizes = [600] if args.quick else [20000, 50000, 100000] + ([250000] if args.huge else [])
             for n in fsizes:
                 spec = {"hull": "ellipsoid", "panels": n, "method": "fmm"}  # solver defaults (centroid, eps 1e-4)
                 print(_row("ellipsoid fmm (defaults)", run_child(spec)), flush=True)

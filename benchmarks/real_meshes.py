@@ -147,6 +147,7 @@ def quick_corpus(folder: Path) -> list[Path]:
     import trimesh
 
     a = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
+    a.apply_scale([1.5, 1.0, 0.8])  # an ellipsoid (D2h): a sphere's 120-element group costs seconds a solve
     b = a.copy()
     b.apply_translation([1.0, 0.0, 0.0])
     c = a.copy()
@@ -154,7 +155,7 @@ def quick_corpus(folder: Path) -> list[Path]:
     inverted = b.copy()
     inverted.invert()
     files = {
-        "sphere.stl": a,
+        "ellipsoid.stl": a,
         "two_parts_one_inverted.glb": trimesh.Scene([a, inverted]),
         "overlapping.glb": trimesh.Scene([a, c]),
     }
@@ -162,7 +163,7 @@ def quick_corpus(folder: Path) -> list[Path]:
         mesh.export(folder / name)
     big = a.copy()
     big.apply_scale(1000.0)
-    big.export(folder / "sphere_in_mm.stl")
+    big.export(folder / "ellipsoid_in_mm.stl")
     holed = trimesh.Trimesh(a.vertices, a.faces[1:], process=False)
     holed.export(folder / "holed.ply")
     return corpus(folder)
@@ -175,7 +176,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.quick:
         with tempfile.TemporaryDirectory() as tmp:
-            table(quick_corpus(Path(tmp)), base=("--max-panels", "1500"))  # a smoke run: small ladders
+            table(quick_corpus(Path(tmp)), base=("--max-panels", "400"))  # a smoke run: small ladders
         return
     if args.folder is None or not args.folder.is_dir():
         parser.error("give a folder of mesh files, or --quick")

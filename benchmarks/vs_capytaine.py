@@ -39,7 +39,7 @@ extrapolated row removes the geometric error itself.
 
     python benchmarks/vs_capytaine.py           # sphere and ellipsoid at ~5k and ~14k panels (~4 min, 11.3 GB peak)
     python benchmarks/vs_capytaine.py --sizes 5000 --bodies sphere --capytaine-method indirect
-    python benchmarks/vs_capytaine.py --quick   # ~1k panels (CI smoke run); skips Capytaine if not installed
+    python benchmarks/vs_capytaine.py --quick   # one body, ~500 panels (CI smoke run); skips Capytaine if not installed
 
 Errors are the largest relative error of the diagonal added-mass terms
 against Lamb (kirchhoff.lamb), percent: "err M" translations; "err J"
@@ -157,7 +157,7 @@ def run_child(spec: dict) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="~1k panels only; skip Capytaine if not installed")
+    parser.add_argument("--quick", action="store_true", help="one body, ~500 panels; skip Capytaine if not installed")
     parser.add_argument("--capytaine-method", choices=("direct", "indirect"), default="direct",
                         help="Capytaine's boundary integral equation (default: direct, its most accurate here)")
     parser.add_argument("--sizes", type=int, nargs="+", help="panel counts (default 5000 14000)")
@@ -174,11 +174,12 @@ def main(argv=None) -> int:
                              "run with --quick to time kbem alone.\n")
             return 2
         print("Capytaine not installed: kbem only.")
-    sizes = args.sizes or ([1000] if args.quick else [5000, 14000])
+    sizes = args.sizes or ([500] if args.quick else [5000, 14000])
     solvers = ["dense", "auto", "extrapolated"] + (["capytaine"] if have_capytaine else [])
     print(f"{'body':<10} {'panels':>7} {'solver':<34} {'time s':>8} {'peak GB':>8} {'err M %':>8} {'err J %':>8} "
           f"{'capy/kbem':>9}")
-    for body in args.bodies or BODIES:
+    bodies = args.bodies or (list(BODIES)[:1] if args.quick else BODIES)  # the smoke run: one body
+    for body in bodies:
         for n in sizes:
             rows = {s: run_child({"solver": s, "body": body, "panels": n, "capytaine_method": args.capytaine_method})
                     for s in solvers}
