@@ -133,7 +133,7 @@ def test_inward_mesh_is_flipped_with_a_warning(tmp_path, capsys, sphere_mesh):
     v, f = sphere_mesh
     path = write_mesh(tmp_path / "inward.ply", v, f[:, ::-1])
     with pytest.warns(hulls.MeshRepairWarning, match="inward"):
-        code, out, err = run(["added-mass", path, "--symmetry", "none"], capsys)
+        code, out, err = run(["added-mass", path, "--symmetry", "none", "--tol", "none"], capsys)
     assert code == 0
     assert "flipped" in out
 
