@@ -48,8 +48,8 @@ re-fanned from their centre (:func:`symmetric_triangulation`) when that makes th
 symmetric and no thinner; long quads split along one diagonal are kept (their centre fan has
 slivers). Without a symmetry the splitting is exactly the plain one.
 
-Depends on: numpy, scipy (sparse graphs, k-d tree), numba (the ray casting, ``cache=True``, no
-fastmath), kirchhoff.symmetry, hulls.mesh, hulls.refine, hulls.symmetry, hulls.panel_matching.
+Depends on: numpy, scipy (sparse graphs, k-d tree), kirchhoff.symmetry, hulls.mesh, hulls.refine,
+hulls.symmetry, hulls.panel_matching, hulls.raycast (the ray casting and the distance to sharp edges).
 """
 
 from __future__ import annotations
@@ -57,7 +57,6 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
@@ -67,6 +66,7 @@ from kirchhoff.symmetry import SymmetryGroup
 
 from .mesh import Hull, MeshError, validate_hull
 from .panel_matching import INVARIANCE_RTOL, vertex_permutations
+from .raycast import TriangleBVH, build_triangle_bvh, distance_to_segments, nearest_hits
 from .refine import DEFAULT_CREASE_ANGLE_DEG
 from .symmetry import detect_symmetry_auto
 
@@ -339,71 +339,25 @@ def sharp_edges(vertices, faces, crease_angle_deg: float = DEFAULT_CREASE_ANGLE_
     return V[edges[sharp]]
 
 
-def _distance_to_segments(points: np.ndarray, segments: np.ndarray, chunk: int = 2048) -> np.ndarray:
-    """Distance (m) from each point (P, 3) to the nearest segment (k, 2, 3); inf without segments."""
-    out = np.full(len(points), np.inf)
-    if len(segments) == 0:
-        return out
-    a, d = segments[:, 0], segments[:, 1] - segments[:, 0]
-    dd = np.maximum(np.einsum("ki,ki->k", d, d), 1e-300)
-    for s in range(0, len(points), chunk):
-        p = points[s:s + chunk, None, :] - a[None]
-        t = np.clip(np.einsum("pki,ki->pk", p, d) / dd, 0.0, 1.0)
-        r = p - t[..., None] * d[None]
-        out[s:s + chunk] = np.sqrt(np.einsum("pki,pki->pk", r, r).min(axis=1))
-    return out
+def _distance_to_segments(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Distance (m) from each point (P, 3) to the nearest segment (k, 2, 3); inf without segments.
+
+    :func:`hulls.raycast.distance_to_segments`: a k-d tree narrows the segments to the few that can be nearest.
+    """
+    return distance_to_segments(points, segments)
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def _ray_hits_kernel(origins, directions, skip, v0, e1, e2, eps, out, out_index):  # pragma: no cover - compiled
-    # Moller & Trumbore (1997), "Fast, minimum storage ray/triangle intersection", one ray per thread
-    for p in numba.prange(origins.shape[0]):
-        best = np.inf
-        best_t = -1
-        ox, oy, oz = origins[p, 0], origins[p, 1], origins[p, 2]
-        dx, dy, dz = directions[p, 0], directions[p, 1], directions[p, 2]
-        for t in range(v0.shape[0]):
-            if t == skip[p]:
-                continue
-            ax, ay, az = e1[t, 0], e1[t, 1], e1[t, 2]
-            bx, by, bz = e2[t, 0], e2[t, 1], e2[t, 2]
-            px, py, pz = dy * bz - dz * by, dz * bx - dx * bz, dx * by - dy * bx
-            det = ax * px + ay * py + az * pz
-            if abs(det) < 1e-300:
-                continue
-            inv = 1.0 / det
-            tx, ty, tz = ox - v0[t, 0], oy - v0[t, 1], oz - v0[t, 2]
-            u = (tx * px + ty * py + tz * pz) * inv
-            if u < 0.0 or u > 1.0:
-                continue
-            qx, qy, qz = ty * az - tz * ay, tz * ax - tx * az, tx * ay - ty * ax
-            v = (dx * qx + dy * qy + dz * qz) * inv
-            if v < 0.0 or u + v > 1.0:
-                continue
-            dist = (bx * qx + by * qy + bz * qz) * inv
-            if dist > eps and dist < best:
-                best = dist
-                best_t = t
-        out[p] = best
-        out_index[p] = best_t
-
-
-def _ray_hits(origins, directions, skip, tri) -> tuple[np.ndarray, np.ndarray]:
+def _ray_hits(origins, directions, skip, tri, bvh: TriangleBVH | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Distance along each unit ray to the first triangle hit (inf if none) and that triangle (-1).
 
     origins, directions (P, 3); skip (P,) the triangle each ray starts on (not counted);
-    tri (T, 3, 3). Hits closer than 1e-9 of the triangles' extent are ignored.
+    tri (T, 3, 3), m. Hits closer than 1e-9 of the triangles' extent are ignored. On a
+    bounding-volume hierarchy of ``tri`` (:func:`hulls.raycast.nearest_hits`; ``bvh`` if it was
+    built already): the nearest hit as testing every triangle gives it, bit for bit.
     """
-    tri = np.ascontiguousarray(tri, dtype=np.float64)
-    v0 = np.ascontiguousarray(tri[:, 0])
-    e1 = np.ascontiguousarray(tri[:, 1] - tri[:, 0])
-    e2 = np.ascontiguousarray(tri[:, 2] - tri[:, 0])
-    eps = 1e-9 * float(np.ptp(tri.reshape(-1, 3), axis=0).max())
-    out = np.empty(len(origins))
-    index = np.empty(len(origins), dtype=np.int64)
-    _ray_hits_kernel(np.ascontiguousarray(origins, dtype=np.float64), np.ascontiguousarray(directions, dtype=np.float64),
-                     np.ascontiguousarray(skip, dtype=np.int64), v0, e1, e2, eps, out, index)
-    return out, index
+    if bvh is None:
+        bvh = build_triangle_bvh(tri)
+    return nearest_hits(bvh, origins, directions, skip)
 
 
 def local_thickness(hull: Hull, points=None, normals=None, faces_of_points=None
@@ -415,7 +369,8 @@ def local_thickness(hull: Hull, points=None, normals=None, faces_of_points=None
     thickness (a plate: its thickness; a hull: its diameter), one along the outward normal the
     gap to another part (inf where the ray escapes). Also returned: whether the facet hit
     inside faces the start one (normals within 25 degrees of opposite: the two walls of a
-    plate or fin, not the far side of a rounded rim). Brute force over the facets: O(P m).
+    plate or fin, not the far side of a rounded rim). The rays walk a bounding-volume hierarchy of
+    the facets (:mod:`hulls.raycast`): O(P log m).
     """
     V, F = np.asarray(hull.vertices), np.asarray(hull.faces)
     tri = V[F]
@@ -426,8 +381,9 @@ def local_thickness(hull: Hull, points=None, normals=None, faces_of_points=None
     points = np.asarray(points, dtype=np.float64)
     normals = np.asarray(normals, dtype=np.float64)
     skip = np.asarray(faces_of_points, dtype=np.int64)
-    thick, hit = _ray_hits(points, -normals, skip, tri)
-    gap, _ = _ray_hits(points, normals, skip, tri)
+    bvh = build_triangle_bvh(tri)
+    thick, hit = _ray_hits(points, -normals, skip, tri, bvh)
+    gap, _ = _ray_hits(points, normals, skip, tri, bvh)
     walls = (hit >= 0) & (np.einsum("pi,pi->p", normals, n_face[np.maximum(hit, 0)]) < -np.cos(np.radians(25.0)))
     return thick, gap, walls
 
