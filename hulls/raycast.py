@@ -232,13 +232,20 @@ def _triangle_hit(ox, oy, oz, dx, dy, dz, v0, e1, e2, s):  # pragma: no cover - 
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _slab(o, d, lo, hi, near, far):  # pragma: no cover - compiled
-    """The interval (near, far) of ray parameters narrowed to the slab lo <= o + r d <= hi of one axis."""
-    if abs(d) < 1e-300:  # parallel to the slab: inside it for every r, or never
+def _inverse(d):  # pragma: no cover - compiled
+    """1 / d for the slab tests, 0.0 for a direction component too small to divide by (parallel to the slabs)."""
+    if abs(d) < 1e-300:
+        return 0.0
+    return 1.0 / d
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _slab(o, inv, lo, hi, near, far):  # pragma: no cover - compiled
+    """The interval (near, far) of ray parameters narrowed to the slab lo <= o + r d <= hi of one axis, inv = 1 / d."""
+    if inv == 0.0:  # parallel to the slab: inside it for every r, or never
         if o < lo or o > hi:
             return np.inf, -np.inf
         return near, far
-    inv = 1.0 / d
     r_lo, r_hi = (lo - o) * inv, (hi - o) * inv
     if r_lo > r_hi:
         r_lo, r_hi = r_hi, r_lo
@@ -246,13 +253,13 @@ def _slab(o, d, lo, hi, near, far):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _box_entry(ox, oy, oz, dx, dy, dz, box_lo, box_hi, node):  # pragma: no cover - compiled
-    """Ray parameter at which the ray enters the box of ``node`` (negative if it starts inside), inf if it
-    misses the box or the box lies behind its origin."""
+def _box_entry(ox, oy, oz, ix, iy, iz, box_lo, box_hi, node):  # pragma: no cover - compiled
+    """Ray parameter at which the ray (inverse direction components ix, iy, iz: :func:`_inverse`) enters the
+    box of ``node`` (negative if it starts inside), inf if it misses the box or the box lies behind its origin."""
     near, far = -np.inf, np.inf
-    near, far = _slab(ox, dx, box_lo[node, 0], box_hi[node, 0], near, far)
-    near, far = _slab(oy, dy, box_lo[node, 1], box_hi[node, 1], near, far)
-    near, far = _slab(oz, dz, box_lo[node, 2], box_hi[node, 2], near, far)
+    near, far = _slab(ox, ix, box_lo[node, 0], box_hi[node, 0], near, far)
+    near, far = _slab(oy, iy, box_lo[node, 1], box_hi[node, 1], near, far)
+    near, far = _slab(oz, iz, box_lo[node, 2], box_hi[node, 2], near, far)
     if near > far or far < 0.0:
         return np.inf
     return near
@@ -270,10 +277,11 @@ def _nearest_hits_kernel(origins, directions, skip, eps, v0, e1, e2, triangle, b
         for p in range(block * RAYS_PER_BLOCK, min(n_rays, (block + 1) * RAYS_PER_BLOCK)):
             ox, oy, oz = origins[p, 0], origins[p, 1], origins[p, 2]
             dx, dy, dz = directions[p, 0], directions[p, 1], directions[p, 2]
+            ix, iy, iz = _inverse(dx), _inverse(dy), _inverse(dz)
             best = np.inf
             best_t = -1
             top = 0
-            entry = _box_entry(ox, oy, oz, dx, dy, dz, box_lo, box_hi, 0)
+            entry = _box_entry(ox, oy, oz, ix, iy, iz, box_lo, box_hi, 0)
             if entry < np.inf:
                 stack_node[0], stack_entry[0] = 0, entry
                 top = 1
@@ -293,8 +301,8 @@ def _nearest_hits_kernel(origins, directions, skip, eps, v0, e1, e2, triangle, b
                             best_t = t
                     continue
                 a, b = left[node], right[node]
-                entry_a = _box_entry(ox, oy, oz, dx, dy, dz, box_lo, box_hi, a)
-                entry_b = _box_entry(ox, oy, oz, dx, dy, dz, box_lo, box_hi, b)
+                entry_a = _box_entry(ox, oy, oz, ix, iy, iz, box_lo, box_hi, a)
+                entry_b = _box_entry(ox, oy, oz, ix, iy, iz, box_lo, box_hi, b)
                 if entry_a > entry_b:  # visit the nearer box first: push it last
                     a, b = b, a
                     entry_a, entry_b = entry_b, entry_a

@@ -95,6 +95,26 @@ def test_the_brute_force_reference_is_the_plain_moller_trumbore_test():
                           _naive_hits(tri, points, direction, skip, eps))
 
 
+@pytest.mark.parametrize("mesh", ["ellipsoid", "plate", "far box"])
+def test_grazing_rays_along_the_surface_hit_what_brute_force_hits(mesh):
+    # rays from points on the faces, tangent to them or nearly (the boxes are padded for these)
+    tri = {"ellipsoid": lambda: _perturbed_ellipsoid(seed=6), "plate": lambda: _box((1.0, 1.0, 0.01)),
+           "far box": lambda: _box((1e3, 1e3, 1e3), (5e3, 5e3, 5e3))}[mesh]()
+    normals = _normals(tri)
+    bvh = build_triangle_bvh(tri)
+    rng = np.random.default_rng(7)
+    for tilt in (0.0, 1e-16, 1e-12, 1e-8, 1e-4):
+        face = rng.integers(0, len(tri), 2000)
+        origins = np.einsum("pk,pki->pi", rng.dirichlet([1.0, 1.0, 1.0], len(face)), tri[face])
+        tangent = rng.standard_normal((len(face), 3))
+        tangent -= np.einsum("pi,pi->p", tangent, normals[face])[:, None] * normals[face]
+        directions = tangent / np.linalg.norm(tangent, axis=1)[:, None] \
+            + tilt * rng.standard_normal((len(face), 1)) * normals[face]
+        for skip in (face, None):
+            _assert_same_hits(nearest_hits(bvh, origins, directions, skip),
+                              brute_force_hits(tri, origins, directions, skip))
+
+
 def test_rays_that_miss_give_inf_and_minus_one():
     tri = _perturbed_ellipsoid()
     bvh = build_triangle_bvh(tri)
