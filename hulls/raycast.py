@@ -55,7 +55,7 @@ RAYS_PER_BLOCK = 256
 POINTS_PER_BLOCK = 16384
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TriangleBVH:
     """A bounding-volume hierarchy over triangles, in flat arrays (m, in the frame of the triangles).
 
