@@ -615,7 +615,17 @@ def _export_path(args, hull) -> Path | None:
     from pipelines.simulators import TARGETS, SimulatorExportError
 
     if args.export not in TARGETS:
-        raise SimulatorExportError(f"--export {args.export!r}: unknown target; choose one of {', '.join(TARGETS)}.")
+        raise SimulatorExportError(f"--export {args.export!r}: unknown target; choose one of "
+                                   f"{', '.join(t for t in TARGETS if t != 'fmu')}.")
+    if args.export == "fmu":  # refused before the solve, not after it: a hull alone has no rigid body
+        raise SimulatorExportError("--export fmu: the FMU is a whole vehicle and needs its rigid body, which a hull "
+                                   "does not have: write the tensor with --json hull.json, then give a scenario .toml "
+                                   "with [hull.rigid] (mass, center_of_mass, inertia) and [hull.fluid] json = "
+                                   "\"hull.json\" to kbem export SCENARIO.toml --to fmu --out vehicle.fmu.")
+    from pipelines.cmd_export import check_export_options
+
+    check_export_options(args.export, args.export_point, args.export_frame, args.export_length,
+                         args.export_link_name, prefix="export-")
     out = args.export_out or (args.json or Path(hull.name)).with_suffix(TARGETS[args.export].suffix)
     check_output_paths(args.json, args.npz, args.rrd, out, inputs=_inputs(args))
     return out

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["add_export_arguments", "add_subparser", "run", "write_export"]
+__all__ = ["add_export_arguments", "add_subparser", "check_export_options", "run", "write_export"]
 
 HELP = """Write a fluid added-mass tensor the way a simulator reads it: its order, signs, axes and point.
 
@@ -72,6 +73,32 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     add_export_arguments(p)
     p.set_defaults(func=run)
     return p
+
+
+def check_export_options(target: str, point, frame: str, length: float, link_name: str, prefix: str = "") -> None:
+    """Refuse, before anything is solved or written, the export options that are wrong whatever the tensor.
+
+    ``prefix`` is the options' prefix on the command line ("export-" for ``kbem added-mass --export``), so that
+    the message names the option the user typed. The target itself is checked by the caller.
+    """
+    from pipelines.options import parse_point
+    from pipelines.simulators import SimulatorExportError, parse_frame
+
+    try:
+        parse_frame(frame)
+    except SimulatorExportError as exc:
+        raise SimulatorExportError(str(exc).replace("--frame", f"--{prefix}frame", 1)) from None
+    if isinstance(point, str) and point.strip().lower() not in ("origin", "as-computed", "computed", "centroid"):
+        try:
+            parse_point(point)
+        except ValueError:
+            raise SimulatorExportError(f"--{prefix}point must be origin, centroid, as-computed or X,Y,Z in m (mesh "
+                                       f"coordinates); got {point!r}.") from None
+    if target == "wamit" and not (np.isfinite(length) and length > 0):
+        raise SimulatorExportError(f"--{prefix}length (WAMIT's ULEN) must be a positive length in m, got {length!r}.")
+    if target == "gazebo-plugin" and not re.fullmatch(r"[A-Za-z0-9_:/.\-]+", str(link_name)):
+        raise SimulatorExportError(f"--{prefix}link-name {link_name!r} is not a plain SDF link name (letters, "
+                                   "digits, _ : / . -).")
 
 
 def write_export(source, target: str, out, point, frame: str, length: float, link_name: str, stream) -> None:
