@@ -179,6 +179,8 @@ class _Job:
 def _prepare(variants: list[Variant]):
     """Build every hull in the driver; returns (jobs, build failures, duplicates: (key, variant) of each variant
     whose mesh and settings an earlier one has)."""
+    from hulls.errors import MeshRepairWarning
+
     jobs: dict[str, _Job] = {}
     failures: list[tuple[str, Variant, dict]] = []
     duplicates: list[tuple[str, Variant]] = []
@@ -189,11 +191,18 @@ def _prepare(variants: list[Variant]):
                 hull, mesh = v.read()
             for w in caught:
                 log.info("%s: %s", v.id, w.message)
+            # the repairs are in the mesh's changes; anything else (a size implausible for its unit: a file in
+            # mm read as metres) is said now and kept with the result, as kbem added-mass says it
+            alerts = [w for w in caught if not issubclass(w.category, MeshRepairWarning)]
+            if alerts and mesh is not None:
+                mesh = {**mesh, "warnings": [str(w.message) for w in alerts]}
         except Exception as exc:  # MeshError and anything a generator raises
             failures.append((unloadable_key(v), v, {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
                                                      "code_version": code_version(), "worker": "driver",
                                                      "mesh": v.mesh_options()}))
             continue
+        for w in alerts:
+            warnings.warn(f"variant {v.id}: {w.message}", w.category, stacklevel=2)
         key = variant_key(hull.vertices, hull.faces, v.solver)
         if key in jobs:
             duplicates.append((key, v))

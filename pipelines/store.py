@@ -213,7 +213,8 @@ class StoredResult:
             mesh handling and transfer in the worker).
         error: ``"<ExceptionType>: message"`` of a failure, else None.
         mesh: how a mesh file was read (see ``pipelines.variants.Variant.read``: ``units``, ``unit_factor``
-            m per file unit, ``repair``, ``changes``; a failure to read it: the ``units`` and ``repair`` asked
+            m per file unit, ``repair``, ``changes``, and ``warnings`` when reading it warned, e.g. of a size
+            implausible for its unit; a failure to read it: the ``units`` and ``repair`` asked
             for), or None (a generated hull, or a row written before this was recorded).
     """
 

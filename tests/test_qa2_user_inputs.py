@@ -2,7 +2,12 @@
 
 - `kbem added-mass MESH --json J --export TARGET` with a bad export option (or `--export fmu`, which a
   hull alone cannot give) solved the whole ladder, wrote J, and only then refused with exit code 2.
+- `kbem batch` over a folder holding one file in millimetres: kbem added-mass warns that the mesh is
+  1000 m across and names --units mm; the batch said nothing (the warning went to an INFO log) and stored
+  a 1000 m vehicle's tensor with no trace of the warning.
 """
+
+import warnings
 
 import numpy as np
 import pytest
@@ -69,3 +74,24 @@ def test_good_export_options_still_export(tmp_path, box, capsys):
     assert code == 0, err
     assert out_json.exists() and "<link_name>hull_link</link_name>" in sdf.read_text()
     assert np.isfinite(float(sdf.read_text().split("<xDotU>")[1].split("<")[0]))
+
+
+def test_batch_says_and_stores_that_a_mesh_is_implausibly_large_for_its_unit(tmp_path):
+    from hulls.units import UnitsWarning
+    from pipelines.batch import _prepare
+    from pipelines.variants import Variant
+
+    metres, millimetres = tmp_path / "hull_m.stl", tmp_path / "hull_mm.stl"
+    shape = trimesh.creation.box(extents=(1.0, 0.3, 0.2))
+    shape.export(metres)
+    trimesh.Trimesh(shape.vertices * 1000.0, shape.faces).export(millimetres)
+    variants = [Variant(id="hull_m.stl", mesh_path=str(metres)), Variant(id="hull_mm.stl", mesh_path=str(millimetres))]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        jobs, failures, _ = _prepare(variants)
+    assert not failures and len(jobs) == 2
+    said = [str(w.message) for w in caught if issubclass(w.category, UnitsWarning)]
+    assert len(said) == 1 and said[0].startswith("variant hull_mm.stl:") and "--units mm" in said[0]
+    mesh = {job.variant.id: job.mesh for job in jobs}
+    assert "warnings" not in mesh["hull_m.stl"]
+    assert len(mesh["hull_mm.stl"]["warnings"]) == 1 and "--units mm" in mesh["hull_mm.stl"]["warnings"][0]
