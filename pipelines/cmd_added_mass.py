@@ -114,8 +114,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                    help="with --thin-sheet: the coarse level has at least N panels (default 400), the fine one about "
                         "4N; the time grows like N^3 (4N = 1600 panels: about 1 s, 8000: 30 s)")
     p.add_argument("--crease-angle", type=float, default=None, metavar="DEG",
-                   help="with --extrapolate on a mesh file: facets meeting at more than DEG degrees are a sharp "
-                        "edge of the body, left sharp by the refinement (default 60)")
+                   help="with --extrapolate on a mesh file, or the --tol ladder (--geometry smooth refinements, "
+                        "the flat run's note on round facets): facets meeting at more than DEG degrees (0-180) are "
+                        "a sharp edge of the body, left sharp by the refinement (default 60)")
     p.add_argument("--export", metavar="TARGET", default=None,
                    help="also write the tensor for a simulator, as `kbem export --to TARGET` (gazebo, gazebo-plugin, "
                         "uuv-simulator, mss, pvs, modelica, wamit, capytaine-netcdf; see `kbem export --help`)")
@@ -511,6 +512,9 @@ def run(args) -> int:
                                               or args.tol.strip().lower() != "none"):
         raise InputError("--crease-angle applies to --extrapolate on a mesh file or to the refinements of --tol (it "
                          "says which edges are sharp); drop it, or add --extrapolate.")
+    if args.crease_angle is not None and not 0.0 < args.crease_angle < 180.0:  # (NaN too)
+        raise InputError(f"--crease-angle must be an angle in degrees strictly between 0 and 180 (facets turning by "
+                         f"more are a sharp edge; default 60), got {args.crease_angle:g}.")
     tol = parse_tol(args.tol)
     if args.sheet_panels is not None and not args.thin_sheet:
         raise InputError("--sheet-panels applies to --thin-sheet (the panels of its coarse level); drop it, or add "

@@ -5,6 +5,7 @@
 - `kbem batch` over a folder holding one file in millimetres: kbem added-mass warns that the mesh is
   1000 m across and names --units mm; the batch said nothing (the warning went to an INFO log) and stored
   a 1000 m vehicle's tensor with no trace of the warning.
+- `--crease-angle -5` (or 500) was taken without a word by the default flat ladder.
 """
 
 import warnings
@@ -95,3 +96,12 @@ def test_batch_says_and_stores_that_a_mesh_is_implausibly_large_for_its_unit(tmp
     mesh = {job.variant.id: job.mesh for job in jobs}
     assert "warnings" not in mesh["hull_m.stl"]
     assert len(mesh["hull_mm.stl"]["warnings"]) == 1 and "--units mm" in mesh["hull_mm.stl"]["warnings"][0]
+
+
+@pytest.mark.parametrize("angle", ["-5", "0", "180", "500", "nan"])
+@pytest.mark.parametrize("geometry", ["flat", "smooth"])
+def test_crease_angle_out_of_range_is_refused_by_its_option_name(box, capsys, no_solve, angle, geometry):
+    # the default (flat) ladder took -5 or 500 degrees without a word; smooth named the library argument
+    code, _, err = run(["added-mass", box, "--geometry", geometry, "--crease-angle", angle], capsys)
+    assert code == 2
+    assert err.startswith("kbem: error: --crease-angle must be an angle in degrees strictly between 0 and 180")
