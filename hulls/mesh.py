@@ -516,6 +516,7 @@ def validate_hull(vertices, faces, name: str = "hull", repair: bool = False, fac
             f"merged {len(vertices) - len(merged)} duplicate vertices (closer than {MERGE_TOLERANCE:g} x the "
             "bounding-box diagonal; normal for STL and for exporters that store every triangle's corners separately)")
         faces, vertices = new_index[faces], merged
+    vertices, faces = rp.weld_open_seams(vertices, faces, length_scale, report)
     area_tol = AREA_TOLERANCE * max(length_scale, np.finfo(float).tiny) ** 2
     faces, labels = rp.remove_degenerate_faces(vertices, faces, labels, area_tol, report)
     faces, labels = rp.remove_duplicate_faces(vertices, faces, labels, report)

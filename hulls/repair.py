@@ -10,7 +10,8 @@ safe repair. Validation therefore sees every defect in one pass, each on the
 mesh as it would be once the earlier ones are fixed, and `validate_hull`
 refuses with the whole list unless ``repair=True`` (kbem ``--repair``).
 
-Safe repairs (made only with ``repair=True``): degenerate faces removed,
+Safe repairs (made only with ``repair=True``): an open seam welded (two sides a
+gap of at most ``SEAM_WELD_TOLERANCE`` of the size apart), degenerate faces removed,
 duplicated faces reduced to one, winding made consistent across every edge,
 an open sliver left by a collinear (zero-area) face closed by splitting the
 face across it, small planar holes capped (the area added is reported).
@@ -41,6 +42,13 @@ HOLE_PLANARITY = 1e-3
 #: A boundary loop whose vertices lie within this fraction of its length of one line is a sliver.
 SLIVER_TOLERANCE = 1e-6
 
+#: An open seam (boundary vertices in pairs a small gap apart, nothing between them) is welded by the
+#: repair if its widest gap is at most this fraction of the bounding-box diagonal ...
+SEAM_WELD_TOLERANCE = 1e-4
+#: ... and every gap is at most this fraction of the shortest boundary edge at its vertices (a gap, not a
+#: hole between vertices one panel apart).
+SEAM_GAP_FRACTION = 0.1
+
 #: What to use when kbem cannot repair a surface itself.
 REMESH_TOOLS = ("MeshLab (Filters > Cleaning and Repairing), Blender's 3D-Print Toolbox, or PyMeshFix")
 
@@ -69,6 +77,9 @@ class MeshReport:
     changes: list[str] = field(default_factory=list)
     #: set when a defect makes the later checks meaningless (e.g. non-manifold edges)
     blocked: bool = False
+    #: the widest gap (m) of an open seam found but not welded (too wide, or its sides do not pair up), which
+    #: the message about the holes then names; None if there is none
+    seam_gap: float | None = None
 
     def problem(self, what: str, fix: str, repairable: bool, change: str | None = None) -> None:
         """Record a defect; ``change`` is the sentence that says what the repair changed."""
@@ -373,6 +384,90 @@ def _boundary_loops(faces):
     return loops, True
 
 
+def weld_open_seams(vertices, faces, length_scale: float, report: MeshReport):
+    """Open seams: the two sides of a seam stored as separate boundaries a small gap apart (an exporter that
+    did not weld the patches of a surface, float32 rounding of coordinates computed twice).
+
+    A boundary vertex is on a seam if its nearest other boundary vertex (not joined to it by an edge) has it
+    as its own nearest too, and their gap is at most ``SEAM_GAP_FRACTION`` of the shortest boundary edge at
+    either. When every boundary vertex pairs up so, and the pairs map every boundary edge onto one running
+    the other way (the welded seam is closed), and the widest gap is at most ``SEAM_WELD_TOLERANCE`` of
+    ``length_scale`` (m), the repair welds each pair at its midpoint. Returns ``(vertices, faces)`` as after
+    that repair (unchanged when there is nothing to weld). A seam found but not weldable is recorded as
+    ``report.seam_gap`` for the message about the holes.
+    """
+    from scipy.spatial import cKDTree
+
+    directed, keys, _, counts = edge_table(faces)
+    open_edges = keys[counts == 1]
+    if len(open_edges) == 0:
+        return vertices, faces
+    rim = np.unique(open_edges)
+    where = np.full(len(vertices), -1, dtype=np.int64)
+    where[rim] = np.arange(rim.size)
+    a, b = where[open_edges[:, 0]], where[open_edges[:, 1]]
+    edge_len = np.linalg.norm(vertices[open_edges[:, 0]] - vertices[open_edges[:, 1]], axis=1)
+    shortest = np.full(rim.size, np.inf)
+    np.minimum.at(shortest, a, edge_len)
+    np.minimum.at(shortest, b, edge_len)
+    # every edge of the mesh (not only the open ones) joins a vertex to a neighbour that is not its partner
+    all_keys = keys[(where[keys[:, 0]] >= 0) & (where[keys[:, 1]] >= 0)]
+    joined = set(zip(where[all_keys[:, 0]].tolist(), where[all_keys[:, 1]].tolist()))
+    k = min(rim.size, 8)
+    if k < 2:
+        return vertices, faces
+    dist, idx = cKDTree(vertices[rim]).query(vertices[rim], k=k)
+    partner = np.full(rim.size, -1, dtype=np.int64)
+    gap = np.full(rim.size, np.inf)
+    for i in range(rim.size):
+        for d, j in zip(dist[i, 1:], idx[i, 1:]):
+            if j >= rim.size:
+                break
+            if (i, j) not in joined and (j, i) not in joined:
+                partner[i], gap[i] = j, d
+                break
+    ok = partner >= 0
+    mutual = ok & (partner[np.where(ok, partner, 0)] == np.arange(rim.size))
+    narrow = mutual & (gap <= SEAM_GAP_FRACTION * np.minimum(shortest, shortest[np.where(ok, partner, 0)]))
+    if not narrow.any():
+        return vertices, faces
+    widest = float(gap[narrow].max())
+    rep = np.where(narrow, np.minimum(np.arange(rim.size), partner), np.arange(rim.size))
+    ea, eb = rep[a], rep[b]
+    # the open edges as directed in their faces, mapped through the weld
+    directed_open = directed[np.isin(_edge_code(directed, len(vertices)), _edge_code(open_edges, len(vertices)))]
+    da, db = rep[where[directed_open[:, 0]]], rep[where[directed_open[:, 1]]]
+    forward = set(zip(da.tolist(), db.tolist()))
+    closes = (narrow.all() and all((v, u) in forward for u, v in forward) and len(forward) == len(directed_open)
+              and not np.any(ea == eb))
+    if not closes or widest > SEAM_WELD_TOLERANCE * length_scale:
+        report.seam_gap = widest
+        return vertices, faces
+    pairs = int(narrow.sum() // 2)
+    report.problem(
+        f"not watertight: an open seam ({_plural(len(open_edges), 'boundary edge')} whose two sides lie at most "
+        f"{widest:.3g} m apart, {widest / length_scale:.2g} of the mesh's size, never welded; at "
+        f"{_where(vertices[rim[np.argmax(np.where(narrow, gap, -1.0))]])})",
+        f"its {_plural(pairs, 'vertex pair')} welded at their midpoints", True,
+        change=f"welded an open seam: {_plural(pairs, 'vertex pair')} at most {widest:.3g} m apart joined at "
+               "their midpoints")
+    target = rim[rep]
+    moved = vertices.copy()
+    moved[target[narrow]] = 0.5 * (vertices[rim[narrow]] + vertices[rim[partner[narrow]]])
+    index = np.arange(len(vertices))
+    index[rim] = target
+    faces = index[faces]
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces.ravel()] = True
+    remap = np.cumsum(used) - 1
+    return moved[used], remap[faces]
+
+
+def _edge_code(edges: np.ndarray, n: int) -> np.ndarray:
+    """One integer per undirected edge (its sorted ends)."""
+    return edges.min(axis=1) * n + edges.max(axis=1)
+
+
 def close_open_edges(vertices, faces, labels, report: MeshReport, repair_allowed: bool = True):
     """Boundary loops: slivers closed by splitting the face across them, small planar holes capped.
 
@@ -470,9 +565,13 @@ def close_open_edges(vertices, faces, labels, report: MeshReport, repair_allowed
     if bad_holes:
         n_edges = sum(1 for _ in bad_holes)
         why, diameter, where = max(bad_holes, key=lambda h: h[1])
+        seam = "" if report.seam_gap is None else (
+            f"; their edges include an open seam, two sides a gap of up to {report.seam_gap:.3g} m apart that were "
+            "never welded: weld the vertices closer than about twice that (MeshLab: Filters > Cleaning and "
+            "Repairing > Merge Close Vertices; Blender: Merge by Distance), or re-export with the surfaces joined")
         report.problem(
             f"not watertight: {_plural(n_edges, 'hole')} that cannot be capped safely (largest {diameter:.4g} m "
-            f"across, {why}, at {_where(where)})",
+            f"across, {why}, at {_where(where)}){seam}",
             f"close them in your CAD tool (export the closed solid, e.g. the collision mesh) or with {REMESH_TOOLS}; "
             "a zero-thickness sheet (a fin or plate meshed as one surface) is solved by kbem added-mass --thin-sheet",
             False)
