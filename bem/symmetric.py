@@ -92,7 +92,7 @@ from bem.problem import PotentialSolution, RadiationProblem, check_potentials
 from hulls.panel_matching import INVARIANCE_RTOL, MeshNotInvariantError
 from hulls.panel_matching import panel_permutations as match_panels
 from hulls.symmetry import detect_symmetry
-from kirchhoff.symmetry import SymmetryGroup, abelian_subgroup, characters, group_action, multiplication_table
+from kirchhoff.symmetry import GroupTooLargeError, SymmetryGroup, abelian_subgroup, characters, group_action, multiplication_table
 
 __all__ = [
     "FoldedHull",
@@ -169,8 +169,18 @@ def panel_subgroup(geometry: Panels, group: SymmetryGroup, rtol: float = INVARIA
              if (k := panel_turn_order(geometry, a, group.center, rtol)) > 2]
     if not turns:
         return kept
-    extended = SymmetryGroup.from_generators([*kept.elements[1:], *turns], group.center,
-                                             max_order=2 * MAX_PANEL_TURN_ORDER * max(kept.order, 1))
+    max_order = 2 * MAX_PANEL_TURN_ORDER * max(kept.order, 1)
+    try:
+        extended = SymmetryGroup.from_generators([*kept.elements[1:], *turns], group.center, max_order=max_order)
+    except GroupTooLargeError:
+        # vertices a rounding apart from the symmetric positions (a float32 file, a seam welded at its
+        # midpoints): the detected elements map the panels within the tolerance, but with the exact turns they
+        # generate maps that never close. Fold on the larger of the two groups that do close.
+        turned = SymmetryGroup.from_generators(turns, group.center, max_order=max_order)
+        log.info("symmetry %s: its maps and the turns about the axial axis do not close into one group (the "
+                 "vertices are off their symmetric positions by rounding); folding on %s", group.name,
+                 turned.name if turned.order > kept.order else kept.name)
+        return turned if turned.order > kept.order else kept
     if extended.order > kept.order:
         log.info("symmetry %s: the panels keep a %d-element group with the turns about the axial axis (%s)",
                  group.name, extended.order, extended.name)
