@@ -6,6 +6,13 @@
   1000 m across and names --units mm; the batch said nothing (the warning went to an INFO log) and stored
   a 1000 m vehicle's tensor with no trace of the warning.
 - `--crease-angle -5` (or 500) was taken without a word by the default flat ladder.
+- A hull whose seam was never welded (its two sides 1e-9 to 1e-3 m apart, as exporters and float32
+  rounding leave them) was refused as "2 holes that cannot be capped safely (largest 1.02 m across, 61 %
+  of the surface around it)", --repair or not: the hole is a gap of micrometres. A seam a rounding wide is
+  now welded by --repair (reported); a wider one is named, with its gap and how to weld it.
+- A body of revolution whose vertices are off their symmetric positions by 1e-8 m (float32 rounding, a
+  welded seam) stopped kbem added-mass with "The generators produce more than max_order=4096 distinct
+  maps ... raise max_order" (exit 2): the detected mirrors and the exact turns did not close into a group.
 """
 
 import warnings
@@ -105,3 +112,94 @@ def test_crease_angle_out_of_range_is_refused_by_its_option_name(box, capsys, no
     code, _, err = run(["added-mass", box, "--geometry", geometry, "--crease-angle", angle], capsys)
     assert code == 2
     assert err.startswith("kbem: error: --crease-angle must be an angle in degrees strictly between 0 and 180")
+
+
+def _capsule(count=12):
+    hull = trimesh.creation.capsule(height=0.8, radius=0.1, count=[count, count])
+    hull.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))  # axis along x
+    return hull
+
+
+def _unwelded_capsule(gap):
+    """The capsule with its seam y = 0 open: the faces on the y > 0 side get their own copies of the seam's
+    vertices, ``gap`` m away (the surface is two open halves)."""
+    hull = _capsule()
+    vertices, faces = hull.vertices.copy(), hull.faces.copy()
+    copies = {}
+    for f in np.flatnonzero(hull.triangles_center[:, 1] > 0):
+        for k in range(3):
+            v = faces[f, k]
+            if abs(vertices[v, 1]) < 1e-12:
+                if v not in copies:
+                    copies[v] = len(vertices) + len(copies)
+                faces[f, k] = copies[v]
+    extra = vertices[list(copies)] + np.array([0.6, 0.8, 0.0]) * gap
+    return trimesh.Trimesh(np.vstack([vertices, extra]), faces, process=False)
+
+
+@pytest.mark.parametrize("gap", [1e-9, 1e-5])
+def test_an_unwelded_seam_is_named_and_welded_by_repair(tmp_path, gap):
+    import bem
+    from hulls import MeshError, load_hull
+
+    path = tmp_path / "seam.stl"
+    _unwelded_capsule(gap).export(path)
+    with pytest.raises(MeshError) as refused, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        load_hull(path)
+    text = str(refused.value)
+    assert "open seam" in text and "[--repair fixes this]" in text and "holes that cannot be capped" not in text
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        welded = load_hull(path, repair=True)
+    assert any("welded an open seam" in w for w in welded.warnings)
+    closed = _capsule()
+    assert len(welded.faces) == len(closed.faces)
+    assert welded.volume == pytest.approx(closed.volume, rel=1e-4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        got = bem.added_mass(welded, method="direct", symmetry=None).tensor.matrix
+        want = bem.added_mass(load_hull(_export(closed, tmp_path / "closed.stl")), method="direct",
+                              symmetry=None).tensor.matrix
+    assert np.abs(got - want).max() <= 1e-3 * np.abs(want).max()
+
+
+def _export(mesh, path):
+    mesh.export(path)
+    return path
+
+
+def test_a_seam_too_wide_to_weld_safely_is_named_with_its_gap_and_the_tool(tmp_path, capsys):
+    path = tmp_path / "seam.stl"
+    _unwelded_capsule(1e-3).export(path)  # 1 mm on a 1 m hull: not welded by kbem
+    for repair in ([], ["--repair"]):
+        code, _, err = run(["added-mass", path, "--tol", "none", *repair], capsys)
+        assert code == 2
+        assert "open seam" in err and "0.001 m apart" in err and "Merge Close Vertices" in err
+
+
+def test_a_real_hole_is_not_taken_for_a_seam(tmp_path, capsys):
+    hull = _capsule()
+    path = tmp_path / "hole.stl"
+    trimesh.Trimesh(hull.vertices, np.delete(hull.faces, [40, 41], axis=0), process=False).export(path)
+    code, _, err = run(["added-mass", path, "--tol", "none", "--repair"], capsys)
+    assert code == 2 and "hole" in err and "seam" not in err
+
+
+@pytest.mark.parametrize("noise", [1e-8, 1e-7])
+def test_a_body_of_revolution_off_its_symmetry_by_rounding_is_solved(noise):
+    import bem
+    from hulls import validate_hull
+
+    hull = _capsule(16)
+    rng = np.random.default_rng(1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        noisy = validate_hull(hull.vertices + noise * rng.standard_normal(hull.vertices.shape), hull.faces,
+                              name="capsule")
+        auto = bem.added_mass(noisy)  # it raised GroupTooLargeError
+        dense = bem.added_mass(noisy, method="direct", symmetry=None)
+    assert auto.diagnostics.method.startswith("symmetric")
+    A, B = auto.tensor.matrix, dense.tensor.matrix
+    # the dense solve is not projected on the symmetry: compare the terms the projection keeps
+    assert np.abs(np.diag(A) - np.diag(B)).max() <= 1e-3 * np.abs(np.diag(B)).max()
