@@ -285,9 +285,12 @@ def targets() -> None:
     exact = np.diag(lamb_ellipsoid((3.0, 1.0, 0.5), rho=RHO).matrix)
     bem.added_mass(hulls.sphere(1.0, 200), symmetry=None)
     t0 = time.perf_counter()
+    bem.added_mass(mesh, symmetry=None, rho=RHO)  # the first solve of this size also pays for its page faults
+    t_first = time.perf_counter() - t0
+    t0 = time.perf_counter()
     plain = bem.added_mass(mesh, symmetry=None, rho=RHO)
     t_plain = time.perf_counter() - t0
-    print(f"plain solve, {mesh.n_panels} panels, no symmetry: {t_plain:.2f} s, "
+    print(f"plain solve, {mesh.n_panels} panels, no symmetry: {t_plain:.2f} s warm ({t_first:.2f} s the first), "
           f"true error {100 * np.max(np.abs(np.diag(plain.matrix) / exact - 1)):.3f} %")
     t0 = time.perf_counter()
     rov = converged_added_mass(box_and_plate_rov(), tol=0.02, rho=RHO)
