@@ -82,7 +82,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bem.solver import AddedMassResult, SolvePlan, added_mass, solve_plan
-from hulls.adapt import FittedMesh, fit_panels, warn_thin_parts
+from hulls.adapt import FittedMesh, fit_panels, refan_creased_polygons, warn_thin_parts
 from hulls.errors import MeshRepairWarning
 from hulls.mesh import Hull
 from hulls.quads import QuadSplit, split_flipped_quads
@@ -256,6 +256,7 @@ class ConvergedAddedMass:
         there is none (the flat geometry, a ``refine`` onto the exact body, one level solved).
     reconstruction_time_s : wall time of its solves (s), 0 without it.
     reconstruction_note : why a smooth ladder of a mesh has no ``reconstruction_error`` ("" otherwise).
+    refanned : what :func:`hulls.adapt.refan_creased_polygons` did before a smooth ladder ("" nothing).
     """
 
     tensor: SpatialInertia
@@ -274,6 +275,7 @@ class ConvergedAddedMass:
     reconstruction_error: np.ndarray | None = None
     reconstruction_time_s: float = 0.0
     reconstruction_note: str = ""
+    refanned: str = ""
 
     @property
     def matrix(self) -> np.ndarray:
@@ -447,6 +449,11 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
             warn_thin_parts(hull, f"the mesh's {hull.n_panels} panels are as many as the first level may have, "
                                   "so they were not split")
             base = hull
+    refanned = ""
+    if geometry == "smooth" and not fit and refine is None and kwargs["symmetry"] not in (None, "none"):
+        # the smooth levels keep the input's triangulation: end caps fanned from a rim vertex would keep
+        # every level from folding on the turns of a body of revolution
+        base, refanned = refan_creased_polygons(hull, crease_angle_deg)
 
     def next_level(h: Hull) -> Hull:
         if refine is not None:
@@ -460,7 +467,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
 
     levels: list[Level] = []
     current = base
-    current_bytes, current_work = plan(base).memory_bytes, plan(base).kernel_evaluations
+    current_plan = plan(base)
     stop = ""
     while True:
         t0 = time.perf_counter()
@@ -493,20 +500,25 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         # symmetry (a 4x split is canonical), so it holds 16x what this one does (planning on the level
         # itself would detect its symmetry twice: 12 s on 82k panels)
         if not result.diagnostics.method.startswith("symmetric"):
-            current_bytes = max(current_bytes, 8 * current.n_panels ** 2)
-            current_work = max(current_work, current.n_panels ** 2)
-        need, work = LEVEL_RATIO ** 2 * current_bytes, LEVEL_RATIO ** 2 * current_work
+            n = current.n_panels
+            current_plan = SolvePlan(max(current_plan.memory_bytes, 8 * n * n),
+                                     max(current_plan.kernel_evaluations, n * n), 1)
+        # the folded matrices grow like N^2, the assembly's rows like N (a 128-panel level folded on 32 turns
+        # holds mostly rows: scaled as a whole by 16 per level it stopped a smooth ladder at 32768 panels,
+        # "6.85 GB" for a next level that holds 0.4 GB)
+        next_plan = current_plan.scaled(LEVEL_RATIO)
+        need, work = next_plan.memory_bytes, next_plan.kernel_evaluations
         if need > memory:
             stop = (f"memory budget: the next level ({nxt} panels) would hold {need / 1e9:.3g} GB, above "
                     f"{memory / 1e9:.3g} GB")
             if len(levels) == 1:
-                stop += f"; {_one_level_advice(current.n_panels, math.sqrt(memory / max(current_bytes, 1)))}"
+                stop += f"; {_one_level_advice(current.n_panels, math.sqrt(memory / max(current_plan.memory_bytes, 1)))}"
             break
         if work > level_work:
             stop = (f"work budget: the next level ({nxt} panels) would assemble {work:.3g} panel-pair influences, "
                     f"above {float(level_work):.3g} (level_work)")
             if len(levels) == 1:
-                stop += f"; {_one_level_advice(current.n_panels, math.sqrt(level_work / max(current_work, 1)))}"
+                stop += f"; {_one_level_advice(current.n_panels, math.sqrt(level_work / max(current_plan.kernel_evaluations, 1)))}"
             break
         refined = next_level(current)
         if refined.n_panels != nxt:
@@ -515,7 +527,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
             stop = (f"the refinement of the {current.n_panels}-panel level gave {refined.n_panels} panels instead "
                     f"of {nxt}: it is not nested in it, so it cannot extend the estimate (please report the mesh)")
             break
-        current, current_bytes, current_work = refined, need, work
+        current, current_plan = refined, next_plan
     finest = levels[-1].result
     rho = finest.rho
     if len(levels) >= 2:
@@ -543,7 +555,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                               asymptotic=asymptotic, extrapolated=0.5 * (extrapolated + extrapolated.T),
                               levels=tuple(levels), geometry=geometry, fitted=fitted, tol=tol, reached=reached,
                               stop_reason=stop, quads=quads, reconstruction_error=recon, reconstruction_time_s=recon_time,
-                              reconstruction_note=recon_note)
+                              reconstruction_note=recon_note, refanned=refanned)
 
 
 def _fit_quietly(hull: Hull, budget: int, crease_angle_deg: float) -> tuple[FittedMesh, list]:

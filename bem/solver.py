@@ -316,11 +316,21 @@ class SolvePlan:
         order |G| (the rows of one representative per orbit, against all N panels), ``N^2`` whole;
         the assembly is most of the time of a large solve (about 8 s for 24000^2 here).
     group_order : order of the group it folds on (1: solved whole).
+    linear_bytes : the part of ``memory_bytes`` that grows like N, not N^2 (the assembly's rows of a
+        folded solve; 0 solved whole): on a refinement with r times the panels on the same group the
+        solve holds about ``r^2 (memory_bytes - linear_bytes) + r linear_bytes`` (:meth:`scaled`).
     """
 
     memory_bytes: int
     kernel_evaluations: int
     group_order: int
+    linear_bytes: int = 0
+
+    def scaled(self, ratio: int) -> "SolvePlan":
+        """The plan of a mesh with ``ratio`` times the panels, folding on the same group."""
+        quadratic = self.memory_bytes - self.linear_bytes
+        return SolvePlan(ratio * ratio * quadratic + ratio * self.linear_bytes, ratio * ratio * self.kernel_evaluations,
+                         self.group_order, ratio * self.linear_bytes)
 
 
 def solve_plan(hull_or_vertices_faces, symmetry="auto", method: str = "auto") -> SolvePlan:
@@ -347,7 +357,9 @@ def solve_plan(hull_or_vertices_faces, symmetry="auto", method: str = "auto") ->
     order = reduction.group.order
     if order < 2:
         return whole
-    return SolvePlan(min(whole.memory_bytes, reduction.memory_bytes()), -(-n * n // order), order)
+    if reduction.memory_bytes() >= whole.memory_bytes:
+        return SolvePlan(whole.memory_bytes, -(-n * n // order), order)
+    return SolvePlan(reduction.memory_bytes(), -(-n * n // order), order, reduction.row_bytes())
 
 
 def solve_memory_bytes(hull_or_vertices_faces, symmetry="auto", method: str = "auto") -> int:

@@ -302,9 +302,15 @@ class SymmetryReduction:
 
     def memory_bytes(self) -> int:
         """Bytes of the folded matrices (the peak of the solve, besides O(N) arrays: each thread's rows)."""
-        n = self.perms.shape[1]
-        folded = sum((16 if c else 8) * s * s for s, c in zip(self.problem_sizes, self.is_complex))
-        return int(folded + 3 * 8 * n * numba.get_num_threads())
+        return self.folded_bytes() + self.row_bytes()
+
+    def folded_bytes(self) -> int:
+        """Bytes of the folded matrices alone (they grow like N^2 under refinement)."""
+        return int(sum((16 if c else 8) * s * s for s, c in zip(self.problem_sizes, self.is_complex)))
+
+    def row_bytes(self) -> int:
+        """Bytes of each thread's full-length rows of the assembly (they grow like N)."""
+        return int(3 * 8 * self.perms.shape[1] * numba.get_num_threads())
 
 
 def symmetry_reduction(geometry: Panels, group: SymmetryGroup | None = None, vertices=None, faces=None,

@@ -71,7 +71,8 @@ from .refine import DEFAULT_CREASE_ANGLE_DEG
 from .symmetry import detect_symmetry_auto
 
 __all__ = ["FittedMesh", "ThinPartWarning", "bisect_faces", "face_thickness", "fit_panels", "local_thickness",
-           "sharp_edges", "symmetric_bisect_faces", "symmetric_triangulation", "warn_thin_parts"]
+           "refan_creased_polygons", "sharp_edges", "symmetric_bisect_faces", "symmetric_triangulation",
+           "warn_thin_parts"]
 
 #: A face longer than this many times its height is split (an equilateral triangle: 1.15).
 DEFAULT_MAX_ASPECT = 4.0
@@ -389,8 +390,8 @@ def local_thickness(hull: Hull, points=None, normals=None, faces_of_points=None
 
 
 def symmetric_triangulation(vertices: np.ndarray, faces: np.ndarray, group: SymmetryGroup,
-                            rtol: float = INVARIANCE_RTOL, max_thinning: float = 1.0
-                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                            rtol: float = INVARIANCE_RTOL, max_thinning: float = 1.0,
+                            rim_crease_deg: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Re-triangulate the flat polygons whose triangles break a symmetry of the vertices; the surface unchanged.
 
     A vehicle mesh is often symmetric as a point set and as a surface but not panel by panel:
@@ -407,7 +408,9 @@ def symmetric_triangulation(vertices: np.ndarray, faces: np.ndarray, group: Symm
     re-triangulated: an end cap fanned from a rim vertex is; a long quad split along one diagonal is
     not (its fan has two thin triangles on the short sides: on the slocum glider the estimate of the
     default run was 20 % with them against 5 % without). Other polygons are left as they are, and
-    the symmetries they break are lost.
+    the symmetries they break are lost. With ``rim_crease_deg`` (degrees), only a polygon whose every
+    rim edge is a crease sharper than that is re-triangulated (a real flat face such as an end cap, not
+    a facet of a round surface, whose smooth reconstruction would pass through the new centre).
 
     A vertex inside such a polygon (where an earlier split crossed its diagonals) is dropped.
 
@@ -468,6 +471,12 @@ def symmetric_triangulation(vertices: np.ndarray, faces: np.ndarray, group: Symm
         inner = len(verts) - len(rim)  # vertices inside the polygon (e.g. where a quad's diagonals cross)
         if np.unique(rim[:, 0]).size != len(rim) or inner < 0 or len(fr) != len(rim) - 2 + 2 * inner:
             continue  # not a disk bounded by one loop
+        if rim_crease_deg is not None:
+            rim_key = np.minimum(rim[:, 0], rim[:, 1]) * n_v + np.maximum(rim[:, 0], rim[:, 1])
+            across = pairs[np.searchsorted(key, rim_key)]
+            if np.any(np.einsum("ei,ei->e", normal[across[:, 0]], normal[across[:, 1]])
+                      > np.cos(np.radians(rim_crease_deg))):
+                continue  # a rim edge that is not a crease: a facet of a round surface
         verts = np.unique(rim)
         centre = V[verts].mean(axis=0)
         n_r = area_n[region].sum(axis=0)
@@ -568,6 +577,55 @@ def warn_thin_parts(hull: Hull, why: str, thickness_fraction: float = DEFAULT_TH
     return text
 
 
+def _more_symmetric_triangulation(hull: Hull, V: np.ndarray, F: np.ndarray, group: SymmetryGroup, order: int,
+                                  budget: int | None, rim_crease_deg: float | None = None):
+    """:func:`symmetric_triangulation` of ``hull`` (vertices V, faces F, panels following ``order`` maps of
+    ``group``) if it makes the panels follow more of them, within ``budget`` panels (None: any) and valid:
+    ``(hull, V, F, source, group name, vertex permutations)``; None to keep the input as it is."""
+    V2, F2, src = symmetric_triangulation(V, F, group, rim_crease_deg=rim_crease_deg)
+    changed = len(V2) != len(V) or len(F2) != len(F) or not np.array_equal(F2, F)
+    within = budget is None or len(F2) <= budget
+    name2, perm2 = _panel_group(V2, F2, group) if changed and within else ("C1", None)
+    if perm2 is None or len(perm2) <= order:
+        return None
+    try:
+        checked = validate_hull(V2, F2, name=hull.name)
+    except MeshError:  # e.g. a fan triangle below the area tolerance: keep the input as it is
+        return None
+    if checked.n_panels != len(F2) or not np.array_equal(np.asarray(checked.faces), F2) \
+            or len(checked.vertices) != len(V2):
+        return None
+    return checked, V2, F2, src, name2, perm2
+
+
+def refan_creased_polygons(hull: Hull, crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG) -> tuple[Hull, str]:
+    """The flat faces bounded by creases (end caps) re-fanned from their centre where their triangles break a
+    symmetry of the vertices and the new fan restores it; the surface unchanged.
+
+    For the smooth geometry's ladder, which keeps the input's triangulation on every level: a cylinder's flat
+    end caps fanned from a rim vertex keep its panels from folding on its turns (a 124-panel LAUV collision
+    mesh folded on D4 instead of its 32 segments). Unlike :func:`fit_panels` nothing is split and only
+    polygons whose every rim edge is sharper than ``crease_angle_deg`` (degrees) are re-fanned
+    (:func:`symmetric_triangulation` with ``rim_crease_deg``): a flat facet of a round hull is left as it
+    is, as a vertex at its centre would pull the reconstructed surface onto the chord.
+
+    Returns the hull (``hull`` itself when nothing was done) and one sentence for reports ("" then).
+    """
+    V = np.asarray(hull.vertices, dtype=np.float64)
+    F = np.asarray(hull.faces, dtype=np.int64)
+    group, _ = detect_symmetry_auto(V, F)
+    name, perm = _panel_group(V, F, group)
+    order = 1 if perm is None else len(perm)
+    if group.order <= order:
+        return hull, ""
+    better = _more_symmetric_triangulation(hull, V, F, group, order, None, rim_crease_deg=crease_angle_deg)
+    if better is None:
+        return hull, ""
+    refanned, _, F2, _, name2, _ = better
+    return refanned, (f"flat faces bounded by creases re-fanned from their centres ({hull.n_panels} -> "
+                      f"{len(F2)} panels, the surface unchanged) so that the panels follow {name2}, not {name}")
+
+
 def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float = DEFAULT_MAX_ASPECT,
                thickness_fraction: float = DEFAULT_THICKNESS_FRACTION, edge_grading: float = DEFAULT_EDGE_GRADING,
                edge_size: float | None = None, neighbour_ratio: float = DEFAULT_NEIGHBOUR_RATIO,
@@ -622,19 +680,9 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
     group_name, vertex_perm = _panel_group(V, F, group)
     order = 1 if vertex_perm is None else len(vertex_perm)
     if symmetrize and group.order > order:
-        V2, F2, src = symmetric_triangulation(V, F, group)
-        changed = len(V2) != len(V) or len(F2) != n0 or not np.array_equal(F2, F)
-        name2, perm2 = _panel_group(V2, F2, group) if changed and len(F2) <= budget else ("C1", None)
-        if perm2 is not None and len(perm2) > order:  # kept only if it makes the panels more symmetric
-            try:
-                checked = validate_hull(V2, F2, name=hull.name)
-            except MeshError:  # e.g. a fan triangle below the area tolerance: keep the input as it is
-                checked = None
-            if checked is not None and checked.n_panels == len(F2) and np.array_equal(np.asarray(checked.faces), F2) \
-                    and len(checked.vertices) == len(V2):
-                work = checked
-                V, F, source = V2, F2, src
-                group_name, vertex_perm = name2, perm2
+        better = _more_symmetric_triangulation(hull, V, F, group, order, budget)
+        if better is not None:
+            work, V, F, source, group_name, vertex_perm = better
     m0 = len(F)
     segments = sharp_edges(V, F, crease_angle_deg)
     h_edge = L / 16.0 if edge_size is None else float(edge_size)

@@ -419,6 +419,8 @@ def _estimate_lines(conv, round_note=None) -> list[str]:
         lines.append(f"  {conv.quads.message}")
     if conv.fitted is not None:
         lines.append(f"  {conv.fitted.message}")
+    if conv.refanned:
+        lines.append(f"  {conv.refanned}")
     elif conv.geometry == "flat" and conv.levels:
         lines.append(f"  panels not fitted: the mesh's {conv.levels[0].panels} panels are already as many as the first "
                      "level may have (its refinements must fit the memory and work budgets)")
@@ -468,6 +470,7 @@ def _estimate_json(conv, round_note=None) -> dict:
             "extrapolated_matrix": np.asarray(conv.extrapolated).tolist(),
             "fitted": None if conv.fitted is None else conv.fitted.message,
             "quads_split": None if conv.quads is None else conv.quads.quads_split,
+            "refanned": conv.refanned or None,
             "panels_input": conv.quads.panels_before if conv.quads is not None else (
                 conv.fitted.panels_before if conv.fitted is not None else
                 conv.levels[0].panels if conv.geometry == "flat" else None),

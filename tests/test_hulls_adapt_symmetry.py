@@ -11,11 +11,12 @@ import pytest
 import trimesh
 
 import bem
-from bem.convergence import converged_added_mass
+from bem.convergence import LEVEL_RATIO, converged_added_mass
 from hulls import validate_hull
-from hulls.adapt import bisect_faces, fit_panels, symmetric_bisect_faces, symmetric_triangulation
+from hulls.adapt import (bisect_faces, fit_panels, refan_creased_polygons, symmetric_bisect_faces,
+                         symmetric_triangulation)
 from hulls.panel_matching import panel_permutations, vertex_permutations
-from hulls.refine import refine_flat
+from hulls.refine import refine_flat, refine_smooth
 from hulls.symmetry import detect_symmetry_auto
 from kirchhoff.symmetry import SymmetryGroup
 
@@ -244,3 +245,51 @@ def test_the_default_run_plans_its_levels_on_the_fitted_mesh_when_that_folds_mor
     assert result.levels[0].panels > on_input and result.fitted.symmetry == "D16"
     assert all(level.result.diagnostics.method.startswith("symmetric") for level in result.levels[1:])
     assert solve_memory_bytes(result.levels[-1].hull) <= memory
+
+
+def test_creased_end_caps_are_refanned_for_the_smooth_geometry_and_round_facets_are_not():
+    hull = _revolution(n_theta=16, n_rings=5, caps="flat")
+    refanned, message = refan_creased_polygons(hull)
+    # each cap (a 16-gon fanned from a rim vertex: 14 triangles) becomes 16 triangles from its centre; the ring
+    # quads are flat too, but their rims are not creases (facets of the round spindle), so they stay split
+    assert refanned.n_panels == hull.n_panels + 4 and "D16" in message and str(hull.n_panels) in message
+    assert _panel_group(refanned).order == 32 > _panel_group(hull).order
+    _assert_same_polyhedron(refanned, hull)
+    # without the crease rule (the flat fitting's re-fan) the ring quads are not refanned either here (their
+    # fans would be thinner), so the rule changes nothing on them; a mesh whose panels already follow the
+    # vertices' symmetry as far as caps allow is returned as it is
+    poles = _revolution(n_theta=16, n_rings=5, caps="poles")
+    same, nothing = refan_creased_polygons(poles)
+    assert same is poles and nothing == ""
+
+
+def test_the_smooth_ladder_of_a_capped_body_of_revolution_folds_on_its_turns():
+    hull = _revolution(n_theta=16, n_rings=5, caps="flat")
+    result = converged_added_mass(hull, geometry="smooth", tol=None, min_levels=3, rho=1025.0)
+    assert result.refanned and result.levels[0].panels == hull.n_panels + 4
+    for level in result.levels:
+        assert level.result.diagnostics.method.startswith("symmetric:"), level.result.diagnostics.method
+        assert int(level.result.diagnostics.method.split("C")[-1]) >= 16, level.result.diagnostics.method
+    # the body is axisymmetric: pitch and yaw, sway and heave are equal on every level (the rim-vertex fans
+    # of the input made them differ by 0.36 % and 0.11 % at 624 panels)
+    j, m = np.diag(result.matrix)[1:3], np.diag(result.matrix)[4:6]
+    assert j[0] == pytest.approx(j[1], rel=1e-9) and m[0] == pytest.approx(m[1], rel=1e-9)
+    # the same smooth surface (volume equal to round-off) triangulated otherwise on its flat caps: both
+    # ladders converge to one tensor, so at equal depth they differ by at most the two errors, each bracketed
+    input_level = refine_smooth(refine_smooth(hull))
+    assert input_level.volume == pytest.approx(result.finest.hull.volume, rel=1e-12)
+    other = bem.added_mass(input_level, rho=1025.0, symmetry="none")
+    diff = np.abs(np.diag(result.matrix) - np.diag(other.raw_matrix))
+    assert np.all(diff <= 2.0 * np.diag(result.error_estimate)), (diff, np.diag(result.error_estimate))
+
+
+def test_a_folded_plan_scales_its_rows_like_n_and_its_blocks_like_n_squared():
+    from bem.solver import solve_plan
+
+    hull, _ = refan_creased_polygons(_revolution(n_theta=16, n_rings=5, caps="flat"))
+    coarse, fine = solve_plan(hull), solve_plan(refine_smooth(hull))
+    assert coarse.group_order == fine.group_order >= 16 and coarse.linear_bytes > 0
+    predicted = coarse.scaled(LEVEL_RATIO)
+    # the folded block sizes are the panel orbits per representation, which a 4x split multiplies by 4 exactly
+    assert predicted.memory_bytes == fine.memory_bytes
+    assert predicted.kernel_evaluations == pytest.approx(fine.kernel_evaluations, rel=1e-3)
