@@ -82,9 +82,11 @@ Depends on: numpy, hulls (Hull, refine), kirchhoff (SpatialInertia), bem.solver.
 
 from __future__ import annotations
 
-from kirchhoff.errors import KbemError
+import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+
+from kirchhoff.errors import KbemError
 
 import numpy as np
 
@@ -127,6 +129,10 @@ class ExtrapolatedResult:
     fine_hull, coarse_hull : the two meshes that were solved (write the fine result's
         solution with ``fine.solution_arrays(fine_hull)``).
     refinement : how the fine mesh was made, in words (for reports).
+    reconstruction_error : (6, 6) for a mesh file, the part of ``error_estimate`` for the smooth
+        reconstruction's own distance from the body (:func:`bem.convergence.reconstruction_error`,
+        units of the tensor); None for a generator's meshes, whose vertices are on the exact body.
+    reconstruction_time_s : wall time of its solves (s).
     """
 
     tensor: SpatialInertia
@@ -139,6 +145,8 @@ class ExtrapolatedResult:
     fine_hull: Hull | None = field(default=None, repr=False)
     coarse_hull: Hull | None = field(default=None, repr=False)
     refinement: str = ""
+    reconstruction_error: np.ndarray | None = None
+    reconstruction_time_s: float = 0.0
 
     @property
     def matrix(self) -> np.ndarray:
@@ -342,6 +350,14 @@ def extrapolated_added_mass_of_mesh(hull: Hull, crease_angle_deg: float = DEFAUL
     -------
     ExtrapolatedResult (``nested`` True, ``fine_hull`` the refined mesh). The fine solve has
     4 N panels: about 4-16 times the cost of :func:`bem.added_mass` on ``hull``.
+
+    The extrapolated tensor is that of the reconstructed surface, not of the body the mesh stands
+    for: ``error_estimate`` is the 1/N correction ``|fine - extrapolated|`` plus the reconstruction's
+    own error (:func:`bem.convergence.reconstruction_error`: the fine mesh's new vertices moved by
+    their uncertainty, at most three more solves of the fine size, about 2-3x the extrapolation's
+    time). Measured against Lamb on ring meshes used as files (1000-5008 panels of the sphere and the
+    (3, 1, 0.5), (2, 1, 1), (10, 1, 1) and (1, 1, 0.3) ellipsoids), the correction alone fell below
+    the true error on five of the seven (down to 0.02x on a term), the sum on none (2.0x at least).
     """
     if not isinstance(hull, Hull):
         raise ExtrapolationError(
@@ -357,9 +373,16 @@ def extrapolated_added_mass_of_mesh(hull: Hull, crease_angle_deg: float = DEFAUL
     except MeshError as exc:
         raise ExtrapolationError(str(exc)) from exc
     kwargs = _solver_kwargs(solve, added_mass_kwargs)
-    return _extrapolate_pair(fine_hull, hull, True,
-                             f"the fine mesh the coarse one refined onto its smooth surface "
-                             f"(crease angle {float(crease_angle_deg):g} deg)", kwargs, solve)
+    result = _extrapolate_pair(fine_hull, hull, True,
+                               f"the fine mesh the coarse one refined onto its smooth surface "
+                               f"(crease angle {float(crease_angle_deg):g} deg)", kwargs, solve)
+    from bem.convergence import reconstruction_error
+
+    t0 = time.perf_counter()
+    recon = reconstruction_error(hull, result.fine.tensor.matrix,
+                                 solve if solve is not None else (lambda h: added_mass(h, **kwargs)), crease_angle_deg)
+    return replace(result, error_estimate=result.error_estimate + recon, reconstruction_error=recon,
+                   reconstruction_time_s=time.perf_counter() - t0)
 
 
 def _extrapolate_pair(fine_hull: Hull, coarse_hull: Hull, nested: bool, refinement: str,

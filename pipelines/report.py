@@ -36,8 +36,15 @@ def _extrapolation_lines(extrapolated) -> list[str]:
     for k in range(6):
         lines.append(f"  {DIAGONAL[k]:8} {diag[k]:14.6g} {fine[k]:14.6g} {estimate[k]:15.3g} {100 * relative[k]:8.3f}% "
                      f"{DIAGONAL_UNITS[k]}")
-    lines.append("  error estimate = |fine - extrapolated|: the error of the fine result where the error is "
-                 "1/N-clean; the tensor above is the extrapolated one")
+    if extrapolated.reconstruction_error is None:
+        lines.append("  error estimate = |fine - extrapolated|: the error of the fine result where the error is "
+                     "1/N-clean; the tensor above is the extrapolated one")
+    else:
+        recon = np.diag(extrapolated.reconstruction_error)
+        lines.append("  error estimate = |fine - extrapolated| + the reconstructed surface's own error (the fine mesh's "
+                     f"new vertices moved by their uncertainty, {extrapolated.reconstruction_time_s:.2g} s; "
+                     "JSON 'extrapolated.reconstruction_error'): "
+                     + ", ".join(f"{DIAGONAL[k]} {recon[k]:.3g}" for k in range(6)))
     return lines
 
 
@@ -125,6 +132,9 @@ def added_mass_json(result, hull, extrapolated=None) -> dict:
             "fine_matrix": extrapolated.fine.tensor.matrix.tolist(),
             "coarse_matrix": extrapolated.coarse.tensor.matrix.tolist(),
             "error_estimate": np.asarray(extrapolated.error_estimate).tolist(),
+            "reconstruction_error": None if extrapolated.reconstruction_error is None
+            else np.asarray(extrapolated.reconstruction_error).tolist(),
+            "reconstruction_time_s": extrapolated.reconstruction_time_s,
             "relative_error_estimate_diagonal": np.asarray(extrapolated.relative_error_estimate).tolist(),
             "coarse_time_s": extrapolated.coarse.time_assembly_s + extrapolated.coarse.time_solve_s,
             **extrapolated.geometry_change,

@@ -261,3 +261,23 @@ def test_positive_definite_judges_a_zero_term_against_its_block():
     bad[0, 0] = -0.01 * j_scale
     broken = dataclasses.replace(r, tensor=SpatialInertia(bad, rho=r.tensor.rho))
     assert not broken.positive_definite
+
+
+@pytest.mark.parametrize("axes, panels", [((3.0, 1.0, 0.5), 1248), ((1.0, 1.0, 0.3), 1256)])
+def test_the_estimate_of_a_mesh_files_extrapolation_covers_its_reconstruction(axes, panels):
+    """A ring mesh used as a file: its extrapolated tensor is that of the surface reconstructed from its
+    vertices, off the ellipsoid by more than the 1/N correction says (measured 0.10x and 0.02x of the true
+    error on a term); with the reconstruction's own error added the estimate brackets every term."""
+    from bem.convergence import relative_to_blocks
+    from bem.extrapolation import extrapolated_added_mass_of_mesh
+
+    result = extrapolated_added_mass_of_mesh(hulls.ellipsoid(axes, panels), rho=RHO)
+    exact = lamb_ellipsoid(axes, RHO).matrix
+    correction = np.abs(result.fine.tensor.matrix - result.matrix)
+    assert result.reconstruction_error is not None and result.reconstruction_time_s > 0.0
+    np.testing.assert_allclose(result.error_estimate, correction + result.reconstruction_error, rtol=1e-12)
+    true = np.abs(relative_to_blocks(exact, np.abs(result.matrix - exact), RHO))
+    alone = np.abs(relative_to_blocks(result.matrix, correction, RHO))
+    total = np.abs(relative_to_blocks(result.matrix, result.error_estimate, RHO))
+    assert np.any(alone < true)  # the correction alone misses the reconstruction's error
+    assert np.all(total >= true)
