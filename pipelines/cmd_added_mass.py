@@ -419,11 +419,11 @@ def _estimate_lines(conv, round_note=None) -> list[str]:
         lines.append(f"  {conv.quads.message}")
     if conv.fitted is not None:
         lines.append(f"  {conv.fitted.message}")
-    if conv.refanned:
-        lines.append(f"  {conv.refanned}")
     elif conv.geometry == "flat" and conv.levels:
         lines.append(f"  panels not fitted: the mesh's {conv.levels[0].panels} panels are already as many as the first "
                      "level may have (its refinements must fit the memory and work budgets)")
+    if conv.refanned:
+        lines.append(f"  {conv.refanned}")
     if len(conv.levels) >= 2:
         diag, est, order = np.diag(conv.matrix), np.diag(conv.error_estimate), np.diag(conv.order)
         lines.append(f"  {'term':8} {'value':>14} {'estimate':>12} {'relative':>9} {'order':>6}  "

@@ -126,7 +126,7 @@ def test_cli_default_run_reports_the_estimate_table_and_json(tmp_path, capsys):
     assert "error estimate  estimated error <= " in out and "flat geometry, levels 48 -> 192 -> 768 panels" in out
     # the STL's one diagonal per face keeps only D2 of the cube's mirrors: the quads are cut first
     assert "6 flat quads cut at their diagonals' crossing (12 -> 24 panels, the polyhedron unchanged)" in out
-    assert "panels fitted to the geometry: 24 -> 48" in out
+    assert "panels fitted to the geometry: 24 -> 48" in out and "panels not fitted" not in out
     data = json.loads(out_json.read_text())
     assert data["convergence"]["panels_input"] == 12 and data["convergence"]["quads_split"] == 6
     estimate = np.array(data["error_estimate"])
