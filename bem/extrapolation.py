@@ -390,12 +390,9 @@ def _extrapolate_pair(fine_hull: Hull, coarse_hull: Hull, nested: bool, refineme
     """Solve both meshes (by ``solve``, else :func:`bem.added_mass` with ``kwargs``), check they share the
     reference point, and extrapolate."""
     n_f, n_c = fine_hull.n_panels, coarse_hull.n_panels
-    if nested and isinstance(kwargs.get("symmetry"), str) and kwargs["symmetry"] == "auto":
-        # a nested refinement keeps the coarse mesh's symmetry: detect it once, on the smaller mesh
-        # (added_mass still checks that the fine mesh follows it)
-        from hulls.symmetry import detect_symmetry
-
-        kwargs = {**kwargs, "symmetry": detect_symmetry(coarse_hull.vertices, coarse_hull.faces)}
+    # symmetry "auto" is detected on each mesh (0.09 s on 20k panels): passing the coarse mesh's group on
+    # as a declared one lost auto's fallback to the subgroup the tensor follows, and a CAD capsule whose quads
+    # are split along one diagonal stopped with SymmetryMismatchError (its tensor 4.4 % from D8h's structure)
     if solve is None:
         def solve(hull):
             return added_mass(hull, **kwargs)

@@ -111,8 +111,8 @@ def main(argv=None) -> int:
         ladder = total - recon_estimate
         # the candidates that did not work: geometric spread of two reconstructions at level 1 times the
         # ladder's sensitivity to moving the surface, and the same two reconstructions through the tensor
-        v1, f1, _ = _split_smooth(np.array(hull.vertices), np.array(hull.faces), 60.0)
-        v1_max, f1_max, _ = _split_smooth(np.array(hull.vertices), np.array(hull.faces), 60.0, cubic_fit=False)
+        v1, f1, _, _ = _split_smooth(np.array(hull.vertices), np.array(hull.faces), 60.0)
+        v1_max, f1_max, _, _ = _split_smooth(np.array(hull.vertices), np.array(hull.faces), 60.0, cubic_fit=False)
         spread_volume = float(np.sum(np.linalg.norm(v1 - v1_max, axis=1) * vertex_areas(v1, f1)))
         d_volume = abs(conv.levels[1].hull.volume - conv.levels[0].hull.volume)
         geom = np.abs(np.diag(a[1] - a[0])) / d_volume * spread_volume

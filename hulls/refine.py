@@ -54,7 +54,7 @@ import scipy.sparse.csgraph
 from .errors import MeshRepairWarning
 from .mesh import Hull, MeshError, validate_hull
 
-__all__ = ["DEFAULT_CREASE_ANGLE_DEG", "CoarseMeshWarning", "corner_normals", "reconstruction_perturbations", "refine_flat",
+__all__ = ["DEFAULT_CREASE_ANGLE_DEG", "CoarseMeshWarning", "StretchedEdgeWarning", "corner_normals", "reconstruction_perturbations", "refine_flat",
            "refine_smooth", "subdivide"]
 
 #: Facets meeting at a larger angle (degrees) are taken as a sharp edge of the body. A
@@ -74,6 +74,16 @@ MAX_OFFSET_FRACTION = 0.25
 #: mesh-only extrapolation is off by 0.4 % and 1.1 %.
 COARSE_TURN_DEG = 20.0
 COARSE_EDGE_FRACTION = 0.02
+#: An edge more than this many times longer than the shortest edge at either of its ends is *stretched*: its
+#: end normals come from facets much smaller than it, so the arc through it extrapolates their curvature
+#: over its whole length. CAD exports store a straight cylinder as long quads between two rings: 40-400x
+#: on the LAUV, Slocum and Mk 48 collision meshes and trimesh's capsule, whose smooth surface then bulged
+#: by up to its radius (58 % more volume); generated ring and icosphere meshes of smooth bodies stay below 2.
+STRETCHED_EDGE_RATIO = 8.0
+
+
+class StretchedEdgeWarning(UserWarning):
+    """The smooth reconstruction moved the midpoints of edges much longer than the facets at their ends."""
 
 
 class CoarseMeshWarning(UserWarning):
@@ -303,7 +313,7 @@ def _cubic_fit_normals(V: np.ndarray, F: np.ndarray, n0: np.ndarray, smooth: np.
 AMBIGUOUS_CREASE_DEG = 90.0
 
 
-def _midpoint_uncertainty(chord, na, nb, offset, cos_turn, moved, crease) -> np.ndarray:
+def _midpoint_uncertainty(chord, na, nb, offset, cos_turn, moved, crease, stretched=None) -> np.ndarray:
     """(e,) how far (m) each new midpoint may be from the body, from the edge's own data.
 
     Three terms, each an error the Hermite midpoint makes that the mesh shows:
@@ -315,7 +325,9 @@ def _midpoint_uncertainty(chord, na, nb, offset, cos_turn, moved, crease) -> np.
     * the quadratic arc's own error: against the circular arc with the same end normals the
       sagitta is short by ``|w| tan^2(theta / 4)`` (theta the angle between n_a and n_b);
     * at a crease whose facets turn by tau < ``AMBIGUOUS_CREASE_DEG``, the sagitta the edge
-      would have if it were an under-resolved round, ``L tan(tau / 4) / 2``.
+      would have if it were an under-resolved round, ``L tan(tau / 4) / 2``;
+    * on a ``stretched`` edge (``STRETCHED_EDGE_RATIO``), the whole move ``|w|``: the mesh cannot
+      tell a long arc from a straight generator whose end normals the small facets beside it tilt.
 
     Measured on ellipsoid mesh files (benchmarks/bench_reconstruction.py) the area-weighted sum
     is 0.8-10x the true area-weighted distance of the level-1 midpoints from the body.
@@ -326,7 +338,9 @@ def _midpoint_uncertainty(chord, na, nb, offset, cos_turn, moved, crease) -> np.
     arc = np.abs(offset) * np.tan(theta / 4.0) ** 2
     turn = np.arccos(np.clip(cos_turn, -1.0, 1.0))
     ambiguous = crease & (turn < np.radians(AMBIGUOUS_CREASE_DEG))
-    return np.where(moved, chord_residual + arc, 0.0) + np.where(ambiguous, 0.5 * length * np.tan(turn / 4.0), 0.0)
+    extra = 0.0 if stretched is None else np.where(moved & stretched, np.abs(offset), 0.0)
+    return (np.where(moved, chord_residual + arc, 0.0) + np.where(ambiguous, 0.5 * length * np.tan(turn / 4.0), 0.0)
+            + extra)
 
 
 def _split_smooth(vertices: np.ndarray, faces: np.ndarray, angle: float, cubic_fit: bool = True,
@@ -363,15 +377,22 @@ def _split_smooth(vertices: np.ndarray, faces: np.ndarray, angle: float, cubic_f
     limit = MAX_OFFSET_FRACTION * np.linalg.norm(chord, axis=1)
     offset = np.where(ok, np.clip(offset, -limit, limit), 0.0)
     new_vertices[n_old:] += offset[:, None] * direction
+    ia, ib = faces[f, k], faces[f, (k + 1) % 3]
+    length = np.linalg.norm(chord, axis=1)
+    shortest = np.full(n_old, np.inf)
+    np.minimum.at(shortest, ia, length)
+    np.minimum.at(shortest, ib, length)
+    stretched = length > STRETCHED_EDGE_RATIO * np.minimum(shortest[ia], shortest[ib])
+    bulge = np.where(ok & stretched, np.abs(offset), 0.0)
     if not uncertainty:
-        return new_vertices, new_faces, coarse
+        return new_vertices, new_faces, coarse, bulge
     tri = vertices[faces]
     face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     face_n /= np.linalg.norm(face_n, axis=1)[:, None]
     facet_mean = face_n[f] + face_n[_edge_pairs(faces)[0][f, k]]
     facet_mean /= np.maximum(np.linalg.norm(facet_mean, axis=1), 1e-12)[:, None]
     measured_along = np.where(ok[:, None], direction, facet_mean)
-    u = _midpoint_uncertainty(chord, na, nb, offset, cos_turn, ok, crease)
+    u = _midpoint_uncertainty(chord, na, nb, offset, cos_turn, ok, crease, stretched)
     return new_vertices, new_faces, coarse, u, measured_along
 
 
@@ -402,7 +423,16 @@ def refine_smooth(hull: Hull, levels: int = 1, crease_angle_deg: float = DEFAULT
     vertices = np.array(hull.vertices, dtype=np.float64)
     faces = np.array(hull.faces, dtype=np.int64)
     for _ in range(int(levels)):
-        vertices, faces, coarse = _split_smooth(vertices, faces, float(crease_angle_deg))
+        size = float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0)))
+        vertices, faces, coarse, bulge = _split_smooth(vertices, faces, float(crease_angle_deg))
+        if bulge.max() > 1e-3 * size:
+            warnings.warn(
+                f"{hull.name!r}: {int(np.count_nonzero(bulge > 0.0))} edges more than {STRETCHED_EDGE_RATIO:g}x longer than "
+                f"the shortest edge at their ends (long facets, as CAD stores a straight cylinder) had their midpoints "
+                f"moved by up to {bulge.max():.3g} m on normals the small facets beside them set: the smooth surface "
+                "is uncertain there by as much (an error estimate of the smooth geometry counts it). If those facets "
+                "are straight, the flat geometry is the body; else mesh them with shorter edges.",
+                StretchedEdgeWarning, stacklevel=2)
         if coarse.mean() > COARSE_EDGE_FRACTION:
             warnings.warn(
                 f"{hull.name!r}: {int(coarse.sum())} of {len(coarse)} edges ({100 * coarse.mean():.0f} %) have facets "

@@ -360,23 +360,30 @@ def _round_body_note(hull, crease_angle_deg) -> tuple[str, float] | None:
     """
     import warnings
 
-    from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, refine_smooth
+    from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, StretchedEdgeWarning, refine_smooth
 
     crease = DEFAULT_CREASE_ANGLE_DEG if crease_angle_deg is None else crease_angle_deg
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
             smooth = refine_smooth(hull, crease_angle_deg=crease)
     except KbemError:  # too coarse to reconstruct: nothing to say about a smooth body
         return None
     change = float(smooth.volume / hull.volume - 1.0)
     if change < ROUND_BODY_VOLUME_CHANGE:
         return None
-    return (f"geometry    flat (the default for a mesh file): the polyhedron exactly as given, and the estimate is "
+    head = (f"geometry    flat (the default for a mesh file): the polyhedron exactly as given, and the estimate is "
             f"its error. The smooth surface through its vertices (edges over {crease:g} deg kept sharp) holds "
-            f"{100 * change:.2g} % more volume: if the facets approximate a round hull, that hull's tensor is higher "
-            "by a few % (a 320-panel sphere: 3.3 % low flat, 0.15 % smooth); --geometry smooth solves it, with an "
-            "estimate that includes the reconstruction's own error", change)
+            f"{100 * change:.2g} % more volume")
+    if any(issubclass(w.category, StretchedEdgeWarning) for w in caught):
+        # much of that volume may be a straight cylinder's long facets bulged on their ends' normals
+        return (head + ", but part of it is the bulge of facets much longer than those at their ends (a straight "
+                "cylinder stored as long quads, arced on normals the small facets beside it set): if those facets "
+                "are straight, the polyhedron is the body there; --geometry smooth counts that bulge as uncertainty "
+                "in its estimate", change)
+    return (head + ": if the facets approximate a round hull, that hull's tensor is higher by a few % (a 320-panel "
+            "sphere: 3.3 % low flat, 0.15 % smooth); --geometry smooth solves it, with an estimate that includes the "
+            "reconstruction's own error", change)
 
 
 def converge(args, hull, point, symmetry, tol: float, max_memory=None, solver=None):

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+import bem
 import hulls
 from bem.extrapolation import ExtrapolatedResult, ExtrapolationError, extrapolated_added_mass, richardson
 from hulls.generators import refine_ellipsoid
@@ -281,3 +282,28 @@ def test_the_estimate_of_a_mesh_files_extrapolation_covers_its_reconstruction(ax
     total = np.abs(relative_to_blocks(result.matrix, result.error_estimate, RHO))
     assert np.any(alone < true)  # the correction alone misses the reconstruction's error
     assert np.all(total >= true)
+
+
+def test_a_cad_capsule_extrapolates_with_an_estimate_that_covers_its_bulged_cylinder():
+    """trimesh's capsule: a straight cylinder of 4 m quads (split along one diagonal, so the panels keep D8,
+    not the vertices' D8h) between finely meshed round ends. Passing the coarse mesh's D8h on as a declared
+    group stopped the run (SymmetryMismatchError, 4.4 % from its structure); the smooth surface bulges the
+    cylinder on the ends' normals (+52 % volume), which the estimate now counts: measured est/true >= 1.8
+    against a capsule meshed in rings along its length."""
+    import trimesh
+
+    from bem.convergence import relative_to_blocks
+    from bem.extrapolation import extrapolated_added_mass_of_mesh
+    from hulls.refine import StretchedEdgeWarning
+
+    mesh = trimesh.creation.capsule(height=4.0, radius=0.25, count=[16, 8])  # axis z, 4.5 m long
+    cad = hulls.validate_hull(mesh.vertices, mesh.faces, name="cad_capsule")
+    with pytest.warns(StretchedEdgeWarning):
+        result = extrapolated_added_mass_of_mesh(cad, rho=RHO)
+    body = bem.added_mass(hulls.capsule(0.25, 4.5, 4000), rho=RHO)  # axis x: (x, y, z) -> (z, x, y)
+    axis_z = [1, 2, 0, 4, 5, 3]
+    reference = np.diag(body.matrix)[axis_z]
+    true = np.abs(np.diag(result.matrix) / reference - 1.0)
+    estimate = np.abs(relative_to_blocks(result.matrix, result.error_estimate, RHO))
+    significant = np.abs(reference) > 1e-3 * np.abs(reference).max()
+    assert np.all(estimate[significant] >= true[significant])

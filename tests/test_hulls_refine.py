@@ -126,3 +126,49 @@ def test_a_mesh_too_coarse_for_its_curvature_is_flagged():
         warnings.simplefilter("error", CoarseMeshWarning)
         refine_smooth(hulls.ellipsoid((3.0, 1.0, 0.5), 5000))
         refine_smooth(hulls.spheroid(2.0, 1.0, 1200))
+
+
+def _cad_capsule(height=4.0, radius=0.25, sections=16):
+    """A capsule as CAD exports it: its straight cylinder one ring of long quads between the round ends."""
+    mesh = trimesh.creation.capsule(height=height, radius=radius, count=[sections, sections // 2])
+    return hulls.validate_hull(mesh.vertices, mesh.faces, name="cad_capsule")
+
+
+def test_long_facets_between_round_ends_are_flagged_and_their_bulge_counted_as_uncertain():
+    import warnings
+
+    from hulls.refine import STRETCHED_EDGE_RATIO, StretchedEdgeWarning, _split_smooth
+
+    hull = _cad_capsule()
+    # the small facets of the round ends tilt the normals at the cylinder's ends, and the arc through a 4 m
+    # generator bulges on them by about a third of the radius
+    with pytest.warns(StretchedEdgeWarning, match=r"16 edges more than 8x longer .* moved by up to 0\.1"):
+        fine = refine_smooth(hull)
+    assert fine.volume > 1.3 * hull.volume
+    V, F = np.asarray(hull.vertices, dtype=float), np.asarray(hull.faces)
+    moved, _, _, bulge = _split_smooth(V, F, 60.0)
+    _, _, _, uncertainty, _ = _split_smooth(V, F, 60.0, uncertainty=True)
+    stretched = bulge > 0.0  # per edge, in the order of the new vertices
+    assert stretched.sum() == 16 and STRETCHED_EDGE_RATIO < 4.0 / (2 * np.pi * 0.25 / 16)
+    # each stretched midpoint may be anywhere between the chord and its bulge: uncertain by its whole move
+    ends = _edge_ends(F)
+    moves = np.linalg.norm(moved[len(V):] - 0.5 * (V[ends[:, 0]] + V[ends[:, 1]]), axis=1)
+    assert np.all(uncertainty[stretched] >= moves[stretched] - 1e-12) and moves[stretched].min() > 0.05
+    # a capsule meshed in rings along its length (no edge much longer than its neighbours) is not flagged
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StretchedEdgeWarning)
+        refine_smooth(hulls.capsule(0.25, 4.5, 1000))
+        refine_smooth(hulls.validate_hull(*(lambda m: (m.vertices, m.faces))(
+            trimesh.creation.cylinder(radius=0.5, height=2.0, sections=48)), name="cylinder"))
+
+
+def _edge_ends(faces):
+    """The edges in the order of :func:`hulls.refine.subdivide`'s new vertices (sorted unique vertex pairs)."""
+    from hulls.refine import subdivide
+
+    V = np.zeros((int(faces.max()) + 1, 3))
+    _, _, _, slot_edge = subdivide(V, faces)
+    flat = slot_edge.reshape(-1)
+    _, first = np.unique(flat, return_index=True)
+    f, k = first // 3, first % 3
+    return np.stack([faces[f, k], faces[f, (k + 1) % 3]], axis=1)
