@@ -89,6 +89,17 @@ def _dense_bytes(n: int) -> int:
     return 8 * n * n + 64 * n * 8
 
 
+def memory_bytes(value, error=BemInputError) -> int:
+    """A memory budget given in bytes as an int, or as a float such as ``2e9``, as whole bytes (at least 1).
+
+    Raises ``error`` naming the value for anything else (a bool, a string, NaN, infinity, below 1 byte).
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not (1 <= value < math.inf):
+        raise error(f"max_memory must be a positive number of bytes (e.g. 4_000_000_000 or 4e9), got {value!r}.")
+    return int(value)
+
+
 def choose_method(n_panels: int, symmetry=None, available_memory: int | None = None,
                   fmm_available: bool | None = None, margin: float = MEMORY_MARGIN,
                   max_memory: int | None = None) -> MethodChoice:
@@ -109,9 +120,8 @@ def choose_method(n_panels: int, symmetry=None, available_memory: int | None = N
         raise BemInputError(f"n_panels must be an integer >= 4, got {n_panels!r}.")
     if not 0.0 < margin <= 1.0:
         raise BemInputError(f"margin must be a fraction in (0, 1], got {margin!r}.")
-    if max_memory is not None and (isinstance(max_memory, bool) or not isinstance(max_memory, (int, np.integer))
-                                   or max_memory <= 0):
-        raise BemInputError(f"max_memory must be a positive number of bytes, got {max_memory!r}.")
+    if max_memory is not None:
+        max_memory = memory_bytes(max_memory, BemInputError)
     free = available_memory if available_memory is not None else available_memory_bytes()
     if free is None:
         free = 4 * 1024**3

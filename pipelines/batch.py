@@ -411,9 +411,10 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
             0 < worker_timeout_s < math.inf):
         raise BatchError(f"worker timeout must be a positive, finite number of seconds (default 120), got "
                          f"{worker_timeout_s!r}.")
-    if max_memory is not None and (isinstance(max_memory, bool) or not isinstance(max_memory, (int, np.integer))
-                                   or max_memory < 1):
-        raise BatchError(f"max_memory must be a positive number of bytes, got {max_memory!r}.")
+    if max_memory is not None:
+        from bem.method import memory_bytes
+
+        max_memory = memory_bytes(max_memory, BatchError)
     if isinstance(max_worker_deaths, bool) or not isinstance(max_worker_deaths, int) or max_worker_deaths < 1:
         raise BatchError(f"max_worker_deaths must be an integer >= 1, got {max_worker_deaths!r}.")
     if task_hook is not None and (not isinstance(task_hook, str) or task_hook.count(":") != 1
