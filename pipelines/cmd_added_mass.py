@@ -101,7 +101,7 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "kept; the estimate includes the reconstructed surface's own error). auto (default): flat for a mesh file (its polyhedron is the one geometry known for "
                         "sure), smooth for a generated hull (its body is smooth by construction)")
     p.add_argument("--max-panels", type=int, default=None, metavar="N",
-                   help="with --tol: no level larger than N panels (default: no panel cap; every level's solve is "
+                   help="with --tol: no level larger than N panels, at least the mesh's own (default: no panel cap; every level's solve is "
                         "kept under 4.6 GB, or a lower --max-memory, and the assembly work of a dense 24000-panel level: "
                         "24000 panels without symmetry, more on a mesh that folds on a symmetry)")
     p.add_argument("--thin-sheet", action="store_true",
@@ -533,9 +533,17 @@ def run(args) -> int:
         from pipelines.cmd_thin_sheet import run_thin_sheet
 
         return run_thin_sheet(args, tol)
+    if args.max_panels is not None and (tol is None or args.extrapolate):
+        raise InputError("--max-panels caps the levels of the --tol ladder; --tol none and --extrapolate solve "
+                         "fixed meshes: drop it (--panels sets the panels of a generated hull).")
     if args.max_panels is not None and (args.max_panels < 1):
         raise InputError(f"--max-panels must be a positive panel count, got {args.max_panels}.")
     hull = hull_from_args(args)
+    if args.max_panels is not None and args.max_panels < hull.n_panels:
+        raise InputError(f"--max-panels {args.max_panels} is below the {hull.n_panels} panels of the mesh, and every "
+                         f"level of the --tol ladder is the mesh or a refinement of it: give --max-panels "
+                         f"{hull.n_panels} or more, a coarser mesh (--panels N for a generated hull), or --tol none "
+                         "for the plain solve of the mesh.")
     export_out = _export_path(args, hull)
     symmetry = _symmetry_from_arg(args.symmetry, hull)
     from pipelines.bounded import run_bounded, wants_bounded

@@ -2,6 +2,9 @@
 
 - `added_mass(hull, max_memory=2e9)` (the README: "`max_memory=` (bytes)") was refused with
   "max_memory must be a positive number of bytes, got 2000000000.0": a float of bytes is bytes.
+- `--max-panels 600` on the 2008-panel default sphere (or 100 on a 320-panel file) was raised to the mesh's
+  panels without a word, and the report said "above max_panels 2008"; with `--tol none` or `--extrapolate`
+  the option was ignored.
 """
 
 import numpy as np
@@ -37,3 +40,26 @@ def test_batch_takes_max_memory_as_a_float_of_bytes(tmp_path):
     assert run_batch([], tmp_path / "s.sqlite", max_memory=2e9, progress=False).total == 0
     with pytest.raises(BatchError, match="max_memory must be a positive number of bytes"):
         run_batch([], tmp_path / "s.sqlite", max_memory=float("nan"))
+
+
+@pytest.mark.parametrize("source", [["--hull", "sphere"], ["MESH"]])
+def test_max_panels_below_the_mesh_is_refused_not_silently_raised(tmp_path, capsys, source):
+    """`--max-panels 600` on the 2008-panel default sphere solved 2008 panels and said "the next level would
+    have 8032 panels, above max_panels 2008": the cap the user gave was raised to the mesh without a word."""
+    import trimesh
+
+    mesh = tmp_path / "ico.stl"
+    trimesh.creation.icosphere(subdivisions=2, radius=0.5).export(mesh)  # 320 panels
+    argv = ["added-mass"] + [mesh if a == "MESH" else a for a in source]
+    cap = 600 if source[0] == "--hull" else 100
+    code, out, err = run(argv + ["--max-panels", cap, "--json", tmp_path / "r.json"], capsys)
+    assert code == 2 and out == ""
+    assert f"kbem: error: --max-panels {cap} is below the" in err and "--tol none" in err
+    assert not (tmp_path / "r.json").exists()
+
+
+@pytest.mark.parametrize("mode", [["--tol", "none"], ["--extrapolate"]])
+def test_max_panels_without_the_ladder_is_refused(capsys, mode):
+    """`--tol none --max-panels 5` (or with --extrapolate) ran and ignored the cap."""
+    code, out, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--max-panels", 5] + mode, capsys)
+    assert code == 2 and "--max-panels caps the levels of the --tol ladder" in err
