@@ -299,7 +299,12 @@ def _from_scenario(path: Path) -> Source:
     s = load_scenario(path)
     t = s.vehicle.hull_fluid
     if t is None:
-        raise SimulatorExportError(f"{path}: the scenario has no [hull.fluid] tensor to export; add one.")
+        bodies = " (the tensors of its [[bodies]] are those bodies', not the hull's)" if s.vehicle.bodies else ""
+        raise SimulatorExportError(
+            f"{path}: the scenario has no [hull.fluid] tensor to export{bodies}; add a [hull.fluid] table with "
+            "one of: json = \"hull.json\" (a `kbem added-mass --json` result), mesh = \"hull.stl\", generator = "
+            "\"ellipsoid\" (with [hull.fluid.params]), matrix = the 6x6 in seed order, or J, D, M (rho in kg/m^3, "
+            "point in m); or export the --json of `kbem added-mass` directly.")
     centroid = None
     if s.hull_mesh is not None:
         import trimesh

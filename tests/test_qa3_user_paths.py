@@ -5,6 +5,8 @@
 - `--max-panels 600` on the 2008-panel default sphere (or 100 on a 320-panel file) was raised to the mesh's
   panels without a word, and the report said "above max_panels 2008"; with `--tol none` or `--extrapolate`
   the option was ignored.
+- `kbem export SCENARIO --to fmu` on either shipped vehicle (their fluid is on [[bodies]]) ended with "the
+  scenario has no [hull.fluid] tensor to export; add one." without saying what such a table holds.
 """
 
 import numpy as np
@@ -63,3 +65,21 @@ def test_max_panels_without_the_ladder_is_refused(capsys, mode):
     """`--tol none --max-panels 5` (or with --extrapolate) ran and ignored the cap."""
     code, out, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--max-panels", 5] + mode, capsys)
     assert code == 2 and "--max-panels caps the levels of the --tol ladder" in err
+
+
+def test_exporting_a_scenario_without_a_hull_tensor_says_how_to_add_one(tmp_path, capsys):
+    """`kbem export examples/bem_screw_vehicle.toml --to fmu` (the README's FMU target takes a scenario; both
+    shipped vehicles carry their fluid on [[bodies]]) ended with "...no [hull.fluid] tensor to export; add one."
+    without saying what a [hull.fluid] table holds."""
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "bem_screw_vehicle.toml"
+    code, out, err = run(["export", example, "--to", "fmu", "--out", tmp_path / "v.fmu"], capsys)
+    assert code == 2 and not (tmp_path / "v.fmu").exists()
+    assert "[[bodies]] are those bodies', not the hull's" in err
+    assert 'json = "hull.json"' in err and "kbem added-mass --json" in err
+    bare = tmp_path / "bare.toml"
+    bare.write_text('[vehicle]\nname = "bare"\n[hull.rigid]\nmass = 10.0\ncenter_of_mass = [0.0, 0.0, 0.0]\n'
+                    'inertia = [1.0, 1.0, 1.0]\n[simulation]\nduration = 1.0\ndt = 0.01\n')
+    code, out, err = run(["export", bare, "--to", "gazebo"], capsys)
+    assert code == 2 and out == "" and "[[bodies]]" not in err and "add a [hull.fluid] table with one of" in err
