@@ -228,9 +228,23 @@ def hull_from_args(args):
             raise InputError(f"--{generator_only[0]} only applies to a generated hull (--hull NAME), not to a mesh file.")
         if args.scale is not None and not (np.isfinite(args.scale) and args.scale > 0):
             raise InputError(f"--scale must be a positive factor (0.001 for millimetres), got {args.scale}.")
-        return hulls.load_hull(args.mesh, units=getattr(args, "units", None), scale=args.scale,
-                               repair=getattr(args, "repair", False), up_axis=getattr(args, "up_axis", None))
+        load = dict(units=getattr(args, "units", None), scale=args.scale, repair=getattr(args, "repair", False),
+                    up_axis=getattr(args, "up_axis", None))
+        if getattr(args, "bodies", "rigid") != "separate" or getattr(args, "more_meshes", None):
+            return hulls.load_hull(args.mesh, **load)
+        # --bodies separate on one file: its parts are the bodies, not "one rigid vehicle" (the loader's note)
+        import dataclasses
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=f".*{_ONE_RIGID_VEHICLE}")
+            hull = hulls.load_hull(args.mesh, **load)
+        return dataclasses.replace(hull, warnings=tuple(w for w in hull.warnings if _ONE_RIGID_VEHICLE not in w))
     return hulls.generate(args.hull, **generator_params(args))
+
+
+#: The start of the loader's note on a file of several closed parts (hulls.mesh.validate_hull).
+_ONE_RIGID_VEHICLE = "solved as one rigid vehicle of "
 
 
 def generator_params(args) -> dict:

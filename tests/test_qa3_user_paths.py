@@ -7,6 +7,8 @@
   the option was ignored.
 - `kbem export SCENARIO --to fmu` on either shipped vehicle (their fluid is on [[bodies]]) ended with "the
   scenario has no [hull.fluid] tensor to export; add one." without saying what such a table holds.
+- `kbem added-mass two.stl --bodies separate` warned that the file's parts were "solved as one rigid vehicle",
+  then solved them as two bodies moving independently.
 """
 
 import numpy as np
@@ -83,3 +85,33 @@ def test_exporting_a_scenario_without_a_hull_tensor_says_how_to_add_one(tmp_path
                     'inertia = [1.0, 1.0, 1.0]\n[simulation]\nduration = 1.0\ndt = 0.01\n')
     code, out, err = run(["export", bare, "--to", "gazebo"], capsys)
     assert code == 2 and out == "" and "[[bodies]]" not in err and "add a [hull.fluid] table with one of" in err
+
+
+def test_bodies_separate_on_one_file_does_not_say_its_parts_are_one_rigid_vehicle(tmp_path, capsys):
+    """`kbem added-mass two.stl --bodies separate` warned "solved as one rigid vehicle of 2 separate closed
+    parts" and then solved the 2 parts as 2 bodies moving independently."""
+    import json
+    import warnings
+
+    import trimesh
+
+    a = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
+    b = a.copy()
+    a.apply_translation((-1.0, 0.0, 0.0))
+    b.apply_translation((1.0, 0.0, 0.0))
+    mesh = tmp_path / "two.stl"
+    trimesh.util.concatenate([a, b]).export(mesh)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code, out, err = run(["added-mass", mesh, "--bodies", "separate", "--tol", "none",
+                              "--json", tmp_path / "pair.json"], capsys)
+    assert code == 0 and "2 bodies moving independently" in out
+    said = err + out + " ".join(str(w.message) for w in caught) + (tmp_path / "pair.json").read_text()
+    assert "one rigid vehicle" not in said
+    assert len(json.loads((tmp_path / "pair.json").read_text())["bodies"]) == 2
+    # as one rigid body the note is right, and still given
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code, out, err = run(["added-mass", mesh, "--tol", "none"], capsys)
+    assert code == 0 and "one rigid vehicle of 2 separate closed parts" in err + " ".join(
+        str(w.message) for w in caught)
