@@ -9,6 +9,8 @@
   scenario has no [hull.fluid] tensor to export; add one." without saying what such a table holds.
 - `kbem added-mass two.stl --bodies separate` warned that the file's parts were "solved as one rigid vehicle",
   then solved them as two bodies moving independently.
+- README's worked example (`--extrapolate`) showed the hull line of the plain 5008-panel mesh, not of the
+  4992-panel fine mesh it says it extrapolated from, and left out the geometry line kbem prints.
 """
 
 import numpy as np
@@ -115,3 +117,25 @@ def test_bodies_separate_on_one_file_does_not_say_its_parts_are_one_rigid_vehicl
         code, out, err = run(["added-mass", mesh, "--tol", "none"], capsys)
     assert code == 0 and "one rigid vehicle of 2 separate closed parts" in err + " ".join(
         str(w.message) for w in caught)
+
+
+def test_readme_worked_example_names_the_mesh_extrapolate_solves():
+    """The README's worked example (`--panels 5000 --extrapolate`) printed the hull line of the plain 5008-panel
+    mesh ("ellipsoid_3x1x0.5: 5008 panels, volume 6.2542 m^3") beside "extrapolated from 4992 and 1248 panels";
+    kbem prints the fine mesh it solved, a refinement of the 1248-panel one, and a geometry line for it."""
+    import re
+    from pathlib import Path
+
+    import hulls
+    from pipelines.cmd_added_mass import _nested_refinement
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    example = readme.split("## Worked example", 1)[1].split("wrote ellipsoid.json", 1)[0]
+    assert "--panels 5000 --extrapolate" in example and "extrapolated from 4992 and 1248 panels" in example
+    coarse = hulls.generate("ellipsoid", panels=1250, axes=(3.0, 1.0, 0.5))
+    fine = _nested_refinement("ellipsoid", {"axes": (3.0, 1.0, 0.5)})(coarse)
+    assert (coarse.n_panels, fine.n_panels) == (1248, 4992)
+    assert f"hull        {fine.name}: {fine.n_panels} panels, volume {fine.volume:.6g} m^3," in example
+    line = re.search(r"geometry    fine mesh .*", example).group(0)
+    assert f"volume {fine.volume:.6g} m^3 ({100 * (fine.volume / coarse.volume - 1):+.3g} % against the coarse " \
+           f"mesh's {coarse.volume:.6g}), area {fine.area:.6g} m^2" in line
