@@ -540,6 +540,13 @@ def run(args) -> int:
         raise InputError(f"--crease-angle must be an angle in degrees strictly between 0 and 180 (facets turning by "
                          f"more are a sharp edge; default 60), got {args.crease_angle:g}.")
     tol = parse_tol(args.tol)
+    if args.export is None:
+        given = [name for name in ("out", "point", "frame", "length", "link_name")
+                 if getattr(args, f"export_{name}", None) is not None]
+        if given:
+            option = f"--export-{given[0].replace('_', '-')}"
+            raise InputError(f"{option} applies to --export TARGET (the tensor written for a simulator); add "
+                             f"--export TARGET, or drop {option}.")
     if args.sheet_panels is not None and not args.thin_sheet:
         raise InputError("--sheet-panels applies to --thin-sheet (the panels of its coarse level); drop it, or add "
                          "--thin-sheet.")

@@ -43,14 +43,14 @@ every file says so, with the source, panels, rho and the error estimate when the
 
 def add_export_arguments(p: argparse.ArgumentParser, prefix: str = "") -> None:
     """The options shared by `kbem export` and `kbem added-mass --export` (``prefix`` e.g. "export-")."""
-    p.add_argument(f"--{prefix}frame", default="FLU", metavar="XYZ",
+    p.add_argument(f"--{prefix}frame", default=None, metavar="XYZ",
                    help="where the mesh's x, y, z axes point: three letters from F/B (forward/back), L/R "
                         "(left/right), U/D (up/down); default FLU (x forward, y left, z up; kbem's generated "
                         "hulls have x forward), e.g. FRD or RFU")
-    p.add_argument(f"--{prefix}length", type=float, default=1.0, metavar="L",
+    p.add_argument(f"--{prefix}length", type=float, default=None, metavar="L",
                    help="wamit: the length scale ULEN in m of Abar = A / (rho L^k) (default 1 m); the .1 file "
                         "cannot hold it, so the command prints it")
-    p.add_argument(f"--{prefix}link-name", default="base_link", metavar="NAME",
+    p.add_argument(f"--{prefix}link-name", default=None, metavar="NAME",
                    help="gazebo-plugin: the <link_name> the Hydrodynamics system acts on (default base_link)")
 
 
@@ -75,15 +75,33 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def check_export_options(target: str, point, frame: str, length: float, link_name: str, prefix: str = "") -> None:
+#: The value of an export option left out (None on the command line).
+EXPORT_DEFAULTS = {"frame": "FLU", "length": 1.0, "link_name": "base_link"}
+
+#: The targets an option of only some targets applies to.
+_OPTION_TARGETS = {"length": ("wamit",), "link_name": ("gazebo-plugin",)}
+
+
+def check_export_options(target: str, point, frame, length, link_name, prefix: str = "") -> None:
     """Refuse, before anything is solved or written, the export options that are wrong whatever the tensor.
 
     ``prefix`` is the options' prefix on the command line ("export-" for ``kbem added-mass --export``), so that
-    the message names the option the user typed. The target itself is checked by the caller.
+    the message names the option the user typed. The target itself is checked by the caller. ``frame``,
+    ``length`` and ``link_name`` None: not given (``EXPORT_DEFAULTS``); a length or link name given for a target
+    that has none is refused, not ignored.
     """
     from pipelines.options import parse_point
     from pipelines.simulators import SimulatorExportError, parse_frame
 
+    for name, value in (("length", length), ("link_name", link_name)):
+        if value is not None and target not in _OPTION_TARGETS[name]:
+            option = f"--{prefix}{name.replace('_', '-')}"
+            choose = "--export" if prefix else "--to"
+            raise SimulatorExportError(f"{option} applies to {choose} {' or '.join(_OPTION_TARGETS[name])} only; the "
+                                       f"{target} target has no such setting: drop {option}.")
+    frame = EXPORT_DEFAULTS["frame"] if frame is None else frame
+    length = EXPORT_DEFAULTS["length"] if length is None else length
+    link_name = EXPORT_DEFAULTS["link_name"] if link_name is None else link_name
     try:
         parse_frame(frame)
     except SimulatorExportError as exc:
@@ -101,10 +119,15 @@ def check_export_options(target: str, point, frame: str, length: float, link_nam
                                    "digits, _ : / . -).")
 
 
-def write_export(source, target: str, out, point, frame: str, length: float, link_name: str, stream) -> None:
-    """Prepare, write (or print) and report one export; the report goes to ``stream``."""
+def write_export(source, target: str, out, point, frame, length, link_name, stream) -> None:
+    """Prepare, write (or print) and report one export; the report goes to ``stream`` (``frame``, ``length``,
+    ``link_name`` None: ``EXPORT_DEFAULTS``)."""
     from pipelines import simulators
     from pipelines.simulators import format_point
+
+    frame = EXPORT_DEFAULTS["frame"] if frame is None else frame
+    length = EXPORT_DEFAULTS["length"] if length is None else length
+    link_name = EXPORT_DEFAULTS["link_name"] if link_name is None else link_name
 
     prep = simulators.prepare(source, target, point, frame)
     scale = max(1.0, float(np.abs(prep.point_mesh).max()))
@@ -131,6 +154,7 @@ def run(args) -> int:
     from pipelines.io import check_output_paths
     from pipelines.simulators import load_source
 
+    check_export_options(args.to, args.point, args.frame, args.length, args.link_name)
     check_output_paths(args.out, inputs=[args.result])
     source = load_source(args.result, args.variant)
     # with the text on stdout, the report goes to stderr so that `kbem export ... > file` holds only the snippet

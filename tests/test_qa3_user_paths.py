@@ -11,6 +11,8 @@
   then solved them as two bodies moving independently.
 - README's worked example (`--extrapolate`) showed the hull line of the plain 5008-panel mesh, not of the
   4992-panel fine mesh it says it extrapolated from, and left out the geometry line kbem prints.
+- `kbem export R --to gazebo --length 2` (or `--to wamit --link-name hull`) exported and ignored the option of
+  another target; `kbem added-mass ... --export-length 3` (any --export-* without --export) solved and ignored it.
 """
 
 import numpy as np
@@ -139,3 +141,46 @@ def test_readme_worked_example_names_the_mesh_extrapolate_solves():
     line = re.search(r"geometry    fine mesh .*", example).group(0)
     assert f"volume {fine.volume:.6g} m^3 ({100 * (fine.volume / coarse.volume - 1):+.3g} % against the coarse " \
            f"mesh's {coarse.volume:.6g}), area {fine.area:.6g} m^2" in line
+
+
+@pytest.fixture(scope="module")
+def result_json(tmp_path_factory):
+    path = tmp_path_factory.mktemp("qa3") / "sphere.json"
+    assert main(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--json", str(path)]) == 0
+    return path
+
+
+@pytest.mark.parametrize("target, option", [("gazebo", ["--length", "2"]), ("mss", ["--length", "2"]),
+                                            ("wamit", ["--link-name", "hull"]), ("gazebo", ["--link-name", "hull"])])
+def test_export_option_of_another_target_is_refused_not_ignored(tmp_path, capsys, result_json, target, option):
+    """`kbem export R --to gazebo --length 2` (or `--to wamit --link-name hull`) exported and ignored the option."""
+    out = tmp_path / "out.txt"
+    code, stdout, err = run(["export", result_json, "--to", target, "--out", out] + option, capsys)
+    assert code == 2 and not out.exists()
+    assert f"kbem: error: {option[0]} applies to --to" in err and f"drop {option[0]}" in err
+
+
+def test_export_options_still_apply_to_their_target(tmp_path, capsys, result_json):
+    code, stdout, err = run(["export", result_json, "--to", "gazebo-plugin", "--link-name", "hull"], capsys)
+    assert code == 0 and "<link_name>hull</link_name>" in stdout
+    code, stdout, err = run(["export", result_json, "--to", "gazebo-plugin"], capsys)
+    assert code == 0 and "<link_name>base_link</link_name>" in stdout
+    code, stdout, err = run(["export", result_json, "--to", "wamit", "--length", "2"], capsys)
+    assert code == 0 and "L = 2 m" in err
+
+
+@pytest.mark.parametrize("option", [["--export-length", "2"], ["--export-frame", "FRD"], ["--export-out", "x.sdf"],
+                                    ["--export-point", "centroid"], ["--export-link-name", "hull"]])
+def test_added_mass_export_option_without_export_is_refused(tmp_path, capsys, option):
+    """`kbem added-mass ... --export-length 3` (no --export) solved, wrote its JSON and ignored the option."""
+    out = tmp_path / "r.json"
+    code, stdout, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--json", out]
+                            + option, capsys)
+    assert code == 2 and not out.exists() and f"{option[0]} applies to --export TARGET" in err
+
+
+def test_added_mass_export_length_for_gazebo_is_refused_before_the_solve(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    code, stdout, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--json", out,
+                             "--export", "gazebo", "--export-length", "2"], capsys)
+    assert code == 2 and not out.exists() and "--export-length applies to --export wamit only" in err

@@ -417,7 +417,8 @@ def test_cli_export_writes_each_target(tmp_path, rng, capsys):
     for target, name in (("gazebo", "a.sdf"), ("uuv-simulator", "a.xacro"), ("mss", "a.mat"), ("mss", "a.m"),
                          ("wamit", "a.1"), ("capytaine-netcdf", "a.nc"), ("modelica", "a.mo"), ("pvs", "a.py"),
                          ("gazebo-plugin", "p.sdf")):
-        assert main(["export", str(p), "--to", target, "--out", str(tmp_path / name), "--length", "3"]) == 0
+        length = ["--length", "3"] if target == "wamit" else []  # (refused for the others: they have no ULEN)
+        assert main(["export", str(p), "--to", target, "--out", str(tmp_path / name), *length]) == 0
         out = capsys.readouterr().out
         assert f"wrote       {tmp_path / name}" in out and "rho         1025 kg/m^3" in out
         if target == "wamit":
