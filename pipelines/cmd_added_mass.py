@@ -173,8 +173,9 @@ def parse_motion(text: str) -> np.ndarray:
         values = np.array([float(x) for x in text.split(",")])
     except ValueError:
         values = np.zeros(0)
-    if values.shape != (6,) or not np.all(np.isfinite(values)):
-        raise InputError(f"--motion must be six finite numbers p,q,r,u,v,w (rad/s, m/s) like 0,0,0,1,0,0; got {text!r}.")
+    if values.shape != (6,) or not np.all(np.isfinite(values)) or not np.any(values):
+        raise InputError(f"--motion must be six finite numbers p,q,r,u,v,w (rad/s, m/s), not all zero (the recording "
+                         f"draws the flow of this motion), like 0,0,0,1,0,0; got {text!r}.")
     return values
 
 

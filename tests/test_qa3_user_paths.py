@@ -13,6 +13,8 @@
   4992-panel fine mesh it says it extrapolated from, and left out the geometry line kbem prints.
 - `kbem export R --to gazebo --length 2` (or `--to wamit --link-name hull`) exported and ignored the option of
   another target; `kbem added-mass ... --export-length 3` (any --export-* without --export) solved and ignored it.
+- `kbem added-mass ... --motion 0,0,0,0,0,0 --rrd R --json J` solved, wrote J, then stopped with exit 2 and a
+  numpy repr in the message: a motion at rest is now refused with the other option checks.
 """
 
 import numpy as np
@@ -184,3 +186,13 @@ def test_added_mass_export_length_for_gazebo_is_refused_before_the_solve(tmp_pat
     code, stdout, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--json", out,
                              "--export", "gazebo", "--export-length", "2"], capsys)
     assert code == 2 and not out.exists() and "--export-length applies to --export wamit only" in err
+
+
+def test_a_motion_at_rest_is_refused_before_the_solve_and_nothing_is_written(tmp_path, capsys):
+    """`kbem added-mass --hull sphere --motion 0,0,0,0,0,0 --rrd R --json J --npz N` solved, wrote J and N, and only
+    then stopped (exit 2) at the recording with "...not all zero ...; got array([0., 0., 0., 0., 0., 0.])"."""
+    outs = [tmp_path / "r.json", tmp_path / "r.npz", tmp_path / "r.rrd"]
+    code, stdout, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--motion",
+                             "0,0,0,0,0,0", "--json", outs[0], "--npz", outs[1], "--rrd", outs[2]], capsys)
+    assert code == 2 and stdout == "" and not any(p.exists() for p in outs)
+    assert "--motion must be six finite numbers" in err and "not all zero" in err and "array(" not in err
