@@ -15,6 +15,8 @@
   another target; `kbem added-mass ... --export-length 3` (any --export-* without --export) solved and ignored it.
 - `kbem added-mass ... --motion 0,0,0,0,0,0 --rrd R --json J` solved, wrote J, then stopped with exit 2 and a
   numpy repr in the message: a motion at rest is now refused with the other option checks.
+- README's command table said `--up-axis` defaults to COLLADA's `<up_axis>`, rotated to z up; the coordinates
+  are kept as stored and a Y_UP tag only reported (as the help and the section on real meshes say).
 """
 
 import numpy as np
@@ -196,3 +198,26 @@ def test_a_motion_at_rest_is_refused_before_the_solve_and_nothing_is_written(tmp
                              "0,0,0,0,0,0", "--json", outs[0], "--npz", outs[1], "--rrd", outs[2]], capsys)
     assert code == 2 and stdout == "" and not any(p.exists() for p in outs)
     assert "--motion must be six finite numbers" in err and "not all zero" in err and "array(" not in err
+
+
+def test_readme_command_table_says_a_collada_up_axis_is_not_applied_by_default(tmp_path):
+    """The README's command table said `--up-axis` defaults to "COLLADA's `<up_axis>`, rotated to z up"; kbem keeps
+    the coordinates as stored (as its help and the README's "Real vehicle meshes" say) and only reports Y_UP."""
+    import warnings
+    from pathlib import Path
+
+    import trimesh
+
+    import hulls
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    row = next(line for line in readme.splitlines() if line.startswith("| `kbem added-mass MESH`"))
+    assert "rotated to z up)" not in row and "not applied" in row
+    box = trimesh.creation.box(extents=(2.0, 1.0, 0.5))
+    path = tmp_path / "box.dae"
+    box.export(path)  # trimesh writes <up_axis>Y_UP</up_axis>
+    assert "Y_UP" in path.read_text()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        hull = hulls.load_hull(path)
+    assert np.allclose(np.ptp(hull.vertices, axis=0), (2.0, 1.0, 0.5))
