@@ -31,7 +31,9 @@ Tensors (a ``rigid`` or ``fluid`` table), exactly one of:
 * ``J``, ``D``, ``M``: the 3x3 blocks (kg m^2, kg m, kg);
 * ``generator`` (+ ``params`` table, ``panels``): a generated hull through the
   BEM (``bem.added_mass``), fluid tables only;
-* ``mesh``: a mesh file (path relative to the scenario) through the BEM;
+* ``mesh``: a mesh file (path relative to the scenario) through the BEM, with ``units``
+  (``"mm"``, ... as ``kbem added-mass --units``; default the file's declared unit, else m) and
+  ``repair = true`` (the safe repairs of ``--repair``);
 * ``json``: a stored result of ``kbem added-mass --json``;
 * ``sweep``: a tensor table over position (``kbem added-mass --sweep ... --json``), [hull.fluid]
   only, with ``plane`` (m, optional): where the swept plane is along its axis (seabed at
@@ -287,7 +289,7 @@ class _Reader:
 
 _RIGID_KEYS = {"mass", "center_of_mass", "inertia", "matrix", "J", "D", "M", "point", "label"}
 _FLUID_KEYS = {"matrix", "J", "D", "M", "generator", "params", "panels", "mesh", "json", "sweep", "plane", "point",
-               "rho", "label"}
+               "rho", "label", "units", "repair"}
 
 
 def _tensor(r: _Reader, d: dict, path: str, fluid: bool) -> SpatialInertia:
@@ -301,6 +303,9 @@ def _tensor(r: _Reader, d: dict, path: str, fluid: bool) -> SpatialInertia:
         got = "none" if not forms else ", ".join("/".join(f) for f in forms)
         raise r.error(path, f"give exactly one way to set the tensor ({names}); got {got}.")
     form = forms[0][0]
+    for key in ("units", "repair"):
+        if key in d and form != "mesh":
+            raise r.error(f"{path}.{key}", f"applies to a mesh file (mesh = \"hull.stl\"), not to {form}; remove it.")
     point = r.array(d, path, "point", [(3,)], default=(0.0, 0.0, 0.0))
     label = r.string(d, path, "label", default=path)
     rho = None
@@ -389,6 +394,34 @@ def _tensor_from_sweep(r: _Reader, d, path, label) -> SpatialInertia:
                           f"{label} (at {table.distances[-1]:g} m; the run uses the table)")
 
 
+def _load_mesh(r: _Reader, d, path):
+    """The Hull of a ``mesh`` fluid table, read with its ``units`` and ``repair``; the loader's advice, which names
+    kbem added-mass's --units and --repair, is given as the table's keys instead."""
+    import warnings
+
+    import hulls
+    from hulls.units import UNITS
+
+    units = r.string(d, path, "units", default=None, choices=tuple(UNITS)) if "units" in d else None
+    repair = r.boolean(d, path, "repair")
+
+    def keys(text: str) -> str:
+        text = text.replace("Run again with --repair (library: repair=True)", f"Add repair = true to [{path}]")
+        text = text.replace("[--repair fixes this]", "[repair = true fixes this]")
+        text = re.sub(r"pass --units (\w+)", lambda m: f"add units = \"{m.group(1)}\" to [{path}]", text)
+        return text.replace("pass --units or --scale", f"add units = \"...\" to [{path}]")
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            hull = hulls.load_hull(r.path(d, path, "mesh"), units=units, repair=repair)
+        except ValueError as exc:
+            raise type(exc)(keys(str(exc))) from None
+    for w in caught:
+        warnings.warn_explicit(keys(str(w.message)), w.category, w.filename, w.lineno)
+    return hull
+
+
 def _tensor_from_bem(r: _Reader, d, path, form, point, label) -> SpatialInertia:
     import bem
     import hulls
@@ -402,7 +435,7 @@ def _tensor_from_bem(r: _Reader, d, path, form, point, label) -> SpatialInertia:
                 params["panels"] = r.number(d, path, "panels", positive=True, integer=True)
             hull = hulls.generate(name, **params)
         else:
-            hull = hulls.load_hull(r.path(d, path, "mesh"))
+            hull = _load_mesh(r, d, path)
         result = bem.added_mass(hull, rho=rho, point=point, symmetry="auto")  # symmetrised on the detected group
     except ScenarioError:
         raise

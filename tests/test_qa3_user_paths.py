@@ -17,6 +17,8 @@
   numpy repr in the message: a motion at rest is now refused with the other option checks.
 - README's command table said `--up-axis` defaults to COLLADA's `<up_axis>`, rotated to z up; the coordinates
   are kept as stored and a Y_UP tag only reported (as the help and the section on real meshes say).
+- A scenario's `mesh = "hull.stl"` in millimetres or with a small hole was told to "pass --units mm" or "Run
+  again with --repair", options kbem simulate does not have; the table now takes `units` and `repair`.
 """
 
 import numpy as np
@@ -221,3 +223,48 @@ def test_readme_command_table_says_a_collada_up_axis_is_not_applied_by_default(t
         warnings.simplefilter("ignore")
         hull = hulls.load_hull(path)
     assert np.allclose(np.ptp(hull.vertices, axis=0), (2.0, 1.0, 0.5))
+
+
+def _scenario(tmp_path, fluid: str):
+    path = tmp_path / "s.toml"
+    path.write_text('[vehicle]\nname = "s"\n[hull.rigid]\nmass = 500.0\ncenter_of_mass = [0.0, 0.0, 0.0]\n'
+                    f'inertia = [100.0, 100.0, 100.0]\n[hull.fluid]\n{fluid}\n[simulation]\nduration = 0.1\n'
+                    'dt = 0.01\n')
+    return path
+
+
+def test_a_scenario_mesh_takes_units_and_repair_and_its_messages_name_them(tmp_path, capsys):
+    """A scenario's [hull.fluid] mesh = "hull.stl" in millimetres (or with a small hole) was told to "pass --units
+    mm" (or "Run again with --repair"): kbem simulate has neither option, and the scenario had no way to say it."""
+    import warnings
+
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=0.5)
+    mm = sphere.copy()
+    mm.apply_scale(1000.0)
+    mm.export(tmp_path / "mm.stl")
+    holed = sphere.copy()
+    holed.update_faces(np.arange(len(holed.faces)) != 0)
+    holed.remove_unreferenced_vertices()
+    holed.export(tmp_path / "holed.stl")
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code, out, err = run(["simulate", _scenario(tmp_path, 'mesh = "mm.stl"')], capsys)
+    said = err + " ".join(str(w.message) for w in caught)
+    assert code == 0 and 'add units = "mm" to [hull.fluid]' in said and "--units" not in said
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code, out, err = run(["simulate", _scenario(tmp_path, 'mesh = "mm.stl"\nunits = "mm"')], capsys)
+    assert code == 0 and "implausibly" not in err + " ".join(str(w.message) for w in caught)
+
+    code, out, err = run(["simulate", _scenario(tmp_path, 'mesh = "holed.stl"')], capsys)
+    assert code == 2 and "Add repair = true to [hull.fluid]" in err and "--repair" not in err
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        code, out, err = run(["simulate", _scenario(tmp_path, 'mesh = "holed.stl"\nrepair = true')], capsys)
+    assert code == 0
+
+    code, out, err = run(["simulate", _scenario(tmp_path, 'generator = "sphere"\nunits = "mm"')], capsys)
+    assert code == 2 and "field hull.fluid.units: applies to a mesh file" in err
