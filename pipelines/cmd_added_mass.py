@@ -541,6 +541,11 @@ def run(args) -> int:
         raise InputError(f"--crease-angle must be an angle in degrees strictly between 0 and 180 (facets turning by "
                          f"more are a sharp edge; default 60), got {args.crease_angle:g}.")
     tol = parse_tol(args.tol)
+    if args.geometry != "auto" and (tol is None or args.extrapolate):
+        raise InputError(f"--geometry {args.geometry} says which body the --tol ladder converges to; "
+                         + ("--tol none solves the mesh as given" if tol is None else
+                            "--extrapolate solves the mesh and its smooth refinement (a generated hull: its exact "
+                            "body)") + ": drop --geometry, or use --tol (e.g. --tol 2%) instead.")
     if args.export is None:
         given = [name for name in ("out", "point", "frame", "length", "link_name")
                  if getattr(args, f"export_{name}", None) is not None]

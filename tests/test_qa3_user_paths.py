@@ -19,6 +19,7 @@
   are kept as stored and a Y_UP tag only reported (as the help and the section on real meshes say).
 - A scenario's `mesh = "hull.stl"` in millimetres or with a small hole was told to "pass --units mm" or "Run
   again with --repair", options kbem simulate does not have; the table now takes `units` and `repair`.
+- `--geometry smooth` (or flat) with `--tol none` or `--extrapolate` was ignored without a word.
 """
 
 import numpy as np
@@ -268,3 +269,13 @@ def test_a_scenario_mesh_takes_units_and_repair_and_its_messages_name_them(tmp_p
 
     code, out, err = run(["simulate", _scenario(tmp_path, 'generator = "sphere"\nunits = "mm"')], capsys)
     assert code == 2 and "field hull.fluid.units: applies to a mesh file" in err
+
+
+@pytest.mark.parametrize("mode", [["--tol", "none"], ["--extrapolate"]])
+@pytest.mark.parametrize("geometry", ["flat", "smooth"])
+def test_geometry_without_the_ladder_is_refused(tmp_path, capsys, mode, geometry):
+    """`--tol none --geometry smooth` (or with --extrapolate) solved and ignored --geometry, which applies to --tol."""
+    out = tmp_path / "r.json"
+    code, stdout, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--geometry", geometry,
+                             "--json", out] + mode, capsys)
+    assert code == 2 and not out.exists() and f"--geometry {geometry} says which body the --tol ladder" in err
