@@ -310,6 +310,12 @@ def _from_scenario(path: Path) -> Source:
         import trimesh
 
         centroid = np.asarray(trimesh.Trimesh(*s.hull_mesh, process=False).center_mass, dtype=float)
+    if s.hull_fluid_table is not None:  # a tensor over the distance from a plane: no one tensor to export
+        raise SimulatorExportError(
+            f"{path}: [hull.fluid] is a sweep table, a tensor that changes with the distance from its plane; an "
+            "export holds one tensor, and these files would take it for the unbounded fluid's. Export one "
+            "position instead: kbem added-mass ... --boundary NAME:AXIS=VALUE --export TARGET (its file says at "
+            "which distance it holds), or the unbounded --json of kbem added-mass.")
     if t.rho is None:
         raise SimulatorExportError(f"{path}: [hull.fluid] has no rho; add rho = 1025.0 (kg/m^3) to it.")
     rigid = None if s.vehicle.bodies else s.vehicle.hull_rigid

@@ -20,6 +20,8 @@
 - A scenario's `mesh = "hull.stl"` in millimetres or with a small hole was told to "pass --units mm" or "Run
   again with --repair", options kbem simulate does not have; the table now takes `units` and `repair`.
 - `--geometry smooth` (or flat) with `--tol none` or `--extrapolate` was ignored without a word.
+- `kbem export` of a scenario whose [hull.fluid] is a sweep table wrote its last (seabed) tensor into a file that
+  called it the tensor of "a body in an unbounded ideal fluid".
 """
 
 import numpy as np
@@ -279,3 +281,18 @@ def test_geometry_without_the_ladder_is_refused(tmp_path, capsys, mode, geometry
     code, stdout, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--geometry", geometry,
                              "--json", out] + mode, capsys)
     assert code == 2 and not out.exists() and f"--geometry {geometry} says which body the --tol ladder" in err
+
+
+def test_a_sweep_scenario_is_not_exported_as_an_unbounded_tensor(tmp_path, capsys):
+    """`kbem export coast.toml --to gazebo` ([hull.fluid] sweep = "table.json", the README's coast scenario) wrote
+    the table's last tensor (near a seabed) into a file titled "a body in an unbounded ideal fluid"."""
+    table = tmp_path / "table.json"
+    code, out, err = run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--tol", "none",
+                          "--sweep", "seabed:z=-0.6..-2:4", "--json", table], capsys)
+    assert code == 0
+    scenario = _scenario(tmp_path, 'sweep = "table.json"\nplane = -2.0')
+    code, out, err = run(["simulate", scenario], capsys)
+    assert code == 0  # the scenario itself runs
+    sdf = tmp_path / "a.sdf"
+    code, out, err = run(["export", scenario, "--to", "gazebo", "--out", sdf], capsys)
+    assert code == 2 and not sdf.exists() and "is a sweep table" in err and "--boundary" in err
