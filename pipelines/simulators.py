@@ -206,8 +206,18 @@ def _error_estimate(data: dict, origin: str) -> tuple[np.ndarray | None, str]:
 
 def source_from_result_json(data: dict, origin: str) -> Source:
     """A :class:`Source` from the dict of ``kbem added-mass --json`` (``pipelines.report.added_mass_json``)."""
+    if isinstance(data, dict) and data.get("kind") == "kbem added-mass --sweep":
+        raise SimulatorExportError(f"{origin} is a tensor table over the distance from a plane (kbem added-mass "
+                                   "--sweep), not one tensor: export one position with kbem added-mass ... --boundary "
+                                   "NAME:AXIS=VALUE --export TARGET.")
     if not isinstance(data, dict) or "matrix" not in data:
         raise SimulatorExportError(f"{origin} is not a `kbem added-mass --json` result (no 'matrix').")
+    if isinstance(data.get("bodies"), list) and len(data["bodies"]) > 1:
+        n = len(data["bodies"])
+        raise SimulatorExportError(f"{origin} holds the {6 * n}x{6 * n} tensor of {n} bodies moving on their own "
+                                   "(kbem added-mass --bodies separate); a simulator file takes one rigid body's 6x6: "
+                                   "run kbem added-mass without --bodies separate (the parts moving together), or "
+                                   "give each body its own mesh file and run.")
     if data.get("order", "seed") != "seed":
         raise SimulatorExportError(f"{origin}: order {data.get('order')!r}; expected the seed order (p q r u v w).")
     rho = data.get("rho")

@@ -22,6 +22,8 @@
 - `--geometry smooth` (or flat) with `--tol none` or `--extrapolate` was ignored without a word.
 - `kbem export` of a scenario whose [hull.fluid] is a sweep table wrote its last (seabed) tensor into a file that
   called it the tensor of "a body in an unbounded ideal fluid".
+- `kbem export` of a --sweep JSON said only "no 'matrix'", of a --bodies separate JSON "order ...; expected the
+  seed order": neither said what the file is or what to export instead.
 """
 
 import numpy as np
@@ -296,3 +298,22 @@ def test_a_sweep_scenario_is_not_exported_as_an_unbounded_tensor(tmp_path, capsy
     sdf = tmp_path / "a.sdf"
     code, out, err = run(["export", scenario, "--to", "gazebo", "--out", sdf], capsys)
     assert code == 2 and not sdf.exists() and "is a sweep table" in err and "--boundary" in err
+
+
+def test_exporting_a_sweep_or_a_several_body_json_says_what_it_is_and_what_to_do(tmp_path, capsys):
+    """`kbem export table.json` (a --sweep JSON) said only "is not a `kbem added-mass --json` result (no 'matrix')",
+    and `kbem export pair.json` (--bodies separate) "order 'per body seed ...'; expected the seed order"."""
+    import trimesh
+
+    table, pair, mesh = tmp_path / "table.json", tmp_path / "pair.json", tmp_path / "two.stl"
+    assert run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--tol", "none", "--sweep",
+                "seabed:z=-0.6..-2:4", "--json", table], capsys)[0] == 0
+    a = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
+    b = a.copy()
+    b.apply_translation((2.0, 0.0, 0.0))
+    trimesh.util.concatenate([a, b]).export(mesh)
+    assert run(["added-mass", mesh, "--bodies", "separate", "--tol", "none", "--json", pair], capsys)[0] == 0
+    code, out, err = run(["export", table, "--to", "gazebo"], capsys)
+    assert code == 2 and "is a tensor table over the distance from a plane" in err and "--boundary" in err
+    code, out, err = run(["export", pair, "--to", "gazebo"], capsys)
+    assert code == 2 and "holds the 12x12 tensor of 2 bodies" in err and "without --bodies separate" in err
