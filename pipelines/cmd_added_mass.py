@@ -196,6 +196,8 @@ def parse_params(items: list[str]) -> dict:
         key, sep, value = item.partition("=")
         if not sep or not key.strip() or not value.strip():
             raise InputError(f"--param must look like KEY=VALUE (e.g. diameter=0.19); got {item!r}.")
+        if key.strip() in out:
+            raise InputError(f"--param {key.strip()} is given twice; give each parameter once.")
         out[key.strip()] = _number_or_list(value.strip())
     return out
 
@@ -251,6 +253,9 @@ _ONE_RIGID_VEHICLE = "solved as one rigid vehicle of "
 def generator_params(args) -> dict:
     """The keyword parameters of the generated hull named by --hull, --axes, --radius, --panels, --param."""
     params = parse_params(args.param)
+    for name in ("axes", "radius", "panels"):
+        if getattr(args, name) is not None and name in params:
+            raise InputError(f"--{name} and --param {name}=... both set the {name}; give one of them.")
     if args.axes is not None:
         axes = _number_or_list(args.axes)
         if not isinstance(axes, tuple) or len(axes) != 3:

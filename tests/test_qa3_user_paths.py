@@ -24,6 +24,7 @@
   called it the tensor of "a body in an unbounded ideal fluid".
 - `kbem export` of a --sweep JSON said only "no 'matrix'", of a --bodies separate JSON "order ...; expected the
   seed order": neither said what the file is or what to export instead.
+- `--param a=1 --param a=2` (or `--panels 300 --param panels=200`) took one of the two values without a word.
 """
 
 import numpy as np
@@ -317,3 +318,13 @@ def test_exporting_a_sweep_or_a_several_body_json_says_what_it_is_and_what_to_do
     assert code == 2 and "is a tensor table over the distance from a plane" in err and "--boundary" in err
     code, out, err = run(["export", pair, "--to", "gazebo"], capsys)
     assert code == 2 and "holds the 12x12 tensor of 2 bodies" in err and "without --bodies separate" in err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--param", "a=1", "--param", "a=2"], "--param a is given twice"),
+    (["--panels", "300", "--param", "panels=200"], "--panels and --param panels=... both set the panels"),
+])
+def test_a_generator_parameter_given_twice_is_refused(capsys, argv, message):
+    """`--hull spheroid --param a=1 --param a=2` (or --panels 300 --param panels=200) took the last one silently."""
+    code, out, err = run(["added-mass", "--hull", "spheroid", "--tol", "none"] + argv, capsys)
+    assert code == 2 and message in err
