@@ -141,7 +141,7 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                    help="a mesh of several closed parts: rigid = one body (default), separate = each part (or each mesh "
                         "file, MESH MESH2 ...) moves on its own: the 6N x 6N tensor with every coupling block (--point centroid: each part about its own "
                         "volume centroid; X,Y,Z: all about that point)")
-    p.add_argument("--image-tol", type=float, default=1e-3, metavar="TOL",
+    p.add_argument("--image-tol", type=float, default=None, metavar="TOL",
                    help="truncation of an image series (two parallel planes), relative to the unbounded tensor "
                         "(default 1e-3)")
     p.set_defaults(func=run)
@@ -297,6 +297,10 @@ def extrapolate(args, hull, point, symmetry, solve=None):
         panels = inspect.signature(hulls.GENERATORS[args.hull]).parameters["panels"].default
     return extrapolated_added_mass(lambda n: hulls.generate(args.hull, panels=n, **params), int(panels),
                                    refine=_nested_refinement(args.hull, params), solve=solve, **options)
+
+
+#: --image-tol when not given: the image series' truncation, relative to the unbounded tensor.
+IMAGE_TOL_DEFAULT = 1e-3
 
 
 #: Smallest first level of a generated hull's ladder (below it the tips of a slender body are
@@ -546,6 +550,10 @@ def run(args) -> int:
         raise InputError(f"--crease-angle must be an angle in degrees strictly between 0 and 180 (facets turning by "
                          f"more are a sharp edge; default 60), got {args.crease_angle:g}.")
     tol = parse_tol(args.tol)
+    if args.image_tol is not None and not (args.boundary or args.sweep):
+        raise InputError("--image-tol truncates the image series of planes beside the hull; there are none: add "
+                         "--boundary (two parallel planes make a series) or drop --image-tol.")
+    args.image_tol = IMAGE_TOL_DEFAULT if args.image_tol is None else args.image_tol
     if args.geometry != "auto" and (tol is None or args.extrapolate):
         raise InputError(f"--geometry {args.geometry} says which body the --tol ladder converges to; "
                          + ("--tol none solves the mesh as given" if tol is None else

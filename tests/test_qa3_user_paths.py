@@ -25,6 +25,7 @@
 - `kbem export` of a --sweep JSON said only "no 'matrix'", of a --bodies separate JSON "order ...; expected the
   seed order": neither said what the file is or what to export instead.
 - `--param a=1 --param a=2` (or `--panels 300 --param panels=200`) took one of the two values without a word.
+- `--image-tol` without --boundary (even `--image-tol 0`) was taken and did nothing.
 """
 
 import numpy as np
@@ -328,3 +329,14 @@ def test_a_generator_parameter_given_twice_is_refused(capsys, argv, message):
     """`--hull spheroid --param a=1 --param a=2` (or --panels 300 --param panels=200) took the last one silently."""
     code, out, err = run(["added-mass", "--hull", "spheroid", "--tol", "none"] + argv, capsys)
     assert code == 2 and message in err
+
+
+def test_image_tol_without_planes_is_refused(tmp_path, capsys):
+    """`--image-tol 1e-2` (or 0) without --boundary was taken and did nothing."""
+    for value in ("1e-2", "0"):
+        code, out, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--image-tol",
+                              value, "--json", tmp_path / "r.json"], capsys)
+        assert code == 2 and "--image-tol truncates the image series" in err and not (tmp_path / "r.json").exists()
+    code, out, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--image-tol", "1e-2",
+                          "--boundary", "seabed:z=-3"], capsys)
+    assert code == 0
