@@ -153,6 +153,10 @@ def run(args) -> int:
             changes[key] = value
     if changes:
         scenario = dataclasses.replace(scenario, **changes)
+    if scenario.hull_fluid_table is not None and scenario.integrator != "rk4":
+        raise InputError(f"--integrator {scenario.integrator}: a scenario whose [hull.fluid] is a sweep table (a "
+                         "tensor over the distance from a plane) is integrated by rk4 only (kirchhoff.varying); "
+                         "drop --integrator.")
     npz = args.out if args.out is not None else scenario.npz
     png = args.plot if args.plot is not None else scenario.plot
     check_output_paths(npz, png, args.rrd, inputs=scenario.inputs)  # fail before a long run, not after it

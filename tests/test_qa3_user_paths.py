@@ -26,6 +26,8 @@
   seed order": neither said what the file is or what to export instead.
 - `--param a=1 --param a=2` (or `--panels 300 --param panels=200`) took one of the two values without a word.
 - `--image-tol` without --boundary (even `--image-tol 0`) was taken and did nothing.
+- `kbem simulate SWEEP.toml --integrator dop853` ran rk4 without a word (the file's integrator = "dop853" is
+  refused for a sweep table; the command-line override went round that check).
 """
 
 import numpy as np
@@ -340,3 +342,16 @@ def test_image_tol_without_planes_is_refused(tmp_path, capsys):
     code, out, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--image-tol", "1e-2",
                           "--boundary", "seabed:z=-3"], capsys)
     assert code == 0
+
+
+def test_simulate_integrator_override_on_a_sweep_scenario_is_refused(tmp_path, capsys):
+    """`kbem simulate coast.toml --integrator dop853` (a sweep table, rk4 only: the scenario file refuses
+    integrator = "dop853") printed "integrator rk4" and ran rk4 without a word."""
+    table = tmp_path / "table.json"
+    assert run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--tol", "none", "--sweep",
+                "seabed:z=-0.6..-2:4", "--json", table], capsys)[0] == 0
+    scenario = _scenario(tmp_path, 'sweep = "table.json"\nplane = -2.0')
+    out = tmp_path / "run.npz"
+    code, stdout, err = run(["simulate", scenario, "--integrator", "dop853", "--out", out], capsys)
+    assert code == 2 and not out.exists() and "--integrator dop853" in err and "rk4 only" in err
+    assert run(["simulate", scenario, "--integrator", "rk4"], capsys)[0] == 0
