@@ -514,6 +514,9 @@ def cmd_results(args, stream=None) -> int:
         raise ExportError("--term and --param only apply with --plot PNG.")
     if args.format == "netcdf" and args.out is None:
         raise ExportError("NetCDF is binary: give --out FILE.nc.")
+    if args.full and args.format != "table":
+        raise ExportError(f"--full adds every 6x6 tensor to the table; --format {args.format} holds every tensor "
+                          "already: drop --full.")
     for term in args.term or ():
         term_index(term)
     check_outputs(args.store, args.out, args.plot)

@@ -28,6 +28,7 @@
 - `--image-tol` without --boundary (even `--image-tol 0`) was taken and did nothing.
 - `kbem simulate SWEEP.toml --integrator dop853` ran rk4 without a word (the file's integrator = "dop853" is
   refused for a sweep table; the command-line override went round that check).
+- `kbem results S --format csv --full` (or json) was taken and --full ignored.
 """
 
 import numpy as np
@@ -355,3 +356,19 @@ def test_simulate_integrator_override_on_a_sweep_scenario_is_refused(tmp_path, c
     code, stdout, err = run(["simulate", scenario, "--integrator", "dop853", "--out", out], capsys)
     assert code == 2 and not out.exists() and "--integrator dop853" in err and "rk4 only" in err
     assert run(["simulate", scenario, "--integrator", "rk4"], capsys)[0] == 0
+
+
+@pytest.mark.parametrize("fmt", ["csv", "json"])
+def test_results_full_with_a_program_format_is_refused(tmp_path, capsys, fmt):
+    """`kbem results S --format csv --full` (--full: "table: also print every 6x6 tensor") was taken and ignored."""
+    from pipelines.batch import run_batch
+    from pipelines.variants import load_variants
+
+    toml = tmp_path / "v.toml"
+    toml.write_text('[solver]\npanels = 100\n[generator]\nname = "sphere"\n[generator.params]\nradius = 0.5\n')
+    store = tmp_path / "s.sqlite"
+    assert run_batch(load_variants(toml), store, workers=1, progress=False).done == 1
+    code, out, err = run(["results", store, "--format", fmt, "--full"], capsys)
+    assert code == 2 and out == "" and "--full adds every 6x6 tensor to the table" in err
+    code, out, err = run(["results", store, "--full"], capsys)
+    assert code == 0
