@@ -354,7 +354,7 @@ def extrapolated_added_mass_of_mesh(hull: Hull, crease_angle_deg: float = DEFAUL
     The extrapolated tensor is that of the reconstructed surface, not of the body the mesh stands
     for: ``error_estimate`` is the 1/N correction ``|fine - extrapolated|`` plus the reconstruction's
     own error (:func:`bem.convergence.reconstruction_error`: the fine mesh's new vertices moved by
-    their uncertainty, at most three more solves of the fine size, about 2-3x the extrapolation's
+    their uncertainty, at most three more solves of the fine size, about 4x the extrapolation's
     time). Measured against Lamb on ring meshes used as files (1000-5008 panels of the sphere and the
     (3, 1, 0.5), (2, 1, 1), (10, 1, 1) and (1, 1, 0.3) ellipsoids), the correction alone fell below
     the true error on five of the seven (down to 0.02x on a term), the sum on none (2.0x at least).
