@@ -85,7 +85,7 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "4-16x the mesh's). The table and the JSON 'matrix' are the extrapolated tensor, with "
                         "both panel counts and the per-term error estimate. With --boundary both meshes are solved "
                         "beside the same planes")
-    p.add_argument("--tol", default="2%", metavar="TOL|none",
+    p.add_argument("--tol", default=None, metavar="TOL|none",
                    help="relative tolerance of every diagonal term's error estimate, e.g. 1%% or 0.01 (default 2%%, "
                         "the estimate being 2-3x above the true error on the validation bodies): the panels are "
                         "fitted to the geometry (flat splits, the polyhedron unchanged), then solved on nested 4x "
@@ -351,6 +351,10 @@ def _nested_refinement(name: str, params: dict):
     return lambda hull: refine_ellipsoid(hull, tuple(float(a) for a in axes))
 
 
+#: --tol when not given: 2 % on the estimate (bem.convergence.DEFAULT_TOL).
+DEFAULT_TOL_TEXT = "2%"
+
+
 def parse_tol(text: str) -> float | None:
     """'none', '1%' or '0.01' -> None or a relative tolerance in (0, 1)."""
     t = text.strip().lower()
@@ -527,6 +531,13 @@ def _symmetry_from_arg(spec: str, hull):
 
 
 def run(args) -> int:
+    # --tol given or not: --extrapolate makes its own estimate, so an explicit tolerance would be ignored there
+    explicit_tol = getattr(args, "tol", None) is not None
+    args.tol = DEFAULT_TOL_TEXT if not explicit_tol else args.tol
+    if explicit_tol and getattr(args, "extrapolate", False):
+        raise InputError(f"--tol {args.tol} sets the tolerance of the nested-refinement ladder, which --extrapolate "
+                         "does not run (its estimate comes from its two solves): drop --tol, or drop --extrapolate "
+                         "for the ladder.")
     import bem
     from pipelines.io import check_output_paths, write_json_atomic
     from pipelines.report import added_mass_json, added_mass_report, extrapolated_body_lines

@@ -372,3 +372,16 @@ def test_results_full_with_a_program_format_is_refused(tmp_path, capsys, fmt):
     assert code == 2 and out == "" and "--full adds every 6x6 tensor to the table" in err
     code, out, err = run(["results", store, "--full"], capsys)
     assert code == 0
+
+
+@pytest.mark.parametrize("tol", ["1%", "none"])
+def test_an_explicit_tol_with_extrapolate_is_refused(tmp_path, capsys, tol):
+    """`--extrapolate --tol 1%` ran the extrapolation and ignored the tolerance (its estimate is its own)."""
+    out = tmp_path / "x.json"
+    code, _, err = run(["added-mass", "--hull", "sphere", "--panels", "800", "--extrapolate", "--tol", tol,
+                        "--json", out], capsys)
+    assert code == 2 and f"--tol {tol} sets the tolerance of the nested-refinement ladder" in err
+    assert not out.exists()
+    code, _, err = run(["added-mass", "--hull", "sphere", "--panels", "800", "--extrapolate", "--json", out], capsys)
+    assert code == 0, err
+    assert out.exists()
