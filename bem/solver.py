@@ -403,6 +403,10 @@ def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0
     if method not in ADDED_MASS_METHODS:
         raise BemInputError(f"Unknown method {method!r}; expected one of {', '.join(map(repr, ADDED_MASS_METHODS))} "
                             "(auto picks from the panel count, the symmetry and the free memory).")
+    if symmetry is None and method == "symmetric":
+        raise BemInputError("method='symmetric' folds the problems on a symmetry of the mesh, and symmetry=None asks "
+                            "for the full solve without one: pass symmetry='auto' (detected), 'none' (folded on the "
+                            "panels' own symmetry, no projection) or a group, or another method.")
     vertices, faces, centroid = _mesh_of(hull_or_vertices_faces)
     p = reference_point(point, vertices, faces, centroid)
     group = _symmetry_group(symmetry, vertices, faces)

@@ -207,7 +207,7 @@ def symmetric_table(panels: int, repeat: int) -> None:
     seabed = "seabed:z=-0.75"
     runs = [
         ("unbounded dense LU", lambda: bem.added_mass(hull, rho=RHO, method="direct", symmetry=None)),
-        ("unbounded symmetric", lambda: bem.added_mass(hull, rho=RHO, method="symmetric", symmetry=None)),
+        ("unbounded symmetric", lambda: bem.added_mass(hull, rho=RHO, method="symmetric", symmetry="none")),
         ("seabed dense LU", lambda: added_mass_bounded(hull, seabed, rho=RHO, method="direct").result),
         ("seabed dense GMRES", lambda: added_mass_bounded(hull, seabed, rho=RHO, method="gmres").result),
         ("seabed symmetric", lambda: added_mass_bounded(hull, seabed, rho=RHO, method="symmetric").result),

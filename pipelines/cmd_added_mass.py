@@ -561,6 +561,10 @@ def run(args) -> int:
         raise InputError(f"--crease-angle must be an angle in degrees strictly between 0 and 180 (facets turning by "
                          f"more are a sharp edge; default 60), got {args.crease_angle:g}.")
     tol = parse_tol(args.tol)
+    if getattr(args, "method", "auto") == "symmetric" and args.symmetry.strip().lower() == "none":
+        raise InputError("--method symmetric folds the problems on a symmetry of the mesh, and --symmetry none solves "
+                         "without one: use --symmetry auto (detected) or a declaration such as xy,xz, or another "
+                         "--method.")
     if args.image_tol is not None and not (args.boundary or args.sweep):
         raise InputError("--image-tol truncates the image series of planes beside the hull; there are none: add "
                          "--boundary (two parallel planes make a series) or drop --image-tol.")

@@ -385,3 +385,24 @@ def test_an_explicit_tol_with_extrapolate_is_refused(tmp_path, capsys, tol):
     code, _, err = run(["added-mass", "--hull", "sphere", "--panels", "800", "--extrapolate", "--json", out], capsys)
     assert code == 0, err
     assert out.exists()
+
+
+def test_the_symmetric_method_with_no_symmetry_at_all_is_refused():
+    """`added_mass(symmetry=None, method="symmetric")` folded on the detected group although None means the full
+    solve without one (README); symmetry="none" (no projection) still folds on the panels' own symmetry."""
+    import bem
+    import hulls
+    from bem.errors import BemInputError
+
+    hull = hulls.ellipsoid((2.0, 1.0, 0.5), 300)
+    with pytest.raises(BemInputError, match="symmetry=None asks for the full solve"):
+        bem.added_mass(hull, method="symmetric", symmetry=None)
+    folded = bem.added_mass(hull, method="symmetric", symmetry="none")
+    assert folded.diagnostics.method.startswith("symmetric:")
+
+
+def test_the_cli_refuses_the_symmetric_method_without_a_symmetry(tmp_path, capsys):
+    out = tmp_path / "s.json"
+    code, _, err = run(["added-mass", "--hull", "sphere", "--panels", "300", "--tol", "none", "--method", "symmetric",
+                        "--symmetry", "none", "--json", out], capsys)
+    assert code == 2 and "--method symmetric folds the problems on a symmetry" in err and not out.exists()
