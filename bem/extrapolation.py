@@ -77,7 +77,7 @@ radius of curvature, 0.083 m, is about one panel). On meshes too coarse for
 their curvature (`hulls.refine.CoarseMeshWarning`) it is not reliable: 0.4 %
 off on a 240-panel spheroid, 1.1 % on a 1248-panel (3, 1, 0.5).
 
-Depends on: numpy, hulls (Hull, refine), kirchhoff (SpatialInertia), bem.solver.
+Depends on: numpy, hulls (Hull, refine), kirchhoff (SpatialInertia), bem.solver, bem.convergence (reconstruction_error).
 """
 
 from __future__ import annotations
@@ -94,6 +94,7 @@ from hulls.mesh import Hull, MeshError
 from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, refine_smooth
 from kirchhoff.inertia import SpatialInertia
 
+from bem.convergence import reconstruction_error
 from bem.solver import AddedMassResult, added_mass
 
 __all__ = ["ExtrapolatedResult", "ExtrapolationError", "extrapolated_added_mass",
@@ -376,8 +377,6 @@ def extrapolated_added_mass_of_mesh(hull: Hull, crease_angle_deg: float = DEFAUL
     result = _extrapolate_pair(fine_hull, hull, True,
                                f"the fine mesh the coarse one refined onto its smooth surface "
                                f"(crease angle {float(crease_angle_deg):g} deg)", kwargs, solve)
-    from bem.convergence import reconstruction_error
-
     t0 = time.perf_counter()
     recon = reconstruction_error(hull, result.fine.tensor.matrix,
                                  solve if solve is not None else (lambda h: added_mass(h, **kwargs)), crease_angle_deg)

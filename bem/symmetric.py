@@ -92,6 +92,7 @@ from bem.problem import PotentialSolution, RadiationProblem, check_potentials
 from hulls.panel_matching import INVARIANCE_RTOL, MeshNotInvariantError
 from hulls.panel_matching import panel_permutations as match_panels
 from hulls.symmetry import detect_symmetry
+from kirchhoff.se3 import so3_exp
 from kirchhoff.symmetry import GroupTooLargeError, SymmetryGroup, abelian_subgroup, characters, group_action, multiplication_table
 
 __all__ = [
@@ -165,7 +166,7 @@ def panel_subgroup(geometry: Panels, group: SymmetryGroup, rtol: float = INVARIA
         log.info("symmetry %s: %d of its %d maps do not map the panels onto each other, dropped",
                  group.name, group.order - keep.size, group.order)
     kept = SymmetryGroup(group.elements[keep], group.center)
-    turns = [_rotation_matrix(a, 2.0 * np.pi / k) for a in group.axial_axes
+    turns = [so3_exp(2.0 * np.pi / k * np.asarray(a, dtype=np.float64)) for a in group.axial_axes
              if (k := panel_turn_order(geometry, a, group.center, rtol)) > 2]
     if not turns:
         return kept
@@ -215,22 +216,14 @@ def panel_turn_order(geometry: Panels, axis, center, rtol: float = INVARIANCE_RT
     for k in range(min(MAX_PANEL_TURN_ORDER, off_axis), 2, -1):
         if off_axis % k:
             continue
-        R = _rotation_matrix(a, 2.0 * np.pi / k)
+        R = so3_exp(2.0 * np.pi / k * a)
         if tree.query(c0 + (c[sample] - c0) @ R.T)[0].max() > tol:
             continue
-        turn = SymmetryGroup.from_generators([R], c0, max_order=k)
+        turn = SymmetryGroup.rotation(a, k, c0)
         perms = panel_permutations(geometry, turn, rtol, strict=False)
         if np.all(perms[:, 0] >= 0):
             return k
     return 1
-
-
-def _rotation_matrix(axis, angle: float) -> np.ndarray:
-    """The proper rotation by ``angle`` rad about the unit ``axis`` (Rodrigues)."""
-    a = np.asarray(axis, dtype=np.float64)
-    a = a / np.linalg.norm(a)
-    K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
 
 
 def images_invariant(group: SymmetryGroup, images, length: float) -> np.ndarray:

@@ -66,13 +66,13 @@ def box_and_plate(levels: int):
 @contextmanager
 def brute_force():
     """hulls.adapt with the ray casting and the edge distance as they were before hulls.raycast."""
-    ray_hits, distance = adapt._ray_hits, adapt._distance_to_segments
+    ray_hits, distance = adapt._ray_hits, adapt.distance_to_segments
     adapt._ray_hits = lambda origins, directions, skip, tri, bvh=None: brute_force_hits(tri, origins, directions, skip)
-    adapt._distance_to_segments = brute_force_distance_to_segments
+    adapt.distance_to_segments = brute_force_distance_to_segments
     try:
         yield
     finally:
-        adapt._ray_hits, adapt._distance_to_segments = ray_hits, distance
+        adapt._ray_hits, adapt.distance_to_segments = ray_hits, distance
 
 
 def face_points(hull):
@@ -176,7 +176,7 @@ def main() -> None:
         segments = adapt.sharp_edges(hull.vertices, hull.faces)
         centroids = hull.vertices[hull.faces].mean(axis=1)
         d_slow, t_edge_brute = timed(brute_force_distance_to_segments, centroids, segments)
-        d_fast, t_edge = timed(adapt._distance_to_segments, centroids, segments)
+        d_fast, t_edge = timed(adapt.distance_to_segments, centroids, segments)
         np.testing.assert_allclose(d_fast, d_slow, rtol=1e-12, atol=1e-15)
         after, t_fit = timed(adapt.fit_panels, hull, hull.n_panels, warn=False)
         # fit_panels measures the thickness once: before = after + the brute force's extra time

@@ -340,14 +340,6 @@ def sharp_edges(vertices, faces, crease_angle_deg: float = DEFAULT_CREASE_ANGLE_
     return V[edges[sharp]]
 
 
-def _distance_to_segments(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
-    """Distance (m) from each point (P, 3) to the nearest segment (k, 2, 3); inf without segments.
-
-    :func:`hulls.raycast.distance_to_segments`: a k-d tree narrows the segments to the few that can be nearest.
-    """
-    return distance_to_segments(points, segments)
-
-
 def _ray_hits(origins, directions, skip, tri, bvh: TriangleBVH | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Distance along each unit ray to the first triangle hit (inf if none) and that triangle (-1).
 
@@ -704,7 +696,7 @@ def fit_panels(hull: Hull, max_panels: int | None = None, *, max_aspect: float =
         longest = length.max(axis=1)
         tri = V[F]
         height = height0[origin]
-        d_edge = _distance_to_segments(tri.mean(axis=1), segments)
+        d_edge = distance_to_segments(tri.mean(axis=1), segments)
         edges, face_edge = _edges(F)
         # the smallest size (sqrt of the area) among the edge neighbours
         size = np.sqrt(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1))

@@ -313,7 +313,7 @@ def _cubic_fit_normals(V: np.ndarray, F: np.ndarray, n0: np.ndarray, smooth: np.
 AMBIGUOUS_CREASE_DEG = 90.0
 
 
-def _midpoint_uncertainty(chord, na, nb, offset, cos_turn, moved, crease, stretched=None) -> np.ndarray:
+def _midpoint_uncertainty(chord, na, nb, offset, cos_turn, moved, crease, bulge=None) -> np.ndarray:
     """(e,) how far (m) each new midpoint may be from the body, from the edge's own data.
 
     Three terms, each an error the Hermite midpoint makes that the mesh shows:
@@ -326,8 +326,8 @@ def _midpoint_uncertainty(chord, na, nb, offset, cos_turn, moved, crease, stretc
       sagitta is short by ``|w| tan^2(theta / 4)`` (theta the angle between n_a and n_b);
     * at a crease whose facets turn by tau < ``AMBIGUOUS_CREASE_DEG``, the sagitta the edge
       would have if it were an under-resolved round, ``L tan(tau / 4) / 2``;
-    * on a ``stretched`` edge (``STRETCHED_EDGE_RATIO``), the whole move ``|w|``: the mesh cannot
-      tell a long arc from a straight generator whose end normals the small facets beside it tilt.
+    * on a stretched edge (``STRETCHED_EDGE_RATIO``), the whole move ``bulge`` = ``|w|``: the mesh
+      cannot tell a long arc from a straight generator whose end normals the small facets beside it tilt.
 
     Measured on ellipsoid mesh files (benchmarks/bench_reconstruction.py) the area-weighted sum
     is 0.8-10x the true area-weighted distance of the level-1 midpoints from the body.
@@ -338,7 +338,7 @@ def _midpoint_uncertainty(chord, na, nb, offset, cos_turn, moved, crease, stretc
     arc = np.abs(offset) * np.tan(theta / 4.0) ** 2
     turn = np.arccos(np.clip(cos_turn, -1.0, 1.0))
     ambiguous = crease & (turn < np.radians(AMBIGUOUS_CREASE_DEG))
-    extra = 0.0 if stretched is None else np.where(moved & stretched, np.abs(offset), 0.0)
+    extra = 0.0 if bulge is None else bulge
     return (np.where(moved, chord_residual + arc, 0.0) + np.where(ambiguous, 0.5 * length * np.tan(turn / 4.0), 0.0)
             + extra)
 
@@ -362,7 +362,8 @@ def _split_smooth(vertices: np.ndarray, faces: np.ndarray, angle: float, cubic_f
     flat = slot_edge.reshape(-1)
     _, first = np.unique(flat, return_index=True)
     f, k = first // 3, first % 3
-    a, b = vertices[faces[f, k]], vertices[faces[f, (k + 1) % 3]]
+    ia, ib = faces[f, k], faces[f, (k + 1) % 3]
+    a, b = vertices[ia], vertices[ib]
     na, nb = normals[f, k], normals[f, (k + 1) % 3]
     cos_turn = cos_turn_at[f, k]
     crease = cos_turn <= np.cos(np.radians(angle))
@@ -374,11 +375,10 @@ def _split_smooth(vertices: np.ndarray, faces: np.ndarray, angle: float, cubic_f
     # A sharp edge, or an edge from a sharp point (a cone's generator), stays straight.
     ok = ~crease & ~sharp[f, k] & ~sharp[f, (k + 1) % 3] & (size > 1e-3)
     direction = direction / np.where(size > 0.0, size, 1.0)[:, None]
-    limit = MAX_OFFSET_FRACTION * np.linalg.norm(chord, axis=1)
+    length = np.linalg.norm(chord, axis=1)
+    limit = MAX_OFFSET_FRACTION * length
     offset = np.where(ok, np.clip(offset, -limit, limit), 0.0)
     new_vertices[n_old:] += offset[:, None] * direction
-    ia, ib = faces[f, k], faces[f, (k + 1) % 3]
-    length = np.linalg.norm(chord, axis=1)
     shortest = np.full(n_old, np.inf)
     np.minimum.at(shortest, ia, length)
     np.minimum.at(shortest, ib, length)
@@ -392,7 +392,7 @@ def _split_smooth(vertices: np.ndarray, faces: np.ndarray, angle: float, cubic_f
     facet_mean = face_n[f] + face_n[_edge_pairs(faces)[0][f, k]]
     facet_mean /= np.maximum(np.linalg.norm(facet_mean, axis=1), 1e-12)[:, None]
     measured_along = np.where(ok[:, None], direction, facet_mean)
-    u = _midpoint_uncertainty(chord, na, nb, offset, cos_turn, ok, crease, stretched)
+    u = _midpoint_uncertainty(chord, na, nb, offset, cos_turn, ok, crease, bulge)
     return new_vertices, new_faces, coarse, u, measured_along
 
 

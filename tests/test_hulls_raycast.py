@@ -203,7 +203,7 @@ def test_local_thickness_and_fit_panels_unchanged_from_the_brute_force(monkeypat
     fast = adapt.local_thickness(hull, points, normals, skip)
     fitted = adapt.fit_panels(hull, 3 * hull.n_panels, warn=False)
     monkeypatch.setattr(adapt, "_ray_hits", lambda o, d, s, t, bvh=None: brute_force_hits(t, o, d, s))
-    monkeypatch.setattr(adapt, "_distance_to_segments", brute_force_distance_to_segments)
+    monkeypatch.setattr(adapt, "distance_to_segments", brute_force_distance_to_segments)
     slow = adapt.local_thickness(hull, points, normals, skip)
     for a, b in zip(fast, slow):
         np.testing.assert_array_equal(a, b)
@@ -233,7 +233,7 @@ def test_distance_to_segments_equals_brute_force():
     np.testing.assert_allclose(distance_to_segments(points, edges), brute_force_distance_to_segments(points, edges),
                                rtol=1e-12, atol=1e-15)
     # and through hulls.adapt
-    np.testing.assert_allclose(adapt._distance_to_segments(points, segments), slow, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(adapt.distance_to_segments(points, segments), slow, rtol=1e-12, atol=1e-15)
 
 
 def test_distance_to_no_segments_is_inf():
