@@ -730,7 +730,8 @@ def batch_subparser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("variants", type=Path, help="variants TOML file ([generator] or [meshes], [solver], rho in kg/m^3, point in m)")
     p.add_argument("--store", type=Path, default=None,
-                   help="SQLite results store, created if missing (default: <variants file>.sqlite next to it)")
+                   help="SQLite results store (.sqlite, .sqlite3 or .db), created if missing (default: <variants "
+                        "file>.sqlite next to it)")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes of the local Dask cluster, one thread each (default 2)")
     p.add_argument("--scheduler", default=None,
@@ -768,6 +769,10 @@ def cmd_batch(args) -> int:
         raise BatchError(f"--max-worker-deaths must be 1 or more (1: a variant that kills its worker once is "
                          f"stored as failed), got {args.max_worker_deaths}.")
     store = args.store if args.store is not None else args.variants.with_suffix(".sqlite")
+    if not store.exists():  # a new store; one that exists (a kbem store under any name) is checked by its contents
+        from pipelines.io import STORE_SUFFIXES, check_output_suffix
+
+        check_output_suffix(store, STORE_SUFFIXES, "--store", "the results store (SQLite)")
     summary = run_batch(args.variants, store, workers=args.workers, scheduler=args.scheduler,
                         progress=not args.no_progress, lease_s=args.lease, max_worker_deaths=args.max_worker_deaths,
                         worker_timeout_s=args.worker_timeout, max_memory=parse_memory(args.max_memory),

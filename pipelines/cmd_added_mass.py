@@ -65,8 +65,8 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--symmetry", default="auto", metavar="auto|none|SPEC",
                    help="symmetry group used to symmetrise the tensor: auto = detected from the mesh, none, or declared "
                         "(e.g. 'xy,xz', 'c3:x'); the raw tensor is reported beside it")
-    p.add_argument("--json", type=Path, metavar="OUT", help="write the result as JSON (seed order, SI units) to this file")
-    p.add_argument("--npz", type=Path, metavar="OUT", help="write the solution (mesh, surface potentials, tensor) as NPZ, for `kbem view`")
+    p.add_argument("--json", type=Path, metavar="OUT.json", help="write the result as JSON (seed order, SI units) to this file")
+    p.add_argument("--npz", type=Path, metavar="OUT.npz", help="write the solution (mesh, surface potentials, tensor) as NPZ, for `kbem view`")
     p.add_argument("--rrd", type=Path, metavar="OUT.rrd",
                    help="write a rerun recording: the hull coloured by each mode's surface potential, the surface "
                         "pressure, velocity arrows and streamlines for --motion")
@@ -539,11 +539,14 @@ def run(args) -> int:
                          "does not run (its estimate comes from its two solves): drop --tol, or drop --extrapolate "
                          "for the ladder.")
     import bem
-    from pipelines.io import check_output_paths, write_json_atomic
+    from pipelines.io import check_output_paths, check_output_suffix, write_json_atomic
     from pipelines.report import added_mass_json, added_mass_report, extrapolated_body_lines
 
     resolve_mesh_option(args)
     check_output_paths(args.json, args.npz, args.rrd, inputs=_inputs(args))
+    check_output_suffix(args.json, ".json", "--json", "the result")
+    check_output_suffix(args.npz, ".npz", "--npz", "the solution (numpy)")
+    check_output_suffix(args.rrd, ".rrd", "--rrd", "the rerun recording")
     more_files = list(getattr(args, "more_meshes", []) or [])
     if more_files and args.bodies != "separate":
         raise InputError(f"{len(more_files) + 1} mesh files are {len(more_files) + 1} bodies: add --bodies separate "
@@ -699,12 +702,13 @@ def _export_path(args, hull) -> Path | None:
                                    "does not have: write the tensor with --json hull.json, then give a scenario .toml "
                                    "with [hull.rigid] (mass, center_of_mass, inertia) and [hull.fluid] json = "
                                    "\"hull.json\" to kbem export SCENARIO.toml --to fmu --out vehicle.fmu.")
-    from pipelines.cmd_export import check_export_options
+    from pipelines.cmd_export import check_export_options, check_export_suffix
 
     check_export_options(args.export, args.export_point, args.export_frame, args.export_length,
                          args.export_link_name, prefix="export-")
     out = args.export_out or (args.json or Path(hull.name)).with_suffix(TARGETS[args.export].suffix)
     check_output_paths(args.json, args.npz, args.rrd, out, inputs=_inputs(args))
+    check_export_suffix(args.export, args.export_out, "--export-out")
     return out
 
 

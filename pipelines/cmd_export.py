@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["add_export_arguments", "add_subparser", "check_export_options", "run", "write_export"]
+__all__ = ["add_export_arguments", "add_subparser", "check_export_options", "check_export_suffix", "run",
+           "write_export"]
 
 HELP = """Write a fluid added-mass tensor the way a simulator reads it: its order, signs, axes and point.
 
@@ -65,7 +66,10 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--to", required=True, choices=tuple(TARGETS), metavar="TARGET",
                    help="simulator format: " + ", ".join(TARGETS))
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
-                   help="write to FILE (atomically; mss: .m text or .mat by the suffix); default: print the text")
+                   help="write to FILE (atomically), with the target's suffix: gazebo, gazebo-plugin .sdf or .xml, "
+                        "uuv-simulator .xacro or .xml, mss .m (text) or .mat (by the suffix), pvs .py, modelica .mo, "
+                        "wamit .1, capytaine-netcdf .nc, fmu .fmu; default: print the text (the binary "
+                        "capytaine-netcdf and fmu need --out)")
     p.add_argument("--point", default=None, metavar="origin|centroid|as-computed|X,Y,Z",
                    help="reference point of the exported tensor in the mesh's coordinates (m); default: the "
                         "target's (see above)")
@@ -82,16 +86,19 @@ EXPORT_DEFAULTS = {"frame": "FLU", "length": 1.0, "link_name": "base_link"}
 _OPTION_TARGETS = {"length": ("wamit",), "link_name": ("gazebo-plugin",)}
 
 
-def check_export_options(target: str, point, frame, length, link_name, prefix: str = "") -> None:
+def check_export_options(target: str, point, frame, length, link_name, prefix: str = "", out=None) -> None:
     """Refuse, before anything is solved or written, the export options that are wrong whatever the tensor.
 
     ``prefix`` is the options' prefix on the command line ("export-" for ``kbem added-mass --export``), so that
     the message names the option the user typed. The target itself is checked by the caller. ``frame``,
     ``length`` and ``link_name`` None: not given (``EXPORT_DEFAULTS``); a length or link name given for a target
-    that has none is refused, not ignored.
+    that has none is refused, not ignored. ``out``: the output file (None: printed); a binary target needs one.
     """
     from pipelines.options import parse_point
-    from pipelines.simulators import SimulatorExportError, parse_frame
+    from pipelines.simulators import TARGETS, SimulatorExportError, parse_frame
+
+    if out is None and TARGETS[target].binary and not prefix:
+        raise SimulatorExportError(f"--to {target} writes a binary file: give --out FILE{TARGETS[target].suffix}.")
 
     for name, value in (("length", length), ("link_name", link_name)):
         if value is not None and target not in _OPTION_TARGETS[name]:
@@ -117,6 +124,15 @@ def check_export_options(target: str, point, frame, length, link_name, prefix: s
     if target == "gazebo-plugin" and not re.fullmatch(r"[A-Za-z0-9_:/.\-]+", str(link_name)):
         raise SimulatorExportError(f"--{prefix}link-name {link_name!r} is not a plain SDF link name (letters, "
                                    "digits, _ : / . -).")
+
+
+def check_export_suffix(target: str, out, option: str = "--out") -> None:
+    """Refuse an export file whose suffix is not the target's (`pipelines.simulators.Target.suffixes`), before
+    anything is solved or written; None (printed) passes."""
+    from pipelines.io import check_output_suffix
+    from pipelines.simulators import TARGETS
+
+    check_output_suffix(out, TARGETS[target].suffixes, option, f"the {target} export")
 
 
 def write_export(source, target: str, out, point, frame, length, link_name, stream) -> None:
@@ -154,8 +170,9 @@ def run(args) -> int:
     from pipelines.io import check_output_paths
     from pipelines.simulators import load_source
 
-    check_export_options(args.to, args.point, args.frame, args.length, args.link_name)
+    check_export_options(args.to, args.point, args.frame, args.length, args.link_name, out=args.out)
     check_output_paths(args.out, inputs=[args.result])
+    check_export_suffix(args.to, args.out)
     source = load_source(args.result, args.variant)
     # with the text on stdout, the report goes to stderr so that `kbem export ... > file` holds only the snippet
     stream = sys.stdout if args.out is not None else sys.stderr

@@ -136,7 +136,7 @@ def _mesh_arrays(scenario, result) -> dict:
 def run(args) -> int:
     import dataclasses
 
-    from pipelines.io import check_output_paths, save_npz_atomic, write_atomic
+    from pipelines.io import check_output_paths, check_output_suffix, save_npz_atomic, write_atomic
     from pipelines.scenario import example_scenario, load_scenario
 
     if args.scenario is not None and args.example is not None:
@@ -160,6 +160,9 @@ def run(args) -> int:
     npz = args.out if args.out is not None else scenario.npz
     png = args.plot if args.plot is not None else scenario.plot
     check_output_paths(npz, png, args.rrd, inputs=scenario.inputs)  # fail before a long run, not after it
+    check_output_suffix(npz, ".npz", "--out" if args.out is not None else "[output].npz", "the run (numpy)")
+    check_output_suffix(png, ".png", "--plot" if args.plot is not None else "[output].plot", "the plot (PNG)")
+    check_output_suffix(args.rrd, ".rrd", "--rrd", "the rerun recording")
     _check_memory(scenario)
     log.info("simulating %s for %g s", scenario.name, scenario.duration)
     result = _run_with_progress(scenario)

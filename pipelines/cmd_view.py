@@ -40,7 +40,7 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                               description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("result", type=Path, metavar="RESULT",
                    help="NPZ from `kbem added-mass --npz` (solved hull) or `kbem simulate --out` (simulation)")
-    p.add_argument("--rrd", type=Path, metavar="FILE", help="write the rerun recording to FILE (.rrd; open with `rerun FILE`)")
+    p.add_argument("--rrd", type=Path, metavar="FILE", help="write the rerun recording to FILE.rrd (open with `rerun FILE.rrd`)")
     p.add_argument("--motion", metavar="WX,WY,WZ,VX,VY,VZ", default=None,
                    help="body motion Omega for the pressure, flow field and streamlines of a solved hull: angular "
                         "velocity in rad/s then velocity of the reference point in m/s, body axes "
@@ -181,9 +181,11 @@ def run(args) -> int:
     rrd = args.rrd
     if rrd is None and (args.png is None or args.spawn):
         rrd = args.result.with_suffix(".rrd")
-    from pipelines.io import check_output_paths
+    from pipelines.io import check_output_paths, check_output_suffix
 
     check_output_paths(rrd, args.png, inputs=[args.result])
+    check_output_suffix(args.rrd, ".rrd", "--rrd", "the rerun recording")
+    check_output_suffix(args.png, ".png", "--png", "the picture (PNG)")
     if rrd is not None:
         if kind == "hull":
             record_added_mass(data, None, rrd, motion)

@@ -63,6 +63,8 @@ __all__ = [
 ]
 
 FORMATS = ("table", "csv", "json", "netcdf")
+#: The file name endings of ``kbem results --out`` for each format.
+OUT_SUFFIXES = {"table": (".txt",), "csv": (".csv",), "json": (".json",), "netcdf": (".nc",)}
 ORDER = "seed (omega, v): rows/columns p q r u v w; JJ = [[J, D], [D^T, M]]"
 #: Unit of each entry of a 6x6 in the seed order.
 ENTRY_UNITS = np.array([["kg m^2"] * 3 + ["kg m"] * 3] * 3 + [["kg m"] * 3 + ["kg"] * 3] * 3)
@@ -489,7 +491,9 @@ def results_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("store", type=Path, help="SQLite results store written by `kbem batch`")
     p.add_argument("--format", choices=FORMATS, default="table",
                    help="table (for people), csv / json (for programs), netcdf (xarray, dims variant, i, j; needs --out)")
-    p.add_argument("--out", type=Path, default=None, help="write to this file (atomically) instead of stdout")
+    p.add_argument("--out", type=Path, default=None,
+                   help="write to this file (atomically) instead of stdout; its suffix is the format's: table .txt, "
+                        "csv .csv, json .json, netcdf .nc")
     p.add_argument("--status", choices=("done", "failed", "running"), default=None,
                    help="only variants with this status (default all)")
     p.add_argument("--full", action="store_true", help="table: also print every 6x6 tensor")
@@ -519,7 +523,11 @@ def cmd_results(args, stream=None) -> int:
                           "already: drop --full.")
     for term in args.term or ():
         term_index(term)
+    from pipelines.io import check_output_suffix
+
     check_outputs(args.store, args.out, args.plot)
+    check_output_suffix(args.out, OUT_SUFFIXES[args.format], "--out", f"the --format {args.format} export")
+    check_output_suffix(args.plot, ".png", "--plot", "the plot (PNG)")
     # Everything is made before anything is written: a bad --param leaves no --out file behind.
     png = None
     if args.plot is not None:

@@ -22,7 +22,11 @@ import numpy as np
 from kirchhoff.errors import KbemError
 
 __all__ = ["write_atomic", "write_json_atomic", "save_npz_atomic", "write_via_temp", "same_file",
-           "check_output_path", "check_output_paths", "sqlite_family", "file_mode", "OutputError"]
+           "check_output_path", "check_output_paths", "check_output_suffix", "sqlite_family", "file_mode",
+           "OutputError", "STORE_SUFFIXES"]
+
+#: The file name endings of a results store (SQLite), as `kbem export` and `kbem results` recognise one.
+STORE_SUFFIXES = (".sqlite", ".sqlite3", ".db")
 
 
 class OutputError(KbemError, ValueError):
@@ -64,6 +68,26 @@ def check_output_paths(*paths, inputs=()) -> list[Path]:
                 raise OutputError(f"Cannot write {out}: it is an input of this run ({src}), which would be "
                                   "lost. Give the output another file name.")
     return checked
+
+
+def check_output_suffix(path, suffixes, option: str, what: str) -> None:
+    """Refuse an output whose name does not end in one of ``suffixes`` (case-insensitive), before any work.
+
+    ``option`` is how the user gave the path (``--json``, ``[output].plot``), ``what`` what is written there ("the
+    result as JSON"). A file named ``result.txt`` holding JSON, or ``run.rrd`` holding a PNG, would be opened by the
+    wrong program or overwrite a file of another kind: the message names the suffix to use. None is skipped.
+    """
+    if path is None:
+        return
+    suffixes = (suffixes,) if isinstance(suffixes, str) else tuple(suffixes)
+    path = Path(path)
+    if path.suffix.lower() in suffixes:
+        return
+    expected = " or ".join(suffixes)
+    found = f"ends in {path.suffix!r}" if path.suffix else "has no suffix"
+    example = path.with_suffix(suffixes[0]).name if path.name not in ("", ".", "..") else f"FILE{suffixes[0]}"
+    raise OutputError(f"{option} {path}: {what} is written as a {expected} file, and this name {found}; give it the "
+                      f"suffix {expected} (e.g. {example}). Nothing was written.")
 
 
 def sqlite_family(path) -> list[Path]:

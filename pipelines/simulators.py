@@ -415,13 +415,20 @@ class Target:
     default_point: str
     suffix: str
     binary: bool = False
+    other_suffixes: tuple = ()  # further file name endings an --out of this target may have
+
+    @property
+    def suffixes(self) -> tuple:
+        """Every suffix an --out file of this target may have, the default first."""
+        return (self.suffix, *self.other_suffixes)
 
 
 TARGETS = {
-    "gazebo": Target("gazebo", "FLU", "link origin", "origin", ".sdf"),
-    "gazebo-plugin": Target("gazebo-plugin", "FLU", "link origin", "origin", ".sdf"),
-    "uuv-simulator": Target("uuv-simulator", "FRD", "centre of gravity (CoG) of the link", "centroid", ".xacro"),
-    "mss": Target("mss", "FRD", "CO (body-fixed origin of Fossen's equations)", "centroid", ".m"),
+    "gazebo": Target("gazebo", "FLU", "link origin", "origin", ".sdf", other_suffixes=(".xml",)),
+    "gazebo-plugin": Target("gazebo-plugin", "FLU", "link origin", "origin", ".sdf", other_suffixes=(".xml",)),
+    "uuv-simulator": Target("uuv-simulator", "FRD", "centre of gravity (CoG) of the link", "centroid", ".xacro",
+                            other_suffixes=(".xml",)),
+    "mss": Target("mss", "FRD", "CO (body-fixed origin of Fossen's equations)", "centroid", ".m", other_suffixes=(".mat",)),
     "pvs": Target("pvs", "FRD", "CO (body-fixed origin of Fossen's equations)", "centroid", ".py"),
     "modelica": Target("modelica", "FRD", "CO (body-fixed origin of Fossen's equations)", "centroid", ".mo"),
     "wamit": Target("wamit", "FLU", "origin of the body coordinate system", "origin", ".1"),

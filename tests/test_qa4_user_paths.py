@@ -1,0 +1,95 @@
+"""What a demanding new user walking through README.md ran into (QA round 4): each test reproduces one problem.
+
+- Output files were written under any name: `--json result.txt`, `kbem simulate --plot run.rrd` (a PNG in a
+  file rerun cannot open), `--rrd run.png`, `kbem export --to mss --out x.txt`, `kbem results --format csv --out
+  r.json`, `kbem batch --store results.json`. Each is now refused before any solve or simulation, naming the
+  suffix to use, with exit 2 and nothing written.
+"""
+
+import pytest
+
+from pipelines.cli import main
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.fixture
+def no_solve(monkeypatch):
+    """Any solve or simulation fails the test: the refusals must come before them."""
+    import bem
+    import pipelines.scenario
+
+    def fail(*args, **kwargs):
+        raise AssertionError("solved or simulated before the output's name was checked")
+
+    monkeypatch.setattr(bem, "added_mass", fail)
+    monkeypatch.setattr(pipelines.scenario, "run_scenario", fail)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--json", "{tmp}/result.txt"],
+     "--json {tmp}/result.txt: the result is written as a .json file, and this name ends in '.txt'; give it the "
+     "suffix .json (e.g. result.json)"),
+    (["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--npz", "{tmp}/sol.json"],
+     "give it the suffix .npz (e.g. sol.npz)"),
+    (["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--rrd", "{tmp}/flow.png"],
+     "give it the suffix .rrd (e.g. flow.rrd)"),
+    (["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--export", "gazebo", "--export-out",
+      "{tmp}/hull.mat"], "--export-out {tmp}/hull.mat: the gazebo export is written as a .sdf or .xml file"),
+    (["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--export", "wamit", "--export-out",
+      "{tmp}/hull"], "this name has no suffix; give it the suffix .1 (e.g. hull.1)"),
+    (["simulate", "--example", "underwater-screw", "--plot", "{tmp}/run.rrd"],
+     "--plot {tmp}/run.rrd: the plot (PNG) is written as a .png file"),
+    (["simulate", "--example", "underwater-screw", "--rrd", "{tmp}/run.png"], "give it the suffix .rrd (e.g. run.rrd)"),
+    (["simulate", "--example", "underwater-screw", "--out", "{tmp}/run"], "give it the suffix .npz (e.g. run.npz)"),
+])
+def test_an_output_with_the_wrong_suffix_is_refused_before_any_work(argv, message, tmp_path, capsys, no_solve):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    code, _, err = run(argv, capsys)
+    assert code == 2, err
+    assert message.replace("{tmp}", str(tmp_path)) in err and "Nothing was written." in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_suffixes_of_export_results_view_and_batch(tmp_path, capsys):
+    result = tmp_path / "s.json"
+    npz = tmp_path / "s.npz"
+    assert run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--json", result, "--npz", npz],
+               capsys)[0] == 0
+    before = sorted(p.name for p in tmp_path.iterdir())
+    for argv, message in (
+            (["export", result, "--to", "mss", "--out", tmp_path / "ma.txt"], "written as a .m or .mat file"),
+            (["export", result, "--to", "capytaine-netcdf", "--out", tmp_path / "a.nc4"], "give it the suffix .nc"),
+            (["export", result, "--to", "pvs", "--out", tmp_path / "ma.m"], "give it the suffix .py (e.g. ma.py)"),
+            (["view", npz, "--png", tmp_path / "p.jpg"], "--png"),
+            (["view", npz, "--rrd", tmp_path / "p.png"], "give it the suffix .rrd"),
+            (["batch", tmp_path / "v.toml", "--store", tmp_path / "results.json"],
+             "--store {tmp}/results.json: the results store (SQLite) is written as a .sqlite or .sqlite3 or .db file")):
+        code, _, err = run(argv, capsys)
+        assert code == 2 and message.replace("{tmp}", str(tmp_path)) in err, (argv, err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    # the right suffixes, any case, still work
+    assert run(["export", result, "--to", "mss", "--out", tmp_path / "ma.MAT"], capsys)[0] == 0
+    import scipy.io
+
+    assert scipy.io.loadmat(tmp_path / "ma.MAT")["MA"].shape == (6, 6)
+
+
+def test_results_out_suffix_follows_the_format(tmp_path, capsys):
+    from pipelines.store import ResultsStore
+
+    store = tmp_path / "s.sqlite"
+    with ResultsStore(store):
+        pass
+    before = sorted(p.name for p in tmp_path.iterdir())
+    for fmt, bad, good in (("csv", "r.json", ".csv"), ("json", "r.csv", ".json"), ("netcdf", "r.json", ".nc"),
+                           ("table", "r.csv", ".txt")):
+        code, _, err = run(["results", store, "--format", fmt, "--out", tmp_path / bad], capsys)
+        assert code == 2 and f"give it the suffix {good}" in err, err
+    code, _, err = run(["results", store, "--plot", tmp_path / "p.rrd", "--term", "M11", "--param", "a"], capsys)
+    assert code == 2 and "--plot" in err and "give it the suffix .png" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
