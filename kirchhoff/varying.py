@@ -66,6 +66,7 @@ from kirchhoff.integrators import (
 from kirchhoff.se3 import vector6, ad_star
 
 __all__ = [
+    "MIN_TABLE_DISTANCES",
     "PlaneDistanceTable",
     "TableRangeError",
     "TensorField",
@@ -73,6 +74,11 @@ __all__ = [
     "VaryingTrajectory",
     "simulate_varying",
 ]
+
+
+#: The fewest distances a :class:`PlaneDistanceTable` takes: its entries are cubic splines in the distance, and
+#: four samples are the fewest that determine a cubic (`kbem added-mass --sweep --json` asks for as many).
+MIN_TABLE_DISTANCES = 4
 
 
 class TableRangeError(IntegrationError):
@@ -142,8 +148,9 @@ class PlaneDistanceTable(TensorField):
     def __post_init__(self):
         d = np.array(self.distances, dtype=float)
         m = np.array(self.matrices, dtype=float)
-        if d.ndim != 1 or d.shape[0] < 4:
-            raise InputError(f"A tensor table needs at least 4 distances (a cubic spline), got shape {d.shape}.")
+        if d.ndim != 1 or d.shape[0] < MIN_TABLE_DISTANCES:
+            raise InputError(f"A tensor table needs at least {MIN_TABLE_DISTANCES} distances (a cubic spline), got "
+                             f"shape {d.shape}.")
         if not np.all(np.isfinite(d)) or np.any(np.diff(d) <= 0):
             raise InputError(f"The table's distances must be finite and strictly increasing (m), got {d.tolist()}.")
         if m.shape != (d.shape[0], 6, 6) or not np.all(np.isfinite(m)):

@@ -53,6 +53,18 @@ def _check(args) -> None:
         raise OptionError(f"--image-tol must be a positive fraction (e.g. 1e-3), got {args.image_tol}.")
     if args.sweep and args.bodies == "separate":
         raise OptionError("--sweep tabulates one body's 6x6 tensor; it does not combine with --bodies separate.")
+    if args.sweep and getattr(args, "json", None) is not None:
+        # the JSON of a sweep is the tensor table of `kbem simulate` ([hull.fluid] sweep = "FILE.json"), which
+        # interpolates it by cubic splines: a table it would refuse is refused here, before the solves
+        from bem.boundaries import parse_sweep
+        from kirchhoff.varying import MIN_TABLE_DISTANCES
+
+        count = len(parse_sweep(args.sweep))
+        if count < MIN_TABLE_DISTANCES:
+            raise OptionError(f"--sweep {args.sweep} has {count} positions, and its --json is the tensor table of "
+                              f"kbem simulate, which needs at least {MIN_TABLE_DISTANCES} (a cubic spline in the "
+                              f"distance): end the sweep in :{MIN_TABLE_DISTANCES} or more, or drop --json to "
+                              f"print the {count} tensors.")
 
 
 def _boundary_lines(boundary) -> list[str]:
@@ -260,7 +272,7 @@ def sweep_table_from_json(path, plane_at=None, point=(0.0, 0.0, 0.0)):
     import json
     from pathlib import Path
 
-    from kirchhoff.varying import PlaneDistanceTable
+    from kirchhoff.varying import MIN_TABLE_DISTANCES, PlaneDistanceTable
 
     try:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
@@ -280,9 +292,9 @@ def sweep_table_from_json(path, plane_at=None, point=(0.0, 0.0, 0.0)):
     except (KeyError, TypeError, ValueError) as exc:
         raise OptionError(f"{path}: the sweep table is incomplete ({exc}); write it again with kbem added-mass --sweep.") \
             from None
-    if len(distances) < 4:
-        raise OptionError(f"{path} has {len(distances)} positions; a table for kbem simulate needs at least 4 "
-                          "(a cubic spline): sweep with COUNT >= 4.")
+    if len(distances) < MIN_TABLE_DISTANCES:
+        raise OptionError(f"{path} has {len(distances)} positions; a table for kbem simulate needs at least "
+                          f"{MIN_TABLE_DISTANCES} (a cubic spline): sweep with COUNT >= {MIN_TABLE_DISTANCES}.")
     new = np.asarray(point, dtype=float)
     mats = np.array([SpatialInertia(m, old).about(new).matrix for m in matrices])
     dist = distances + float(normal @ (new - old))

@@ -4,8 +4,12 @@
   file rerun cannot open), `--rrd run.png`, `kbem export --to mss --out x.txt`, `kbem results --format csv --out
   r.json`, `kbem batch --store results.json`. Each is now refused before any solve or simulation, naming the
   suffix to use, with exit 2 and nothing written.
+- `kbem added-mass --sweep seabed:z=-0.6..-2:3 --json t.json` solved and wrote a 3-position table that `kbem
+  simulate` then refused ("needs at least 4"): the sweep's --json (the table of `kbem simulate`) now asks for 4
+  positions up front; a printed sweep of 2 or 3 positions stays allowed.
 """
 
+import numpy as np
 import pytest
 
 from pipelines.cli import main
@@ -93,3 +97,32 @@ def test_results_out_suffix_follows_the_format(tmp_path, capsys):
     code, _, err = run(["results", store, "--plot", tmp_path / "p.rrd", "--term", "M11", "--param", "a"], capsys)
     assert code == 2 and "--plot" in err and "give it the suffix .png" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_a_sweep_json_has_the_positions_kbem_simulate_needs(tmp_path, capsys, no_solve):
+    from kirchhoff.varying import MIN_TABLE_DISTANCES
+
+    table = tmp_path / "t.json"
+    code, _, err = run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--sweep",
+                        "seabed:z=-0.6..-2:3", "--json", table], capsys)
+    assert code == 2 and not table.exists()
+    assert (f"--sweep seabed:z=-0.6..-2:3 has 3 positions, and its --json is the tensor table of kbem simulate, "
+            f"which needs at least {MIN_TABLE_DISTANCES}") in err and "end the sweep in :4 or more" in err
+
+
+def test_a_printed_sweep_of_two_positions_and_a_four_position_table_that_simulate_runs(tmp_path, capsys):
+    code, out, _ = run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--sweep",
+                        "seabed:z=-0.6..-2:2"], capsys)
+    assert code == 0 and "2 positions" in out
+    table = tmp_path / "t.json"
+    assert run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--sweep",
+                "seabed:z=-0.6..-2:4", "--json", table], capsys)[0] == 0
+    scenario = tmp_path / "coast.toml"
+    scenario.write_text("\n".join([
+        "[hull.rigid]", "mass = 536.8", "inertia = [53.7, 53.7, 53.7]",
+        "[hull.fluid]", 'sweep = "t.json"', "plane = -1.0",
+        "[initial]", "velocity = [0.5, 0.0, 0.0]",
+        "[simulation]", "duration = 0.5", "dt = 0.01", ""]))
+    code, _, err = run(["simulate", scenario, "--out", tmp_path / "run.npz"], capsys)
+    assert code == 0, err
+    assert np.load(tmp_path / "run.npz")["times"][-1] == pytest.approx(0.5)
