@@ -706,7 +706,10 @@ def _export_path(args, hull) -> Path | None:
 
     check_export_options(args.export, args.export_point, args.export_frame, args.export_length,
                          args.export_link_name, prefix="export-")
-    out = args.export_out or (args.json or Path(hull.name)).with_suffix(TARGETS[args.export].suffix)
+    # the hull's name as a whole: with_suffix would cut "ellipsoid_3x1x0.5_refined1" at its ".5", and the
+    # ellipsoids 3x1x0.5 and 3x1x0.7 would then overwrite each other's ellipsoid_3x1x0.sdf
+    suffix = TARGETS[args.export].suffix
+    out = args.export_out or (args.json.with_suffix(suffix) if args.json is not None else Path(hull.name + suffix))
     check_output_paths(args.json, args.npz, args.rrd, out, inputs=_inputs(args))
     check_export_suffix(args.export, args.export_out, "--export-out")
     return out

@@ -7,6 +7,8 @@
 - `kbem added-mass --sweep seabed:z=-0.6..-2:3 --json t.json` solved and wrote a 3-position table that `kbem
   simulate` then refused ("needs at least 4"): the sweep's --json (the table of `kbem simulate`) now asks for 4
   positions up front; a printed sweep of 2 or 3 positions stays allowed.
+- `kbem added-mass --hull ellipsoid --axes 3,1,0.5 --export gazebo` (no --export-out, no --json) wrote
+  `ellipsoid_3x1x0.sdf`: the hull's name was cut at its ".5", so the 3x1x0.7 ellipsoid's export overwrote it.
 """
 
 import numpy as np
@@ -126,3 +128,16 @@ def test_a_printed_sweep_of_two_positions_and_a_four_position_table_that_simulat
     code, _, err = run(["simulate", scenario, "--out", tmp_path / "run.npz"], capsys)
     assert code == 0, err
     assert np.load(tmp_path / "run.npz")["times"][-1] == pytest.approx(0.5)
+
+
+def test_the_default_export_file_keeps_the_whole_hull_name(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for c in ("0.5", "0.7"):
+        code, out, err = run(["added-mass", "--hull", "ellipsoid", "--axes", f"3,1,{c}", "--panels", "200", "--tol",
+                              "none", "--export", "gazebo"], capsys)
+        assert code == 0, err
+        assert f"wrote       ellipsoid_3x1x{c}.sdf" in out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ellipsoid_3x1x0.5.sdf", "ellipsoid_3x1x0.7.sdf"]
+    assert run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--json", "a.b.json", "--export",
+                "mss"], capsys)[0] == 0
+    assert (tmp_path / "a.b.m").exists()
