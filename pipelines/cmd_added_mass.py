@@ -136,7 +136,7 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "left; --method symmetric, direct or gmres forces one")
     p.add_argument("--sweep", metavar="NAME:AXIS=START..STOP:COUNT",
                    help="the tensor against a plane's position, e.g. seabed:z=-0.6..-5:24 (24 positions, m); --json "
-                        "writes the table that `kbem simulate` takes ([hull.fluid] sweep = FILE)")
+                        "(COUNT 4 or more) writes the table that `kbem simulate` takes ([hull.fluid] sweep = FILE)")
     p.add_argument("--bodies", choices=("rigid", "separate"), default="rigid",
                    help="a mesh of several closed parts: rigid = one body (default), separate = each part (or each mesh "
                         "file, MESH MESH2 ...) moves on its own: the 6N x 6N tensor with every coupling block (--point centroid: each part about its own "
