@@ -88,5 +88,13 @@ def implausible_size_message(extent: float, factor: float, how: str) -> str | No
     usual = [name for name in _PREFERENCE if name in plausible and _USUAL_M[0] <= plausible[name] <= _USUAL_M[1]
              and what == "large"]
     likely = usual[0] if usual else min(plausible, key=lambda name: abs(np.log(plausible[name] / _TYPICAL_M)))
-    return (f"{text}: the file is probably in {likely} ({plausible[likely]:.4g} m across); "
-            f"pass --units {likely}.")
+    # the advice undoes what the user gave: "pass --units mm" to someone who passed --units mm --scale 0.001
+    # (scaled twice) would not help
+    units_given, scale_given = "--units" in how, "--scale" in how
+    if scale_given:
+        advice = f"pass --units {likely} " + ("alone (drop --scale)" if units_given else "instead of --scale")
+    elif units_given:
+        advice = f"pass --units {likely} instead of {how.split(',')[0].strip()}"
+    else:
+        advice = f"pass --units {likely}"
+    return f"{text}: the file is probably in {likely} ({plausible[likely]:.4g} m across); {advice}."

@@ -9,6 +9,10 @@
   positions up front; a printed sweep of 2 or 3 positions stays allowed.
 - `kbem added-mass --hull ellipsoid --axes 3,1,0.5 --export gazebo` (no --export-out, no --json) wrote
   `ellipsoid_3x1x0.sdf`: the hull's name was cut at its ".5", so the 3x1x0.7 ellipsoid's export overwrote it.
+- A mesh in mm read with `--units mm --scale 0.001` (scaled twice, 1 mm across) was told "the file is probably
+  in mm; pass --units mm", which it had; with `--units mm` on a file in metres "pass --units m" did not say to
+  drop the wrong one. The hint now undoes what was given: "pass --units mm alone (drop --scale)", "pass --units
+  m instead of --units mm", "pass --units mm instead of --scale".
 """
 
 import numpy as np
@@ -141,3 +145,14 @@ def test_the_default_export_file_keeps_the_whole_hull_name(tmp_path, capsys, mon
     assert run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--json", "a.b.json", "--export",
                 "mss"], capsys)[0] == 0
     assert (tmp_path / "a.b.m").exists()
+
+
+def test_the_unit_hint_undoes_the_options_given():
+    from hulls.units import implausible_size_message
+
+    twice = implausible_size_message(0.001, 1e-6, "--units mm, --scale 0.001")
+    assert twice.endswith("the file is probably in mm (1 m across); pass --units mm alone (drop --scale).")
+    assert implausible_size_message(0.001, 0.001, "--units mm").endswith("pass --units m instead of --units mm.")
+    assert implausible_size_message(0.001, 1e-6, "unit: none declared, --scale 1e-06").endswith(
+        "pass --units mm instead of --scale.")
+    assert implausible_size_message(1000.0, 1.0, "unit: none declared").endswith("; pass --units mm.")
