@@ -11,7 +11,7 @@ import numpy as np
 
 from hulls.units import UnitsWarning  # re-exported: the warning kbem gives for an implausible size
 from kirchhoff.errors import InputError, KbemError
-from pipelines.options import add_mesh_file_arguments, mesh_file_option_error
+from pipelines.options import add_mesh_file_arguments, mesh_file_option_error, warn_implausible_rho
 from pipelines.options import parse_point  # re-exported: kbem's --point syntax
 
 __all__ = ["add_subparser", "parse_point", "parse_params", "parse_memory", "hull_from_args", "add_hull_arguments",
@@ -553,6 +553,7 @@ def run(args) -> int:
                          "(each file a body moving on its own), or join them into one file for one rigid body.")
     if not (np.isfinite(args.rho) and args.rho > 0):
         raise InputError(f"--rho must be a positive density in kg/m^3 (sea water 1025, fresh water 1000); got {args.rho}.")
+    warn_implausible_rho(args.rho)
     point = parse_point(args.point)
     motion = parse_motion(args.motion)
     max_memory = parse_memory(args.max_memory)

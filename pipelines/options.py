@@ -9,7 +9,25 @@ import numpy as np
 
 from kirchhoff.errors import InputError
 
-__all__ = ["add_mesh_file_arguments", "mesh_file_option_error", "parse_point"]
+__all__ = ["add_mesh_file_arguments", "mesh_file_option_error", "parse_point", "warn_implausible_rho"]
+
+#: Densities (kg/m^3) of the liquids a vehicle moves in (fresh water 1000, sea water 1025, brines and oils within).
+PLAUSIBLE_RHO = (500.0, 2000.0)
+
+
+def warn_implausible_rho(rho: float, option: str = "--rho") -> None:
+    """Warn (hulls.units.UnitsWarning) of a density outside ``PLAUSIBLE_RHO``: most likely sea water given in
+    g/cm^3 or t/m^3 (``--rho 1.025``), which makes every tensor 1000x too small."""
+    import warnings
+
+    from hulls.units import UnitsWarning
+
+    lo, hi = PLAUSIBLE_RHO
+    if not lo <= rho <= hi:
+        likely = (f"; if it is in g/cm^3 or t/m^3, pass {option} {rho * 1000:g}" if 0.5 <= rho <= 2.0 else "")
+        warnings.warn(f"{option} {rho:g} kg/m^3 is not the density of a liquid a vehicle moves in (fresh water "
+                      f"1000, sea water 1025 kg/m^3), and every tensor scales with it{likely}.", UnitsWarning,
+                      stacklevel=2)
 
 
 def parse_point(text: str) -> np.ndarray | str:

@@ -13,6 +13,8 @@
   in mm; pass --units mm", which it had; with `--units mm` on a file in metres "pass --units m" did not say to
   drop the wrong one. The hint now undoes what was given: "pass --units mm alone (drop --scale)", "pass --units
   m instead of --units mm", "pass --units mm instead of --scale".
+- `--rho 1.025` (sea water in g/cm^3) solved without a word and gave every tensor 1000x too small: a density
+  outside 500-2000 kg/m^3 is now warned about, with the value in kg/m^3 when it looks like g/cm^3.
 """
 
 import numpy as np
@@ -156,3 +158,16 @@ def test_the_unit_hint_undoes_the_options_given():
     assert implausible_size_message(0.001, 1e-6, "unit: none declared, --scale 1e-06").endswith(
         "pass --units mm instead of --scale.")
     assert implausible_size_message(1000.0, 1.0, "unit: none declared").endswith("; pass --units mm.")
+
+
+def test_a_density_in_g_per_cm3_is_warned_about(capsys):
+    from hulls.units import UnitsWarning
+
+    with pytest.warns(UnitsWarning, match=r"--rho 1.025 kg/m\^3 is not the density of a liquid.*pass --rho 1025\."):
+        assert main(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--rho", "1.025"]) == 0
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnitsWarning)
+        assert main(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--rho", "998"]) == 0
+    capsys.readouterr()
