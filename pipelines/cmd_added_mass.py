@@ -598,6 +598,7 @@ def run(args) -> int:
     if args.max_panels is not None and (args.max_panels < 1):
         raise InputError(f"--max-panels must be a positive panel count, got {args.max_panels}.")
     hull = hull_from_args(args)
+    _check_point_near(point, hull)
     if args.max_panels is not None and args.max_panels < hull.n_panels:
         raise InputError(f"--max-panels {args.max_panels} is below the {hull.n_panels} panels of the mesh, and every "
                          f"level of the --tol ladder is the mesh or a refinement of it: give --max-panels "
@@ -714,6 +715,26 @@ def _export_path(args, hull) -> Path | None:
     check_output_paths(args.json, args.npz, args.rrd, out, inputs=_inputs(args))
     check_export_suffix(args.export, args.export_out, "--export-out")
     return out
+
+
+#: How many hull sizes from the hull --point may be: the tensor about a point r away holds M r^2 in its rotational
+#: block, which swamps the body's own part in float64 and in the printed table (entries below 1e-12 of the largest
+#: print as 0: M itself, for r ~ 1e6 m), beyond ~1e150 m it overflows; no reference point is that far.
+MAX_POINT_DISTANCE_SIZES = 1e4
+
+
+def _check_point_near(point, hull) -> None:
+    """Refuse, before the solve, a --point so far from the hull that the tensor about it has no precision left."""
+    if isinstance(point, str):  # "centroid"
+        return
+    lo, hi = hull.bounds
+    size = float(np.max(hi - lo))
+    distance = float(np.linalg.norm(np.asarray(point, dtype=float) - 0.5 * (lo + hi)))
+    if distance > MAX_POINT_DISTANCE_SIZES * size:
+        raise InputError(f"--point {','.join(f'{x:g}' for x in point)} is {distance:.3g} m from the hull, which is "
+                         f"{size:.3g} m across: more than {MAX_POINT_DISTANCE_SIZES:g} hull sizes away, the tensor "
+                         "about it is all transport terms (M r^2), the body's own lost to rounding. Give a point on "
+                         "or near the body, in m (body axes; not mm).")
 
 
 def _inputs(args) -> list:

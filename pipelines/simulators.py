@@ -507,6 +507,13 @@ def prepare(source: Source, target: str, point=None, frame: str = "FLU") -> Prep
     if tgt.axes == "FRD":
         Q = FRD_FROM_FLU @ Q
     p, how = _resolve_point(source, tgt.default_point if point is None else point)
+    with np.errstate(over="ignore", invalid="ignore"):
+        A = Ad(np.eye(3), p - source.tensor.point)
+        finite = np.all(np.isfinite(A.T @ source.tensor.matrix @ A))
+    if not finite:  # (not "The spatial inertia matrix holds NaN or inf." from deep inside)
+        raise SimulatorExportError(f"--point {format_point(p)} m is so far from the point the tensor was computed "
+                                   f"about ({format_point(source.tensor.point)} m) that the tensor about it overflows "
+                                   "float64: give the reference point in m, on or near the body.")
     t = source.tensor.about(p).rotated(Q)
     est = None
     if source.error_estimate is not None:

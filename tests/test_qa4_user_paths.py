@@ -15,6 +15,10 @@
   m instead of --units mm", "pass --units mm instead of --scale".
 - `--rho 1.025` (sea water in g/cm^3) solved without a word and gave every tensor 1000x too small: a density
   outside 500-2000 kg/m^3 is now warned about, with the value in kg/m^3 when it looks like g/cm^3.
+- `kbem added-mass --hull sphere --point 1e10,0,0` solved and printed M as all zeros (rounding against M r^2)
+  with a negative eigenvalue; `--point 1e300,0,0` and `kbem export --point 1e300,0,0` ended with "The spatial
+  inertia matrix holds NaN or inf." A point more than 1e4 hull sizes away is refused before the solve, and an
+  export whose point overflows says so, naming --point.
 """
 
 import numpy as np
@@ -171,3 +175,18 @@ def test_a_density_in_g_per_cm3_is_warned_about(capsys):
         warnings.simplefilter("error", UnitsWarning)
         assert main(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--rho", "998"]) == 0
     capsys.readouterr()
+
+
+def test_a_reference_point_far_from_the_hull_is_refused(tmp_path, capsys, no_solve):
+    code, _, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--point", "1e10,0,0"],
+                       capsys)
+    assert code == 2 and "--point 1e+10,0,0 is 1e+10 m from the hull, which is 2 m across" in err
+    assert "Give a point on or near the body, in m" in err
+
+
+def test_an_export_point_that_overflows_names_the_point(tmp_path, capsys):
+    result = tmp_path / "s.json"
+    assert run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--json", result], capsys)[0] == 0
+    code, _, err = run(["export", result, "--to", "gazebo", "--point", "1e300,0,0"], capsys)
+    assert code == 2 and "--point (1e+300, 0, 0) m is so far from the point the tensor was computed about" in err
+    assert "NaN" not in err and "overflow encountered" not in err
