@@ -218,8 +218,35 @@ class SpatialInertia:
         Omega = np.asarray(Omega, dtype=float)
         return 0.5 * float(Omega @ self.matrix @ Omega)
 
+    def __eq__(self, other):
+        """Exactly the same tensor, point, rho and label (the generated dataclass ``==`` compared the numpy
+        arrays element-wise and raised "The truth value of an array ... is ambiguous"); use np.allclose on
+        ``.matrix`` to compare numbers computed differently."""
+        if not isinstance(other, SpatialInertia):
+            return NotImplemented
+        return (np.array_equal(self.matrix, other.matrix) and np.array_equal(self.point, other.point)
+                and self.rho == other.rho and self.label == other.label)
+
+    __hash__ = None  # mutable-looking arrays inside: not hashable (as before), but comparable
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "SpatialInertia":
+        """The tensor of :meth:`as_dict` (or of a ``kbem added-mass --json`` file, json.load-ed): its seed-order
+        ``matrix``, ``point`` (m, default the origin), ``rho`` and ``label``. Raises InputError naming what is
+        missing or in another order."""
+        if not isinstance(data, dict) or "matrix" not in data:
+            raise InputError("SpatialInertia.from_dict needs a dict with a 6x6 'matrix' (seed order), as "
+                             "SpatialInertia.as_dict() or kbem added-mass --json write.")
+        order = str(data.get("order", "seed"))
+        if not order.startswith("seed"):
+            raise InputError(f"SpatialInertia.from_dict reads the seed order (p q r u v w); this dict has order "
+                             f"{order!r}.")
+        rho = data.get("rho")
+        return cls(np.array(data["matrix"], dtype=float), data.get("point", (0.0, 0.0, 0.0)),
+                   None if rho is None else float(rho), str(data.get("label") or ""))
+
     def as_dict(self) -> dict:
-        """Plain JSON-ready dict, seed order, with the point and rho."""
+        """Plain JSON-ready dict, seed order, with the point and rho (read back by :meth:`from_dict`)."""
         return {
             "order": "seed (omega, v): rows/cols p q r u v w",
             "matrix": self.matrix.tolist(),

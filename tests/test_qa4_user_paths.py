@@ -19,6 +19,9 @@
   with a negative eigenvalue; `--point 1e300,0,0` and `kbem export --point 1e300,0,0` ended with "The spatial
   inertia matrix holds NaN or inf." A point more than 1e4 hull sizes away is refused before the solve, and an
   export whose point overflows says so, naming --point.
+- Python: `tensor == other` raised "The truth value of an array with more than one element is ambiguous", and a
+  tensor written by `as_dict()` (or `kbem added-mass --json`) had no reader: `SpatialInertia.from_dict` reads
+  both, and `==` is exact equality.
 """
 
 import numpy as np
@@ -190,3 +193,23 @@ def test_an_export_point_that_overflows_names_the_point(tmp_path, capsys):
     code, _, err = run(["export", result, "--to", "gazebo", "--point", "1e300,0,0"], capsys)
     assert code == 2 and "--point (1e+300, 0, 0) m is so far from the point the tensor was computed about" in err
     assert "NaN" not in err and "overflow encountered" not in err
+
+
+def test_a_tensor_round_trips_through_json_and_compares(tmp_path, capsys):
+    import json
+
+    from bem import added_mass
+    from hulls import generators
+    from kirchhoff import SpatialInertia
+    from kirchhoff.errors import InputError
+
+    tensor = added_mass(generators.sphere(1.0, 200)).tensor
+    back = SpatialInertia.from_dict(json.loads(json.dumps(tensor.as_dict())))
+    assert back == tensor and not (back != tensor)
+    assert back != tensor.about((1.0, 0.0, 0.0)) and tensor != 3
+    result = tmp_path / "s.json"
+    assert run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--json", result], capsys)[0] == 0
+    read = SpatialInertia.from_dict(json.loads(result.read_text()))
+    assert read.rho == 1025.0 and np.allclose(read.matrix, json.loads(result.read_text())["matrix"])
+    with pytest.raises(InputError, match="reads the seed order"):
+        SpatialInertia.from_dict({"matrix": np.eye(6).tolist(), "order": "marine"})
