@@ -115,6 +115,15 @@ class Trajectory:
             a.setflags(write=False)
             object.__setattr__(self, name, a)
 
+    def __repr__(self) -> str:
+        """One line (the generated repr printed every array, pages of numbers in a notebook)."""
+        if self.times.shape[0] == 0:
+            return f"{type(self).__name__}(no samples, {self.method}, {self.status})"
+        b = self.poses[-1, :3, 3]
+        return (f"{type(self).__name__}({self.times.shape[0]} samples, t = {self.times[0]:g} .. {self.times[-1]:g} s, "
+                f"{self.method} dt = {self.dt:g} s, {self.status}; final position ({b[0]:.6g}, {b[1]:.6g}, "
+                f"{b[2]:.6g}) m, energy {self.energy[0]:.6g} -> {self.energy[-1]:.6g} J)")
+
     def relative_drift(self) -> dict:
         """max_t |I(t) - I(0)| / |I(0)| of the energy and both Casimirs (a Casimir's scale is
         |p|^2 for C1 and |p| |pi| for C2, so that C2 = 0 initially is still measured)."""

@@ -268,7 +268,7 @@ class VaryingBody:
         return np.linalg.solve(JJ, W + f - ad_star(Omega) @ (JJ @ Omega) - Jdot_Omega)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)  # Trajectory's one-line repr
 class VaryingTrajectory(Trajectory):
     """A :class:`~kirchhoff.integrators.Trajectory` with a configuration-dependent tensor.
 

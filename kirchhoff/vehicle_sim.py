@@ -110,6 +110,17 @@ class VehicleRun:
     body_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))
     point: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
+    def __repr__(self) -> str:
+        """One line (the generated repr printed every array, pages of numbers in a notebook)."""
+        if self.times.shape[0] == 0:
+            return f"VehicleRun(no samples, {self.method}, {self.status})"
+        b = self.poses[-1, :3, 3]
+        joints = ", ".join(self.joint_names) or "none"
+        return (f"VehicleRun({self.times.shape[0]} samples, t = {self.times[0]:g} .. {self.times[-1]:g} s, "
+                f"{self.method} dt = {self.dt:g} s, {self.status}; joints {joints}; final position ({b[0]:.6g}, "
+                f"{b[1]:.6g}, {b[2]:.6g}) m, energy {self.energy[0]:.6g} -> {self.energy[-1]:.6g} J, motor work "
+                f"{self.motor_work[-1]:.6g} J)")
+
     def energy_balance_error(self) -> float:
         """``max |T(t) - T(0) - W_motor(t) - W_ext(t)|`` in J."""
         return float(np.abs(self.energy - self.energy[0] - self.motor_work - self.external_work).max())

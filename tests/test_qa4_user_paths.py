@@ -22,6 +22,9 @@
 - Python: `tensor == other` raised "The truth value of an array with more than one element is ambiguous", and a
   tensor written by `as_dict()` (or `kbem added-mass --json`) had no reader: `SpatialInertia.from_dict` reads
   both, and `==` is exact equality.
+- Python: `run = simulate(...)`; `run` (or `print(run)`) in a notebook printed every array of the Trajectory or
+  VehicleRun, pages of numbers; the repr is now one line (samples, time span, integrator, status, final position,
+  energy).
 """
 
 import numpy as np
@@ -213,3 +216,13 @@ def test_a_tensor_round_trips_through_json_and_compares(tmp_path, capsys):
     assert read.rho == 1025.0 and np.allclose(read.matrix, json.loads(result.read_text())["matrix"])
     with pytest.raises(InputError, match="reads the seed order"):
         SpatialInertia.from_dict({"matrix": np.eye(6).tolist(), "order": "marine"})
+
+
+def test_a_run_shows_as_one_line():
+    from kirchhoff import KirchhoffBody, Pulse, SpatialInertia, simulate, underwater_screw
+
+    run = simulate(KirchhoffBody(SpatialInertia(np.diag([1.0, 2, 3, 4, 5, 6]))), duration=0.1, dt=0.01,
+                   Omega0=[0, 0, 0, 1.0, 0, 0])
+    assert repr(run).startswith("Trajectory(11 samples, t = 0 .. 0.1 s, rk4 dt = 0.01 s, success; final position (0.1,")
+    run = simulate(underwater_screw(), duration=0.1, dt=0.01, actuators=[Pulse("propeller", 1.0, 0.0, 5.0)])
+    assert "\n" not in repr(run) and repr(run).startswith("VehicleRun(11 samples") and "joints propeller" in repr(run)
