@@ -502,6 +502,10 @@ def parse_scenario(text: str, source: str = "<scenario>", base_dir=".") -> Scena
         where = f"line {line}" if line is not None else "(line unknown)"
         raise ScenarioError(f"{source} {where}: not valid TOML: {exc}") from None
     r = _Reader(source, text, Path(base_dir))
+    if {"generator", "meshes"} & set(data) and "hull" not in data:
+        raise ScenarioError(f"{source} is a variants file of kbem batch ([generator] or [meshes]), not a scenario: "
+                            "run kbem batch on it (and kbem export STORE --variant NAME for one of its tensors); a "
+                            "scenario has [hull.rigid] and [hull.fluid], such as examples/underwater_screw.toml.")
     r.no_unknown(data, "", _TOP)
 
     veh = r.table(data, "", "vehicle", required=False) or {}

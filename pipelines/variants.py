@@ -346,6 +346,10 @@ def parse_variants(text: str, path="<variants>") -> list[Variant]:
             line = int(m.group(1)) if m else (len(text.splitlines()) or 1) if "end of document" in str(exc) else None
         raise VariantsError(f"not valid TOML: {exc}. Fix the syntax at that line.", path, None, line) from None
 
+    if isinstance(data, dict) and {"hull", "simulation"} & set(data) and not {"generator", "meshes"} & set(data):
+        raise VariantsError("this is a scenario of kbem simulate ([hull], [simulation]), not a variants file: "
+                            "run kbem simulate on it; kbem batch takes a [generator] or [meshes] table such as "
+                            "examples/remus_sweep.toml.", path, None, None)
     _check_keys(ctx, "", data, _TOP_KEYS)
     solver_table = data.get("solver", {})
     if not isinstance(solver_table, dict):

@@ -25,6 +25,9 @@
 - Python: `run = simulate(...)`; `run` (or `print(run)`) in a notebook printed every array of the Trajectory or
   VehicleRun, pages of numbers; the repr is now one line (samples, time span, integrator, status, final position,
   energy).
+- `kbem simulate examples/remus_sweep.toml` (a batch variants file) said "unknown field 'rho'; allowed here:
+  actuators, bodies, ...", `kbem batch examples/underwater_screw.toml` "unknown key 'vehicle'": each now says
+  which command the file is for.
 """
 
 import numpy as np
@@ -226,3 +229,16 @@ def test_a_run_shows_as_one_line():
     assert repr(run).startswith("Trajectory(11 samples, t = 0 .. 0.1 s, rk4 dt = 0.01 s, success; final position (0.1,")
     run = simulate(underwater_screw(), duration=0.1, dt=0.01, actuators=[Pulse("propeller", 1.0, 0.0, 5.0)])
     assert "\n" not in repr(run) and repr(run).startswith("VehicleRun(11 samples") and "joints propeller" in repr(run)
+
+
+def test_a_variants_file_and_a_scenario_name_their_command(tmp_path, capsys, no_solve):
+    from pathlib import Path
+
+    examples = Path(__file__).resolve().parent.parent / "examples"
+    for argv in (["simulate", examples / "remus_sweep.toml"], ["export", examples / "remus_sweep.toml", "--to", "mss"]):
+        code, _, err = run(argv, capsys)
+        assert code == 2 and "is a variants file of kbem batch ([generator] or [meshes]), not a scenario: run kbem " \
+                             "batch on it" in err, err
+    code, _, err = run(["batch", examples / "underwater_screw.toml", "--store", tmp_path / "s.sqlite"], capsys)
+    assert code == 2 and "this is a scenario of kbem simulate ([hull], [simulation]), not a variants file" in err
+    assert list(tmp_path.iterdir()) == []
