@@ -235,15 +235,17 @@ def images_invariant(group: SymmetryGroup, images, length: float) -> np.ndarray:
     operators are invariant under g (and the folding of :func:`solve_symmetric` exact) iff every
     conjugate ``g^-1 T_k g`` is again an image, of the same sign. With ``g x = R x + a``,
     ``a = C - R C``: ``g^-1 T_k g x = R^T Q_k R x + R^T (Q_k a + t_k - a)``. ``length`` (m) scales the
-    tolerance on the translations (1e-9 of it; 1e-9 on the matrices).
+    tolerance on the translations (1e-9 of it plus the largest image translation; 1e-9 on the matrices).
     """
     Qs = np.array([np.asarray(im.Q, dtype=float) for im in images]).reshape(-1, 3, 3)
     ts = np.array([np.asarray(im.t, dtype=float) for im in images]).reshape(-1, 3)
     signs = np.array([float(im.sign) for im in images])
-    tol_t = 1e-9 * (float(length) or 1.0)
     out = np.ones(group.order, dtype=bool)
     if len(signs) == 0:
         return out
+    # relative to the farthest image too: a detected R off by 1e-12 moves an image 2 km away (a seabed at
+    # z = -1000 m) by 2e-9 m, which an absolute 1e-9 of the hull's size took for a broken symmetry
+    tol_t = 1e-9 * ((float(length) or 1.0) + float(np.abs(ts).max()))
     C = group.center
     for e, R in enumerate(group.elements):
         a = C - R @ C

@@ -28,6 +28,9 @@
 - `kbem simulate examples/remus_sweep.toml` (a batch variants file) said "unknown field 'rho'; allowed here:
   actuators, bodies, ...", `kbem batch examples/underwater_screw.toml` "unknown key 'vehicle'": each now says
   which command the file is for.
+- `--boundary seabed:z=-1000` (a deep seabed) under a sphere kept only the mirror x = 0 (Cs) instead of C2v, and
+  at z = -1e7 nothing: the image translations were compared to an absolute 1e-9 of the hull's size, which the
+  rounding of the detected rotations (1e-12 x 2 km) exceeds. The tolerance now grows with the image's distance.
 """
 
 import numpy as np
@@ -242,3 +245,16 @@ def test_a_variants_file_and_a_scenario_name_their_command(tmp_path, capsys, no_
     code, _, err = run(["batch", examples / "underwater_screw.toml", "--store", tmp_path / "s.sqlite"], capsys)
     assert code == 2 and "this is a scenario of kbem simulate ([hull], [simulation]), not a variants file" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_deep_seabed_keeps_the_vertical_mirrors():
+    from bem.boundaries import added_mass_bounded
+    from hulls import generators
+
+    hull = generators.sphere(0.5, 200)
+    for z in (-0.8, -1e3, -1e7):
+        folded = added_mass_bounded(hull, f"seabed:z={z}", rho=1025.0)
+        assert folded.symmetry is not None and folded.symmetry.name == "C2v", (z, folded.symmetry)
+    dense = added_mass_bounded(hull, "seabed:z=-1000", rho=1025.0, method="direct")
+    folded = added_mass_bounded(hull, "seabed:z=-1000", rho=1025.0)
+    assert np.allclose(folded.tensor.matrix, dense.tensor.matrix, rtol=0, atol=1e-9 * 263)
