@@ -739,7 +739,8 @@ def read_hull_file(path, name: str | None = None, *, units: str | None = None, s
     vertices, factor, how = soup.vertices, soup.unit_factor, f"unit: {soup.unit_source}"
     chosen = unit_factor(units)
     if chosen is not None:
-        if soup.unit_source.startswith("COLLADA") and not np.isclose(chosen, soup.unit_factor):
+        declared = soup.unit_source != "none declared" and not soup.unit_source.startswith("unknown")
+        if declared and not np.isclose(chosen, soup.unit_factor):  # COLLADA <unit>, glTF's metres, ...
             warnings.warn(f"hull file '{path}' declares {soup.unit_source}; --units {units} overrides it",
                           UnitsWarning, stacklevel=2)
         vertices = vertices * (chosen / soup.unit_factor)

@@ -31,6 +31,8 @@
 - `--boundary seabed:z=-1000` (a deep seabed) under a sphere kept only the mirror x = 0 (Cs) instead of C2v, and
   at z = -1e7 nothing: the image translations were compared to an absolute 1e-9 of the hull's size, which the
   rounding of the detected rotations (1e-12 x 2 km) exceeds. The tolerance now grows with the image's distance.
+- `kbem added-mass hull.glb --units mm` scaled a glTF file (metres by specification) by 1/1000 with only the
+  size hint; as for a COLLADA <unit>, the override of a declared unit is now said.
 """
 
 import numpy as np
@@ -258,3 +260,20 @@ def test_a_deep_seabed_keeps_the_vertical_mirrors():
     dense = added_mass_bounded(hull, "seabed:z=-1000", rho=1025.0, method="direct")
     folded = added_mass_bounded(hull, "seabed:z=-1000", rho=1025.0)
     assert np.allclose(folded.tensor.matrix, dense.tensor.matrix, rtol=0, atol=1e-9 * 263)
+
+
+def test_units_overriding_gltf_metres_is_said(tmp_path):
+    import trimesh
+
+    import hulls
+    from hulls.units import UnitsWarning
+
+    path = tmp_path / "ball.glb"
+    trimesh.creation.icosphere(subdivisions=1, radius=0.5).export(path)
+    with pytest.warns(UnitsWarning, match=r"declares glTF \(metres by specification\); --units mm overrides it"):
+        hulls.load_hull(path, units="mm")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnitsWarning)
+        assert hulls.load_hull(path, units="m").n_panels == 80
