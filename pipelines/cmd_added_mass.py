@@ -708,6 +708,9 @@ def _export_path(args, hull) -> Path | None:
 
     check_export_options(args.export, args.export_point, args.export_frame, args.export_length,
                          args.export_link_name, prefix="export-")
+    if args.export_point is not None and args.export_point.strip().lower() not in ("origin", "as-computed", "computed",
+                                                                                  "centroid"):
+        _check_point_near(parse_point(args.export_point), hull, "--export-point")
     # the hull's name as a whole: with_suffix would cut "ellipsoid_3x1x0.5_refined1" at its ".5", and the
     # ellipsoids 3x1x0.5 and 3x1x0.7 would then overwrite each other's ellipsoid_3x1x0.sdf
     suffix = TARGETS[args.export].suffix
@@ -723,15 +726,16 @@ def _export_path(args, hull) -> Path | None:
 MAX_POINT_DISTANCE_SIZES = 1e4
 
 
-def _check_point_near(point, hull) -> None:
-    """Refuse, before the solve, a --point so far from the hull that the tensor about it has no precision left."""
+def _check_point_near(point, hull, option: str = "--point") -> None:
+    """Refuse, before the solve, a --point (or ``option``) so far from the hull that the tensor about it has no
+    precision left."""
     if isinstance(point, str):  # "centroid"
         return
     lo, hi = hull.bounds
     size = float(np.max(hi - lo))
     distance = float(np.linalg.norm(np.asarray(point, dtype=float) - 0.5 * (lo + hi)))
     if distance > MAX_POINT_DISTANCE_SIZES * size:
-        raise InputError(f"--point {','.join(f'{x:g}' for x in point)} is {distance:.3g} m from the hull, which is "
+        raise InputError(f"{option} {','.join(f'{x:g}' for x in point)} is {distance:.3g} m from the hull, which is "
                          f"{size:.3g} m across: more than {MAX_POINT_DISTANCE_SIZES:g} hull sizes away, the tensor "
                          "about it is all transport terms (M r^2), the body's own lost to rounding. Give a point on "
                          "or near the body, in m (body axes; not mm).")

@@ -196,6 +196,10 @@ def test_a_reference_point_far_from_the_hull_is_refused(tmp_path, capsys, no_sol
                        capsys)
     assert code == 2 and "--point 1e+10,0,0 is 1e+10 m from the hull, which is 2 m across" in err
     assert "Give a point on or near the body, in m" in err
+    code, _, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--export", "gazebo",
+                        "--export-out", tmp_path / "x.sdf", "--export-point", "0,0,1e300"], capsys)
+    assert code == 2 and "--export-point 0,0,1e+300 is 1e+300 m from the hull" in err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_an_export_point_that_overflows_names_the_point(tmp_path, capsys):
