@@ -733,7 +733,9 @@ def _check_point_near(point, hull, option: str = "--point") -> None:
         return
     lo, hi = hull.bounds
     size = float(np.max(hi - lo))
-    distance = float(np.linalg.norm(np.asarray(point, dtype=float) - 0.5 * (lo + hi)))
+    offset = np.asarray(point, dtype=float) - 0.5 * (lo + hi)
+    largest = float(np.max(np.abs(offset)))
+    distance = largest * float(np.linalg.norm(offset / largest)) if largest > 0 else 0.0  # (no overflow at 1e300)
     if distance > MAX_POINT_DISTANCE_SIZES * size:
         raise InputError(f"{option} {','.join(f'{x:g}' for x in point)} is {distance:.3g} m from the hull, which is "
                          f"{size:.3g} m across: more than {MAX_POINT_DISTANCE_SIZES:g} hull sizes away, the tensor "
