@@ -33,6 +33,8 @@
   rounding of the detected rotations (1e-12 x 2 km) exceeds. The tolerance now grows with the image's distance.
 - `kbem added-mass hull.glb --units mm` scaled a glTF file (metres by specification) by 1/1000 with only the
   size hint; as for a COLLADA <unit>, the override of a declared unit is now said.
+- `kbem added-mass ... --motion 0,0,0.5,1,0,0` without --rrd solved and ignored the motion (it only steers the
+  recording): refused before the solve, naming --rrd and `kbem view --motion`.
 """
 
 import numpy as np
@@ -281,3 +283,10 @@ def test_units_overriding_gltf_metres_is_said(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error", UnitsWarning)
         assert hulls.load_hull(path, units="m").n_panels == 80
+
+
+def test_motion_without_a_recording_is_refused(tmp_path, capsys, no_solve):
+    code, _, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--motion",
+                        "0,0,0.5,1,0,0", "--json", tmp_path / "r.json"], capsys)
+    assert code == 2 and "--motion is the body motion drawn in the --rrd recording; there is none" in err
+    assert list(tmp_path.iterdir()) == []
