@@ -70,7 +70,7 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--rrd", type=Path, metavar="OUT.rrd",
                    help="write a rerun recording: the hull coloured by each mode's surface potential, the surface "
                         "pressure, velocity arrows and streamlines for --motion")
-    p.add_argument("--motion", default=None, metavar="P,Q,R,U,V,W",
+    p.add_argument("--motion", default=None, metavar="P,Q,R,U,V,W",  # None: surge at 1 m/s
                    help="body motion Omega = (omega rad/s, v m/s) drawn in the --rrd recording (default surge at 1 m/s)")
     p.add_argument("--max-memory", metavar="SIZE",
                    help="memory budget of the solve, e.g. 4G, 512M, 2GiB (k, M, G, T: powers of 1000; KiB, MiB, "
@@ -555,7 +555,7 @@ def run(args) -> int:
         raise InputError(f"--rho must be a positive density in kg/m^3 (sea water 1025, fresh water 1000); got {args.rho}.")
     warn_implausible_rho(args.rho)
     point = parse_point(args.point)
-    motion = parse_motion(args.motion)  # (None: surge at 1 m/s)
+    motion = parse_motion("0,0,0,1,0,0" if args.motion is None else args.motion)  # default: surge at 1 m/s
     if args.motion is not None and args.rrd is None:
         raise InputError("--motion is the body motion drawn in the --rrd recording; there is none: add --rrd FILE.rrd, "
                          "or drop --motion (the tensor does not depend on the motion; kbem view RESULT.npz --motion "

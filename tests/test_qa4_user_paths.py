@@ -290,3 +290,14 @@ def test_motion_without_a_recording_is_refused(tmp_path, capsys, no_solve):
                         "0,0,0.5,1,0,0", "--json", tmp_path / "r.json"], capsys)
     assert code == 2 and "--motion is the body motion drawn in the --rrd recording; there is none" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_recording_without_motion_draws_surge(tmp_path, capsys, monkeypatch):
+    import pipelines.viz_rerun
+
+    drawn = []
+    monkeypatch.setattr(pipelines.viz_rerun, "record_added_mass",
+                        lambda result, hull, path, motion=None, **kw: drawn.append(motion))
+    assert run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--rrd", tmp_path / "f.rrd"],
+               capsys)[0] == 0
+    assert np.array_equal(drawn[0], [0, 0, 0, 1.0, 0, 0])
