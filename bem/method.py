@@ -161,8 +161,10 @@ def choose_method(n_panels: int, symmetry=None, available_memory: int | None = N
     mf = MATRIX_FREE_BYTES_PER_PANEL * n
     why = f"the dense matrix needs {_gb(dense)} > {_gb(budget)} allowed ({free_text}): O(N) memory ({_gb(mf)})"
     if mf > limit:
-        raise InsufficientMemoryError(f"{n} panels need about {_gb(mf)} even matrix-free, more than the {free_text}; "
-                                      "coarsen the mesh, free memory or raise the budget.")
+        what = (f"the budget max_memory {_gb(max_memory)}" if max_memory is not None and max_memory < free else
+                 f"the {free_text}")
+        raise InsufficientMemoryError(f"{n} panels need about {_gb(mf)} even matrix-free, more than {what}; "
+                                      "coarsen the mesh, free memory or raise the budget (--max-memory).")
     if fmm and n >= FMM_MIN_PANELS:
         return MethodChoice("fmm", why + f", far field by fmm3dpy ({n} >= {FMM_MIN_PANELS} panels)", mf)
     tail = "fmm3dpy not available: pip install fmm3dpy" if not fmm else f"{n} < {FMM_MIN_PANELS} panels"

@@ -35,6 +35,8 @@
   size hint; as for a COLLADA <unit>, the override of a declared unit is now said.
 - `kbem added-mass ... --motion 0,0,0.5,1,0,0` without --rrd solved and ignored the motion (it only steers the
   recording): refused before the solve, naming --rrd and `kbem view --motion`.
+- `kbem added-mass hull.obj --max-memory 1k` said "need about 0.0016 GB even matrix-free, more than the 15.8 GB
+  free, budget max_memory 1e-06 GB": it is more than the budget, which the message now names.
 """
 
 import numpy as np
@@ -301,3 +303,10 @@ def test_a_recording_without_motion_draws_surge(tmp_path, capsys, monkeypatch):
     assert run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--rrd", tmp_path / "f.rrd"],
                capsys)[0] == 0
     assert np.array_equal(drawn[0], [0, 0, 0, 1.0, 0, 0])
+
+
+def test_a_budget_too_small_is_named_as_the_budget(capsys):
+    code, _, err = run(["added-mass", "--hull", "sphere", "--panels", "200", "--tol", "none", "--max-memory", "1k"],
+                       capsys)
+    assert code == 2 and "even matrix-free, more than the budget max_memory 1e-06 GB; coarsen" in err
+    assert "GB free" not in err
