@@ -291,7 +291,7 @@ class VaryingTrajectory(Trajectory):
 
 
 def simulate_varying(body: VaryingBody, Omega0, g0=None, *, t_span, dt: float, save_every: int = 1,
-                     progress=None) -> VaryingTrajectory:
+                     progress=None, keep_partial: bool = False) -> VaryingTrajectory:
     """Integrate the Euler-Poincare equations with a configuration-dependent tensor (module docstring).
 
     Parameters as :func:`kirchhoff.integrators.simulate`: ``Omega0`` (6,)
@@ -301,7 +301,11 @@ def simulate_varying(body: VaryingBody, Omega0, g0=None, *, t_span, dt: float, s
     its table and :class:`IntegrationError` when the state becomes non-finite.
     ``progress(t)``, if given, is called with the simulated time reached (s) a
     few hundred times; Ctrl-C (KeyboardInterrupt) stops the run and returns
-    the samples so far with status "interrupted".
+    the samples so far with status "interrupted". ``keep_partial=True``: leaving the
+    table or a non-finite state stops the run instead of raising, and returns the
+    samples so far (the last one the last step inside the table / finite) with status
+    "left the table" or "diverged" and the reason in ``message`` (`kbem simulate`
+    writes that run, as it does an interrupted one).
     """
     if not isinstance(body, VaryingBody):
         raise InputError(f"Expected a VaryingBody (rigid tensor + tensor field), got {type(body).__name__}.")
@@ -315,24 +319,39 @@ def simulate_varying(body: VaryingBody, Omega0, g0=None, *, t_span, dt: float, s
     body.total(g)  # the initial pose inside the table, or a TableRangeError now
     j = 1
     report = max(1, n_steps // 500)
-    status = "success"
+    status, stopped, k = "success", "", 1
     try:
         for k in range(1, n_steps + 1):
             if progress is not None and k % report == 0:
                 progress(t0 + k * h)
             try:
-                g, Omega = rkmk4_step(body, t0 + (k - 1) * h, g, Omega, h)
+                g_new, Omega_new = rkmk4_step(body, t0 + (k - 1) * h, g, Omega, h)
             except TableRangeError as exc:
-                raise TableRangeError(f"At step {k} (t = {t0 + k * h:.6g} s): {exc}") from None
-            if not (np.all(np.isfinite(g)) and np.all(np.isfinite(Omega))):
-                raise IntegrationError(f"rk4: the state became NaN or inf at step {k} (t = {t0 + k * h:.6g} s, "
-                                       f"dt = {h:.3g} s); reduce dt.")
+                error = TableRangeError(f"At step {k} (t = {t0 + k * h:.6g} s): {exc}")
+                if not keep_partial:
+                    raise error from None
+                status, stopped = "left the table", str(error)
+                break
+            if not (np.all(np.isfinite(g_new)) and np.all(np.isfinite(Omega_new))):
+                error = IntegrationError(f"rk4: the state became NaN or inf at step {k} (t = {t0 + k * h:.6g} s, "
+                                         f"dt = {h:.3g} s); reduce dt.")
+                if not keep_partial:
+                    raise error
+                status, stopped = "diverged", str(error)
+                break
+            g, Omega = g_new, Omega_new
             if k % save_every == 0 or k == n_steps:
                 poses[j], velocities[j] = g, Omega
                 j += 1
     except KeyboardInterrupt:
         status = "interrupted"
+    if status != "success":
+        if stopped and times[j - 1] < t0 + (k - 1) * h:  # the last state inside the table, if not saved
+            times = np.array(times)
+            times[j], poses[j], velocities[j] = t0 + (k - 1) * h, g, Omega
+            j += 1
         times, poses, velocities = times[:j], poses[:j], velocities[:j]
+    taken = n_steps if status == "success" else k - 1  # (interrupted: step k was not finished either)
     JJs = np.array([body.total(p)[0] for p in poses])
     momenta = np.einsum("nij,nj->ni", JJs, velocities)
     plane = body.fluid if isinstance(body.fluid, PlaneDistanceTable) else None
@@ -340,10 +359,12 @@ def simulate_varying(body: VaryingBody, Omega0, g0=None, *, t_span, dt: float, s
         times=times, poses=poses, velocities=velocities, momenta=momenta,
         energy=0.5 * np.einsum("ni,ni->n", velocities, momenta),
         casimirs=casimirs(momenta), inertial_impulse=inertial_impulse(poses, momenta),
-        method="rk4", dt=h, steps=n_steps, compiled=False, status=status,
-        message=f"rk4 (RKMK4) with a configuration-dependent tensor: {n_steps} steps of {h:.6g} s "
+        method="rk4", dt=h, steps=taken, compiled=False, status=status,
+        message=f"rk4 (RKMK4) with a configuration-dependent tensor: {taken} steps of {h:.6g} s "
                 f"({len(times)} saved)" + (f"; interrupted (Ctrl-C) at t = {times[-1]:.6g} s, the run up to then "
-                                           "is kept." if status == "interrupted" else "."),
+                                           "is kept." if status == "interrupted" else
+                                           f"; stopped at t = {times[-1]:.6g} s, the run up to then is kept: {stopped}"
+                                           if stopped else "."),
         distance=None if plane is None else np.array([plane.distance(p) for p in poses]),
         tilt=None if plane is None else np.array([plane.tilt(p) for p in poses]),
     )

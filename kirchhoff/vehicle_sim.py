@@ -65,7 +65,8 @@ class VehicleRun:
     joint_names : names of the joints
     method, dt : integrator and its (fixed or first) step, s
     status : "completed", "diverged" (the state became NaN/inf; the last finite state is the last
-        sample) or "interrupted" (Ctrl-C; the state reached then is the last sample)
+        sample), "interrupted" (Ctrl-C; the state reached then is the last sample) or, for a tensor
+        table over position, "left the table" (the last sample the last state inside it)
     message : what happened, in words, with the time reached
     wall_time : s of computer time spent integrating
     body_names, body_kinds : every internal body of the vehicle (movable and locked, in the

@@ -317,7 +317,7 @@ def run_varying(scenario, progress=None):
     body = VaryingBody(v.hull_rigid, scenario.hull_fluid_table)
     t0 = time.perf_counter()
     run = simulate_varying(body, scenario.Omega0, scenario.g0, t_span=(0.0, scenario.duration), dt=scenario.dt,
-                           save_every=scenario.output_every, progress=progress)
+                           save_every=scenario.output_every, progress=progress, keep_partial=True)
     wall = time.perf_counter() - t0
     n = len(run.times)
     com = np.einsum("nij,j->ni", run.poses[:, :3, :3], v.center_of_mass(np.zeros(0))) + run.poses[:, :3, 3]

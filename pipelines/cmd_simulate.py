@@ -178,6 +178,9 @@ def run(args) -> int:
 
         record_simulation(result, args.rrd, scenario.hull_mesh, body_meshes=scenario.body_meshes)
         print(f"wrote {args.rrd}")
+    if result.status in ("left the table", "diverged"):
+        print(f"kbem: the run stopped at t = {result.times[-1]:.6g} s of {scenario.duration:.6g} s ({result.status}); "
+              "the run up to then is written", file=sys.stderr)
     if result.status == "interrupted":
         print(f"kbem: interrupted at t = {result.times[-1]:.6g} s of {scenario.duration:.6g} s; the run up to "
               "then is written", file=sys.stderr)

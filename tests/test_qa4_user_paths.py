@@ -37,6 +37,9 @@
   recording): refused before the solve, naming --rrd and `kbem view --motion`.
 - `kbem added-mass hull.obj --max-memory 1k` said "need about 0.0016 GB even matrix-free, more than the 15.8 GB
   free, budget max_memory 1e-06 GB": it is more than the budget, which the message now names.
+- `kbem simulate coast.toml --out run.npz --plot run.png` whose body left its sweep table after 1 s of 10 ended
+  with the error alone: the second of run was lost, nothing written. The run now stops there with status "left
+  the table" (or "diverged" for a NaN state), its samples so far written, the reason printed, exit code 1.
 """
 
 import numpy as np
@@ -310,3 +313,23 @@ def test_a_budget_too_small_is_named_as_the_budget(capsys):
                        capsys)
     assert code == 2 and "even matrix-free, more than the budget max_memory 1e-06 GB; coarsen" in err
     assert "GB free" not in err
+
+
+def test_a_run_that_leaves_its_sweep_table_is_kept(tmp_path, capsys):
+    table = tmp_path / "t.json"
+    assert run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--sweep",
+                "seabed:z=-0.6..-1.2:4", "--json", table], capsys)[0] == 0
+    scenario = tmp_path / "coast.toml"
+    scenario.write_text("\n".join([
+        "[hull.rigid]", "mass = 536.8", "inertia = [53.7, 53.7, 53.7]",
+        "[hull.fluid]", 'sweep = "t.json"', "plane = -1.0",
+        "[initial]", "velocity = [0.0, 0.0, 0.2]",
+        "[simulation]", "duration = 10.0", "dt = 0.01", "output_every = 7", ""]))
+    npz, png = tmp_path / "run.npz", tmp_path / "run.png"
+    code, out, err = run(["simulate", scenario, "--out", npz, "--plot", png], capsys)
+    assert code == 1 and npz.exists() and png.exists()
+    assert "kbem: the run stopped at t = 0.99 s of 10 s (left the table); the run up to then is written" in err
+    assert "outside the tensor table [0.6, 1.2] m" in out and "99 steps of 0.01 s" in out
+    data = np.load(npz)
+    assert str(data["status"]) == "left the table" and data["times"][-1] == pytest.approx(0.99)
+    assert 1.19 < 1.0 + data["poses"][-1, 2, 3] <= 1.2   # the last state inside the table is the last sample
