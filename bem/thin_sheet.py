@@ -176,11 +176,7 @@ def thin_sheet_added_mass(sheet: Sheet, rho: float = 1025.0, point=(0.0, 0.0, 0.
     """
     import scipy.linalg
 
-    if not isinstance(sheet, Sheet):
-        raise BemInputError(
-            f"thin_sheet_added_mass expects a hulls.sheets.Sheet, got {type(sheet).__name__}; build one with "
-            "hulls.sheets.validate_sheet(vertices, faces) or load_sheet(path), or mid_surface(hull) for a closed "
-            "thin plate.")
+    _require_sheet(sheet, "thin_sheet_added_mass")
     rho = check_rho(rho)
     p = check_point(point)
     if sheet.n_panels < 4:
@@ -279,8 +275,7 @@ def thin_sheet_estimate(sheet: Sheet, rho: float = 1025.0, point=(0.0, 0.0, 0.0)
     (of which -0.24 % and -0.40 % is the 64-gon's smaller area). Other arguments as
     :func:`thin_sheet_added_mass`.
     """
-    if not isinstance(sheet, Sheet):
-        thin_sheet_added_mass(sheet)  # raises the error that names the fix
+    _require_sheet(sheet, "added_mass_with_sheets")
     if isinstance(min_panels, bool) or not isinstance(min_panels, (int, np.integer)) or min_panels < 4:
         raise BemInputError(f"min_panels must be an integer >= 4, got {min_panels!r}.")
     # the coarse level: no edge longer than that of an equilateral mesh of min_panels panels
@@ -332,6 +327,15 @@ def source_normal_velocity_matrix(points, normals, p, out):  # pragma: no cover 
             out[i, j] = normals[i, 0] * u + normals[i, 1] * v + normals[i, 2] * w
 
 
+def _require_sheet(sheet, caller: str) -> None:
+    """The error, naming the function the user called, for a sheet given as anything but a hulls.sheets.Sheet."""
+    if not isinstance(sheet, Sheet):
+        raise BemInputError(
+            f"{caller} expects a hulls.sheets.Sheet, got {type(sheet).__name__}; build one with "
+            "hulls.sheets.validate_sheet(vertices, faces) or load_sheet(path), or mid_surface(hull) for a closed "
+            "thin plate.")
+
+
 #: A sheet point nearer a hull panel's centroid than this many of its radii counts as touching the hull.
 SHEET_CLEARANCE = 1.5
 
@@ -357,8 +361,7 @@ def added_mass_with_sheets(hull, sheet: Sheet, rho: float = 1025.0, point=(0.0, 
 
     from bem.operators import assemble_direct, double_layer_operator
 
-    if not isinstance(sheet, Sheet):
-        thin_sheet_added_mass(sheet)  # raises the error that names the fix
+    _require_sheet(sheet, "added_mass_with_sheets")
     rho = check_rho(rho)
     p = check_point(point)
     vertices, faces = np.asarray(hull.vertices, dtype=np.float64), np.asarray(hull.faces, dtype=np.int64)

@@ -40,6 +40,8 @@
 - `kbem simulate coast.toml --out run.npz --plot run.png` whose body left its sweep table after 1 s of 10 ended
   with the error alone: the second of run was lost, nothing written. The run now stops there with status "left
   the table" (or "diverged" for a NaN state), its samples so far written, the reason printed, exit code 1.
+- `bem.thin_sheet.added_mass_with_sheets(hull, (vertices, faces))` said "thin_sheet_added_mass expects a
+  hulls.sheets.Sheet": the message now names the function called.
 """
 
 import numpy as np
@@ -333,3 +335,13 @@ def test_a_run_that_leaves_its_sweep_table_is_kept(tmp_path, capsys):
     data = np.load(npz)
     assert str(data["status"]) == "left the table" and data["times"][-1] == pytest.approx(0.99)
     assert 1.19 < 1.0 + data["poses"][-1, 2, 3] <= 1.2   # the last state inside the table is the last sample
+
+
+def test_a_sheet_given_as_arrays_names_the_function_called():
+    from bem.errors import BemInputError
+    from bem.thin_sheet import added_mass_with_sheets
+    from hulls import generators
+
+    v = np.array([[1.5, -0.3, -0.3], [1.5, 0.3, -0.3], [1.5, 0.3, 0.3], [1.5, -0.3, 0.3]])
+    with pytest.raises(BemInputError, match=r"^added_mass_with_sheets expects a hulls.sheets.Sheet, got tuple"):
+        added_mass_with_sheets(generators.sphere(0.5, 200), (v, np.array([[0, 1, 2], [0, 2, 3]])))
