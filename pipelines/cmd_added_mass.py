@@ -447,6 +447,8 @@ def _converge_report(args, hull, point, symmetry, tol, solver):
 def _estimate_lines(conv, round_note=None) -> list[str]:
     """The error-estimate table of a :class:`bem.convergence.ConvergedAddedMass`, and the flat-geometry note
     of :func:`_round_body_note` (None: none)."""
+    from bem.convergence import ASSUMED_ORDER, SAFETY_FACTOR, SAFETY_FACTOR_TWO_LEVELS
+
     from pipelines.report import DIAGONAL, DIAGONAL_UNITS
 
     lines = ["", f"error estimate  {conv.summary()}"]
@@ -469,8 +471,13 @@ def _estimate_lines(conv, round_note=None) -> list[str]:
             lines.append(f"  {DIAGONAL[k]:8} {diag[k]:14.6g} {est[k]:12.3g} {100 * conv.relative_error[k]:8.3f}% "
                          f"{shown + ('*' if flagged[k] else ''):>6}  "
                          + "  ".join(f"{lv.result.matrix[k, k]:10.6g}" for lv in conv.levels) + f"  {DIAGONAL_UNITS[k]}")
-        lines.append("  value = the finest level's solve; estimate = Fs |d2| / (|d1/d2| - 1) per entry from the last "
-                     "three levels (order in 1/N measured; Fs = 2), the JSON 'error_estimate'")
+        if len(conv.levels) >= 3:
+            lines.append("  value = the finest level's solve; estimate = Fs |d2| / (|d1/d2| - 1) per entry from the last "
+                         f"three levels (order in 1/N measured; Fs = {SAFETY_FACTOR:g}), the JSON 'error_estimate'")
+        else:  # (the three-level formula, printed here before, is not what two levels get)
+            lines.append(f"  value = the finest level's solve; estimate = Fs |d| / (4^p - 1) per entry from the two "
+                         f"levels, the order in 1/N not measured but assumed p = {ASSUMED_ORDER:g} (Fs = "
+                         f"{SAFETY_FACTOR_TWO_LEVELS:g}), the JSON 'error_estimate'")
         if flagged.any():
             lines.append("  * not in the asymptotic range (differences changing sign, not shrinking, or at an order "
                          "below 1/4): a wider bound than the measured order gives (bem.convergence); finer levels would tell")

@@ -42,6 +42,9 @@
   the table" (or "diverged" for a NaN state), its samples so far written, the reason printed, exit code 1.
 - `bem.thin_sheet.added_mass_with_sheets(hull, (vertices, faces))` said "thin_sheet_added_mass expects a
   hulls.sheets.Sheet": the message now names the function called.
+- A two-level --tol ladder (a sphere beside a seabed: 2008 -> 8032 panels) said in its table's footnote
+  "estimate = Fs |d2| / (|d1/d2| - 1) ... from the last three levels (order measured; Fs = 2)" under a summary
+  saying the order was assumed: the footnote now gives the two-level formula, Fs |d| / (4^p - 1), p = 0.5, Fs = 1.25.
 """
 
 import numpy as np
@@ -345,3 +348,16 @@ def test_a_sheet_given_as_arrays_names_the_function_called():
     v = np.array([[1.5, -0.3, -0.3], [1.5, 0.3, -0.3], [1.5, 0.3, 0.3], [1.5, -0.3, 0.3]])
     with pytest.raises(BemInputError, match=r"^added_mass_with_sheets expects a hulls.sheets.Sheet, got tuple"):
         added_mass_with_sheets(generators.sphere(0.5, 200), (v, np.array([[0, 1, 2], [0, 2, 3]])))
+
+
+def test_a_two_level_ladder_states_its_own_formula(capsys):
+    code, out, _ = run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "300", "--boundary",
+                        "seabed:z=-0.8", "--max-panels", "1300"], capsys)
+    assert code == 0 and "order not measured (two levels)" in out, out
+    assert "estimate = Fs |d| / (4^p - 1) per entry from the two levels" in out and "p = 0.5 (Fs = 1.25)" in out
+    assert "from the last three levels" not in out
+    import re
+
+    m1 = re.search(r"M1 \(u\) +([0-9.]+) +([0-9.e-]+) .* ([0-9.]+) +([0-9.]+) +kg", out)
+    value, estimate, coarse, fine = (float(m1.group(k)) for k in (1, 2, 3, 4))
+    assert estimate == pytest.approx(1.25 * abs(fine - coarse) / (4 ** 0.5 - 1), rel=2e-3)
