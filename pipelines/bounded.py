@@ -53,6 +53,21 @@ def _check(args) -> None:
         raise OptionError(f"--image-tol must be a positive fraction (e.g. 1e-3), got {args.image_tol}.")
     if args.sweep and args.bodies == "separate":
         raise OptionError("--sweep tabulates one body's 6x6 tensor; it does not combine with --bodies separate.")
+    if what != "--boundary":
+        # the --tol ladder runs for one body beside fixed planes; a sweep or several bodies are solved once each, on
+        # the mesh as given: an explicit tolerance (or a setting of the ladder) would be ignored, so it is refused
+        given = [f"--tol {args.tol}" if getattr(args, "tol_given", False) and str(args.tol).strip().lower() != "none"
+                 else None,
+                 f"--geometry {args.geometry}" if getattr(args, "geometry", "auto") != "auto" else None,
+                 "--max-panels" if getattr(args, "max_panels", None) is not None else None,
+                 "--crease-angle" if getattr(args, "crease_angle", None) is not None else None]
+        given = [g for g in given if g]
+        if given:
+            raise OptionError(f"{given[0]} sets the error-estimate ladder, which {what} does not run (each "
+                              f"{'position' if args.sweep else 'configuration'} is solved once, on the mesh as "
+                              f"given): drop {given[0].split()[0]}; for an estimate, run "
+                              + ("one position with --boundary PLANE." if args.sweep else
+                                 "the bodies as one rigid body (--bodies rigid)."))
     if args.sweep and getattr(args, "json", None) is not None:
         # the JSON of a sweep is the tensor table of `kbem simulate` ([hull.fluid] sweep = "FILE.json"), which
         # interpolates it by cubic splines: a table it would refuse is refused here, before the solves

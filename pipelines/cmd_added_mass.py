@@ -541,6 +541,7 @@ def run(args) -> int:
     # --tol given or not: --extrapolate makes its own estimate, so an explicit tolerance would be ignored there
     explicit_tol = getattr(args, "tol", None) is not None
     args.tol = DEFAULT_TOL_TEXT if not explicit_tol else args.tol
+    args.tol_given = explicit_tol  # (pipelines.bounded refuses a tolerance a sweep or several bodies cannot meet)
     if explicit_tol and getattr(args, "extrapolate", False):
         raise InputError(f"--tol {args.tol} sets the tolerance of the nested-refinement ladder, which --extrapolate "
                          "does not run (its estimate comes from its two solves): drop --tol, or drop --extrapolate "

@@ -45,6 +45,8 @@
 - A two-level --tol ladder (a sphere beside a seabed: 2008 -> 8032 panels) said in its table's footnote
   "estimate = Fs |d2| / (|d1/d2| - 1) ... from the last three levels (order measured; Fs = 2)" under a summary
   saying the order was assumed: the footnote now gives the two-level formula, Fs |d| / (4^p - 1), p = 0.5, Fs = 1.25.
+- `--sweep ... --tol 1%` (or `--geometry smooth`, `--max-panels`, `--crease-angle`; or with `--bodies separate`)
+  solved every position once and ignored the tolerance asked for, with a note: refused before the solve.
 """
 
 import numpy as np
@@ -361,3 +363,23 @@ def test_a_two_level_ladder_states_its_own_formula(capsys):
     m1 = re.search(r"M1 \(u\) +([0-9.]+) +([0-9.e-]+) .* ([0-9.]+) +([0-9.]+) +kg", out)
     value, estimate, coarse, fine = (float(m1.group(k)) for k in (1, 2, 3, 4))
     assert estimate == pytest.approx(1.25 * abs(fine - coarse) / (4 ** 0.5 - 1), rel=2e-3)
+
+
+@pytest.mark.parametrize("extra", [["--tol", "1%"], ["--geometry", "smooth"], ["--max-panels", "5000"],
+                                   ["--crease-angle", "30"]])
+def test_a_sweep_refuses_the_settings_of_a_ladder_it_does_not_run(extra, tmp_path, capsys, no_solve):
+    code, _, err = run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--sweep",
+                        "seabed:z=-0.6..-1.2:4", "--json", tmp_path / "t.json", *extra], capsys)
+    assert code == 2 and "sets the error-estimate ladder, which --sweep does not run" in err, err
+    assert "one position with --boundary PLANE" in err and list(tmp_path.iterdir()) == []
+
+
+def test_separate_bodies_refuse_a_tolerance(tmp_path, capsys, no_solve):
+    import trimesh
+
+    a = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
+    path = tmp_path / "two.obj"
+    trimesh.util.concatenate([a, a.copy().apply_translation([1.0, 0, 0])]).export(path)
+    code, _, err = run(["added-mass", path, "--bodies", "separate", "--tol", "1%"], capsys)
+    assert code == 2 and "--tol 1% sets the error-estimate ladder, which --bodies separate does not run" in err
+    assert "(--bodies rigid)" in err
