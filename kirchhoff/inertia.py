@@ -35,6 +35,10 @@ class NotPositiveError(KbemError, ValueError):
 
 
 def _point(p) -> np.ndarray:
+    if isinstance(p, str):  # "centroid" is a point of a hull, which a tensor does not have
+        raise InputError(f"A reference point is three coordinates in m, got {p!r}: a SpatialInertia has no hull "
+                         "to take a centroid of; pass the hull's (hull.volume_centroid), or point='centroid' to "
+                         "bem.added_mass.")
     a = np.asarray(p, dtype=float)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
         raise InputError(f"Expected a reference point of shape (3,) with finite coordinates in m, got {p!r}.")
@@ -217,6 +221,18 @@ class SpatialInertia:
         """Kinetic energy ``1/2 Omega^T JJ Omega`` in J for Omega = (omega rad/s, v m/s)."""
         Omega = np.asarray(Omega, dtype=float)
         return 0.5 * float(Omega @ self.matrix @ Omega)
+
+    def __str__(self) -> str:
+        """The labelled 6x6 in seed order with its point, rho and units (``repr`` gives the fields)."""
+        scale = float(np.abs(self.matrix).max()) or 1.0  # rounding noise (1e-12 of the largest) shown as 0
+        cells = [["0" if abs(x) < 1e-12 * scale else f"{x:.6g}" for x in row] for row in self.matrix]
+        width = max(len(c) for row in cells for c in row)
+        rho = "" if self.rho is None else f", rho = {self.rho:g} kg/m^3"
+        head = (f"{self.label or 'spatial inertia'} about ({', '.join(f'{x:g}' for x in self.point)}) m{rho}, seed "
+                "order (p, q, r, u, v, w): [[J, D], [D^T, M]]; J kg m^2, D kg m, M kg")
+        rows = ["     " + " ".join(f"{lab:>{width}}" for lab in SEED_LABELS)]
+        rows += [f"  {lab}  " + " ".join(f"{c:>{width}}" for c in row) for lab, row in zip(SEED_LABELS, cells)]
+        return "\n".join([head, *rows])
 
     def __eq__(self, other):
         """Exactly the same tensor, point, rho and label (the generated dataclass ``==`` compared the numpy

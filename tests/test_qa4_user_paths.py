@@ -47,6 +47,9 @@
   saying the order was assumed: the footnote now gives the two-level formula, Fs |d| / (4^p - 1), p = 0.5, Fs = 1.25.
 - `--sweep ... --tol 1%` (or `--geometry smooth`, `--max-panels`, `--crease-angle`; or with `--bodies separate`)
   solved every position once and ignored the tolerance asked for, with a note: refused before the solve.
+- Python: `print(result.tensor)` printed the dataclass repr of a numpy array, and `tensor.about("centroid")` failed
+  with "could not convert string to float": str() is now the labelled 6x6 with point, rho and units, and a string
+  point says that a tensor has no hull to take a centroid of.
 """
 
 import numpy as np
@@ -383,3 +386,18 @@ def test_separate_bodies_refuse_a_tolerance(tmp_path, capsys, no_solve):
     code, _, err = run(["added-mass", path, "--bodies", "separate", "--tol", "1%"], capsys)
     assert code == 2 and "--tol 1% sets the error-estimate ladder, which --bodies separate does not run" in err
     assert "(--bodies rigid)" in err
+
+
+def test_a_tensor_prints_as_a_labelled_table():
+    from kirchhoff import SpatialInertia
+    from kirchhoff.errors import InputError
+
+    t = SpatialInertia(np.diag([1.0, 2, 3, 4, 5, 6]) + 1e-15, rho=1025.0, label="fluid")
+    text = str(t)
+    assert text.splitlines()[0] == ("fluid about (0, 0, 0) m, rho = 1025 kg/m^3, seed order (p, q, r, u, v, w): "
+                                    "[[J, D], [D^T, M]]; J kg m^2, D kg m, M kg")
+    assert text.splitlines()[1].split() == ["p", "q", "r", "u", "v", "w"]
+    assert text.splitlines()[7].split() == ["w", "0", "0", "0", "0", "0", "6"]
+    assert repr(t).startswith("SpatialInertia(matrix=array(")
+    with pytest.raises(InputError, match="a SpatialInertia has no hull to take a centroid of"):
+        t.about("centroid")
