@@ -174,7 +174,11 @@ def _sweep(args, hull, point) -> tuple[str, dict]:
         f"time        {np.mean(sweep.time_per_position_s):.3f} s per position ("
         + ", ".join(f"{m}: {sweep.methods.count(m)}" for m in dict.fromkeys(sweep.methods)) + ")"
         + f", the hull's own system once {sweep.time_base_s:.3f} s",
-        "use         the JSON (--json) is a tensor table for `kbem simulate`: [hull.fluid] sweep = \"FILE.json\"",
+        ("use         the JSON (--json) is a tensor table for `kbem simulate`: [hull.fluid] sweep = \"FILE.json\""
+         if not sweep.fixed else
+         "use         the JSON (--json) tabulates the swept plane's position with the fixed planes kept where they "
+         "are: not a table `kbem simulate` takes (a body that moves changes its distance to every plane); sweep "
+         "one plane, without --boundary, for it"),
     ]
     data = sweep.as_dict()
     lines += _no_estimate(args, data, "a sweep solves each position once, on the mesh as given",
@@ -307,6 +311,12 @@ def sweep_table_from_json(path, plane_at=None, point=(0.0, 0.0, 0.0)):
     except (KeyError, TypeError, ValueError) as exc:
         raise OptionError(f"{path}: the sweep table is incomplete ({exc}); write it again with kbem added-mass --sweep.") \
             from None
+    fixed = data.get("fixed_planes") or []
+    if fixed:
+        raise OptionError(f"{path} sweeps the {name} with fixed planes beside the hull ({'; '.join(map(str, fixed))}), "
+                          "held where they are while the swept plane moves: a body that moves changes its distance to "
+                          "them too, so the table is not its tensor along a path. kbem simulate takes a sweep of one "
+                          "plane: kbem added-mass --sweep ... --json FILE without --boundary.")
     if len(distances) < MIN_TABLE_DISTANCES:
         raise OptionError(f"{path} has {len(distances)} positions; a table for kbem simulate needs at least "
                           f"{MIN_TABLE_DISTANCES} (a cubic spline): sweep with COUNT >= {MIN_TABLE_DISTANCES}.")

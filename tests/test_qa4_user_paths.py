@@ -50,6 +50,10 @@
 - Python: `print(result.tensor)` printed the dataclass repr of a numpy array, and `tensor.about("centroid")` failed
   with "could not convert string to float": str() is now the labelled 6x6 with point, rho and units, and a string
   point says that a tensor has no hull to take a centroid of.
+- `kbem added-mass --sweep seabed:z=... --boundary surface:z=2 --json t.json` (the surface held at its distance
+  from the hull while the seabed moves) was taken by `kbem simulate` as the tensor along the body's path, and the
+  run said "the table is exact for translations ... about the plane's normal", though moving the body changes its
+  distance to the surface too: such a table is refused by `kbem simulate`, and the sweep's report says so.
 """
 
 import numpy as np
@@ -401,3 +405,17 @@ def test_a_tensor_prints_as_a_labelled_table():
     assert repr(t).startswith("SpatialInertia(matrix=array(")
     with pytest.raises(InputError, match="a SpatialInertia has no hull to take a centroid of"):
         t.about("centroid")
+
+
+def test_a_sweep_with_fixed_planes_is_not_a_simulate_table(tmp_path, capsys):
+    table = tmp_path / "t.json"
+    code, out, _ = run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--sweep",
+                        "seabed:z=-0.6..-1.2:4", "--boundary", "surface:z=2", "--json", table], capsys)
+    assert code == 0 and "not a table `kbem simulate` takes" in out
+    scenario = tmp_path / "coast.toml"
+    scenario.write_text("\n".join(["[hull.rigid]", "mass = 536.8", "inertia = [53.7, 53.7, 53.7]",
+                                   "[hull.fluid]", 'sweep = "t.json"', "plane = -1.0",
+                                   "[simulation]", "duration = 0.5", "dt = 0.01", ""]))
+    code, _, err = run(["simulate", scenario, "--out", tmp_path / "run.npz"], capsys)
+    assert code == 2 and "sweeps the seabed with fixed planes beside the hull (surface" in err
+    assert "without --boundary" in err and not (tmp_path / "run.npz").exists()
