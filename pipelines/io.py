@@ -3,7 +3,8 @@
 Every command checks its outputs with :func:`check_output_paths` before it does any work: each
 output folder exists and is writable, no output is given twice, and no output is one of the
 command's inputs (a mesh, a result file, a scenario and the files it reads, a results store and
-its -wal/-shm/-journal files), which writing would destroy. Files are written to a temporary file
+its -wal/-shm/-journal files), which writing would destroy; and :func:`check_output_suffix`, that each name ends
+in its format's suffix. Files are written to a temporary file
 in the target's folder and moved onto the target with ``os.replace``; a new file gets the usual
 mode 0666 minus the umask (0644 with the common umask 022), a replaced file keeps its mode.
 """
