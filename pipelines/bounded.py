@@ -68,7 +68,7 @@ def _check(args) -> None:
                               f"given): drop {given[0].split()[0]}; for an estimate, run "
                               + ("one position with --boundary PLANE." if args.sweep else
                                  "the bodies as one rigid body (--bodies rigid)."))
-    if args.sweep and getattr(args, "json", None) is not None:
+    if args.sweep and getattr(args, "json", None) is not None and not args.boundary:  # (with fixed planes: not one)
         # the JSON of a sweep is the tensor table of `kbem simulate` ([hull.fluid] sweep = "FILE.json"), which
         # interpolates it by cubic splines: a table it would refuse is refused here, before the solves
         from bem.boundaries import parse_sweep
