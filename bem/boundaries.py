@@ -623,7 +623,8 @@ class _UnboundedSystem:
         dm += self.matrix
         dr += self.rhs
         t1 = time.perf_counter()
-        phi, chosen, iterations, residual = solve_operator(DenseOperator(dm), dr, method)
+        phi, chosen, iterations, residual = solve_operator(DenseOperator(dm), dr, method,
+                                                           centroids=self.geometry.centroids)
         t2 = time.perf_counter()
         if not np.all(np.isfinite(phi)):
             raise BoundaryError("The potentials near the boundary hold NaN/inf: the system is singular; check that "

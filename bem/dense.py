@@ -8,8 +8,13 @@ would be a no-op; unpreconditioned GMRES converges in 7-10 iterations on
 spheres and ellipsoids up to aspect 10, 16 on a cube and 30 on a (1, 1, 0.02)
 disk. Each iteration is one pass over the matrix for all six right-hand sides
 (:func:`bem.operators.matmat6` through :func:`bem.krylov.block_gmres`).
+Where the panels' centroids are given and GMRES converges slowly (``SLOW_AFTER``), it goes
+on right-preconditioned by the matrix's own diagonal blocks on spatial clusters
+(:class:`bem.preconditioners.BlockJacobi`): 1.3-1.8x fewer products on thin plates, box
+frames and CAD unions (33 -> 18 on a 1 x 1 x 0.02 plate, 40 -> 25 on the saga AUV, 34 -> 24
+on the RexROV); smooth hulls converge fast without it and never build it.
 
-Depends on: bem.operators, bem.krylov, bem.problem, bem.thresholds.
+Depends on: bem.operators, bem.krylov, bem.preconditioners, bem.problem, bem.thresholds.
 """
 
 from __future__ import annotations
@@ -17,13 +22,16 @@ from __future__ import annotations
 import logging
 import time
 
+import numpy as np
+
 from bem.errors import BemInputError, GmresNotConvergedError
 from bem.krylov import block_gmres
 from bem.operators import DEFAULT_RULE, DenseOperator, QuadratureRule, check_closed_surface
+from bem.preconditioners import BlockJacobi
 from bem.problem import PotentialSolution, RadiationProblem, check_potentials
 from bem.thresholds import DIRECT_MAX_PANELS
 
-__all__ = ["solve_dense", "solve_operator", "solve_potentials", "DENSE_METHODS", "GMRES_RTOL", "GMRES_RESTART", "GMRES_MAX_PRODUCTS"]
+__all__ = ["solve_dense", "solve_operator", "gmres_solve", "solve_potentials", "DENSE_METHODS", "GMRES_RTOL", "GMRES_RESTART", "GMRES_MAX_PRODUCTS", "SLOW_AFTER", "BLOCK_SIZE"]
 
 log = logging.getLogger(__name__)
 
@@ -33,6 +41,14 @@ GMRES_RTOL = 1e-10
 GMRES_RESTART = 60
 #: Products before GMRES gives up (ten full cycles).
 GMRES_MAX_PRODUCTS = 600
+#: ``(m, r)``: if a column's plain GMRES residual is still above r after m products, all go on
+#: block-Jacobi preconditioned. Smooth hulls are at 1e-6 to 1e-7 after 6 products (9-14 to
+#: GMRES_RTOL) and never pay for the blocks; plates and CAD unions are at 1e-2 to 5e-2.
+SLOW_AFTER = (6, 1e-4)
+#: Panels per block of that preconditioner (at most; 512-1024 by bisection): on the RexROV union of
+#: 5376 panels 22, 22, 20 products from the start at 256, 512, 1024, on a 0.02 m plate 20, -, 13.
+#: Its inverses hold 8 N BLOCK_SIZE bytes (0.2 GB at 24000 panels, 4 % of the matrix).
+BLOCK_SIZE = 1024
 #: The methods of :func:`solve_dense`.
 DENSE_METHODS = ("auto", "direct", "gmres")
 
@@ -57,20 +73,22 @@ def solve_dense(problem: RadiationProblem, method: str = "auto", progress: bool 
     op = DenseOperator.assemble(problem.panels, problem.neumann, rule=rule, progress=progress)
     check_closed_surface(op.row_sums)
     t1 = time.perf_counter()
-    phi, chosen, iterations, residual = solve_operator(op, op.rhs, method)
+    phi, chosen, iterations, residual = solve_operator(op, op.rhs, method, centroids=problem.panels.centroids)
     t2 = time.perf_counter()
     check_potentials(phi, "BEM system")
     return PotentialSolution.of(problem, phi, method=chosen, iterations=int(iterations), residual=residual,
                                 time_assembly_s=t1 - t0, time_solve_s=t2 - t1)
 
 
-def solve_operator(op: DenseOperator, rhs, method: str = "auto"):
+def solve_operator(op: DenseOperator, rhs, method: str = "auto", centroids=None):
     """Solve ``op X = rhs`` (rhs (N, k)): dense LU, or GMRES on the one-pass product (:func:`solve_dense`'s rules).
 
     method "auto": LU up to ``DIRECT_MAX_PANELS`` rows, GMRES to ``GMRES_RTOL`` above (LU on the same
     matrix if GMRES misses it, logged); "direct"; "gmres" (raises :class:`GmresNotConvergedError` if
-    it stalls). The LU is in place: ``op``'s matrix is overwritten. Returns (X, the method used:
-    "direct", "gmres" or "direct after gmres", GMRES products, largest relative residual or NaN after LU).
+    it stalls). centroids (N, 3), m: the panels' collocation points; given, GMRES goes on
+    block-Jacobi preconditioned where it converges slowly (:func:`gmres_solve`). The LU is in place:
+    ``op``'s matrix is overwritten. Returns (X, the method used: "direct", "gmres" or "direct after
+    gmres", GMRES products, largest relative residual or NaN after LU).
     """
     _check_method(method)
     n = op.shape[0]
@@ -78,9 +96,7 @@ def solve_operator(op: DenseOperator, rhs, method: str = "auto"):
     iterations = 0
     residual = float("nan")
     if chosen == "gmres":
-        krylov = block_gmres(lambda v, columns: op.matmat(v), rhs, rtol=GMRES_RTOL, restart=GMRES_RESTART,
-                             maxiter=GMRES_MAX_PRODUCTS)
-        phi, iterations, residual = krylov.x, krylov.calls, float(krylov.residual.max())
+        phi, iterations, residual = gmres_solve(op, rhs, centroids)
         if residual > 10 * GMRES_RTOL:
             if method == "gmres":
                 raise GmresNotConvergedError(
@@ -97,6 +113,37 @@ def solve_operator(op: DenseOperator, rhs, method: str = "auto"):
         phi = op.solve(rhs)
         residual = float("nan")
     return phi, chosen, iterations, residual
+
+
+def gmres_solve(op: DenseOperator, rhs, centroids=None) -> tuple[np.ndarray, int, float]:
+    """``X`` with ``op X = rhs`` (N, k) by GMRES to ``GMRES_RTOL``: (X, products, largest relative residual).
+
+    Without centroids, plain restarted GMRES. With the panels' centroids (N, 3), m: plain GMRES,
+    except that if a residual estimate is still above ``SLOW_AFTER[1]`` after ``SLOW_AFTER[0]``
+    products, the columns not yet converged go on from where they are, right-preconditioned by
+    :class:`bem.preconditioners.BlockJacobi` (blocks of ``BLOCK_SIZE`` panels cut from the
+    matrix): ``op M^-1 Y = rhs`` from ``Y0 = M X``, ``X = M^-1 Y``. Every residual is verified
+    (``|rhs - op X| / |rhs|`` computed).
+    """
+    rhs = np.asarray(rhs, dtype=np.float64)
+    plain = (lambda v, columns: op.matmat(v))
+    if centroids is None:
+        krylov = block_gmres(plain, rhs, rtol=GMRES_RTOL, restart=GMRES_RESTART, maxiter=GMRES_MAX_PRODUCTS)
+        return krylov.x, krylov.calls, float(krylov.residual.max())
+    first = block_gmres(plain, rhs, rtol=GMRES_RTOL, restart=GMRES_RESTART, maxiter=GMRES_MAX_PRODUCTS,
+                        slow_after=SLOW_AFTER)
+    x = first.x
+    late = np.flatnonzero(first.residual > GMRES_RTOL)
+    if late.size == 0:
+        return x, first.calls, float(first.residual.max())
+    blocks = BlockJacobi.of_dense(op.matrix, centroids, BLOCK_SIZE)
+    second = block_gmres(lambda v, columns: op.matmat(blocks.apply(v)), rhs[:, late], rtol=GMRES_RTOL,
+                         restart=GMRES_RESTART, maxiter=GMRES_MAX_PRODUCTS - SLOW_AFTER[0],
+                         x0=blocks.multiply(x[:, late]))
+    x[:, late] = blocks.apply(second.x)
+    residual = first.residual.copy()
+    residual[late] = second.residual
+    return x, first.calls + second.calls, float(residual.max())
 
 
 def solve_potentials(vertices, faces, point=(0.0, 0.0, 0.0), method: str = "auto", progress: bool = False,

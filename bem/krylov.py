@@ -141,7 +141,8 @@ def _check(name: str, value, low: float, high: float) -> float:
 
 
 def block_gmres(matmat, B: np.ndarray, rtol: float = 1e-10, restart: int = 60, maxiter: int = 600,
-                callback=None, *, inner_rtol: float | None = None, verify: bool = True) -> KrylovResult:
+                callback=None, *, inner_rtol: float | None = None, verify: bool = True,
+                x0: np.ndarray | None = None, slow_after: tuple[int, float] | None = None) -> KrylovResult:
     """Solve ``A X = B`` column by column by restarted GMRES, one ``matmat`` call per step for all columns.
 
     Parameters
@@ -162,6 +163,13 @@ def block_gmres(matmat, B: np.ndarray, rtol: float = 1e-10, restart: int = 60, m
         column rarely needs one more cycle.
     verify : recompute the true residual of the columns that stopped (one product per cycle);
         False trusts GMRES's estimate where it meets ``rtol``.
+    x0 : (n, k) initial guess (default 0); its residual costs one product.
+    slow_after : ``(m, r)``: if a column's residual estimate is still above ``r`` after the m-th
+        product of the first cycle, every column still iterating stops there, with its solution so
+        far and its estimate as its residual (no product spent verifying it): the operator
+        converges too slowly, and the caller goes on from there with a preconditioner
+        (:func:`bem.dense.gmres_solve`). All stop because a product costs the same for one column
+        as for six: the fast ones would otherwise keep a pass over the matrix per step going.
 
     Returns a :class:`KrylovResult`. Never raises for non-convergence: compare
     ``result.residual`` with ``rtol`` and decide (see ``KrylovResult.converged``).
@@ -177,7 +185,13 @@ def block_gmres(matmat, B: np.ndarray, rtol: float = 1e-10, restart: int = 60, m
         raise BemInputError(f"maxiter must be a positive number of products, got {maxiter!r}.")
     n, nj = b.shape
     rhs = np.ascontiguousarray(b.T)  # (k, n): each column's vectors contiguous
-    x = np.zeros((nj, n))
+    if x0 is None:
+        x = np.zeros((nj, n))
+    else:
+        x0 = np.asarray(x0, dtype=np.float64)
+        if x0.shape != b.shape:
+            raise BemInputError(f"Expected x0 of shape {b.shape} (like B), got {x0.shape}.")
+        x = np.array(x0.T, order="C")
     bnorm = np.linalg.norm(rhs, axis=1)
     bnorm[bnorm == 0.0] = 1.0
     tol = inner * bnorm
@@ -204,7 +218,9 @@ def block_gmres(matmat, B: np.ndarray, rtol: float = 1e-10, restart: int = 60, m
         full[cols] = out.T
         return full
 
-    first = True
+    first = x0 is None  # r = B is the residual of x = 0
+    first_cycle = True
+    slow = np.zeros(nj, dtype=bool)
     while todo.any():
         if not first:
             r[todo] = rhs[todo] - product(x, todo)[todo]
@@ -225,12 +241,20 @@ def block_gmres(matmat, B: np.ndarray, rtol: float = 1e-10, restart: int = 60, m
             _arnoldi_step(basis, m, live, w, hess, cs, sn, g, np.where(products >= maxiter, np.inf, tol))
             if callback is not None:
                 callback(calls, np.where(todo, np.abs(g[steps, np.arange(nj)]) / bnorm, residual))
+            if first_cycle and slow_after is not None and m + 1 == slow_after[0]:
+                if np.any(live & (np.abs(g[m + 1]) > slow_after[1] * bnorm)):
+                    slow = live.copy()  # all stop: one more product serves every live column anyway
+                    live[:] = False
             if not live.any():
                 break
+        first_cycle = False
         for j in np.flatnonzero(todo):
             k = steps[j]
             y = scipy.linalg.solve_triangular(hess[:k, :k, j], g[:k, j], check_finite=False)
             x[j] += y @ basis[:k, j]
+        if slow.any():
+            residual[slow] = np.abs(g[steps[slow], np.flatnonzero(slow)]) / bnorm[slow]
+            todo &= ~slow
         if not verify:
             estimate = np.abs(g[steps, np.arange(nj)]) / bnorm
             converged = todo & (estimate <= rtol)

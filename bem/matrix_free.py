@@ -65,6 +65,7 @@ from bem._numba_config import NJIT_PARALLEL
 from bem.errors import BemInputError, BemNumericalError, GmresNotConvergedError
 from bem.kernels import FOUR_PI, single_layer, single_layer_exact, solid_angle
 from bem.krylov import block_gmres
+from bem.preconditioners import BlockJacobi
 from bem.operators import DEFAULT_RULE, Operator, QuadratureRule
 from bem.panels import Panels
 from bem.problem import PotentialSolution, RadiationProblem, check_potentials
@@ -410,46 +411,6 @@ def _near_pattern(geometry: Panels, near: float) -> tuple[np.ndarray, np.ndarray
     return indptr, np.ascontiguousarray(j)
 
 
-def _clusters(points: np.ndarray, size: int) -> list[np.ndarray]:
-    """Recursive coordinate bisection of the points into index sets of at most ``size`` (>= size/2)."""
-    out = []
-    stack = [np.arange(len(points))]
-    while stack:
-        idx = stack.pop()
-        if idx.size <= size:
-            out.append(np.sort(idx))
-            continue
-        p = points[idx]
-        axis = int(np.argmax(p.max(axis=0) - p.min(axis=0)))
-        order = idx[np.argsort(p[:, axis], kind="stable")]
-        half = order.size // 2
-        stack.extend([order[:half], order[half:]])
-    return out
-
-
-class BlockJacobi:
-    """Block-Jacobi preconditioner: the near-field matrix on spatial clusters, each block LU-factorised.
-
-    ``apply(v)`` returns ``M^-1 v`` for (N, k) v, with M the block-diagonal part
-    of the exact near-field matrix ``A_near`` over the clusters.
-    """
-
-    def __init__(self, near_matrix: scipy.sparse.csr_matrix, centroids: np.ndarray, block_size: int = 256):
-        if isinstance(block_size, bool) or not isinstance(block_size, (int, np.integer)) or block_size < 1:
-            raise BemInputError(f"block_size must be a positive number of panels, got {block_size!r}.")
-        self.blocks = _clusters(centroids, int(block_size))
-        self.factors = []
-        for idx in self.blocks:
-            sub = near_matrix[idx][:, idx].toarray()
-            self.factors.append(scipy.linalg.lu_factor(sub, check_finite=False))
-
-    def apply(self, v: np.ndarray) -> np.ndarray:
-        out = np.empty_like(v)
-        for idx, lu in zip(self.blocks, self.factors):
-            out[idx] = scipy.linalg.lu_solve(lu, v[idx], check_finite=False)
-        return out
-
-
 class MatrixFreeOperator(Operator):
     """``x -> (1/2 I - D) x`` without the dense matrix: sparse near-field correction + far-field sums.
 
@@ -572,7 +533,7 @@ def solve_matrix_free(problem: RadiationProblem, backend: str = "auto", progress
     t0 = time.perf_counter()
     op = MatrixFreeOperator.build(geometry, problem.neumann, backend=backend, far=far, rule=rule, near=near,
                                   fmm_eps=fmm_eps)
-    pre = BlockJacobi(op.near_matrix, geometry.centroids, block_size).apply if precondition else (lambda v: v)
+    pre = BlockJacobi.of_sparse(op.near_matrix, geometry.centroids, block_size).apply if precondition else (lambda v: v)
     t1 = time.perf_counter()
     log.info("matrix-free operator: %d panels, %d near pairs (%.1f per row), far field %s/%s, %.1f s",
              n, op.near_matrix.nnz, op.near_matrix.nnz / n, backend, far, t1 - t0)

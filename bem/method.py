@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bem.dense import solve_dense
+from bem.dense import BLOCK_SIZE, solve_dense
 from bem.errors import BemInputError, InsufficientMemoryError
 from bem.matrix_free import fmm_available as fmm_installed
 from bem.matrix_free import solve_matrix_free
@@ -86,7 +86,8 @@ def _gb(b: float) -> str:
 
 
 def _dense_bytes(n: int) -> int:
-    return 8 * n * n + 64 * n * 8
+    """The dense solve's matrix, its GMRES vectors and its block-Jacobi inverses (bem.dense), bytes."""
+    return 8 * n * n + (64 + BLOCK_SIZE) * n * 8
 
 
 def memory_bytes(value, error=BemInputError) -> int:

@@ -238,7 +238,7 @@ def added_mass_bodies(bodies, rho: float = 1025.0, points=None, names=None, boun
         matrix += dm
         rhs += dr
     t1 = time.perf_counter()
-    phi, _, _, _ = solve_operator(DenseOperator(matrix), rhs, method)
+    phi, _, _, _ = solve_operator(DenseOperator(matrix), rhs, method, centroids=union.centroids)
     t2 = time.perf_counter()
     if not np.all(np.isfinite(phi)):
         raise MultiBodyError("The potentials hold NaN/inf: the system of the bodies is singular; check that no two "

@@ -79,7 +79,7 @@ def test_block_gmres_solves_a_dense_system(rng):
 def test_block_jacobi_inverts_its_blocks(small, rng):
     _, g, q = small
     op = MatrixFreeOperator.build(g, q)
-    pre = BlockJacobi(op.near_matrix, g.centroids, block_size=64)
+    pre = BlockJacobi.of_sparse(op.near_matrix, g.centroids, block_size=64)
     assert sum(b.size for b in pre.blocks) == g.n_panels
     assert max(b.size for b in pre.blocks) <= 64
     v = rng.normal(size=(g.n_panels, 2))
@@ -130,7 +130,7 @@ def test_chooser_picks_o_n_memory_when_dense_does_not_fit():
     roomy = choose_method(n, available_memory=64 * 10**9, fmm_available=True)
     assert roomy.name == "gmres"
     tight = choose_method(n, available_memory=2 * 10**9, fmm_available=False)
-    assert tight.name == "matrix-free" and "dense matrix needs 3.21 GB" in tight.reason
+    assert tight.name == "matrix-free" and "dense matrix needs 3.37 GB" in tight.reason  # 3.2 GB matrix, 0.17 GB GMRES vectors and block inverses
     big = choose_method(100000, available_memory=8 * 10**9, fmm_available=True)
     assert big.name == "fmm" and big.memory_bytes < 8 * 10**9
     assert choose_method(100000, available_memory=8 * 10**9, fmm_available=False).name == "matrix-free"

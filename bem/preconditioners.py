@@ -1,0 +1,97 @@
+"""Block-Jacobi right preconditioner of the GMRES solves: exact diagonal blocks on spatial clusters.
+
+The panels are split by recursive coordinate bisection (:func:`spatial_clusters`) into
+clusters of at most ``block_size`` panels (and at least half of it); the preconditioner
+``M`` is the block diagonal of the system matrix over those clusters, each block
+LU-factorised, and GMRES solves ``A M^-1 y = b``, ``x = M^-1 y``.
+
+When it pays (GMRES products to a relative residual of 1e-10, blocks of 1024 panels): on a
+body whose double layer couples panels a few panel sizes apart strongly -- thin plates and
+fins, whose two faces see each other at nearly 2 pi, boxes and frames -- the slow modes are
+local and the blocks hold them: 33 -> 13 on a 1 x 1 x 0.02 plate of 3072 panels, 34 -> 20 on
+the RexROV union of 5376, 40 -> 20 on the saga AUV's. On a smooth hull the slow modes are
+global (low harmonics) and the blocks can only distort a spectrum already clustered at 1/2:
+a (3, 1, 0.5) ellipsoid of 20008 panels takes 13 products instead of 9. So
+:func:`bem.dense.gmres_solve` runs plain GMRES first and builds the blocks only when it is
+slow.
+
+Depends on: numpy, bem.errors.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bem.errors import BemInputError
+
+__all__ = ["BlockJacobi", "spatial_clusters"]
+
+
+def spatial_clusters(points: np.ndarray, size: int) -> list[np.ndarray]:
+    """Recursive coordinate bisection of ``points`` (N, 3) into sorted index sets of at most ``size`` points.
+
+    Each split halves a set across the longest side of its bounding box, so every set has at
+    least ``size // 2`` points (unless N is smaller) and the sets are spatially compact.
+    """
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+        raise BemInputError(f"block_size must be a positive number of panels, got {size!r}.")
+    points = np.asarray(points, dtype=np.float64)
+    out = []
+    stack = [np.arange(len(points))]
+    while stack:
+        idx = stack.pop()
+        if idx.size <= size:
+            out.append(np.sort(idx))
+            continue
+        p = points[idx]
+        axis = int(np.argmax(p.max(axis=0) - p.min(axis=0)))
+        order = idx[np.argsort(p[:, axis], kind="stable")]
+        half = order.size // 2
+        stack.extend([order[:half], order[half:]])
+    return out
+
+
+class BlockJacobi:
+    """``M^-1`` for M the block diagonal of a matrix over clusters of panels.
+
+    Build with :meth:`of_dense` (blocks cut from an assembled matrix) or :meth:`of_sparse` (from a
+    sparse near-field matrix). ``apply(v)`` takes (N, k) panel values and returns ``M^-1 v``;
+    ``multiply(v)`` returns ``M v`` (blocks cut again from the matrix, which is kept by
+    reference, not copied). Memory: the inverses, at most ``8 N block_size`` bytes.
+    """
+
+    def __init__(self, matrix, blocks: list[np.ndarray], inverses: list[np.ndarray]):
+        self.matrix = matrix
+        self.blocks = blocks
+        self.inverses = inverses
+
+    @classmethod
+    def of_dense(cls, matrix: np.ndarray, centroids: np.ndarray, block_size: int) -> "BlockJacobi":
+        """From the (N, N) assembled matrix and the panel centroids (N, 3), m."""
+        blocks = spatial_clusters(centroids, block_size)
+        return cls(matrix, blocks, [np.linalg.inv(matrix[np.ix_(idx, idx)]) for idx in blocks])
+
+    @classmethod
+    def of_sparse(cls, matrix, centroids: np.ndarray, block_size: int) -> "BlockJacobi":
+        """From a scipy.sparse (N, N) matrix (CSR) and the panel centroids (N, 3), m."""
+        blocks = spatial_clusters(centroids, block_size)
+        return cls(matrix, blocks, [np.linalg.inv(matrix[idx][:, idx].toarray()) for idx in blocks])
+
+    def _block(self, idx: np.ndarray) -> np.ndarray:
+        if isinstance(self.matrix, np.ndarray):
+            return self.matrix[np.ix_(idx, idx)]
+        return self.matrix[idx][:, idx].toarray()
+
+    def multiply(self, v: np.ndarray) -> np.ndarray:
+        """``M v`` for (N, k) v: the block-diagonal product (the inverse of :meth:`apply`)."""
+        out = np.empty_like(v)
+        for idx in self.blocks:
+            out[idx] = self._block(idx) @ v[idx]
+        return out
+
+    def apply(self, v: np.ndarray) -> np.ndarray:
+        """``M^-1 v`` for (N, k) v."""
+        out = np.empty_like(v)
+        for idx, inverse in zip(self.blocks, self.inverses):
+            out[idx] = inverse @ v[idx]
+        return out
