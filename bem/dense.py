@@ -14,7 +14,7 @@ on right-preconditioned by the matrix's own diagonal blocks on spatial clusters
 frames and CAD unions (33 -> 18 on a 1 x 1 x 0.02 plate, 40 -> 25 on the saga AUV, 34 -> 24
 on the RexROV); smooth hulls converge fast without it and never build it.
 
-Depends on: bem.operators, bem.krylov, bem.preconditioners, bem.problem, bem.thresholds.
+Depends on: numpy, threadpoolctl, bem.operators, bem.krylov, bem.preconditioners, bem.problem, bem.thresholds.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import logging
 import time
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from bem.errors import BemInputError, GmresNotConvergedError
 from bem.krylov import block_gmres
@@ -45,9 +46,11 @@ GMRES_MAX_PRODUCTS = 600
 #: block-Jacobi preconditioned. Smooth hulls are at 1e-6 to 1e-7 after 6 products (9-14 to
 #: GMRES_RTOL) and never pay for the blocks; plates and CAD unions are at 1e-2 to 5e-2.
 SLOW_AFTER = (6, 1e-4)
-#: Panels per block of that preconditioner (at most; 512-1024 by bisection): on the RexROV union of
-#: 5376 panels 22, 22, 20 products from the start at 256, 512, 1024, on a 0.02 m plate 20, -, 13.
-#: Its inverses hold 8 N BLOCK_SIZE bytes (0.2 GB at 24000 panels, 4 % of the matrix).
+#: Most panels per block of that preconditioner: blocks of N/16 panels, 256 to BLOCK_SIZE (bisection
+#: then makes them half to all of that). Larger blocks take fewer products (the RexROV union of 5376
+#: panels 22, 22, 20 from the start at 256, 512, 1024, a 0.02 m plate of 3072 20, -, 13) but their
+#: LU costs N s^2 flops and each product with them N s: N/16 keeps both below one matrix pass at
+#: small N. The factors hold at most 8 N BLOCK_SIZE bytes (0.2 GB at 24000 panels, 4 % of the matrix).
 BLOCK_SIZE = 1024
 #: The methods of :func:`solve_dense`.
 DENSE_METHODS = ("auto", "direct", "gmres")
@@ -115,13 +118,18 @@ def solve_operator(op: DenseOperator, rhs, method: str = "auto", centroids=None)
     return phi, chosen, iterations, residual
 
 
+def block_size(n: int) -> int:
+    """Most panels per block of the block-Jacobi preconditioner of an n-panel system (``BLOCK_SIZE``)."""
+    return int(min(BLOCK_SIZE, max(256, n // 16)))
+
+
 def gmres_solve(op: DenseOperator, rhs, centroids=None) -> tuple[np.ndarray, int, float]:
     """``X`` with ``op X = rhs`` (N, k) by GMRES to ``GMRES_RTOL``: (X, products, largest relative residual).
 
     Without centroids, plain restarted GMRES. With the panels' centroids (N, 3), m: plain GMRES,
     except that if a residual estimate is still above ``SLOW_AFTER[1]`` after ``SLOW_AFTER[0]``
     products, the columns not yet converged go on from where they are, right-preconditioned by
-    :class:`bem.preconditioners.BlockJacobi` (blocks of ``BLOCK_SIZE`` panels cut from the
+    :class:`bem.preconditioners.BlockJacobi` (blocks of :func:`block_size` panels cut from the
     matrix): ``op M^-1 Y = rhs`` from ``Y0 = M X``, ``X = M^-1 Y``. Every residual is verified
     (``|rhs - op X| / |rhs|`` computed).
     """
@@ -136,11 +144,14 @@ def gmres_solve(op: DenseOperator, rhs, centroids=None) -> tuple[np.ndarray, int
     late = np.flatnonzero(first.residual > GMRES_RTOL)
     if late.size == 0:
         return x, first.calls, float(first.residual.max())
-    blocks = BlockJacobi.of_dense(op.matrix, centroids, BLOCK_SIZE)
-    second = block_gmres(lambda v, columns: op.matmat(blocks.apply(v)), rhs[:, late], rtol=GMRES_RTOL,
-                         restart=GMRES_RESTART, maxiter=GMRES_MAX_PRODUCTS - SLOW_AFTER[0],
-                         x0=blocks.multiply(x[:, late]))
-    x[:, late] = blocks.apply(second.x)
+    # LAPACK on the blocks runs between numba's parallel products: one BLAS thread, or OpenBLAS's
+    # threads fight numba's spinning OpenMP threads (16 LU of 336-panel blocks: 1.4 s against 0.1 s)
+    with threadpool_limits(limits=1, user_api="blas"):
+        blocks = BlockJacobi.of_dense(op.matrix, centroids, block_size(op.shape[0]))
+        second = block_gmres(lambda v, columns: op.matmat(blocks.apply(v)), rhs[:, late], rtol=GMRES_RTOL,
+                             restart=GMRES_RESTART, maxiter=GMRES_MAX_PRODUCTS - SLOW_AFTER[0],
+                             x0=blocks.multiply(x[:, late]))
+        x[:, late] = blocks.apply(second.x)
     residual = first.residual.copy()
     residual[late] = second.residual
     return x, first.calls + second.calls, float(residual.max())

@@ -15,12 +15,13 @@ a (3, 1, 0.5) ellipsoid of 20008 panels takes 13 products instead of 9. So
 :func:`bem.dense.gmres_solve` runs plain GMRES first and builds the blocks only when it is
 slow.
 
-Depends on: numpy, bem.errors.
+Depends on: numpy, scipy, bem.errors.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg
 
 from bem.errors import BemInputError
 
@@ -52,30 +53,32 @@ def spatial_clusters(points: np.ndarray, size: int) -> list[np.ndarray]:
 
 
 class BlockJacobi:
-    """``M^-1`` for M the block diagonal of a matrix over clusters of panels.
+    """``M^-1`` for M the block diagonal of a matrix over clusters of panels, each block LU-factorised.
 
     Build with :meth:`of_dense` (blocks cut from an assembled matrix) or :meth:`of_sparse` (from a
     sparse near-field matrix). ``apply(v)`` takes (N, k) panel values and returns ``M^-1 v``;
-    ``multiply(v)`` returns ``M v`` (blocks cut again from the matrix, which is kept by
-    reference, not copied). Memory: the inverses, at most ``8 N block_size`` bytes.
+    ``multiply(v)`` returns ``M v`` (blocks cut again from the matrix, kept by reference, not
+    copied). Memory: the LU factors, at most ``8 N block_size`` bytes. Between numba's parallel
+    products, call it with single-threaded BLAS (:func:`bem.dense.gmres_solve` does): OpenBLAS's
+    threads fight numba's OpenMP threads, which spin after each product, and made 16 inversions of
+    336-panel blocks take 1.4 s instead of 0.1 s.
     """
 
-    def __init__(self, matrix, blocks: list[np.ndarray], inverses: list[np.ndarray]):
+    def __init__(self, matrix, blocks: list[np.ndarray]):
         self.matrix = matrix
         self.blocks = blocks
-        self.inverses = inverses
+        self.factors = [scipy.linalg.lu_factor(self._block(idx), overwrite_a=True, check_finite=False)
+                        for idx in blocks]
 
     @classmethod
     def of_dense(cls, matrix: np.ndarray, centroids: np.ndarray, block_size: int) -> "BlockJacobi":
         """From the (N, N) assembled matrix and the panel centroids (N, 3), m."""
-        blocks = spatial_clusters(centroids, block_size)
-        return cls(matrix, blocks, [np.linalg.inv(matrix[np.ix_(idx, idx)]) for idx in blocks])
+        return cls(matrix, spatial_clusters(centroids, block_size))
 
     @classmethod
     def of_sparse(cls, matrix, centroids: np.ndarray, block_size: int) -> "BlockJacobi":
         """From a scipy.sparse (N, N) matrix (CSR) and the panel centroids (N, 3), m."""
-        blocks = spatial_clusters(centroids, block_size)
-        return cls(matrix, blocks, [np.linalg.inv(matrix[idx][:, idx].toarray()) for idx in blocks])
+        return cls(matrix, spatial_clusters(centroids, block_size))
 
     def _block(self, idx: np.ndarray) -> np.ndarray:
         if isinstance(self.matrix, np.ndarray):
@@ -92,6 +95,6 @@ class BlockJacobi:
     def apply(self, v: np.ndarray) -> np.ndarray:
         """``M^-1 v`` for (N, k) v."""
         out = np.empty_like(v)
-        for idx, inverse in zip(self.blocks, self.inverses):
-            out[idx] = inverse @ v[idx]
+        for idx, lu in zip(self.blocks, self.factors):
+            out[idx] = scipy.linalg.lu_solve(lu, v[idx], check_finite=False)
         return out
