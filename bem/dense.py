@@ -144,8 +144,10 @@ def gmres_solve(op: DenseOperator, rhs, centroids=None) -> tuple[np.ndarray, int
     late = np.flatnonzero(first.residual > GMRES_RTOL)
     if late.size == 0:
         return x, first.calls, float(first.residual.max())
-    # LAPACK on the blocks runs between numba's parallel products: one BLAS thread, or OpenBLAS's
-    # threads fight numba's spinning OpenMP threads (16 LU of 336-panel blocks: 1.4 s against 0.1 s)
+    # LAPACK on small blocks, between numba's parallel products: one BLAS thread. OpenBLAS's threads
+    # wait for each other on every call, and lose to any other load on the cores (numba's OpenMP
+    # threads spinning after a product, other processes): the inverse of a 336-panel block took
+    # 5 ms on one thread, 23 ms on two beside other jobs, 89 ms between the products.
     with threadpool_limits(limits=1, user_api="blas"):
         blocks = BlockJacobi.of_dense(op.matrix, centroids, block_size(op.shape[0]))
         second = block_gmres(lambda v, columns: op.matmat(blocks.apply(v)), rhs[:, late], rtol=GMRES_RTOL,

@@ -58,10 +58,9 @@ class BlockJacobi:
     Build with :meth:`of_dense` (blocks cut from an assembled matrix) or :meth:`of_sparse` (from a
     sparse near-field matrix). ``apply(v)`` takes (N, k) panel values and returns ``M^-1 v``;
     ``multiply(v)`` returns ``M v`` (blocks cut again from the matrix, kept by reference, not
-    copied). Memory: the LU factors, at most ``8 N block_size`` bytes. Between numba's parallel
-    products, call it with single-threaded BLAS (:func:`bem.dense.gmres_solve` does): OpenBLAS's
-    threads fight numba's OpenMP threads, which spin after each product, and made 16 inversions of
-    336-panel blocks take 1.4 s instead of 0.1 s.
+    copied). Memory: the LU factors, at most ``8 N block_size`` bytes. Build and apply it with one
+    BLAS thread (:func:`bem.dense.gmres_solve` does): on blocks this small OpenBLAS's threads cost
+    more in waiting for each other than they gain, 4-18x on a loaded machine.
     """
 
     def __init__(self, matrix, blocks: list[np.ndarray]):
