@@ -82,10 +82,11 @@ import numba
 import numpy as np
 import scipy.linalg
 from numba import njit, prange
+from threadpoolctl import threadpool_limits
 
 from bem._numba_config import NJIT, NJIT_PARALLEL, NJIT_PARALLEL_SUM
 from bem.errors import BemInputError, InsufficientMemoryError
-from bem.krylov import block_gmres
+from bem.krylov import KrylovResult, block_gmres
 from bem.operators import DEFAULT_RULE, Operator, QuadratureRule, check_closed_surface, check_finite, direct_row
 from bem.panels import Panels, mapped_panels, neumann_data
 from bem.problem import PotentialSolution, RadiationProblem, check_potentials
@@ -696,6 +697,9 @@ class FoldedOperator(Operator):
         self.shape = (n, n)
         self.iterations = 0  # GMRES products of the last solve, summed over the blocks
         self._lu: list | None = None
+        #: (s_c, 3) collocation points of each block's unknowns, m (set by FoldedHull): given, a block
+        #: whose GMRES is slow goes on block-Jacobi preconditioned (:meth:`_solve_gmres`)
+        self.points: list[np.ndarray] | None = None
 
     @classmethod
     def allocate(cls, sizes, is_complex) -> "FoldedOperator":
@@ -788,8 +792,7 @@ class FoldedOperator(Operator):
                                  pair_char, pair_cols, live, xt, out)
                 return out[columns].T
 
-            result = block_gmres(product, stacked, rtol=SUB_RTOL, restart=SUB_RESTART, maxiter=SUB_MAX_PRODUCTS,
-                                 inner_rtol=0.5 * SUB_RTOL, verify=False)
+            result = self._lockstep_gmres(product, stacked, owner)
             for c in group:
                 js = [j for j, (cc, _) in enumerate(owner) if cc == c]
                 if not js:
@@ -804,6 +807,79 @@ class FoldedOperator(Operator):
                     continue
                 seg = self.segments[c]
                 X[seg, [q for cc, q in owner if cc == c]] = result.x[: seg.stop - seg.start, js]
+
+
+    def _preconditioner(self, owner: list[tuple[int, int]]):
+        """(apply, multiply) of the block-Jacobi preconditioner of each block owning a GMRES column,
+        on the stacked columns: ``apply(v)`` is ``M_c^-1`` on column j of block c (complex blocks
+        on their [Re; Im] halves), ``multiply(v)`` is ``M_c``, the padding rows left 0."""
+        from bem.dense import block_size
+        from bem.preconditioners import BlockJacobi
+
+        jacobi = {c: BlockJacobi.of_dense(self.block(c), self.points[c], block_size(int(self.sizes[c])))
+                  for c in sorted({c for c, _ in owner})}
+
+        def per_column(v, columns, how):
+            out = np.zeros_like(v)
+            for k, j in enumerate(columns):
+                c = owner[j][0]
+                s = int(self.sizes[c])
+                if self.is_complex[c]:
+                    z = how(jacobi[c], (v[:s, k] + 1j * v[s:2 * s, k])[:, None])[:, 0]
+                    out[:s, k], out[s:2 * s, k] = z.real, z.imag
+                else:
+                    out[:s, k] = how(jacobi[c], v[:s, k][:, None])[:, 0]
+            return out
+
+        return (lambda v, columns: per_column(v, columns, BlockJacobi.apply),
+                lambda v, columns: per_column(v, columns, BlockJacobi.multiply))
+
+    def _lockstep_gmres(self, product, stacked: np.ndarray, owner: list[tuple[int, int]]):
+        """block_gmres of the stacked (block, column) problems; with :attr:`points`, the dense solver's rule
+        (:func:`bem.dense.gmres_solve`): plain for ``SLOW_AFTER[0]`` products, then, if a residual is still above
+        ``SLOW_AFTER[1]``, on from there right-preconditioned by each block's own diagonal blocks."""
+        from bem.dense import SLOW_AFTER
+
+        if self.points is None:
+            return block_gmres(product, stacked, rtol=SUB_RTOL, restart=SUB_RESTART, maxiter=SUB_MAX_PRODUCTS,
+                               inner_rtol=0.5 * SUB_RTOL, verify=False)
+        first = block_gmres(product, stacked, rtol=SUB_RTOL, restart=SUB_RESTART, maxiter=SUB_MAX_PRODUCTS,
+                            inner_rtol=0.5 * SUB_RTOL, verify=False, slow_after=SLOW_AFTER)
+        late = np.flatnonzero(first.residual > SUB_RTOL)
+        if late.size == 0:
+            return first
+        late_owner = [owner[j] for j in late]
+        all_cols = np.arange(late.size)
+        with threadpool_limits(limits=1, user_api="blas"):  # LAPACK on small blocks: see bem.dense.gmres_solve
+            apply, multiply = self._preconditioner(late_owner)
+
+            second = block_gmres(lambda v, columns: product(apply(v, columns), late[columns]),
+                                 stacked[:, late], rtol=SUB_RTOL, restart=SUB_RESTART,
+                                 maxiter=SUB_MAX_PRODUCTS - SLOW_AFTER[0], inner_rtol=0.5 * SUB_RTOL,
+                                 verify=False, x0=multiply(first.x[:, late], all_cols))
+            x = first.x.copy()
+            x[:, late] = apply(second.x, all_cols)
+        residual = first.residual.copy()
+        residual[late] = second.residual
+        products = first.products.copy()
+        products[late] += second.products
+        return KrylovResult(x=x, residual=residual, products=products, calls=first.calls + second.calls)
+
+
+def _dirichlet_points(centroids: np.ndarray, orbits: np.ndarray, center: np.ndarray, size: float) -> np.ndarray:
+    """(R, 3) one centroid of each orbit's panels: the one nearest a generic point P (m).
+
+    The points nearer P than any of its images form a fundamental domain of the group (its Dirichlet
+    domain about P), so these centroids lie together in one connected piece of the body, as the
+    unknowns of a folded block interact: spatial clusters of them (the block-Jacobi preconditioner)
+    gather the strongly coupled ones, where the representatives themselves (the smallest panel index
+    of each orbit) may lie in any copy. P is off every mirror plane and axis of rotation through the
+    centre (a direction no symmetry element of a mesh fixes, at half the body's size).
+    """
+    probe = np.asarray(center, dtype=np.float64) + 0.5 * size * np.array([0.6133, 0.2871, 0.1709])
+    points = centroids[orbits]  # (R, |G|, 3)
+    nearest = np.argmin(np.sum((points - probe) ** 2, axis=2), axis=1)
+    return points[np.arange(orbits.shape[0]), nearest]
 
 
 def _check_images(group: SymmetryGroup, images, length: float) -> None:
@@ -884,6 +960,7 @@ class FoldedHull:
         self.col_dest = (np.ascontiguousarray(np.stack(row_pos)) if self.col_index
                          else np.zeros((0, n_rep), dtype=np.int64))
         self.op, self.rhs_rep = self._fold(self.images, own=True, progress=progress)
+        self.canonical = _dirichlet_points(geometry.centroids, orbits, red.group.center, geometry.size)
         self.time_assembly_s = time.perf_counter() - t0
 
     def _fold(self, images, own: bool, progress: bool = False) -> tuple[FoldedOperator, np.ndarray]:
@@ -944,6 +1021,7 @@ class FoldedHull:
         else:   # the hull's own operator, not modified by the solve (an LU factors copies of its blocks)
             op = FoldedOperator(self.op.folded_r, self.op.folded_i, self.op.sizes, self.op.is_complex)
             rhs_rep = self.rhs_rep
+        op.points = [self.canonical[self.col_index[c]] for c in range(len(self.col_index))]
         t1 = time.perf_counter()
         n_chi = len(self.col_index)
         # P.T = u @ v: only rank(P) columns are solved (a real character has a real projector); column block

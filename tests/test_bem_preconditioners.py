@@ -103,3 +103,50 @@ def test_smooth_hull_never_builds_the_blocks(monkeypatch):
     x, products, residual = dense.gmres_solve(op, op.rhs, p.centroids)
     _, plain_products, _ = dense.gmres_solve(op, op.rhs)
     assert residual <= 1e-10 and products == plain_products
+
+
+def _folded_solutions(hull, monkeypatch):
+    """(plain, preconditioned, LU) solutions of the folded solver, and the preconditioned one's blocks built."""
+    from bem.problem import RadiationProblem
+    from bem.symmetric import solve_symmetric
+
+    problem = RadiationProblem.build(hull.vertices, hull.faces)
+    built = []
+    original = BlockJacobi.of_dense
+
+    def counting(*args, **kwargs):
+        built.append(args[0].dtype)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(BlockJacobi, "of_dense", counting)
+    shipped = solve_symmetric(problem)
+    kinds = list(built)
+    monkeypatch.setattr(dense, "SLOW_AFTER", (10**6, 1.0))  # never switch: the folded solver before it
+    plain = solve_symmetric(problem)
+    lu = solve_symmetric(problem, sub_solver="lu")
+    return plain, shipped, lu, kinds
+
+
+def test_folded_thin_plate_goes_on_preconditioned_and_agrees_with_lu(monkeypatch):
+    m = trimesh.creation.box((1.0, 1.0, 0.02))
+    hull = validate_hull(m.vertices, m.faces, name="plate")
+    for _ in range(3):
+        hull = refine_flat(hull)
+    plain, shipped, lu, kinds = _folded_solutions(hull, monkeypatch)
+    assert shipped.method.startswith("symmetric:") and kinds  # folded, and its blocks were built
+    assert shipped.iterations < plain.iterations
+    scale = np.abs(lu.potentials).max(axis=0)
+    np.testing.assert_allclose(shipped.potentials / scale, lu.potentials / scale, atol=1e-9)
+
+
+def test_folded_complex_blocks_are_preconditioned_as_complex(monkeypatch):
+    # a thin hexagonal plate folds on C6: characters exp(2 pi i m / 6), complex folded blocks
+    m = trimesh.creation.cylinder(radius=0.5, height=0.02, sections=6)
+    hull = validate_hull(m.vertices, m.faces, name="hexagon")
+    for _ in range(3):
+        hull = refine_flat(hull)
+    plain, shipped, lu, kinds = _folded_solutions(hull, monkeypatch)
+    assert "C6" in shipped.method and np.dtype(complex) in kinds
+    scale = np.abs(lu.potentials).max(axis=0)
+    np.testing.assert_allclose(shipped.potentials / scale, lu.potentials / scale, atol=1e-9)
+    np.testing.assert_allclose(plain.potentials / scale, lu.potentials / scale, atol=1e-9)
