@@ -142,7 +142,8 @@ def gmres_solve(op: DenseOperator, rhs, centroids=None) -> tuple[np.ndarray, int
                         slow_after=SLOW_AFTER)
     x = first.x
     late = np.flatnonzero(first.residual > GMRES_RTOL)
-    if late.size == 0:
+    remaining = GMRES_MAX_PRODUCTS - first.calls
+    if late.size == 0 or remaining < 1:
         return x, first.calls, float(first.residual.max())
     # LAPACK on small blocks, between numba's parallel products: one BLAS thread. OpenBLAS's threads
     # wait for each other on every call, and lose to any other load on the cores (numba's OpenMP
@@ -151,7 +152,7 @@ def gmres_solve(op: DenseOperator, rhs, centroids=None) -> tuple[np.ndarray, int
     with threadpool_limits(limits=1, user_api="blas"):
         blocks = BlockJacobi.of_dense(op.matrix, centroids, block_size(op.shape[0]))
         second = block_gmres(lambda v, columns: op.matmat(blocks.apply(v)), rhs[:, late], rtol=GMRES_RTOL,
-                             restart=GMRES_RESTART, maxiter=GMRES_MAX_PRODUCTS - SLOW_AFTER[0],
+                             restart=GMRES_RESTART, maxiter=remaining,
                              x0=blocks.multiply(x[:, late]))
         x[:, late] = blocks.apply(second.x)
     residual = first.residual.copy()

@@ -848,7 +848,8 @@ class FoldedOperator(Operator):
         first = block_gmres(product, stacked, rtol=SUB_RTOL, restart=SUB_RESTART, maxiter=SUB_MAX_PRODUCTS,
                             inner_rtol=0.5 * SUB_RTOL, verify=False, slow_after=SLOW_AFTER)
         late = np.flatnonzero(first.residual > SUB_RTOL)
-        if late.size == 0:
+        remaining = SUB_MAX_PRODUCTS - int(first.products.max())
+        if late.size == 0 or remaining < 1:
             return first
         late_owner = [owner[j] for j in late]
         all_cols = np.arange(late.size)
@@ -857,7 +858,7 @@ class FoldedOperator(Operator):
 
             second = block_gmres(lambda v, columns: product(apply(v, columns), late[columns]),
                                  stacked[:, late], rtol=SUB_RTOL, restart=SUB_RESTART,
-                                 maxiter=SUB_MAX_PRODUCTS - SLOW_AFTER[0], inner_rtol=0.5 * SUB_RTOL,
+                                 maxiter=remaining, inner_rtol=0.5 * SUB_RTOL,
                                  verify=False, x0=multiply(first.x[:, late], all_cols))
             x = first.x.copy()
             x[:, late] = apply(second.x, all_cols)
