@@ -31,6 +31,22 @@ terms (>= 1: bracketed; the issue asks <= 5), wall time (warm numba cache) and p
     python benchmarks/bench_estimate.py          # every case (~10 minutes on 2 shared cores)
     python benchmarks/bench_estimate.py --quick  # the sphere and the cube only (CI smoke run)
     python benchmarks/bench_estimate.py --targets  # the time targets of issue 13 (5k-panel meshes)
+    python benchmarks/bench_estimate.py --unseen   # bodies the estimate was not tuned on (~8 minutes)
+
+``--unseen``: nine bodies none of the cases above resembles, each built here (trimesh), written to an
+STL or OBJ file in a temporary directory and read back by hulls.load_hull, as a user's mesh file: the
+(4, 1.5, 1) icosphere ellipsoid turned about an arbitrary axis and moved off the origin (the symmetry
+detection still finds its D2h), the same with its vertices moved at random by 1 cm (no symmetry), a
+torus (R 1, r 0.3), a 24-sided cylinder with flat ends (length 5 diameters), an extruded NACA 0012 fin
+(span 3 chords, flat tips, sharp trailing edge), a (2, 0.4, 0.4) spheroid with a fused 5 cm fin
+(manifold union), an L-shaped bracket, a box with a round hole through it (genus 1) and an oblate
+(1, 1, 0.4) icosphere. The ladder is the default flat one (panels fitted, three levels, tol 2 %) with
+the faceted cases' budget above; the reference is the same "refined" one, except that a term whose
+uniform reference levels are not in their asymptotic range (the reference would be the next level's
+value, which understates a slowly converging term's error) takes the Richardson value of three meshes
+fitted afresh to 1/4, 1 and 4 times the finest level (graded towards edges and thin parts at their own
+size) where those are asymptotic. A line per case after the table gives every term's estimate and true
+error and what its reference was.
 """
 
 from __future__ import annotations
@@ -107,6 +123,8 @@ def case_hull(name):
         return box_and_plate_rov(), None, "refined", None
     if name == "lauv_collision":
         return hulls.load_hull(os.path.join(REAL_MESHES, "lauv_body.stl")), None, "refined", None
+    if name in UNSEEN:
+        return unseen_hull(name), None, "refined", None
     if name in REVOLUTION_FILES:
         make, radius = REVOLUTION_FILES[name]()
         return make, None, "exact surface", radius
@@ -218,11 +236,134 @@ def _two_spheres_exact():
     return np.diag(T.T @ A @ T)
 
 
+#: Bodies the estimate was not tuned on (``--unseen``), each a mesh file written by the code below and
+#: loaded by hulls.load_hull, solved by the default flat ladder; the reference is by refinement.
+UNSEEN = ["ellipsoid_rotated", "ellipsoid_jittered", "torus", "cylinder_5", "naca0012_fin", "spheroid_fin", "l_bracket",
+          "box_with_hole", "oblate_icosphere"]
+
+
+#: The --unseen ellipsoid (4, 1.5, 1): turned by this rotation vector (rad), then moved by this shift (m).
+ELLIPSOID_TURN, ELLIPSOID_SHIFT = (0.4, -0.7, 1.1), (0.7, -0.3, 0.5)
+
+
+def smooth_ellipsoid_diagonal():
+    """Diagonal of Lamb's tensor of the smooth --unseen ellipsoid, turned and moved, about the origin."""
+    from kirchhoff.lamb import lamb_ellipsoid
+    from kirchhoff.se3 import so3_exp
+
+    turned = lamb_ellipsoid((4.0, 1.5, 1.0), rho=RHO).rotated(so3_exp(ELLIPSOID_TURN))
+    # the body moved by s has, about the origin, the tensor the unmoved one has about -s
+    return np.diag(turned.about(-np.asarray(ELLIPSOID_SHIFT)).matrix)
+
+
+def _naca_fin(chord=1.0, span=3.0, n=40, t=0.12):
+    """An extruded NACA 0012 fin (closed, sharp trailing edge), span 3 chords, flat tips fanned from a point."""
+    import trimesh
+
+    beta = np.linspace(0, np.pi, n + 1)
+    x = 0.5 * (1 - np.cos(beta)) * chord
+    xc = x / chord
+    yt = 5 * t * chord * (0.2969 * np.sqrt(xc) - 0.1260 * xc - 0.3516 * xc**2 + 0.2843 * xc**3 - 0.1036 * xc**4)
+    yt[-1] = 0.0
+    # polygon counter-clockwise: upper surface from TE to LE, lower from LE to TE (TE once, LE once)
+    upper = np.c_[x[::-1], yt[::-1]][:-1]      # TE ... (not LE)
+    lower = np.c_[x, -yt][:-1]                 # LE ... (not TE)
+    poly = np.vstack([upper, lower])           # TE, upper..., LE, lower...
+    m = len(poly)
+    z0, z1 = -0.5 * span, 0.5 * span
+    V = np.vstack([np.c_[poly, np.full(m, z0)], np.c_[poly, np.full(m, z1)],
+                   [[0.35 * chord, 0.0, z0], [0.35 * chord, 0.0, z1]]])
+    F = []
+    for i in range(m):
+        j = (i + 1) % m
+        F += [[i, j, m + j], [i, m + j, m + i]]
+        F += [[2 * m, j, i], [2 * m + 1, m + i, m + j]]
+    mesh = trimesh.Trimesh(V, np.array(F), process=True)
+    mesh.fix_normals()
+    return mesh
+
+
+def unseen_mesh(name):
+    """(trimesh mesh, file suffix) of an --unseen case, built here (no file of the repository)."""
+    import trimesh
+
+    from kirchhoff.se3 import so3_exp
+
+    if name == "ellipsoid_rotated":
+        m = trimesh.creation.icosphere(subdivisions=2)
+        m.apply_scale((4.0, 1.5, 1.0))
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = so3_exp(ELLIPSOID_TURN), ELLIPSOID_SHIFT
+        m.apply_transform(T)
+        return m, "stl"
+    if name == "ellipsoid_jittered":  # the rotated ellipsoid's vertices moved at random: no symmetry at all
+        m, ext = unseen_mesh("ellipsoid_rotated")
+        rng = np.random.default_rng(7)
+        m.vertices = m.vertices + 0.01 * rng.standard_normal(m.vertices.shape)
+        return m, ext
+    if name == "torus":
+        return trimesh.creation.torus(1.0, 0.3, major_sections=32, minor_sections=12), "stl"
+    if name == "cylinder_5":
+        return trimesh.creation.cylinder(radius=0.2, height=2.0, sections=24), "obj"
+    if name == "naca0012_fin":
+        return _naca_fin(), "stl"
+    if name == "spheroid_fin":
+        s = trimesh.creation.icosphere(subdivisions=2)
+        s.apply_scale((2.0, 0.4, 0.4))
+        fin = _box((0.4, 0.05, 0.55), (-1.4, 0.0, 0.45))  # 5 cm thick, its root inside the spheroid
+        return trimesh.boolean.union([s, fin], engine="manifold"), "stl"
+    if name == "l_bracket":
+        base, upright = _box((1.0, 0.8, 0.15), (0.0, 0.0, 0.075)), _box((0.15, 0.8, 0.8), (-0.425, 0.0, 0.4))
+        return trimesh.boolean.union([base, upright], engine="manifold"), "stl"
+    if name == "box_with_hole":
+        hole = trimesh.creation.cylinder(radius=0.25, height=1.0, sections=16)
+        return trimesh.boolean.difference([_box((1.0, 1.0, 0.4)), hole], engine="manifold"), "obj"
+    if name == "oblate_icosphere":
+        m = trimesh.creation.icosphere(subdivisions=2)
+        m.apply_scale((1.0, 1.0, 0.4))
+        return m, "obj"
+    raise ValueError(name)
+
+
+def unseen_hull(name):
+    """The --unseen case written to a mesh file in a temporary directory and loaded as a user would."""
+    import tempfile
+
+    import hulls
+
+    mesh, ext = unseen_mesh(name)
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, f"{name}.{ext}")
+        mesh.export(path)
+        return hulls.load_hull(path)
+
+
+def _graded_reference(hull, panels):
+    """Diagonal of the Richardson value (measured order) of the mesh fitted by hulls.adapt.fit_panels to
+    ``panels / 4``, ``panels`` and ``4 panels`` (each fitted afresh: graded towards edges and thin parts at
+    its own size, not a uniform split of a coarse fit), and whether each term's three values were
+    asymptotic (one sign, shrinking at order 1/4 or faster); none where a fit fell 10 % short of its budget."""
+    import bem
+    from bem.convergence import estimate_from_levels
+    from hulls.adapt import fit_panels
+
+    mats = []
+    for budget in (panels // 4, panels, 4 * panels):
+        fitted = fit_panels(hull, budget).hull
+        if fitted.n_panels < 0.9 * budget:
+            return np.zeros(6), np.zeros(6, dtype=bool)
+        mats.append(bem.added_mass(fitted, symmetry="auto", rho=RHO).matrix)
+    _, _, steady, extrapolated = estimate_from_levels(mats)
+    return np.diag(extrapolated), np.diag(steady)
+
+
 def case_kind(name: str) -> str:
     if name == "two_spheres_c4":
         return "exact"
     if name in REVOLUTION_FILES:
         return "exact surface"
+    if name in UNSEEN:
+        return "refined"
     return "refined" if name in ("cube", "plate_1x1x0.1", "box_and_plate_rov", "lauv_collision", "capsule") else "Lamb"
 
 
@@ -253,6 +394,7 @@ def run_case(name: str, max_panels: int | None, level_memory: int | None = None,
     elapsed = time.perf_counter() - t0
     peak = _peak_gb()
     value = np.diag(conv.matrix)
+    graded_terms, unresolved_terms = [], []
     if kind == "exact surface":  # exact is the radius r(x): the reference one level above the ladder's finest
         exact = _exact_surface_reference(hull, exact, conv.levels + (None,))
     elif exact is None:
@@ -260,7 +402,20 @@ def run_case(name: str, max_panels: int | None, level_memory: int | None = None,
         group = "auto" if conv.finest.result.diagnostics.method.startswith("symmetric") else None
         finer = bem.added_mass(refine_flat(conv.finest.hull), symmetry=group, rho=RHO)
         mats = [lv.result.matrix for lv in conv.levels[-2:]] + [finer.matrix]
-        exact = np.diag(estimate_from_levels(mats)[3])
+        _, _, steady, extrapolated = estimate_from_levels(mats)
+        exact = np.diag(extrapolated)
+        if name in UNSEEN:
+            # a term whose uniform levels are not in their asymptotic range has the last level as its
+            # reference, which understates the error of a slowly converging term: such terms take the
+            # Richardson value of three meshes fitted (graded) afresh to 1/4, 1 and 4 times the finest level
+            slow = conv.significant & ~np.diag(steady)
+            if slow.any():
+                graded, graded_steady = _graded_reference(hull, conv.finest.panels)
+                use = slow & graded_steady
+                exact = np.where(use, graded, exact)
+                kind = "refined, graded" if use.any() else kind
+                graded_terms = np.flatnonzero(use).tolist()
+                unresolved_terms = np.flatnonzero(slow & ~graded_steady).tolist()
     terms = conv.significant
     true = np.abs(value - exact)
     est = np.diag(conv.error_estimate)
@@ -269,7 +424,12 @@ def run_case(name: str, max_panels: int | None, level_memory: int | None = None,
     return {"case": name, "reference": kind, "levels": [lv.panels for lv in conv.levels],
             "input_panels": hull.n_panels, "est": float(np.max(np.abs(conv.relative_error[terms]))),
             "true": float(np.max(rel_true[terms])), "ratio_min": float(ratio.min()), "ratio_max": float(ratio.max()),
-            "time_s": elapsed, "peak_gb": peak, "reached": conv.reached, "summary": conv.summary()}
+            "time_s": elapsed, "peak_gb": peak, "reached": conv.reached, "summary": conv.summary(),
+            "terms": np.flatnonzero(terms).tolist(), "est_rel": conv.relative_error[terms].tolist(),
+            "true_rel": rel_true[terms].tolist(), "graded_terms": graded_terms, "unresolved_terms": unresolved_terms,
+            # the polyhedron's (reference) distance from the smooth body it samples, where that is Lamb's
+            "polyhedron_vs_smooth": (np.abs(exact / smooth_ellipsoid_diagonal() - 1.0)[terms].tolist()
+                                     if name == "ellipsoid_rotated" else None)}
 
 
 def targets() -> None:
@@ -310,6 +470,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--targets", action="store_true")
+    ap.add_argument("--unseen", action="store_true", help="bodies the estimate was not tuned on (mesh files)")
     ap.add_argument("--case", help=argparse.SUPPRESS)
     ap.add_argument("--max-panels", type=int, default=24000)
     ap.add_argument("--level-memory", type=int, default=None, help=argparse.SUPPRESS)
@@ -322,12 +483,13 @@ def main(argv=None) -> int:
     if args.targets:
         targets()
         return 0
-    cases = QUICK if args.quick else CASES
+    cases = UNSEEN if args.unseen else QUICK if args.quick else CASES
     max_panels = 6000 if args.quick else args.max_panels
     # a faceted case's reference solves one level above its ladder: keep that level's memory and assembly
     # work at a dense max_panels solve's
     print("| body | reference | input | levels (panels) | est % | true % | est/true min | est/true max | s | GB |")
     print("|---|---|---|---|---|---|---|---|---|---|")
+    notes = []
     for name in cases:
         limit = ["--max-panels", str(max_panels)] if case_kind(name) in ("Lamb", "exact") else \
             ["--level-memory", str(8 * max_panels ** 2 // 16), "--level-work", str(max_panels ** 2 // 16)]
@@ -340,7 +502,29 @@ def main(argv=None) -> int:
         print(f"| {r['case']} | {r['reference']} | {r['input_panels']} | {' -> '.join(map(str, r['levels']))} | "
               f"{100 * r['est']:.3g} | {100 * r['true']:.3g} | {r['ratio_min']:.2f} | {r['ratio_max']:.2f} | "
               f"{r['time_s']:.1f} | {r['peak_gb']:.2f} |")
+        notes.append(_unseen_note(r) if args.unseen else "")
+    if any(notes):
+        print()
+        print("\n".join(n for n in notes if n))
     return 0
+
+
+TERM_NAMES = ("J1", "J2", "J3", "M1", "M2", "M3")
+
+
+def _unseen_note(r) -> str:
+    """One line on an --unseen case: every term's estimate / true error (%), and what its reference is."""
+    terms = ", ".join(f"{TERM_NAMES[k]} {100 * e:.3g}/{100 * t:.3g}" for k, e, t in
+                      zip(r["terms"], r["est_rel"], r["true_rel"]))
+    line = f"- {r['case']}: est/true % {terms}"
+    if r["graded_terms"]:
+        line += f"; graded reference for {', '.join(TERM_NAMES[k] for k in r['graded_terms'])}"
+    if r["unresolved_terms"]:
+        line += (f"; reference not asymptotic (uniform nor graded), the next level's value, for "
+                 f"{', '.join(TERM_NAMES[k] for k in r['unresolved_terms'])}")
+    if r["polyhedron_vs_smooth"] is not None:
+        line += f"; the polyhedron is {100 * max(r['polyhedron_vs_smooth']):.2g} % from Lamb's smooth ellipsoid"
+    return line
 
 
 if __name__ == "__main__":
