@@ -34,8 +34,14 @@ pitch term, levels 1920, 7680, 30720 panels, moved by 0.0046 and 0.0045 kg m^2 (
 0.02) and was estimated at 28 % where the error was 0.7 % (it moved by 0.0024 at 122880
 panels); now 1.8x its error, and the box-and-plate ROV's yaw term, order 0.22 at 592,
 2368, 9472 panels, 3.6x (from 4.7x). With only two affordable levels the order is
-not measurable; the estimate assumes p = 1/2 (the sharp-edge rate) with Fs = 1.25,
-pessimistic by 3.75x on a smooth body, and says so.
+not measurable; the estimate assumes p = 1/2 with Fs = 1.25, pessimistic by 3.75x on a
+smooth body, and says so, but only where the surface has no sharp edge (facets turning by
+more than the crease angle): that bound holds down to order 0.42 only, and the edges of
+a polyhedron give terms slower than that (an L bracket of 20 facets, two levels 80, 320
+panels: its J1 and J3 converge at order 0.39-0.41 and were estimated at 0.77x and 0.63x
+their error; the three-level ladders measured 0.25-0.34 on it, 0.19 on a NACA fin's
+spanwise term). A surface with a sharp edge assumes MIN_ORDER = 1/4 instead, the slowest
+order the three-level estimate takes (the L bracket: 1.5-4.4x, every term bracketed).
 
 The reported tensor is the finest solve's (not an extrapolation), because that
 is what the estimate bounds: on bodies with exact values the estimate is then
@@ -69,7 +75,8 @@ pessimistic: its worst term over the worst true error is 1.5-5.4 on ring meshes,
 along their long edges as uncertainty.
 On a polyhedron whose creases are all 90 degrees or more (a cube) it is zero.
 
-Depends on: numpy, hulls (split_flipped_quads, fit_panels, refine_flat, refine_smooth), kirchhoff, bem.solver.
+Depends on: numpy, hulls (split_flipped_quads, fit_panels, sharp_edges, refine_flat, refine_smooth), kirchhoff,
+bem.solver.
 """
 
 from __future__ import annotations
@@ -82,9 +89,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bem.solver import AddedMassResult, SolvePlan, added_mass, solve_plan
-from hulls.adapt import FittedMesh, fit_panels, refan_creased_polygons, warn_thin_parts
+from hulls.adapt import FittedMesh, fit_panels, refan_creased_polygons, sharp_edges, warn_thin_parts
 from hulls.errors import MeshRepairWarning
-from hulls.mesh import Hull
+from hulls.mesh import Hull, MeshError
 from hulls.quads import QuadSplit, split_flipped_quads
 from hulls.refine import DEFAULT_CREASE_ANGLE_DEG, reconstruction_perturbations, refine_flat, refine_smooth
 from kirchhoff.errors import KbemError
@@ -92,6 +99,7 @@ from kirchhoff.inertia import SpatialInertia
 
 __all__ = [
     "ASSUMED_ORDER",
+    "ASSUMED_ORDER_SHARP",
     "DEFAULT_LEVEL_MEMORY",
     "DEFAULT_LEVEL_WORK",
     "DEFAULT_MAX_PANELS",
@@ -128,7 +136,7 @@ DEFAULT_LEVEL_MEMORY = 8 * DEFAULT_MAX_PANELS ** 2
 DEFAULT_LEVEL_WORK = DEFAULT_MAX_PANELS ** 2
 #: Safety factor on the Richardson error of the finest level (see the module docstring).
 SAFETY_FACTOR = 2.0
-#: The order (in 1/N) assumed when only two levels are affordable: the sharp-edge rate.
+#: The order (in 1/N) assumed when only two levels are affordable, on a surface without sharp edges.
 ASSUMED_ORDER = 0.5
 #: Safety factor of the two-level estimate: the assumed order is already the pessimistic one
 #: (3.75x pessimistic on a smooth body, whose order is 1; bracketing down to order 0.5).
@@ -137,6 +145,8 @@ SAFETY_FACTOR_TWO_LEVELS = 1.25
 MAX_ORDER = 1.0
 #: Orders below this are pre-asymptotic (module docstring): the error is estimated at this order.
 MIN_ORDER = 0.25
+#: The order assumed with two levels on a surface with a sharp edge (module docstring): the slowest taken.
+ASSUMED_ORDER_SHARP = MIN_ORDER
 #: Safety factor on the reconstruction's error (see the module docstring: 1 left two of 24
 #: ellipsoid files unbracketed, the smallest ratio 2 gives is 1.14).
 RECONSTRUCTION_SAFETY_FACTOR = 2.0
@@ -179,8 +189,11 @@ def relative_to_blocks(matrix: np.ndarray, error: np.ndarray, rho: float) -> np.
     return np.diag(error) / scale
 
 
-def estimate_from_levels(matrices, ratio: float = LEVEL_RATIO):
+def estimate_from_levels(matrices, ratio: float = LEVEL_RATIO, assumed_order: float = ASSUMED_ORDER):
     """Error estimate of the last of two or three tensors on nested levels (panel ratio ``ratio``).
+
+    With two tensors the order is not measured: ``assumed_order`` is taken (ASSUMED_ORDER, or
+    ASSUMED_ORDER_SHARP for a surface with sharp edges, as :func:`converged_added_mass` chooses).
 
     Returns ``(error, order, asymptotic, extrapolated)``: the (6, 6) estimate of ``|A_last -
     A*|`` (units of the matrices), the (6, 6) observed order in 1/N (NaN where not measurable),
@@ -195,7 +208,7 @@ def estimate_from_levels(matrices, ratio: float = LEVEL_RATIO):
     tiny = 1e-13 * scale
     if len(a) == 2:
         d = a[1] - a[0]
-        factor = ratio ** ASSUMED_ORDER - 1.0
+        factor = ratio ** float(assumed_order) - 1.0
         error = SAFETY_FACTOR_TWO_LEVELS * np.abs(d) / factor
         return error, np.full(d.shape, np.nan), np.zeros(d.shape, dtype=bool), a[1] + d / factor
     d1, d2 = a[1] - a[0], a[2] - a[1]
@@ -257,6 +270,8 @@ class ConvergedAddedMass:
     reconstruction_time_s : wall time of its solves (s), 0 without it.
     reconstruction_note : why a smooth ladder of a mesh has no ``reconstruction_error`` ("" otherwise).
     refanned : what :func:`hulls.adapt.refan_creased_polygons` did before a smooth ladder ("" nothing).
+    assumed_order : the order a two-level estimate assumes (ASSUMED_ORDER, or ASSUMED_ORDER_SHARP where the
+        surface has sharp edges); not used with three levels.
     """
 
     tensor: SpatialInertia
@@ -276,6 +291,7 @@ class ConvergedAddedMass:
     reconstruction_time_s: float = 0.0
     reconstruction_note: str = ""
     refanned: str = ""
+    assumed_order: float = ASSUMED_ORDER
 
     @property
     def matrix(self) -> np.ndarray:
@@ -306,7 +322,8 @@ class ConvergedAddedMass:
         diag_order = np.diag(self.order)
         orders = "orders " + ", ".join("-" if not np.isfinite(p) else f"{p:.2f}" for p in diag_order)
         if len(self.levels) == 2:
-            orders = f"order not measured (two levels), {ASSUMED_ORDER:g} assumed"
+            orders = f"order not measured (two levels), {self.assumed_order:g} assumed" + (
+                " (sharp edges)" if self.assumed_order < ASSUMED_ORDER else "")
         state = "" if np.all(np.diag(self.asymptotic)[self.significant]) or len(self.levels) == 2 else \
             "; NOT all terms in their asymptotic range"
         target = "" if self.tol is None else \
@@ -465,6 +482,12 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         # the tensor follows where a triangulation breaks a symmetry of the vertices)
         return solver(h) if solver is not None else added_mass(h, **kwargs)
 
+    # two levels cannot measure the order: a surface with sharp edges may converge at 1/4 (module docstring)
+    try:
+        sharp = len(sharp_edges(base.vertices, base.faces, crease_angle_deg)) > 0
+    except MeshError:  # not two faces on every edge: no edge test, so the slower order
+        sharp = True
+    assumed = ASSUMED_ORDER_SHARP if sharp else ASSUMED_ORDER
     levels: list[Level] = []
     current = base
     current_plan = plan(base)
@@ -481,7 +504,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                     f"{str(exc) or type(exc).__name__}); lower --max-memory or --max-panels to plan within it")
             break
         levels.append(Level(current, result, current.n_panels, time.perf_counter() - t0))
-        estimate = _estimate(levels)
+        estimate = _estimate(levels, assumed)
         if len(levels) >= max(min_levels, 2) and tol is not None and estimate is not None \
                 and float(np.max(np.abs(relative_to_blocks(levels[-1].result.matrix, estimate[0],
                                                            levels[-1].result.rho)))) <= tol:
@@ -531,7 +554,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     finest = levels[-1].result
     rho = finest.rho
     if len(levels) >= 2:
-        error, order, asymptotic, extrapolated = _estimate(levels)
+        error, order, asymptotic, extrapolated = _estimate(levels, assumed)
     else:
         error = np.full((6, 6), np.nan)
         order = np.full((6, 6), np.nan)
@@ -555,7 +578,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                               asymptotic=asymptotic, extrapolated=0.5 * (extrapolated + extrapolated.T),
                               levels=tuple(levels), geometry=geometry, fitted=fitted, tol=tol, reached=reached,
                               stop_reason=stop, quads=quads, reconstruction_error=recon, reconstruction_time_s=recon_time,
-                              reconstruction_note=recon_note, refanned=refanned)
+                              reconstruction_note=recon_note, refanned=refanned, assumed_order=assumed)
 
 
 def _fit_quietly(hull: Hull, budget: int, crease_angle_deg: float) -> tuple[FittedMesh, list]:
@@ -609,7 +632,7 @@ def reconstruction_error(level0: Hull, level1_matrix, solve, crease_angle_deg: f
     return RECONSTRUCTION_SAFETY_FACTOR * total
 
 
-def _estimate(levels):
+def _estimate(levels, assumed_order: float = ASSUMED_ORDER):
     if len(levels) < 2:
         return None
-    return estimate_from_levels([lv.result.matrix for lv in levels[-3:]])
+    return estimate_from_levels([lv.result.matrix for lv in levels[-3:]], assumed_order=assumed_order)

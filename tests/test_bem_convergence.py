@@ -55,6 +55,36 @@ def test_estimate_brackets_the_error_of_a_cube_against_a_finer_ladder():
     assert np.all(true <= estimate) and np.all(estimate <= 5.0 * true), (true, estimate)
 
 
+def _l_bracket():
+    base, upright = trimesh.creation.box((1.0, 0.8, 0.15)), trimesh.creation.box((0.15, 0.8, 0.8))
+    base.apply_translation((0.0, 0.0, 0.075))
+    upright.apply_translation((-0.425, 0.0, 0.4))
+    m = trimesh.boolean.union([base, upright], engine="manifold")
+    return validate_hull(m.vertices, m.faces, name="l_bracket")
+
+
+def test_two_level_estimate_brackets_a_sharp_edged_body_whose_terms_converge_below_order_one_half():
+    # only two levels 80 -> 320 panels fit; the L bracket's J1 and J3 converge at order 0.39-0.41 (reference:
+    # Richardson over 320, 1280, 5120), so the order 1/2 once assumed gave 0.77x and 0.63x their error
+    result = converged_added_mass(_l_bracket(), tol=None, min_levels=2, max_panels=320)
+    assert [lv.panels for lv in result.levels] == [80, 320]
+    h, mats = result.finest.hull, [result.finest.result.matrix]
+    for _ in range(2):
+        h = refine_flat(h)
+        mats.append(bem.added_mass(h, symmetry="auto").matrix)
+    _, _, asymptotic, reference = estimate_from_levels(mats)
+    terms = result.significant
+    assert np.all(np.diag(asymptotic)[terms])
+    true = np.abs(np.diag(result.matrix) - np.diag(reference))[terms]
+    estimate = np.diag(result.error_estimate)[terms]
+    assert np.all(true <= estimate) and np.all(estimate <= 5.0 * true), (true, estimate)  # 1.5-4.4x
+    assert "order not measured (two levels), 0.25 assumed (sharp edges)" in result.summary()
+    # a surface without sharp edges keeps the order 1/2 (3.75x pessimistic at order 1)
+    sphere = converged_added_mass(hulls.sphere(1.0, 320), tol=None, min_levels=2, max_panels=1500)
+    assert len(sphere.levels) == 2 and sphere.assumed_order == 0.5
+    assert "order not measured (two levels), 0.5 assumed" in sphere.summary() and "sharp" not in sphere.summary()
+
+
 def test_tolerance_stops_the_ladder_and_says_so():
     result = converged_added_mass(hulls.sphere(1.0, 320), tol=0.5, geometry="smooth", max_panels=6000)
     assert result.reached and "tolerance 50 % reached" in result.summary()
