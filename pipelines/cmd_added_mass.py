@@ -469,8 +469,15 @@ def _estimate_lines(conv, round_note=None) -> list[str]:
             lines.append(f"  {DIAGONAL[k]:8} {diag[k]:14.6g} {est[k]:12.3g} {100 * conv.relative_error[k]:8.3f}% "
                          f"{shown + ('*' if flagged[k] else ''):>6}  "
                          + "  ".join(f"{lv.result.matrix[k, k]:10.6g}" for lv in conv.levels) + f"  {DIAGONAL_UNITS[k]}")
-        lines.append("  value = the finest level's solve; estimate = Fs |d2| / (|d1/d2| - 1) per entry from the last "
-                     "three levels (order in 1/N measured; Fs = 2), the JSON 'error_estimate'")
+        if len(conv.levels) >= 3:
+            lines.append("  value = the finest level's solve; estimate = Fs |d2| / (|d1/d2| - 1) per entry from the last "
+                         "three levels (order in 1/N measured; Fs = 2), the JSON 'error_estimate'")
+        else:
+            from bem.convergence import SAFETY_FACTOR_TWO_LEVELS
+
+            lines.append(f"  value = the finest level's solve; estimate = {SAFETY_FACTOR_TWO_LEVELS:g} |d| / "
+                         f"(4^p - 1) per entry from the two levels, the order p = {conv.assumed_order:g} assumed (not "
+                         "measurable; 1/4 where the surface has sharp edges), the JSON 'error_estimate'")
         if flagged.any():
             lines.append("  * not in the asymptotic range (differences changing sign, not shrinking, or at an order "
                          "below 1/4): a wider bound than the measured order gives (bem.convergence); finer levels would tell")
