@@ -41,7 +41,8 @@ a polyhedron give terms slower than that (an L bracket of 20 facets, two levels 
 panels: its J1 and J3 converge at order 0.39-0.41 and were estimated at 0.77x and 0.63x
 their error; the three-level ladders measured 0.25-0.34 on it, 0.19 on a NACA fin's
 spanwise term). A surface with a sharp edge assumes MIN_ORDER = 1/4 instead, the slowest
-order the three-level estimate takes (the L bracket: 1.5-4.4x, every term bracketed).
+order the three-level estimate takes (the L bracket: 1.5-4.4x, every term bracketed); with
+Fs = 1.25 that brackets terms down to order 0.21, and is 9x pessimistic on a term of order 1.
 
 The reported tensor is the finest solve's (not an extrapolation), because that
 is what the estimate bounds: on bodies with exact values the estimate is then
