@@ -447,7 +447,7 @@ def _converge_report(args, hull, point, symmetry, tol, solver):
 def _estimate_lines(conv, round_note=None) -> list[str]:
     """The error-estimate table of a :class:`bem.convergence.ConvergedAddedMass`, and the flat-geometry note
     of :func:`_round_body_note` (None: none)."""
-    from bem.convergence import ASSUMED_ORDER, SAFETY_FACTOR, SAFETY_FACTOR_TWO_LEVELS
+    from bem.convergence import SAFETY_FACTOR, SAFETY_FACTOR_TWO_LEVELS
 
     from pipelines.report import DIAGONAL, DIAGONAL_UNITS
 
@@ -476,8 +476,8 @@ def _estimate_lines(conv, round_note=None) -> list[str]:
                          f"three levels (order in 1/N measured; Fs = {SAFETY_FACTOR:g}), the JSON 'error_estimate'")
         else:  # (the three-level formula, printed here before, is not what two levels get)
             lines.append(f"  value = the finest level's solve; estimate = Fs |d| / (4^p - 1) per entry from the two "
-                         f"levels, the order in 1/N not measured but assumed p = {ASSUMED_ORDER:g} (Fs = "
-                         f"{SAFETY_FACTOR_TWO_LEVELS:g}), the JSON 'error_estimate'")
+                         f"levels, the order in 1/N not measured but assumed p = {conv.assumed_order:g} (1/4 where the "
+                         f"surface has sharp edges; Fs = {SAFETY_FACTOR_TWO_LEVELS:g}), the JSON 'error_estimate'")
         if flagged.any():
             lines.append("  * not in the asymptotic range (differences changing sign, not shrinking, or at an order "
                          "below 1/4): a wider bound than the measured order gives (bem.convergence); finer levels would tell")

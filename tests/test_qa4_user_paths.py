@@ -363,7 +363,7 @@ def test_a_two_level_ladder_states_its_own_formula(capsys):
     code, out, _ = run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "300", "--boundary",
                         "seabed:z=-0.8", "--max-panels", "1300"], capsys)
     assert code == 0 and "order not measured (two levels)" in out, out
-    assert "estimate = Fs |d| / (4^p - 1) per entry from the two levels" in out and "p = 0.5 (Fs = 1.25)" in out
+    assert "estimate = Fs |d| / (4^p - 1) per entry from the two levels" in out and "p = 0.5 (1/4 where the surface has sharp edges; Fs = 1.25)" in out
     assert "from the last three levels" not in out
     import re
 
