@@ -32,7 +32,7 @@ from bem.preconditioners import BlockJacobi
 from bem.problem import PotentialSolution, RadiationProblem, check_potentials
 from bem.thresholds import DIRECT_MAX_PANELS
 
-__all__ = ["solve_dense", "solve_operator", "gmres_solve", "solve_potentials", "DENSE_METHODS", "GMRES_RTOL", "GMRES_RESTART", "GMRES_MAX_PRODUCTS", "SLOW_AFTER", "BLOCK_SIZE"]
+__all__ = ["solve_dense", "solve_operator", "gmres_solve", "solve_potentials", "DENSE_METHODS", "GMRES_RTOL", "GMRES_RESTART", "GMRES_MAX_PRODUCTS", "SLOW_AFTER", "BLOCK_SIZE", "PRECONDITION_MIN_PANELS"]
 
 log = logging.getLogger(__name__)
 
@@ -48,10 +48,15 @@ GMRES_MAX_PRODUCTS = 600
 SLOW_AFTER = (6, 1e-4)
 #: Most panels per block of that preconditioner: blocks of N/16 panels, 256 to BLOCK_SIZE (bisection
 #: then makes them half to all of that). Larger blocks take fewer products (the RexROV union of 5376
-#: panels 22, 22, 20 from the start at 256, 512, 1024, a 0.02 m plate of 3072 20, -, 13) but their
-#: LU costs N s^2 flops and each product with them N s: N/16 keeps both below one matrix pass at
-#: small N. The factors hold at most 8 N BLOCK_SIZE bytes (0.2 GB at 24000 panels, 4 % of the matrix).
-BLOCK_SIZE = 1024
+#: panels 22, 22, 20 from the start at 256, 512, 1024) but their inverses cost 2 N s^2 flops to build
+#: (4.6 s at 28672 panels and 1024) and N s per product: 512 keeps both small. The inverses hold at
+#: most 8 N BLOCK_SIZE bytes (0.1 GB at 24000 panels, 2 % of the matrix).
+BLOCK_SIZE = 512
+#: Fewest panels (rows of a dense matrix or of a folded block) for which a slow GMRES goes on
+#: preconditioned: below, a matrix pass costs too little for the blocks to pay (bench_preconditioner:
+#: 0.6 s of blocks to save 3 products of 0.03 s on a 7168-panel box-and-plate ROV, 24 % of a pass per
+#: product; 16.2 -> 11.1 s on the 21504-panel RexROV).
+PRECONDITION_MIN_PANELS = 10000
 #: The methods of :func:`solve_dense`.
 DENSE_METHODS = ("auto", "direct", "gmres")
 
@@ -126,16 +131,18 @@ def block_size(n: int) -> int:
 def gmres_solve(op: DenseOperator, rhs, centroids=None) -> tuple[np.ndarray, int, float]:
     """``X`` with ``op X = rhs`` (N, k) by GMRES to ``GMRES_RTOL``: (X, products, largest relative residual).
 
-    Without centroids, plain restarted GMRES. With the panels' centroids (N, 3), m: plain GMRES,
+    Without centroids, or below ``PRECONDITION_MIN_PANELS``, plain restarted GMRES. With the panels'
+    centroids (N, 3), m: plain GMRES,
     except that if a residual estimate is still above ``SLOW_AFTER[1]`` after ``SLOW_AFTER[0]``
     products, the columns not yet converged go on from where they are, right-preconditioned by
     :class:`bem.preconditioners.BlockJacobi` (blocks of :func:`block_size` panels cut from the
-    matrix): ``op M^-1 Y = rhs`` from ``Y0 = M X``, ``X = M^-1 Y``. Every residual is verified
-    (``|rhs - op X| / |rhs|`` computed).
+    matrix): the correction ``dX`` of ``op dX = rhs - op X`` (one product) solved as ``op M^-1 Y =
+    rhs - op X``, ``dX = M^-1 Y``, to ``|rhs - op (X + dX)| <= GMRES_RTOL |rhs|``. The residuals are
+    verified (computed) except those GMRES stopped on in its first cycle.
     """
     rhs = np.asarray(rhs, dtype=np.float64)
     plain = (lambda v, columns: op.matmat(v))
-    if centroids is None:
+    if centroids is None or op.shape[0] < PRECONDITION_MIN_PANELS:
         krylov = block_gmres(plain, rhs, rtol=GMRES_RTOL, restart=GMRES_RESTART, maxiter=GMRES_MAX_PRODUCTS)
         return krylov.x, krylov.calls, float(krylov.residual.max())
     first = block_gmres(plain, rhs, rtol=GMRES_RTOL, restart=GMRES_RESTART, maxiter=GMRES_MAX_PRODUCTS,
@@ -143,7 +150,7 @@ def gmres_solve(op: DenseOperator, rhs, centroids=None) -> tuple[np.ndarray, int
     x = first.x
     late = np.flatnonzero(first.residual > GMRES_RTOL)
     remaining = GMRES_MAX_PRODUCTS - first.calls
-    if late.size == 0 or remaining < 1:
+    if late.size == 0 or remaining < 2:
         return x, first.calls, float(first.residual.max())
     # LAPACK on small blocks, between numba's parallel products: one BLAS thread. OpenBLAS's threads
     # wait for each other on every call, and lose to any other load on the cores (numba's OpenMP
@@ -151,13 +158,16 @@ def gmres_solve(op: DenseOperator, rhs, centroids=None) -> tuple[np.ndarray, int
     # 5 ms on one thread, 23 ms on two beside other jobs, 89 ms between the products.
     with threadpool_limits(limits=1, user_api="blas"):
         blocks = BlockJacobi.of_dense(op.matrix, centroids, block_size(op.shape[0]))
-        second = block_gmres(lambda v, columns: op.matmat(blocks.apply(v)), rhs[:, late], rtol=GMRES_RTOL,
-                             restart=GMRES_RESTART, maxiter=remaining,
-                             x0=blocks.multiply(x[:, late]))
-        x[:, late] = blocks.apply(second.x)
+        r = rhs[:, late] - op.matmat(x[:, late])  # the correction dX = M^-1 Y of op dX = r
+        bnorm = np.linalg.norm(rhs[:, late], axis=0)
+        rtol = min(0.5, GMRES_RTOL * float(np.min(bnorm / np.linalg.norm(r, axis=0))))  # |r - op dX| <= rtol |b|
+        second = block_gmres(lambda v, columns: op.matmat(blocks.apply(v)), r, rtol=rtol, restart=GMRES_RESTART,
+                             maxiter=remaining - 1)
+        x[:, late] += blocks.apply(second.x)
+    second_residual = second.residual * np.linalg.norm(r, axis=0) / bnorm
     residual = first.residual.copy()
-    residual[late] = second.residual
-    return x, first.calls + second.calls, float(residual.max())
+    residual[late] = second_residual
+    return x, first.calls + 1 + second.calls, float(residual.max())
 
 
 def solve_potentials(vertices, faces, point=(0.0, 0.0, 0.0), method: str = "auto", progress: bool = False,

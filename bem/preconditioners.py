@@ -53,21 +53,29 @@ def spatial_clusters(points: np.ndarray, size: int) -> list[np.ndarray]:
 
 
 class BlockJacobi:
-    """``M^-1`` for M the block diagonal of a matrix over clusters of panels, each block LU-factorised.
+    """``M^-1`` for M the block diagonal of a matrix over clusters of panels.
 
     Build with :meth:`of_dense` (blocks cut from an assembled matrix) or :meth:`of_sparse` (from a
     sparse near-field matrix). ``apply(v)`` takes (N, k) panel values and returns ``M^-1 v``;
     ``multiply(v)`` returns ``M v`` (blocks cut again from the matrix, kept by reference, not
-    copied). Memory: the LU factors, at most ``8 N block_size`` bytes. Build and apply it with one
-    BLAS thread (:func:`bem.dense.gmres_solve` does): on blocks this small OpenBLAS's threads cost
-    more in waiting for each other than they gain, 4-18x on a loaded machine.
+    copied). The blocks' inverses are stacked by block size (bisection makes one or two sizes), so
+    that a product is one batched matrix product per size: LU solves per block cost 45 % of a
+    7168-panel matrix pass in call overhead. Memory: the inverses, at most ``8 N block_size`` bytes.
+    Build and apply it with one BLAS thread (:func:`bem.dense.gmres_solve` does): on blocks this
+    small OpenBLAS's threads cost more in waiting for each other than they gain, 4-18x on a
+    loaded machine.
     """
 
     def __init__(self, matrix, blocks: list[np.ndarray]):
         self.matrix = matrix
         self.blocks = blocks
-        self.factors = [scipy.linalg.lu_factor(self._block(idx), overwrite_a=True, check_finite=False)
-                        for idx in blocks]
+        sizes = np.array([b.size for b in blocks])
+        self.groups = []  # (index (n_g, s), inverses (n_g, s, s)) for each block size s
+        for size in np.unique(sizes):
+            index = np.stack([b for b in blocks if b.size == size])
+            inverses = np.stack([scipy.linalg.inv(self._block(idx), overwrite_a=True, check_finite=False)
+                                 for idx in index])
+            self.groups.append((index, inverses))
 
     @classmethod
     def of_dense(cls, matrix: np.ndarray, centroids: np.ndarray, block_size: int) -> "BlockJacobi":
@@ -94,6 +102,6 @@ class BlockJacobi:
     def apply(self, v: np.ndarray) -> np.ndarray:
         """``M^-1 v`` for (N, k) v."""
         out = np.empty_like(v)
-        for idx, lu in zip(self.blocks, self.factors):
-            out[idx] = scipy.linalg.lu_solve(lu, v[idx], check_finite=False)
+        for index, inverses in self.groups:
+            out[index] = np.matmul(inverses, v[index])
         return out

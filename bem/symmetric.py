@@ -838,11 +838,12 @@ class FoldedOperator(Operator):
 
     def _lockstep_gmres(self, product, stacked: np.ndarray, owner: list[tuple[int, int]]):
         """block_gmres of the stacked (block, column) problems; with :attr:`points`, the dense solver's rule
-        (:func:`bem.dense.gmres_solve`): plain for ``SLOW_AFTER[0]`` products, then, if a residual is still above
-        ``SLOW_AFTER[1]``, on from there right-preconditioned by each block's own diagonal blocks."""
-        from bem.dense import SLOW_AFTER
+        (:func:`bem.dense.gmres_solve`): where a block has ``PRECONDITION_MIN_PANELS`` unknowns or more, plain
+        for ``SLOW_AFTER[0]`` products, then, if a residual is still above ``SLOW_AFTER[1]``, on from there
+        right-preconditioned by each block's own diagonal blocks."""
+        from bem.dense import PRECONDITION_MIN_PANELS, SLOW_AFTER
 
-        if self.points is None:
+        if self.points is None or int(self.sizes.max()) < PRECONDITION_MIN_PANELS:
             return block_gmres(product, stacked, rtol=SUB_RTOL, restart=SUB_RESTART, maxiter=SUB_MAX_PRODUCTS,
                                inner_rtol=0.5 * SUB_RTOL, verify=False)
         first = block_gmres(product, stacked, rtol=SUB_RTOL, restart=SUB_RESTART, maxiter=SUB_MAX_PRODUCTS,

@@ -2,9 +2,9 @@
 
 For each body, the dense system of its panels (one assembly), solved twice to the GMRES tolerance
 (relative residual 1e-10, six columns): plain GMRES (``gmres_solve`` without the centroids, the
-solver before the switch) and the shipped one (plain for ``SLOW_AFTER[0]`` products, then
-block-Jacobi on clusters of at most ``block_size(N)`` panels if a residual is still above
-``SLOW_AFTER[1]``). Bodies: generated smooth hulls (sphere, (3, 1, 0.5) ellipsoid, Myring hull), flat
+solver before the switch) and the shipped one (from ``PRECONDITION_MIN_PANELS`` panels: plain for
+``SLOW_AFTER[0]`` products, then block-Jacobi on clusters of at most ``block_size(N)`` panels if a
+residual is still above ``SLOW_AFTER[1]``; the same as plain below). Bodies: generated smooth hulls (sphere, (3, 1, 0.5) ellipsoid, Myring hull), flat
 refinements of a cube, a 1 x 1 x 0.02 m plate and the box-and-plate ROV of bench_estimate.py, and,
 where ``../shared/real-meshes`` (or ``KBEM_REAL_MESHES``) holds them, the RexROV, saga and WHOI
 glider unions flat-refined (their files as published, repaired and united as kbem does).
@@ -66,8 +66,10 @@ def cases(quick: bool):
     yield "cube", lambda: _flat(validate_hull(*_mesh(_box((1.0, 1.0, 1.0))), name="cube"), 3072)
     rov = trimesh.boolean.union([_box((1.2, 0.8, 0.6)), _box((1.6, 1.2, 0.03), (0.0, 0.0, -0.3))], engine="manifold")
     yield "box-and-plate ROV", lambda: _flat(validate_hull(*_mesh(rov), name="rov"), 8000)
+    yield "box-and-plate ROV", lambda: _flat(validate_hull(*_mesh(rov), name="rov"), 30000)
     for name, panels in (("rexrov_RexROV_no_props.stl", 6000), ("rexrov_RexROV_no_props.stl", 22000),
-                         ("saga.stl", 9000), ("whoi_glider_collision.dae", 6000)):
+                         ("saga.stl", 9000), ("whoi_glider_collision.dae", 6000),
+                         ("whoi_glider_collision.dae", 14000)):
         path = os.path.join(REAL_MESHES, name)
         if os.path.exists(path):
             yield name.split("_")[0].split(".")[0], (lambda path=path, panels=panels:
@@ -109,8 +111,9 @@ def main():
 
     for _, make in cases(quick=True):  # compile or load the kernels (the blocks' too): not in the figures
         run(make())
-    print(f"GMRES to {dense.GMRES_RTOL:g}, six columns; switch after {dense.SLOW_AFTER[0]} products if a residual "
-          f"> {dense.SLOW_AFTER[1]:g}; blocks of <= N/16 panels, 256 to {dense.BLOCK_SIZE}; times in s (warm)")
+    print(f"GMRES to {dense.GMRES_RTOL:g}, six columns; from {dense.PRECONDITION_MIN_PANELS} panels, switch after "
+          f"{dense.SLOW_AFTER[0]} products if a residual > {dense.SLOW_AFTER[1]:g}; blocks of <= N/16 panels, 256 to "
+          f"{dense.BLOCK_SIZE}; times in s (warm)")
     head = f"{'body':24s} {'panels':>7s} {'plain':>6s} {'now':>5s} {'plain s':>8s} {'now s':>7s} {'blocks':>6s} {'|dx|':>8s}"
     print(head)
     print("-" * len(head))

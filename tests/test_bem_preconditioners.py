@@ -80,11 +80,13 @@ def test_slow_after_stops_every_column_when_one_is_slow(rng):
     assert res.converged(1e-10) and res.calls > 4  # none slow: no stop
 
 
-def test_thin_plate_goes_on_preconditioned_and_agrees_with_lu(thin_plate):
+def test_thin_plate_goes_on_preconditioned_and_agrees_with_lu(thin_plate, monkeypatch):
     p, op = thin_plate
+    _, small_products, _ = dense.gmres_solve(op, op.rhs, p.centroids)
+    monkeypatch.setattr(dense, "PRECONDITION_MIN_PANELS", 0)  # 3072 panels: below it the blocks would not pay
     x, products, residual = dense.gmres_solve(op, op.rhs, p.centroids)
     plain, plain_products, _ = dense.gmres_solve(op, op.rhs)  # without centroids: plain GMRES
-    assert residual <= 1e-10 and products < plain_products
+    assert residual <= 1e-10 and products < plain_products == small_products
     lu = DenseOperator(op.matrix.copy())
     lu.factor()
     ref = lu.solve(op.rhs)
@@ -119,6 +121,7 @@ def _folded_solutions(hull, monkeypatch):
         return original(*args, **kwargs)
 
     monkeypatch.setattr(BlockJacobi, "of_dense", counting)
+    monkeypatch.setattr(dense, "PRECONDITION_MIN_PANELS", 0)  # these blocks are small: allow the switch
     shipped = solve_symmetric(problem)
     kinds = list(built)
     monkeypatch.setattr(dense, "SLOW_AFTER", (10**6, 1.0))  # never switch: the folded solver before it
