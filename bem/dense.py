@@ -43,9 +43,11 @@ GMRES_RESTART = 60
 #: Products before GMRES gives up (ten full cycles).
 GMRES_MAX_PRODUCTS = 600
 #: ``(m, r)``: if a column's plain GMRES residual is still above r after m products, all go on
-#: block-Jacobi preconditioned. Smooth hulls are at 1e-6 to 1e-7 after 6 products (9-14 to
-#: GMRES_RTOL) and never pay for the blocks; plates and CAD unions are at 1e-2 to 5e-2.
-SLOW_AFTER = (6, 1e-4)
+#: block-Jacobi preconditioned. At 1e-2 after 6, GMRES is heading for 30 products or more (6 log(1e-10)
+#: / log(r)): box frames and CAD unions (2-3e-2: the RexROV's 47, the saga AUV's 45, a box-and-plate
+#: ROV's 37); smooth hulls are at 1e-6 to 1e-9 (8-14 products), a cube at 5e-5 (17), the WHOI glider
+#: at 2e-3 (24), where the blocks cost more than they save.
+SLOW_AFTER = (6, 1e-2)
 #: Most panels per block of that preconditioner: blocks of N/16 panels, 256 to BLOCK_SIZE (bisection
 #: then makes them half to all of that). Larger blocks take fewer products (the RexROV union of 5376
 #: panels 22, 22, 20 from the start at 256, 512, 1024) but their inverses cost 2 N s^2 flops to build
