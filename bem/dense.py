@@ -8,11 +8,13 @@ would be a no-op; unpreconditioned GMRES converges in 7-10 iterations on
 spheres and ellipsoids up to aspect 10, 16 on a cube and 30 on a (1, 1, 0.02)
 disk. Each iteration is one pass over the matrix for all six right-hand sides
 (:func:`bem.operators.matmat6` through :func:`bem.krylov.block_gmres`).
-Where the panels' centroids are given and GMRES converges slowly (``SLOW_AFTER``), it goes
-on right-preconditioned by the matrix's own diagonal blocks on spatial clusters
-(:class:`bem.preconditioners.BlockJacobi`): 1.3-1.8x fewer products on thin plates, box
-frames and CAD unions (33 -> 18 on a 1 x 1 x 0.02 plate, 40 -> 25 on the saga AUV, 34 -> 24
-on the RexROV); smooth hulls converge fast without it and never build it.
+Where the panels' centroids are given, the system has ``PRECONDITION_MIN_PANELS`` rows or more
+and GMRES converges slowly (``SLOW_AFTER``), it goes on right-preconditioned by the matrix's
+own diagonal blocks on spatial clusters (:class:`bem.preconditioners.BlockJacobi`). Measured
+alone (``benchmarks/bench_preconditioner.py``): the RexROV union of 21504 panels 47 -> 28
+products, 11.7 -> 7.3 s; a box-and-plate ROV of 28672 panels gains nothing (37 -> 38 products,
+21.5 -> 23.1 s); smooth hulls, cubes and the WHOI glider converge fast without it and never
+build it.
 
 Depends on: numpy, threadpoolctl, bem.operators, bem.krylov, bem.preconditioners, bem.problem, bem.thresholds.
 """

@@ -2,18 +2,20 @@
 
 The panels are split by recursive coordinate bisection (:func:`spatial_clusters`) into
 clusters of at most ``block_size`` panels (and at least half of it); the preconditioner
-``M`` is the block diagonal of the system matrix over those clusters, each block
-LU-factorised, and GMRES solves ``A M^-1 y = b``, ``x = M^-1 y``.
+``M`` is the block diagonal of the system matrix over those clusters, each block inverted,
+and GMRES solves ``A M^-1 y = b``, ``x = M^-1 y``.
 
-When it pays (GMRES products to a relative residual of 1e-10, blocks of 1024 panels): on a
-body whose double layer couples panels a few panel sizes apart strongly -- thin plates and
-fins, whose two faces see each other at nearly 2 pi, boxes and frames -- the slow modes are
-local and the blocks hold them: 33 -> 13 on a 1 x 1 x 0.02 plate of 3072 panels, 34 -> 20 on
-the RexROV union of 5376, 40 -> 20 on the saga AUV's. On a smooth hull the slow modes are
-global (low harmonics) and the blocks can only distort a spectrum already clustered at 1/2:
-a (3, 1, 0.5) ellipsoid of 20008 panels takes 13 products instead of 9. So
-:func:`bem.dense.gmres_solve` runs plain GMRES first and builds the blocks only when it is
-slow.
+What it does (GMRES products to a relative residual of 1e-10, measured with blocks of 1024
+panels from the first product): on a body whose double layer couples panels a few panel sizes
+apart strongly -- thin plates and fins, whose two faces see each other at nearly 2 pi, boxes,
+frames, unions of CAD parts with long thin facets -- the slow modes are local and the blocks
+hold them: 33 -> 13 on a 1 x 1 x 0.02 plate of 3072 panels, 34 -> 20 on the RexROV union of
+5376, 40 -> 20 on the saga AUV's. On a smooth hull the slow modes are global (low harmonics)
+and the blocks only distort a spectrum already clustered at 1/2: a (3, 1, 0.5) ellipsoid of
+20008 panels takes 13 products instead of 9. And it is not free: building the blocks costs
+2 N s^2 flops, each product N s more. So :func:`bem.dense.gmres_solve` runs plain GMRES first
+and builds the blocks only on a large system that converges slowly
+(``benchmarks/bench_preconditioner.py``).
 
 Depends on: numpy, scipy, bem.errors.
 """
