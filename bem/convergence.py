@@ -271,6 +271,8 @@ class ConvergedAddedMass:
     reconstruction_time_s : wall time of its solves (s), 0 without it.
     reconstruction_note : why a smooth ladder of a mesh has no ``reconstruction_error`` ("" otherwise).
     refanned : what :func:`hulls.adapt.refan_creased_polygons` did before a smooth ladder ("" nothing).
+    interrupted : the ladder was stopped by Ctrl-C (KeyboardInterrupt) after its first level: the result
+        is that of the levels solved (a Ctrl-C during the first level is raised as usual).
     assumed_order : the order a two-level estimate assumes (ASSUMED_ORDER, or ASSUMED_ORDER_SHARP where the
         surface has sharp edges); not used with three levels.
     """
@@ -293,6 +295,7 @@ class ConvergedAddedMass:
     reconstruction_note: str = ""
     refanned: str = ""
     assumed_order: float = ASSUMED_ORDER
+    interrupted: bool = False
 
     @property
     def matrix(self) -> np.ndarray:
@@ -493,6 +496,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     current = base
     current_plan = plan(base)
     stop = ""
+    interrupted = False
     while True:
         t0 = time.perf_counter()
         try:
@@ -503,6 +507,13 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
             # the levels solved are kept: the estimate is made from them, and the stop says why
             stop = (f"out of memory solving the next level ({current.n_panels} panels: "
                     f"{str(exc) or type(exc).__name__}); lower --max-memory or --max-panels to plan within it")
+            break
+        except KeyboardInterrupt:  # Ctrl-C: the levels solved are the user's, kept as above
+            if not levels:
+                raise
+            stop = (f"interrupted (Ctrl-C) while solving the next level ({current.n_panels} panels): the estimate is "
+                    f"from the {len(levels)} level{'s' if len(levels) > 1 else ''} solved before")
+            interrupted = True
             break
         levels.append(Level(current, result, current.n_panels, time.perf_counter() - t0))
         estimate = _estimate(levels, assumed)
@@ -565,7 +576,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     if geometry == "smooth" and refine is None and len(levels) == 2:
         recon_note = ("not including the reconstructed surface's own error: with two levels its three level-1 "
                       "solves would be as large as the finest")
-    if geometry == "smooth" and refine is None and len(levels) >= 3:
+    if geometry == "smooth" and refine is None and len(levels) >= 3 and not interrupted:
         t0 = time.perf_counter()
         recon = reconstruction_error(levels[0].hull, levels[1].result.matrix, solve, crease_angle_deg)
         recon_time = time.perf_counter() - t0
@@ -579,7 +590,8 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
                               asymptotic=asymptotic, extrapolated=0.5 * (extrapolated + extrapolated.T),
                               levels=tuple(levels), geometry=geometry, fitted=fitted, tol=tol, reached=reached,
                               stop_reason=stop, quads=quads, reconstruction_error=recon, reconstruction_time_s=recon_time,
-                              reconstruction_note=recon_note, refanned=refanned, assumed_order=assumed)
+                              reconstruction_note=recon_note, refanned=refanned, assumed_order=assumed,
+                              interrupted=interrupted)
 
 
 def _fit_quietly(hull: Hull, budget: int, crease_angle_deg: float) -> tuple[FittedMesh, list]:

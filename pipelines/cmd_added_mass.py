@@ -671,6 +671,9 @@ def run(args) -> int:
         print(f"\nwrote {args.json}")
     # --export takes the same payload as the JSON: with the ladder's error estimate in its comments
     _write_solution(args, result, hull, payload, motion, export_out)
+    if conv is not None and conv.interrupted:  # the levels solved are reported and written: say so, as Ctrl-C does
+        print("kbem: interrupted; the levels solved before it are reported and written above", file=sys.stderr)
+        return 130
     return 0
 
 

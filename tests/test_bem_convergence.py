@@ -274,6 +274,44 @@ def test_a_level_that_runs_out_of_memory_keeps_the_levels_solved():
         converged_added_mass(_cube(), tol=1e-6, solver=lambda h: solver(refine_flat(h, 3)), fit=False)
 
 
+def test_ctrl_c_during_a_level_keeps_the_levels_solved(tmp_path, capsys, monkeypatch):
+    """Ctrl-C in the middle of a long ladder: the levels already solved are the user's (the estimate they
+    give, written to --json), the stop reason says so, and the command exits 130 as for any Ctrl-C."""
+    import json
+
+    import bem.convergence
+
+    def solver(h):
+        if h.n_panels > 200:
+            raise KeyboardInterrupt
+        return bem.added_mass(h, symmetry=None)
+
+    conv = converged_added_mass(_cube(), tol=1e-6, solver=solver, fit=False)  # 12, 48, 192, then Ctrl-C
+    assert conv.interrupted and [lv.panels for lv in conv.levels] == [12, 48, 192]
+    assert np.all(np.isfinite(conv.error_estimate))
+    assert conv.stop_reason.startswith("interrupted (Ctrl-C) while solving the next level (768 panels)")
+    with pytest.raises(KeyboardInterrupt):  # nothing solved yet: the interrupt is the user's, as usual
+        converged_added_mass(_cube(), tol=1e-6, solver=lambda h: solver(refine_flat(h, 3)), fit=False)
+
+    original, solved = bem.convergence.added_mass, []
+
+    def interrupted_at_the_third_level(h, **kwargs):
+        if len(solved) == 2:
+            raise KeyboardInterrupt
+        solved.append(h.n_panels)
+        return original(h, **kwargs)
+
+    monkeypatch.setattr(bem.convergence, "added_mass", interrupted_at_the_third_level)
+    mesh, out_json = tmp_path / "cube.stl", tmp_path / "cube.json"
+    trimesh.creation.box((1.0, 1.0, 1.0)).export(mesh)
+    code, out, err = _run_cli(["added-mass", mesh, "--max-panels", 768, "--json", out_json], capsys)
+    assert code == 130 and "interrupted; the levels solved before it are reported and written" in err
+    assert "interrupted (Ctrl-C) while solving the next level (768 panels)" in out
+    data = json.loads(out_json.read_text())
+    assert data["convergence"]["levels_panels"] == solved == [48, 192]
+    assert data["convergence"]["stop_reason"].startswith("interrupted (Ctrl-C)")
+
+
 def _as_file(vertices, faces, name):
     """A mesh as a user's file gives it: vertices and faces, no generator behind the ladder."""
     return validate_hull(np.array(vertices), np.array(faces), name=name)
