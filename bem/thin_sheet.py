@@ -275,7 +275,7 @@ def thin_sheet_estimate(sheet: Sheet, rho: float = 1025.0, point=(0.0, 0.0, 0.0)
     (of which -0.24 % and -0.40 % is the 64-gon's smaller area). Other arguments as
     :func:`thin_sheet_added_mass`.
     """
-    _require_sheet(sheet, "added_mass_with_sheets")
+    _require_sheet(sheet, "thin_sheet_estimate")
     if isinstance(min_panels, bool) or not isinstance(min_panels, (int, np.integer)) or min_panels < 4:
         raise BemInputError(f"min_panels must be an integer >= 4, got {min_panels!r}.")
     # the coarse level: no edge longer than that of an equilateral mesh of min_panels panels
