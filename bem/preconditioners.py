@@ -58,9 +58,10 @@ class BlockJacobi:
     """``M^-1`` for M the block diagonal of a matrix over clusters of panels.
 
     Build with :meth:`of_dense` (blocks cut from an assembled matrix) or :meth:`of_sparse` (from a
-    sparse near-field matrix). ``apply(v)`` takes (N, k) panel values and returns ``M^-1 v``;
-    ``multiply(v)`` returns ``M v`` (blocks cut again from the matrix, kept by reference, not
-    copied). The blocks' inverses are stacked by block size (bisection makes one or two sizes), so
+    sparse near-field matrix), or from any ``block_of(idx)`` that cuts a sub-block (the folded
+    blocks of bem.symmetric). ``apply(v)`` takes (N, k) panel values and returns ``M^-1 v``;
+    ``multiply(v)`` returns ``M v`` (blocks cut again by ``block_of``: the matrix is kept by
+    reference, not copied). The blocks' inverses are stacked by block size (bisection makes one or two sizes), so
     that a product is one batched matrix product per size: LU solves per block cost 45 % of a
     7168-panel matrix pass in call overhead. Memory: the inverses, at most ``8 N block_size`` bytes.
     Build and apply it with one BLAS thread (:func:`bem.dense.gmres_solve` does): on blocks this
@@ -68,37 +69,33 @@ class BlockJacobi:
     loaded machine.
     """
 
-    def __init__(self, matrix, blocks: list[np.ndarray]):
-        self.matrix = matrix
+    def __init__(self, block_of, blocks: list[np.ndarray]):
+        """``block_of(idx)`` the (s, s) sub-matrix of rows and columns ``idx``; ``blocks`` the index sets."""
+        self.block_of = block_of
         self.blocks = blocks
         sizes = np.array([b.size for b in blocks])
         self.groups = []  # (index (n_g, s), inverses (n_g, s, s)) for each block size s
         for size in np.unique(sizes):
             index = np.stack([b for b in blocks if b.size == size])
-            inverses = np.stack([scipy.linalg.inv(self._block(idx), overwrite_a=True, check_finite=False)
+            inverses = np.stack([scipy.linalg.inv(block_of(idx), overwrite_a=True, check_finite=False)
                                  for idx in index])
             self.groups.append((index, inverses))
 
     @classmethod
     def of_dense(cls, matrix: np.ndarray, centroids: np.ndarray, block_size: int) -> "BlockJacobi":
         """From the (N, N) assembled matrix and the panel centroids (N, 3), m."""
-        return cls(matrix, spatial_clusters(centroids, block_size))
+        return cls(lambda idx: matrix[np.ix_(idx, idx)], spatial_clusters(centroids, block_size))
 
     @classmethod
     def of_sparse(cls, matrix, centroids: np.ndarray, block_size: int) -> "BlockJacobi":
         """From a scipy.sparse (N, N) matrix (CSR) and the panel centroids (N, 3), m."""
-        return cls(matrix, spatial_clusters(centroids, block_size))
-
-    def _block(self, idx: np.ndarray) -> np.ndarray:
-        if isinstance(self.matrix, np.ndarray):
-            return self.matrix[np.ix_(idx, idx)]
-        return self.matrix[idx][:, idx].toarray()
+        return cls(lambda idx: matrix[idx][:, idx].toarray(), spatial_clusters(centroids, block_size))
 
     def multiply(self, v: np.ndarray) -> np.ndarray:
         """``M v`` for (N, k) v: the block-diagonal product (the inverse of :meth:`apply`)."""
         out = np.empty_like(v)
         for idx in self.blocks:
-            out[idx] = self._block(idx) @ v[idx]
+            out[idx] = self.block_of(idx) @ v[idx]
         return out
 
     def apply(self, v: np.ndarray) -> np.ndarray:

@@ -816,9 +816,18 @@ class FoldedOperator(Operator):
         on the stacked columns: ``apply(v)`` is ``M_c^-1`` on column j of block c (complex blocks
         on their [Re; Im] halves), ``multiply(v)`` is ``M_c``, the padding rows left 0."""
         from bem.dense import block_size
-        from bem.preconditioners import BlockJacobi
+        from bem.preconditioners import BlockJacobi, spatial_clusters
 
-        jacobi = {c: BlockJacobi.of_dense(self.block(c), self.points[c], block_size(int(self.sizes[c])))
+        def block_of(c):  # sub-blocks cut from the flat parts (self.block(c) of a complex block is a full copy)
+            s = int(self.sizes[c])
+            span = slice(int(self.offset[c]), int(self.offset[c]) + s * s)
+            ar = self.folded_r[span].reshape(s, s)
+            if not self.is_complex[c]:
+                return lambda idx: ar[np.ix_(idx, idx)]
+            ai = self.folded_i[span].reshape(s, s)
+            return lambda idx: ar[np.ix_(idx, idx)] + 1j * ai[np.ix_(idx, idx)]
+
+        jacobi = {c: BlockJacobi(block_of(c), spatial_clusters(self.points[c], block_size(int(self.sizes[c]))))
                   for c in sorted({c for c, _ in owner})}
 
         def per_column(v, columns, how):

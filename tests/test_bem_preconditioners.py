@@ -114,13 +114,13 @@ def _folded_solutions(hull, monkeypatch):
 
     problem = RadiationProblem.build(hull.vertices, hull.faces)
     built = []
-    original = BlockJacobi.of_dense
+    original = BlockJacobi.__init__
 
-    def counting(*args, **kwargs):
-        built.append(args[0].dtype)
-        return original(*args, **kwargs)
+    def counting(self, block_of, blocks):
+        built.append(block_of(blocks[0]).dtype)  # the kind of the folded block being preconditioned
+        original(self, block_of, blocks)
 
-    monkeypatch.setattr(BlockJacobi, "of_dense", counting)
+    monkeypatch.setattr(BlockJacobi, "__init__", counting)
     monkeypatch.setattr(dense, "PRECONDITION_MIN_PANELS", 0)  # these blocks are small: allow the switch
     shipped = solve_symmetric(problem)
     kinds = list(built)

@@ -157,6 +157,14 @@ def test_a_sweep_json_has_the_positions_kbem_simulate_needs(tmp_path, capsys, no
             f"which needs at least {MIN_TABLE_DISTANCES}") in err and "end the sweep in :4 or more" in err
 
 
+def _sweep_scenario(tmp_path, *lines):
+    """coast.toml: a 0.5 m sphere of 536.8 kg on the sweep table t.json (the seabed at z = -1 m), then ``lines``."""
+    scenario = tmp_path / "coast.toml"
+    scenario.write_text("\n".join(["[hull.rigid]", "mass = 536.8", "inertia = [53.7, 53.7, 53.7]",
+                                    "[hull.fluid]", 'sweep = "t.json"', "plane = -1.0", *lines, ""]))
+    return scenario
+
+
 def test_a_printed_sweep_of_two_positions_and_a_four_position_table_that_simulate_runs(tmp_path, capsys):
     code, out, _ = run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--sweep",
                         "seabed:z=-0.6..-2:2"], capsys)
@@ -164,12 +172,8 @@ def test_a_printed_sweep_of_two_positions_and_a_four_position_table_that_simulat
     table = tmp_path / "t.json"
     assert run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--sweep",
                 "seabed:z=-0.6..-2:4", "--json", table], capsys)[0] == 0
-    scenario = tmp_path / "coast.toml"
-    scenario.write_text("\n".join([
-        "[hull.rigid]", "mass = 536.8", "inertia = [53.7, 53.7, 53.7]",
-        "[hull.fluid]", 'sweep = "t.json"', "plane = -1.0",
-        "[initial]", "velocity = [0.5, 0.0, 0.0]",
-        "[simulation]", "duration = 0.5", "dt = 0.01", ""]))
+    scenario = _sweep_scenario(tmp_path, "[initial]", "velocity = [0.5, 0.0, 0.0]",
+                               "[simulation]", "duration = 0.5", "dt = 0.01")
     code, _, err = run(["simulate", scenario, "--out", tmp_path / "run.npz"], capsys)
     assert code == 0, err
     assert np.load(tmp_path / "run.npz")["times"][-1] == pytest.approx(0.5)
@@ -333,12 +337,8 @@ def test_a_run_that_leaves_its_sweep_table_is_kept(tmp_path, capsys):
     table = tmp_path / "t.json"
     assert run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--sweep",
                 "seabed:z=-0.6..-1.2:4", "--json", table], capsys)[0] == 0
-    scenario = tmp_path / "coast.toml"
-    scenario.write_text("\n".join([
-        "[hull.rigid]", "mass = 536.8", "inertia = [53.7, 53.7, 53.7]",
-        "[hull.fluid]", 'sweep = "t.json"', "plane = -1.0",
-        "[initial]", "velocity = [0.0, 0.0, 0.2]",
-        "[simulation]", "duration = 10.0", "dt = 0.01", "output_every = 7", ""]))
+    scenario = _sweep_scenario(tmp_path, "[initial]", "velocity = [0.0, 0.0, 0.2]",
+                               "[simulation]", "duration = 10.0", "dt = 0.01", "output_every = 7")
     npz, png = tmp_path / "run.npz", tmp_path / "run.png"
     code, out, err = run(["simulate", scenario, "--out", npz, "--plot", png], capsys)
     assert code == 1 and npz.exists() and png.exists()
@@ -412,10 +412,7 @@ def test_a_sweep_with_fixed_planes_is_not_a_simulate_table(tmp_path, capsys):
     code, out, _ = run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--sweep",
                         "seabed:z=-0.6..-1.2:4", "--boundary", "surface:z=2", "--json", table], capsys)
     assert code == 0 and "not a table `kbem simulate` takes" in out
-    scenario = tmp_path / "coast.toml"
-    scenario.write_text("\n".join(["[hull.rigid]", "mass = 536.8", "inertia = [53.7, 53.7, 53.7]",
-                                   "[hull.fluid]", 'sweep = "t.json"', "plane = -1.0",
-                                   "[simulation]", "duration = 0.5", "dt = 0.01", ""]))
+    scenario = _sweep_scenario(tmp_path, "[simulation]", "duration = 0.5", "dt = 0.01")
     code, _, err = run(["simulate", scenario, "--out", tmp_path / "run.npz"], capsys)
     assert code == 2 and "sweeps the seabed with fixed planes beside the hull (surface" in err
     assert "without --boundary" in err and not (tmp_path / "run.npz").exists()
