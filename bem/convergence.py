@@ -89,6 +89,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bem.dense import matrix_bytes
 from bem.solver import AddedMassResult, SolvePlan, added_mass, solve_plan
 from hulls.adapt import FittedMesh, fit_panels, refan_creased_polygons, sharp_edges, warn_thin_parts
 from hulls.errors import MeshRepairWarning
@@ -343,10 +344,6 @@ class ConvergedAddedMass:
                 f"geometry, levels {panels} panels, {orders}{state}{target}{why}")
 
 
-def _dense_bytes(n: int) -> int:
-    return 8 * n * n
-
-
 def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: str = "flat",
                          max_panels: int | None = None, level_memory: int = DEFAULT_LEVEL_MEMORY,
                          level_work: int = DEFAULT_LEVEL_WORK,
@@ -536,7 +533,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         # itself would detect its symmetry twice: 12 s on 82k panels)
         if not result.diagnostics.method.startswith("symmetric"):
             n = current.n_panels
-            current_plan = SolvePlan(max(current_plan.memory_bytes, 8 * n * n),
+            current_plan = SolvePlan(max(current_plan.memory_bytes, matrix_bytes(n)),
                                      max(current_plan.kernel_evaluations, n * n), 1)
         # the folded matrices grow like N^2, the assembly's rows like N (a 128-panel level folded on 32 turns
         # holds mostly rows: scaled as a whole by 16 per level it stopped a smooth ladder at 32768 panels,

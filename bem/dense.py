@@ -32,9 +32,11 @@ from bem.krylov import block_gmres
 from bem.operators import DEFAULT_RULE, DenseOperator, QuadratureRule, check_closed_surface
 from bem.preconditioners import BlockJacobi
 from bem.problem import PotentialSolution, RadiationProblem, check_potentials
-from bem.thresholds import DIRECT_MAX_PANELS
+from bem.thresholds import DIRECT_MAX_PANELS, SINGLE_MATRIX_MIN_PANELS
 
-__all__ = ["solve_dense", "solve_operator", "gmres_solve", "solve_potentials", "DENSE_METHODS", "GMRES_RTOL", "GMRES_RESTART", "GMRES_MAX_PRODUCTS", "SLOW_AFTER", "BLOCK_SIZE", "PRECONDITION_MIN_PANELS"]
+__all__ = ["solve_dense", "solve_operator", "gmres_solve", "solve_potentials", "matrix_dtype", "matrix_bytes",
+           "DENSE_METHODS", "GMRES_MATRIX_DTYPE", "GMRES_RTOL", "GMRES_RESTART", "GMRES_MAX_PRODUCTS", "SLOW_AFTER",
+           "BLOCK_SIZE", "PRECONDITION_MIN_PANELS"]
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +65,27 @@ BLOCK_SIZE = 512
 PRECONDITION_MIN_PANELS = 10000
 #: The methods of :func:`solve_dense`.
 DENSE_METHODS = ("auto", "direct", "gmres")
+#: Storage of a matrix that GMRES solves from SINGLE_MATRIX_MIN_PANELS panels (bem.thresholds): single precision.
+#: Each entry is computed in float64 and stored rounded (relative 1.2e-7 at most); the products sum in float64, so
+#: GMRES solves the rounded matrix to GMRES_RTOL as before, reading half the bytes per product, in half
+#: the memory. Measured (benchmarks/bench_matrix_precision.py): the tensors of a 5008-panel ellipsoid
+#: and of the saga and RexROV unions at 6000 panels move by 1e-11 to 1e-9 relative (the rounding
+#: errors of N entries per row average out), the GMRES products are the same in number, and a
+#: product of a 20000-panel matrix takes 0.23 s instead of 0.41 s on two loaded cores. LU keeps
+#: float64 (its O(N^3) work is compute-bound, and it runs on small matrices).
+GMRES_MATRIX_DTYPE = np.float32
+
+
+def matrix_dtype(n: int, method: str = "auto") -> np.dtype:
+    """The storage of :func:`solve_dense`'s n x n matrix: ``GMRES_MATRIX_DTYPE`` where GMRES solves it and n >=
+    ``SINGLE_MATRIX_MIN_PANELS``, else float64 (LU, and the small matrices)."""
+    gmres = method == "gmres" or (method == "auto" and n > DIRECT_MAX_PANELS)
+    return np.dtype(GMRES_MATRIX_DTYPE if gmres and n >= SINGLE_MATRIX_MIN_PANELS else np.float64)
+
+
+def matrix_bytes(n: int, method: str = "auto") -> int:
+    """Bytes of :func:`solve_dense`'s n x n matrix (:func:`matrix_dtype`)."""
+    return matrix_dtype(n, method).itemsize * n * n
 
 
 def _check_method(method) -> str:
@@ -82,7 +105,8 @@ def solve_dense(problem: RadiationProblem, method: str = "auto", progress: bool 
     """
     _check_method(method)
     t0 = time.perf_counter()
-    op = DenseOperator.assemble(problem.panels, problem.neumann, rule=rule, progress=progress)
+    op = DenseOperator.assemble(problem.panels, problem.neumann, rule=rule, progress=progress,
+                                dtype=matrix_dtype(problem.n_panels, method))
     check_closed_surface(op.row_sums)
     t1 = time.perf_counter()
     phi, chosen, iterations, residual = solve_operator(op, op.rhs, method, centroids=problem.panels.centroids)

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bem.dense import block_size, solve_dense
+from bem.dense import block_size, matrix_bytes, solve_dense
 from bem.errors import BemInputError, InsufficientMemoryError
 from bem.matrix_free import fmm_available as fmm_installed
 from bem.matrix_free import solve_matrix_free
@@ -86,10 +86,10 @@ def _gb(b: float) -> str:
 
 
 def _dense_bytes(n: int) -> int:
-    """The dense solve's matrix, its GMRES vectors and (GMRES above DIRECT_MAX_PANELS) its block-Jacobi
-    factors (bem.dense), bytes."""
+    """The dense solve's matrix (float64 for LU, float32 for GMRES: bem.dense.matrix_bytes), its GMRES
+    vectors and (GMRES above DIRECT_MAX_PANELS) its block-Jacobi factors (bem.dense), bytes."""
     blocks = 8 * block_size(n) * n if n > DIRECT_MAX_PANELS else 0
-    return 8 * n * n + 64 * n * 8 + blocks
+    return matrix_bytes(n) + 64 * n * 8 + blocks
 
 
 def memory_bytes(value, error=BemInputError) -> int:

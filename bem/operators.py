@@ -28,7 +28,8 @@ so it is well conditioned and GMRES converges in a few iterations.
 
 Assembly fuses the two operators: each parallel row computes its row of the
 matrix ``1/2 I - D`` and, on the fly, the row of ``-S @ Q`` for the Neumann
-columns Q, so S is never stored and the memory is one N x N float64 matrix.
+columns Q, so S is never stored and the memory is one N x N matrix: float64, or
+float32 where GMRES solves it (``dtype``; :data:`bem.dense.GMRES_MATRIX_DTYPE` says why).
 
 The operator interface
 ----------------------
@@ -214,8 +215,9 @@ def _direct_rows(row0, targets, self_index, sources, neumann_t, near2, out_matri
                    out_rhs[ii])
 
 
-def allocate_matrix(n: int, m: int | None = None) -> np.ndarray:
-    """An uninitialised C-contiguous (n, m) float64 array (m = n by default) in private anonymous memory.
+def allocate_matrix(n: int, m: int | None = None, dtype=np.float64) -> np.ndarray:
+    """An uninitialised C-contiguous (n, m) array of ``dtype`` (float64 or float32; m = n by default) in
+    private anonymous memory.
 
     Same as ``np.empty((n, m))`` except that the pages are ordinary 4 KiB ones:
     numpy asks for transparent huge pages on large arrays, and on the virtual
@@ -224,10 +226,11 @@ def allocate_matrix(n: int, m: int | None = None) -> np.ndarray:
     here). The memory is returned when the array is garbage-collected.
     """
     m = n if m is None else m
-    nbytes = n * m * 8
+    dtype = np.dtype(dtype)
+    nbytes = n * m * dtype.itemsize
     try:
         if nbytes < (64 << 20):
-            return np.empty((n, m))
+            return np.empty((n, m), dtype=dtype)
         buffer = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
     except (MemoryError, OSError) as exc:
         raise InsufficientMemoryError(
@@ -235,12 +238,12 @@ def allocate_matrix(n: int, m: int | None = None) -> np.ndarray:
             f"({exc}). Use a coarser mesh, a symmetric mesh with the symmetric solver, or the matrix-free "
             "solver (bem.matrix_free), whose memory grows linearly with the panel count."
         ) from None
-    return np.frombuffer(buffer, dtype=np.float64).reshape(n, m)
+    return np.frombuffer(buffer, dtype=dtype).reshape(n, m)
 
 
 def assemble_direct(geometry: Panels, neumann: np.ndarray, rule: QuadratureRule = DEFAULT_RULE,
                     progress: bool = False, block_rows: int = 512, return_row_sums: bool = False,
-                    sources: Panels | None = None):
+                    sources: Panels | None = None, dtype=np.float64):
     """The system of the exterior direct formulation (*): ``(1/2 I - D) phi = -S q``.
 
     Parameters
@@ -256,10 +259,13 @@ def assemble_direct(geometry: Panels, neumann: np.ndarray, rule: QuadratureRule 
         target lies on a source panel, the matrix is ``-D_sources = Omega / (4 pi)`` without
         the 1/2, and ``neumann`` is given on the sources (e.g. an image operator, see the
         module docstring).
+    dtype : storage of the matrix, float64 or float32 (each entry computed in float64 and stored
+        rounded, within two float32 units in the last place: the solid angle is stored, then scaled
+        by 1/(4 pi)); the right-hand side and the row sums are float64 either way.
 
     Returns
     -------
-    matrix : (N, N_s) float64 ``1/2 I - D`` (dimensionless), rows sum to 1 on a closed mesh.
+    matrix : (N, N_s) ``1/2 I - D`` (dimensionless, of ``dtype``), rows sum to 1 on a closed mesh.
     rhs : (N, 6) float64 ``-S @ neumann`` (units of the Neumann data times m).
     row_sums : (N,) only with ``return_row_sums``.
     """
@@ -273,7 +279,9 @@ def assemble_direct(geometry: Panels, neumann: np.ndarray, rule: QuadratureRule 
                             f"got {q.shape}.")
     qt = np.ascontiguousarray(q.T)
     own = np.arange(n, dtype=np.int64) if sources is None else np.full(n, -1, dtype=np.int64)
-    matrix = allocate_matrix(n, ns)
+    if np.dtype(dtype) not in (np.dtype(np.float64), np.dtype(np.float32)):
+        raise BemInputError(f"assemble_direct stores the matrix as float64 or float32, got dtype {dtype!r}.")
+    matrix = allocate_matrix(n, ns, dtype)
     rhs = np.empty((n, 6))
     near2 = rule.near2
     starts = range(0, n, block_rows)
@@ -284,7 +292,7 @@ def assemble_direct(geometry: Panels, neumann: np.ndarray, rule: QuadratureRule 
     for r0 in starts:
         r1 = min(r0 + block_rows, n)
         _direct_rows(r0, g.centroids, own, src, qt, near2, matrix[r0:r1], rhs[r0:r1])
-    row_sums = matrix.sum(axis=1)  # one pass; NaN/inf in a row shows in its sum
+    row_sums = matrix.sum(axis=1, dtype=np.float64)  # one pass; NaN/inf in a row shows in its sum
     if not np.all(np.isfinite(row_sums)):
         check_finite("BEM matrix", matrix)
     check_finite("BEM right-hand side", rhs)
@@ -382,13 +390,15 @@ def _matmat6_rows(matrix, xt, out):
 
 
 def matmat6(matrix: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``matrix @ x`` for a C-contiguous float64 (m, n) matrix and x (n, k), k <= 6.
+    """``matrix @ x`` for a C-contiguous float64 or float32 (m, n) matrix and x (n, k), k <= 6.
 
     The product of the GMRES iterations: one memory-bound pass over the
-    matrix for all six radiation problems (x is padded to six columns).
+    matrix for all six radiation problems (x is padded to six columns). The sums are
+    float64 either way (a float32 entry is widened exactly), so a float32 matrix is the
+    same product of the rounded matrix, read in half the time.
     """
-    if matrix.dtype != np.float64 or not matrix.flags.c_contiguous or matrix.ndim != 2:
-        raise BemInputError("matmat6 needs a C-contiguous float64 matrix (the assembled BEM matrix).")
+    if matrix.dtype not in (np.float64, np.float32) or not matrix.flags.c_contiguous or matrix.ndim != 2:
+        raise BemInputError("matmat6 needs a C-contiguous float64 or float32 matrix (the assembled BEM matrix).")
     x = np.asarray(x, dtype=np.float64)
     if x.ndim != 2 or x.shape[0] != matrix.shape[1] or x.shape[1] > 6:
         raise BemInputError(f"Expected x of shape ({matrix.shape[1]}, k <= 6), got {x.shape}.")
@@ -475,16 +485,17 @@ class DenseOperator(Operator):
     """The assembled N x N matrix ``1/2 I - D`` of (*), and the right-hand side ``-S q`` built with it.
 
     :meth:`assemble` builds both from the panels and the Neumann data (one fused pass, S never
-    stored). ``matmat`` is the memory-bound one-pass product :func:`matmat6` (six columns per
-    pass); :meth:`factor` LU-factorises the matrix IN PLACE (no second N x N copy), after which
-    :meth:`solve` works and :meth:`matmat` does not.
+    stored), the matrix stored as float64 or float32 (``dtype``). ``matmat`` is the memory-bound
+    one-pass product :func:`matmat6` (six columns per pass, float64 sums); :meth:`factor`
+    LU-factorises the matrix IN PLACE (no second N x N copy; in single precision for a float32
+    matrix), after which :meth:`solve` works and :meth:`matmat` does not.
     """
 
     can_factor = True
 
     def __init__(self, matrix: np.ndarray, rhs: np.ndarray | None = None, row_sums: np.ndarray | None = None):
-        if matrix.dtype != np.float64 or matrix.ndim != 2 or not matrix.flags.c_contiguous:
-            raise BemInputError("DenseOperator needs a C-contiguous float64 (n, n) matrix.")
+        if matrix.dtype not in (np.float64, np.float32) or matrix.ndim != 2 or not matrix.flags.c_contiguous:
+            raise BemInputError("DenseOperator needs a C-contiguous float64 or float32 (n, n) matrix.")
         self.matrix = matrix
         self.rhs = rhs
         self.row_sums = row_sums
@@ -493,9 +504,10 @@ class DenseOperator(Operator):
 
     @classmethod
     def assemble(cls, panels: Panels, neumann: np.ndarray, rule: QuadratureRule = DEFAULT_RULE,
-                 progress: bool = False) -> "DenseOperator":
-        """Assemble ``1/2 I - D`` and ``-S neumann`` (:func:`assemble_direct`), with the row sums."""
-        matrix, rhs, row_sums = assemble_direct(panels, neumann, rule=rule, progress=progress, return_row_sums=True)
+                 progress: bool = False, dtype=np.float64) -> "DenseOperator":
+        """Assemble ``1/2 I - D`` (stored as ``dtype``) and ``-S neumann`` (:func:`assemble_direct`), with the row sums."""
+        matrix, rhs, row_sums = assemble_direct(panels, neumann, rule=rule, progress=progress, return_row_sums=True,
+                                                dtype=dtype)
         return cls(matrix, rhs, row_sums)
 
     def matmat(self, X: np.ndarray) -> np.ndarray:
@@ -515,4 +527,4 @@ class DenseOperator(Operator):
     def solve(self, B: np.ndarray) -> np.ndarray:
         if self._lu is None:
             raise BemInputError("DenseOperator.solve needs factor() first.")
-        return scipy.linalg.lu_solve(self._lu, B, trans=1, check_finite=False)
+        return np.asarray(scipy.linalg.lu_solve(self._lu, B, trans=1, check_finite=False), dtype=np.float64)

@@ -83,8 +83,9 @@ class BlockJacobi:
 
     @classmethod
     def of_dense(cls, matrix: np.ndarray, centroids: np.ndarray, block_size: int) -> "BlockJacobi":
-        """From the (N, N) assembled matrix and the panel centroids (N, 3), m."""
-        return cls(lambda idx: matrix[np.ix_(idx, idx)], spatial_clusters(centroids, block_size))
+        """From the (N, N) assembled matrix (float64 or float32) and the panel centroids (N, 3), m."""
+        # a float32 matrix (bem.dense.GMRES_MATRIX_DTYPE) gives float64 blocks: the inverses in double precision
+        return cls(lambda idx: matrix[np.ix_(idx, idx)].astype(np.float64), spatial_clusters(centroids, block_size))
 
     @classmethod
     def of_sparse(cls, matrix, centroids: np.ndarray, block_size: int) -> "BlockJacobi":

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from bem.dense import GMRES_RTOL, solve_dense, solve_potentials
+from bem.dense import GMRES_RTOL, matrix_bytes, solve_dense, solve_potentials
 from bem.errors import BemInputError, GmresNotConvergedError, SymmetryMismatchError
 from bem.matrix_free import solve_matrix_free
 from bem.method import solve_auto
@@ -342,7 +342,7 @@ def solve_plan(hull_or_vertices_faces, symmetry="auto", method: str = "auto") ->
     """
     vertices, faces, _ = _mesh_of(hull_or_vertices_faces)
     n = len(faces)
-    whole = SolvePlan(8 * n * n, n * n, 1)
+    whole = SolvePlan(matrix_bytes(n, method if method in ("direct", "gmres") else "auto"), n * n, 1)
     if method not in ("auto", "symmetric"):
         return whole
     group = _symmetry_group(symmetry, vertices, faces)

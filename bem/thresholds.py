@@ -4,6 +4,9 @@
 name                           value     meaning
 =============================  ========  ================================================
 ``DIRECT_MAX_PANELS``          1,500     dense LU up to this many panels, dense GMRES above
+``SINGLE_MATRIX_MIN_PANELS``   4,000     from here dense GMRES stores its matrix in float32
+                                         (bem.dense.GMRES_MATRIX_DTYPE: half the memory and
+                                         product time, tensors within 1e-9)
 ``FMM_MIN_PANELS``             40,000    from here the far field goes to fmm3dpy (if
                                          installed); below, the numba direct sum is faster
 ``MEMORY_MARGIN``              0.6       fraction of the free memory a solve may plan on
@@ -21,10 +24,15 @@ Depends on: nothing.
 
 from __future__ import annotations
 
-__all__ = ["DIRECT_MAX_PANELS", "FMM_MIN_PANELS", "MEMORY_MARGIN", "MATRIX_FREE_BYTES_PER_PANEL"]
+__all__ = ["DIRECT_MAX_PANELS", "FMM_MIN_PANELS", "MEMORY_MARGIN", "MATRIX_FREE_BYTES_PER_PANEL",
+           "SINGLE_MATRIX_MIN_PANELS"]
 
 #: ``method="auto"`` uses dense LU up to this many panels, dense GMRES above (if the matrix fits).
 DIRECT_MAX_PANELS = 1500
+#: From this many panels a dense matrix that GMRES solves is stored in single precision (bem.dense); below, the
+#: matrix is at most 128 MB and its products take milliseconds, and the potentials stay those of the
+#: float64 matrix (panel by panel the rounding moves them by up to about 1e-7 of the largest).
+SINGLE_MATRIX_MIN_PANELS = 4000
 #: From this many panels the matrix-free far field is summed by fmm3dpy (if installed).
 FMM_MIN_PANELS = 40000
 #: Fraction of the free memory a solve may plan to use.

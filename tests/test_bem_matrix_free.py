@@ -126,11 +126,11 @@ def test_fmm_far_field_equals_direct_sum(small, rng):
 
 
 def test_chooser_picks_o_n_memory_when_dense_does_not_fit():
-    n = 20000  # dense matrix 3.2 GB
+    n = 20000  # dense matrix 1.6 GB: GMRES stores it in float32 (bem.dense.GMRES_MATRIX_DTYPE)
     roomy = choose_method(n, available_memory=64 * 10**9, fmm_available=True)
     assert roomy.name == "gmres"
     tight = choose_method(n, available_memory=2 * 10**9, fmm_available=False)
-    assert tight.name == "matrix-free" and "dense matrix needs 3.29 GB" in tight.reason  # 3.2 GB matrix, 0.09 GB GMRES vectors and block inverses
+    assert tight.name == "matrix-free" and "dense matrix needs 1.69 GB" in tight.reason  # 1.6 GB matrix, 0.09 GB GMRES vectors and block inverses
     big = choose_method(100000, available_memory=8 * 10**9, fmm_available=True)
     assert big.name == "fmm" and big.memory_bytes < 8 * 10**9
     assert choose_method(100000, available_memory=8 * 10**9, fmm_available=False).name == "matrix-free"
