@@ -70,7 +70,8 @@ from __future__ import annotations
 import json
 import re
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -175,6 +176,9 @@ class Source:
     raw_asymmetry: float | None = None
     rigid: SpatialInertia | None = None
     boundary: dict | None = None
+    #: For a results-store row: () -> (volume centroid (3,) m or None, why none), called only when the centroid
+    #: is wanted (rebuilding the row's hull can take a moment); None: ``volume_centroid`` is all there is.
+    find_centroid: Callable[[], tuple[np.ndarray | None, str]] | None = field(default=None, compare=False, repr=False)
 
 
 def _matrix(value, what: str, origin: str) -> np.ndarray:
@@ -281,6 +285,48 @@ def boundary_lines(prep) -> list[str]:
     return lines
 
 
+def stored_centroid(key, source, params, solver, mesh, point) -> tuple[np.ndarray | None, str]:
+    """The volume centroid (3,) m of the hull a results-store row was computed for, or (None, why not).
+
+    The store keeps the tensor about the point it was solved about, not the hull. A row solved about
+    ``"centroid"`` has that centroid as its point. Otherwise the hull is rebuilt from what the row records (its
+    generator and parameters, or its mesh file with the options it was read with) and its centroid is taken only
+    if the rebuilt mesh is the one solved: its variant key (a hash of the mesh and the solver settings) is the
+    row's ``key``. ``source``, ``params``, ``solver`` and ``mesh`` are the row's (`pipelines.store.StoredResult`).
+    """
+    import warnings
+
+    from pipelines.variants import SolverSettings, Variant, variant_key
+
+    if not isinstance(solver, dict) or not isinstance(source, str):
+        return None, "the row records no solver settings and no hull source"
+    if solver.get("point") == "centroid" and point is not None:
+        return np.array(point, dtype=float), ""
+    mesh = mesh if isinstance(mesh, dict) else {}
+    units = mesh.get("units")
+    units = units[len("--units "):] if isinstance(units, str) and units.startswith("--units ") else None
+    try:
+        settings = SolverSettings(**solver)
+        if source.startswith("generator:"):
+            v = Variant(id="stored", params=dict(params or {}), generator=source[len("generator:"):], solver=settings)
+            what = f"its generator {v.generator!r} with the stored parameters"
+        else:
+            if not Path(source).is_file():
+                return None, f"its mesh file {source} is not there to rebuild the hull from"
+            v = Variant(id="stored", mesh_path=source, solver=settings, units=units,
+                        repair=bool(mesh.get("repair", False)), up_axis=mesh.get("up_axis"))
+            what = f"its mesh file {source}"
+        with warnings.catch_warnings():  # the batch said them when it read the mesh
+            warnings.simplefilter("ignore")
+            hull = v.build()
+    except (KbemError, OSError, TypeError, ValueError) as exc:
+        return None, f"its hull could not be rebuilt ({type(exc).__name__}: {exc})"
+    if variant_key(hull.vertices, hull.faces, settings) != key:
+        return None, (f"the hull rebuilt from {what} is not the mesh that was solved (another variant key: the "
+                      "generator or the file changed since the batch)")
+    return np.asarray(hull.volume_centroid, dtype=float), ""
+
+
 def _from_store(path: Path, variant: str | None) -> Source:
     from pipelines.store import ResultsStore
 
@@ -300,7 +346,9 @@ def _from_store(path: Path, variant: str | None) -> Source:
             raise SimulatorExportError(f"{path}: no done variant named {variant!r}; `kbem results {path}` lists them.")
         row = match[0]
     return Source(SpatialInertia(row.tensor, row.point, row.rho, "fluid"), f"{path} variant {row.variant_id}",
-                  f"{row.variant_id} ({row.source})", row.panels, row.method, None, None, None, "", row.asymmetry)
+                  f"{row.variant_id} ({row.source})", row.panels, row.method, None, None, None, "", row.asymmetry,
+                  find_centroid=lambda: stored_centroid(row.key, row.source, row.params, row.solver, row.mesh,
+                                                        row.point))
 
 
 def _from_scenario(path: Path) -> Source:
@@ -374,7 +422,9 @@ def _load_source(path: Path, variant: str | None) -> Source:
         r = done[0]
         return Source(SpatialInertia(_matrix(r.get("tensor"), "'tensor'", str(path)), r["point"], r["rho"], "fluid"),
                       f"{path} variant {r['variant_id']}", f"{r['variant_id']} ({r.get('source')})", r.get("panels"),
-                      r.get("method"), None, None, None, "", r.get("asymmetry"))
+                      r.get("method"), None, None, None, "", r.get("asymmetry"),
+                      find_centroid=lambda: stored_centroid(r.get("key"), r.get("source"), r.get("params"),
+                                                            r.get("solver"), r.get("mesh"), r["point"]))
     if variant is not None:
         raise SimulatorExportError(f"--variant picks a row of a results store or of its `kbem results --format json` "
                                    f"export; {path} holds one tensor: drop --variant.")
@@ -476,10 +526,15 @@ def _resolve_point(source: Source, point) -> tuple[np.ndarray, str]:
         if key in ("as-computed", "computed"):
             return np.array(source.tensor.point), "the point the tensor was computed about"
         if key == "centroid":
-            if source.volume_centroid is None:
-                raise SimulatorExportError(f"{source.origin} does not give the hull's volume centroid; pass the "
-                                           "point as --point X,Y,Z (m, mesh coordinates).")
-            return np.array(source.volume_centroid), "the volume centroid (centre of buoyancy)"
+            centroid, why = source.volume_centroid, ""
+            if centroid is None and source.find_centroid is not None:
+                centroid, why = source.find_centroid()
+            if centroid is None:
+                raise SimulatorExportError(f"{source.origin} does not give the hull's volume centroid"
+                                           + (f" ({why})" if why else "") + "; pass the point as --point X,Y,Z "
+                                           "(m, mesh coordinates), or --point as-computed for the point the "
+                                           f"tensor was computed about ({format_point(source.tensor.point)} m).")
+            return np.array(centroid), "the volume centroid (centre of buoyancy)"
         from pipelines.options import parse_point
 
         try:
