@@ -814,25 +814,31 @@ def frequency_limits(source: Source) -> tuple[tuple[float, ...], str]:
     return (-1.0, 0.0), "both limits (no free surface: zero and infinite frequency give the same tensor)"
 
 
-def _capytaine_surface(source: Source) -> tuple[float, float, float]:
-    """(omega, free_surface z, water_depth) of Capytaine's dataset for ``source`` (m, rad/s; inf where none).
+def _capytaine_surface(source: Source, rotation=None) -> tuple[float, float, float, float]:
+    """(omega, free_surface z, water_depth, sea_bottom z) of Capytaine's dataset for ``source`` (rad/s, m).
 
-    Capytaine's free surface is a horizontal plane z = free_surface with the fluid below, its sea bottom the
-    plane water_depth below it; the tensor's planes are used where they are such planes (normal along z).
+    Capytaine's free surface is a horizontal plane z = free_surface with the fluid below (inf: none), its sea
+    bottom the plane z = sea_bottom (-inf: none), and ``water_depth = free_surface - sea_bottom``
+    (``capytaine.tools.deprecation_handling._get_water_depth``): inf without a free surface, even above a
+    seabed (Capytaine's problems refuse a finite water_depth with free_surface = inf: "Problems with a sea
+    bottom but no free surface have not been implemented"), so a seabed without a surface is kept in
+    sea_bottom. The tensor's planes are used where they are such planes (normal along the target's z);
+    ``rotation`` (3, 3) maps the mesh's coordinates to the target's (FLU) axes, as the tensor was rotated.
     """
     planes = [] if source.boundary is None else source.boundary["planes"]
     omega = np.inf if frequency_limits(source)[0] != (-1.0,) else 0.0
+    Q = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)
 
-    def height(p):   # z of a horizontal plane, else None
-        n = np.array(p["normal"], dtype=float)
+    def height(p):   # z in the target's axes of a plane horizontal there, else None
+        n = Q @ np.array(p["normal"], dtype=float)   # the plane n . x = d, in the rotated coordinates Q x
         return float(p["offset"]) * float(n[2]) if abs(abs(n[2]) - 1.0) < 1e-12 else None
 
     surface = [height(p) for p in planes if str(p.get("name", "")).startswith("surface") and height(p) is not None]
     bottom = [height(p) for p in planes if str(p.get("name", "")).split(" ")[0] in ("seabed", "bottom")
               and height(p) is not None]
     z_s = surface[0] if surface else np.inf
-    depth = z_s - bottom[0] if (surface and bottom) else np.inf
-    return omega, z_s, depth
+    z_b = bottom[0] if bottom else -np.inf
+    return omega, z_s, z_s - z_b, z_b
 
 
 def capytaine_dataset(prep: Prepared):
@@ -841,14 +847,21 @@ def capytaine_dataset(prep: Prepared):
     ``water_depth = inf``, ``forward_speed = 0``, ``rotation_center`` (m, FLU axes). Capytaine itself cannot
     store the unbounded case (its assemble_dataset drops free_surface = inf, Capytaine issue #88).
     A bounded tensor (``kbem added-mass --boundary``): ``omega`` 0 for the rigid lid, inf otherwise
-    (:func:`frequency_limits`); ``free_surface`` the height z of a horizontal surface plane and
-    ``water_depth`` its height above a horizontal seabed (m, inf where there is none); every plane, and
-    that the tensor holds at this position only, in the ``provenance`` attribute."""
+    (:func:`frequency_limits`); ``free_surface`` the height z of a horizontal surface plane (inf: none),
+    ``sea_bottom`` the height z of a horizontal seabed (-inf: none) and ``water_depth`` = free_surface -
+    sea_bottom, as Capytaine defines it (m, FLU axes; inf without a surface, the seabed then only in
+    sea_bottom: see :func:`_capytaine_surface`); every plane, and that the tensor holds at this position
+    only, in the ``provenance`` attribute."""
     import xarray as xr
 
     A = prep.marine[None, :, :]
     dofs = np.array(CAPYTAINE_DOFS, dtype=object)
-    omega, z_surface, depth = _capytaine_surface(prep.source)
+    omega, z_surface, depth, z_bottom = _capytaine_surface(prep.source, prep.rotation)
+    if np.isfinite(z_bottom) and not np.isfinite(z_surface):
+        depth_name = (f"water depth, Capytaine's free_surface - sea_bottom: inf, no free surface (the seabed is at "
+                      f"z = sea_bottom = {z_bottom:g} m; Capytaine has no finite depth without a free surface)")
+    else:
+        depth_name = "water depth below the free surface, Capytaine's free_surface - sea_bottom (inf: no seabed)"
     bounded = prep.source.boundary is not None
     coords = {
         "omega": ("omega", np.array([omega]), {"units": "rad/s", "long_name": "angular frequency (inf: no waves)"
@@ -861,7 +874,8 @@ def capytaine_dataset(prep: Prepared):
                             {"units": "m", "long_name": "point the rotation dofs turn about (FLU axes)"}),
         "rho": ((), prep.rho, {"units": "kg/m^3"}),
         "g": ((), 9.81, {"units": "m/s^2"}),
-        "water_depth": ((), depth, {"units": "m"}),
+        "water_depth": ((), depth, {"units": "m", "long_name": depth_name}),
+        "sea_bottom": ((), z_bottom, {"units": "m", "long_name": "z of the seabed, FLU axes (-inf: no seabed)"}),
         "forward_speed": ((), 0.0, {"units": "m/s"}),
         "free_surface": ((), z_surface, {"units": "m", "long_name": "inf: no free surface" + (
             " (unbounded fluid)" if not bounded else "; every plane of the solve is in the 'provenance' attribute")}),

@@ -7,11 +7,18 @@
   variant solved about "centroid", else the centroid of the hull rebuilt from the row (its generator or mesh
   file), used only when the rebuilt mesh has the row's variant key; when it cannot, the error says why and names
   --point X,Y,Z and --point as-computed.
+- The Capytaine NetCDF of a result beside a seabed only (no free surface) held the seabed in its provenance
+  text alone: water_depth = inf, free_surface = inf. Capytaine defines water_depth = free_surface - sea_bottom
+  (inf without a surface) and refuses a finite depth without a free surface, so water_depth stays inf; the
+  seabed's height is now in `sea_bottom`, Capytaine's own name for it, in the target's (FLU) axes (the heights
+  were taken in the mesh's axes, wrong with --frame FRD).
 """
 
+import json
 import warnings
 
 import numpy as np
+import pytest
 import trimesh
 
 import hulls
@@ -118,3 +125,52 @@ def test_store_export_whose_hull_cannot_be_rebuilt_names_the_option_to_pass(tmp_
     assert f"its mesh file {mesh} is not there" in err and "--point X,Y,Z" in err
     # the way out the message names works
     assert run(["export", store, "--to", "mss", "--point", "as-computed", "--out", out_file], capsys)[0] == 0
+
+
+# ------------------------------------------------------------------ 2. Capytaine NetCDF beside a seabed
+@pytest.fixture(scope="module")
+def seabed_json(tmp_path_factory):
+    path = tmp_path_factory.mktemp("seabed") / "seabed.json"
+    assert main(["added-mass", "--hull", "sphere", "--panels", "80", "--tol", "none", "--boundary", "seabed:z=-1.5",
+                 "--json", str(path)]) == 0
+    return path
+
+
+def test_capytaine_netcdf_of_a_seabed_only_result_keeps_the_seabed(seabed_json, tmp_path, capsys):
+    xr = pytest.importorskip("xarray")
+    cpt = pytest.importorskip("capytaine")
+    from capytaine.io.xarray import merge_complex_values
+
+    for frame, z_bottom in (("FLU", -1.5), ("FRD", 1.5)):   # FRD mesh axes: z = -1.5 is 1.5 m up
+        nc = tmp_path / f"sea-{frame}.nc"
+        assert run(["export", seabed_json, "--to", "capytaine-netcdf", "--frame", frame, "--out", nc], capsys)[0] == 0
+        with xr.open_dataset(nc) as opened:
+            ds = merge_complex_values(opened.load())
+        assert float(ds["sea_bottom"]) == z_bottom and ds["sea_bottom"].attrs["units"] == "m"
+        assert np.isinf(float(ds["free_surface"])) and np.isinf(float(ds["water_depth"]))
+        assert f"the seabed is at z = sea_bottom = {z_bottom:g} m" in ds["water_depth"].attrs["long_name"]
+        # Capytaine's own water depth of a problem with this free surface and sea bottom is the file's
+        problem = cpt.RadiationProblem(free_surface=float(ds["free_surface"]), sea_bottom=float(ds["sea_bottom"]),
+                                       omega=float(ds["omega"][0]))
+        assert problem.water_depth == float(ds["water_depth"])
+    # (Capytaine refuses a finite depth without a free surface: why water_depth is not the 1.5 m)
+    with pytest.raises(NotImplementedError, match="sea bottom but no free surface"):
+        cpt.RadiationProblem(free_surface=np.inf, water_depth=1.5, omega=np.inf)
+
+
+def test_capytaine_netcdf_with_a_surface_and_a_seabed_is_capytaines_depth(seabed_json, tmp_path, capsys):
+    xr = pytest.importorskip("xarray")
+    cpt = pytest.importorskip("capytaine")
+
+    data = json.loads(seabed_json.read_text())
+    data["boundary"]["planes"].append({"name": "surface (phi = 0, high frequency)", "kind": "zero",
+                                       "normal": [0.0, 0.0, -1.0], "offset": -2.0})
+    both = tmp_path / "both.json"
+    both.write_text(json.dumps(data))
+    nc = tmp_path / "both.nc"
+    assert run(["export", both, "--to", "capytaine-netcdf", "--out", nc], capsys)[0] == 0
+    with xr.open_dataset(nc) as ds:
+        surface, bottom, depth = float(ds["free_surface"]), float(ds["sea_bottom"]), float(ds["water_depth"])
+    assert (surface, bottom) == (2.0, -1.5)
+    problem = cpt.RadiationProblem(free_surface=0.0, sea_bottom=bottom - surface, omega=np.inf)
+    assert depth == pytest.approx(problem.water_depth, rel=1e-15)
