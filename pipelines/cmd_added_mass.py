@@ -534,7 +534,36 @@ def _symmetry_from_arg(spec: str, hull):
 
     if spec == "auto":
         return "auto"  # bem.added_mass detects it, and falls back to a subgroup the tensor follows
-    return declared_symmetry(spec, center=hull.volume_centroid)
+    group = declared_symmetry(spec, center=hull.volume_centroid)
+    _check_declared_symmetry(spec, group, hull)
+    return group
+
+
+def _check_declared_symmetry(spec: str, group, hull) -> None:
+    """Refuse, before anything is solved, a declared group that the hull's surface does not have.
+
+    The vertex-map test of `hulls.symmetry.mesh_symmetry_residual`: the largest distance (m) from a vertex mapped by
+    an element of the group to the nearest vertex. A body that has the symmetry, meshed less symmetrically than
+    itself (rings whose section count the axis order does not divide), maps each vertex onto its surface, within
+    one edge of a vertex; a mapped vertex farther than the mesh's longest edge from every vertex is off the surface.
+    Below that the declaration goes on to the solve, whose tensor is checked against the group's structure
+    (`bem.solver.symmetrised`, which still refuses a triangulation the group does not fit).
+    """
+    from hulls.symmetry import mesh_symmetry_residual
+
+    if group.order < 2:
+        return
+    mismatch = mesh_symmetry_residual(hull.vertices, hull.faces, group)
+    longest = float(hull.edge_lengths.max())
+    if mismatch > longest:
+        c = ", ".join(f"{x:.4g}" for x in np.where(np.abs(group.center) < 1e-12 * hull.length_scale, 0.0,
+                                                   group.center))
+        raise InputError(
+            f"--symmetry {spec} declares the group {group.description}, through the volume centroid ({c}) m, "
+            f"which the mesh does not have: a map of the group moves a vertex {mismatch:.4g} m from every vertex "
+            f"of the mesh, farther than its longest edge ({longest:.4g} m), so the surface does not map onto itself. "
+            "Nothing was solved. Use --symmetry auto (the group detected on the mesh) or --symmetry none (no "
+            "projection), or declare a group the hull has.")
 
 
 def run(args) -> int:

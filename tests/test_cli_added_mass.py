@@ -186,8 +186,10 @@ def test_declared_symmetry_the_hull_lacks_is_refused(tmp_path, capsys):
     # A 3-fold axis on a (3, 1, 0.5) ellipsoid would force M_vv = M_ww although they differ by a factor ~4.
     code, out, err = run(["added-mass", "--hull", "ellipsoid", "--panels", "400", "--symmetry", "c3:x",
                           "--json", tmp_path / "o.json"], capsys)
-    assert code == 2 and "does not have this symmetry" in err and "projection residual" in err
-    assert not (tmp_path / "o.json").exists()
+    # refused before the solve, by the vertex map (a mesh whose vertices have the group but whose tensor does not
+    # follow it is refused after the solve: tests/test_mesh_symmetry.py, the box)
+    assert code == 2 and "--symmetry c3:x declares the group C3" in err and "which the mesh does not have" in err
+    assert "Nothing was solved" in err and not (tmp_path / "o.json").exists()
 
 
 def test_panel_count_has_an_upper_bound(capsys):

@@ -12,6 +12,10 @@
   (inf without a surface) and refuses a finite depth without a free surface, so water_depth stays inf; the
   seabed's height is now in `sea_bottom`, Capytaine's own name for it, in the target's (FLU) axes (the heights
   were taken in the mesh's axes, wrong with --frame FRD).
+- `kbem added-mass MESH --symmetry c4:x` on a mesh without that symmetry solved the mesh, then refused the tensor.
+  It is now refused before the solve (exit 2, nothing written) when the group moves a vertex farther than the
+  mesh's longest edge from every vertex (hulls.symmetry.mesh_symmetry_residual), with the group, that mismatch
+  and what to do; a symmetry the body has but its mesh rings do not (c3 on a spheroid) still solves.
 """
 
 import json
@@ -174,3 +178,46 @@ def test_capytaine_netcdf_with_a_surface_and_a_seabed_is_capytaines_depth(seabed
     assert (surface, bottom) == (2.0, -1.5)
     problem = cpt.RadiationProblem(free_surface=0.0, sea_bottom=bottom - surface, omega=np.inf)
     assert depth == pytest.approx(problem.water_depth, rel=1e-15)
+
+
+# ------------------------------------------------------------------ 3. a wrong declared symmetry
+def test_wrong_declared_symmetry_is_refused_before_the_solve(tmp_path, capsys, monkeypatch):
+    import bem
+    from hulls.symmetry import declared_symmetry, mesh_symmetry_residual
+    from pipelines import cmd_added_mass
+
+    def no_solve(*args, **kwargs):
+        raise AssertionError("solved")
+
+    monkeypatch.setattr(bem, "added_mass", no_solve)
+    monkeypatch.setattr(cmd_added_mass, "converge", no_solve)
+    hull = hulls.ellipsoid((2.0, 1.0, 0.5), 400)
+    mesh = tmp_path / "e.stl"
+    trimesh.Trimesh(hull.vertices, hull.faces, process=False).export(mesh)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        loaded = hulls.load_hull(mesh)
+    mismatch = mesh_symmetry_residual(loaded.vertices, loaded.faces,
+                                      declared_symmetry("c4:x", center=loaded.volume_centroid))
+    outputs = [tmp_path / "o.json", tmp_path / "o.npz"]
+    for extra in ([], ["--tol", "none"], ["--boundary", "seabed:z=-3"]):
+        code, out, err = run(["added-mass", mesh, "--symmetry", "c4:x", "--json", outputs[0], "--npz", outputs[1],
+                              *extra], capsys)
+        assert code == 2, err
+        assert "--symmetry c4:x declares the group C4: C4 about x" in err
+        assert f"moves a vertex {mismatch:.4g} m from every vertex" in err
+        assert f"farther than its longest edge ({loaded.edge_lengths.max():.4g} m)" in err
+        assert "Use --symmetry auto" in err and "--symmetry none" in err and "Nothing was solved" in err
+        assert not any(p.exists() for p in outputs)
+
+
+def test_a_symmetry_the_body_has_but_its_mesh_rings_do_not_still_solves(tmp_path, capsys):
+    """c3:x on a spheroid whose rings are not divisible by 3: vertices map onto the surface, between vertices."""
+    from hulls.symmetry import declared_symmetry, mesh_symmetry_residual
+
+    hull = hulls.spheroid(2.0, 1.0, 400)
+    assert mesh_symmetry_residual(hull.vertices, hull.faces, declared_symmetry("c3:x", hull.volume_centroid)) > 0.05
+    code, out, err = run(["added-mass", "--hull", "spheroid", "--panels", "400", "--symmetry", "c3:x", "--tol", "none",
+                          "--json", tmp_path / "s.json"], capsys)
+    assert code == 0, err
+    assert json.loads((tmp_path / "s.json").read_text())["symmetry"].startswith("C3")
