@@ -36,7 +36,7 @@ import scipy.sparse
 import scipy.sparse.csgraph
 from scipy.spatial import cKDTree
 
-from .errors import MeshError, MeshRepairWarning
+from .errors import MeshError, MeshRepairWarning, OneRigidVehicleWarning
 
 __all__ = [
     "Hull",
@@ -604,12 +604,17 @@ def validate_hull(vertices, faces, name: str = "hull", repair: bool = False, fac
             remap = np.cumsum(used) - 1
             faces, vertices = remap[faces], vertices[used]
             notes.append(f"dropped {_plural(int((~used).sum()), 'unreferenced vertex', 'unreferenced vertices')}")
+    rigid = None
     if len(part_names) > 1:
-        notes.append(f"solved as one rigid vehicle of {len(part_names)} separate closed parts: "
-                     + ", ".join(f"'{n}'" for n in part_names))
+        rigid = (f"solved as one rigid vehicle of {len(part_names)} separate closed parts: "
+                 + ", ".join(f"'{n}'" for n in part_names))
+        notes.append(rigid)
     messages = changes + notes
     for message in messages:
-        warnings.warn(f"{label}: {message}", MeshRepairWarning, stacklevel=2)
+        if message is rigid:  # its own category: a caller solving the parts as separate bodies drops it
+            warnings.warn(OneRigidVehicleWarning(f"{label}: {message}", note=message), stacklevel=2)
+        else:
+            warnings.warn(f"{label}: {message}", MeshRepairWarning, stacklevel=2)
     return Hull(vertices, faces, name, tuple(messages), part_offsets=offsets, part_names=part_names)
 
 

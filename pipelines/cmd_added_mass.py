@@ -235,19 +235,22 @@ def hull_from_args(args):
                     up_axis=getattr(args, "up_axis", None))
         if getattr(args, "bodies", "rigid") != "separate" or getattr(args, "more_meshes", None):
             return hulls.load_hull(args.mesh, **load)
-        # --bodies separate on one file: its parts are the bodies, not "one rigid vehicle" (the loader's note)
+        # --bodies separate on one file: its parts are the bodies, not "one rigid vehicle" (the loader's note, a
+        # warning of its own category that carries the note as the hull keeps it); every other warning is given
         import dataclasses
         import warnings
 
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=f".*{_ONE_RIGID_VEHICLE}")
+        from hulls.errors import OneRigidVehicleWarning
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
             hull = hulls.load_hull(args.mesh, **load)
-        return dataclasses.replace(hull, warnings=tuple(w for w in hull.warnings if _ONE_RIGID_VEHICLE not in w))
+        notes = [w.message.note for w in caught if issubclass(w.category, OneRigidVehicleWarning)]
+        for w in caught:
+            if not issubclass(w.category, OneRigidVehicleWarning):
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        return dataclasses.replace(hull, warnings=tuple(w for w in hull.warnings if w not in notes))
     return hulls.generate(args.hull, **generator_params(args))
-
-
-#: The start of the loader's note on a file of several closed parts (hulls.mesh.validate_hull).
-_ONE_RIGID_VEHICLE = "solved as one rigid vehicle of "
 
 
 def generator_params(args) -> dict:

@@ -16,6 +16,9 @@
   It is now refused before the solve (exit 2, nothing written) when the group moves a vertex farther than the
   mesh's longest edge from every vertex (hulls.symmetry.mesh_symmetry_residual), with the group, that mismatch
   and what to do; a symmetry the body has but its mesh rings do not (c3 on a spheroid) still solves.
+- `kbem added-mass ONE_FILE --bodies separate` dropped the loader's "solved as one rigid vehicle" note by
+  matching its words; the note is now a warning of its own category (hulls.errors.OneRigidVehicleWarning,
+  a MeshRepairWarning) carrying the note as the hull keeps it.
 """
 
 import json
@@ -221,3 +224,43 @@ def test_a_symmetry_the_body_has_but_its_mesh_rings_do_not_still_solves(tmp_path
                           "--json", tmp_path / "s.json"], capsys)
     assert code == 0, err
     assert json.loads((tmp_path / "s.json").read_text())["symmetry"].startswith("C3")
+
+
+# ------------------------------------------------------------------ 4. the one-rigid-vehicle note by category
+def _two_spheres(tmp_path):
+    a = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
+    b = a.copy()
+    a.apply_translation((-1.0, 0.0, 0.0))
+    b.apply_translation((1.0, 0.0, 0.0))
+    path = tmp_path / "two.stl"
+    trimesh.util.concatenate([a, b]).export(path)
+    return path
+
+
+def test_one_rigid_vehicle_note_is_a_warning_of_its_own_category(tmp_path):
+    from hulls.errors import MeshRepairWarning, OneRigidVehicleWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        hull = hulls.load_hull(_two_spheres(tmp_path))
+    rigid = [w for w in caught if issubclass(w.category, OneRigidVehicleWarning)]
+    assert len(rigid) == 1 and issubclass(OneRigidVehicleWarning, MeshRepairWarning)
+    note = rigid[0].message.note
+    assert note in hull.warnings and str(rigid[0].message) == f"mesh 'two': {note}"
+    assert note.startswith("solved as one rigid vehicle of 2 separate closed parts")
+    # the other notes (an STL's merged corners) keep their category
+    others = [w for w in caught if w.category is MeshRepairWarning]
+    assert others and all("one rigid vehicle" not in str(w.message) for w in others)
+
+
+def test_bodies_separate_drops_only_the_one_rigid_vehicle_note(tmp_path, capsys):
+    mesh = _two_spheres(tmp_path)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code, out, err = run(["added-mass", mesh, "--bodies", "separate", "--tol", "none",
+                              "--json", tmp_path / "pair.json"], capsys)
+    assert code == 0, err
+    said = [str(w.message) for w in caught]
+    assert not any("one rigid vehicle" in s for s in said)
+    assert any("merged" in s and "duplicate vertices" in s for s in said)   # the loader's other notes are kept
+    assert "one rigid vehicle" not in (tmp_path / "pair.json").read_text()
