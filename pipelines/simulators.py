@@ -70,7 +70,8 @@ from __future__ import annotations
 import json
 import re
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -175,6 +176,9 @@ class Source:
     raw_asymmetry: float | None = None
     rigid: SpatialInertia | None = None
     boundary: dict | None = None
+    #: For a results-store row: () -> (volume centroid (3,) m or None, why none), called only when the centroid
+    #: is wanted (rebuilding the row's hull can take a moment); None: ``volume_centroid`` is all there is.
+    find_centroid: Callable[[], tuple[np.ndarray | None, str]] | None = field(default=None, compare=False, repr=False)
 
 
 def _matrix(value, what: str, origin: str) -> np.ndarray:
@@ -281,6 +285,48 @@ def boundary_lines(prep) -> list[str]:
     return lines
 
 
+def stored_centroid(key, source, params, solver, mesh, point) -> tuple[np.ndarray | None, str]:
+    """The volume centroid (3,) m of the hull a results-store row was computed for, or (None, why not).
+
+    The store keeps the tensor about the point it was solved about, not the hull. A row solved about
+    ``"centroid"`` has that centroid as its point. Otherwise the hull is rebuilt from what the row records (its
+    generator and parameters, or its mesh file with the options it was read with) and its centroid is taken only
+    if the rebuilt mesh is the one solved: its variant key (a hash of the mesh and the solver settings) is the
+    row's ``key``. ``source``, ``params``, ``solver`` and ``mesh`` are the row's (`pipelines.store.StoredResult`).
+    """
+    import warnings
+
+    from pipelines.variants import SolverSettings, Variant, variant_key
+
+    if not isinstance(solver, dict) or not isinstance(source, str):
+        return None, "the row records no solver settings and no hull source"
+    if solver.get("point") == "centroid" and point is not None:
+        return np.array(point, dtype=float), ""
+    mesh = mesh if isinstance(mesh, dict) else {}
+    units = mesh.get("units")
+    units = units[len("--units "):] if isinstance(units, str) and units.startswith("--units ") else None
+    try:
+        settings = SolverSettings(**solver)
+        if source.startswith("generator:"):
+            v = Variant(id="stored", params=dict(params or {}), generator=source[len("generator:"):], solver=settings)
+            what = f"its generator {v.generator!r} with the stored parameters"
+        else:
+            if not Path(source).is_file():
+                return None, f"its mesh file {source} is not there to rebuild the hull from"
+            v = Variant(id="stored", mesh_path=source, solver=settings, units=units,
+                        repair=bool(mesh.get("repair", False)), up_axis=mesh.get("up_axis"))
+            what = f"its mesh file {source}"
+        with warnings.catch_warnings():  # the batch said them when it read the mesh
+            warnings.simplefilter("ignore")
+            hull = v.build()
+    except (KbemError, OSError, TypeError, ValueError) as exc:
+        return None, f"its hull could not be rebuilt ({type(exc).__name__}: {exc})"
+    if variant_key(hull.vertices, hull.faces, settings) != key:
+        return None, (f"the hull rebuilt from {what} is not the mesh that was solved (another variant key: the "
+                      "generator or the file changed since the batch)")
+    return np.asarray(hull.volume_centroid, dtype=float), ""
+
+
 def _from_store(path: Path, variant: str | None) -> Source:
     from pipelines.store import ResultsStore
 
@@ -300,7 +346,9 @@ def _from_store(path: Path, variant: str | None) -> Source:
             raise SimulatorExportError(f"{path}: no done variant named {variant!r}; `kbem results {path}` lists them.")
         row = match[0]
     return Source(SpatialInertia(row.tensor, row.point, row.rho, "fluid"), f"{path} variant {row.variant_id}",
-                  f"{row.variant_id} ({row.source})", row.panels, row.method, None, None, None, "", row.asymmetry)
+                  f"{row.variant_id} ({row.source})", row.panels, row.method, None, None, None, "", row.asymmetry,
+                  find_centroid=lambda: stored_centroid(row.key, row.source, row.params, row.solver, row.mesh,
+                                                        row.point))
 
 
 def _from_scenario(path: Path) -> Source:
@@ -374,7 +422,9 @@ def _load_source(path: Path, variant: str | None) -> Source:
         r = done[0]
         return Source(SpatialInertia(_matrix(r.get("tensor"), "'tensor'", str(path)), r["point"], r["rho"], "fluid"),
                       f"{path} variant {r['variant_id']}", f"{r['variant_id']} ({r.get('source')})", r.get("panels"),
-                      r.get("method"), None, None, None, "", r.get("asymmetry"))
+                      r.get("method"), None, None, None, "", r.get("asymmetry"),
+                      find_centroid=lambda: stored_centroid(r.get("key"), r.get("source"), r.get("params"),
+                                                            r.get("solver"), r.get("mesh"), r["point"]))
     if variant is not None:
         raise SimulatorExportError(f"--variant picks a row of a results store or of its `kbem results --format json` "
                                    f"export; {path} holds one tensor: drop --variant.")
@@ -476,10 +526,15 @@ def _resolve_point(source: Source, point) -> tuple[np.ndarray, str]:
         if key in ("as-computed", "computed"):
             return np.array(source.tensor.point), "the point the tensor was computed about"
         if key == "centroid":
-            if source.volume_centroid is None:
-                raise SimulatorExportError(f"{source.origin} does not give the hull's volume centroid; pass the "
-                                           "point as --point X,Y,Z (m, mesh coordinates).")
-            return np.array(source.volume_centroid), "the volume centroid (centre of buoyancy)"
+            centroid, why = source.volume_centroid, ""
+            if centroid is None and source.find_centroid is not None:
+                centroid, why = source.find_centroid()
+            if centroid is None:
+                raise SimulatorExportError(f"{source.origin} does not give the hull's volume centroid"
+                                           + (f" ({why})" if why else "") + "; pass the point as --point X,Y,Z "
+                                           "(m, mesh coordinates), or --point as-computed for the point the "
+                                           f"tensor was computed about ({format_point(source.tensor.point)} m).")
+            return np.array(centroid), "the volume centroid (centre of buoyancy)"
         from pipelines.options import parse_point
 
         try:
@@ -759,25 +814,31 @@ def frequency_limits(source: Source) -> tuple[tuple[float, ...], str]:
     return (-1.0, 0.0), "both limits (no free surface: zero and infinite frequency give the same tensor)"
 
 
-def _capytaine_surface(source: Source) -> tuple[float, float, float]:
-    """(omega, free_surface z, water_depth) of Capytaine's dataset for ``source`` (m, rad/s; inf where none).
+def _capytaine_surface(source: Source, rotation=None) -> tuple[float, float, float, float]:
+    """(omega, free_surface z, water_depth, sea_bottom z) of Capytaine's dataset for ``source`` (rad/s, m).
 
-    Capytaine's free surface is a horizontal plane z = free_surface with the fluid below, its sea bottom the
-    plane water_depth below it; the tensor's planes are used where they are such planes (normal along z).
+    Capytaine's free surface is a horizontal plane z = free_surface with the fluid below (inf: none), its sea
+    bottom the plane z = sea_bottom (-inf: none), and ``water_depth = free_surface - sea_bottom``
+    (``capytaine.tools.deprecation_handling._get_water_depth``): inf without a free surface, even above a
+    seabed (Capytaine's problems refuse a finite water_depth with free_surface = inf: "Problems with a sea
+    bottom but no free surface have not been implemented"), so a seabed without a surface is kept in
+    sea_bottom. The tensor's planes are used where they are such planes (normal along the target's z);
+    ``rotation`` (3, 3) maps the mesh's coordinates to the target's (FLU) axes, as the tensor was rotated.
     """
     planes = [] if source.boundary is None else source.boundary["planes"]
     omega = np.inf if frequency_limits(source)[0] != (-1.0,) else 0.0
+    Q = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)
 
-    def height(p):   # z of a horizontal plane, else None
-        n = np.array(p["normal"], dtype=float)
+    def height(p):   # z in the target's axes of a plane horizontal there, else None
+        n = Q @ np.array(p["normal"], dtype=float)   # the plane n . x = d, in the rotated coordinates Q x
         return float(p["offset"]) * float(n[2]) if abs(abs(n[2]) - 1.0) < 1e-12 else None
 
     surface = [height(p) for p in planes if str(p.get("name", "")).startswith("surface") and height(p) is not None]
     bottom = [height(p) for p in planes if str(p.get("name", "")).split(" ")[0] in ("seabed", "bottom")
               and height(p) is not None]
     z_s = surface[0] if surface else np.inf
-    depth = z_s - bottom[0] if (surface and bottom) else np.inf
-    return omega, z_s, depth
+    z_b = bottom[0] if bottom else -np.inf
+    return omega, z_s, z_s - z_b, z_b
 
 
 def capytaine_dataset(prep: Prepared):
@@ -786,14 +847,21 @@ def capytaine_dataset(prep: Prepared):
     ``water_depth = inf``, ``forward_speed = 0``, ``rotation_center`` (m, FLU axes). Capytaine itself cannot
     store the unbounded case (its assemble_dataset drops free_surface = inf, Capytaine issue #88).
     A bounded tensor (``kbem added-mass --boundary``): ``omega`` 0 for the rigid lid, inf otherwise
-    (:func:`frequency_limits`); ``free_surface`` the height z of a horizontal surface plane and
-    ``water_depth`` its height above a horizontal seabed (m, inf where there is none); every plane, and
-    that the tensor holds at this position only, in the ``provenance`` attribute."""
+    (:func:`frequency_limits`); ``free_surface`` the height z of a horizontal surface plane (inf: none),
+    ``sea_bottom`` the height z of a horizontal seabed (-inf: none) and ``water_depth`` = free_surface -
+    sea_bottom, as Capytaine defines it (m, FLU axes; inf without a surface, the seabed then only in
+    sea_bottom: see :func:`_capytaine_surface`); every plane, and that the tensor holds at this position
+    only, in the ``provenance`` attribute."""
     import xarray as xr
 
     A = prep.marine[None, :, :]
     dofs = np.array(CAPYTAINE_DOFS, dtype=object)
-    omega, z_surface, depth = _capytaine_surface(prep.source)
+    omega, z_surface, depth, z_bottom = _capytaine_surface(prep.source, prep.rotation)
+    if np.isfinite(z_bottom) and not np.isfinite(z_surface):
+        depth_name = (f"water depth, Capytaine's free_surface - sea_bottom: inf, no free surface (the seabed is at "
+                      f"z = sea_bottom = {z_bottom:g} m; Capytaine has no finite depth without a free surface)")
+    else:
+        depth_name = "water depth below the free surface, Capytaine's free_surface - sea_bottom (inf: no seabed)"
     bounded = prep.source.boundary is not None
     coords = {
         "omega": ("omega", np.array([omega]), {"units": "rad/s", "long_name": "angular frequency (inf: no waves)"
@@ -806,7 +874,8 @@ def capytaine_dataset(prep: Prepared):
                             {"units": "m", "long_name": "point the rotation dofs turn about (FLU axes)"}),
         "rho": ((), prep.rho, {"units": "kg/m^3"}),
         "g": ((), 9.81, {"units": "m/s^2"}),
-        "water_depth": ((), depth, {"units": "m"}),
+        "water_depth": ((), depth, {"units": "m", "long_name": depth_name}),
+        "sea_bottom": ((), z_bottom, {"units": "m", "long_name": "z of the seabed, FLU axes (-inf: no seabed)"}),
         "forward_speed": ((), 0.0, {"units": "m/s"}),
         "free_surface": ((), z_surface, {"units": "m", "long_name": "inf: no free surface" + (
             " (unbounded fluid)" if not bounded else "; every plane of the solve is in the 'provenance' attribute")}),
