@@ -122,11 +122,12 @@ __all__ = [
 #: known. At 2 % a generated 5000-panel ellipsoid stops at the requested mesh (its J terms are
 #: 1 % off there, estimated 2 %); at 1 % it needs a 20k-panel level (16x the solve).
 DEFAULT_TOL = 0.02
-#: The largest level without symmetry: a dense 24k-panel matrix is 4.6 GB (under the 6 GB the issue allows a
-#: default run), solved by dense GMRES in about 8 s here; with 20000 a 5008-panel mesh got no estimate, its
-#: first refinement (20032 panels) being just over the budget.
+#: The largest level without symmetry: a dense 24k-panel matrix, 2.3 GB in float32 (bem.dense.GMRES_MATRIX_DTYPE;
+#: 4.6 GB in float64, under the 6 GB the issue allows a default run), solved by dense GMRES in about 8 s here;
+#: with 20000 a 5008-panel mesh got no estimate, its first refinement (20032 panels) being just over the budget.
 DEFAULT_MAX_PANELS = 24000
-#: Memory of the largest level's solve by default, bytes: that dense matrix, 8 DEFAULT_MAX_PANELS^2. A mesh
+#: Memory of the largest level's solve by default, bytes: that dense matrix in float64, 8 DEFAULT_MAX_PANELS^2
+#: (in float32 it holds half of it, so the work budget below is the one a level without symmetry meets first). A mesh
 #: that folds on a symmetry of order k holds k blocks of (N/k)^2 (bem.symmetric), so it gets levels of about
 #: 24000 sqrt(k) panels in the same memory and about the same time (N^2/k kernel evaluations either way).
 DEFAULT_LEVEL_MEMORY = 8 * DEFAULT_MAX_PANELS ** 2
@@ -363,7 +364,8 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     level_memory : no level whose solve holds more than this many bytes
         (:attr:`bem.solver.SolvePlan.memory_bytes`: 8 N^2 dense, at most 8 N^2 / k folded on a symmetry
         of order k; with ``solver=`` the dense figure), nor more than a ``max_memory`` given for the
-        solves. Default 4.6 GB: 24000 panels without symmetry.
+        solves. Default 4.6 GB, a 24000-panel dense matrix in float64 (in float32, as dense GMRES stores
+        it, that level holds 2.3 GB and ``level_work`` is the limit it meets).
     level_work : no level whose assembly takes more than this many kernel evaluations
         (:attr:`bem.solver.SolvePlan.kernel_evaluations`: N^2, or N^2 / k folded on a group of order k).
         Default 24000^2, the dense 24000-panel solve's (about 8 s here): about 48000 panels on C2v,

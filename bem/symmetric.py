@@ -90,6 +90,7 @@ from bem.krylov import KrylovResult, block_gmres
 from bem.operators import DEFAULT_RULE, Operator, QuadratureRule, check_closed_surface, check_finite, direct_row
 from bem.panels import Panels, mapped_panels, neumann_data
 from bem.problem import PotentialSolution, RadiationProblem, check_potentials
+from bem.thresholds import SINGLE_MATRIX_MIN_PANELS
 from hulls.panel_matching import INVARIANCE_RTOL, MeshNotInvariantError
 from hulls.panel_matching import panel_permutations as match_panels
 from hulls.symmetry import detect_symmetry
@@ -128,6 +129,14 @@ SUB_MAX_PRODUCTS = 300
 #: Output columns folded per tile by :func:`_fold_row` (4 KiB of float64: a tile and the row
 #: entries it reads stay in the L1 cache across the |G| passes).
 _FOLD_TILE = 512
+
+
+def folded_dtype(sizes) -> np.dtype:
+    """Storage of the folded matrices of blocks of these sizes: float32 where the largest block has
+    ``SINGLE_MATRIX_MIN_PANELS`` rows or more (as the dense GMRES matrix, bem.dense.GMRES_MATRIX_DTYPE: half
+    the memory and the bytes read per product; each entry folded in float64 and stored rounded), else float64."""
+    sizes = np.asarray(sizes)
+    return np.dtype(np.float32 if sizes.size and int(sizes.max()) >= SINGLE_MATRIX_MIN_PANELS else np.float64)
 #: Folded matrices solved together (one GMRES product per step for all) up to this many bytes: from
 #: the second step on they are read from the cache (57 GB/s for products over 6-50 MB, 35 GB/s over
 #: 100-200 MB, benchmarks/bench_scale.py); larger problems are solved one after the other.
@@ -301,8 +310,9 @@ class SymmetryReduction:
         return self.folded_bytes() + self.row_bytes()
 
     def folded_bytes(self) -> int:
-        """Bytes of the folded matrices alone (they grow like N^2 under refinement)."""
-        return int(sum((16 if c else 8) * s * s for s, c in zip(self.problem_sizes, self.is_complex)))
+        """Bytes of the folded matrices alone (they grow like N^2 under refinement; :func:`folded_dtype`)."""
+        item = folded_dtype(self.problem_sizes).itemsize
+        return int(sum((2 * item if c else item) * s * s for s, c in zip(self.problem_sizes, self.is_complex)))
 
     def row_bytes(self) -> int:
         """Bytes of each thread's full-length rows of the assembly (they grow like N)."""
@@ -382,20 +392,23 @@ def symmetry_reduction(geometry: Panels, group: SymmetryGroup | None = None, ver
 # the folded operator and the solve
 # ----------------------------------------------------------------------------
 @njit(**NJIT)
-def _fold_tile(dst, row, chi, seg_start, s0, t):
+def _fold_tile(dst, row, chi, seg_start, s0, t, acc):
     """``dst[s] = sum_e chi[e] row[seg_start[e] + s0 + s]`` for s < t: one character, one tile of free orbits.
 
-    Slices, so that the loops index from 0 (no negative-index handling: they vectorise).
+    Summed in the float64 scratch ``acc`` (``_FOLD_TILE``,) and stored once into dst (float64, or float32:
+    :func:`folded_dtype`). Slices, so that the loops index from 0 (no negative-index handling: they vectorise).
     """
     src = row[s0:s0 + t]
     c = chi[0]
     for s in range(t):
-        dst[s] = c * src[s]
+        acc[s] = c * src[s]
     for e in range(1, chi.shape[0]):
         c = chi[e]
         src = row[seg_start[e] + s0:seg_start[e] + s0 + t]
         for s in range(t):
-            dst[s] += c * src[s]
+            acc[s] += c * src[s]
+    for s in range(t):
+        dst[s] = acc[s]
 
 
 @njit(**NJIT)
@@ -420,15 +433,16 @@ def _fold_row(row, gather, inv_stab, chi_r, chi_i, col_dest, base, is_cplx, out_
     m = gather.shape[1]
     nchar = chi_r.shape[0]
     v = np.empty(m)
+    acc = np.empty(_FOLD_TILE)
     for s0 in range(0, n_free, _FOLD_TILE):
         s1 = min(s0 + _FOLD_TILE, n_free)
         t = s1 - s0
         for c in range(nchar):
             if base[c] < 0:
                 continue
-            _fold_tile(out_r[base[c] + s0:base[c] + s1], row, chi_r[c], seg_start, s0, t)
+            _fold_tile(out_r[base[c] + s0:base[c] + s1], row, chi_r[c], seg_start, s0, t, acc)
             if is_cplx[c]:
-                _fold_tile(out_i[base[c] + s0:base[c] + s1], row, chi_i[c], seg_start, s0, t)
+                _fold_tile(out_i[base[c] + s0:base[c] + s1], row, chi_i[c], seg_start, s0, t, acc)
     for s in range(n_free, nr):
         h = inv_stab[s]
         for e in range(m):
@@ -631,8 +645,8 @@ def _range_basis(projector: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u[:, :r] * s[:r], vh[:r]
 
 
-def _zeros(count: int) -> np.ndarray:
-    """``count`` zero float64 in private anonymous memory of ordinary 4 KiB pages.
+def _zeros(count: int, dtype=np.float64) -> np.ndarray:
+    """``count`` zeros of ``dtype`` (float64 or float32) in private anonymous memory of ordinary 4 KiB pages.
 
     Same as ``np.zeros(count)`` except for large arrays: numpy asks for
     transparent huge pages, whose first touch was measured to stall on these
@@ -643,15 +657,17 @@ def _zeros(count: int) -> np.ndarray:
     """
     import mmap
 
-    if count * 8 < (4 << 20):
-        return np.zeros(max(count, 1))
+    dtype = np.dtype(dtype)
+    nbytes = count * dtype.itemsize
+    if nbytes < (4 << 20):
+        return np.zeros(max(count, 1), dtype=dtype)
     try:
-        buffer = mmap.mmap(-1, count * 8, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+        buffer = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
     except (MemoryError, OSError) as exc:
         raise InsufficientMemoryError(
-            f"The folded BEM matrices need {count * 8 / 1e9:.2f} GB, which could not be allocated ({exc}); "
+            f"The folded BEM matrices need {nbytes / 1e9:.2f} GB, which could not be allocated ({exc}); "
             "use a coarser mesh or the matrix-free solver (method='matrix-free').") from None
-    return np.frombuffer(buffer, dtype=np.float64)
+    return np.frombuffer(buffer, dtype=dtype)
 
 
 def _cache_groups(matrix_bytes: list[int], budget: int) -> list[list[int]]:
@@ -705,13 +721,19 @@ class FoldedOperator(Operator):
 
     @classmethod
     def allocate(cls, sizes, is_complex) -> "FoldedOperator":
-        """Zeroed blocks of these sizes (imaginary parts only if a block is complex)."""
+        """Zeroed blocks of these sizes (imaginary parts only if a block is complex), stored as :func:`folded_dtype`."""
         sizes = np.asarray(sizes, dtype=np.int64)
         count = int(np.sum(sizes * sizes))
-        return cls(_zeros(count), _zeros(count if np.any(is_complex) else 1), sizes, is_complex)
+        dtype = folded_dtype(sizes)
+        return cls(_zeros(count, dtype), _zeros(count if np.any(is_complex) else 1, dtype), sizes, is_complex)
+
+    def _double_block(self, c: int) -> np.ndarray:
+        """Block c in double precision (a copy of a float32 one; float64 or complex128), for an LU."""
+        b = self.block(c)
+        return b.astype(np.complex128 if np.iscomplexobj(b) else np.float64, copy=False)
 
     def block(self, c: int) -> np.ndarray:
-        """Block c as an (s_c, s_c) real or complex array (a view for a real block)."""
+        """Block c as an (s_c, s_c) real or complex array (a view for a real block; of the storage's precision)."""
         s = int(self.sizes[c])
         span = slice(int(self.offset[c]), int(self.offset[c]) + s * s)
         ar = self.folded_r[span].reshape(s, s)
@@ -744,7 +766,7 @@ class FoldedOperator(Operator):
             self._lu = [None] * len(self.sizes)
         for c in range(len(self.sizes)):
             if self._lu[c] is None:
-                self._lu[c] = scipy.linalg.lu_factor(self.block(c), check_finite=False)
+                self._lu[c] = scipy.linalg.lu_factor(self._double_block(c), check_finite=False)
 
     def solve(self, B: np.ndarray) -> np.ndarray:
         """``X`` with ``A X = B`` (stacked layout), block by block, for the columns where a block of B is nonzero."""
@@ -766,7 +788,9 @@ class FoldedOperator(Operator):
     def _solve_gmres(self, B: np.ndarray, X: np.ndarray, wanted: list[np.ndarray]) -> None:
         """Lockstep GMRES over the (block, column) pairs, in groups of blocks that fit in the cache together;
         a block whose GMRES stalls gets an LU factorisation (then :meth:`solve` uses it)."""
-        matrix_bytes = [(16 if self.is_complex[c] else 8) * int(self.sizes[c]) ** 2 for c in range(len(self.sizes))]
+        item = self.folded_r.dtype.itemsize
+        matrix_bytes = [(2 * item if self.is_complex[c] else item) * int(self.sizes[c]) ** 2
+                        for c in range(len(self.sizes))]
         for group in _cache_groups(matrix_bytes, _CACHE_BYTES):
             owner = [(c, int(q)) for c in group for q in wanted[c]]  # (block, column of B) of each GMRES column
             if not owner:
@@ -805,7 +829,7 @@ class FoldedOperator(Operator):
                     log.info("folded GMRES stalled at residual %.2e; solving by LU", worst)
                     if self._lu is None:
                         self._lu = [None] * len(self.sizes)
-                    self._lu[c] = scipy.linalg.lu_factor(self.block(c), check_finite=False)
+                    self._lu[c] = scipy.linalg.lu_factor(self._double_block(c), check_finite=False)
                     continue
                 seg = self.segments[c]
                 X[seg, [q for cc, q in owner if cc == c]] = result.x[: seg.stop - seg.start, js]
@@ -822,10 +846,10 @@ class FoldedOperator(Operator):
             s = int(self.sizes[c])
             span = slice(int(self.offset[c]), int(self.offset[c]) + s * s)
             ar = self.folded_r[span].reshape(s, s)
-            if not self.is_complex[c]:
-                return lambda idx: ar[np.ix_(idx, idx)]
+            if not self.is_complex[c]:  # in double precision whatever the storage (folded_dtype)
+                return lambda idx: ar[np.ix_(idx, idx)].astype(np.float64)
             ai = self.folded_i[span].reshape(s, s)
-            return lambda idx: ar[np.ix_(idx, idx)] + 1j * ai[np.ix_(idx, idx)]
+            return lambda idx: ar[np.ix_(idx, idx)].astype(np.float64) + 1j * ai[np.ix_(idx, idx)].astype(np.float64)
 
         jacobi = {c: BlockJacobi(block_of(c), spatial_clusters(self.points[c], block_size(int(self.sizes[c]))))
                   for c in sorted({c for c, _ in owner})}

@@ -108,6 +108,7 @@ def main(argv=None) -> int:
     run("warm-up", lambda: _ellipsoid(2000 if not args.quick else 1600))  # compiles both kernels (cached)
     print(f"{'body':28} {'panels':>7} {'GB f64/f32':>12} {'assembly s':>13} {'products':>9} {'product s':>13} "
           f"{'solve s':>13} {'tensor diff':>11} {'diag diff':>9}")
+    print("-" * 123)
     for label, make in cases(args.quick):
         r = run(label, make)
         print(f"{r['body']:28} {r['panels']:>7} {r['gb_float64']:5.2f}/{r['gb_float32']:<5.2f}  "

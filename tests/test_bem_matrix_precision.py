@@ -82,3 +82,22 @@ def test_lu_of_a_single_matrix_returns_double_potentials():
     phi = op.solve(op.rhs)
     assert phi.dtype == np.float64
     assert np.abs(phi - ref).max() < 1e-5 * np.abs(ref).max()
+
+
+def test_folded_blocks_of_a_symmetric_mesh_in_single_precision_give_the_double_tensor(monkeypatch):
+    import bem.symmetric as symmetric
+    from hulls.symmetry import declared_symmetry
+
+    h = _mesh(2 * SINGLE_MATRIX_MIN_PANELS + 400)  # one mirror: two folded blocks of about 4200 rows
+    mirror = declared_symmetry("xz")
+    single = bem.added_mass(h, symmetry=mirror, method="symmetric", rho=1025.0)
+    assert single.diagnostics.method.startswith("symmetric")
+    reduction = symmetric.symmetry_reduction(RadiationProblem.build(h.vertices, h.faces).panels, mirror,
+                                             h.vertices, h.faces)
+    assert symmetric.folded_dtype(reduction.problem_sizes) == np.float32
+    sizes, complex_ = reduction.problem_sizes, reduction.is_complex
+    assert reduction.folded_bytes() == sum((8 if c else 4) * s * s for s, c in zip(sizes, complex_))
+    monkeypatch.setattr(symmetric, "SINGLE_MATRIX_MIN_PANELS", 10 ** 9)  # the same solve, stored in float64
+    assert symmetric.folded_dtype(reduction.problem_sizes) == np.float64
+    double = bem.added_mass(h, symmetry=mirror, method="symmetric", rho=1025.0)
+    assert np.abs(single.raw_matrix - double.raw_matrix).max() < 1e-8 * np.abs(double.raw_matrix).max()
