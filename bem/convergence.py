@@ -607,7 +607,8 @@ def _one_level_advice(n_panels: int, growth: float) -> str:
     largest = n_panels * growth
     three, two = int(largest) // LEVEL_RATIO ** 2, int(largest) // LEVEL_RATIO
     coarser = (f"a coarser mesh of the same body gets one (at most about {three} panels for three levels, "
-               f"{two} for two)" if two >= 1 else "a coarser mesh of the same body gets one")
+               f"{two} for two; kbem added-mass --coarsen {max(three, 100)} decimates this one, hulls.decimate)"
+               if two >= 1 else "a coarser mesh of the same body gets one")
     return (f"an estimate needs a second level of {LEVEL_RATIO}x the mesh's {n_panels} panels, and {coarser}; "
             "the tensor given is the plain solve of the mesh (--tol none gives it without the ladder)")
 

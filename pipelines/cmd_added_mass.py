@@ -52,6 +52,11 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("more_meshes", nargs="*", type=Path, default=[], metavar="MESH2",
                    help="further mesh files, with --bodies separate: each file one body moving on its own, named by "
                         "its file stem (kbem added-mass a.stl b.stl --bodies separate); same --units/--scale/--repair")
+    p.add_argument("--coarsen", type=int, default=None, metavar="N",
+                   help="decimate the mesh file to about N panels first (quadric error metric: flat faces stay flat, "
+                        "sharp edges sharp; hulls.decimate), reporting the volume and area change: for a mesh too "
+                        "fine for the --tol ladder's refinements, which then gives it an error estimate (of the "
+                        "coarser polyhedron)")
     p.add_argument("--rho", type=float, default=1025.0, metavar="KG_M3", help="fluid density in kg/m^3 (default 1025, sea water)")
     p.add_argument("--point", default="0,0,0", metavar="X,Y,Z|centroid",
                    help="reference point O in body coordinates, m, or 'centroid' for the volume centroid (default 0,0,0)")
@@ -251,6 +256,21 @@ def hull_from_args(args):
                 warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         return dataclasses.replace(hull, warnings=tuple(w for w in hull.warnings if w not in notes))
     return hulls.generate(args.hull, **generator_params(args))
+
+
+def _coarsened(args, hull, more_files):
+    """The hull of ``--coarsen N``: the mesh file decimated (hulls.decimate.coarsen), its note in ``hull.warnings``."""
+    from hulls import MeshError
+    from hulls.decimate import coarsen
+
+    if args.mesh is None:
+        raise InputError("--coarsen decimates a mesh file; a generated hull takes its panel count from --panels.")
+    if more_files:
+        raise InputError("--coarsen applies to one mesh file; give the bodies' files coarse already, or one file.")
+    try:
+        return coarsen(hull, args.coarsen).hull
+    except MeshError as exc:
+        raise InputError(str(exc)) from None
 
 
 def generator_params(args) -> dict:
@@ -642,6 +662,8 @@ def run(args) -> int:
     if args.max_panels is not None and (args.max_panels < 1):
         raise InputError(f"--max-panels must be a positive panel count, got {args.max_panels}.")
     hull = hull_from_args(args)
+    if args.coarsen is not None:
+        hull = _coarsened(args, hull, more_files)
     _check_point_near(point, hull)
     if args.max_panels is not None and args.max_panels < hull.n_panels:
         raise InputError(f"--max-panels {args.max_panels} is below the {hull.n_panels} panels of the mesh, and every "

@@ -28,7 +28,7 @@ __all__ = ["run_thin_sheet", "thin_plate", "warn_thin_plate"]
 _NOT_WITH_THIN_SHEET = {"extrapolate": False, "npz": None, "rrd": None, "export": None, "sweep": None, "boundary": [],
                         "bodies": "rigid", "repair": False, "units": None, "method": "auto", "symmetry": "auto",
                         "geometry": "auto", "max_panels": None, "max_memory": None, "crease_angle": None,
-                        "progress": False}
+                        "progress": False, "coarsen": None}
 
 
 def thin_plate(hull) -> tuple[float, float, float] | None:

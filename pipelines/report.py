@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hulls.decimate import COARSEN_NOTE
 from hulls.formats import READ_NOTES
 from kirchhoff.inertia import SpatialInertia
 from pipelines.tables import UNITS_NOTE, tensor_table
@@ -18,6 +19,11 @@ def _fmt_point(p, scale: float = 1.0) -> str:
 
 DIAGONAL = ("J1 (p)", "J2 (q)", "J3 (r)", "M1 (u)", "M2 (v)", "M3 (w)")
 DIAGONAL_UNITS = ("kg m^2",) * 3 + ("kg",) * 3
+
+
+def _note_label(note: str) -> str:
+    """The label of a hull note in the report: how the file was read, how it was coarsened, or a repair."""
+    return "read" if note.startswith(READ_NOTES) else "coarsened" if note.startswith(COARSEN_NOTE) else "repaired"
 
 
 def _extrapolation_lines(extrapolated) -> list[str]:
@@ -65,7 +71,7 @@ def added_mass_report(result, hull, order: str = "seed", extrapolated=None) -> s
         f"hull        {hull.name}: {hull.n_panels} panels, volume {hull.volume:.6g} m^3, "
         f"centroid {_fmt_point(hull.volume_centroid, hull.length_scale)}"
         + (f", {hull.n_parts} separate closed parts solved as one rigid body" if hull.n_parts > 1 else ""),
-        *[f"{'read' if w.startswith(READ_NOTES) else 'repaired':<12}{w}" for w in hull.warnings],
+        *[f"{_note_label(w):<12}{w}" for w in hull.warnings],
         f"fluid       rho = {result.rho:g} kg/m^3, unbounded, ideal",
         f"point       {_fmt_point(result.point)} (body axes)",
         f"order       {order_text}",
