@@ -85,7 +85,7 @@ from bem.operators import (
     assemble_direct,
     check_closed_surface,
 )
-from bem.dense import solve_operator
+from bem.dense import matrix_dtype, solve_operator
 from bem.panels import Panels, mapped_mesh, mapped_panels, neumann_data
 from bem.problem import PotentialSolution, RadiationProblem, check_point
 from bem.solver import AddedMassResult, added_mass_from_solution, reference_point
@@ -507,25 +507,27 @@ def image_panels(vertices, faces, image: Image) -> Panels:
 
 
 def image_terms(vertices, faces, geometry: Panels, boundary: Boundary, neumann: np.ndarray,
-                rule: QuadratureRule = DEFAULT_RULE, parts=None):
+                rule: QuadratureRule = DEFAULT_RULE, parts=None, dtype=np.float64):
     """(-sum_k s_k D_k (N, N), -sum_k s_k S_k q (N, k)): what the images add to the direct system.
 
     Image k is the body's panels mapped by T_k (:func:`image_panels`), carrying the body's potential and
     Neumann data panel for panel; ``assemble_direct(..., sources=image)`` gives its double layer
     ``Omega_k / (4 pi) = -D_k`` at this mesh's collocation points and ``-S_k q`` (the same kernels and
     rules as the hull's own rows). ``parts`` (several bodies): a list of (face slice, column slice),
-    each body's panels carrying its own six Neumann columns; default one body, six columns.
+    each body's panels carrying its own six Neumann columns; default one body, six columns. ``dtype``: the
+    storage of the (N, N) matrix (float32 for a system GMRES solves, :func:`bem.dense.matrix_dtype`).
     """
     n = geometry.n_panels
     q = np.ascontiguousarray(neumann, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     parts = [(slice(0, n), slice(0, q.shape[1]))] if parts is None else parts
-    matrix = np.zeros((n, n))
+    matrix = np.zeros((n, n), dtype=dtype)
     rhs = np.zeros((n, q.shape[1]))
     for image in boundary.images:
         for rows, cols in parts:
             sources = image_panels(vertices, f[rows], image)
-            m, r = assemble_direct(geometry, np.ascontiguousarray(q[rows, cols]), rule=rule, sources=sources)
+            m, r = assemble_direct(geometry, np.ascontiguousarray(q[rows, cols]), rule=rule, sources=sources,
+                                   dtype=dtype)
             matrix[:, rows] += image.sign * m
             rhs[:, cols] += image.sign * r
     if not (np.isfinite(matrix.sum()) and np.isfinite(rhs.sum())):
@@ -605,12 +607,16 @@ class _UnboundedSystem:
     rule: QuadratureRule
 
     @classmethod
-    def assemble(cls, vertices, faces, point, rule: QuadratureRule = DEFAULT_RULE, progress: bool = False):
+    def assemble(cls, vertices, faces, point, rule: QuadratureRule = DEFAULT_RULE, progress: bool = False,
+                 method: str = "auto"):
+        """The hull's system, stored as the dense solve ``method`` ("auto", "direct", "gmres") stores it
+        (:func:`bem.dense.matrix_dtype`: float32 for GMRES from 4000 panels); the images added later in the same."""
         p = check_point(point)
         geometry = Panels.from_mesh(vertices, faces)
         q = neumann_data(geometry.centroids, geometry.normals, p)
         t0 = time.perf_counter()
-        matrix, rhs, row_sums = assemble_direct(geometry, q, rule=rule, progress=progress, return_row_sums=True)
+        matrix, rhs, row_sums = assemble_direct(geometry, q, rule=rule, progress=progress, return_row_sums=True,
+                                                dtype=matrix_dtype(geometry.n_panels, method))
         check_closed_surface(row_sums)
         return cls(np.array(vertices, dtype=np.float64), np.array(faces, dtype=np.int64), geometry, p, q,
                    matrix, rhs, time.perf_counter() - t0, rule)
@@ -619,7 +625,8 @@ class _UnboundedSystem:
         """The system with the images of ``boundary`` added (module docstring), solved by
         :func:`bem.dense.solve_operator` (``method`` "auto": LU up to DIRECT_MAX_PANELS panels, GMRES above)."""
         t0 = time.perf_counter()
-        dm, dr = image_terms(self.vertices, self.faces, self.geometry, boundary, self.neumann, self.rule)
+        dm, dr = image_terms(self.vertices, self.faces, self.geometry, boundary, self.neumann, self.rule,
+                             dtype=self.matrix.dtype)
         dm += self.matrix
         dr += self.rhs
         t1 = time.perf_counter()
@@ -720,7 +727,7 @@ def solve_potentials_bounded(vertices, faces, boundary: Boundary, point=(0.0, 0.
     if kept is not None:
         return _solve_symmetric_bounded(vertices, faces, point, boundary, kept, rule, progress)
     dense = "auto" if method in ("auto", "dense") else method
-    return _UnboundedSystem.assemble(vertices, faces, point, rule, progress).solve(boundary, dense)
+    return _UnboundedSystem.assemble(vertices, faces, point, rule, progress, method=dense).solve(boundary, dense)
 
 
 @dataclass(frozen=True)
@@ -776,7 +783,7 @@ def added_mass_bounded(hull_or_vertices_faces, boundary, rho: float = 1025.0, po
         sol = _solve_symmetric_bounded(vertices, faces, point, boundary, kept, DEFAULT_RULE, progress)
     else:
         dense = "auto" if method in ("auto", "dense") else method
-        sol = _UnboundedSystem.assemble(vertices, faces, point, progress=progress).solve(boundary, dense)
+        sol = _UnboundedSystem.assemble(vertices, faces, point, progress=progress, method=dense).solve(boundary, dense)
     result = added_mass_from_solution(sol, float(rho), method_reason=f"{why}, {len(boundary.images)} image(s)")
     return BoundedAddedMass(result, boundary, boundary.invariance, kept)
 
@@ -941,7 +948,7 @@ def sweep_bounded(hull_or_vertices_faces, planes, rho: float = 1025.0, point=(0.
         else:
             if system is None:
                 t_base = time.perf_counter()
-                system = _UnboundedSystem.assemble(vertices, faces, p, progress=progress)
+                system = _UnboundedSystem.assemble(vertices, faces, p, progress=progress, method=dense)
                 time_base += time.perf_counter() - t_base
                 t0 += time.perf_counter() - t_base
             sol = system.solve(boundary, dense)

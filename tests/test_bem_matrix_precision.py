@@ -101,3 +101,18 @@ def test_folded_blocks_of_a_symmetric_mesh_in_single_precision_give_the_double_t
     assert symmetric.folded_dtype(reduction.problem_sizes) == np.float64
     double = bem.added_mass(h, symmetry=mirror, method="symmetric", rho=1025.0)
     assert np.abs(single.raw_matrix - double.raw_matrix).max() < 1e-8 * np.abs(double.raw_matrix).max()
+
+
+def test_image_system_beside_a_seabed_in_single_precision_gives_the_double_tensor(monkeypatch):
+    import bem.dense as dense
+    from bem.boundaries import added_mass_bounded
+
+    h = _mesh(SINGLE_MATRIX_MIN_PANELS + 200)
+    single = added_mass_bounded(h, "seabed:z=-1.0", rho=1025.0, method="gmres")  # dense: hull and image rows
+    assert "gmres+images" in single.result.diagnostics.method
+    assert matrix_dtype(h.n_panels, "gmres") == np.float32
+    monkeypatch.setattr(dense, "SINGLE_MATRIX_MIN_PANELS", 10 ** 9)  # the same solve, stored in float64
+    assert matrix_dtype(h.n_panels, "gmres") == np.float64
+    double = added_mass_bounded(h, "seabed:z=-1.0", rho=1025.0, method="gmres")
+    a, b = single.result.raw_matrix, double.result.raw_matrix
+    assert np.abs(a - b).max() < 1e-8 * np.abs(b).max()
