@@ -36,7 +36,7 @@ import numpy as np
 import scipy.linalg
 
 from bem.boundaries import Boundary, Plane, boundary_for, image_terms, mesh_of
-from bem.dense import DENSE_METHODS, solve_operator
+from bem.dense import DENSE_METHODS, matrix_dtype, solve_operator
 from bem.operators import (
     DEFAULT_RULE,
     DenseOperator,
@@ -222,7 +222,9 @@ def added_mass_bodies(bodies, rho: float = 1025.0, points=None, names=None, boun
         items = [boundary] if isinstance(boundary, (str, Plane)) else list(boundary)
         boundary = boundary_for(items, verts, DEFAULT_IMAGE_TOL if tol is None else tol)
     t0 = time.perf_counter()
-    matrix, rhs0, row_sums = assemble_direct(union, np.ascontiguousarray(Q[:, :6]), rule=rule, return_row_sums=True)
+    # stored as the dense solve stores it (float32 for GMRES from 4000 panels, bem.dense.matrix_dtype)
+    matrix, rhs0, row_sums = assemble_direct(union, np.ascontiguousarray(Q[:, :6]), rule=rule, return_row_sums=True,
+                                             dtype=matrix_dtype(n, method))
     check_closed_surface(row_sums)
     rhs = np.empty((n, 6 * nb))
     rhs[:, :6] = rhs0
@@ -234,7 +236,7 @@ def added_mass_bodies(bodies, rho: float = 1025.0, points=None, names=None, boun
         rhs[:, 6 * b:6 * b + 6] = -S_b @ Q[s, 6 * b:6 * b + 6]
     if boundary is not None:
         parts = [(slice(starts[b], starts[b + 1]), slice(6 * b, 6 * b + 6)) for b in range(nb)]
-        dm, dr = image_terms(verts, faces, union, boundary, Q, rule, parts)
+        dm, dr = image_terms(verts, faces, union, boundary, Q, rule, parts, dtype=matrix.dtype)
         matrix += dm
         rhs += dr
     t1 = time.perf_counter()

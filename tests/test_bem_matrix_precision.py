@@ -116,3 +116,18 @@ def test_image_system_beside_a_seabed_in_single_precision_gives_the_double_tenso
     double = added_mass_bounded(h, "seabed:z=-1.0", rho=1025.0, method="gmres")
     a, b = single.result.raw_matrix, double.result.raw_matrix
     assert np.abs(a - b).max() < 1e-8 * np.abs(b).max()
+
+
+def test_two_bodies_in_single_precision_give_the_double_tensor(monkeypatch):
+    import bem.dense as dense
+    from bem.multibody import added_mass_bodies
+    from hulls import sphere
+
+    a = sphere(0.5, SINGLE_MATRIX_MIN_PANELS // 2 + 200)
+    b = validate_hull(a.vertices + np.array([2.0, 0.0, 0.0]), a.faces, name="b")
+    assert matrix_dtype(a.n_panels + b.n_panels, "gmres") == np.float32
+    single = added_mass_bodies([a, b], rho=1025.0, method="gmres")
+    monkeypatch.setattr(dense, "SINGLE_MATRIX_MIN_PANELS", 10 ** 9)  # the same solve, stored in float64
+    double = added_mass_bodies([a, b], rho=1025.0, method="gmres")
+    assert single.matrix.shape == (12, 12)
+    assert np.abs(single.matrix - double.matrix).max() < 1e-8 * np.abs(double.matrix).max()
