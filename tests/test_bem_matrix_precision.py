@@ -1,4 +1,5 @@
-"""The single-precision storage of the dense matrices that GMRES solves (bem.dense.GMRES_MATRIX_DTYPE).
+"""The single-precision storage of the matrices that GMRES solves (bem.dense.GMRES_MATRIX_DTYPE): dense, folded
+on a symmetry (bem.symmetric), beside a boundary (bem.boundaries) and of several bodies (bem.multibody).
 
 What is tested: which solves store float32 (GMRES from SINGLE_MATRIX_MIN_PANELS panels, never LU),
 that a stored entry is the float64 entry within two float32 units in the last place, that the
