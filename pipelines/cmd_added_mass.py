@@ -265,8 +265,9 @@ def _coarsened(args, hull, more_files):
 
     if args.mesh is None:
         raise InputError("--coarsen decimates a mesh file; a generated hull takes its panel count from --panels.")
-    if more_files:
-        raise InputError("--coarsen applies to one mesh file; give the bodies' files coarse already, or one file.")
+    if more_files or getattr(args, "bodies", "rigid") == "separate":
+        raise InputError("--coarsen decimates one rigid vehicle's mesh file; with --bodies separate give the bodies' "
+                         "files coarse already (the decimation would not keep the parts as they are named).")
     try:
         return coarsen(hull, args.coarsen).hull
     except MeshError as exc:

@@ -81,6 +81,7 @@ def test_cli_coarsens_reports_and_solves_the_coarse_mesh(tmp_path, capsys):
     (["--hull", "sphere"], "a generated hull takes its panel count from --panels"),
     (["MESH", "--thin-sheet"], "--coarsen does not apply to --thin-sheet"),
     (["MESH", "--coarsen", "5000"], "has 768 panels already"),
+    (["MESH", "--bodies", "separate"], "--coarsen decimates one rigid vehicle's mesh file"),
 ])
 def test_cli_refuses_coarsen_where_it_does_not_apply(tmp_path, capsys, extra, message):
     path = tmp_path / "box.stl"
