@@ -269,9 +269,19 @@ def _coarsened(args, hull, more_files):
         raise InputError("--coarsen decimates one rigid vehicle's mesh file; with --bodies separate give the bodies' "
                          "files coarse already (the decimation would not keep the parts as they are named).")
     try:
-        return coarsen(hull, args.coarsen).hull
+        args.coarsened = coarsen(hull, args.coarsen)
     except MeshError as exc:
         raise InputError(str(exc)) from None
+    return args.coarsened.hull
+
+
+def _coarsened_json(args) -> dict:
+    """The JSON field ``coarsened`` of ``--coarsen`` (panels before and after, relative volume and area change)."""
+    c = getattr(args, "coarsened", None)
+    if c is None:
+        return {}
+    return {"coarsened": {"panels_before": c.panels_before, "panels_after": c.panels_after,
+                          "volume_change": c.volume_change, "area_change": c.area_change, "note": c.message}}
 
 
 def generator_params(args) -> dict:
@@ -685,6 +695,7 @@ def run(args) -> int:
                                                    lambda h, solver: _converge_report(args, h, point, symmetry, tol,
                                                                                       solver))
         print(text)
+        data.update(_coarsened_json(args))
         if args.json is not None:
             write_json_atomic(args.json, data)
             print(f"\nwrote {args.json}")
@@ -721,6 +732,7 @@ def run(args) -> int:
     payload = added_mass_json(result, hull, extrapolated=extrapolated)
     if conv is not None:
         payload.update(_estimate_json(conv, round_note))
+    payload.update(_coarsened_json(args))
     if args.json is not None:
         write_json_atomic(args.json, payload)
         print(f"\nwrote {args.json}")

@@ -70,6 +70,8 @@ def test_cli_coarsens_reports_and_solves_the_coarse_mesh(tmp_path, capsys):
     assert "coarsened   coarsened from 768 to" in text
     data = json.loads(out.read_text())
     assert data["panels"] <= 120 and any(w.startswith(COARSEN_NOTE) for w in data["hull"]["warnings"])
+    assert data["coarsened"]["panels_before"] == 768 and data["coarsened"]["panels_after"] == data["panels"]
+    assert abs(data["coarsened"]["volume_change"]) < 1e-12
     # the box is unchanged, so its tensor is the box's: the same as the fine mesh's to the discretisation error
     assert main(["added-mass", str(path), "--tol", "none", "--json", str(tmp_path / "fine.json")]) == 0
     m_fine = np.diag(np.array(json.loads((tmp_path / "fine.json").read_text())["matrix"]))[3:]
