@@ -31,16 +31,21 @@ terms (>= 1: bracketed; the issue asks <= 5), wall time (warm numba cache) and p
     python benchmarks/bench_estimate.py          # every case (~10 minutes on 2 shared cores)
     python benchmarks/bench_estimate.py --quick  # the sphere and the cube only (CI smoke run)
     python benchmarks/bench_estimate.py --targets  # the time targets of issue 13 (5k-panel meshes)
-    python benchmarks/bench_estimate.py --unseen   # bodies the estimate was not tuned on (~5 minutes)
+    python benchmarks/bench_estimate.py --unseen   # bodies the estimate was not tuned on (~10 minutes)
 
-``--unseen``: nine bodies none of the cases above resembles, each built here (trimesh), written to an
+``--unseen``: fifteen bodies none of the cases above resembles, each built here (trimesh), written to an
 STL or OBJ file in a temporary directory and read back by hulls.load_hull, as a user's mesh file: the
 (4, 1.5, 1) icosphere ellipsoid turned about an arbitrary axis and moved off the origin (the symmetry
 detection still finds its D2h), the same with its vertices moved at random by 1 cm (no symmetry), a
 torus (R 1, r 0.3), a 24-sided cylinder with flat ends (length 5 diameters), an extruded NACA 0012 fin
 (span 3 chords, flat tips, sharp trailing edge), a (2, 0.4, 0.4) spheroid with a fused 5 cm fin
 (manifold union), an L-shaped bracket, a box with a round hole through it (genus 1) and an oblate
-(1, 1, 0.4) icosphere. The ladder is the default flat one (panels fitted, three levels, tol 2 %) with
+(1, 1, 0.4) icosphere; and six chosen to stress the estimate where users' meshes go: a 3 m torpedo (a coarse body
+of revolution, 12 stations on 16 sections) with four 4 %-thick cruciform fins fused at its tail, a thick duct (a ring of inner radius 0.4,
+outer 0.5, length 0.6: flow through it, sharp rims), a very elongated (10, 1, 1) and a flat (1, 1, 0.1)
+icosphere ellipsoid, a (2, 0.3, 0.3) spheroid with a 5 cm sphere pod 5 cm above it (two parts of very
+different sizes), and a torpedo revolved from 7 profile stations on 64 sections (a CAD-like tessellation of
+long thin triangles, aspect up to about 40). The ladder is the default flat one (panels fitted, three levels, tol 2 %) with
 the faceted cases' budget above; the reference is the same "refined" one, except that a term whose
 uniform reference levels are not in their asymptotic range (the reference would be the next level's
 value, which understates a slowly converging term's error) takes the Richardson value of three meshes
@@ -239,7 +244,8 @@ def _two_spheres_exact():
 #: Bodies the estimate was not tuned on (``--unseen``), each a mesh file written by the code below and
 #: loaded by hulls.load_hull, solved by the default flat ladder; the reference is by refinement.
 UNSEEN = ["ellipsoid_rotated", "ellipsoid_jittered", "torus", "cylinder_5", "naca0012_fin", "spheroid_fin", "l_bracket",
-          "box_with_hole", "oblate_icosphere"]
+          "box_with_hole", "oblate_icosphere", "finned_torpedo", "duct", "needle_10x1x1", "disc_1x1x0.1",
+          "hull_and_pod", "cad_slivers"]
 
 
 #: The --unseen ellipsoid (4, 1.5, 1): turned by this rotation vector (rad), then moved by this shift (m).
@@ -322,7 +328,54 @@ def unseen_mesh(name):
         m = trimesh.creation.icosphere(subdivisions=2)
         m.apply_scale((1.0, 1.0, 0.4))
         return m, "obj"
+    if name == "finned_torpedo":  # a (3, 0.3, 0.3) body of revolution, four 4 %-thick cruciform fins fused at its tail
+        body = _revolved(_torpedo_radius, 3.0, 12, 16)  # coarse: 344 panels with the fins (the ladder's budget)
+        fins = [_box((0.3, 0.012, 0.25), (-1.2, 0.0, 0.125 + 0.1)), _box((0.3, 0.012, 0.25), (-1.2, 0.0, -0.225)),
+                _box((0.3, 0.25, 0.012), (-1.2, 0.225, 0.0)), _box((0.3, 0.25, 0.012), (-1.2, -0.225, 0.0))]
+        return trimesh.boolean.union([body, *fins], engine="manifold"), "stl"
+    if name == "duct":  # a thick ring (Kort-nozzle-like): through-flow, inner radius 0.4, outer 0.5, length 0.6
+        return trimesh.creation.annulus(r_min=0.4, r_max=0.5, height=0.6, sections=32), "stl"
+    if name == "needle_10x1x1":
+        m = trimesh.creation.icosphere(subdivisions=3)
+        m.apply_scale((10.0, 1.0, 1.0))
+        return m, "obj"
+    if name == "disc_1x1x0.1":
+        m = trimesh.creation.icosphere(subdivisions=3)
+        m.apply_scale((1.0, 1.0, 0.1))
+        return m, "stl"
+    if name == "hull_and_pod":  # a (2, 0.3, 0.3) spheroid and a 5 cm radius sphere pod 5 cm above its top (two parts)
+        s = trimesh.creation.icosphere(subdivisions=2)
+        s.apply_scale((2.0, 0.3, 0.3))
+        pod = trimesh.creation.icosphere(subdivisions=1, radius=0.05)
+        pod.apply_translation((0.5, 0.0, 0.3 + 0.05 + 0.05))
+        return trimesh.util.concatenate([s, pod]), "stl"
+    if name == "cad_slivers":  # a torpedo revolved from 7 profile stations on 64 sections: triangles up to 60:1
+        return _revolved(_torpedo_radius, 3.0, 7, 64), "stl"
     raise ValueError(name)
+
+
+def _torpedo_radius(x):
+    """Radius (m) of a 3 m, 0.3 m-radius torpedo at x in [-1.5, 1.5]: elliptic nose, cylinder, parabolic tail."""
+    x = np.asarray(x, dtype=float)
+    nose = 0.3 * np.sqrt(np.clip(1.0 - ((x - 1.0) / 0.5) ** 2, 0.0, None))
+    tail = 0.3 * (1.0 - 0.85 * np.clip((-0.5 - x) / 1.0, 0.0, 1.0) ** 2)
+    return np.where(x > 1.0, nose, np.where(x < -0.5, tail, 0.3))
+
+
+def _revolved(radius, length, stations, sections):
+    """A closed body of revolution about x: ``stations`` profile points (cosine-spaced) revolved on ``sections``."""
+    import trimesh
+
+    x = -0.5 * length * np.cos(np.linspace(0.0, np.pi, stations))
+    r = radius(x)
+    r[0] = r[-1] = 0.0
+    r[1:-1] = np.maximum(r[1:-1], 1e-3)
+    # trimesh revolves a (radius, height) linestring about z: then z becomes x
+    m = trimesh.creation.revolve(np.c_[r, x], sections=sections)
+    m.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (0, 1, 0)))
+    m.merge_vertices()
+    m.fix_normals()
+    return m
 
 
 def unseen_hull(name):
@@ -383,6 +436,7 @@ def run_case(name: str, max_panels: int | None, level_memory: int | None = None,
     from hulls.refine import refine_flat
 
     warnings.simplefilter("ignore")
+    t_case = time.perf_counter()
     hull, refine, kind, exact = case_hull(name)
     bem.added_mass(hulls.sphere(1.0, 200), symmetry=None)  # numba kernels loaded from the cache
     t0 = time.perf_counter()
@@ -424,7 +478,7 @@ def run_case(name: str, max_panels: int | None, level_memory: int | None = None,
     return {"case": name, "reference": kind, "levels": [lv.panels for lv in conv.levels],
             "input_panels": hull.n_panels, "est": float(np.max(np.abs(conv.relative_error[terms]))),
             "true": float(np.max(rel_true[terms])), "ratio_min": float(ratio.min()), "ratio_max": float(ratio.max()),
-            "time_s": elapsed, "peak_gb": peak, "reached": conv.reached, "summary": conv.summary(),
+            "time_s": elapsed, "case_s": time.perf_counter() - t_case, "peak_gb": peak, "reached": conv.reached, "summary": conv.summary(),
             "terms": np.flatnonzero(terms).tolist(), "est_rel": conv.relative_error[terms].tolist(),
             "true_rel": rel_true[terms].tolist(), "graded_terms": graded_terms, "unresolved_terms": unresolved_terms,
             # the polyhedron's (reference) distance from the smooth body it samples, where that is Lamb's
@@ -516,7 +570,7 @@ def _unseen_note(r) -> str:
     """One line on an --unseen case: every term's estimate / true error (%), and what its reference is."""
     terms = ", ".join(f"{TERM_NAMES[k]} {100 * e:.3g}/{100 * t:.3g}" for k, e, t in
                       zip(r["terms"], r["est_rel"], r["true_rel"]))
-    line = f"- {r['case']}: est/true % {terms}"
+    line = f"- {r['case']} ({r['case_s']:.0f} s with its reference): est/true % {terms}"
     if r["graded_terms"]:
         line += f"; graded reference for {', '.join(TERM_NAMES[k] for k in r['graded_terms'])}"
     if r["unresolved_terms"]:

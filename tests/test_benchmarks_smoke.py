@@ -27,7 +27,8 @@ def test_benchmark_quick_mode_runs_and_prints_a_table(script):
 
 def test_unseen_estimate_cases_are_the_closed_bodies_they_name():
     """bench_estimate --unseen writes its bodies to mesh files and reads them back: each is one closed part
-    of the volume its construction gives (the union and the hole by manifold booleans kept exact)."""
+    (the hull and its pod two) of the volume its construction gives (the unions and the hole by manifold
+    booleans kept exact)."""
     import importlib.util
     import math
     import warnings
@@ -37,12 +38,14 @@ def test_unseen_estimate_cases_are_the_closed_bodies_they_name():
     spec.loader.exec_module(bench)
     volumes = {"l_bracket": 1.0 * 0.8 * 0.15 + 0.15 * 0.8 * 0.65,
                "box_with_hole": 0.4 - 0.4 * 8 * 0.25**2 * math.sin(2 * math.pi / 16),
-               "cylinder_5": 2.0 * 12 * 0.2**2 * math.sin(2 * math.pi / 24)}
+               "cylinder_5": 2.0 * 12 * 0.2**2 * math.sin(2 * math.pi / 24),
+               "duct": 0.6 * 16 * (0.5**2 - 0.4**2) * math.sin(2 * math.pi / 32)}
+    parts = {"hull_and_pod": 2}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # an STL's duplicate vertices merged
         for name in bench.UNSEEN:
             hull = bench.unseen_hull(name)
-            assert len(hull.parts) == 1, name
+            assert len(hull.parts) == parts.get(name, 1), name
             assert hull.volume > 0.0, name
             if name in volumes:
                 assert hull.volume == pytest.approx(volumes[name], rel=1e-6), name  # STL: float32
