@@ -23,7 +23,12 @@ three-grid studies whose observed order matches the formal one and 3 for
 two-grid studies: with 1.25 the surge term of a 320-panel (2, 1, 1) spheroid on
 its smooth surface slipped out of the bracket, measured 0.144 % against 0.114 %). Where they change sign or do
 not shrink, the levels are not in their asymptotic range and the estimate says
-so: an oscillation that settles (|d2| < |d1|) is given Fs max(|d2|, |d1| / 4).
+so: an oscillation that settles (|d2| < |d1|) is given Fs max(|d2|, |d1| / 4^p_s), |d1| reduced at the
+smooth-body order p_s = 1, or on a surface with sharp edges at the plate rim's p_s = 1/2 (OSCILLATION_ORDER_SHARP):
+there a sign change is typically a fast coarse-level term of one sign crossing a slow edge term of the other, and
+the slow one is what remains (an extruded NACA 0012 fin's in-plane rotation J2, levels 696, 2784, 11136 panels,
+moved by +2.47 and -0.059 kg m^2; a symmetric triangulation of the same polyhedron refined to 71680 panels kept
+falling at order 0.25, which puts the finest level 1.26 kg m^2 off: Fs |d1| / 4 = 1.24 left it out, 0.98x).
 A difference that does not shrink (or an oscillation that grows) is given Fs |d2|.
 Differences of one sign that shrink more slowly than the order MIN_ORDER = 1/4 (the
 slowest singular rates of a polyhedron, 1/2 at a plate's rim and 2/3 at a box's edge,
@@ -149,6 +154,10 @@ MAX_ORDER = 1.0
 MIN_ORDER = 0.25
 #: The order assumed with two levels on a surface with a sharp edge (module docstring): the slowest taken.
 ASSUMED_ORDER_SHARP = MIN_ORDER
+#: The order at which a settling oscillation's first difference is reduced (module docstring): the smooth-body
+#: order on a surface without sharp edges, the plate rim's singular order 1/2 on one with them.
+OSCILLATION_ORDER = MAX_ORDER
+OSCILLATION_ORDER_SHARP = 0.5
 #: Safety factor on the reconstruction's error (see the module docstring: 1 left two of 24
 #: ellipsoid files unbracketed, the smallest ratio 2 gives is 1.14).
 RECONSTRUCTION_SAFETY_FACTOR = 2.0
@@ -196,6 +205,8 @@ def estimate_from_levels(matrices, ratio: float = LEVEL_RATIO, assumed_order: fl
 
     With two tensors the order is not measured: ``assumed_order`` is taken (ASSUMED_ORDER, or
     ASSUMED_ORDER_SHARP for a surface with sharp edges, as :func:`converged_added_mass` chooses).
+    With three, an ``assumed_order`` below ASSUMED_ORDER (a surface with sharp edges) reduces the first
+    difference of a settling oscillation at OSCILLATION_ORDER_SHARP instead of OSCILLATION_ORDER.
 
     Returns ``(error, order, asymptotic, extrapolated)``: the (6, 6) estimate of ``|A_last -
     A*|`` (units of the matrices), the (6, 6) observed order in 1/N (NaN where not measurable),
@@ -223,7 +234,8 @@ def estimate_from_levels(matrices, ratio: float = LEVEL_RATIO, assumed_order: fl
     with np.errstate(invalid="ignore", divide="ignore"):
         asymptotic_error = SAFETY_FACTOR * np.abs(d2) / (q_used - 1.0)
     # not asymptotic: a sign change with shrinking differences (an oscillation settling) is
-    # bounded by the last difference, or the first one reduced at the smooth-body rate; a difference
+    # bounded by the last difference, or the first one reduced at the smooth-body rate (at the plate
+    # rim's 1/2 on a surface with sharp edges); a difference
     # that does not shrink by the last one, Fs |d2|; between q = 1 and q = slow (one sign, shrinking
     # too slowly) the bound goes linearly in q from that to the formula's value at the slowest order,
     # Fs |d2| / (slow - 1), so that it is continuous (the formula itself has no bound as
@@ -233,7 +245,8 @@ def estimate_from_levels(matrices, ratio: float = LEVEL_RATIO, assumed_order: fl
     with np.errstate(invalid="ignore", divide="ignore"):
         q_raw = np.where(np.abs(d2) > 0, np.abs(d1) / np.where(np.abs(d2) > 0, np.abs(d2), 1.0), 0.0)
     toward_slow = np.where(sign_change, 0.0, np.clip((q_raw - 1.0) / (slow - 1.0), 0.0, 1.0))
-    fallback = SAFETY_FACTOR * np.where(sign_change & shrinking, np.maximum(np.abs(d2), np.abs(d1) / ratio),
+    settle = ratio ** (OSCILLATION_ORDER_SHARP if assumed_order < ASSUMED_ORDER else OSCILLATION_ORDER)
+    fallback = SAFETY_FACTOR * np.where(sign_change & shrinking, np.maximum(np.abs(d2), np.abs(d1) / settle),
                                         np.abs(d2) * (1.0 + toward_slow * (1.0 / (slow - 1.0) - 1.0)))
     error = np.where(steady, asymptotic_error, fallback)
     settled = (np.abs(d1) <= tiny) & (np.abs(d2) <= tiny)  # zero by symmetry, or converged to round-off

@@ -122,6 +122,32 @@ def test_differences_that_barely_shrink_are_estimated_at_the_slowest_order_not_w
     assert regular[0, 0] == pytest.approx(SAFETY_FACTOR * 0.002 / (2.0 - 1.0))
 
 
+def test_a_settling_oscillation_on_a_sharp_edged_surface_is_reduced_at_the_plate_rim_order():
+    """A fast coarse-level term (order 1) of one sign crossing a slow edge term (order 1/4) of the other
+    changes the differences' sign and leaves the last one small (the NACA fin's J2, module docstring): the
+    first difference reduced at the smooth-body order, |d1| / 4, misses the error left; on a surface with
+    sharp edges it is reduced at the plate rim's order 1/2 and brackets it; without sharp edges, as before."""
+    from bem.convergence import ASSUMED_ORDER, ASSUMED_ORDER_SHARP, SAFETY_FACTOR
+
+    n = np.array([1.0, 4.0, 16.0])  # panels of the three levels, in units of the first
+    values = 1.0 - 1.0 / n + n ** -0.25  # the limit is 1
+    mats = [np.eye(6) * v for v in values]
+    true = abs(values[-1] - 1.0)
+    d1, d2 = np.diff(values)
+    assert d1 * d2 < 0.0 and abs(d2) < abs(d1)  # an oscillation that settles
+    sharp, _, asymptotic, _ = estimate_from_levels(mats, assumed_order=ASSUMED_ORDER_SHARP)
+    assert not asymptotic[0, 0]
+    assert sharp[0, 0] == pytest.approx(SAFETY_FACTOR * max(abs(d2), abs(d1) / 2.0))
+    assert sharp[0, 0] >= true
+    smooth = estimate_from_levels(mats, assumed_order=ASSUMED_ORDER)[0]
+    assert smooth[0, 0] == pytest.approx(SAFETY_FACTOR * max(abs(d2), abs(d1) / 4.0))
+    assert smooth[0, 0] < true
+    # a regular sequence is not touched by the surface's edges
+    regular = [np.eye(6), np.eye(6) * 1.004, np.eye(6) * 1.006]
+    assert estimate_from_levels(regular, assumed_order=ASSUMED_ORDER_SHARP)[0][0, 0] == pytest.approx(
+        estimate_from_levels(regular)[0][0, 0])
+
+
 def test_bad_arguments_name_the_fix():
     sphere = hulls.sphere(1.0, 200)
     with pytest.raises(ConvergenceError, match="geometry must be one of 'flat', 'smooth'"):
