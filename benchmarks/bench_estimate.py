@@ -51,7 +51,9 @@ uniform reference levels are not in their asymptotic range (the reference would 
 value, which understates a slowly converging term's error) takes the Richardson value of three meshes
 fitted afresh to 1/4, 1 and 4 times the finest level (graded towards edges and thin parts at their own
 size) where those are asymptotic. A line per case after the table gives every term's estimate and true
-error and what its reference was.
+error and what its reference was. The NACA fin's J2 has neither (its reference here is the next level's
+value, which understates its error): benchmarks/bench_fin_reference.py refines symmetric triangulations of
+the same polyhedron to 71680 panels for it.
 """
 
 from __future__ import annotations
