@@ -31,7 +31,7 @@ terms (>= 1: bracketed; the issue asks <= 5), wall time (warm numba cache) and p
     python benchmarks/bench_estimate.py          # every case (~10 minutes on 2 shared cores)
     python benchmarks/bench_estimate.py --quick  # the sphere and the cube only (CI smoke run)
     python benchmarks/bench_estimate.py --targets  # the time targets of issue 13 (5k-panel meshes)
-    python benchmarks/bench_estimate.py --unseen   # bodies the estimate was not tuned on (~10 minutes)
+    python benchmarks/bench_estimate.py --unseen   # bodies the estimate was not tuned on (~6 minutes)
 
 ``--unseen``: fifteen bodies none of the cases above resembles, each built here (trimesh), written to an
 STL or OBJ file in a temporary directory and read back by hulls.load_hull, as a user's mesh file: the
