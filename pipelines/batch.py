@@ -360,7 +360,7 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
               progress: bool = True, lease_s: float = 300.0, poll_s: float = 0.5, max_worker_deaths: int = 2,
               task_hook: str | None = None, stream=None, worker_timeout_s: float = 120.0,
               max_memory: int | None = None, units: str | None = None, repair: bool = False,
-              up_axis: str | None = None) -> BatchSummary:
+              up_axis: str | None = None, coarsen: int | None = None) -> BatchSummary:
     """Compute every variant not yet done in the store, on Dask.
 
     Args:
@@ -391,8 +391,10 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
         repair: apply the safe repairs to every mesh file (``--repair``); a mesh that needs them fails
             without it, with its defects named, and the batch goes on.
         up_axis: ``"x"``, ``"y"`` or ``"z"``, the up axis of every mesh file's coordinates (``--up-axis``), or
-            None (a COLLADA file's ``<up_axis>``, else z). All three are refused for generated hulls, and
-            recorded in each row (``StoredResult.mesh``).
+            None (a COLLADA file's ``<up_axis>``, else z).
+        coarsen: decimate every mesh file to about this many panels after reading it (``--coarsen``,
+            `hulls.decimate.coarsen`), or None. All four are refused for generated hulls, and recorded in each
+            row (``StoredResult.mesh``).
 
     Returns:
         :class:`BatchSummary`. Raises :class:`BatchError`, ``VariantsError`` or
@@ -427,7 +429,7 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
     variants = list(variants)
     if not all(isinstance(v, Variant) for v in variants):
         raise BatchError("variants must be a variants TOML path or a list of pipelines.variants.Variant.")
-    variants = _with_mesh_options(variants, units, repair, up_axis)
+    variants = _with_mesh_options(variants, units, repair, up_axis, coarsen)
     _refuse_store_on_inputs(store_path, inputs + [v.mesh_path for v in variants if v.mesh_path is not None])
     check_store(store_path)  # before the meshes are built: a wrong store path fails at once, untouched
     if scheduler is not None:
@@ -456,21 +458,26 @@ def run_batch(variants, store_path, workers: int | None = None, scheduler: str |
 
 
 def _with_mesh_options(variants: list[Variant], units: str | None, repair: bool,
-                       up_axis: str | None = None) -> list[Variant]:
-    """The variants, each mesh file read in ``units``, with ``repair``, ``up_axis`` up (as kbem added-mass)."""
+                       up_axis: str | None = None, coarsen: int | None = None) -> list[Variant]:
+    """The variants, each mesh file read in ``units``, with ``repair``, ``up_axis`` up and decimated to ``coarsen``
+    panels (as kbem added-mass)."""
     from dataclasses import replace
 
     from pipelines.options import mesh_file_option_error
 
     if not isinstance(repair, bool):
         raise BatchError(f"repair must be True or False, got {repair!r}.")
-    if units is None and not repair and up_axis is None:
+    if units is None and not repair and up_axis is None and coarsen is None:
         return variants
     generated = [v.id for v in variants if v.generator is not None]
     if generated:
+        if coarsen is not None and units is None and not repair and up_axis is None:
+            raise BatchError(f"--coarsen decimates mesh files; the variant {generated[0]!r} is a generated hull (its "
+                             "panel count is one of its parameters).")
         raise mesh_file_option_error("units" if units is not None else "repair" if repair else "up-axis")
     return [replace(v, units=units if units is not None else v.units, repair=repair or v.repair,
-                    up_axis=up_axis if up_axis is not None else v.up_axis) for v in variants]
+                    up_axis=up_axis if up_axis is not None else v.up_axis,
+                    coarsen=coarsen if coarsen is not None else v.coarsen) for v in variants]
 
 
 def _refuse_store_on_inputs(store_path, inputs) -> None:
@@ -749,6 +756,9 @@ def batch_subparser(subparsers) -> argparse.ArgumentParser:
                    help="stop, keeping every result so far, when variants are left and no Dask worker has been "
                         "available for S seconds (none joined, or all died; default 120)")
     add_mesh_file_arguments(p, files="every mesh file's")
+    p.add_argument("--coarsen", type=int, default=None, metavar="N",
+                   help="decimate every mesh file to about N panels first (as kbem added-mass --coarsen: for meshes "
+                        "too fine for the --tol ladder; recorded per result)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_batch)
     return p
@@ -776,7 +786,7 @@ def cmd_batch(args) -> int:
     summary = run_batch(args.variants, store, workers=args.workers, scheduler=args.scheduler,
                         progress=not args.no_progress, lease_s=args.lease, max_worker_deaths=args.max_worker_deaths,
                         worker_timeout_s=args.worker_timeout, max_memory=parse_memory(args.max_memory),
-                        units=args.units, repair=args.repair, up_axis=args.up_axis)
+                        units=args.units, repair=args.repair, up_axis=args.up_axis, coarsen=args.coarsen)
     print(summary.text())
     return 1 if summary.failed else 0
 

@@ -314,7 +314,8 @@ def stored_centroid(key, source, params, solver, mesh, point) -> tuple[np.ndarra
             if not Path(source).is_file():
                 return None, f"its mesh file {source} is not there to rebuild the hull from"
             v = Variant(id="stored", mesh_path=source, solver=settings, units=units,
-                        repair=bool(mesh.get("repair", False)), up_axis=mesh.get("up_axis"))
+                        repair=bool(mesh.get("repair", False)), up_axis=mesh.get("up_axis"),
+                        coarsen=mesh.get("coarsen"))
             what = f"its mesh file {source}"
         with warnings.catch_warnings():  # the batch said them when it read the mesh
             warnings.simplefilter("ignore")

@@ -155,6 +155,8 @@ class Variant:
         repair: apply the safe repairs of `hulls.validate_hull` to the mesh file (``--repair``).
         up_axis: ``"x"``, ``"y"`` or ``"z"``, the axis pointing up in the mesh file's coordinates
             (``--up-axis``), or None: a COLLADA file's ``<up_axis>``, z for other formats.
+        coarsen: decimate the mesh file to about this many panels after reading it (``--coarsen``,
+            `hulls.decimate.coarsen`), or None.
 
     ``params`` is a plain dict, so a Variant is not hashable; use its key.
     """
@@ -167,6 +169,7 @@ class Variant:
     units: str | None = None
     repair: bool = False
     up_axis: str | None = None
+    coarsen: int | None = None
 
     def __post_init__(self):
         if (self.generator is None) == (self.mesh_path is None):
@@ -190,6 +193,13 @@ class Variant:
             up_axis_name(self.up_axis)
         if not isinstance(self.repair, bool):
             raise VariantsError(f"variant {self.id!r}: repair must be True or False, got {self.repair!r}.")
+        if self.coarsen is not None:
+            if self.generator is not None:
+                raise VariantsError(f"variant {self.id!r}: --coarsen decimates a mesh file; a generated hull takes "
+                                    "its panel count from its parameters.")
+            if isinstance(self.coarsen, bool) or not isinstance(self.coarsen, int) or self.coarsen < 100:
+                raise VariantsError(f"variant {self.id!r}: coarsen must be a panel count of at least 100, got "
+                                    f"{self.coarsen!r}.")
 
     @property
     def source(self) -> str:
@@ -214,14 +224,19 @@ class Variant:
         if self.generator is not None:
             return generate(self.generator, **self.params), None
         read = read_hull_file(self.mesh_path, units=self.units, repair=self.repair, up_axis=self.up_axis)
-        return read.hull, {"units": read.units, "unit_factor": read.unit_factor, "repair": self.repair,
-                           "up_axis": self.up_axis, "changes": list(read.hull.warnings)}
+        hull = read.hull
+        if self.coarsen is not None:
+            from hulls.decimate import coarsen
+
+            hull = coarsen(hull, self.coarsen).hull  # its note ends the changes
+        return hull, {"units": read.units, "unit_factor": read.unit_factor, "repair": self.repair,
+                      "up_axis": self.up_axis, "coarsen": self.coarsen, "changes": list(hull.warnings)}
 
     def mesh_options(self) -> dict | None:
-        """The mesh-file options asked for (``units``: the --units name or None, ``repair``, ``up_axis``), None
-        for a generator."""
+        """The mesh-file options asked for (``units``: the --units name or None, ``repair``, ``up_axis``,
+        ``coarsen``), None for a generator."""
         return None if self.generator is not None else {"units": self.units, "repair": self.repair,
-                                                         "up_axis": self.up_axis}
+                                                         "up_axis": self.up_axis, "coarsen": self.coarsen}
 
 
 # ----------------------------------------------------------------------- keys

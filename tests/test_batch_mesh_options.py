@@ -66,7 +66,7 @@ def test_batch_of_millimetre_files_with_units_mm_equals_the_metre_meshes(tmp_pat
         np.testing.assert_allclose(row.tensor, reference, rtol=0, atol=1e-6 * np.abs(reference).max())
         assert row.tensor[3, 3] < row.tensor[4, 4]  # a spheroid long along x: less added mass in surge
         assert row.mesh == {"units": "--units mm", "unit_factor": 0.001, "repair": False, "up_axis": None,
-                            "changes": [c for c in row.mesh["changes"] if c.startswith("merged")]}
+                            "coarsen": None, "changes": [c for c in row.mesh["changes"] if c.startswith("merged")]}
     csv_text = results_csv(rows)
     header, first = csv_text.splitlines()[:2]
     cells = dict(zip(header.split(","), first.split(",")))
@@ -92,7 +92,7 @@ def test_repair_in_a_batch_fixes_a_duplicated_face_and_without_it_only_that_item
     assert failed.status == "failed" and failed.tensor is None
     assert failed.error.startswith("MeshError: ")
     assert "1 duplicated face" in failed.error and "[--repair fixes this]" in failed.error
-    assert failed.mesh == {"units": None, "repair": False, "up_axis": None}
+    assert failed.mesh == {"units": None, "repair": False, "up_axis": None, "coarsen": None}
 
     assert _cli([toml, "--store", store_path, "--repair"]) == 0
     # clean.stl: the same mesh as before (nothing to repair), the same key: not computed again
@@ -138,3 +138,28 @@ def test_a_store_written_before_the_mesh_column_is_read_and_gets_it(tmp_path):
     with ResultsStore(store_path) as store:  # a writing run adds the column
         store.record("k2", variant, {"status": "failed", "error": "MeshError: new", "mesh": {"units": "--units mm"}})
         assert store.get("k2").mesh == {"units": "--units mm"} and store.get("k1").mesh is None
+
+
+def test_batch_coarsen_decimates_every_mesh_file_and_records_it(tmp_path, capsys):
+    from hulls.decimate import COARSEN_NOTE, coarsen
+
+    (tmp_path / "m").mkdir()
+    for i, (a, b) in enumerate(SEMI_AXES):
+        generate("spheroid", a=a, b=b, panels=1200).export(tmp_path / "m" / f"h{i}.stl")
+    store_path = tmp_path / "coarse.sqlite"
+    assert _cli([_variants_file(tmp_path, "m/*.stl"), "--store", store_path, "--coarsen", "300"]) == 0
+    assert "2 variants: 2 computed, 0 failed" in capsys.readouterr().out
+    with ResultsStore(store_path, mode="r") as store:
+        rows = store.results()
+    for i, row in enumerate(rows):
+        assert row.mesh["coarsen"] == 300 and row.mesh["changes"][-1].startswith(COARSEN_NOTE)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            hull = coarsen(load_hull(tmp_path / "m" / f"h{i}.stl"), 300).hull  # the decimation is deterministic
+        reference = added_mass(hull, rho=SOLVER.rho, point="centroid", method="direct", symmetry="auto").tensor.matrix
+        np.testing.assert_allclose(row.tensor, reference, rtol=0, atol=1e-9 * np.abs(reference).max())
+    from pipelines.batch import BatchError
+
+    with pytest.raises(BatchError, match="--coarsen decimates mesh files"):
+        run_batch([Variant(id="g", generator="sphere", params={"panels": 200}, solver=SOLVER)],
+                  tmp_path / "g.sqlite", coarsen=300)
