@@ -94,7 +94,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bem.dense import matrix_bytes
+from bem.dense import matrix_bytes, matrix_dtype
 from bem.solver import AddedMassResult, SolvePlan, added_mass, solve_plan
 from hulls.adapt import FittedMesh, fit_panels, refan_creased_polygons, sharp_edges, warn_thin_parts
 from hulls.errors import MeshRepairWarning
@@ -549,7 +549,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         if not result.diagnostics.method.startswith("symmetric"):
             n = current.n_panels
             current_plan = SolvePlan(max(current_plan.memory_bytes, matrix_bytes(n)),
-                                     max(current_plan.kernel_evaluations, n * n), 1)
+                                     max(current_plan.kernel_evaluations, n * n), 1, 0, matrix_dtype(n).itemsize, n)
         # the folded matrices grow like N^2, the assembly's rows like N (a 128-panel level folded on 32 turns
         # holds mostly rows: scaled as a whole by 16 per level it stopped a smooth ladder at 32768 panels,
         # "6.85 GB" for a next level that holds 0.4 GB)

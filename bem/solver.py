@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from bem.dense import GMRES_RTOL, matrix_bytes, solve_dense, solve_potentials
+from bem.dense import GMRES_RTOL, matrix_bytes, matrix_dtype, solve_dense, solve_potentials
 from bem.errors import BemInputError, GmresNotConvergedError, SymmetryMismatchError
 from bem.matrix_free import solve_matrix_free
 from bem.method import solve_auto
@@ -36,7 +36,7 @@ from bem.problem import (
     check_point,
     tensor_from_potentials,
 )
-from bem.symmetric import MeshNotInvariantError, panel_subgroup, solve_symmetric, symmetry_reduction
+from bem.symmetric import MeshNotInvariantError, folded_dtype, panel_subgroup, solve_symmetric, symmetry_reduction
 from bem.thresholds import DIRECT_MAX_PANELS
 from hulls.symmetry import declared_symmetry, detect_symmetry_auto, subgroups
 from kirchhoff.inertia import SEED_LABELS, SpatialInertia
@@ -319,18 +319,30 @@ class SolvePlan:
     linear_bytes : the part of ``memory_bytes`` that grows like N, not N^2 (the assembly's rows of a
         folded solve; 0 solved whole): on a refinement with r times the panels on the same group the
         solve holds about ``r^2 (memory_bytes - linear_bytes) + r linear_bytes`` (:meth:`scaled`).
+    entry_bytes : bytes of a stored real entry, 8 or 4 (float32 where GMRES solves 4000 rows or more:
+        :data:`bem.dense.GMRES_MATRIX_DTYPE`), and largest_rows the rows of the largest matrix (0: not
+        known; then :meth:`scaled` keeps the entry size); method the dense method ("auto", "direct", "gmres").
     """
 
     memory_bytes: int
     kernel_evaluations: int
     group_order: int
     linear_bytes: int = 0
+    entry_bytes: int = 8
+    largest_rows: int = 0
+    method: str = "auto"
 
     def scaled(self, ratio: int) -> "SolvePlan":
-        """The plan of a mesh with ``ratio`` times the panels, folding on the same group."""
-        quadratic = self.memory_bytes - self.linear_bytes
+        """The plan of a mesh with ``ratio`` times the panels, folding on the same group: the matrices ``ratio^2``
+        times as many entries, stored in float32 once their largest has 4000 rows (a 2984-panel level folded on
+        C2v holds float64 blocks of 746 rows; its second 4x refinement, blocks of 11936, float32)."""
+        rows = ratio * self.largest_rows
+        entry = self.entry_bytes
+        if rows:
+            entry = (matrix_dtype(rows, self.method) if self.group_order == 1 else folded_dtype([rows])).itemsize
+        quadratic = (self.memory_bytes - self.linear_bytes) * entry // self.entry_bytes
         return SolvePlan(ratio * ratio * quadratic + ratio * self.linear_bytes, ratio * ratio * self.kernel_evaluations,
-                         self.group_order, ratio * self.linear_bytes)
+                         self.group_order, ratio * self.linear_bytes, entry, rows, self.method)
 
 
 def solve_plan(hull_or_vertices_faces, symmetry="auto", method: str = "auto") -> SolvePlan:
@@ -342,7 +354,8 @@ def solve_plan(hull_or_vertices_faces, symmetry="auto", method: str = "auto") ->
     """
     vertices, faces, _ = _mesh_of(hull_or_vertices_faces)
     n = len(faces)
-    whole = SolvePlan(matrix_bytes(n, method if method in ("direct", "gmres") else "auto"), n * n, 1)
+    dense = method if method in ("direct", "gmres") else "auto"
+    whole = SolvePlan(matrix_bytes(n, dense), n * n, 1, 0, matrix_dtype(n, dense).itemsize, n, dense)
     if method not in ("auto", "symmetric"):
         return whole
     group = _symmetry_group(symmetry, vertices, faces)
@@ -358,8 +371,10 @@ def solve_plan(hull_or_vertices_faces, symmetry="auto", method: str = "auto") ->
     if order < 2:
         return whole
     if reduction.memory_bytes() >= whole.memory_bytes:
-        return SolvePlan(whole.memory_bytes, -(-n * n // order), order)
-    return SolvePlan(reduction.memory_bytes(), -(-n * n // order), order, reduction.row_bytes())
+        return SolvePlan(whole.memory_bytes, -(-n * n // order), order, 0, whole.entry_bytes, n, dense)
+    sizes = reduction.problem_sizes
+    return SolvePlan(reduction.memory_bytes(), -(-n * n // order), order, reduction.row_bytes(),
+                     folded_dtype(sizes).itemsize, int(max(sizes)))
 
 
 def solve_memory_bytes(hull_or_vertices_faces, symmetry="auto", method: str = "auto") -> int:

@@ -132,3 +132,14 @@ def test_two_bodies_in_single_precision_give_the_double_tensor(monkeypatch):
     double = added_mass_bodies([a, b], rho=1025.0, method="gmres")
     assert single.matrix.shape == (12, 12)
     assert np.abs(single.matrix - double.matrix).max() < 1e-8 * np.abs(double.matrix).max()
+
+
+def test_a_plan_scaled_past_the_threshold_counts_four_bytes_an_entry():
+    h = _mesh(2000)  # LU-sized: float64
+    n = h.n_panels
+    plan = solve_plan(h, symmetry=None)
+    assert plan.memory_bytes == 8 * n * n and plan.entry_bytes == 8
+    finer = plan.scaled(4)  # 4n panels: GMRES on a float32 matrix
+    assert finer.memory_bytes == matrix_bytes(4 * n) == 4 * (4 * n) ** 2 and finer.entry_bytes == 4
+    assert finer.scaled(4).memory_bytes == 4 * (16 * n) ** 2
+    assert solve_plan(h, symmetry=None, method="direct").scaled(4).memory_bytes == 8 * (4 * n) ** 2
