@@ -35,12 +35,7 @@ import numpy as np
 import pytest
 
 from pipelines.cli import main
-
-
-def run(argv, capsys):
-    code = main([str(a) for a in argv])
-    out = capsys.readouterr()
-    return code, out.out, out.err
+from user_paths import run, two_spheres_file
 
 
 def test_max_memory_given_as_a_float_of_bytes_is_a_budget():
@@ -113,14 +108,8 @@ def test_bodies_separate_on_one_file_does_not_say_its_parts_are_one_rigid_vehicl
     import json
     import warnings
 
-    import trimesh
 
-    a = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
-    b = a.copy()
-    a.apply_translation((-1.0, 0.0, 0.0))
-    b.apply_translation((1.0, 0.0, 0.0))
-    mesh = tmp_path / "two.stl"
-    trimesh.util.concatenate([a, b]).export(mesh)
+    mesh = two_spheres_file(tmp_path / "two.stl")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         code, out, err = run(["added-mass", mesh, "--bodies", "separate", "--tol", "none",
@@ -308,15 +297,11 @@ def test_a_sweep_scenario_is_not_exported_as_an_unbounded_tensor(tmp_path, capsy
 def test_exporting_a_sweep_or_a_several_body_json_says_what_it_is_and_what_to_do(tmp_path, capsys):
     """`kbem export table.json` (a --sweep JSON) said only "is not a `kbem added-mass --json` result (no 'matrix')",
     and `kbem export pair.json` (--bodies separate) "order 'per body seed ...'; expected the seed order"."""
-    import trimesh
 
     table, pair, mesh = tmp_path / "table.json", tmp_path / "pair.json", tmp_path / "two.stl"
     assert run(["added-mass", "--hull", "sphere", "--radius", "0.5", "--panels", "200", "--tol", "none", "--sweep",
                 "seabed:z=-0.6..-2:4", "--json", table], capsys)[0] == 0
-    a = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
-    b = a.copy()
-    b.apply_translation((2.0, 0.0, 0.0))
-    trimesh.util.concatenate([a, b]).export(mesh)
+    two_spheres_file(mesh, centres=((0.0, 0.0, 0.0), (2.0, 0.0, 0.0)))
     assert run(["added-mass", mesh, "--bodies", "separate", "--tol", "none", "--json", pair], capsys)[0] == 0
     code, out, err = run(["export", table, "--to", "gazebo"], capsys)
     assert code == 2 and "is a tensor table over the distance from a plane" in err and "--boundary" in err

@@ -60,12 +60,7 @@ import numpy as np
 import pytest
 
 from pipelines.cli import main
-
-
-def run(argv, capsys):
-    code = main([str(a) for a in argv])
-    out = capsys.readouterr()
-    return code, out.out, out.err
+from user_paths import run, two_spheres_file
 
 
 @pytest.fixture
@@ -382,11 +377,7 @@ def test_a_sweep_refuses_the_settings_of_a_ladder_it_does_not_run(extra, tmp_pat
 
 
 def test_separate_bodies_refuse_a_tolerance(tmp_path, capsys, no_solve):
-    import trimesh
-
-    a = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
-    path = tmp_path / "two.obj"
-    trimesh.util.concatenate([a, a.copy().apply_translation([1.0, 0, 0])]).export(path)
+    path = two_spheres_file(tmp_path / "two.obj", centres=((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)))
     code, _, err = run(["added-mass", path, "--bodies", "separate", "--tol", "1%"], capsys)
     assert code == 2 and "--tol 1% sets the error-estimate ladder, which --bodies separate does not run" in err
     assert "(--bodies rigid)" in err

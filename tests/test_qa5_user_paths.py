@@ -30,12 +30,7 @@ import trimesh
 
 import hulls
 from pipelines.cli import main
-
-
-def run(argv, capsys):
-    code = main([str(a) for a in argv])
-    out = capsys.readouterr()
-    return code, out.out, out.err
+from user_paths import run, two_spheres_file
 
 
 # ------------------------------------------------------------------ 1. store exports to centroid targets
@@ -227,22 +222,12 @@ def test_a_symmetry_the_body_has_but_its_mesh_rings_do_not_still_solves(tmp_path
 
 
 # ------------------------------------------------------------------ 4. the one-rigid-vehicle note by category
-def _two_spheres(tmp_path):
-    a = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
-    b = a.copy()
-    a.apply_translation((-1.0, 0.0, 0.0))
-    b.apply_translation((1.0, 0.0, 0.0))
-    path = tmp_path / "two.stl"
-    trimesh.util.concatenate([a, b]).export(path)
-    return path
-
-
 def test_one_rigid_vehicle_note_is_a_warning_of_its_own_category(tmp_path):
     from hulls.errors import MeshRepairWarning, OneRigidVehicleWarning
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        hull = hulls.load_hull(_two_spheres(tmp_path))
+        hull = hulls.load_hull(two_spheres_file(tmp_path / "two.stl"))
     rigid = [w for w in caught if issubclass(w.category, OneRigidVehicleWarning)]
     assert len(rigid) == 1 and issubclass(OneRigidVehicleWarning, MeshRepairWarning)
     note = rigid[0].message.note
@@ -254,7 +239,7 @@ def test_one_rigid_vehicle_note_is_a_warning_of_its_own_category(tmp_path):
 
 
 def test_bodies_separate_drops_only_the_one_rigid_vehicle_note(tmp_path, capsys):
-    mesh = _two_spheres(tmp_path)
+    mesh = two_spheres_file(tmp_path / "two.stl")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         code, out, err = run(["added-mass", mesh, "--bodies", "separate", "--tol", "none",
