@@ -376,7 +376,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
     max_panels : no level larger than this many panels (None: only ``level_memory`` limits them).
     level_memory : no level whose solve holds more than this many bytes
         (:attr:`bem.solver.SolvePlan.memory_bytes`: 8 N^2 dense, at most 8 N^2 / k folded on a symmetry
-        of order k; with ``solver=`` the dense figure), nor more than a ``max_memory`` given for the
+        of order k, half of it where GMRES stores float32; with ``solver=`` the float64 dense figure), nor more than a ``max_memory`` given for the
         solves. Default 4.6 GB, a 24000-panel dense matrix in float64 (in float32, as dense GMRES stores
         it, that level holds 2.3 GB and ``level_work`` is the limit it meets).
     level_work : no level whose assembly takes more than this many kernel evaluations

@@ -1,13 +1,14 @@
 """Which solver to use for a mesh, from its size, its symmetry and the free memory.
 
-The candidates and what they need (N panels, float64):
+The candidates and what they need (N panels; matrices that GMRES solves are float32 from 4000 rows,
+:data:`bem.dense.GMRES_MATRIX_DTYPE`, else float64):
 
 =============  ==========================================  ========================
 name           what                                        memory
 =============  ==========================================  ========================
-"symmetric"    folded matrices, GMRES (bem.symmetric)      about 8 N^2 / |G| bytes
+"symmetric"    folded matrices, GMRES (bem.symmetric)      about 8 (or 4) N^2 / |G| bytes
 "direct"       dense LU (bem.dense)                        8 N^2 bytes
-"gmres"        dense matrix, GMRES (bem.dense)             8 N^2 bytes
+"gmres"        dense matrix, GMRES (bem.dense)             8 (or 4) N^2 bytes
 "matrix-free"  near field CSR + numba far-field sum        about 1.5 kB N
 "fmm"          near field CSR + fmm3dpy far field          about 1.5 kB N + FMM tree
 =============  ==========================================  ========================

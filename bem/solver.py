@@ -311,7 +311,8 @@ class SolvePlan:
     """What the solve of :func:`added_mass` will hold and compute, planned before it runs.
 
     memory_bytes : the matrices it holds (the peak, besides O(N) arrays): the folded blocks
-        (:meth:`bem.symmetric.SymmetryReduction.memory_bytes`), or the dense ``8 N^2``.
+        (:meth:`bem.symmetric.SymmetryReduction.memory_bytes`), or the dense matrix (:func:`bem.dense.matrix_bytes`:
+        ``8 N^2``, ``4 N^2`` in float32).
     kernel_evaluations : panel-pair influences it assembles, ``N^2 / |G|`` folded on a group of
         order |G| (the rows of one representative per orbit, against all N panels), ``N^2`` whole;
         the assembly is most of the time of a large solve (about 8 s for 24000^2 here).
