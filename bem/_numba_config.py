@@ -21,13 +21,15 @@
   them vectorise, which makes the product memory-bound (about 3x faster than
   sequential sums, and than BLAS dgemm with six columns). The order is fixed
   at compile time, so results are still the same run to run.
+* ``reassoc`` also for the serial sums of the hierarchical matrix's cross approximation
+  (``NJIT_SUM``, :mod:`bem.hmatrix`): its dot products then vectorise; again fixed at compile time.
 * ``parallel=True`` only for the row loops (``prange`` over target points, each
   iteration writing only its own row of a caller-allocated output).
 """
 
 from __future__ import annotations
 
-__all__ = ["FASTMATH", "NJIT", "NJIT_PARALLEL", "NJIT_PARALLEL_SUM"]
+__all__ = ["FASTMATH", "NJIT", "NJIT_PARALLEL", "NJIT_PARALLEL_SUM", "NJIT_SUM"]
 
 #: Allowed floating-point rewrites; never "fast", "nnan", "ninf" or "afn".
 FASTMATH = frozenset({"contract", "nsz", "arcp"})
@@ -37,6 +39,9 @@ NJIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": set(FA
 
 #: Flags of the row-parallel kernels.
 NJIT_PARALLEL = {**NJIT, "parallel": True}
+
+#: Flags of serial kernels whose sums may be reassociated (the cross approximation of bem.hmatrix).
+NJIT_SUM = {**NJIT, "fastmath": set(FASTMATH) | {"reassoc"}}
 
 #: Flags of the dense matrix product (vectorised, reassociated row sums).
 NJIT_PARALLEL_SUM = {**NJIT_PARALLEL, "fastmath": set(FASTMATH) | {"reassoc"}}

@@ -59,10 +59,10 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 from numba import njit, prange
-from scipy.spatial import cKDTree
 
-from bem._numba_config import NJIT_PARALLEL
+from bem._numba_config import NJIT, NJIT_PARALLEL
 from bem.errors import BemInputError, BemNumericalError, GmresNotConvergedError
+from bem.hmatrix import HMatrix
 from bem.kernels import FOUR_PI, single_layer, single_layer_exact, solid_angle
 from bem.krylov import block_gmres
 from bem.preconditioners import BlockJacobi
@@ -78,6 +78,7 @@ __all__ = [
     "fmm_available",
     "solve_matrix_free",
     "solve_potentials_matrix_free",
+    "MATRIX_FREE_BACKENDS",
     "MATRIX_FREE_RTOL",
     "FMM_SOLVE_EPS",
     "FMM_SOLVE_RTOL",
@@ -102,7 +103,9 @@ RESTART = 40
 #: Products a column may take before GMRES gives up.
 MAX_PRODUCTS = 400
 
-_BACKENDS = ("auto", "numba", "fmm")
+_BACKENDS = ("auto", "numba", "fmm", "hmatrix")
+#: The far-field backend of each matrix-free method name of bem.solver.added_mass and bem.method.
+MATRIX_FREE_BACKENDS = {"hmatrix": "hmatrix", "matrix-free": "numba", "fmm": "fmm"}
 _FAR_RULES = ("gauss3", "centroid")
 
 
@@ -271,8 +274,8 @@ class FarField:
                  fmm_eps: float = FMM_EPS, fmm_split: bool = True):
         if far not in _FAR_RULES:
             raise BemInputError(f"Unknown far-field rule {far!r}; expected one of {', '.join(map(repr, _FAR_RULES))}.")
-        if backend not in ("numba", "fmm"):
-            raise BemInputError(f"Unknown far-field backend {backend!r}; expected 'numba' or 'fmm'.")
+        if backend not in ("numba", "fmm", "hmatrix"):
+            raise BemInputError(f"Unknown far-field backend {backend!r}; expected 'numba', 'fmm' or 'hmatrix'.")
         if backend == "fmm" and not fmm_available():
             raise BemInputError("backend='fmm' needs fmm3dpy (pip install fmm3dpy, or the 'fast' extra); "
                               "use backend='numba' for the direct sum.")
@@ -297,6 +300,9 @@ class FarField:
         self.targets = np.ascontiguousarray(g.centroids)
         self.evaluations = 0
         self.time_s = 0.0
+        self.hmatrix = None
+        if backend == "hmatrix":  # the double layer is applied at every product: compressed once, kept
+            self.hmatrix = HMatrix(self.targets, self.points, self.weights, g.normals, "double")
 
     def _density(self, values: np.ndarray) -> np.ndarray:
         return self.weights[:, None] * values[self.owner]
@@ -352,6 +358,16 @@ class FarField:
         if v.ndim != 2 or v.shape[0] != self.n_panels or not 1 <= v.shape[1] <= 6:
             raise BemInputError(f"Expected panel values of shape ({self.n_panels}, k), 1 <= k <= 6, got {v.shape}.")
         k = v.shape[1]
+        if self.backend == "hmatrix":
+            # the single layer is applied once (the right-hand side): compressed for that product, not kept
+            if dipole:
+                out = self.hmatrix.matmat(v)
+            else:
+                out = HMatrix(self.targets, self.points, self.weights, self.point_normals[::self.n_points], "single",
+                              apply_to=v).product
+            self.evaluations += 1
+            self.time_s += time.perf_counter() - t0
+            return out
         density = self._density(v)
         if self.backend == "fmm":
             out = self._fmm(density, dipole)
@@ -381,34 +397,83 @@ def _near_pattern(geometry: Panels, near: float) -> tuple[np.ndarray, np.ndarray
     """CSR pattern (indptr, indices) of the pairs with ``|c_i - c_j| < near * rho_j``, self included, sorted.
 
     The radius is each source panel's own: the sources are binned by radius (a factor 2 per
-    bin) and each bin's pairs are found within its own largest radius, so a mesh whose panels
-    differ in size by orders of magnitude keeps O(N) candidate pairs (at most about 4x the
-    near pairs on a surface), not the O(N^2) of one radius from the largest panel for all.
+    bin) and each bin's pairs are found on a grid of the targets whose cells are that bin's
+    largest radius wide (27 cells a source), so a mesh whose panels differ in size by orders
+    of magnitude keeps O(N) candidate pairs, not the O(N^2) of one radius from the largest
+    panel for all.
     """
     g = geometry
     n = g.n_panels
+    c = np.ascontiguousarray(g.centroids)
     rho = np.sqrt(g.radius2)
-    targets = cKDTree(g.centroids)
+    reach2 = np.ascontiguousarray(near * near * g.radius2)
     level = np.floor(np.log2(rho / rho.max())).astype(np.int64)
-    rows, cols = [], []
+    counts = np.zeros(n, np.int64)
+    bins = []
     for lv in np.unique(level):
-        src = np.flatnonzero(level == lv)
-        tree = cKDTree(g.centroids[src])
-        pairs = tree.sparse_distance_matrix(targets, near * float(rho[src].max()), output_type="ndarray")
-        j = src[pairs["i"]]
-        i = pairs["j"].astype(np.int64)
-        d = pairs["v"]
-        del pairs
-        keep = (d * d < near * near * g.radius2[j]) | (i == j)
-        rows.append(i[keep])
-        cols.append(j[keep])
-    i = np.concatenate(rows)
-    j = np.concatenate(cols)
-    order = np.lexsort((j, i))
-    i, j = i[order], j[order]
+        src = np.ascontiguousarray(np.flatnonzero(level == lv))
+        cell = max(float(near * rho[src].max()), 1e-300)
+        key = _cell_keys(np.floor((c - c.min(axis=0)) / cell).astype(np.int64))
+        order = np.argsort(key, kind="stable")
+        keys, first = np.unique(key[order], return_index=True)
+        last = np.append(first[1:], n)
+        bins.append((src, cell, order.astype(np.int64), keys, first.astype(np.int64), last.astype(np.int64)))
+        _near_sweep(c, reach2, src, c.min(axis=0), cell, order, keys, first, last, counts, counts, False)
     indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(i, minlength=n), out=indptr[1:])
-    return indptr, np.ascontiguousarray(j)
+    np.cumsum(counts, out=indptr[1:])
+    indices = np.empty(int(indptr[-1]), np.int64)
+    fill = indptr[:-1].copy()
+    for src, cell, order, keys, first, last in bins:
+        _near_sweep(c, reach2, src, c.min(axis=0), cell, order, keys, first, last, fill, indices, True)
+    _sort_rows(indptr, indices)
+    return indptr, indices
+
+
+#: Cells of a grid coordinate are packed into one int64 key (21 bits an axis: 2 million cells).
+_CELL_BITS = 21
+
+
+def _cell_keys(ijk: np.ndarray) -> np.ndarray:
+    if ijk.max(initial=0) >= 1 << _CELL_BITS:
+        raise BemInputError("The mesh spans more than 2 million of its smallest panels' near-field radii along an "
+                            "axis; split it into parts or coarsen its smallest panels.")
+    return (ijk[:, 0] << (2 * _CELL_BITS)) | (ijk[:, 1] << _CELL_BITS) | ijk[:, 2]
+
+
+@njit(**NJIT)
+def _near_sweep(c, reach2, src, origin, cell, order, keys, first, last, slots, indices, write):
+    """For every source j of ``src`` and target i of the 27 grid cells about it within its reach
+    (``|c_i - c_j|^2 < reach2[j]``, or i = j): ``slots[i] += 1`` (counting), or with ``write``
+    ``indices[slots[i]] = j`` first (filling the rows, ``slots`` the next free place of each)."""
+    for j in src:
+        cx = int(math.floor((c[j, 0] - origin[0]) / cell))
+        cy = int(math.floor((c[j, 1] - origin[1]) / cell))
+        cz = int(math.floor((c[j, 2] - origin[2]) / cell))
+        for dx in range(-1, 2):
+            for dy in range(-1, 2):
+                for dz in range(-1, 2):
+                    x, y, z = cx + dx, cy + dy, cz + dz
+                    if x < 0 or y < 0 or z < 0:
+                        continue
+                    key = (x << (2 * _CELL_BITS)) | (y << _CELL_BITS) | z
+                    k = np.searchsorted(keys, key)
+                    if k >= keys.size or keys[k] != key:
+                        continue
+                    for q in range(first[k], last[k]):
+                        i = order[q]
+                        ex = c[i, 0] - c[j, 0]
+                        ey = c[i, 1] - c[j, 1]
+                        ez = c[i, 2] - c[j, 2]
+                        if i == j or ex * ex + ey * ey + ez * ez < reach2[j]:
+                            if write:
+                                indices[slots[i]] = j
+                            slots[i] += 1
+
+
+@njit(**NJIT_PARALLEL)
+def _sort_rows(indptr, indices):
+    for i in prange(indptr.size - 1):
+        indices[indptr[i]:indptr[i + 1]] = np.sort(indices[indptr[i]:indptr[i + 1]])
 
 
 class MatrixFreeOperator(Operator):
@@ -564,7 +629,8 @@ def solve_matrix_free(problem: RadiationProblem, backend: str = "auto", progress
             "oriented surface: check the mesh is watertight with outward normals, or use method='direct'."
         )
     check_potentials(phi, "matrix-free BEM system")
-    return PotentialSolution.of(problem, phi, method="fmm" if fmm else "matrix-free", iterations=int(products),
+    method = {"fmm": "fmm", "hmatrix": "hmatrix", "numba": "matrix-free"}[backend]
+    return PotentialSolution.of(problem, phi, method=method, iterations=int(products),
                                 residual=residual, time_assembly_s=t1 - t0, time_solve_s=t2 - t1)
 
 

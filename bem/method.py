@@ -40,7 +40,7 @@ import numpy as np
 from bem.dense import block_size, matrix_bytes, solve_dense
 from bem.errors import BemInputError, InsufficientMemoryError
 from bem.matrix_free import fmm_available as fmm_installed
-from bem.matrix_free import solve_matrix_free
+from bem.matrix_free import MATRIX_FREE_BACKENDS, solve_matrix_free
 from bem.operators import DEFAULT_RULE, QuadratureRule
 from bem.problem import PotentialSolution, RadiationProblem
 from bem.symmetric import (
@@ -210,8 +210,7 @@ def solve_auto(problem: RadiationProblem, progress: bool = False, rule: Quadratu
         # matrix where GMRES stalls (a plate much thinner than its panels), instead of an error blaming the mesh
         sol = solve_dense(problem, method="auto", progress=progress, rule=rule)
     else:
-        sol = solve_matrix_free(problem, backend="fmm" if choice.name == "fmm" else "numba", progress=progress,
-                                rule=rule)
+        sol = solve_matrix_free(problem, backend=MATRIX_FREE_BACKENDS[choice.name], progress=progress, rule=rule)
     return sol, choice
 
 

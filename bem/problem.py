@@ -92,7 +92,7 @@ class PotentialSolution:
     point : (3,) reference point O of the rotation columns, m.
     method : the solver actually used: "direct" (dense LU), "gmres", "direct after gmres"
         (``method="auto"`` only, when GMRES missed its tolerance), "symmetric:<group>",
-        "matrix-free" or "fmm".
+        "hmatrix", "matrix-free" or "fmm".
     iterations : operator products of the Krylov solver (0 for a direct solve).
     residual : largest relative residual ``|b - A x| / |b|`` over the six columns
         (GMRES); NaN after a direct or a symmetric solve.

@@ -27,7 +27,7 @@ import numpy as np
 
 from bem.dense import GMRES_RTOL, matrix_bytes, matrix_dtype, solve_dense, solve_potentials
 from bem.errors import BemInputError, GmresNotConvergedError, SymmetryMismatchError
-from bem.matrix_free import solve_matrix_free
+from bem.matrix_free import MATRIX_FREE_BACKENDS, solve_matrix_free
 from bem.method import solve_auto
 from bem.panels import neumann_data, volume_centroid
 from bem.problem import (
@@ -68,7 +68,7 @@ __all__ = [
 
 #: Methods that ``added_mass`` accepts: the dense ones, and the symmetry-reduced, matrix-free and
 #: fast-multipole solvers.
-ADDED_MASS_METHODS = ("auto", "direct", "gmres", "symmetric", "matrix-free", "fmm")
+ADDED_MASS_METHODS = ("auto", "direct", "gmres", "symmetric", "hmatrix", "matrix-free", "fmm")
 #: Largest projection residual accepted as discretisation error; above it the group is not the hull's.
 SYMMETRY_RESIDUAL_MAX = 1e-2
 
@@ -81,7 +81,7 @@ class Diagnostics:
     ----------
     panels : number of panels N.
     method : the solver used: "direct", "gmres", "direct after gmres", "symmetric:<group>",
-        "matrix-free" or "fmm".
+        "hmatrix", "matrix-free" or "fmm".
     method_reason : why (the chooser's reason, or "chosen by the user").
     iterations : operator products of the Krylov solver, 0 for a direct solve.
     residual : largest relative residual ``|b - A x| / |b|`` of the solve (NaN: direct or symmetric).
@@ -397,7 +397,8 @@ def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0
     method : "auto" (chosen by :func:`bem.method.choose_method` from the panel count, the
         symmetry of the mesh and the free memory; the reason is in ``diagnostics.method_reason``),
         "direct" (dense LU), "gmres" (dense GMRES), "symmetric" (solved on the fundamental part
-        of a mirror/rotation-symmetric mesh), "matrix-free" or "fmm" (O(N) memory, GMRES).
+        of a mirror/rotation-symmetric mesh), "hmatrix" (the far field compressed, bem.hmatrix: O(N log N)
+        memory), "matrix-free" or "fmm" (O(N) memory; all three GMRES on bem.matrix_free's operator).
     progress : tqdm bar for the assembly.
     symmetry : "auto" (default: the group detected on the mesh,
         :func:`hulls.symmetry.detect_symmetry`, folds the problems and projects the tensor),
@@ -437,8 +438,8 @@ def added_mass(hull_or_vertices_faces, rho: float = 1025.0, point=(0.0, 0.0, 0.0
         reason = "chosen by the user"
         if method == "symmetric":
             sol = solve_symmetric(problem, group=group, progress=progress)
-        elif method in ("matrix-free", "fmm"):
-            sol = solve_matrix_free(problem, backend="fmm" if method == "fmm" else "numba", progress=progress)
+        elif method in MATRIX_FREE_BACKENDS:
+            sol = solve_matrix_free(problem, backend=MATRIX_FREE_BACKENDS[method], progress=progress)
         else:
             sol = solve_dense(problem, method=method, progress=progress)
     result = added_mass_from_solution(sol, rho, method_reason=reason)

@@ -63,10 +63,11 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--order", choices=("seed", "marine"), default="seed",
                    help="order of the printed table: seed = thesis (p, q, r, u, v, w) i.e. [[J, D], [D^T, M]]; "
                         "marine = (u, v, w, p, q, r) i.e. [[M, D^T], [D, J]]. The JSON is always in seed order.")
-    p.add_argument("--method", choices=("auto", "direct", "gmres", "symmetric", "matrix-free", "fmm"), default="auto",
+    p.add_argument("--method", choices=("auto", "direct", "gmres", "symmetric", "hmatrix", "matrix-free", "fmm"), default="auto",
                    help="solver: auto (chosen from the panel count, the symmetry and the free memory; the choice is "
                         "printed), direct (dense LU), gmres (dense, second-kind equation), symmetric (fundamental part "
-                        "of a mirror/rotation-symmetric mesh), matrix-free or fmm (O(N) memory, for 50k+ panels)")
+                        "of a mirror/rotation-symmetric mesh), hmatrix (compressed far field, O(N log N) memory: auto's choice where the "
+                        "dense matrix does not fit), matrix-free or fmm (O(N) memory; direct far-field sum, or fmm3dpy)")
     p.add_argument("--symmetry", default="auto", metavar="auto|none|SPEC",
                    help="symmetry group used to symmetrise the tensor: auto = detected from the mesh, none, or declared "
                         "(e.g. 'xy,xz', 'c3:x'); the raw tensor is reported beside it")
