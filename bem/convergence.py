@@ -95,6 +95,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bem.dense import matrix_bytes, matrix_dtype
+from bem.method import available_memory_bytes
+from bem.thresholds import HMATRIX_BYTES_PER_PANEL, MEMORY_MARGIN
 from bem.solver import AddedMassResult, SolvePlan, added_mass, solve_plan
 from hulls.adapt import FittedMesh, fit_panels, refan_creased_polygons, sharp_edges, warn_thin_parts
 from hulls.errors import MeshRepairWarning
@@ -373,7 +375,11 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         ``min_levels`` levels and stop.
     geometry : "flat" (refine_flat: the polyhedron exactly as given) or "smooth" (refine_smooth:
         the smooth surface the vertices sample, creases sharper than ``crease_angle_deg`` kept).
-    max_panels : no level larger than this many panels (None: only ``level_memory`` limits them).
+    max_panels : no level larger than this many panels (None: only ``level_memory`` and ``level_work`` limit
+        them). Given, a level beyond those two budgets of the dense or folded solve is solved by the
+        hierarchical matrix instead (``method="hmatrix"``, :mod:`bem.hmatrix`: O(N log N) memory,
+        ``bem.thresholds.HMATRIX_BYTES_PER_PANEL``), if it fits in ``max_memory`` (default 0.6 of the
+        free memory); it takes minutes (a 190976-panel ROV level: 291 s, 9.1 GB peak).
     level_memory : no level whose solve holds more than this many bytes
         (:attr:`bem.solver.SolvePlan.memory_bytes`: 8 N^2 dense, at most 8 N^2 / k folded on a symmetry
         of order k, half of it where GMRES stores float32; with ``solver=`` the float64 dense figure), nor more than a ``max_memory`` given for the
@@ -493,10 +499,23 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
             return refine(h)
         return refine_flat(h) if geometry == "flat" else refine_smooth(h, crease_angle_deg=crease_angle_deg)
 
+    compressed: set[int] = set()  # ids of the levels beyond the dense reach, solved by bem.hmatrix
+
     def solve(h: Hull) -> AddedMassResult:
         # symmetry "auto" is detected on every level (bem.added_mass falls back to the subgroup
         # the tensor follows where a triangulation breaks a symmetry of the vertices)
-        return solver(h) if solver is not None else added_mass(h, **kwargs)
+        if solver is not None:
+            return solver(h)
+        return added_mass(h, **{**kwargs, "method": "hmatrix"}) if id(h) in compressed else added_mass(h, **kwargs)
+
+    # a --max-panels beyond the dense reach lets a level that the dense or folded solve cannot hold be
+    # solved by the hierarchical matrix (bem.hmatrix) instead, within the memory of the machine or max_memory
+    can_compress = max_panels is not None and solver is None and kwargs.get("method", "auto") == "auto"
+    if kwargs.get("max_memory") is not None:
+        compressed_memory = int(kwargs["max_memory"])
+    else:
+        free = available_memory_bytes()
+        compressed_memory = int(MEMORY_MARGIN * (free if free is not None else 4 * 1024**3))
 
     # two levels cannot measure the order: a surface with sharp edges may converge at 1/4 (module docstring)
     try:
@@ -555,17 +574,25 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         # "6.85 GB" for a next level that holds 0.4 GB)
         next_plan = current_plan.scaled(LEVEL_RATIO)
         need, work = next_plan.memory_bytes, next_plan.kernel_evaluations
-        if need > memory:
-            stop = (f"memory budget: the next level ({nxt} panels) would hold {need / 1e9:.3g} GB, above "
-                    f"{memory / 1e9:.3g} GB")
+        compressed_need = HMATRIX_BYTES_PER_PANEL * nxt
+        beyond_dense = need > memory or work > level_work
+        if beyond_dense and can_compress and compressed_need <= compressed_memory:
+            pass  # solved by the hierarchical matrix below (the refined level's id is marked)
+        elif need > memory or work > level_work:
+            if need > memory:
+                stop = (f"memory budget: the next level ({nxt} panels) would hold {need / 1e9:.3g} GB, above "
+                        f"{memory / 1e9:.3g} GB")
+                growth = math.sqrt(memory / max(current_plan.memory_bytes, 1))
+            else:
+                stop = (f"work budget: the next level ({nxt} panels) would assemble {work:.3g} panel-pair "
+                        f"influences, above {float(level_work):.3g} (level_work)")
+                growth = math.sqrt(level_work / max(current_plan.kernel_evaluations, 1))
             if len(levels) == 1:
-                stop += f"; {_one_level_advice(current.n_panels, math.sqrt(memory / max(current_plan.memory_bytes, 1)))}"
-            break
-        if work > level_work:
-            stop = (f"work budget: the next level ({nxt} panels) would assemble {work:.3g} panel-pair influences, "
-                    f"above {float(level_work):.3g} (level_work)")
-            if len(levels) == 1:
-                stop += f"; {_one_level_advice(current.n_panels, math.sqrt(level_work / max(current_plan.kernel_evaluations, 1)))}"
+                stop += f"; {_one_level_advice(current.n_panels, growth)}"
+            if max_panels is None and solver is None and kwargs.get("method", "auto") == "auto" \
+                    and compressed_need <= compressed_memory:
+                stop += (f"; --max-panels {nxt} lets the hierarchical matrix (bem.hmatrix) solve it, in about "
+                         f"{compressed_need / 1e9:.2g} GB and minutes")
             break
         refined = next_level(current)
         if refined.n_panels != nxt:
@@ -574,6 +601,8 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
             stop = (f"the refinement of the {current.n_panels}-panel level gave {refined.n_panels} panels instead "
                     f"of {nxt}: it is not nested in it, so it cannot extend the estimate (please report the mesh)")
             break
+        if beyond_dense:
+            compressed.add(id(refined))
         current, current_plan = refined, next_plan
     finest = levels[-1].result
     rho = finest.rho

@@ -426,31 +426,28 @@ def _block_weights(s0, sn, tm, ranks, offsets, store, x, w_offsets, w):
 @njit(**NJIT_PARALLEL_SUM)
 def _block_apply(leaf_start, leaf_end, leaf_ptr, leaf_blocks, t0, widths, offsets, store, w_offsets, w, y):
     """Phase 2, target leaf by target leaf: ``y[rows] += U_b[rows] w_b`` over the blocks whose target
-    cluster holds the leaf (U_b the whole block where it is stored whole); each leaf's rows are
-    written by one iteration only, in a fixed block order."""
+    cluster holds the leaf (U_b the whole block where it is stored whole). A leaf's rows of U_b are
+    contiguous in the store, so each (leaf, block) pair is one streamed read; the sums go to a
+    buffer of the leaf's rows, added to ``y`` once (each leaf's rows written by one iteration only,
+    in a fixed block order)."""
     for leaf in prange(leaf_start.size):
-        for i in range(leaf_start[leaf], leaf_end[leaf]):
-            a0 = a1 = a2 = a3 = a4 = a5 = 0.0
-            for q in range(leaf_ptr[leaf], leaf_ptr[leaf + 1]):
-                b = leaf_blocks[q]
-                width = widths[b]
-                ubase = offsets[b] + (i - t0[b]) * width
-                wbase = w_offsets[b]
+        rows = leaf_end[leaf] - leaf_start[leaf]
+        acc = np.zeros((rows, 6))
+        for q in range(leaf_ptr[leaf], leaf_ptr[leaf + 1]):
+            b = leaf_blocks[q]
+            width = widths[b]
+            ubase = offsets[b] + (leaf_start[leaf] - t0[b]) * width
+            wbase = w_offsets[b]
+            for i in range(rows):
+                row = ubase + i * width
                 for r in range(width):
-                    u = store[ubase + r]
+                    u = store[row + r]
                     o = wbase + r * 6
-                    a0 += u * w[o]
-                    a1 += u * w[o + 1]
-                    a2 += u * w[o + 2]
-                    a3 += u * w[o + 3]
-                    a4 += u * w[o + 4]
-                    a5 += u * w[o + 5]
-            y[i, 0] += a0
-            y[i, 1] += a1
-            y[i, 2] += a2
-            y[i, 3] += a3
-            y[i, 4] += a4
-            y[i, 5] += a5
+                    for col in range(6):
+                        acc[i, col] += u * w[o + col]
+        for i in range(rows):
+            for col in range(6):
+                y[leaf_start[leaf] + i, col] += acc[i, col]
 
 
 # ----------------------------------------------------------------------------

@@ -530,8 +530,11 @@ class MatrixFreeOperator(Operator):
                     "collocation point lying on another panel: check the mesh for duplicate faces and "
                     "self-intersections (trimesh: mesh.is_watertight, mesh.is_winding_consistent)."
                 )
-        near_matrix = scipy.sparse.csr_matrix((a, indices, indptr), shape=(n, n))
-        correction = scipy.sparse.csr_matrix((corr, indices, indptr), shape=(n, n))
+        # one int32 pattern shared by both matrices (scipy would otherwise make an int32 copy for each)
+        indices32, indptr32 = indices.astype(np.int32), indptr.astype(np.int32 if nnz < 2**31 else np.int64)
+        del indices
+        near_matrix = scipy.sparse.csr_matrix((a, indices32, indptr32), shape=(n, n), copy=False)
+        correction = scipy.sparse.csr_matrix((corr, indices32, indptr32), shape=(n, n), copy=False)
         rhs = rhs_near - far_field.single(q)
         return cls(g, far_field, correction, near_matrix, rhs, near)
 

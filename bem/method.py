@@ -9,14 +9,20 @@ name           what                                        memory
 "symmetric"    folded matrices, GMRES (bem.symmetric)      about 8 (or 4) N^2 / |G| bytes
 "direct"       dense LU (bem.dense)                        8 N^2 bytes
 "gmres"        dense matrix, GMRES (bem.dense)             8 (or 4) N^2 bytes
-"matrix-free"  near field CSR + numba far-field sum        about 1.5 kB N
-"fmm"          near field CSR + fmm3dpy far field          about 1.5 kB N + FMM tree
+"hmatrix"      near field CSR + hierarchical far field      about 35 kB N (N log N)
+               (bem.hmatrix)
+"matrix-free"  near field CSR + numba far-field sum        about 5 kB N
+"fmm"          near field CSR + fmm3dpy far field          about 5 kB N + FMM tree
 =============  ==========================================  ========================
 
 Rules of :func:`choose_method`, in order: a symmetry group of order >= 2 whose
 folded matrices fit -> "symmetric"; the dense matrix fits (with the margin) ->
-"direct" up to ``DIRECT_MAX_PANELS`` panels, "gmres" above; else
-"fmm" if fmm3dpy is installed and N >= ``FMM_MIN_PANELS``, else "matrix-free".
+"direct" up to ``DIRECT_MAX_PANELS`` panels, "gmres" above; else "hmatrix" if its
+compressed far field fits; else "fmm" if fmm3dpy is installed and N >= ``FMM_MIN_PANELS``,
+else "matrix-free". "hmatrix" comes before the O(N)-memory sums because it is faster
+(81920 panels of an ellipsoid: 43 s and 2.5 GB, against 98 s and 2.3 GB by fmm3dpy at its
+default precision, which is 3x less accurate, and about 5 minutes by the direct sum;
+benchmarks/bench_scale.py).
 The thresholds are the one table of :mod:`bem.thresholds`. The memory a plan
 may use is ``MEMORY_MARGIN`` times the free memory (``MemAvailable`` of
 /proc/meminfo unless given), and at most ``max_memory`` bytes when the caller
@@ -24,7 +30,7 @@ sets a budget for the process.
 
 ``python -m bem.method N [--order G] [--memory-gb X]`` prints the choice and why.
 
-Depends on: bem.dense, bem.symmetric, bem.matrix_free, bem.problem, bem.thresholds.
+Depends on: bem.dense, bem.symmetric, bem.matrix_free, bem.hmatrix (through it), bem.problem, bem.thresholds.
 """
 
 from __future__ import annotations
@@ -50,7 +56,8 @@ from bem.symmetric import (
     solve_symmetric,
     symmetry_reduction,
 )
-from bem.thresholds import DIRECT_MAX_PANELS, FMM_MIN_PANELS, MATRIX_FREE_BYTES_PER_PANEL, MEMORY_MARGIN
+from bem.thresholds import (DIRECT_MAX_PANELS, FMM_MIN_PANELS, HMATRIX_BYTES_PER_PANEL, MATRIX_FREE_BYTES_PER_PANEL,
+                            MEMORY_MARGIN)
 
 __all__ = ["MethodChoice", "available_memory_bytes", "choose_method", "solve_auto", "solve_potentials_auto",
            "MEMORY_MARGIN", "FMM_MIN_PANELS", "DIRECT_MAX_PANELS", "MATRIX_FREE_BYTES_PER_PANEL"]
@@ -162,8 +169,13 @@ def choose_method(n_panels: int, symmetry=None, available_memory: int | None = N
                                 f"in {_gb(budget)} allowed ({free_text})", dense)
         return MethodChoice("gmres", f"{n} panels: the dense {_gb(dense)} matrix fits in {_gb(budget)} allowed "
                             f"({free_text}); GMRES on it beats an O(N^3) LU", dense)
+    hm = HMATRIX_BYTES_PER_PANEL * n
+    if hm <= budget:
+        return MethodChoice("hmatrix", f"the dense matrix needs {_gb(dense)} > {_gb(budget)} allowed ({free_text}): "
+                            f"its far field compressed (bem.hmatrix) needs about {_gb(hm)}", hm)
     mf = MATRIX_FREE_BYTES_PER_PANEL * n
-    why = f"the dense matrix needs {_gb(dense)} > {_gb(budget)} allowed ({free_text}): O(N) memory ({_gb(mf)})"
+    why = (f"the dense matrix needs {_gb(dense)} and its compressed far field about {_gb(hm)}, more than "
+           f"{_gb(budget)} allowed ({free_text}): O(N) memory ({_gb(mf)})")
     if mf > limit:
         what = (f"the budget max_memory {_gb(max_memory)}" if max_memory is not None and max_memory < free else
                  f"the {free_text}")

@@ -10,6 +10,7 @@ name                           value     meaning
 ``FMM_MIN_PANELS``             40,000    from here the far field goes to fmm3dpy (if
                                          installed); below, the numba direct sum is faster
 ``MEMORY_MARGIN``              0.6       fraction of the free memory a solve may plan on
+``HMATRIX_BYTES_PER_PANEL``    35,000    memory of the hierarchical-matrix solver per panel
 ``MATRIX_FREE_BYTES_PER_PANEL`` 5,000    memory of the matrix-free solver per panel
 =============================  ========  ================================================
 
@@ -17,15 +18,18 @@ name                           value     meaning
 against FMM 25 s at 20k panels and FMM 66 s at 50k, where the O(N^2) numba sum
 extrapolates to about 120 s; the crossing is near 40k. ``MATRIX_FREE_BYTES_PER_PANEL``:
 the near-field CSR (about 90 pairs x 2 x 12 bytes) and the GMRES basis (41 x 6 x 8 bytes),
-with room for the far-field arrays.
+with room for the far-field arrays. ``HMATRIX_BYTES_PER_PANEL``: the compressed double layer
+(bem.hmatrix, float32: 10.7 kB a panel at 20480 panels of an ellipsoid, 14.8 kB at 81920, 20.4 kB
+on a 47744-panel box-and-plate ROV graded towards its edges), its near-field CSR (6-11 kB), the GMRES
+basis (2 kB) and the single layer's batches; a whole 81920-panel solve peaked at 31 kB a panel.
 
 Depends on: nothing.
 """
 
 from __future__ import annotations
 
-__all__ = ["DIRECT_MAX_PANELS", "FMM_MIN_PANELS", "MEMORY_MARGIN", "MATRIX_FREE_BYTES_PER_PANEL",
-           "SINGLE_MATRIX_MIN_PANELS"]
+__all__ = ["DIRECT_MAX_PANELS", "FMM_MIN_PANELS", "HMATRIX_BYTES_PER_PANEL", "MEMORY_MARGIN",
+           "MATRIX_FREE_BYTES_PER_PANEL", "SINGLE_MATRIX_MIN_PANELS"]
 
 #: ``method="auto"`` uses dense LU up to this many panels, dense GMRES above (if the matrix fits).
 DIRECT_MAX_PANELS = 1500
@@ -37,5 +41,8 @@ SINGLE_MATRIX_MIN_PANELS = 4000
 FMM_MIN_PANELS = 40000
 #: Fraction of the free memory a solve may plan to use.
 MEMORY_MARGIN = 0.6
+#: Memory of the hierarchical-matrix solver (bem.hmatrix far field) per panel, bytes (it grows as log N; the
+#: figure holds to a few 100k panels).
+HMATRIX_BYTES_PER_PANEL = 35000
 #: Memory of the matrix-free solver per panel, bytes.
 MATRIX_FREE_BYTES_PER_PANEL = 5000

@@ -1,4 +1,4 @@
-"""Scale and speed: symmetry-reduced vs full solves, matrix-free / FMM solves at 20k-100k panels.
+"""Scale and speed: symmetry-reduced vs full solves, hierarchical-matrix / matrix-free / FMM solves at 20k-100k panels.
 
 Every case runs in its own child process (this script with ``--child``), so
 its peak memory (VmHWM of /proc/self/status: numpy, numba and Fortran
@@ -7,10 +7,11 @@ solves are timed best of ``--repeat`` (default 5: the machine is shared, and one
 busy moment in a 0.07 s symmetric solve shows as 30 %). The child first solves a tiny
 mesh so that numba compilation (cached on disk) is not timed.
 
-    python benchmarks/bench_scale.py                 # symmetric 5k/14k, matrix-free 20k, FMM 20k/50k/100k
+    python benchmarks/bench_scale.py                 # symmetric 5k/14k, hmatrix 20k/50k/100k, matrix-free 20k,
+                                                     # FMM 20k/50k/100k
     python benchmarks/bench_scale.py --quick         # ~600 panels only (CI smoke run)
     python benchmarks/bench_scale.py --huge          # also a 250k-panel FMM run
-    python benchmarks/bench_scale.py --only sym      # one group: sym | mf | fmm
+    python benchmarks/bench_scale.py --only sym      # one group: sym | hm | mf | fmm
     python benchmarks/bench_scale.py --repeat 3      # best of 3 for the full and symmetric solves
 
 Errors: "err M" / "err J" are the largest relative errors of the diagonal
@@ -75,6 +76,7 @@ def child(spec: dict) -> dict:
     solve_potentials(warm.vertices, warm.faces, method="direct")
     solve_potentials_symmetric(warm.vertices, warm.faces)
     solve_potentials_matrix_free(warm.vertices, warm.faces, backend="numba")
+    solve_potentials_matrix_free(warm.vertices, warm.faces, backend="hmatrix")
     h = _hull(spec["hull"], spec["panels"])
     method = spec["method"]
     wall = float("inf")
@@ -126,7 +128,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="~600 panels only (CI smoke run)")
     parser.add_argument("--huge", action="store_true", help="also a 250k-panel FMM run")
-    parser.add_argument("--only", choices=("sym", "mf", "fmm"), help="run one group of cases")
+    parser.add_argument("--only", choices=("sym", "hm", "mf", "fmm"), help="run one group of cases")
     parser.add_argument("--repeat", type=int, default=None,
                         help="full and symmetric solves timed best of this many (default 5; 1 with --quick)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
@@ -163,6 +165,10 @@ def main(argv=None) -> int:
                     r = run_child({"hull": kind, "panels": n, "method": "symmetric", "group": group,
                                    "compare": ref_file, "repeat": args.repeat})
                     print(_row(f"{kind} {label}", r, full.get("time_s")), flush=True)
+    if args.only in (None, "hm"):
+        for n in ([600] if args.quick else [20000, 50000, 100000]):
+            print(_row("ellipsoid hmatrix (bem.hmatrix)", run_child({"hull": "ellipsoid", "panels": n,
+                                                                        "method": "hmatrix"})), flush=True)
     if args.only in (None, "mf"):
         for n in ([600] if args.quick else [20000]):
             print(_row("ellipsoid matrix-free (numba)", run_child({"hull": "ellipsoid", "panels": n,

@@ -116,3 +116,22 @@ def test_mismatched_arrays_and_values_are_refused():
     h = HMatrix(g.centroids, far.points, far.weights, g.normals, "double")
     with pytest.raises(BemInputError, match=r"expects \(80, c\) panel values"):
         h.matmat(np.ones((79, 6)))
+
+
+def test_a_ladder_given_max_panels_solves_levels_beyond_the_dense_budget_by_the_hmatrix():
+    from bem.convergence import converged_added_mass
+    from hulls import sphere
+
+    hull = sphere(1.0, 80)
+    n = hull.n_panels
+    small = 8 * (2 * n) ** 2  # the dense budget holds the first level only
+    capped = converged_added_mass(hull, tol=1e-6, fit=False, level_memory=small, symmetry=None)
+    assert len(capped.levels) == 1
+    assert f"--max-panels {4 * n} lets the hierarchical matrix (bem.hmatrix) solve it" in capped.stop_reason
+    ladder = converged_added_mass(hull, tol=1e-6, fit=False, level_memory=small, max_panels=16 * n, symmetry=None)
+    assert [lv.panels for lv in ladder.levels] == [n, 4 * n, 16 * n]
+    assert [lv.result.diagnostics.method for lv in ladder.levels] == ["direct", "hmatrix", "hmatrix"]
+    assert "panel budget" in ladder.stop_reason
+    # the same three levels solved dense: the estimate within the far field's 1e-5
+    dense = converged_added_mass(hull, tol=1e-6, fit=False, max_panels=16 * n, symmetry=None)
+    assert np.allclose(ladder.matrix, dense.matrix, rtol=0, atol=1e-4 * np.abs(dense.matrix).max())

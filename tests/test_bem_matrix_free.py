@@ -13,6 +13,7 @@ from bem.matrix_free import (
 )
 from bem.krylov import block_gmres
 from bem.method import MethodChoice, choose_method, main, solve_potentials_auto
+from bem.thresholds import HMATRIX_BYTES_PER_PANEL
 from bem.operators import PanelGeometry, assemble_direct
 from bem.solver import neumann_data, solve_potentials, tensor_from_potentials
 
@@ -130,10 +131,15 @@ def test_chooser_picks_o_n_memory_when_dense_does_not_fit():
     roomy = choose_method(n, available_memory=64 * 10**9, fmm_available=True)
     assert roomy.name == "gmres"
     tight = choose_method(n, available_memory=2 * 10**9, fmm_available=False)
-    assert tight.name == "matrix-free" and "dense matrix needs 1.69 GB" in tight.reason  # 1.6 GB matrix, 0.09 GB GMRES vectors and block inverses
+    # 1.6 GB matrix, 0.09 GB GMRES vectors and block inverses: the compressed far field (0.7 GB) fits
+    assert tight.name == "hmatrix" and "dense matrix needs 1.69 GB" in tight.reason
+    assert tight.memory_bytes == HMATRIX_BYTES_PER_PANEL * n
     big = choose_method(100000, available_memory=8 * 10**9, fmm_available=True)
-    assert big.name == "fmm" and big.memory_bytes < 8 * 10**9
-    assert choose_method(100000, available_memory=8 * 10**9, fmm_available=False).name == "matrix-free"
+    assert big.name == "hmatrix" and big.memory_bytes < 0.6 * 8 * 10**9
+    # where even the compressed far field does not fit: the O(N) sums, by fmm3dpy if installed
+    small = choose_method(100000, available_memory=4 * 10**9, fmm_available=True)
+    assert small.name == "fmm" and "compressed far field about 3.5 GB" in small.reason
+    assert choose_method(100000, available_memory=4 * 10**9, fmm_available=False).name == "matrix-free"
     assert choose_method(800, available_memory=8 * 10**9).name == "direct"
     sym = choose_method(20000, symmetry=8, available_memory=2 * 10**9)
     assert isinstance(sym, MethodChoice) and sym.name == "symmetric"
@@ -195,8 +201,10 @@ def test_max_memory_budget_is_honoured():
     roomy = choose_method(20000, available_memory=64 * 10**9, fmm_available=False)
     assert roomy.name == "gmres"
     capped = choose_method(20000, available_memory=64 * 10**9, fmm_available=False, max_memory=10**9)
-    assert capped.name == "matrix-free" and "budget max_memory 1 GB" in capped.reason
+    assert capped.name == "hmatrix" and "budget max_memory 1 GB" in capped.reason
     assert capped.memory_bytes <= 10**9
+    tighter = choose_method(20000, available_memory=64 * 10**9, fmm_available=False, max_memory=4 * 10**8)
+    assert tighter.name == "matrix-free" and tighter.memory_bytes <= 4 * 10**8
     with pytest.raises(InsufficientMemoryError, match="even matrix-free"):
         choose_method(20000, available_memory=64 * 10**9, max_memory=10**7)
     with pytest.raises(ValueError, match="max_memory must be a positive number of bytes"):
