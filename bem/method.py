@@ -9,7 +9,7 @@ name           what                                        memory
 "symmetric"    folded matrices, GMRES (bem.symmetric)      about 8 (or 4) N^2 / |G| bytes
 "direct"       dense LU (bem.dense)                        8 N^2 bytes
 "gmres"        dense matrix, GMRES (bem.dense)             8 (or 4) N^2 bytes
-"hmatrix"      near field CSR + hierarchical far field      about 35 kB N (N log N)
+"hmatrix"      near field CSR + hierarchical far field      about 48 kB N (N log N)
                (bem.hmatrix)
 "matrix-free"  near field CSR + numba far-field sum        about 5 kB N
 "fmm"          near field CSR + fmm3dpy far field          about 5 kB N + FMM tree

@@ -10,7 +10,7 @@ name                           value     meaning
 ``FMM_MIN_PANELS``             40,000    from here the far field goes to fmm3dpy (if
                                          installed); below, the numba direct sum is faster
 ``MEMORY_MARGIN``              0.6       fraction of the free memory a solve may plan on
-``HMATRIX_BYTES_PER_PANEL``    35,000    memory of the hierarchical-matrix solver per panel
+``HMATRIX_BYTES_PER_PANEL``    48,000    memory of the hierarchical-matrix solver per panel
 ``MATRIX_FREE_BYTES_PER_PANEL`` 5,000    memory of the matrix-free solver per panel
 =============================  ========  ================================================
 
@@ -21,7 +21,8 @@ the near-field CSR (about 90 pairs x 2 x 12 bytes) and the GMRES basis (41 x 6 x
 with room for the far-field arrays. ``HMATRIX_BYTES_PER_PANEL``: the compressed double layer
 (bem.hmatrix, float32: 10.7 kB a panel at 20480 panels of an ellipsoid, 14.8 kB at 81920, 20.4 kB
 on a 47744-panel box-and-plate ROV graded towards its edges), its near-field CSR (6-11 kB), the GMRES
-basis (2 kB) and the single layer's batches; a whole 81920-panel solve peaked at 31 kB a panel.
+basis (2 kB) and the single layer's batches: whole solves peaked at 31 kB a panel (81920 panels of an
+ellipsoid) and 47 kB (190976 panels of that ROV, its near field 452 pairs a row).
 
 Depends on: nothing.
 """
@@ -43,6 +44,6 @@ FMM_MIN_PANELS = 40000
 MEMORY_MARGIN = 0.6
 #: Memory of the hierarchical-matrix solver (bem.hmatrix far field) per panel, bytes (it grows as log N; the
 #: figure holds to a few 100k panels).
-HMATRIX_BYTES_PER_PANEL = 35000
+HMATRIX_BYTES_PER_PANEL = 48000
 #: Memory of the matrix-free solver per panel, bytes.
 MATRIX_FREE_BYTES_PER_PANEL = 5000

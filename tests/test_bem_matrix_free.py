@@ -131,14 +131,14 @@ def test_chooser_picks_o_n_memory_when_dense_does_not_fit():
     roomy = choose_method(n, available_memory=64 * 10**9, fmm_available=True)
     assert roomy.name == "gmres"
     tight = choose_method(n, available_memory=2 * 10**9, fmm_available=False)
-    # 1.6 GB matrix, 0.09 GB GMRES vectors and block inverses: the compressed far field (0.7 GB) fits
+    # 1.6 GB matrix, 0.09 GB GMRES vectors and block inverses: the compressed far field (0.96 GB) fits
     assert tight.name == "hmatrix" and "dense matrix needs 1.69 GB" in tight.reason
     assert tight.memory_bytes == HMATRIX_BYTES_PER_PANEL * n
-    big = choose_method(100000, available_memory=8 * 10**9, fmm_available=True)
-    assert big.name == "hmatrix" and big.memory_bytes < 0.6 * 8 * 10**9
+    big = choose_method(100000, available_memory=10 * 10**9, fmm_available=True)
+    assert big.name == "hmatrix" and big.memory_bytes < 0.6 * 10 * 10**9
     # where even the compressed far field does not fit: the O(N) sums, by fmm3dpy if installed
     small = choose_method(100000, available_memory=4 * 10**9, fmm_available=True)
-    assert small.name == "fmm" and "compressed far field about 3.5 GB" in small.reason
+    assert small.name == "fmm" and "compressed far field about 4.8 GB" in small.reason
     assert choose_method(100000, available_memory=4 * 10**9, fmm_available=False).name == "matrix-free"
     assert choose_method(800, available_memory=8 * 10**9).name == "direct"
     sym = choose_method(20000, symmetry=8, available_memory=2 * 10**9)
