@@ -90,7 +90,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -506,7 +506,12 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         # the tensor follows where a triangulation breaks a symmetry of the vertices)
         if solver is not None:
             return solver(h)
-        return added_mass(h, **{**kwargs, "method": "hmatrix"}) if id(h) in compressed else added_mass(h, **kwargs)
+        if id(h) not in compressed:
+            return added_mass(h, **kwargs)
+        result = added_mass(h, **{**kwargs, "method": "hmatrix"})
+        why = (f"the ladder's level of {h.n_panels} panels is beyond the dense solve's budgets; max_panels "
+               f"{max_panels} lets the hierarchical matrix solve it (bem.hmatrix)")
+        return replace(result, diagnostics=replace(result.diagnostics, method_reason=why))
 
     # a --max-panels beyond the dense reach lets a level that the dense or folded solve cannot hold be
     # solved by the hierarchical matrix (bem.hmatrix) instead, within the memory of the machine or max_memory

@@ -131,6 +131,7 @@ def test_a_ladder_given_max_panels_solves_levels_beyond_the_dense_budget_by_the_
     ladder = converged_added_mass(hull, tol=1e-6, fit=False, level_memory=small, max_panels=16 * n, symmetry=None)
     assert [lv.panels for lv in ladder.levels] == [n, 4 * n, 16 * n]
     assert [lv.result.diagnostics.method for lv in ladder.levels] == ["direct", "hmatrix", "hmatrix"]
+    assert "beyond the dense solve's budgets" in ladder.levels[-1].result.diagnostics.method_reason
     assert "panel budget" in ladder.stop_reason
     # the same three levels solved dense: the estimate within the far field's 1e-5
     dense = converged_added_mass(hull, tol=1e-6, fit=False, max_panels=16 * n, symmetry=None)
