@@ -366,8 +366,8 @@ def _compress_batch(kind, targets, points, weights, normals, n_points, t0, tm, s
 @njit(**NJIT_PARALLEL)
 def _store_batch(kind, targets, points, weights, normals, n_points, t0, tm, s0, sn, caps, scratch_offsets,
                  scratch, ranks, offsets, store):
-    """Copy each block into ``store`` (float32): U (m, k) then V^T (k, n), row-major; where the cross
-    approximation did not converge (rank -1) the whole block (m, n) instead."""
+    """Copy each block into ``store`` (float32): U^T (k, m) then V^T (k, n), row-major; where the cross
+    approximation did not converge (rank -1), or a near block, the whole block transposed (n, m)."""
     for b in prange(t0.size):
         m = tm[b]
         n = sn[b]
@@ -376,14 +376,14 @@ def _store_batch(kind, targets, points, weights, normals, n_points, t0, tm, s0, 
         out = offsets[b]
         k = ranks[b]
         if k < 0:
-            for i in range(m):
-                for j in range(n):
-                    store[out + i * n + j] = _entry(kind, targets, points, weights, normals, n_points, t0[b] + i,
+            for j in range(n):
+                for i in range(m):
+                    store[out + j * m + i] = _entry(kind, targets, points, weights, normals, n_points, t0[b] + i,
                                                     s0[b] + j)
             continue
-        for i in range(m):
-            for r in range(k):
-                store[out + i * k + r] = scratch[base + r * m + i]
+        for r in range(k):
+            for i in range(m):
+                store[out + r * m + i] = scratch[base + r * m + i]
         for r in range(k):
             for j in range(n):
                 store[out + m * k + r * n + j] = scratch[base + m * cap + r * n + j]
@@ -424,30 +424,39 @@ def _block_weights(s0, sn, tm, ranks, offsets, store, x, w_offsets, w):
 
 
 @njit(**NJIT_PARALLEL_SUM)
-def _block_apply(leaf_start, leaf_end, leaf_ptr, leaf_blocks, t0, widths, offsets, store, w_offsets, w, y):
+def _block_apply(leaf_start, leaf_end, leaf_ptr, leaf_blocks, t0, tm, widths, offsets, store, w_offsets, w, y):
     """Phase 2, target leaf by target leaf: ``y[rows] += U_b[rows] w_b`` over the blocks whose target
-    cluster holds the leaf (U_b the whole block where it is stored whole). A leaf's rows of U_b are
-    contiguous in the store, so each (leaf, block) pair is one streamed read; the sums go to a
-    buffer of the leaf's rows, added to ``y`` once (each leaf's rows written by one iteration only,
-    in a fixed block order)."""
+    cluster holds the leaf (U_b the whole block where it is stored whole). U_b is stored transposed,
+    so a leaf's part of each of its columns is contiguous: one streamed pass per (leaf, block) pair,
+    summed into a buffer of the leaf's rows and added to ``y`` once (each leaf's rows written by
+    one iteration only, in a fixed block order)."""
     for leaf in prange(leaf_start.size):
         rows = leaf_end[leaf] - leaf_start[leaf]
         acc = np.zeros((rows, 6))
         for q in range(leaf_ptr[leaf], leaf_ptr[leaf + 1]):
             b = leaf_blocks[q]
-            width = widths[b]
-            ubase = offsets[b] + (leaf_start[leaf] - t0[b]) * width
-            wbase = w_offsets[b]
-            for i in range(rows):
-                row = ubase + i * width
-                for r in range(width):
-                    u = store[row + r]
-                    o = wbase + r * 6
-                    for col in range(6):
-                        acc[i, col] += u * w[o + col]
+            m = tm[b]
+            first = offsets[b] + leaf_start[leaf] - t0[b]
+            for r in range(widths[b]):
+                o = w_offsets[b] + r * 6
+                w0 = w[o]
+                w1 = w[o + 1]
+                w2 = w[o + 2]
+                w3 = w[o + 3]
+                w4 = w[o + 4]
+                w5 = w[o + 5]
+                col = first + r * m
+                for i in range(rows):
+                    u = store[col + i]
+                    acc[i, 0] += u * w0
+                    acc[i, 1] += u * w1
+                    acc[i, 2] += u * w2
+                    acc[i, 3] += u * w3
+                    acc[i, 4] += u * w4
+                    acc[i, 5] += u * w5
         for i in range(rows):
-            for col in range(6):
-                y[leaf_start[leaf] + i, col] += acc[i, col]
+            for c in range(6):
+                y[leaf_start[leaf] + i, c] += acc[i, c]
 
 
 # ----------------------------------------------------------------------------
@@ -652,7 +661,7 @@ def _apply_segment(segment: _Segment, leaf_start, leaf_end, xs, y):
     w = np.empty(segment.w_size)
     _block_weights(segment.s0, segment.sn, segment.tm, segment.ranks, segment.offsets, segment.store, xs,
                    segment.w_offsets, w)
-    _block_apply(leaf_start, leaf_end, segment.leaf_ptr, segment.leaf_blocks, segment.t0, segment.widths,
+    _block_apply(leaf_start, leaf_end, segment.leaf_ptr, segment.leaf_blocks, segment.t0, segment.tm, segment.widths,
                  segment.offsets, segment.store, segment.w_offsets, w, y)
 
 
