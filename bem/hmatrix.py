@@ -56,7 +56,7 @@ HMATRIX_LEAF_SIZE = 48
 #: Rank above which a far block is stored whole.
 HMATRIX_MAX_RANK = 48
 #: Test rows and test columns that check a cross approximation before it stops (:func:`_probe`).
-_PROBES = 2
+_PROBES = 6
 #: Scratch and stored values of one batch of blocks (128 MB of float64 scratch at most).
 _BATCH_VALUES = 16_000_000
 
@@ -237,7 +237,10 @@ def _probe(kind, targets, points, weights, normals, n_points, t0, m, s0, n, eps,
     rows where the rest is not (measured: 0.6 % error on the products of a subdivided box). Each
     test column sums the residual over all m rows (and each test row over all n columns), so the
     estimate ``n mean(|column residual|^2)`` (and the same by rows) counts a missed part however
-    few rows it has.
+    few rows it has. The tests are spread over the block's tree order, so over its sub-clusters:
+    with 2 a side, a 12416-panel thin plate graded towards its edges kept 3.9e-4 product error
+    and the 47744-panel box-and-plate ROV 3e-4; with ``_PROBES`` = 6, 6e-8 and 2.3e-7 (the build
+    12 s instead of 9.4 on the ROV).
     """
     col_sum = 0.0
     col_count = 0

@@ -58,6 +58,27 @@ def test_products_match_the_direct_sum_to_the_requested_accuracy(kind):
     assert np.array_equal(h.matmat(wide)[:, 6:], h.matmat(x[:, :2]))
 
 
+def test_a_thin_plate_graded_towards_its_edges_keeps_the_requested_accuracy():
+    # a 3 cm plate fitted to its edges and split twice (12416 panels): its blocks join faces 3 cm apart
+    # and coplanar strips; with two test rows and columns a cross approximation missed parts of some
+    # (3.9e-4 product error), with six 6e-8
+    import warnings
+
+    from hulls.adapt import fit_panels
+    from hulls.mesh import validate_hull
+    from hulls.refine import refine_flat
+
+    box = trimesh.creation.box((1.0, 1.0, 0.03))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the fitting's thin-part warning: the point here is the far field
+        hull = refine_flat(refine_flat(fit_panels(validate_hull(box.vertices, box.faces, name="plate"), 800).hull))
+    g = Panels.from_mesh(hull.vertices, hull.faces)
+    h, far = _hmatrix(g, "double")
+    x = np.random.default_rng(5).standard_normal((g.n_panels, 6))
+    direct = far.double(x)
+    assert np.linalg.norm(h.matmat(x) - direct) / np.linalg.norm(direct) < 3e-5
+
+
 def test_every_panel_pair_is_in_exactly_one_block():
     # the whole matrix, column by column, equals the direct one: a pair left out or counted twice would not
     g = _panels(2)  # 320 panels, leaves of 8: far and near blocks on every level
