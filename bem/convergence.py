@@ -379,7 +379,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         them). Given, a level beyond those two budgets of the dense or folded solve is solved by the
         hierarchical matrix instead (``method="hmatrix"``, :mod:`bem.hmatrix`: O(N log N) memory,
         ``bem.thresholds.HMATRIX_BYTES_PER_PANEL``), if it fits in ``max_memory`` (default 0.6 of the
-        free memory); it takes minutes (a 190976-panel ROV level: 291 s, 9.1 GB peak).
+        free memory); it takes minutes (a 190976-panel ROV level: 224 s, 8.6 GB peak).
     level_memory : no level whose solve holds more than this many bytes
         (:attr:`bem.solver.SolvePlan.memory_bytes`: 8 N^2 dense, at most 8 N^2 / k folded on a symmetry
         of order k, half of it where GMRES stores float32; with ``solver=`` the float64 dense figure), nor more than a ``max_memory`` given for the

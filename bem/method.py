@@ -20,9 +20,8 @@ folded matrices fit -> "symmetric"; the dense matrix fits (with the margin) ->
 "direct" up to ``DIRECT_MAX_PANELS`` panels, "gmres" above; else "hmatrix" if its
 compressed far field fits; else "fmm" if fmm3dpy is installed and N >= ``FMM_MIN_PANELS``,
 else "matrix-free". "hmatrix" comes before the O(N)-memory sums because it is faster
-(81920 panels of an ellipsoid: 43 s and 2.5 GB, against 98 s and 2.3 GB by fmm3dpy at its
-default precision, which is 3x less accurate, and about 5 minutes by the direct sum;
-benchmarks/bench_scale.py).
+(81920 panels of an ellipsoid: 31.5 s and 2.24 GB, against 98 s and 2.28 GB by fmm3dpy at its
+default precision, 3x less accurate, and about 5 minutes by the direct sum; benchmarks/bench_scale.py).
 The thresholds are the one table of :mod:`bem.thresholds`. The memory a plan
 may use is ``MEMORY_MARGIN`` times the free memory (``MemAvailable`` of
 /proc/meminfo unless given), and at most ``max_memory`` bytes when the caller

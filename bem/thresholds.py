@@ -7,7 +7,8 @@ name                           value     meaning
 ``SINGLE_MATRIX_MIN_PANELS``   4,000     from here dense GMRES stores its matrix in float32
                                          (bem.dense.GMRES_MATRIX_DTYPE: half the memory and
                                          product time, tensors within 1e-9)
-``FMM_MIN_PANELS``             40,000    from here the far field goes to fmm3dpy (if
+``FMM_MIN_PANELS``             40,000    where the hierarchical matrix does not fit either:
+                                         from here the far field goes to fmm3dpy (if
                                          installed); below, the numba direct sum is faster
 ``MEMORY_MARGIN``              0.6       fraction of the free memory a solve may plan on
 ``HMATRIX_BYTES_PER_PANEL``    48,000    memory of the hierarchical-matrix solver per panel
@@ -21,7 +22,7 @@ the near-field CSR (about 90 pairs x 2 x 12 bytes) and the GMRES basis (41 x 6 x
 with room for the far-field arrays. ``HMATRIX_BYTES_PER_PANEL``: the compressed double layer
 (bem.hmatrix, float32: 10.7 kB a panel at 20480 panels of an ellipsoid, 14.8 kB at 81920, 20.4 kB
 on a 47744-panel box-and-plate ROV graded towards its edges), its near-field CSR (6-11 kB), the GMRES
-basis (2 kB) and the single layer's batches: whole solves peaked at 31 kB a panel (81920 panels of an
+basis (2 kB) and the single layer's batches: whole solves peaked at 27 kB a panel (81920 panels of an
 ellipsoid) and 47 kB (190976 panels of that ROV, its near field 452 pairs a row).
 
 Depends on: nothing.

@@ -111,7 +111,7 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                         "kept under 4.6 GB, or a lower --max-memory, and the assembly work of a dense 24000-panel level: "
                         "24000 panels without symmetry, more on a mesh that folds on a symmetry). Given, levels beyond "
                         "those budgets, up to N, are solved by the hierarchical matrix (bem.hmatrix) within --max-memory "
-                        "or 60%% of the free memory: minutes each (a 190976-panel level took 291 s and 9 GB)")
+                        "or 60%% of the free memory: minutes each (a 190976-panel level took 224 s and 8.6 GB)")
     p.add_argument("--thin-sheet", action="store_true",
                    help="solve the mesh file as a zero-thickness sheet (bem.thin_sheet, doublet panels): an open sheet "
                         "(a fin, a plate's mid-surface) or a closed flat plate, whose mid-surface is taken; for a plate "
