@@ -8,27 +8,33 @@ dipoles and sums them over all targets,
 
 targets t_i the panel centroids (m), points y_p with unit normals n_p, densities in
 m^2 times the unknown (a point at the target itself is left out). Summed directly this
-costs N x P kernel evaluations a product. Here the two point sets are sorted into
-cluster trees (recursive bisection of the longest box side, at most ``leaf_size``
-points a leaf) and the target x source matrix is cut into blocks:
+costs N x P kernel evaluations a product. Here the panels are sorted into one cluster
+tree (recursive bisection of the longest box side of their centroids, at most
+``leaf_size`` panels a leaf; a source cluster's radius covers its panels' points) and
+the target x source matrix, panel by panel (an entry sums the panel's points), is cut
+into blocks:
 
 * far blocks, clusters of bounding-sphere radii r_t, r_s with centres d apart and
   ``max(r_t, r_s) <= eta * (d - r_t - r_s)``: the kernel is smooth there, and the
   block is stored as a rank-k product U V^T found by adaptive cross approximation
   with partial pivoting (Bebendorf 2000; Rjasanow & Steinbach 2007, ch. 3) to a
   relative Frobenius accuracy ``eps`` (per block, estimated from the cross
-  increments); a block that needs more than ``max_rank`` is stored whole;
-* near blocks, pairs of leaves that are not far: summed directly at every product
-  (leaf_size^2 evaluations each, nothing stored).
+  increments, and checked on test rows and columns before it stops: :func:`_probe`);
+  a block that needs more than ``max_rank`` crosses is stored whole;
+* near blocks, pairs of leaves that are not far: stored whole.
 
-Storage is sum over far blocks of k (m + n) float64 values; a product is the far
-blocks' U (V^T x) plus the near sums. Both passes are row-parallel and sum in a
-fixed order: the same result run to run (:mod:`bem._numba_config`).
+Storage is k (m + n) float32 values a far block and m n a near one; a product is each
+block's U (V^T x), in two row-parallel passes (block by block, then target leaf by
+target leaf) that sum in a fixed order: the same result run to run
+(:mod:`bem._numba_config`). The blocks are compressed and stored in batches, so that an
+operator applied once (the single layer of a right-hand side, ``apply_to``) is never
+held whole.
 
-Accuracy: the product differs from the direct sum by about ``eps`` relative
-(tests/test_bem_hmatrix.py measures it against the direct sum of bem.matrix_free),
-so the tensor of a solve moves by the same order: 1e-5 relative at the default,
-far below the discretisation error that any mesh large enough to need this has.
+Accuracy: the product differs from the direct sum by about ``eps`` relative or less
+(tests/test_bem_hmatrix.py measures it against the direct sum of bem.matrix_free: 2-3e-6
+on smooth hulls, below 1e-6 on a thin plate graded towards its edges), so the tensor of
+a solve moves by the same order, far below the discretisation error of any mesh large
+enough to need this.
 
 Depends on: numpy, numba, bem._numba_config, bem.errors.
 """
