@@ -488,8 +488,9 @@ def run_case(name: str, max_panels: int | None, level_memory: int | None = None,
                                      if name == "ellipsoid_rotated" else None)}
 
 
-def targets() -> None:
-    """The 5k-panel time targets: the plain solve, the default run and the 0.1 % run, no symmetry."""
+def targets(include_rov_fourth_level: bool = True) -> None:
+    """The time targets: the 5k-panel plain solve, default run and 0.1 % run (no symmetry), and the
+    box-and-plate ROV to 2 % on the default budgets and (about 4 more minutes) with a fourth level."""
     import bem
     import hulls
     from bem.convergence import converged_added_mass
@@ -511,6 +512,11 @@ def targets() -> None:
     t0 = time.perf_counter()
     rov = converged_added_mass(box_and_plate_rov(), tol=0.02, rho=RHO)
     print(f"box-and-plate ROV to 2 %: {time.perf_counter() - t0:.1f} s, peak {_peak_gb():.2f} GB; {rov.summary()}")
+    if include_rov_fourth_level:
+        t0 = time.perf_counter()
+        rov = converged_added_mass(box_and_plate_rov(), tol=0.02, rho=RHO, max_panels=200000)
+        print(f"box-and-plate ROV to 2 %, max_panels 200000 (a fourth level by bem.hmatrix): "
+              f"{time.perf_counter() - t0:.1f} s, peak {_peak_gb():.2f} GB; {rov.summary()}")
     for label, kwargs in (("default run (tol 2 %, flat)", {}),
                           ("tol 0.1 %, smooth, max 80k panels", {"tol": 0.001, "geometry": "smooth",
                                                                   "max_panels": 80000})):
