@@ -581,9 +581,7 @@ def converged_added_mass(hull: Hull, tol: float | None = DEFAULT_TOL, geometry: 
         need, work = next_plan.memory_bytes, next_plan.kernel_evaluations
         compressed_need = HMATRIX_BYTES_PER_PANEL * nxt
         beyond_dense = need > memory or work > level_work
-        if beyond_dense and can_compress and compressed_need <= compressed_memory:
-            pass  # solved by the hierarchical matrix below (the refined level's id is marked)
-        elif need > memory or work > level_work:
+        if beyond_dense and not (can_compress and compressed_need <= compressed_memory):
             if need > memory:
                 stop = (f"memory budget: the next level ({nxt} panels) would hold {need / 1e9:.3g} GB, above "
                         f"{memory / 1e9:.3g} GB")

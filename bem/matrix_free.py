@@ -297,12 +297,13 @@ class FarField:
             self.weights = np.ascontiguousarray(g.areas)
         self.owner = np.repeat(np.arange(n), self.n_points)
         self.point_normals = np.ascontiguousarray(g.normals[self.owner])
+        self.panel_normals = g.normals
         self.targets = np.ascontiguousarray(g.centroids)
         self.evaluations = 0
         self.time_s = 0.0
         self.hmatrix = None
         if backend == "hmatrix":  # the double layer is applied at every product: compressed once, kept
-            self.hmatrix = HMatrix(self.targets, self.points, self.weights, g.normals, "double")
+            self.hmatrix = HMatrix(self.targets, self.points, self.weights, self.panel_normals, "double")
 
     def _density(self, values: np.ndarray) -> np.ndarray:
         return self.weights[:, None] * values[self.owner]
@@ -358,21 +359,14 @@ class FarField:
         if v.ndim != 2 or v.shape[0] != self.n_panels or not 1 <= v.shape[1] <= 6:
             raise BemInputError(f"Expected panel values of shape ({self.n_panels}, k), 1 <= k <= 6, got {v.shape}.")
         k = v.shape[1]
-        if self.backend == "hmatrix":
+        if self.backend == "hmatrix":  # the panels' weights are inside its entries
             # the single layer is applied once (the right-hand side): compressed for that product, not kept
-            if dipole:
-                out = self.hmatrix.matmat(v)
-            else:
-                out = HMatrix(self.targets, self.points, self.weights, self.point_normals[::self.n_points], "single",
-                              apply_to=v).product
-            self.evaluations += 1
-            self.time_s += time.perf_counter() - t0
-            return out
-        density = self._density(v)
-        if self.backend == "fmm":
-            out = self._fmm(density, dipole)
+            out = self.hmatrix.matmat(v) if dipole else HMatrix(
+                self.targets, self.points, self.weights, self.panel_normals, "single", apply_to=v).product
+        elif self.backend == "fmm":
+            out = self._fmm(self._density(v), dipole)
         else:
-            d6 = self._pad6(density)
+            d6 = self._pad6(self._density(v))
             out6 = np.empty((self.n_panels, 6))
             if dipole:
                 _far_double_layer(self.targets, self.points, self.point_normals, d6, out6)
